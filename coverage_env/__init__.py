@@ -1,0 +1,44 @@
+"""coverage-env: coverage control of mobile sensor networks as a multi-agent RL benchmark.
+
+Implements Cortes, Martinez, Karatas and Bullo, "Coverage control for mobile
+sensing networks: variations on a theme": exact bounded Voronoi partitions of a
+convex polygon, the locational cost H_V and its gradient, the paper's densities,
+a PettingZoo parallel environment (``coverage_env.voronoi_coverage_v0``) and its
+centralized Gymnasium twin (``coverage_env/CoverageCentralized-v0``).
+"""
+
+from __future__ import annotations
+
+from coverage_env import densities
+from coverage_env.domain import ConvexPolygon
+
+__version__ = "0.1.0"
+__all__ = ["ConvexPolygon", "densities", "__version__"]
+
+
+def _register() -> None:
+    # String entry points: nothing heavy is imported until an env is made.
+    import gymnasium
+    import pettingzoo
+
+    if "coverage_env/voronoi_coverage-v0" not in pettingzoo.parallel_registry:
+        pettingzoo.register(
+            "parallel",
+            "coverage_env/voronoi_coverage-v0",
+            entry_point="coverage_env.voronoi_coverage_v0:parallel_env",
+            max_cycles=200,
+        )
+        pettingzoo.register(
+            "aec",
+            "coverage_env/voronoi_coverage-v0",
+            entry_point="coverage_env.voronoi_coverage_v0:env",
+            max_cycles=200,
+        )
+    if "coverage_env/CoverageCentralized-v0" not in gymnasium.registry:
+        gymnasium.register(
+            id="coverage_env/CoverageCentralized-v0",
+            entry_point="coverage_env.centralized:CoverageCentralizedEnv",
+        )
+
+
+_register()

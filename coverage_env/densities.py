@@ -1,0 +1,427 @@
+"""Density functions phi(q, t) >= 0 over the domain.
+
+A density is any object with the :class:`Density` interface: it is called on
+many points at once, ``phi(q, t)`` with ``q`` of shape (m, 2), and returns the
+(m,) values; ``time_derivative(q, t)`` returns d(phi)/dt on the same points.
+The geometry engine evaluates a density on all quadrature nodes of a partition
+in one call, so a density should be a vectorised numpy expression.
+
+Flags:
+
+- ``is_uniform``: phi is a constant; integrals then use closed forms.
+- ``is_static``: phi does not depend on t (its time derivative is zero).
+- ``subdivisions``: the number s of the s x s subdivision of each quadrature
+  triangle the density needs for about 1e-3 relative accuracy on cells of
+  typical size (1 for smooth densities; more for sharp ones such as the
+  paper's rings with k = 500). The geometry engine uses it unless told
+  otherwise.
+
+The paper's formation densities of Section 5 are :class:`Line` (phi_1),
+:class:`EllipseRing` (phi_2) and :class:`EllipseDisk` (phi_3); the target
+tracking density is :class:`MovingTarget`.
+
+Example
+-------
+>>> import numpy as np
+>>> from coverage_env.densities import Gaussian
+>>> phi = Gaussian(mean=(0.0, 0.0), cov=0.1)
+>>> phi(np.zeros((1, 2))).tolist()
+[1.0]
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "Density",
+    "Uniform",
+    "Gaussian",
+    "GaussianMixture",
+    "Line",
+    "EllipseRing",
+    "EllipseDisk",
+    "MovingTarget",
+    "Raster",
+    "DensityFunction",
+    "smooth_ramp",
+    "as_density",
+]
+
+_F = NDArray[np.float64]
+
+
+def _points(q: ArrayLike) -> _F:
+    a = np.asarray(q, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != 2:
+        raise ValueError(f"density points must have shape (m, 2), got {a.shape}")
+    return a
+
+
+class Density:
+    """Base class and protocol of a density phi(q, t) >= 0.
+
+    Subclasses implement :meth:`__call__` and, when time-varying,
+    :meth:`time_derivative`.
+    """
+
+    is_uniform: bool = False
+    is_static: bool = True
+    subdivisions: int = 1
+
+    def __call__(self, q: ArrayLike, t: float = 0.0) -> _F:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def time_derivative(self, q: ArrayLike, t: float = 0.0) -> _F:
+        """d(phi)/dt at the points q (m, 2); zero for static densities."""
+        return np.zeros(_points(q).shape[0])
+
+    def __repr__(self) -> str:
+        fields = ", ".join(f"{k}={v!r}" for k, v in vars(self).items() if not k.startswith("_"))
+        return f"{type(self).__name__}({fields})"
+
+
+class Uniform(Density):
+    """phi = value everywhere (value > 0). Integrals use exact polygon moments."""
+
+    is_uniform = True
+
+    def __init__(self, value: float = 1.0) -> None:
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"uniform density value must be finite and positive, got {value!r}")
+        self.value = float(value)
+
+    def __call__(self, q: ArrayLike, t: float = 0.0) -> _F:
+        return np.full(_points(q).shape[0], self.value)
+
+
+def _cov_matrix(cov: ArrayLike | float) -> _F:
+    c = np.asarray(cov, dtype=np.float64)
+    if c.ndim == 0:
+        c = np.eye(2) * float(c)
+    elif c.shape == (2,):
+        c = np.diag(c)
+    if c.shape != (2, 2) or not np.all(np.isfinite(c)):
+        raise ValueError(f"covariance must be a scalar, (2,) or (2, 2) finite array, got {cov!r}")
+    if not np.allclose(c, c.T) or np.any(np.linalg.eigvalsh(c) <= 0):
+        raise ValueError(f"covariance must be symmetric positive definite, got {c.tolist()}")
+    return c
+
+
+class Gaussian(Density):
+    """phi(q) = amplitude * exp(-(q - mean)' cov^{-1} (q - mean) / 2) (unnormalised: its peak
+    is ``amplitude``). ``cov`` is a scalar variance, a (2,) diagonal or a (2, 2) matrix."""
+
+    def __init__(
+        self, mean: ArrayLike = (0.0, 0.0), cov: ArrayLike | float = 0.1, amplitude: float = 1.0
+    ) -> None:
+        m = np.asarray(mean, dtype=np.float64)
+        if m.shape != (2,) or not np.all(np.isfinite(m)):
+            raise ValueError(f"mean must be a finite (2,) array, got {mean!r}")
+        if not (np.isfinite(amplitude) and amplitude > 0):
+            raise ValueError(f"amplitude must be finite and positive, got {amplitude!r}")
+        self.mean = m
+        self.cov = _cov_matrix(cov)
+        self.amplitude = float(amplitude)
+        self._prec = np.linalg.inv(self.cov)
+
+    def __call__(self, q: ArrayLike, t: float = 0.0) -> _F:
+        d = _points(q) - self.mean
+        p = self._prec
+        e = p[0, 0] * d[:, 0] ** 2 + 2 * p[0, 1] * d[:, 0] * d[:, 1] + p[1, 1] * d[:, 1] ** 2
+        return self.amplitude * np.exp(-0.5 * e)
+
+
+class GaussianMixture(Density):
+    """Sum of unnormalised Gaussians: sum_j weights[j] * exp(-(q - m_j)' S_j^{-1} (q - m_j) / 2)."""
+
+    def __init__(self, means: ArrayLike, covs: ArrayLike | float = 0.1, weights: ArrayLike | None = None):
+        m = np.asarray(means, dtype=np.float64)
+        if m.ndim != 2 or m.shape[1] != 2 or m.shape[0] < 1:
+            raise ValueError(f"means must have shape (j, 2) with j >= 1, got {np.shape(means)}")
+        j = m.shape[0]
+        # a scalar variance is shared; otherwise one covariance spec per component
+        cov_list = [covs] * j if np.ndim(covs) == 0 else list(covs)  # type: ignore[arg-type]
+        if len(cov_list) != j:
+            raise ValueError(f"need one covariance per component ({j}), got {len(cov_list)}")
+        w = np.ones(j) if weights is None else np.asarray(weights, dtype=np.float64)
+        if w.shape != (j,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
+            raise ValueError(f"weights must be {j} finite positive numbers, got {weights!r}")
+        self.components = [Gaussian(m[i], cov_list[i], w[i]) for i in range(j)]
+
+    def __call__(self, q: ArrayLike, t: float = 0.0) -> _F:
+        q = _points(q)
+        out = self.components[0](q)
+        for g in self.components[1:]:
+            out = out + g(q)
+        return out
+
+
+class Line(Density):
+    """The paper's phi_1(q) = exp(-k (a x + b y + c)^2): agents gather along the line
+    a x + b y + c = 0."""
+
+    def __init__(self, a: float = 1.0, b: float = -1.0, c: float = 0.0, k: float = 50.0) -> None:
+        if not (np.isfinite([a, b, c, k]).all() and k > 0 and (a != 0 or b != 0)):
+            raise ValueError(f"need finite a, b, c with (a, b) != 0 and k > 0, got {(a, b, c, k)}")
+        self.a, self.b, self.c, self.k = float(a), float(b), float(c), float(k)
+        self.subdivisions = 1 if k <= 50 else int(min(6, np.ceil(np.sqrt(k / 25.0))))
+
+    def __call__(self, q: ArrayLike, t: float = 0.0) -> _F:
+        q = _points(q)
+        s = self.a * q[:, 0] + self.b * q[:, 1] + self.c
+        return np.exp(-self.k * s * s)
+
+
+class _Ellipse(Density):
+    def __init__(
+        self, k: float = 500.0, a: float = 1.4, b: float = 0.6, xc: float = 0.0, yc: float = 0.0,
+        r2: float = 0.3,
+    ) -> None:
+        if not (np.isfinite([k, a, b, xc, yc, r2]).all() and k > 0 and a > 0 and b > 0 and r2 > 0):
+            raise ValueError(f"need finite k, a, b, r2 > 0, got {(k, a, b, xc, yc, r2)}")
+        self.k, self.a, self.b = float(k), float(a), float(b)
+        self.xc, self.yc, self.r2 = float(xc), float(yc), float(r2)
+        # documented quadrature choice: s = 5 gives ~1e-3 relative accuracy at k = 500
+        self.subdivisions = 1 if k <= 20 else int(min(8, max(2, np.ceil(5 * np.sqrt(k / 500.0)))))
+
+    def _e(self, q: ArrayLike) -> _F:
+        q = _points(q)
+        return self.a * (q[:, 0] - self.xc) ** 2 + self.b * (q[:, 1] - self.yc) ** 2 - self.r2
+
+
+class EllipseRing(_Ellipse):
+    """The paper's phi_2(q) = exp(-k (a (x - xc)^2 + b (y - yc)^2 - r^2)^2) (Figure 2): agents
+    gather on the ellipse. Defaults are the paper's: k=500, a=1.4, b=0.6, xc=yc=0, r^2=0.3."""
+
+    def __call__(self, q: ArrayLike, t: float = 0.0) -> _F:
+        e = self._e(q)
+        return np.exp(-self.k * e * e)
+
+
+def smooth_ramp(x: ArrayLike, k: float) -> _F:
+    """The paper's smooth ramp SR_k(x) = x (arctan(k x) / pi + 1/2)."""
+    x = np.asarray(x, dtype=np.float64)
+    return x * (np.arctan(k * x) / np.pi + 0.5)
+
+
+class EllipseDisk(_Ellipse):
+    """The paper's phi_3(q) = exp(-k SR_k(a (x - xc)^2 + b (y - yc)^2 - r^2)) (Figure 3): agents
+    spread uniformly inside the elliptic disk. Defaults as :class:`EllipseRing`."""
+
+    def __call__(self, q: ArrayLike, t: float = 0.0) -> _F:
+        return np.exp(-self.k * smooth_ramp(self._e(q), self.k))
+
+
+class MovingTarget(Density):
+    """The paper's tracking density phi(q, t) = exp(-k ||q - target(t)||^2) (Section 5).
+
+    Parameters
+    ----------
+    trajectory : callable t -> (2,)
+        Target position.
+    velocity : callable t -> (2,)
+        Its time derivative (exact, used for d(phi)/dt).
+    k : float
+        Sharpness (> 0).
+
+    Use :meth:`circle` or :meth:`linear` for the common cases; both are picklable.
+    """
+
+    is_static = False
+
+    def __init__(
+        self,
+        trajectory: Callable[[float], ArrayLike],
+        velocity: Callable[[float], ArrayLike],
+        k: float = 5.0,
+    ) -> None:
+        if not (np.isfinite(k) and k > 0):
+            raise ValueError(f"k must be finite and positive, got {k!r}")
+        self.trajectory, self.velocity, self.k = trajectory, velocity, float(k)
+
+    @classmethod
+    def circle(
+        cls, center: ArrayLike = (0.0, 0.0), radius: float = 0.5, omega: float = 0.5, k: float = 5.0,
+        phase: float = 0.0,
+    ) -> MovingTarget:
+        """Target on a circle: center + radius (cos(omega t + phase), sin(omega t + phase))."""
+        traj = _CircleTrajectory(np.asarray(center, dtype=np.float64), float(radius), float(omega), float(phase))
+        return cls(traj, traj.derivative, k)
+
+    @classmethod
+    def linear(cls, start: ArrayLike, velocity: ArrayLike, k: float = 5.0) -> MovingTarget:
+        """Target moving on a straight line: start + velocity * t."""
+        traj = _LinearTrajectory(np.asarray(start, dtype=np.float64), np.asarray(velocity, dtype=np.float64))
+        return cls(traj, traj.derivative, k)
+
+    def target(self, t: float) -> _F:
+        return np.asarray(self.trajectory(t), dtype=np.float64)
+
+    def __call__(self, q: ArrayLike, t: float = 0.0) -> _F:
+        d = _points(q) - self.target(t)
+        return np.exp(-self.k * np.einsum("ij,ij->i", d, d))
+
+    def time_derivative(self, q: ArrayLike, t: float = 0.0) -> _F:
+        q = _points(q)
+        d = q - self.target(t)
+        v = np.asarray(self.velocity(t), dtype=np.float64)
+        return np.exp(-self.k * np.einsum("ij,ij->i", d, d)) * 2.0 * self.k * (d @ v)
+
+
+class _CircleTrajectory:
+    def __init__(self, center: _F, radius: float, omega: float, phase: float) -> None:
+        self.center, self.radius, self.omega, self.phase = center, radius, omega, phase
+
+    def __call__(self, t: float) -> _F:
+        a = self.omega * t + self.phase
+        return self.center + self.radius * np.array([np.cos(a), np.sin(a)])
+
+    def derivative(self, t: float) -> _F:
+        a = self.omega * t + self.phase
+        return self.radius * self.omega * np.array([-np.sin(a), np.cos(a)])
+
+
+class _LinearTrajectory:
+    def __init__(self, start: _F, velocity: _F) -> None:
+        if start.shape != (2,) or velocity.shape != (2,):
+            raise ValueError("start and velocity must be (2,) arrays")
+        self.start, self.vel = start, velocity
+
+    def __call__(self, t: float) -> _F:
+        return self.start + self.vel * t
+
+    def derivative(self, t: float) -> _F:
+        return self.vel.copy()
+
+
+class Raster(Density):
+    """Values on a regular grid over the box ``bounds`` = (xmin, ymin, xmax, ymax), bilinear
+    in between, clamped to the edge values outside the box.
+
+    ``values[i, j]`` is phi at (x_j, y_i): row index is y, as in an image with origin at the
+    lower left. Values must be finite and non-negative.
+    """
+
+    def __init__(self, values: ArrayLike, bounds: tuple[float, float, float, float]) -> None:
+        v = np.asarray(values, dtype=np.float64)
+        if v.ndim != 2 or min(v.shape) < 2:
+            raise ValueError(f"raster values must be a 2-D array at least 2 x 2, got {v.shape}")
+        if not np.all(np.isfinite(v)):
+            raise ValueError("raster values must be finite")
+        if np.any(v < 0):
+            raise ValueError(f"raster values must be non-negative, min is {v.min():g}")
+        xmin, ymin, xmax, ymax = map(float, bounds)
+        if not (xmax > xmin and ymax > ymin):
+            raise ValueError(f"bounds must have xmax > xmin and ymax > ymin, got {bounds!r}")
+        self.values, self.bounds = v, (xmin, ymin, xmax, ymax)
+        self.subdivisions = int(min(6, max(1, np.ceil(max(v.shape) / 64))))
+
+    def __call__(self, q: ArrayLike, t: float = 0.0) -> _F:
+        q = _points(q)
+        xmin, ymin, xmax, ymax = self.bounds
+        ny, nx = self.values.shape
+        fx = np.clip((q[:, 0] - xmin) / (xmax - xmin) * (nx - 1), 0, nx - 1)
+        fy = np.clip((q[:, 1] - ymin) / (ymax - ymin) * (ny - 1), 0, ny - 1)
+        i0 = np.minimum(fx.astype(np.intp), nx - 2)
+        j0 = np.minimum(fy.astype(np.intp), ny - 2)
+        tx, ty = fx - i0, fy - j0
+        v = self.values
+        return (
+            v[j0, i0] * (1 - tx) * (1 - ty)
+            + v[j0, i0 + 1] * tx * (1 - ty)
+            + v[j0 + 1, i0] * (1 - tx) * ty
+            + v[j0 + 1, i0 + 1] * tx * ty
+        )
+
+
+class DensityFunction(Density):
+    """Wrap a user callable ``fn(q, t) -> (m,)`` as a density, validating every output.
+
+    Parameters
+    ----------
+    fn : callable
+        Vectorised density: ``fn(q, t)`` with q of shape (m, 2). A callable of q only is
+        accepted when ``static=True``.
+    derivative : callable, optional
+        d(phi)/dt with the same signature; if omitted and the density is time-varying,
+        a central finite difference with step ``eps`` is used.
+    static : bool
+        Whether phi does not depend on t.
+    subdivisions : int
+        Quadrature subdivision the density needs (see module docstring).
+
+    Raises
+    ------
+    ValueError
+        When ``fn`` returns the wrong shape, or a negative, NaN or infinite value (the
+        message names the first bad point).
+    """
+
+    def __init__(
+        self,
+        fn: Callable[..., Any],
+        derivative: Callable[..., Any] | None = None,
+        *,
+        static: bool = True,
+        subdivisions: int = 1,
+        eps: float = 1e-5,
+    ) -> None:
+        if not callable(fn):
+            raise ValueError(f"fn must be callable, got {fn!r}")
+        if int(subdivisions) != subdivisions or subdivisions < 1:
+            raise ValueError(f"subdivisions must be a positive integer, got {subdivisions!r}")
+        self.fn, self.derivative = fn, derivative
+        self.is_static = bool(static)
+        self.subdivisions = int(subdivisions)
+        self.eps = float(eps)
+
+    def _eval(self, f: Callable[..., Any], q: _F, t: float) -> _F:
+        try:
+            out = f(q, t)
+        except TypeError:
+            if not self.is_static:
+                raise
+            out = f(q)
+        return np.asarray(out, dtype=np.float64)
+
+    def _check(self, out: _F, q: _F, what: str, signed: bool = False) -> _F:
+        if out.shape != (q.shape[0],):
+            raise ValueError(f"{what} returned shape {out.shape}, expected ({q.shape[0]},)")
+        bad = ~np.isfinite(out) if signed else ~(np.isfinite(out) & (out >= 0))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(
+                f"{what} returned an invalid value {out[i]!r} at q[{i}] = {q[i].tolist()}"
+                + ("" if signed else " (densities must be finite and non-negative)")
+            )
+        return out
+
+    def __call__(self, q: ArrayLike, t: float = 0.0) -> _F:
+        q = _points(q)
+        return self._check(self._eval(self.fn, q, t), q, "density")
+
+    def time_derivative(self, q: ArrayLike, t: float = 0.0) -> _F:
+        q = _points(q)
+        if self.is_static:
+            return np.zeros(q.shape[0])
+        if self.derivative is not None:
+            return self._check(self._eval(self.derivative, q, t), q, "density derivative", True)
+        h = self.eps
+        return (self(q, t + h) - self(q, t - h)) / (2 * h)
+
+
+def as_density(obj: Density | Callable[..., Any] | None) -> Density:
+    """Return ``obj`` as a :class:`Density`: None gives Uniform(), a plain callable is wrapped
+    in :class:`DensityFunction` (static)."""
+    if obj is None:
+        return Uniform()
+    if isinstance(obj, Density):
+        return obj
+    if callable(obj):
+        return DensityFunction(obj)
+    raise ValueError(f"not a density: {obj!r}")
