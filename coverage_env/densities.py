@@ -139,7 +139,9 @@ class Gaussian(Density):
 class GaussianMixture(Density):
     """Sum of unnormalised Gaussians: sum_j weights[j] * exp(-(q - m_j)' S_j^{-1} (q - m_j) / 2)."""
 
-    def __init__(self, means: ArrayLike, covs: ArrayLike | float = 0.1, weights: ArrayLike | None = None):
+    def __init__(
+        self, means: ArrayLike, covs: ArrayLike | float = 0.1, weights: ArrayLike | None = None
+    ):
         m = np.asarray(means, dtype=np.float64)
         if m.ndim != 2 or m.shape[1] != 2 or m.shape[0] < 1:
             raise ValueError(f"means must have shape (j, 2) with j >= 1, got {np.shape(means)}")
@@ -179,7 +181,12 @@ class Line(Density):
 
 class _Ellipse(Density):
     def __init__(
-        self, k: float = 500.0, a: float = 1.4, b: float = 0.6, xc: float = 0.0, yc: float = 0.0,
+        self,
+        k: float = 500.0,
+        a: float = 1.4,
+        b: float = 0.6,
+        xc: float = 0.0,
+        yc: float = 0.0,
         r2: float = 0.3,
     ) -> None:
         if not (np.isfinite([k, a, b, xc, yc, r2]).all() and k > 0 and a > 0 and b > 0 and r2 > 0):
@@ -246,17 +253,25 @@ class MovingTarget(Density):
 
     @classmethod
     def circle(
-        cls, center: ArrayLike = (0.0, 0.0), radius: float = 0.5, omega: float = 0.5, k: float = 5.0,
+        cls,
+        center: ArrayLike = (0.0, 0.0),
+        radius: float = 0.5,
+        omega: float = 0.5,
+        k: float = 5.0,
         phase: float = 0.0,
     ) -> MovingTarget:
         """Target on a circle: center + radius (cos(omega t + phase), sin(omega t + phase))."""
-        traj = _CircleTrajectory(np.asarray(center, dtype=np.float64), float(radius), float(omega), float(phase))
+        traj = _CircleTrajectory(
+            np.asarray(center, dtype=np.float64), float(radius), float(omega), float(phase)
+        )
         return cls(traj, traj.derivative, k)
 
     @classmethod
     def linear(cls, start: ArrayLike, velocity: ArrayLike, k: float = 5.0) -> MovingTarget:
         """Target moving on a straight line: start + velocity * t."""
-        traj = _LinearTrajectory(np.asarray(start, dtype=np.float64), np.asarray(velocity, dtype=np.float64))
+        traj = _LinearTrajectory(
+            np.asarray(start, dtype=np.float64), np.asarray(velocity, dtype=np.float64)
+        )
         return cls(traj, traj.derivative, k)
 
     def target(self, t: float) -> _F:
@@ -396,7 +411,7 @@ class DensityFunction(Density):
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             raise ValueError(
-                f"{what} returned an invalid value {out[i]!r} at q[{i}] = {q[i].tolist()}"
+                f"{what} returned an invalid value {float(out[i])!r} at q[{i}] = {q[i].tolist()}"
                 + ("" if signed else " (densities must be finite and non-negative)")
             )
         return out

@@ -143,7 +143,9 @@ class ConvexPolygon:
     def box(cls, xmin: float, ymin: float, xmax: float, ymax: float) -> ConvexPolygon:
         """Axis-aligned rectangle [xmin, xmax] x [ymin, ymax]."""
         if not (xmax > xmin and ymax > ymin):
-            raise ValueError(f"box needs xmax > xmin and ymax > ymin, got {(xmin, ymin, xmax, ymax)}")
+            raise ValueError(
+                f"box needs xmax > xmin and ymax > ymin, got {(xmin, ymin, xmax, ymax)}"
+            )
         return cls([(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax)])
 
     @classmethod
@@ -153,7 +155,11 @@ class ConvexPolygon:
 
     @classmethod
     def regular(
-        cls, k: int, radius: float = 1.0, center: tuple[float, float] = (0.0, 0.0), phase: float = 0.0
+        cls,
+        k: int,
+        radius: float = 1.0,
+        center: tuple[float, float] = (0.0, 0.0),
+        phase: float = 0.0,
     ) -> ConvexPolygon:
         """Regular k-gon inscribed in the circle of ``radius`` around ``center``."""
         if int(k) != k or k < 3:
@@ -224,9 +230,15 @@ class ConvexPolygon:
         r1, r2 = rng.random(n), rng.random(n)
         flip = r1 + r2 > 1
         r1[flip], r2[flip] = 1 - r1[flip], 1 - r2[flip]
-        return tri_a[idx] + r1[:, None] * (tri_b[idx] - tri_a[idx]) + r2[:, None] * (tri_c[idx] - tri_a[idx])
+        return (
+            tri_a[idx]
+            + r1[:, None] * (tri_b[idx] - tri_a[idx])
+            + r2[:, None] * (tri_c[idx] - tri_a[idx])
+        )
 
-    def validate_points(self, points: ArrayLike, name: str = "points", tol: float = 1e-9) -> _FloatArray:
+    def validate_points(
+        self, points: ArrayLike, name: str = "points", tol: float = 1e-9
+    ) -> _FloatArray:
         """Return points as a float (n, 2) array; raise ``ValueError`` naming the first index
         that is not finite or lies outside Q (by more than ``tol`` times the diameter)."""
         p = _as_points(points, name)
@@ -238,7 +250,9 @@ class ConvexPolygon:
         out = np.flatnonzero(s > tol * self.diameter)
         if out.size:
             i = int(out[0])
-            raise ValueError(f"{name}[{i}] = {p[i].tolist()} lies outside the domain (by {s[i]:.3g})")
+            raise ValueError(
+                f"{name}[{i}] = {p[i].tolist()} lies outside the domain (by {s[i]:.3g})"
+            )
         return p
 
     def __repr__(self) -> str:
