@@ -1,0 +1,48 @@
+# coverage-env developer commands. `make demo` and `make test` set everything up on a new machine.
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+export NUMBA_CACHE_DIR ?= $(CURDIR)/.numba_cache
+export SDL_VIDEODRIVER ?= dummy
+export MPLBACKEND ?= Agg
+
+.PHONY: setup demo test test-all lint format type bench figures clean
+
+$(VENV)/.installed: pyproject.toml constraints.txt
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -c constraints.txt -e '.[dev,render,train]'
+	touch $@
+
+setup: $(VENV)/.installed
+
+## A short demo episode: Lloyd on the paper's Figure 1 scenario; prints costs, writes demo.png
+demo: setup
+	$(PY) -m baselines.demo --out demo.png
+
+## Lint, format check, type check, then the fast test suite (slow tests: make test-all)
+test: setup lint type
+	$(PY) -m pytest -q
+
+test-all: setup
+	$(PY) -m pytest -q -m "slow or not slow"
+
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+format: setup
+	$(VENV)/bin/ruff check --fix .
+	$(VENV)/bin/ruff format .
+
+type: setup
+	$(VENV)/bin/mypy
+
+bench: setup
+	$(PY) -m benchmarks
+
+figures: setup
+	$(PY) -m baselines.figures
+
+clean:
+	rm -rf $(VENV) .numba_cache .pytest_cache .mypy_cache
