@@ -1,0 +1,357 @@
+"""The paper's coverage control laws as scripted controllers.
+
+Every controller is a pure function of one agent's :class:`~coverage_env.views.AgentView`
+(its own state, its own sensed cell and the density integrals over it): it computes the
+paper's *physical* command (a velocity, an acceleration or a unicycle input (v, omega)) and
+converts it with :meth:`AgentView.command_to_action` into the env's action space
+[-1, 1]^2 (physical command = action * action_scale, saturated).
+
+=====================  =========================================  =====================
+name                   law (paper)                                dynamics
+=====================  =========================================  =====================
+``lloyd``              u = -k (p - C), eq. (4)                    single integrator
+``distributed_lloyd``  u = (C - p) / (1 + ||C - p||), Section 4   single integrator
+``pcenter``            u = -k (p - c_MEC), Section 3              single integrator
+``tracking``           u = C_dot - (k + M_dot / M)(p - C), (6)    single integrator
+``pd``                 u = -2 k_prop M (p - C) - k_deriv p_dot    double integrator
+``unicycle``           omega = 2 k arctan(..), v = -k h . (p - C)  unicycle
+``random``             uniform actions from an owned Generator    any
+``zero``               zero action                                any
+=====================  =========================================  =====================
+
+Example
+-------
+>>> from baselines import Lloyd
+>>> ctrl = Lloyd(k=1.0)
+>>> # actions = ctrl.act(env.agent_views()); env.step(actions)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coverage_env.views import DYNAMICS_KINDS, AgentView
+
+__all__ = [
+    "Controller",
+    "Lloyd",
+    "DistributedLloyd",
+    "PCenter",
+    "Tracking",
+    "SecondOrderPD",
+    "Unicycle",
+    "RandomController",
+    "ZeroController",
+    "CONTROLLERS",
+    "make_controller",
+]
+
+_F = NDArray[np.float64]
+
+
+def _positive(name: str, value: Any) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a positive number, got {value!r}") from None
+    if not (np.isfinite(v) and v > 0):
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return v
+
+
+class Controller:
+    """Base class: maps an agent's local view to an action in the env's action space.
+
+    Subclasses implement :meth:`command`, the paper's physical command for one agent;
+    :meth:`__call__` converts it to an action with ``view.command_to_action``.
+
+    Attributes
+    ----------
+    name : registry name of the law.
+    supported_dynamics : the dynamics kinds the law is designed for.
+    """
+
+    name: ClassVar[str] = "controller"
+    supported_dynamics: ClassVar[tuple[str, ...]] = DYNAMICS_KINDS
+
+    def supports(self, dynamics: str) -> bool:
+        """Whether the law is designed for ``dynamics`` (one of ``DYNAMICS_KINDS``)."""
+        return dynamics in self.supported_dynamics
+
+    def reset(self, seed: int | None = None) -> None:
+        """Clear internal state (stateless laws: nothing to do)."""
+
+    def command(self, view: AgentView) -> _F:
+        """The physical command (2,) for one agent (velocity, acceleration or (v, omega))."""
+        raise NotImplementedError
+
+    def __call__(self, view: AgentView) -> NDArray[np.float32]:
+        """Action (2,) float32 in [-1, 1]^2 for one agent."""
+        if view.dynamics not in self.supported_dynamics:
+            raise ValueError(
+                f"controller {self.name!r} does not support dynamics {view.dynamics!r} "
+                f"(supported: {', '.join(self.supported_dynamics)})"
+            )
+        u = np.asarray(self.command(view), dtype=np.float64)
+        # never hand NaN to the env: a degenerate view gives the zero command
+        if not np.all(np.isfinite(u)):
+            u = np.zeros(2)
+        return np.asarray(view.command_to_action(u), dtype=np.float32)
+
+    def act(self, views: Mapping[str, AgentView]) -> dict[str, NDArray[np.float32]]:
+        """Actions for all agents: ``{agent: action}`` for ``views = env.agent_views()``."""
+        return {agent: self(view) for agent, view in views.items()}
+
+    def __repr__(self) -> str:
+        fields = ", ".join(f"{k}={v!r}" for k, v in vars(self).items() if not k.startswith("_"))
+        return f"{type(self).__name__}({fields})"
+
+
+class Lloyd(Controller):
+    """Continuous-time Lloyd descent, eq. (4): p_dot = -k (p - C_V), saturated by the env.
+
+    Parameters
+    ----------
+    k : float
+        Positive gain (1/s). Without saturation H_V,2 decays as exp(-2 k t) (Lemma 3.1).
+    """
+
+    name = "lloyd"
+    supported_dynamics = ("single_integrator",)
+
+    def __init__(self, k: float = 1.0) -> None:
+        self.k = _positive("k", k)
+
+    def command(self, view: AgentView) -> _F:
+        return -self.k * (view.position - view.centroid)
+
+
+class DistributedLloyd(Controller):
+    """The "coverage behavior" of Section 4: u = (C - p) / (1 + ||C - p||).
+
+    The paper states it for the discrete-time agent p(t+1) = p(t) + u, ||u|| <= 1, on the
+    agent's own cell. Here the cell is whatever the view carries: under the env's
+    ``sensing_radius="adaptive"`` it is W(p_i, R_i) of eq. (5) with the growing-radius rule
+    (equal to V_i), under a fixed radius the possibly larger W(p_i, R).
+
+    Parameters
+    ----------
+    gain : float, optional
+        The velocity command is ``gain * u``. The default ``None`` uses ``1 / dt``, so that
+        one env step moves the agent by exactly the paper's displacement u (unless the
+        env's speed bound saturates it).
+    """
+
+    name = "distributed_lloyd"
+    supported_dynamics = ("single_integrator",)
+
+    def __init__(self, gain: float | None = None) -> None:
+        self.gain = None if gain is None else _positive("gain", gain)
+
+    def command(self, view: AgentView) -> _F:
+        d = view.centroid - view.position
+        u = d / (1.0 + float(np.hypot(d[0], d[1])))
+        gain = 1.0 / view.dt if self.gain is None else self.gain
+        return gain * u
+
+
+class PCenter(Controller):
+    """p-center heuristic of Section 3: move toward the centre of the minimum enclosing
+    circle of the own cell, p_dot = -k (p - c_MEC), saturated by the env.
+
+    Parameters
+    ----------
+    k : float
+        Positive gain (1/s).
+    """
+
+    name = "pcenter"
+    supported_dynamics = ("single_integrator",)
+
+    def __init__(self, k: float = 1.0) -> None:
+        self.k = _positive("k", k)
+
+    def command(self, view: AgentView) -> _F:
+        return -self.k * (view.position - view.mec_center)
+
+
+class Tracking(Controller):
+    """Feedback plus feedforward law for time-varying densities, eq. (6):
+
+        p_dot = C_dot - (k + M_dot / M)(p - C).
+
+    ``C_dot`` and ``M_dot`` are the rates at a fixed cell (``view.centroid_rate``,
+    ``view.mass_rate``). For a zero-mass cell (M == 0, where C := p) the ratio M_dot / M is
+    taken as 0, so the command is the feedforward C_dot alone. For a static density the law
+    is eq. (4).
+
+    Parameters
+    ----------
+    k : float
+        Positive feedback gain (1/s).
+    """
+
+    name = "tracking"
+    supported_dynamics = ("single_integrator",)
+
+    def __init__(self, k: float = 1.0) -> None:
+        self.k = _positive("k", k)
+
+    def command(self, view: AgentView) -> _F:
+        m = float(view.mass)
+        ratio = float(view.mass_rate) / m if m > 0.0 else 0.0
+        if not np.isfinite(ratio):
+            ratio = 0.0
+        return view.centroid_rate - (self.k + ratio) * (view.position - view.centroid)
+
+
+class SecondOrderPD(Controller):
+    """PD law for the double integrator p_ddot = u (Section 6):
+
+        u = -2 k_prop M (p - C) - k_deriv p_dot.
+
+    Along the closed loop E = k_prop H_V + 1/2 sum ||p_dot||^2 is non-increasing
+    (E_dot = -k_deriv sum ||p_dot||^2), so the agents converge to a centroidal
+    configuration (LaSalle).
+
+    Parameters
+    ----------
+    k_prop, k_deriv : float
+        Positive gains. ``k_prop`` multiplies the mass M, so it scales with 1 / total mass.
+    """
+
+    name = "pd"
+    supported_dynamics = ("double_integrator",)
+
+    def __init__(self, k_prop: float = 1.0, k_deriv: float = 2.0) -> None:
+        self.k_prop = _positive("k_prop", k_prop)
+        self.k_deriv = _positive("k_deriv", k_deriv)
+
+    def command(self, view: AgentView) -> _F:
+        return -2.0 * self.k_prop * view.mass * (view.position - view.centroid) - (
+            self.k_deriv * view.velocity
+        )
+
+
+class Unicycle(Controller):
+    """Unicycle law of Section 6 with the heading flip.
+
+    With h = (cos theta, sin theta), h_perp = (-sin theta, cos theta) and e = p - C::
+
+        omega = 2 k arctan((h_perp . e) / (h . e)),    v = -k h . e.
+
+    The paper uses the symmetry (theta, v) -> (theta + pi, -v) to keep h . e <= 0 (the
+    vehicle faces its centroid). The env owns theta, so the flip is applied to the command
+    rather than to the state: in the flipped frame h' = -h both the numerator and the
+    denominator of the arctan change sign (their ratio, hence omega, is unchanged), and the
+    forward speed v' = -k h' . e along h' is the ground velocity of -v' along h. The flipped
+    law written in the env's heading is therefore the formula above with the *principal*
+    arctan (range (-pi/2, pi/2), never atan2); when h . e = 0 the limit +-pi/2 (sign of the
+    numerator) is used. Along the closed loop d/dt ||e||^2 = -2 k (h . e)^2 <= 0 at a fixed
+    centroid. The command is then saturated componentwise to (max_speed, max_turn_rate).
+
+    Parameters
+    ----------
+    k : float
+        Positive gain k_prop (1/s).
+    """
+
+    name = "unicycle"
+    supported_dynamics = ("unicycle",)
+
+    def __init__(self, k: float = 1.0) -> None:
+        self.k = _positive("k", k)
+
+    def command(self, view: AgentView) -> _F:
+        th = float(view.heading)
+        h = np.array([np.cos(th), np.sin(th)])
+        h_perp = np.array([-np.sin(th), np.cos(th)])
+        e = view.position - view.centroid
+        num, den = float(h_perp @ e), float(h @ e)
+        if num == 0.0 and den == 0.0:
+            omega = 0.0
+        else:
+            # arctan(num / den) without dividing: atan2 of the pair mapped to den >= 0
+            s = 1.0 if den >= 0.0 else -1.0
+            omega = 2.0 * self.k * float(np.arctan2(s * num, abs(den)))
+        v = -self.k * den
+        return np.array([v, omega])
+
+
+class RandomController(Controller):
+    """Uniformly random actions in [-1, 1]^2 from the controller's own Generator.
+
+    Parameters
+    ----------
+    seed : int, optional
+        Seed of the owned ``np.random.Generator``; :meth:`reset` re-seeds it.
+    """
+
+    name = "random"
+
+    def __init__(self, seed: int | None = 0) -> None:
+        if seed is not None and (int(seed) != seed or seed < 0):
+            raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
+        self.seed = None if seed is None else int(seed)
+        self._rng = np.random.default_rng(self.seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        """Re-seed the Generator with ``seed`` (or the constructor's seed)."""
+        if seed is not None and (int(seed) != seed or seed < 0):
+            raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
+        self._rng = np.random.default_rng(self.seed if seed is None else int(seed))
+
+    def command(self, view: AgentView) -> _F:
+        return self._rng.uniform(-1.0, 1.0, size=2) * view.action_scale
+
+    def __call__(self, view: AgentView) -> NDArray[np.float32]:
+        if view.dynamics not in self.supported_dynamics:
+            raise ValueError(f"controller 'random' does not support dynamics {view.dynamics!r}")
+        # sample directly in action space (the unit box, not the unit disk)
+        return self._rng.uniform(-1.0, 1.0, size=2).astype(np.float32)
+
+
+class ZeroController(Controller):
+    """The zero action: agents stay put (single integrator), coast (double integrator) or
+    stand still (unicycle)."""
+
+    name = "zero"
+
+    def command(self, view: AgentView) -> _F:
+        return np.zeros(2)
+
+
+CONTROLLERS: dict[str, type[Controller]] = {
+    c.name: c
+    for c in (
+        Lloyd,
+        DistributedLloyd,
+        PCenter,
+        Tracking,
+        SecondOrderPD,
+        Unicycle,
+        RandomController,
+        ZeroController,
+    )
+}
+
+
+def make_controller(name: str, **params: Any) -> Controller:
+    """Build a controller by registry name (see :data:`CONTROLLERS`) with its parameters.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name (the message lists the known ones).
+    """
+    try:
+        cls = CONTROLLERS[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}"
+        ) from None
+    return cls(**params)
