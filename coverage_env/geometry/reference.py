@@ -1,0 +1,304 @@
+"""The reference implementation: short, obviously correct, slow. The test oracle.
+
+Cells are built with shapely straight from the definitions: the bounded Voronoi cell
+V_i is Q intersected with the half-planes S_ij = {q : ||q - p_i|| <= ||q - p_j||}
+(eq. (5) with R = inf), or, when no two generators coincide, by
+``shapely.voronoi_polygons(..., ordered=True)`` clipped to Q (the two agree; the
+tests check it). Integrals use closed-form polygon moments for a uniform density
+with f = d^2 and otherwise the same fan quadrature as the fast engine (16-point
+degree-8 rule on the s x s subdivision of the triangles (p_i, v_k, v_k+1)), in plain
+numpy, one cell at a time. Minimum enclosing circles are found by brute force over
+all pairs and triples of cell vertices.
+
+Conventions shared with the fast engine (:func:`coverage_env.geometry.partition`):
+
+- generators closer than ``1e-12 * diameter(Q)`` are coincident; among coincident
+  generators the lowest index owns the cell, the others get an empty cell (no
+  vertices, zero mass, centroid = generator, MEC = generator with radius 0);
+- a zero-mass cell has centroid = generator and zero rates;
+- Voronoi neighbours share an edge longer than ``1e-10 * diameter(Q)``.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+
+from coverage_env.densities import Density, as_density
+from coverage_env.domain import ConvexPolygon
+from coverage_env.geometry.performance import PerformanceLike, as_performance
+from coverage_env.geometry.quadrature import fan_node_table
+from coverage_env.geometry.types import Partition
+
+__all__ = [
+    "reference_partition",
+    "reference_cells",
+    "reference_mec",
+    "polygon_moments",
+    "fan_integrals",
+    "COINCIDENT_TOL",
+    "EDGE_TOL",
+]
+
+_F = NDArray[np.float64]
+
+COINCIDENT_TOL = 1e-12  # times diameter(Q): generators closer than this coincide
+EDGE_TOL = 1e-10  # times diameter(Q): shorter shared boundaries do not make neighbours
+
+
+def _halfplane(pi: _F, pj: _F, size: float) -> shapely.Polygon:
+    """The half-plane {q : ||q - p_i|| <= ||q - p_j||} cut to a square of side ~ 2 size."""
+    m = 0.5 * (pi + pj)
+    u = (pj - pi) / np.linalg.norm(pj - pi)  # towards p_j
+    t = np.array([-u[1], u[0]])
+    return shapely.Polygon(
+        [m + size * t, m - size * t, m - size * t - size * u, m + size * t - size * u]
+    )
+
+
+def _ccw_vertices(g: shapely.Geometry) -> _F:
+    if g.is_empty or g.area <= 0.0:
+        return np.zeros((0, 2))
+    if g.geom_type != "Polygon":  # a sliver collection: keep the largest polygon
+        g = max(
+            (x for x in getattr(g, "geoms", []) if x.geom_type == "Polygon"), key=lambda x: x.area
+        )
+    g = shapely.geometry.polygon.orient(g, 1.0)
+    return np.asarray(g.exterior.coords, dtype=np.float64)[:-1]
+
+
+def _owners(points: _F, domain: ConvexPolygon) -> NDArray[np.bool_]:
+    """True for generators that own their cell (lowest index among coincident ones)."""
+    tol = COINCIDENT_TOL * domain.diameter
+    n = points.shape[0]
+    own = np.ones(n, dtype=bool)
+    for i in range(n):
+        d = np.linalg.norm(points[:i] - points[i], axis=1)
+        if np.any(d <= tol):
+            own[i] = False
+    return own
+
+
+def reference_cells(
+    points: _F, domain: ConvexPolygon, radius: float = np.inf, algorithm: str = "auto"
+) -> list[_F]:
+    """Cells W(p_i, radius) of eq. (5) (the Voronoi cells for ``radius = inf``), CCW.
+
+    ``algorithm`` is ``"halfplanes"`` (intersect Q with every S_ij, j within radius),
+    ``"voronoi"`` (shapely's ordered Voronoi diagram clipped to Q; needs distinct
+    generators and ``radius = inf``) or ``"auto"`` (voronoi when possible).
+    """
+    p = domain.validate_points(points)
+    n = p.shape[0]
+    Q = shapely.Polygon(domain.vertices)
+    own = _owners(p, domain)
+    if algorithm == "auto":
+        algorithm = "voronoi" if (own.all() and n >= 2 and np.isinf(radius)) else "halfplanes"
+    if algorithm == "voronoi":
+        if not own.all() or not np.isinf(radius):
+            raise ValueError("the voronoi algorithm needs distinct generators and radius = inf")
+        if n == 1:
+            return [np.array(domain.vertices)]
+        regions = shapely.voronoi_polygons(shapely.MultiPoint(p), extend_to=Q, ordered=True)
+        return [_ccw_vertices(g.intersection(Q)) for g in regions.geoms]
+    if algorithm != "halfplanes":
+        raise ValueError(f"unknown algorithm {algorithm!r}")
+    size = 4.0 * domain.diameter
+    tol = COINCIDENT_TOL * domain.diameter
+    cells = []
+    for i in range(n):
+        if not own[i]:
+            cells.append(np.zeros((0, 2)))
+            continue
+        cell = Q
+        for j in range(n):
+            d = np.linalg.norm(p[j] - p[i])
+            if j != i and tol < d <= radius:
+                cell = cell.intersection(_halfplane(p[i], p[j], size))
+        cells.append(_ccw_vertices(cell))
+    return cells
+
+
+def polygon_moments(cell: _F, origin: _F) -> tuple[float, _F, float]:
+    """Area, first moment (2,) and polar second moment of a CCW polygon about ``origin``."""
+    if cell.shape[0] < 3:
+        return 0.0, np.zeros(2), 0.0
+    r = cell - origin
+    x, y = r[:, 0], r[:, 1]
+    x1, y1 = np.roll(x, -1), np.roll(y, -1)
+    cr = x * y1 - x1 * y
+    area = float(np.sum(cr)) / 2.0
+    first = np.array([np.sum((x + x1) * cr), np.sum((y + y1) * cr)]) / 6.0
+    polar = float(np.sum(cr * (x * x + x * x1 + x1 * x1 + y * y + y * y1 + y1 * y1))) / 12.0
+    return area, first, polar
+
+
+def fan_integrals(
+    cell: _F, p: _F, density: Density, t: float, s: int, alpha: float
+) -> tuple[float, _F, float, float, _F, float, _F]:
+    """Fan quadrature over one cell about its generator p.
+
+    Returns mass, first moment about p (2,), polar moment about p, cost
+    integral of ||q - p||^alpha phi, gradient (2,) of eq. (2), mass rate and rate of the
+    first moment about p (2,).
+    """
+    if cell.shape[0] < 3:
+        return 0.0, np.zeros(2), 0.0, 0.0, np.zeros(2), 0.0, np.zeros(2)
+    table = fan_node_table(s)
+    a = cell - p
+    b = np.roll(a, -1, axis=0)
+    area = 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])  # (k,)
+    r = table[None, :, :1] * a[:, None, :] + table[None, :, 1:2] * b[:, None, :]  # (k, m, 2)
+    r = r.reshape(-1, 2)
+    w = (area[:, None] * table[None, :, 2]).reshape(-1)
+    q = p + r
+    phi = np.asarray(density(q, t), dtype=np.float64)
+    dphi = np.zeros_like(phi) if density.is_static else np.asarray(density.time_derivative(q, t))
+    d2 = np.sum(r * r, axis=1)
+    mass = float(np.sum(w * phi))
+    first = (w * phi) @ r
+    polar = float(np.sum(w * phi * d2))
+    cost = polar if alpha == 2.0 else float(np.sum(w * phi * d2 ** (alpha / 2.0)))
+    if alpha == 2.0:
+        grad = -2.0 * first
+    else:
+        grad = -alpha * ((w * phi * d2 ** (alpha / 2.0 - 1.0)) @ r)
+    return mass, first, polar, cost, grad, float(np.sum(w * dphi)), (w * dphi) @ r
+
+
+def reference_mec(vertices: _F) -> tuple[_F, float]:
+    """Minimum enclosing circle of a point set by brute force over pairs and triples."""
+    v = np.asarray(vertices, dtype=np.float64)
+    if v.shape[0] == 0:
+        raise ValueError("minimum enclosing circle of an empty point set")
+    if v.shape[0] == 1:
+        return v[0].copy(), 0.0
+    scale = max(1.0, float(np.max(np.abs(v))))
+    best_c, best_r = v[0], np.inf
+    cands = []
+    for i, j in itertools.combinations(range(v.shape[0]), 2):
+        cands.append((0.5 * (v[i] + v[j]), 0.5 * float(np.linalg.norm(v[i] - v[j]))))
+    for i, j, k in itertools.combinations(range(v.shape[0]), 3):
+        a, b, c = v[i], v[j], v[k]
+        d = 2.0 * (a[0] * (b[1] - c[1]) + b[0] * (c[1] - a[1]) + c[0] * (a[1] - b[1]))
+        if abs(d) < 1e-14 * scale * scale:
+            continue
+        ux = ((a @ a) * (b[1] - c[1]) + (b @ b) * (c[1] - a[1]) + (c @ c) * (a[1] - b[1])) / d
+        uy = ((a @ a) * (c[0] - b[0]) + (b @ b) * (a[0] - c[0]) + (c @ c) * (b[0] - a[0])) / d
+        cc = np.array([ux, uy])
+        cands.append((cc, float(np.linalg.norm(a - cc))))
+    for c, r in cands:
+        if r < best_r and np.all(np.linalg.norm(v - c, axis=1) <= r * (1 + 1e-12) + 1e-15 * scale):
+            best_c, best_r = c, r
+    return np.array(best_c, dtype=np.float64), float(best_r)
+
+
+def _neighbors(cells: list[_F], p: _F, domain: ConvexPolygon) -> list[NDArray[np.int64]]:
+    n = len(cells)
+    polys = [shapely.Polygon(c) if c.shape[0] >= 3 else shapely.Polygon() for c in cells]
+    tol = EDGE_TOL * domain.diameter
+    nbrs: list[list[int]] = [[] for _ in range(n)]
+    tree = shapely.STRtree(polys)
+    a, b = tree.query(polys, predicate="intersects")
+    keep = a < b
+    a, b = a[keep], b[keep]
+    if a.size:
+        lengths = shapely.length(shapely.intersection(np.array(polys)[a], np.array(polys)[b]))
+        for i, j, ell in zip(a, b, lengths):
+            if ell > tol:
+                nbrs[int(i)].append(int(j))
+                nbrs[int(j)].append(int(i))
+    out = []
+    for i in range(n):
+        js = np.array(sorted(nbrs[i]), dtype=np.int64)
+        d = np.linalg.norm(p[js] - p[i], axis=1) if js.size else np.zeros(0)
+        out.append(js[np.lexsort((js, d))] if js.size else js)
+    return out
+
+
+def reference_partition(
+    points: _F,
+    domain: ConvexPolygon,
+    density: Density | None = None,
+    t: float = 0.0,
+    *,
+    performance: PerformanceLike = "d2",
+    subdivisions: int | None = None,
+    compute_mec: bool = True,
+    compute_rates: bool = True,
+    algorithm: str = "auto",
+) -> Partition:
+    """The partition and its integrals computed the slow, obvious way (the test oracle).
+
+    Same arguments and result as :func:`coverage_env.geometry.partition`.
+    """
+    dens = as_density(density)
+    perf = as_performance(performance)
+    s = int(dens.subdivisions if subdivisions is None else subdivisions)
+    if s < 1:
+        raise ValueError(f"subdivisions must be a positive integer, got {subdivisions!r}")
+    p = domain.validate_points(points)
+    n = p.shape[0]
+    if n == 0:
+        raise ValueError("points must hold at least one generator, got shape (0, 2)")
+    cells = reference_cells(p, domain, algorithm=algorithm)
+    mass = np.zeros(n)
+    centroid = p.copy()
+    cost = np.zeros(n)
+    polar_c = np.zeros(n)
+    grad = np.zeros((n, 2))
+    mrate = np.zeros(n)
+    crate = np.zeros((n, 2))
+    for i, c in enumerate(cells):
+        if dens.is_uniform and perf.is_d2:
+            value = float(dens(p[i : i + 1], t)[0])
+            area, first, polar = polygon_moments(c, p[i])
+            m, first, polar = value * area, value * first, value * polar
+            h, g, md, fd = polar, -2.0 * first, 0.0, np.zeros(2)
+        else:
+            m, first, polar, h, g, md, fd = fan_integrals(c, p[i], dens, t, s, perf.alpha)
+        mass[i], cost[i], grad[i] = m, h, g
+        if m > 0.0:
+            off = first / m  # C - p
+            centroid[i] = p[i] + off
+            polar_c[i] = max(0.0, polar - m * float(off @ off))
+            if compute_rates and not dens.is_static:
+                mrate[i] = md
+                crate[i] = (fd - md * off) / m
+    mec_c = p.copy()
+    mec_r = np.zeros(n)
+    if compute_mec:
+        for i, c in enumerate(cells):
+            if c.shape[0]:
+                mec_c[i], mec_r[i] = reference_mec(c)
+    cover = max(
+        float(np.max(np.linalg.norm(c - p[i], axis=1))) for i, c in enumerate(cells) if c.shape[0]
+    )
+    nbrs = _neighbors(cells, p, domain)
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    offsets[1:] = np.cumsum([c.shape[0] for c in cells])
+    noff = np.zeros(n + 1, dtype=np.int64)
+    noff[1:] = np.cumsum([x.size for x in nbrs])
+    return Partition(
+        points=p,
+        t=float(t),
+        vertices=np.concatenate(cells, axis=0) if n else np.zeros((0, 2)),
+        offsets=offsets,
+        mass=mass,
+        centroid=centroid,
+        cost_per_agent=cost,
+        cost=float(np.sum(cost)),
+        polar_moment=polar_c,
+        cost_lower_bound=float(np.sum(polar_c)),
+        gradient=grad,
+        mass_rate=mrate,
+        centroid_rate=crate,
+        mec_center=mec_c,
+        mec_radius=mec_r,
+        covering_radius=cover,
+        neighbor_index=np.concatenate(nbrs).astype(np.int64) if n else np.zeros(0, np.int64),
+        neighbor_offsets=noff,
+    )
