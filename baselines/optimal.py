@@ -64,7 +64,7 @@ class OptimalResult:
 def _partition(points: _F, domain: ConvexPolygon, density: Density, t: float):
     from coverage_env.geometry import partition
 
-    return partition(points, domain, density, t)
+    return partition(points, domain, density, t, compute_mec=False, compute_rates=False)
 
 
 def _density_key(density: Density) -> Any:
