@@ -1,0 +1,806 @@
+"""Voronoi coverage: n mobile sensors spread over a convex polygon to cover a density.
+
+This environment is the coverage problem of Cortes, Martinez, Karatas and Bullo, "Coverage
+control for mobile sensing networks: variations on a theme". n agents move inside a convex
+polygon Q. At every step each agent owns its cell of the bounded Voronoi partition of Q;
+the team is scored by the locational cost (eq. (1)/(3))::
+
+    H_V(P, t) = sum_i  integral over V_i of ||q - p_i||^2 phi(q, t) dq
+
+whose critical points are the centroidal Voronoi configurations reached by Lloyd's algorithm.
+
+=================== ==============================================================
+Import              ``from coverage_env import voronoi_coverage_v0``
+Actions             Continuous
+Parallel API        Yes (native); AEC through ``voronoi_coverage_v0.env()``
+Agents              ``agents = ["agent_0", ..., "agent_{n-1}"]``
+Agents number       ``n_agents`` (scenario default, 16 for ``paper-fig1``)
+Action shape        (2,)
+Action values       Box(-1, 1, (2,), float32)
+Observation shape   (D,) with D given by :func:`coverage_env.observations.observation_size`
+                    (87 for the defaults with the single integrator)
+Observation values  [-1, 1]
+State shape         (n (6 + 2 [velocity/heading]) + 1,)
+State values        [-1, 1]
+=================== ==============================================================
+
+Description
+-----------
+Agents sense their own Voronoi cell (or, with a limited ``sensing_radius``, the cell
+W(p_i, R) of eq. (5) built from the agents within R) and its density. The paper's
+controllers (Lloyd, saturated distributed Lloyd, p-center, tracking) ship in ``baselines``
+and act through :meth:`VoronoiCoverageEnv.agent_views`.
+
+Architecture
+------------
+The env only composes pure functions over arrays (:mod:`coverage_env.envs.core`):
+``check_actions -> advance`` (clip/saturate, :mod:`coverage_env.dynamics`, projection onto
+Q) ``-> evaluate`` (true partition, :mod:`coverage_env.geometry`) ``-> sense`` (limited
+range cells) ``-> observe`` (:mod:`coverage_env.observations`) ``-> rewards``
+(:mod:`coverage_env.rewards`). A batched env reuses the same functions and
+:class:`~coverage_env.envs.core.CoverageConfig`.
+
+Action Space
+------------
+``Box(-1, 1, (2,), float32)`` for every dynamics; the physical command is
+``action * action_scale``:
+
+- ``single_integrator``: velocity; the action is clipped to the box, then saturated to unit
+  norm, so ``||u|| <= max_speed`` (the paper's Section 4); ``p <- p + dt u``.
+- ``double_integrator``: acceleration (same clipping, scale ``max_accel``, default
+  ``2 max_speed``); ``v <- v + dt a`` with ``||v|| <= max_speed``; ``p <- p + dt v``.
+- ``unicycle``: ``(v, omega)`` scaled by ``(max_speed, max_turn_rate)``, clipped to the box.
+
+Finite out-of-range actions are clipped (not an error). NaN or inf entries, a wrong shape,
+an action for an agent that is not alive or unknown, or a missing action for a live agent
+raise ``ValueError`` naming the agent; the env's state is then unchanged. Agents never
+leave Q: every step ends with the projection onto Q (the double integrator loses its
+outward velocity there), and two agents never end a step at the same point (those that
+would stay where they were).
+
+Observation Space
+-----------------
+Local, fixed shape, in the agent's frame, normalised by the diameter of Q (the full table of
+blocks is in :mod:`coverage_env.observations`; :func:`observation_layout` gives the slices):
+own position in Q, own velocity (double integrator) or heading (unicycle), own cell's vertices
+relative to the agent padded to ``max_vertices`` with a mask, Voronoi neighbours nearest first
+padded to ``max_neighbors`` with a mask, a ``patch_size`` x ``patch_size`` patch of density
+samples, and optionally (``include_mass_centroid``) the cell mass and centroid offset.
+``observation="dict"`` gives the same blocks as a ``Dict`` space.
+
+State
+-----
+``state()`` (for centralized critics) concatenates, over all possible agents in order:
+positions ``(p - centroid(Q)) / D`` (2n), velocities ``v / v_max`` or headings
+``(cos, sin)`` (2n, not for the single integrator), centroid offsets ``(C_i - p_i) / D``
+(2n), mass fractions ``M_i / M_total`` (n), alive flags (n), then ``t / (max_cycles dt)``
+(1). Failed agents have zeros and alive 0.
+
+Rewards
+-------
+``reward="team"`` (default): every agent gets ``-H_V * n / (M_total * area(Q))`` (n live
+agents, M_total the integral of phi over Q). For the uniform density the optimum is about
+-0.16 (Gersho's constant), so values compare across domains, densities and n.
+``"local"``: ``-H_i`` with the same scale. ``"improvement"``: ``(H_V(t-1) - H_V(t))`` with the
+same scale. Rewards always use the true partition, whatever the sensing. Failed agents get 0.
+
+Infos
+-----
+``infos[agent]``: ``mass`` M_i, ``centroid`` C_i (2,), ``cost_i`` H_i, ``neighbors``
+(int64 indices into ``possible_agents``, nearest first), and the global ``cost`` (raw
+H_V), ``cost_lower_bound`` (H_V,1), ``covering_radius``; ``failed`` is True for an agent
+removed in this step.
+
+Starting State
+--------------
+``initial_positions="uniform"`` (uniform in Q), ``"clustered"`` (all agents in a small
+region near a vertex of Q, as in the paper's Figure 1) or an (n, 2) array;
+``reset(options={"initial_positions": array})`` overrides for one episode. Velocities start
+at zero, unicycle headings uniform in [-pi, pi). All randomness comes from
+``self.np_random``, seeded by ``reset(seed=...)``.
+
+Episode End
+-----------
+Truncation after ``max_cycles`` steps (every agent at once). No termination by default; with
+``terminate_on_convergence=tol`` all agents terminate once every agent is within
+``tol * D`` of its centroid. Agent failures (``failure_schedule={k: [agents]}`` removes those
+agents in the k-th step, k >= 1; ``failure_prob`` removes each live agent with that
+probability per step) terminate the failed agents, which leave ``env.agents``; the survivors'
+cells grow to cover Q.
+
+Arguments
+---------
+``scenario`` (``"paper-fig1"``, ``"paper-fig2"``, ``"paper-fig3"``, ``"line"``,
+``"moving-target"``, ``"uniform"``; see :mod:`coverage_env.scenarios`) supplies defaults for
+``n_agents, domain, density, max_cycles, dt, max_speed, initial_positions, cluster_corner``;
+any of them given explicitly wins. Other arguments: ``dynamics``, ``max_accel``,
+``max_turn_rate``, ``sensing_radius`` (None, R or ``"adaptive"``), ``observation``
+(``"flat"``/``"dict"``), ``max_vertices``, ``max_neighbors``, ``patch_size``,
+``patch_extent``, ``include_mass_centroid``, ``reward``, ``terminate_on_convergence``,
+``failure_schedule``, ``failure_prob``, ``subdivisions``, ``geometry_method``,
+``render_mode`` (None, ``"human"``, ``"rgb_array"``), ``render_size``, ``trail_length``.
+
+Version History
+---------------
+* v0: initial release.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import EzPickle, seeding
+from numpy.typing import ArrayLike, NDArray
+from pettingzoo import ParallelEnv
+
+from coverage_env.densities import Density, as_density
+from coverage_env.domain import ConvexPolygon
+from coverage_env.dynamics import AgentState, make_dynamics
+from coverage_env.envs import core
+from coverage_env.geometry.types import Partition
+from coverage_env.observations import (
+    ObservationConfig,
+    dict_observation_space,
+    flat_observation_space,
+    observation_layout,
+    split_observations,
+)
+from coverage_env.scenarios import get_scenario
+from coverage_env.views import AgentView
+
+__all__ = ["VoronoiCoverageEnv"]
+
+_F = NDArray[np.float64]
+
+
+def _check_int(name: str, value: object, lo: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
+        raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
+    return int(value)
+
+
+def _check_positive(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+        raise ValueError(f"{name} must be a positive number, got {value!r}")
+    v = float(value)
+    if not (np.isfinite(v) and v > 0):
+        raise ValueError(f"{name} must be finite and positive, got {value!r}")
+    return v
+
+
+class VoronoiCoverageEnv(ParallelEnv, EzPickle):
+    """The coverage env (PettingZoo parallel API); see the module docstring for the spec."""
+
+    metadata = {
+        "name": "voronoi_coverage_v0",
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
+
+    def __init__(
+        self,
+        *,
+        scenario: str = "paper-fig1",
+        n_agents: int | None = None,
+        domain: ConvexPolygon | ArrayLike | None = None,
+        density: Density | Any | None = None,
+        max_cycles: int | None = None,
+        dt: float | None = None,
+        max_speed: float | None = None,
+        dynamics: str = "single_integrator",
+        max_accel: float | None = None,
+        max_turn_rate: float | None = None,
+        initial_positions: str | ArrayLike | None = None,
+        cluster_corner: int | str | None = None,
+        sensing_radius: float | str | None = None,
+        observation: str = "flat",
+        max_vertices: int = 12,
+        max_neighbors: int = 8,
+        patch_size: int = 5,
+        patch_extent: float = 0.15,
+        include_mass_centroid: bool = False,
+        reward: str = "team",
+        terminate_on_convergence: float | None = None,
+        failure_schedule: dict[int, Any] | None = None,
+        failure_prob: float = 0.0,
+        subdivisions: int | None = None,
+        geometry_method: str = "fast",
+        render_mode: str | None = None,
+        render_size: int = 512,
+        trail_length: int = 30,
+    ) -> None:
+        EzPickle.__init__(
+            self,
+            scenario=scenario,
+            n_agents=n_agents,
+            domain=domain,
+            density=density,
+            max_cycles=max_cycles,
+            dt=dt,
+            max_speed=max_speed,
+            dynamics=dynamics,
+            max_accel=max_accel,
+            max_turn_rate=max_turn_rate,
+            initial_positions=initial_positions,
+            cluster_corner=cluster_corner,
+            sensing_radius=sensing_radius,
+            observation=observation,
+            max_vertices=max_vertices,
+            max_neighbors=max_neighbors,
+            patch_size=patch_size,
+            patch_extent=patch_extent,
+            include_mass_centroid=include_mass_centroid,
+            reward=reward,
+            terminate_on_convergence=terminate_on_convergence,
+            failure_schedule=failure_schedule,
+            failure_prob=failure_prob,
+            subdivisions=subdivisions,
+            geometry_method=geometry_method,
+            render_mode=render_mode,
+            render_size=render_size,
+            trail_length=trail_length,
+        )
+        sc = get_scenario(scenario)
+        self.scenario = scenario
+        dflt = sc.defaults
+        pick = lambda value, key: dflt[key] if value is None else value  # noqa: E731
+
+        n = _check_int("n_agents", pick(n_agents, "n_agents"), 1)
+        if domain is None:
+            dom = sc.make_domain()
+        elif isinstance(domain, ConvexPolygon):
+            dom = domain
+        else:
+            dom = ConvexPolygon(domain)
+        dens = sc.make_density() if density is None else as_density(density)
+        self.max_cycles = _check_int("max_cycles", pick(max_cycles, "max_cycles"), 1)
+        step = _check_positive("dt", pick(dt, "dt"))
+        vmax = _check_positive("max_speed", pick(max_speed, "max_speed"))
+        dyn = make_dynamics(
+            dynamics, max_speed=vmax, max_accel=max_accel, max_turn_rate=max_turn_rate
+        )
+        if observation not in ("flat", "dict"):
+            raise ValueError(f"observation must be 'flat' or 'dict', got {observation!r}")
+        self.observation_mode = observation
+        ocfg = ObservationConfig(
+            max_vertices=max_vertices,
+            max_neighbors=max_neighbors,
+            patch_size=patch_size,
+            patch_extent=patch_extent,
+            include_mass_centroid=include_mass_centroid,
+            dynamics=dyn.name,
+        )
+        self.config = core.CoverageConfig(
+            domain=dom,
+            density=dens,
+            dynamics=dyn,
+            dt=step,
+            observation=ocfg,
+            reward=reward,
+            sensing_radius=sensing_radius,
+            subdivisions=subdivisions,
+            geometry_method=geometry_method,
+        )
+
+        init = pick(initial_positions, "initial_positions")
+        if isinstance(init, str):
+            if init not in ("uniform", "clustered"):
+                raise ValueError(
+                    f"initial_positions must be 'uniform', 'clustered' or an (n, 2) array, "
+                    f"got {init!r}"
+                )
+            self._init_positions: str | _F = init
+        else:
+            self._init_positions = self._check_positions(init, n)
+        corner = dflt.get("cluster_corner") if cluster_corner is None else cluster_corner
+        if corner == "random":
+            corner = None
+        if corner is not None:
+            corner = _check_int("cluster_corner", corner, 0)
+            if corner >= dom.n_vertices:
+                raise ValueError(
+                    f"cluster_corner must be < {dom.n_vertices} (vertices of Q), got {corner}"
+                )
+        self._cluster_corner = corner
+
+        if terminate_on_convergence is not None:
+            terminate_on_convergence = _check_positive(
+                "terminate_on_convergence", terminate_on_convergence
+            )
+        self.terminate_on_convergence = terminate_on_convergence
+
+        self.possible_agents = [f"agent_{i}" for i in range(n)]
+        self.agent_name_mapping = {a: i for i, a in enumerate(self.possible_agents)}
+        self._failure_schedule = self._check_schedule(failure_schedule)
+        if isinstance(failure_prob, bool) or not isinstance(failure_prob, (int, float)):
+            raise ValueError(f"failure_prob must be a number in [0, 1], got {failure_prob!r}")
+        if not (0.0 <= float(failure_prob) <= 1.0):
+            raise ValueError(f"failure_prob must be in [0, 1], got {failure_prob!r}")
+        self.failure_prob = float(failure_prob)
+
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                f"got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        self.render_size = _check_int("render_size", render_size, 64)
+        self.trail_length = _check_int("trail_length", trail_length, 0)
+        self._renderer = None  # built on the first render() call
+
+        flat = flat_observation_space(ocfg)
+        self._obs_spaces = {
+            a: (flat if i == 0 else flat_observation_space(ocfg))
+            if observation == "flat"
+            else dict_observation_space(ocfg)
+            for i, a in enumerate(self.possible_agents)
+        }
+        self._act_spaces = {
+            a: spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32) for a in self.possible_agents
+        }
+        self._layout = observation_layout(ocfg)
+        self.state_space = self._make_state_space()
+        self.agents: list[str] = []
+        self._state: AgentState | None = None
+        self._alive = np.zeros(0, dtype=np.int64)  # (m,) indices into possible_agents
+        self._part: Partition | None = None
+        self._obs = np.zeros((0, flat.shape[0]), dtype=np.float32)
+        self._steps = 0
+        self._views: dict[str, AgentView] | None = None
+        self._trails: list[_F] = []
+
+    # ------------------------------------------------------------------ validation helpers
+    def _check_positions(self, positions: ArrayLike, n: int) -> _F:
+        p = self.config.domain.validate_points(positions, "initial_positions")
+        if p.shape != (n, 2):
+            raise ValueError(f"initial_positions must have shape ({n}, 2), got {p.shape}")
+        if n > 1:
+            d = p[:, None, :] - p[None, :, :]
+            d2 = np.einsum("ijk,ijk->ij", d, d)
+            np.fill_diagonal(d2, np.inf)
+            i, j = np.unravel_index(np.argmin(d2), d2.shape)
+            if d2[i, j] <= self.config.min_separation**2:
+                raise ValueError(f"initial_positions[{i}] and [{j}] coincide: {p[i].tolist()}")
+        return p.copy()
+
+    def _agent_index(self, who: object) -> int:
+        if isinstance(who, str):
+            if who not in self.agent_name_mapping:
+                raise ValueError(f"unknown agent {who!r} in failure_schedule")
+            return self.agent_name_mapping[who]
+        if isinstance(who, (int, np.integer)) and not isinstance(who, bool):
+            if not 0 <= int(who) < len(self.possible_agents):
+                raise ValueError(f"agent index {who!r} in failure_schedule is out of range")
+            return int(who)
+        raise ValueError(f"failure_schedule entries must be agent names or indices, got {who!r}")
+
+    def _check_schedule(self, schedule: dict[int, Any] | None) -> dict[int, list[int]]:
+        if schedule is None:
+            return {}
+        if not isinstance(schedule, dict):
+            raise ValueError(
+                f"failure_schedule must be a dict {{step: [agents]}}, got {schedule!r}"
+            )
+        out: dict[int, list[int]] = {}
+        for k, who in schedule.items():
+            step = _check_int(f"failure_schedule key {k!r}", k, 1)
+            items = [who] if isinstance(who, (str, int, np.integer)) else list(who)
+            out[step] = [self._agent_index(w) for w in items]
+        return out
+
+    # ------------------------------------------------------------------ spaces
+    def observation_space(self, agent: str) -> spaces.Space:
+        """The observation space of ``agent`` (the same object on every call)."""
+        try:
+            return self._obs_spaces[agent]
+        except KeyError:
+            raise ValueError(f"unknown agent {agent!r}") from None
+
+    def action_space(self, agent: str) -> spaces.Space:
+        """The action space of ``agent``: Box(-1, 1, (2,), float32) (same object every call)."""
+        try:
+            return self._act_spaces[agent]
+        except KeyError:
+            raise ValueError(f"unknown agent {agent!r}") from None
+
+    def _make_state_space(self) -> spaces.Box:
+        n = len(self.possible_agents)
+        has_v = self.config.observation.has_velocity
+        per = 6 + (2 if has_v else 0)
+        low = -np.ones(n * per + 1, dtype=np.float32)
+        mass0 = n * (6 if has_v else 4)
+        low[mass0 : mass0 + 2 * n] = 0.0  # mass fractions and alive flags
+        low[-1] = 0.0
+        return spaces.Box(low, np.ones_like(low), dtype=np.float32)
+
+    @property
+    def num_agents(self) -> int:
+        return len(self.agents)
+
+    @property
+    def max_num_agents(self) -> int:
+        return len(self.possible_agents)
+
+    # ------------------------------------------------------------------ read-only views
+    @property
+    def partition(self) -> Partition | None:
+        """The true Voronoi partition of the live agents after the last reset/step."""
+        return self._part
+
+    @property
+    def positions(self) -> _F:
+        """Positions (m, 2) of the live agents (a copy), in ``self.agents`` order."""
+        return np.zeros((0, 2)) if self._state is None else self._state.positions.copy()
+
+    @property
+    def time(self) -> float:
+        return self._steps * self.config.dt
+
+    # ------------------------------------------------------------------ API
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+        """Start an episode. ``options={"initial_positions": (n, 2) array}`` places the
+        agents for this episode; other option keys are ignored."""
+        if seed is not None or not hasattr(self, "np_random"):
+            self.np_random, self._np_random_seed = seeding.np_random(seed)
+        cfg = self.config
+        n = len(self.possible_agents)
+        given = (options or {}).get("initial_positions")
+        if given is not None:
+            p = self._check_positions(given, n)
+        elif isinstance(self._init_positions, str):
+            p = core.initial_positions(
+                cfg.domain,
+                n,
+                self.np_random,
+                self._init_positions,
+                corner=self._cluster_corner,
+                min_separation=cfg.min_separation,
+            )
+        else:
+            p = self._init_positions.copy()
+        heads = None
+        if cfg.dynamics.name == "unicycle":
+            heads = self.np_random.uniform(-np.pi, np.pi, n)
+        self._state = AgentState.at(p, headings=heads)
+        self._alive = np.arange(n, dtype=np.int64)
+        self._steps = 0
+        self._views = None
+        self._part = core.evaluate(cfg, p, 0.0)
+        self._obs = self._observe(self._state, self._part, 0.0)
+        self.agents = self.possible_agents[:]
+        if self.render_mode is not None:
+            self._trails = [p.copy()]
+        infos = self._infos(self.agents, self._alive, self._part)
+        if self.render_mode == "human":
+            self.render()
+        return self._obs_dict(self.agents, self._obs), infos
+
+    def _observe(self, state: AgentState, part: Partition, t: float) -> NDArray[np.float32]:
+        cfg = self.config
+        sensed = None
+        if cfg.needs_sensed_cells:
+            sensed = core.sense(
+                cfg, state.positions, t, integrals=cfg.observation.include_mass_centroid
+            )
+        return core.observe(cfg, state, part, sensed, t)
+
+    def _obs_dict(self, names: list[str], obs: NDArray[np.float32]) -> dict[str, Any]:
+        if self.observation_mode == "flat":
+            return dict(zip(names, obs))
+        blocks = split_observations(obs, self.config.observation)
+        return {a: {k: v[i] for k, v in blocks.items()} for i, a in enumerate(names)}
+
+    def _infos(self, names: list[str], alive: NDArray[np.int64], part: Partition) -> dict:
+        glob = {
+            "cost": part.cost,
+            "cost_lower_bound": part.cost_lower_bound,
+            "covering_radius": part.covering_radius,
+            "failed": False,
+        }
+        mass = part.mass.tolist()
+        cost = part.cost_per_agent.tolist()
+        nb = alive[part.neighbor_index]
+        no = part.neighbor_offsets.tolist()
+        cen = part.centroid
+        return {
+            a: {
+                "mass": mass[i],
+                "centroid": cen[i],
+                "cost_i": cost[i],
+                "neighbors": nb[no[i] : no[i + 1]],
+                **glob,
+            }
+            for i, a in enumerate(names)
+        }
+
+    def _actions_to_array(self, actions: dict[str, Any]) -> _F:
+        if not isinstance(actions, dict):
+            raise ValueError(
+                f"actions must be a dict agent -> action, got {type(actions).__name__}"
+            )
+        agents = self.agents
+        if len(actions) != len(agents) or not all(a in actions for a in agents):
+            for a in actions:
+                if a not in self.agent_name_mapping:
+                    raise ValueError(f"action given for unknown agent {a!r}")
+                if a not in agents:
+                    raise ValueError(f"action given for agent {a!r}, which is not alive")
+            missing = [a for a in agents if a not in actions]
+            raise ValueError(f"missing action for live agent {missing[0]!r}")
+        try:
+            arr = np.array([actions[a] for a in agents], dtype=np.float64)
+        except (ValueError, TypeError):
+            arr = None
+        if arr is None or arr.shape != (len(agents), 2):
+            for a in agents:
+                try:
+                    x = np.asarray(actions[a], dtype=np.float64)
+                except (ValueError, TypeError):
+                    raise ValueError(
+                        f"action of {a!r} is not a numeric array: {actions[a]!r}"
+                    ) from None
+                if x.shape != (2,):
+                    raise ValueError(f"action of {a!r} must have shape (2,), got {x.shape}")
+            raise ValueError("actions could not be stacked")  # pragma: no cover
+        bad = core.check_actions(arr)
+        if bad.size:
+            a = agents[int(bad[0])]
+            raise ValueError(f"action of {a!r} is not finite: {arr[bad[0]].tolist()}")
+        return arr
+
+    def _failures(self) -> NDArray[np.bool_]:
+        m = self._alive.size
+        fail = np.zeros(m, dtype=bool)
+        sched = self._failure_schedule.get(self._steps + 1)
+        if sched:
+            fail |= np.isin(self._alive, sched)
+        if self.failure_prob > 0:
+            fail |= self.np_random.random(m) < self.failure_prob
+        return fail
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        """Advance all live agents one step (see the module docstring)."""
+        if self._state is None:
+            raise ValueError("step() called before reset()")
+        if not self.agents:
+            raise ValueError("step() called with no live agents; call reset()")
+        arr = self._actions_to_array(actions)  # validated before any state changes
+        cfg = self.config
+        fail = self._failures()
+        new = core.advance(cfg, self._state, arr)
+        self._steps += 1
+        t = self._steps * cfg.dt
+        prev_cost = self._part.cost if self._part is not None else None
+        self._views = None
+
+        if fail.any():
+            return self._step_with_failures(new, fail, t, prev_cost)
+
+        part = core.evaluate(cfg, new.positions, t)
+        obs = self._observe(new, part, t)
+        rew = core.rewards(cfg, part, prev_cost)
+        self._state, self._part, self._obs = new, part, obs
+        names = self.agents
+        truncated = self._steps >= self.max_cycles
+        terminated = self.terminate_on_convergence is not None and core.converged(
+            part, self.terminate_on_convergence, cfg.domain.diameter
+        )
+        out = (
+            self._obs_dict(names, obs),
+            dict(zip(names, rew.tolist())),
+            dict.fromkeys(names, terminated),
+            dict.fromkeys(names, truncated),
+            self._infos(names, self._alive, part),
+        )
+        if truncated or terminated:
+            self.agents = []
+        self._record_trail()
+        if self.render_mode == "human":
+            self.render()
+        return out
+
+    def _step_with_failures(
+        self, new: AgentState, fail: NDArray[np.bool_], t: float, prev_cost: float | None
+    ) -> tuple[dict, dict, dict, dict, dict]:
+        cfg = self.config
+        names = self.agents
+        dead = [names[i] for i in np.flatnonzero(fail)]
+        dead_obs = self._obs[fail]
+        keep = np.flatnonzero(~fail)
+        alive = self._alive[keep]
+        survivors = [names[i] for i in keep]
+        obs_d: dict[str, Any] = {}
+        rew_d: dict[str, float] = {}
+        infos: dict[str, dict[str, Any]] = {}
+        terminated = False
+        if keep.size:
+            state = new.take(keep)
+            part = core.evaluate(cfg, state.positions, t)
+            obs = self._observe(state, part, t)
+            rew = core.rewards(cfg, part, prev_cost)
+            obs_d = self._obs_dict(survivors, obs)
+            rew_d = dict(zip(survivors, rew.tolist()))
+            infos = self._infos(survivors, alive, part)
+            terminated = self.terminate_on_convergence is not None and core.converged(
+                part, self.terminate_on_convergence, cfg.domain.diameter
+            )
+            self._state, self._part, self._obs = state, part, obs
+        else:
+            self._state = new.take(keep)
+            self._obs = self._obs[:0]
+        self._alive = alive
+        truncated = self._steps >= self.max_cycles
+        obs_d.update(self._obs_dict(dead, dead_obs))
+        rew_d.update(dict.fromkeys(dead, 0.0))
+        infos.update({a: {"failed": True} for a in dead})
+        term = dict.fromkeys(survivors, terminated)
+        term.update(dict.fromkeys(dead, True))
+        trunc = dict.fromkeys(survivors, truncated)
+        trunc.update(dict.fromkeys(dead, False))
+        self.agents = [] if (truncated or terminated) else survivors
+        self._record_trail()
+        if self.render_mode == "human":
+            self.render()
+        return obs_d, rew_d, term, trunc, infos
+
+    # ------------------------------------------------------------------ state and views
+    def state(self) -> NDArray[np.float32]:
+        """Global state for centralized critics (layout in the module docstring)."""
+        n = len(self.possible_agents)
+        cfg = self.config
+        has_v = cfg.observation.has_velocity
+        out = np.zeros(self.state_space.shape, dtype=np.float32)
+        if self._state is None:
+            return out
+        inv_d = 1.0 / cfg.domain.diameter
+        a = self._alive
+        s = self._state
+        pos = out[: 2 * n].reshape(n, 2)
+        pos[a] = (s.positions - cfg.domain.centroid) * inv_d
+        o = 2 * n
+        if has_v:
+            vel = out[o : o + 2 * n].reshape(n, 2)
+            if cfg.dynamics.name == "unicycle":
+                vel[a] = np.stack([np.cos(s.headings), np.sin(s.headings)], axis=1)
+            else:
+                vel[a] = s.velocities / cfg.dynamics.max_speed
+            o += 2 * n
+        part = self._part
+        if part is not None and a.size and part.n == a.size:
+            cen = out[o : o + 2 * n].reshape(n, 2)
+            cen[a] = (part.centroid - s.positions) * inv_d
+            tm = float(part.mass.sum())
+            out[o + 2 * n + a] = part.mass / tm if tm > 0 else 0.0
+        o += 3 * n
+        out[o + a] = 1.0
+        out[-1] = min(1.0, self._steps / self.max_cycles)
+        np.clip(out, self.state_space.low, self.state_space.high, out=out)
+        return out
+
+    def agent_views(self) -> dict[str, AgentView]:
+        """The local view of every live agent (for scripted controllers).
+
+        Cells, masses, centroids, rates and minimum enclosing circles are those of the
+        *sensed* cell: the exact Voronoi cell, or W(p_i, R_i) under limited sensing.
+        Computed on demand and cached until the next step.
+        """
+        if self._views is not None:
+            return self._views
+        if self._state is None:
+            raise ValueError("agent_views() called before reset()")
+        from coverage_env import geometry
+
+        cfg = self.config
+        s = self._state
+        t = self.time
+        m = s.positions.shape[0]
+        if m == 0:
+            self._views = {}
+            return self._views
+        rates = not cfg.density.is_static
+        if cfg.sensing_radius is None:
+            part = core.evaluate(cfg, s.positions, t, compute_mec=True, compute_rates=rates)
+            verts, offs = part.vertices, part.offsets
+            mass, cen, mr, cr = part.mass, part.centroid, part.mass_rate, part.centroid_rate
+            mec_c, mec_r = part.mec_center, part.mec_radius
+            radii = np.full(m, np.inf)
+        else:
+            sensed = core.sense(cfg, s.positions, t)
+            verts, offs, radii = sensed.vertices, sensed.offsets, sensed.radii
+            mass, cen, _, mr, cr = geometry.cell_integrals(
+                verts, offs, s.positions, cfg.density, t, cfg.subdivisions
+            )
+            if not rates:
+                mr, cr = np.zeros(m), np.zeros((m, 2))
+            mec_c, mec_r = s.positions.copy(), np.zeros(m)
+            for i in range(m):
+                cell = verts[offs[i] : offs[i + 1]]
+                if cell.shape[0]:
+                    c, r = geometry.minimum_enclosing_circle(cell)
+                    mec_c[i], mec_r[i] = c, r
+        true = self._part
+        views = {}
+        scale = cfg.dynamics.action_scale
+        for i, a in enumerate(self.agents):
+            nb = true.neighbor_index[true.neighbor_offsets[i] : true.neighbor_offsets[i + 1]]
+            rel = s.positions[nb] - s.positions[i]
+            if np.isfinite(radii[i]):
+                rel = rel[np.einsum("ij,ij->i", rel, rel) <= radii[i] ** 2]
+            views[a] = AgentView(
+                agent=a,
+                position=s.positions[i].copy(),
+                velocity=s.velocities[i].copy(),
+                heading=float(s.headings[i]),
+                cell=np.array(verts[offs[i] : offs[i + 1]]),
+                sensing_radius=float(radii[i]),
+                mass=float(mass[i]),
+                centroid=np.array(cen[i]),
+                mass_rate=float(mr[i]),
+                centroid_rate=np.array(cr[i]),
+                mec_center=np.array(mec_c[i]),
+                mec_radius=float(mec_r[i]),
+                neighbors=rel,
+                t=t,
+                dt=cfg.dt,
+                dynamics=cfg.dynamics.name,
+                action_scale=scale.copy(),
+            )
+        self._views = views
+        return views
+
+    # ------------------------------------------------------------------ rendering
+    def _record_trail(self) -> None:
+        if self.render_mode is None or self.trail_length == 0:
+            return
+        full = np.full((len(self.possible_agents), 2), np.nan)
+        full[self._alive] = self._state.positions
+        self._trails.append(full)
+        if len(self._trails) > self.trail_length:
+            del self._trails[0]
+
+    def render(self) -> NDArray[np.uint8] | None:
+        """Draw the current frame (``rgb_array``: (H, W, 3) uint8; ``human``: a window)."""
+        if self.render_mode is None:
+            import gymnasium
+
+            gymnasium.logger.warn("render() called without a render_mode; returning None")
+            return None
+        if self._renderer is None:
+            from coverage_env.rendering import Renderer
+
+            self._renderer = Renderer(
+                self.config.domain,
+                self.config.density,
+                size=self.render_size,
+                mode=self.render_mode,
+                fps=self.metadata["render_fps"],
+            )
+        if self._state is None:
+            raise ValueError("render() called before reset()")
+        trails = None
+        if self._trails:
+            full = np.stack(self._trails)  # (T, n, 2) with NaN for absent agents
+            trails = full[:, self._alive, :] if self._alive.size else None
+        return self._renderer.draw(
+            positions=self._state.positions,
+            partition=self._part if self._alive.size else None,
+            t=self.time,
+            trails=trails,
+            headings=self._state.headings if self.config.dynamics.name == "unicycle" else None,
+        )
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __repr__(self) -> str:
+        return "voronoi_coverage_v0"
+
+    def __str__(self) -> str:
+        return "voronoi_coverage_v0"

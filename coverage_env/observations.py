@@ -1,0 +1,348 @@
+"""Local observations: pure, vectorised over all agents at once.
+
+Each agent observes only what it could sense: its own position in Q, its own velocity or
+heading, its own (sensed) cell, its Voronoi neighbours and a patch of density samples
+around it. Everything is expressed in the agent's frame and normalised by the domain's
+diameter ``D``, so all entries lie in [-1, 1] on every domain:
+
+- the *agent frame* is centred at p_i; for the unicycle it is also rotated by -theta_i
+  (x axis = heading), for the integrators it keeps the world's axes;
+- relative vectors (cell vertices, neighbours, centroid offset, patch grid) are divided by D.
+
+Flat layout (``observation="flat"``, default): one float32 vector per agent, blocks in this
+order (``Vmax = max_vertices``, ``Nmax = max_neighbors``, ``k = patch_size``):
+
+================== ============ ===========================================================
+block              length       content
+================== ============ ===========================================================
+``position``       2            (p_i - centroid(Q)) / D, world frame
+``velocity``       2            double integrator: v_i / v_max in the agent frame;
+                                unicycle: (cos theta_i, sin theta_i); absent for the
+                                single integrator
+``cell``           2 Vmax       cell vertices (x0, y0, x1, y1, ...) CCW, relative to p_i / D
+``cell_mask``      Vmax         1 for a real vertex, 0 for padding
+``neighbors``      2 Nmax       Voronoi neighbours p_j - p_i, nearest first, / D
+``neighbor_mask``  Nmax         1 for a real neighbour, 0 for padding
+``density_patch``  k k          phi / phi_scale on a k x k grid of half-width
+                                ``patch_extent * D`` around p_i (agent frame, row-major,
+                                y outer, x inner), clipped to [0, 1]; -1 outside Q
+``mass``           1            optional (``include_mass_centroid``): M_i / M_total
+``centroid``       2            optional: (C_i - p_i) / D in the agent frame
+================== ============ ===========================================================
+
+:func:`observation_layout` returns the exact ``slice`` of every block, so learners can cut the
+flat vector apart; ``observation="dict"`` returns the same blocks as a ``Dict`` space.
+
+A cell with more than ``Vmax`` vertices keeps ``Vmax`` of them, evenly spaced along its
+boundary (a coarser outline; all mask entries 1). More than ``Nmax`` neighbours: the nearest
+``Nmax`` are kept. Under limited sensing (radius R_i) the cell is W(p_i, R_i) of eq. (5) and
+the neighbours are the Voronoi neighbours within R_i.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from coverage_env.domain import ConvexPolygon
+
+__all__ = [
+    "ObservationConfig",
+    "ObservationInputs",
+    "observation_layout",
+    "observation_size",
+    "flat_observation_space",
+    "dict_observation_space",
+    "build_observations",
+    "split_observations",
+    "density_scale",
+    "patch_offsets",
+]
+
+_F = NDArray[np.float64]
+_I = NDArray[np.int64]
+
+
+def _int_at_least(name: str, value: object, lo: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
+        raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class ObservationConfig:
+    """What the observation contains.
+
+    Parameters
+    ----------
+    max_vertices : cell vertices kept (padding/mask beyond the cell's own count), >= 3.
+    max_neighbors : neighbours kept, nearest first, >= 0.
+    patch_size : k of the k x k density patch (0 turns the patch off).
+    patch_extent : half-width of the patch as a fraction of the diameter, in (0, 1].
+    include_mass_centroid : append M_i / M_total and the centroid offset (off by default).
+    dynamics : ``"single_integrator"``, ``"double_integrator"`` or ``"unicycle"`` (decides
+        the ``velocity`` block and the agent frame's rotation).
+    """
+
+    max_vertices: int = 12
+    max_neighbors: int = 8
+    patch_size: int = 5
+    patch_extent: float = 0.15
+    include_mass_centroid: bool = False
+    dynamics: str = "single_integrator"
+
+    def __post_init__(self) -> None:
+        _int_at_least("max_vertices", self.max_vertices, 3)
+        _int_at_least("max_neighbors", self.max_neighbors, 0)
+        _int_at_least("patch_size", self.patch_size, 0)
+        e = self.patch_extent
+        if not (isinstance(e, (int, float)) and np.isfinite(e) and 0 < e <= 1):
+            raise ValueError(f"patch_extent must be a number in (0, 1], got {e!r}")
+        if not isinstance(self.include_mass_centroid, (bool, np.bool_)):
+            raise ValueError(
+                f"include_mass_centroid must be a bool, got {self.include_mass_centroid!r}"
+            )
+        if self.dynamics not in ("single_integrator", "double_integrator", "unicycle"):
+            raise ValueError(f"unknown dynamics {self.dynamics!r}")
+
+    @property
+    def has_velocity(self) -> bool:
+        return self.dynamics != "single_integrator"
+
+    @property
+    def rotates(self) -> bool:
+        return self.dynamics == "unicycle"
+
+
+def _blocks(cfg: ObservationConfig) -> list[tuple[str, int]]:
+    b = [("position", 2)]
+    if cfg.has_velocity:
+        b.append(("velocity", 2))
+    b += [
+        ("cell", 2 * cfg.max_vertices),
+        ("cell_mask", cfg.max_vertices),
+        ("neighbors", 2 * cfg.max_neighbors),
+        ("neighbor_mask", cfg.max_neighbors),
+    ]
+    if cfg.patch_size > 0:
+        b.append(("density_patch", cfg.patch_size * cfg.patch_size))
+    if cfg.include_mass_centroid:
+        b += [("mass", 1), ("centroid", 2)]
+    return b
+
+
+def observation_layout(cfg: ObservationConfig) -> dict[str, slice]:
+    """Block name -> slice of the flat observation vector (see the module docstring)."""
+    out: dict[str, slice] = {}
+    start = 0
+    for name, size in _blocks(cfg):
+        out[name] = slice(start, start + size)
+        start += size
+    return out
+
+
+def observation_size(cfg: ObservationConfig) -> int:
+    """Length of the flat observation vector."""
+    return sum(size for _, size in _blocks(cfg))
+
+
+def _block_low(name: str) -> float:
+    if name in ("cell_mask", "neighbor_mask", "mass"):
+        return 0.0
+    return -1.0
+
+
+def flat_observation_space(cfg: ObservationConfig) -> spaces.Box:
+    """``Box`` of shape (observation_size,), float32, with per-entry bounds."""
+    low = np.empty(observation_size(cfg), dtype=np.float32)
+    for name, sl in observation_layout(cfg).items():
+        low[sl] = _block_low(name)
+    return spaces.Box(low=low, high=np.ones_like(low), dtype=np.float32)
+
+
+def dict_observation_space(cfg: ObservationConfig) -> spaces.Dict:
+    """``Dict`` of the blocks; vector blocks with a pair axis have shape (m, 2)."""
+    d: dict[str, spaces.Space] = {}
+    for name, size in _blocks(cfg):
+        shape = (size // 2, 2) if name in ("cell", "neighbors") else (size,)
+        if name == "density_patch":
+            shape = (cfg.patch_size, cfg.patch_size)
+        d[name] = spaces.Box(_block_low(name), 1.0, shape=shape, dtype=np.float32)
+    return spaces.Dict(d)
+
+
+def split_observations(flat: NDArray[np.float32], cfg: ObservationConfig) -> dict[str, NDArray]:
+    """Cut flat observations (..., size) into the blocks of :func:`dict_observation_space`."""
+    out = {}
+    lead = flat.shape[:-1]
+    for name, sl in observation_layout(cfg).items():
+        block = flat[..., sl]
+        if name in ("cell", "neighbors"):
+            block = block.reshape(*lead, -1, 2)
+        elif name == "density_patch":
+            block = block.reshape(*lead, cfg.patch_size, cfg.patch_size)
+        out[name] = block
+    return out
+
+
+def patch_offsets(cfg: ObservationConfig, diameter: float) -> _F:
+    """The (k*k, 2) grid offsets of the density patch in the agent frame (row-major,
+    y outer, x inner)."""
+    k = cfg.patch_size
+    if k == 0:
+        return np.zeros((0, 2))
+    h = cfg.patch_extent * diameter
+    g = np.linspace(-h, h, k) if k > 1 else np.zeros(1)
+    gx, gy = np.meshgrid(g, g)  # (k, k): row = y
+    return np.stack([gx.ravel(), gy.ravel()], axis=1)
+
+
+def density_scale(density, domain: ConvexPolygon, t: float = 0.0, grid: int = 64) -> float:
+    """A normaliser for density samples: the largest value of phi on a grid x grid raster
+    of Q's bounding box at time t (points inside Q), or 1 if that is zero."""
+    xmin, ymin, xmax, ymax = domain.bounds
+    gx, gy = np.meshgrid(np.linspace(xmin, xmax, grid), np.linspace(ymin, ymax, grid))
+    q = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    q = np.concatenate([q[domain.contains(q)], domain.vertices, domain.centroid[None]])
+    m = float(np.max(density(q, t)))
+    return m if np.isfinite(m) and m > 0 else 1.0
+
+
+@dataclass(frozen=True, eq=False)
+class ObservationInputs:
+    """Everything :func:`build_observations` reads (one env, m live agents).
+
+    Attributes
+    ----------
+    positions : (m, 2); velocities : (m, 2); headings : (m,).
+    cell_vertices : (V, 2) flat cell vertices; cell_offsets : (m + 1,).
+    neighbor_index : (E,) neighbour indices into the m agents, nearest first;
+    neighbor_offsets : (m + 1,).
+    sensing_radii : (m,) or None; neighbours farther than R_i are dropped.
+    mass : (m,) or None; centroid : (m, 2) or None (only with include_mass_centroid).
+    total_mass : M_total for the mass normalisation.
+    t : time for the density patch.
+    """
+
+    positions: _F
+    velocities: _F
+    headings: _F
+    cell_vertices: _F
+    cell_offsets: _I
+    neighbor_index: _I
+    neighbor_offsets: _I
+    sensing_radii: _F | None = None
+    mass: _F | None = None
+    centroid: _F | None = None
+    total_mass: float = 1.0
+    t: float = 0.0
+
+
+def _gather_segments(offsets: _I, width: int, subsample: bool) -> tuple[_I, NDArray[np.bool_]]:
+    """Index (m, width) into a flat array split by ``offsets``, and its validity mask.
+    Segments longer than ``width`` are evenly subsampled (``subsample``) or truncated."""
+    start = offsets[:-1, None]
+    count = (offsets[1:] - offsets[:-1])[:, None]
+    j = np.arange(width)[None, :]
+    if subsample:
+        local = np.where(count > width, (j * count) // width, j)
+    else:
+        local = j
+    valid = j < count
+    idx = np.where(valid, start + local, 0)
+    return idx, valid
+
+
+def _to_frame(vec: _F, cos: _F | None, sin: _F | None) -> _F:
+    """Rotate (m, w, 2) vectors by -theta_i (no-op when cos is None)."""
+    if cos is None:
+        return vec
+    c, s = cos[:, None], sin[:, None]
+    x, y = vec[..., 0], vec[..., 1]
+    return np.stack([c * x + s * y, c * y - s * x], axis=-1)
+
+
+def build_observations(
+    inp: ObservationInputs,
+    cfg: ObservationConfig,
+    domain: ConvexPolygon,
+    density,
+    *,
+    max_speed: float = 1.0,
+    phi_scale: float = 1.0,
+    offsets_grid: _F | None = None,
+) -> NDArray[np.float32]:
+    """Flat observations (m, observation_size(cfg)) float32 of all m agents at once.
+
+    ``offsets_grid`` is :func:`patch_offsets` (pass it to avoid recomputing it each step);
+    ``density`` is evaluated once on all m k^2 patch points.
+    """
+    p = inp.positions
+    m = p.shape[0]
+    inv_d = 1.0 / domain.diameter
+    lay = observation_layout(cfg)
+    out = np.empty((m, observation_size(cfg)), dtype=np.float32)
+    if cfg.rotates:
+        cos, sin = np.cos(inp.headings), np.sin(inp.headings)
+    else:
+        cos = sin = None
+
+    out[:, lay["position"]] = (p - domain.centroid) * inv_d
+    if cfg.has_velocity:
+        if cfg.rotates:
+            out[:, lay["velocity"]] = np.stack([cos, sin], axis=1)
+        else:
+            out[:, lay["velocity"]] = inp.velocities * (1.0 / max_speed)
+
+    # own cell
+    vmax = cfg.max_vertices
+    idx, valid = _gather_segments(inp.cell_offsets, vmax, subsample=True)
+    rel = (inp.cell_vertices[idx] - p[:, None, :]) * inv_d  # (m, Vmax, 2)
+    rel = _to_frame(rel, cos, sin)
+    rel[~valid] = 0.0
+    out[:, lay["cell"]] = rel.reshape(m, 2 * vmax)
+    out[:, lay["cell_mask"]] = valid
+
+    # neighbours
+    nmax = cfg.max_neighbors
+    if nmax > 0:
+        idx, valid = _gather_segments(inp.neighbor_offsets, nmax, subsample=False)
+        if inp.neighbor_index.size:
+            rel = p[inp.neighbor_index[idx]] - p[:, None, :]  # (m, Nmax, 2)
+        else:
+            rel = np.zeros((m, nmax, 2))
+        if inp.sensing_radii is not None:
+            d2 = rel[..., 0] ** 2 + rel[..., 1] ** 2
+            valid = valid & (d2 <= (inp.sensing_radii * inp.sensing_radii)[:, None])
+        rel = _to_frame(rel * inv_d, cos, sin)
+        rel[~valid] = 0.0
+        out[:, lay["neighbors"]] = rel.reshape(m, 2 * nmax)
+        out[:, lay["neighbor_mask"]] = valid
+
+    # density patch
+    if cfg.patch_size > 0:
+        g = patch_offsets(cfg, domain.diameter) if offsets_grid is None else offsets_grid
+        if cfg.rotates:  # agent-frame grid -> world: rotate by +theta
+            c, s = cos[:, None], sin[:, None]
+            wx = c * g[None, :, 0] - s * g[None, :, 1]
+            wy = s * g[None, :, 0] + c * g[None, :, 1]
+            q = np.stack([p[:, None, 0] + wx, p[:, None, 1] + wy], axis=-1).reshape(-1, 2)
+        else:
+            q = (p[:, None, :] + g[None, :, :]).reshape(-1, 2)
+        inside = domain.contains(q)
+        vals = np.minimum(np.asarray(density(q, inp.t), dtype=np.float64) / phi_scale, 1.0)
+        vals = np.where(inside, np.maximum(vals, 0.0), -1.0)
+        out[:, lay["density_patch"]] = vals.reshape(m, -1)
+
+    if cfg.include_mass_centroid:
+        if inp.mass is None or inp.centroid is None:
+            raise ValueError("include_mass_centroid needs mass and centroid inputs")
+        tm = inp.total_mass if inp.total_mass > 0 else 1.0
+        out[:, lay["mass"]] = np.clip(inp.mass / tm, 0.0, 1.0)[:, None]
+        off = _to_frame(((inp.centroid - p) * inv_d)[:, None, :], cos, sin)[:, 0, :]
+        out[:, lay["centroid"]] = off
+    np.clip(out, -1.0, 1.0, out=out)  # float32 rounding can leave |x| a hair above 1
+    return out

@@ -1,0 +1,131 @@
+"""Named scenarios: the paper's figures and a few standard tasks.
+
+A scenario is a set of default constructor values for the environment; explicit keyword
+arguments to the env override them. Defaults are chosen so that a Lloyd-type controller
+(saturated at ``max_speed``) converges well within ``max_cycles`` steps of length ``dt``.
+
+================= ===================================== ================================ === ===========
+name              domain Q                              density                          n   start
+================= ===================================== ================================ === ===========
+``paper-fig1``    ``ConvexPolygon.paper_fig1()``        Gaussian, mean (0.35, 0.25),     16  clustered
+                  (irregular heptagon, ~2.2 x 2.0)      cov 0.1 (the paper's exp(-5 ...))
+``paper-fig2``    [-1, 1]^2                             ``EllipseRing()`` phi_2: k=500,  16  uniform
+                                                        a=1.4, b=0.6, xc=yc=0, r^2=0.3
+``paper-fig3``    [-1, 1]^2                             ``EllipseDisk()`` phi_3, same    16  uniform
+``line``          [-1, 1]^2                             ``Line(1, -1, 0, k=50)`` phi_1   8   uniform
+``moving-target`` [-1, 1]^2                             ``MovingTarget.circle`` radius   8   uniform
+                                                        0.5, omega 0.5, k 5
+``uniform``       [0, 1]^2                              ``Uniform()``                    16  uniform
+================= ===================================== ================================ === ===========
+
+All scenarios: ``dt = 0.1``, ``max_speed = 1.0``, ``max_cycles = 200`` (the unit square uses
+``max_speed = 0.5``). ``clustered`` places all agents in a small region near one corner of Q
+(corner 0, the lower left of the heptagon, as in the paper's Figure 1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from coverage_env import densities
+from coverage_env.domain import ConvexPolygon
+
+__all__ = ["Scenario", "SCENARIOS", "get_scenario", "scenario_names"]
+
+
+def _box() -> ConvexPolygon:
+    return ConvexPolygon.box(-1.0, -1.0, 1.0, 1.0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Defaults of one named scenario.
+
+    Attributes
+    ----------
+    name : registry key.
+    description : one line.
+    make_domain, make_density : zero-argument factories (fresh objects per env).
+    defaults : other constructor defaults (n_agents, dt, max_speed, max_cycles,
+        initial_positions, cluster_corner, ...).
+    """
+
+    name: str
+    description: str
+    make_domain: Any
+    make_density: Any
+    defaults: dict[str, Any] = field(default_factory=dict)
+
+    def values(self) -> dict[str, Any]:
+        """All default values, with a fresh domain and density."""
+        return {"domain": self.make_domain(), "density": self.make_density(), **self.defaults}
+
+
+_COMMON = {"dt": 0.1, "max_speed": 1.0, "max_cycles": 200}
+
+
+def _fig1_density() -> densities.Density:
+    return densities.Gaussian(mean=(0.35, 0.25), cov=0.1)
+
+
+SCENARIOS: dict[str, Scenario] = {
+    s.name: s
+    for s in [
+        Scenario(
+            "paper-fig1",
+            "Figure 1: Gaussian density on an irregular convex polygon, clustered start",
+            ConvexPolygon.paper_fig1,
+            _fig1_density,
+            {**_COMMON, "n_agents": 16, "initial_positions": "clustered", "cluster_corner": 0},
+        ),
+        Scenario(
+            "paper-fig2",
+            "Figure 2: ellipse ring phi_2 (k=500, a=1.4, b=0.6, r^2=0.3) on [-1, 1]^2",
+            _box,
+            densities.EllipseRing,
+            {**_COMMON, "n_agents": 16, "initial_positions": "uniform"},
+        ),
+        Scenario(
+            "paper-fig3",
+            "Figure 3: elliptic disk phi_3 (same parameters) on [-1, 1]^2",
+            _box,
+            densities.EllipseDisk,
+            {**_COMMON, "n_agents": 16, "initial_positions": "uniform"},
+        ),
+        Scenario(
+            "line",
+            "Section 5: line density phi_1 along y = x on [-1, 1]^2",
+            _box,
+            lambda: densities.Line(1.0, -1.0, 0.0, k=50.0),
+            {**_COMMON, "n_agents": 8, "initial_positions": "uniform"},
+        ),
+        Scenario(
+            "moving-target",
+            "Section 5: a target moving on a circle (time-varying density) on [-1, 1]^2",
+            _box,
+            lambda: densities.MovingTarget.circle(center=(0.0, 0.0), radius=0.5, omega=0.5, k=5.0),
+            {**_COMMON, "n_agents": 8, "initial_positions": "uniform"},
+        ),
+        Scenario(
+            "uniform",
+            "Uniform density on the unit square",
+            ConvexPolygon.unit_square,
+            densities.Uniform,
+            {**_COMMON, "max_speed": 0.5, "n_agents": 16, "initial_positions": "uniform"},
+        ),
+    ]
+}
+
+
+def scenario_names() -> tuple[str, ...]:
+    """The registered scenario names."""
+    return tuple(SCENARIOS)
+
+
+def get_scenario(name: str) -> Scenario:
+    """Look a scenario up by name; ``ValueError`` names the unknown value and the choices."""
+    try:
+        return SCENARIOS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown scenario {name!r}; expected one of {scenario_names()}") from None
