@@ -1,22 +1,179 @@
-"""Public geometry API (reference-backed while the compiled engine lands)."""
+"""The fast geometry engine: public functions behind :mod:`coverage_env.geometry`.
+
+How a partition is computed (see also ``DESIGN.md``, "Geometry engine"):
+
+1. Cells. Cell i starts as Q and is clipped by the bisector half-planes of its
+   candidate neighbours in order of distance, stopping as soon as the next candidate
+   is farther than twice the current cell radius max_v ||v - p_i|| (no farther agent
+   can cut the cell: the paper's R_min argument of Section 4). Below
+   :data:`BRUTE_FORCE_MAX` agents every agent is a candidate (sorted per cell); above,
+   the candidates are the k nearest neighbours from a k-d tree, and a cell whose
+   candidate list ran out before the stopping rule certified it is redone with a longer
+   list, so the result is exact for every configuration.
+2. Integrals. A uniform density with f = d^2 uses closed-form polygon moments about
+   p_i. Otherwise each cell is fan-triangulated from its generator, each triangle
+   subdivided s x s and integrated with the symmetric 16-point degree-8 rule
+   (:mod:`coverage_env.geometry.quadrature`); the density is evaluated once on all
+   nodes, the reductions are compiled.
+
+Conventions (shared with :mod:`coverage_env.geometry.reference`):
+
+- Coincident generators (closer than ``1e-12 * diameter(Q)``): the lowest index owns
+  the cell; the others get an empty cell (no vertices) with zero mass, centroid =
+  generator, MEC = the generator with radius 0, no neighbours.
+- A cell of zero mass (e.g. a density that underflows there) has centroid = generator
+  and zero rates; no output is ever NaN.
+- Voronoi neighbours share an edge longer than ``1e-10 * diameter(Q)``; each list is
+  sorted nearest first (ties by index).
+
+Numba compiles the kernels on first use and caches them on disk (set
+``NUMBA_CACHE_DIR`` to a writable folder); :func:`warmup` forces that up front.
+"""
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from coverage_env.densities import Density, as_density
 from coverage_env.domain import ConvexPolygon
-from coverage_env.geometry.performance import PerformanceLike
-from coverage_env.geometry.reference import (
-    fan_integrals,
-    reference_cells,
-    reference_mec,
-    reference_partition,
-)
+from coverage_env.geometry.performance import PerformanceLike, as_performance
+from coverage_env.geometry.quadrature import fan_node_table
+from coverage_env.geometry.reference import reference_partition
 from coverage_env.geometry.types import Partition
 
+__all__ = [
+    "partition",
+    "limited_range_cell",
+    "adaptive_range_cell",
+    "sensed_cells",
+    "cell_integrals",
+    "minimum_enclosing_circle",
+    "warmup",
+    "BRUTE_FORCE_MAX",
+]
+
 _F = NDArray[np.float64]
+_I = NDArray[np.int64]
+
+BRUTE_FORCE_MAX = 64  # below this many agents every agent is a clipping candidate
+_KNN0 = 16  # first candidate list length from the k-d tree
+_EMPTY_CAND = np.zeros((0, 0), dtype=np.int64)
+_EMPTY_F = np.zeros(0)
+_TABLE0 = np.zeros((1, 3))
+_INF = float("inf")
+
+_kernels: Any = None
+
+
+def _k() -> Any:
+    """The compiled kernels module (imported, hence compiled or loaded, on first use)."""
+    global _kernels
+    if _kernels is None:
+        from coverage_env.geometry import _kernels as mod
+
+        _kernels = mod
+    return _kernels
+
+
+# Contiguous writable copies of the domain arrays, so numba sees one array type.
+_domain_cache: dict[int, tuple[ConvexPolygon, _F, _F, _F]] = {}
+
+
+def _domain_arrays(domain: ConvexPolygon) -> tuple[_F, _F, _F]:
+    hit = _domain_cache.get(id(domain))
+    if hit is not None and hit[0] is domain:
+        return hit[1], hit[2], hit[3]
+    if not isinstance(domain, ConvexPolygon):
+        raise ValueError(f"domain must be a ConvexPolygon, got {domain!r}")
+    arrs = (
+        np.array(domain.vertices, dtype=np.float64, order="C"),
+        np.array(domain.edge_normals, dtype=np.float64, order="C"),
+        np.array(domain.edge_offsets, dtype=np.float64, order="C"),
+    )
+    if len(_domain_cache) > 16:
+        _domain_cache.clear()
+    _domain_cache[id(domain)] = (domain, *arrs)
+    return arrs
+
+
+def _as_points(points: ArrayLike, domain: ConvexPolygon) -> _F:
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] == 0:
+        p = domain.validate_points(points)  # raises on a bad shape
+        if p.shape[0] == 0:
+            raise ValueError("points must hold at least one generator, got shape (0, 2)")
+    if not p.flags.c_contiguous:
+        p = np.ascontiguousarray(p)
+    return p
+
+
+def _compute_cells(
+    p: _F, domain: ConvexPolygon, radius: _F, adaptive: bool, todo: _I | None = None
+) -> tuple[_F, _F, _I, _I, _F]:
+    """Cells of the agents in ``todo`` (all when None) into (n, cap) buffers.
+
+    Returns cell_x, cell_y, cell_lab, cell_cnt, radius_used. Raises ValueError for bad points.
+    """
+    K = _k()
+    qv, qn, qo = _domain_arrays(domain)
+    n = p.shape[0]
+    cap = qv.shape[0] + 24
+    if todo is None:
+        todo = np.arange(n, dtype=np.int64)
+    while True:
+        cx = np.empty((n, cap))
+        cy = np.empty((n, cap))
+        cl = np.empty((n, cap), dtype=np.int64)
+        cnt = np.zeros(n, dtype=np.int64)
+        used = np.array(radius, dtype=np.float64)
+        status = np.zeros(n, dtype=np.int64)
+        if n < BRUTE_FORCE_MAX or todo.shape[0] < 4:
+            bad = K.clip_cells(
+                p, qv, qn, qo, domain.diameter, todo, _EMPTY_CAND, radius, adaptive,
+                cx, cy, cl, cnt, used, status,
+            )  # fmt: skip
+            if bad >= 0:
+                domain.validate_points(p)
+                raise ValueError(f"points[{bad}] = {p[bad].tolist()} is not valid")  # unreachable
+        else:
+            from scipy.spatial import cKDTree
+
+            bad_rows = ~np.isfinite(p).all(axis=1)
+            if bad_rows.any():
+                domain.validate_points(p)
+            tree = cKDTree(p)
+            k = min(n, _KNN0)
+            rows = todo
+            first = True
+            while rows.size:
+                _, idx = tree.query(p[rows], k=k)
+                cand = np.zeros((n, k), dtype=np.int64)
+                cand[rows] = idx.reshape(rows.size, k)
+                bad = K.clip_cells(
+                    p, qv, qn, qo, domain.diameter, rows, cand, radius, adaptive,
+                    cx, cy, cl, cnt, used, status,
+                )  # fmt: skip
+                if bad >= 0 and first:
+                    domain.validate_points(p)
+                first = False
+                again = rows[status[rows] == K.NEED_MORE]
+                if again.size and k == n:  # cannot happen: a full list is never short
+                    raise RuntimeError("internal error: candidate list of all agents too short")
+                rows = again
+                k = min(n, 4 * k)
+        if not np.any(status[todo] == K.OVERFLOW):
+            return cx, cy, cl, cnt, used
+        cap = qv.shape[0] + n + 4  # each clip adds at most one vertex
+
+
+def _new_partition(**fields: Any) -> Partition:
+    # Partition is a frozen dataclass; filling __dict__ directly skips ~18 guarded setattrs.
+    obj = object.__new__(Partition)
+    obj.__dict__.update(fields)
+    return obj
 
 
 def partition(
@@ -31,58 +188,240 @@ def partition(
     compute_mec: bool = True,
     compute_rates: bool = True,
 ) -> Partition:
-    """Bounded Voronoi partition of ``domain`` by ``points`` and its integrals."""
-    if method not in ("fast", "reference"):
+    """Bounded Voronoi partition of ``domain`` by ``points`` and its integrals.
+
+    Parameters
+    ----------
+    points : array_like, shape (n, 2)
+        Generators p_i, inside the domain (up to ``1e-9 * diameter``); cell i belongs to
+        agent i.
+    domain : ConvexPolygon
+        The environment Q.
+    density : Density, optional
+        phi(q, t); None means uniform 1.
+    t : float
+        Time at which the density is integrated.
+    performance : "d2", ("power", alpha) or Performance
+        f(d) of eq. (1): d^2 (default) or d^alpha with alpha >= 1.
+    subdivisions : int, optional
+        s of the s x s subdivision of each quadrature triangle; default
+        ``density.subdivisions``. Unused for a uniform density with f = d^2 (closed form).
+    method : "fast" or "reference"
+        The compiled engine or the slow shapely oracle (same result to ~1e-10).
+    compute_mec : bool
+        Compute minimum enclosing circles (else mec_center = generator, radius 0).
+    compute_rates : bool
+        Compute M_dot and C_dot for time-varying densities (always zero for static ones).
+
+    Returns
+    -------
+    Partition
+        Everything in agent order; see :class:`Partition`. The conventions for
+        coincident generators and zero-mass cells are in this module's docstring.
+
+    Raises
+    ------
+    ValueError
+        If a point is not finite or lies outside the domain (the message names its
+        index), or an argument is invalid.
+
+    Examples
+    --------
+    >>> from coverage_env import ConvexPolygon
+    >>> P = partition([[0.25, 0.5], [0.75, 0.5]], ConvexPolygon.unit_square())
+    >>> round(P.cost, 12) == round(5 / 48, 12)
+    True
+    """
+    if method == "reference":
+        return reference_partition(
+            points, domain, density, t, performance=performance, subdivisions=subdivisions,
+            compute_mec=compute_mec, compute_rates=compute_rates,
+        )  # fmt: skip
+    if method != "fast":
         raise ValueError(f"method must be 'fast' or 'reference', got {method!r}")
-    return reference_partition(
-        np.asarray(points, dtype=np.float64),
-        domain,
-        density,
-        t,
-        performance=performance,
-        subdivisions=subdivisions,
-        compute_mec=compute_mec,
-        compute_rates=compute_rates,
+    dens = density if isinstance(density, Density) else as_density(density)
+    perf = performance if performance == "d2" else as_performance(performance)
+    alpha = 2.0 if perf == "d2" else perf.alpha  # type: ignore[union-attr]
+    t = float(t)
+    if not np.isfinite(t):
+        raise ValueError(f"t must be finite, got {t!r}")
+    p = _as_points(points, domain)
+    n = p.shape[0]
+    K = _k()
+    cx, cy, cl, cnt, _ = _compute_cells(p, domain, np.full(n, _INF), False)
+    uniform = dens.is_uniform and alpha == 2.0
+    if uniform:
+        value = float(dens(p[:1], t)[0])
+        table = _TABLE0
+    else:
+        value = 1.0
+        s = dens.subdivisions if subdivisions is None else subdivisions
+        table = fan_node_table(s)
+    verts, offs, nb_idx, nb_off, mec_c, mec_r, cover, fin, nodes, weights = K.assemble(
+        p, cx, cy, cl, cnt, domain.diameter, bool(compute_mec), True, 0 if uniform else 1,
+        value, table,
+    )  # fmt: skip
+    if not uniform:
+        fin = _reduce(K, p, offs, table.shape[0], nodes, weights, dens, t, alpha, compute_rates)[0]
+    mass, centroid, cost, polar, grad, mrate, crate = fin
+    return _new_partition(
+        points=p,
+        t=t,
+        vertices=verts,
+        offsets=offs,
+        mass=mass,
+        centroid=centroid,
+        cost_per_agent=cost,
+        cost=float(cost.sum()),
+        polar_moment=polar,
+        cost_lower_bound=float(polar.sum()),
+        gradient=grad,
+        mass_rate=mrate,
+        centroid_rate=crate,
+        mec_center=mec_c,
+        mec_radius=mec_r,
+        covering_radius=float(cover),
+        neighbor_index=nb_idx,
+        neighbor_offsets=nb_off,
     )
 
 
+def _reduce(
+    K: Any, p: _F, offs: _I, m: int, nodes: _F, weights: _F, dens: Density, t: float,
+    alpha: float, rates: bool,
+) -> tuple[Any, _F]:  # fmt: skip
+    q = nodes.T  # (N, 2), column-major: each coordinate column is contiguous
+    if dens.is_uniform:
+        phi = np.full(q.shape[0], float(dens(p[:1], t)[0]))
+    else:
+        phi = np.asarray(dens(q, t), dtype=np.float64)
+    want = rates and not dens.is_static
+    dphi = np.asarray(dens.time_derivative(q, t), dtype=np.float64) if want else _EMPTY_F
+    if phi.shape != (q.shape[0],) or (want and dphi.shape != phi.shape):
+        raise ValueError(
+            f"density returned shape {phi.shape} (derivative {dphi.shape}) for {q.shape[0]} points"
+        )
+    bad, fin, raw = K.reduce_nodes(p, offs, m, nodes, weights, phi, dphi, alpha)
+    if bad < 0:
+        b = -1 - bad
+        raise ValueError(
+            f"density returned an invalid value phi={phi[b]!r}"
+            + (f", dphi/dt={dphi[b]!r}" if want else "")
+            + f" at q = {q[b].tolist()} (densities must be finite and non-negative)"
+        )
+    return fin, raw
+
+
+def _check_radius(radius: Any) -> float:
+    try:
+        r = float(radius)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"radius must be a positive number or 'adaptive', got {radius!r}"
+        ) from None
+    if not r > 0:  # also rejects NaN
+        raise ValueError(f"radius must be positive, got {radius!r}")
+    return r
+
+
+def _default_r0(domain: ConvexPolygon, n: int) -> float:
+    return 2.0 * float(np.sqrt(domain.area / n))
+
+
+def _check_index(i: Any, n: int) -> int:
+    if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not -n <= i < n:
+        raise ValueError(f"agent index must be an integer in [0, {n}), got {i!r}")
+    return int(i) % n
+
+
 def limited_range_cell(i: int, points: ArrayLike, domain: ConvexPolygon, radius: float) -> _F:
-    """W(p_i, R) of eq. (5)."""
-    return reference_cells(
-        np.asarray(points, dtype=np.float64), domain, radius=radius, algorithm="halfplanes"
-    )[i]
+    """W(p_i, R) of eq. (5): Q clipped by the bisector half-planes of the agents within
+    distance R of p_i (a superset of the Voronoi cell V_i, equal to it once R is large).
+
+    Returns
+    -------
+    (k, 2) CCW vertices (empty for an agent whose generator coincides with a lower index).
+    """
+    p = _as_points(points, domain)
+    i = _check_index(i, p.shape[0])
+    r = _check_radius(radius)
+    radii = np.full(p.shape[0], r)
+    cx, cy, _, cnt, _ = _compute_cells(p, domain, radii, False, np.array([i], dtype=np.int64))
+    k = int(cnt[i])
+    return np.stack([cx[i, :k], cy[i, :k]], axis=1)
 
 
 def adaptive_range_cell(
     i: int, points: ArrayLike, domain: ConvexPolygon, r0: float | None = None
 ) -> tuple[_F, float]:
-    """Grow R from r0 by doubling until R >= 2 max_v ||p_i - v||; returns (cell, R)."""
-    R = float(r0) if r0 is not None else 0.1 * domain.diameter
-    p = domain.validate_points(points)
-    while True:
-        cell = limited_range_cell(i, p, domain, R)
-        rho = float(np.max(np.linalg.norm(cell - p[i], axis=1))) if cell.shape[0] else 0.0
-        if R >= 2.0 * rho:
-            return cell, R
-        R *= 2.0
+    """The paper's rule (Section 4): start from R = r0 and double R until
+    R >= 2 max_{v in W(p_i, R)} ||p_i - v||; then W(p_i, R) is the Voronoi cell V_i.
+
+    Parameters
+    ----------
+    r0 : float, optional
+        Initial radius; default ``2 sqrt(area(Q) / n)``.
+
+    Returns
+    -------
+    cell : (k, 2) CCW vertices of V_i
+    radius : the R used
+    """
+    p = _as_points(points, domain)
+    n = p.shape[0]
+    i = _check_index(i, n)
+    r = _default_r0(domain, n) if r0 is None else _check_radius(r0)
+    cx, cy, _, cnt, used = _compute_cells(
+        p, domain, np.full(n, r), True, np.array([i], dtype=np.int64)
+    )
+    k = int(cnt[i])
+    return np.stack([cx[i, :k], cy[i, :k]], axis=1), float(used[i])
 
 
 def sensed_cells(
-    points: ArrayLike, domain: ConvexPolygon, radius: float | str
-) -> tuple[_F, NDArray[np.int64], _F]:
-    """All cells W(p_i, R): (vertices (V, 2), offsets (n + 1,), radii (n,))."""
-    p = domain.validate_points(points)
-    cells, radii = [], []
-    for i in range(p.shape[0]):
-        if radius == "adaptive":
-            c, r = adaptive_range_cell(i, p, domain)
-        else:
-            c, r = limited_range_cell(i, p, domain, float(radius)), float(radius)
-        cells.append(c)
-        radii.append(r)
-    offsets = np.zeros(p.shape[0] + 1, dtype=np.int64)
-    offsets[1:] = np.cumsum([c.shape[0] for c in cells])
-    return np.concatenate(cells), offsets, np.array(radii)
+    points: ArrayLike,
+    domain: ConvexPolygon,
+    radius: float | str,
+    *,
+    r0: float | None = None,
+    return_neighbors: bool = False,
+) -> tuple[Any, ...]:
+    """Cells W(p_i, R) of eq. (5) for all agents at once.
+
+    Parameters
+    ----------
+    radius : float or "adaptive"
+        The sensing radius R (``inf`` gives the Voronoi cells), or ``"adaptive"`` for the
+        paper's doubling rule from ``r0`` (see :func:`adaptive_range_cell`), which gives
+        the Voronoi cells and the radius each agent needed.
+    return_neighbors : bool
+        Also return the sensed neighbours (agents whose bisector bounds the cell by an
+        edge of positive length), nearest first.
+
+    Returns
+    -------
+    vertices : (V, 2) flat CCW cells; cell i is ``vertices[offsets[i]:offsets[i+1]]``
+    offsets : (n + 1,) int64
+    radii : (n,) the radius used per agent
+    neighbor_index, neighbor_offsets : (E,), (n + 1,) int64, if ``return_neighbors``
+    """
+    p = _as_points(points, domain)
+    n = p.shape[0]
+    if isinstance(radius, str):
+        if radius != "adaptive":
+            raise ValueError(f"radius must be a positive number or 'adaptive', got {radius!r}")
+        r = _default_r0(domain, n) if r0 is None else _check_radius(r0)
+        adaptive = True
+    else:
+        r = _check_radius(radius)
+        adaptive = False
+    cx, cy, cl, cnt, used = _compute_cells(p, domain, np.full(n, r), adaptive)
+    out = _k().assemble(
+        p, cx, cy, cl, cnt, domain.diameter, False, bool(return_neighbors), 0, 1.0, _TABLE0
+    )
+    if return_neighbors:
+        return out[0], out[1], used, out[2], out[3]
+    return out[0], out[1], used
 
 
 def cell_integrals(
@@ -93,29 +432,85 @@ def cell_integrals(
     t: float = 0.0,
     subdivisions: int | None = None,
 ) -> tuple[_F, _F, _F, _F, _F]:
-    """mass (n,), centroid (n, 2), second moment about the generator (n,), mass_rate (n,),
-    centroid_rate (n, 2) of given CCW cells."""
+    """Integrals of the density over given convex cells, with the engine's quadrature.
+
+    Parameters
+    ----------
+    vertices : (V, 2) CCW cells, flat; offsets : (n + 1,) int, cell i is
+        ``vertices[offsets[i]:offsets[i+1]]`` (as returned by :func:`sensed_cells`).
+    generators : (n, 2) p_i, the root of each cell's fan (each p_i must lie in its cell,
+        as generators do).
+    density, t, subdivisions : as in :func:`partition`.
+
+    Returns
+    -------
+    mass : (n,) M_i
+    centroid : (n, 2) C_i (= p_i when M_i == 0)
+    second_moment : (n,) integral of ||q - p_i||^2 phi over the cell (H_i for f = d^2)
+    mass_rate : (n,) dM_i/dt at the fixed cell (zero for static densities)
+    centroid_rate : (n, 2) dC_i/dt at the fixed cell
+    """
     dens = as_density(density)
-    v = np.asarray(vertices, dtype=np.float64)
-    o = np.asarray(offsets, dtype=np.int64)
-    g = np.asarray(generators, dtype=np.float64)
-    s = int(dens.subdivisions if subdivisions is None else subdivisions)
-    n = g.shape[0]
-    mass, cen, polar, mr, cr = np.zeros(n), g.copy(), np.zeros(n), np.zeros(n), np.zeros((n, 2))
-    for i in range(n):
-        m, first, pol, _, _, md, fd = fan_integrals(v[o[i] : o[i + 1]], g[i], dens, t, s, 2.0)
-        mass[i], polar[i] = m, pol
-        if m > 0:
-            cen[i] = g[i] + first / m
-            mr[i] = md
-            cr[i] = (fd - md * first / m) / m
-    return mass, cen, polar, mr, cr
+    v = np.ascontiguousarray(vertices, dtype=np.float64).reshape(-1, 2)
+    o = np.ascontiguousarray(offsets, dtype=np.int64)
+    g = np.ascontiguousarray(generators, dtype=np.float64)
+    if g.ndim != 2 or g.shape[1] != 2 or o.shape != (g.shape[0] + 1,):
+        raise ValueError(
+            f"need generators (n, 2) and offsets (n + 1,), got {g.shape} and {o.shape}"
+        )
+    if o[0] != 0 or o[-1] != v.shape[0] or np.any(np.diff(o) < 0):
+        raise ValueError(f"offsets must rise from 0 to {v.shape[0]}, got {o.tolist()}")
+    if not (np.isfinite(v).all() and np.isfinite(g).all()):
+        raise ValueError("vertices and generators must be finite")
+    K = _k()
+    t = float(t)
+    if dens.is_uniform:
+        value = float(dens(g[:1], t)[0]) if g.shape[0] else 1.0
+        fin, raw, _, _ = K.integrate_cells(g, v, o, 0, value, _TABLE0)
+    else:
+        s = dens.subdivisions if subdivisions is None else subdivisions
+        table = fan_node_table(s)
+        _, _, nodes, weights = K.integrate_cells(g, v, o, 1, 1.0, table)
+        fin, raw = _reduce(K, g, o, table.shape[0], nodes, weights, dens, t, 2.0, True)
+    mass, centroid, _, _, _, mrate, crate = fin
+    return mass, centroid, raw[:, 3].copy(), mrate, crate
 
 
 def minimum_enclosing_circle(points: ArrayLike) -> tuple[_F, float]:
-    """Exact minimum enclosing circle (center (2,), radius)."""
-    return reference_mec(np.asarray(points, dtype=np.float64))
+    """The smallest circle containing all points (Welzl's algorithm, exact up to rounding).
+
+    Parameters
+    ----------
+    points : (k, 2) finite, k >= 1.
+
+    Returns
+    -------
+    center : (2,)
+    radius : float
+    """
+    q = np.ascontiguousarray(points, dtype=np.float64)
+    if q.ndim == 1 and q.shape == (2,):
+        q = q[None]
+    if q.ndim != 2 or q.shape[1] != 2 or q.shape[0] == 0:
+        raise ValueError(f"points must have shape (k, 2) with k >= 1, got {np.shape(points)}")
+    bad = np.flatnonzero(~np.isfinite(q).all(axis=1))
+    if bad.size:
+        raise ValueError(f"points[{int(bad[0])}] is not finite: {q[bad[0]].tolist()}")
+    cx, cy, r = _k().mec(q)
+    return np.array([cx, cy]), float(r)
 
 
 def warmup() -> None:
-    """Compile the engine's kernels (no-op for the reference)."""
+    """Compile (or load from numba's cache) every kernel by running tiny examples."""
+    from coverage_env.densities import Gaussian, MovingTarget
+
+    q = ConvexPolygon.unit_square()
+    for n in (3, BRUTE_FORCE_MAX + 4):
+        pts = (np.arange(2 * n).reshape(n, 2) * 0.618034 % 1.0) * 0.9 + 0.05
+        partition(pts, q)
+        partition(pts, q, Gaussian((0.5, 0.5), 0.1))
+        partition(pts, q, MovingTarget.circle((0.5, 0.5), 0.2), performance=("power", 3.0))
+    v, o, r = sensed_cells(pts, q, 0.3, return_neighbors=True)[:3]
+    cell_integrals(v, o, pts)
+    cell_integrals(v, o, pts, Gaussian((0.5, 0.5), 0.1))
+    minimum_enclosing_circle(pts)

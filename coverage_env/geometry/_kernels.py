@@ -1,0 +1,569 @@
+"""Compiled kernels of the geometry engine (numba, cached on disk, compiled on first use).
+
+Four entry points, kept few because each costs a cold compile of a few seconds:
+
+- :func:`clip_cells`: the cells W(p_i, R) of eq. (5) for a set of agents, by clipping Q
+  with bisector half-planes of candidate neighbours in order of distance;
+- :func:`assemble`: flattens the cells, finds Voronoi neighbours, minimum enclosing
+  circles, the covering radius, and either the closed-form uniform integrals or the
+  quadrature nodes of the fan triangulation;
+- :func:`reduce_nodes`: the integrals from density values on the nodes;
+- :func:`mec`: the minimum enclosing circle of a point set (Welzl).
+
+Nothing here is imported by ``coverage_env`` at import time; numba compiles (or
+loads from its cache) on the first call.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# status codes of clip_cells
+OK = 0
+NEED_MORE = 1  # the candidate list was too short to certify the cell
+OVERFLOW = 2  # the cell has more vertices than the buffer holds
+
+
+@njit(cache=True, inline="always")
+def _sq(x: float) -> float:
+    return x * x
+
+
+@njit(cache=True)
+def _clip_halfplane(vx, vy, lab, k, ox, oy, olab, px, py, ux, uy, h, j, eps):
+    """Clip the convex polygon (vx, vy)[:k] by {q : (q - p) . u <= h}; edge k goes from
+    vertex k to k + 1 and carries label lab[k]; the new edge gets label j. Writes into
+    (ox, oy, olab) and returns the new vertex count (-1 if the buffer is too small)."""
+    cap = ox.shape[0]
+    m = 0
+    for a in range(k):
+        b = a + 1 if a + 1 < k else 0
+        sa = (vx[a] - px) * ux + (vy[a] - py) * uy - h
+        sb = (vx[b] - px) * ux + (vy[b] - py) * uy - h
+        if sa <= eps:  # a is inside or on the line
+            if m >= cap:
+                return -1
+            ox[m] = vx[a]
+            oy[m] = vy[a]
+            if sb > eps:
+                if sa < -eps:  # leave through the interior of edge a: a -> x -> ...
+                    olab[m] = lab[a]
+                    m += 1
+                    if m >= cap:
+                        return -1
+                    tt = sa / (sa - sb)
+                    ox[m] = vx[a] + tt * (vx[b] - vx[a])
+                    oy[m] = vy[a] + tt * (vy[b] - vy[a])
+                    olab[m] = j
+                else:  # a on the line, b outside: the edge from a runs along the bisector
+                    olab[m] = j
+            else:
+                olab[m] = lab[a]
+            m += 1
+        elif sb < -eps:  # enter through the interior of edge a
+            if m >= cap:
+                return -1
+            tt = sa / (sa - sb)
+            ox[m] = vx[a] + tt * (vx[b] - vx[a])
+            oy[m] = vy[a] + tt * (vy[b] - vy[a])
+            olab[m] = lab[a]
+            m += 1
+    return m
+
+
+@njit(cache=True)
+def _farthest(vx, vy, k, px, py) -> float:
+    r2 = 0.0
+    for a in range(k):
+        d2 = _sq(vx[a] - px) + _sq(vy[a] - py)
+        if d2 > r2:
+            r2 = d2
+    return np.sqrt(r2)
+
+
+@njit(cache=True)
+def clip_cells(
+    points,  # (n, 2)
+    qv,  # (kq, 2) domain vertices, CCW
+    qn,  # (kq, 2) outward unit normals
+    qo,  # (kq,) edge offsets
+    diam,  # diameter of Q
+    todo,  # (t,) agents to compute
+    cand,  # (n, c) candidate neighbours sorted by distance (c == 0: all agents, brute force)
+    radius,  # (n,) sensing radius R_i (inf: Voronoi cell), or r0 when adaptive
+    adaptive,  # grow R_i by doubling until R_i >= 2 max_v ||v - p_i||
+    cell_x,  # (n, cap) out: vertex x per cell
+    cell_y,  # (n, cap) out
+    cell_lab,  # (n, cap) out: label of edge v_k -> v_k+1 (j >= 0 agent, -1 - e domain edge e)
+    cell_cnt,  # (n,) out: vertex counts
+    radius_used,  # (n,) out
+    status,  # (n,) out: OK / NEED_MORE / OVERFLOW
+):
+    """Returns -1 when every point is finite and inside Q, else the first bad index."""
+    n = points.shape[0]
+    kq = qv.shape[0]
+    cap = cell_x.shape[1]
+    vtol = 1e-9 * diam
+    for i in range(n):
+        x = points[i, 0]
+        y = points[i, 1]
+        if not (np.isfinite(x) and np.isfinite(y)):
+            return i
+        for e in range(kq):
+            if x * qn[e, 0] + y * qn[e, 1] - qo[e] > vtol:
+                return i
+    ctol = 1e-12 * diam
+    eps = 1e-14 * diam
+    brute = cand.shape[1] == 0
+    nc = n if brute else cand.shape[1]
+    order = np.empty(nc, dtype=np.int64)
+    dist = np.empty(nc)
+    ax = np.empty(cap)
+    ay = np.empty(cap)
+    al = np.empty(cap, dtype=np.int64)
+    bx = np.empty(cap)
+    by = np.empty(cap)
+    bl = np.empty(cap, dtype=np.int64)
+    for ti in range(todo.shape[0]):
+        i = todo[ti]
+        px = points[i, 0]
+        py = points[i, 1]
+        if brute:
+            for j in range(n):
+                dist[j] = np.sqrt(_sq(points[j, 0] - px) + _sq(points[j, 1] - py))
+            srt = np.argsort(dist, kind="mergesort")
+            d_s = dist[srt]
+            for c in range(n):
+                order[c] = srt[c]
+            for c in range(n):
+                dist[c] = d_s[c]
+        else:
+            for c in range(nc):
+                j = cand[i, c]
+                order[c] = j
+                dist[c] = np.sqrt(_sq(points[j, 0] - px) + _sq(points[j, 1] - py))
+        truncated = (not brute) and nc < n
+        k = kq
+        for a in range(kq):
+            ax[a] = qv[a, 0]
+            ay[a] = qv[a, 1]
+            al[a] = -1 - a
+        rho = _farthest(ax, ay, k, px, py)
+        big_r = radius[i]
+        st = OK
+        empty = False
+        c = 0
+        while True:
+            while c < nc:
+                j = order[c]
+                d = dist[c]
+                if d > big_r or d > 2.0 * rho:
+                    break
+                c += 1
+                if j == i:
+                    continue
+                if d <= ctol:  # coincident: the lowest index owns the cell
+                    if j < i:
+                        empty = True
+                        break
+                    continue
+                ux = (points[j, 0] - px) / d
+                uy = (points[j, 1] - py) / d
+                m = _clip_halfplane(ax, ay, al, k, bx, by, bl, px, py, ux, uy, 0.5 * d, j, eps)
+                if m < 0:
+                    st = OVERFLOW
+                    break
+                ax, bx = bx, ax
+                ay, by = by, ay
+                al, bl = bl, al
+                k = m
+                rho = _farthest(ax, ay, k, px, py)
+            if empty or st != OK:
+                break
+            if truncated and c == nc and dist[nc - 1] <= min(big_r, 2.0 * rho):
+                st = NEED_MORE
+                break
+            if (not adaptive) or big_r >= 2.0 * rho:
+                break
+            big_r *= 2.0
+        status[i] = st
+        radius_used[i] = big_r
+        if empty:
+            cell_cnt[i] = 0
+            continue
+        # drop consecutive near-duplicates (keep the later edge label)
+        m = 0
+        dtol2 = _sq(4.0 * eps)
+        for a in range(k):
+            if m > 0 and _sq(ax[a] - cell_x[i, m - 1]) + _sq(ay[a] - cell_y[i, m - 1]) <= dtol2:
+                cell_lab[i, m - 1] = al[a]
+                continue
+            cell_x[i, m] = ax[a]
+            cell_y[i, m] = ay[a]
+            cell_lab[i, m] = al[a]
+            m += 1
+        if (
+            m > 1
+            and _sq(cell_x[i, 0] - cell_x[i, m - 1]) + _sq(cell_y[i, 0] - cell_y[i, m - 1]) <= dtol2
+        ):
+            m -= 1
+        cell_cnt[i] = m
+    return -1
+
+
+@njit(cache=True)
+def _circle2(ax, ay, bx, by):
+    return 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * np.sqrt(_sq(ax - bx) + _sq(ay - by))
+
+
+@njit(cache=True)
+def _circle3(ax, ay, bx, by, cx, cy):
+    bxr = bx - ax
+    byr = by - ay
+    cxr = cx - ax
+    cyr = cy - ay
+    d = 2.0 * (bxr * cyr - byr * cxr)
+    b2 = bxr * bxr + byr * byr
+    c2 = cxr * cxr + cyr * cyr
+    scale = max(b2, c2)
+    if abs(d) <= 1e-14 * scale:  # collinear: the circle on the farthest pair
+        r0 = _circle2(ax, ay, bx, by)
+        r1 = _circle2(ax, ay, cx, cy)
+        r2 = _circle2(bx, by, cx, cy)
+        if r0[2] >= r1[2] and r0[2] >= r2[2]:
+            return r0
+        if r1[2] >= r2[2]:
+            return r1
+        return r2
+    ux = (cyr * b2 - byr * c2) / d
+    uy = (bxr * c2 - cxr * b2) / d
+    return ax + ux, ay + uy, np.sqrt(ux * ux + uy * uy)
+
+
+@njit(cache=True)
+def _mec_xy(xs, ys, k, tol):
+    """Welzl's algorithm in its iterative (triple loop) form on k points; deterministic order,
+    shuffled with a fixed xorshift when k is large so the expected time stays linear."""
+    idx = np.arange(k)
+    if k > 32:
+        s = np.uint64(88172645463325252)
+        for a in range(k - 1, 0, -1):
+            s ^= s << np.uint64(13)
+            s ^= s >> np.uint64(7)
+            s ^= s << np.uint64(17)
+            b = int(s % np.uint64(a + 1))
+            idx[a], idx[b] = idx[b], idx[a]
+    cx = xs[idx[0]]
+    cy = ys[idx[0]]
+    r = 0.0
+    for a in range(1, k):
+        ia = idx[a]
+        if np.sqrt(_sq(xs[ia] - cx) + _sq(ys[ia] - cy)) <= r + tol:
+            continue
+        cx, cy, r = xs[ia], ys[ia], 0.0
+        for b in range(a):
+            ib = idx[b]
+            if np.sqrt(_sq(xs[ib] - cx) + _sq(ys[ib] - cy)) <= r + tol:
+                continue
+            cx, cy, r = _circle2(xs[ia], ys[ia], xs[ib], ys[ib])
+            for c in range(b):
+                ic = idx[c]
+                if np.sqrt(_sq(xs[ic] - cx) + _sq(ys[ic] - cy)) <= r + tol:
+                    continue
+                cx, cy, r = _circle3(xs[ia], ys[ia], xs[ib], ys[ib], xs[ic], ys[ic])
+    return cx, cy, r
+
+
+@njit(cache=True)
+def mec(points):  # (k, 2)
+    k = points.shape[0]
+    xs = np.ascontiguousarray(points[:, 0])
+    ys = np.ascontiguousarray(points[:, 1])
+    scale = 0.0
+    for a in range(k):
+        scale = max(scale, abs(xs[a] - xs[0]), abs(ys[a] - ys[0]))
+    return _mec_xy(xs, ys, k, 1e-12 * scale)
+
+
+@njit(cache=True)
+def _finish(points, raw, rates):
+    """From raw per-cell sums (n, 10) (see reduce_nodes) to the Partition arrays: mass (n,),
+    centroid (n, 2), cost (n,), polar moment about the centroid (n,), gradient (n, 2),
+    mass rate (n,), centroid rate (n, 2). Zero-mass cells: centroid = generator, zero rates."""
+    n = points.shape[0]
+    mass = np.empty(n)
+    centroid = np.empty((n, 2))
+    cost = np.empty(n)
+    polar = np.zeros(n)
+    grad = np.empty((n, 2))
+    mrate = np.zeros(n)
+    crate = np.zeros((n, 2))
+    for i in range(n):
+        mm = raw[i, 0]
+        mass[i] = mm
+        cost[i] = raw[i, 4]
+        grad[i, 0] = raw[i, 5]
+        grad[i, 1] = raw[i, 6]
+        centroid[i, 0] = points[i, 0]
+        centroid[i, 1] = points[i, 1]
+        if mm > 0.0:
+            ox = raw[i, 1] / mm
+            oy = raw[i, 2] / mm
+            if np.isfinite(ox) and np.isfinite(oy):
+                centroid[i, 0] += ox
+                centroid[i, 1] += oy
+                polar[i] = max(0.0, raw[i, 3] - mm * (ox * ox + oy * oy))
+                if rates:
+                    mrate[i] = raw[i, 7]
+                    crate[i, 0] = (raw[i, 8] - raw[i, 7] * ox) / mm
+                    crate[i, 1] = (raw[i, 9] - raw[i, 7] * oy) / mm
+    return mass, centroid, cost, polar, grad, mrate, crate
+
+
+@njit(cache=True)
+def _integrate(points, vertices, offsets, mode, value, table):
+    """mode 0: raw sums (n, 10) of the closed-form uniform moments (density ``value``),
+    f = d^2; mode 1: fan quadrature nodes (2, N) and weights (N,), node block of cell i
+    starting at m * offsets[i]."""
+    n = points.shape[0]
+    raw = np.zeros((n, 10))
+    if mode == 0:
+        nodes = np.empty((2, 0))
+        weights = np.empty(0)
+        for i in range(n):
+            o = offsets[i]
+            k = offsets[i + 1] - o
+            if k < 3:
+                continue
+            px = points[i, 0]
+            py = points[i, 1]
+            a0 = 0.0
+            sx = 0.0
+            sy = 0.0
+            jj = 0.0
+            for a in range(k):
+                b = a + 1 if a + 1 < k else 0
+                x0 = vertices[o + a, 0] - px
+                y0 = vertices[o + a, 1] - py
+                x1 = vertices[o + b, 0] - px
+                y1 = vertices[o + b, 1] - py
+                cr = x0 * y1 - x1 * y0
+                a0 += cr
+                sx += (x0 + x1) * cr
+                sy += (y0 + y1) * cr
+                jj += cr * (x0 * x0 + x0 * x1 + x1 * x1 + y0 * y0 + y0 * y1 + y1 * y1)
+            raw[i, 0] = value * a0 / 2.0
+            raw[i, 1] = value * sx / 6.0
+            raw[i, 2] = value * sy / 6.0
+            raw[i, 3] = value * jj / 12.0
+            raw[i, 4] = raw[i, 3]
+            raw[i, 5] = -2.0 * raw[i, 1]
+            raw[i, 6] = -2.0 * raw[i, 2]
+    else:
+        m = table.shape[0]
+        nn = m * offsets[n]
+        nodes = np.empty((2, nn))
+        weights = np.empty(nn)
+        for i in range(n):
+            o = offsets[i]
+            k = offsets[i + 1] - o
+            px = points[i, 0]
+            py = points[i, 1]
+            for a in range(k):
+                b = a + 1 if a + 1 < k else 0
+                x0 = vertices[o + a, 0] - px
+                y0 = vertices[o + a, 1] - py
+                x1 = vertices[o + b, 0] - px
+                y1 = vertices[o + b, 1] - py
+                area = 0.5 * (x0 * y1 - x1 * y0) if k >= 3 else 0.0
+                base = (o + a) * m
+                for r in range(m):
+                    la = table[r, 0]
+                    lb = table[r, 1]
+                    nodes[0, base + r] = px + la * x0 + lb * x1
+                    nodes[1, base + r] = py + la * y0 + lb * y1
+                    weights[base + r] = area * table[r, 2]
+    return raw, nodes, weights
+
+
+@njit(cache=True)
+def integrate_cells(points, vertices, offsets, mode, value, table):
+    """Entry point of :func:`_integrate` for given flat cells (vertices (V, 2), offsets)."""
+    raw, nodes, weights = _integrate(points, vertices, offsets, mode, value, table)
+    return _finish(points, raw, False), raw, nodes, weights
+
+
+@njit(cache=True)
+def assemble(
+    points,  # (n, 2)
+    cell_x,  # (n, cap)
+    cell_y,
+    cell_lab,
+    cell_cnt,  # (n,)
+    diam,
+    want_mec,
+    want_nbrs,
+    mode,  # 0: closed-form uniform moments; 1: quadrature nodes
+    value,  # uniform density value (mode 0)
+    table,  # (m, 3) fan node table (mode 1)
+):
+    """Flatten the cells and compute what does not need the density.
+
+    Returns vertices (V, 2), offsets (n+1,), neighbour index (E,), neighbour offsets (n+1,),
+    mec centre (n, 2), mec radius (n,), covering radius, the finished integrals (see
+    _finish; meaningful in mode 0 only), and in mode 1 the nodes as a (2, N) array (x row,
+    y row) and their weights (N,)."""
+    n = points.shape[0]
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        offsets[i + 1] = offsets[i] + cell_cnt[i]
+    nv = offsets[n]
+    vertices = np.empty((nv, 2))
+    cover = 0.0
+    etol2 = _sq(1e-10 * diam)
+    nb_cnt = np.zeros(n, dtype=np.int64)
+    nb_tmp = np.empty(offsets[n], dtype=np.int64)  # at most one neighbour per edge
+    for i in range(n):
+        px = points[i, 0]
+        py = points[i, 1]
+        k = cell_cnt[i]
+        o = offsets[i]
+        for a in range(k):
+            vertices[o + a, 0] = cell_x[i, a]
+            vertices[o + a, 1] = cell_y[i, a]
+            d = np.sqrt(_sq(cell_x[i, a] - px) + _sq(cell_y[i, a] - py))
+            if d > cover:
+                cover = d
+        if want_nbrs:
+            c = 0
+            for a in range(k):
+                j = cell_lab[i, a]
+                if j < 0:
+                    continue
+                b = a + 1 if a + 1 < k else 0
+                if _sq(cell_x[i, b] - cell_x[i, a]) + _sq(cell_y[i, b] - cell_y[i, a]) <= etol2:
+                    continue
+                dup = False
+                for e in range(c):
+                    if nb_tmp[o + e] == j:
+                        dup = True
+                if not dup:
+                    nb_tmp[o + c] = j
+                    c += 1
+            # insertion sort by (distance, index)
+            for a in range(1, c):
+                j = nb_tmp[o + a]
+                dj = _sq(points[j, 0] - px) + _sq(points[j, 1] - py)
+                b = a - 1
+                while b >= 0:
+                    jb = nb_tmp[o + b]
+                    db = _sq(points[jb, 0] - px) + _sq(points[jb, 1] - py)
+                    if db > dj or (db == dj and jb > j):
+                        nb_tmp[o + b + 1] = jb
+                        b -= 1
+                    else:
+                        break
+                nb_tmp[o + b + 1] = j
+            nb_cnt[i] = c
+    nb_off = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        nb_off[i + 1] = nb_off[i] + nb_cnt[i]
+    nb_idx = np.empty(nb_off[n], dtype=np.int64)
+    for i in range(n):
+        for e in range(nb_cnt[i]):
+            nb_idx[nb_off[i] + e] = nb_tmp[offsets[i] + e]
+    mec_c = np.empty((n, 2))
+    mec_r = np.zeros(n)
+    for i in range(n):
+        k = cell_cnt[i]
+        if want_mec and k > 0:
+            scale = 0.0
+            for a in range(k):
+                scale = max(
+                    scale, abs(cell_x[i, a] - cell_x[i, 0]), abs(cell_y[i, a] - cell_y[i, 0])
+                )
+            cx, cy, r = _mec_xy(cell_x[i], cell_y[i], k, 1e-12 * scale)
+            mec_c[i, 0] = cx
+            mec_c[i, 1] = cy
+            mec_r[i] = r
+        else:
+            mec_c[i, 0] = points[i, 0]
+            mec_c[i, 1] = points[i, 1]
+    raw, nodes, weights = _integrate(points, vertices, offsets, mode, value, table)
+    fin = _finish(points, raw, False)
+    return vertices, offsets, nb_idx, nb_off, mec_c, mec_r, cover, fin, nodes, weights
+
+
+@njit(cache=True)
+def reduce_nodes(
+    points,  # (n, 2)
+    offsets,  # (n + 1,) vertex offsets; cell i owns nodes m * offsets[i] .. m * offsets[i+1]
+    m,  # nodes per fan triangle
+    nodes,  # (2, N)
+    weights,  # (N,)
+    phi,  # (N,)
+    dphi,  # (N,) or (0,)
+    alpha,  # exponent of f(d) = d^alpha
+):
+    """Integrals from density values on the nodes; returns the tuple of :func:`_finish` and
+    the raw (n, 10) sums per cell: mass, first moment about p (2), polar moment about p,
+    cost, gradient (2), mass rate, rate of the first moment about p (2)."""
+    n = points.shape[0]
+    out = np.zeros((n, 10))
+    rates = dphi.shape[0] > 0
+    for q in range(phi.shape[0]):
+        if not (np.isfinite(phi[q]) and phi[q] >= 0.0):
+            return -1 - q, _finish(points, out, False), out
+        if rates and not np.isfinite(dphi[q]):
+            return -1 - q, _finish(points, out, False), out
+    d2_only = alpha == 2.0
+    half = 0.5 * alpha
+    for i in range(n):
+        px = points[i, 0]
+        py = points[i, 1]
+        s0 = 0.0
+        sx = 0.0
+        sy = 0.0
+        sj = 0.0
+        sc = 0.0
+        gx = 0.0
+        gy = 0.0
+        r0 = 0.0
+        rx = 0.0
+        ry = 0.0
+        for q in range(m * offsets[i], m * offsets[i + 1]):
+            w = weights[q] * phi[q]
+            x = nodes[0, q] - px
+            y = nodes[1, q] - py
+            d2 = x * x + y * y
+            s0 += w
+            sx += w * x
+            sy += w * y
+            sj += w * d2
+            if not d2_only and d2 > 0.0:
+                f = d2 ** (half - 1.0)
+                sc += w * f * d2
+                gx += w * f * x
+                gy += w * f * y
+            if rates:
+                wd = weights[q] * dphi[q]
+                r0 += wd
+                rx += wd * x
+                ry += wd * y
+        out[i, 0] = s0
+        out[i, 1] = sx
+        out[i, 2] = sy
+        out[i, 3] = sj
+        if d2_only:
+            out[i, 4] = sj
+            out[i, 5] = -2.0 * sx
+            out[i, 6] = -2.0 * sy
+        else:
+            out[i, 4] = sc
+            out[i, 5] = -alpha * gx
+            out[i, 6] = -alpha * gy
+        out[i, 7] = r0
+        out[i, 8] = rx
+        out[i, 9] = ry
+    return 0, _finish(points, out, rates), out
