@@ -1,0 +1,318 @@
+"""Train one PPO policy shared by all agents (stable-baselines3) on a coverage scenario.
+
+Every agent of every env copy is one slot of a :class:`~coverage_env.wrappers.sb3.SharedPolicyVecEnv`,
+so one MLP policy acts for the whole team from each agent's local observation.
+
+Usage
+-----
+    python -m training.train_ppo --scenario paper-fig1 --n-agents 8 --total-timesteps 2000000
+    python -m training.train_ppo --help
+
+Writes ``runs/{scenario}__ppo__{seed}__{unix time}/`` holding ``model.zip`` (the SB3 model),
+``config.json`` (these arguments, the env arguments and library versions), ``episodes.csv``
+(one row per finished episode of an env copy: agent-steps so far, mean episode return over
+the copy's agents, final H_V, live agents at the end) and, if ``tensorboard`` is installed,
+SB3's TensorBoard logs. ``python -m training.evaluate --model runs/.../model.zip`` scores it.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import importlib.util
+import json
+import os
+import platform
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from training.cli import parse_args
+
+__all__ = ["Args", "make_env_fn", "env_kwargs_from_args", "train", "main"]
+
+
+@dataclass
+class Args:
+    """Train a parameter-shared PPO policy (stable-baselines3) on a coverage scenario."""
+
+    scenario: str = "paper-fig1"
+    """named scenario of coverage_env (paper-fig1, paper-fig2, paper-fig3, line, uniform, ...)"""
+    n_agents: int = 8
+    """number of agents per env copy"""
+    reward: str = "team"
+    """reward kind of the env: team (-H_V, shared), local (-H_i) or improvement"""
+    max_cycles: int | None = None
+    """episode length in steps (none: the scenario's default)"""
+    env_kwargs: str = "{}"
+    """extra env keyword arguments as a JSON object, e.g. '{"include_mass_centroid": true}'"""
+    n_copies: int = 4
+    """env copies stepped in one VecEnv (slots = n_copies * n_agents)"""
+    total_timesteps: int = 1_000_000
+    """training budget in agent-steps (one slot for one step)"""
+    learning_rate: float = 3e-4
+    """Adam learning rate"""
+    n_steps: int = 256
+    """steps per slot in one rollout (rollout size = n_steps * n_copies * n_agents)"""
+    batch_size: int = 1024
+    """minibatch size in agent-steps"""
+    n_epochs: int = 5
+    """passes over each rollout"""
+    gamma: float = 0.99
+    """discount factor"""
+    gae_lambda: float = 0.95
+    """GAE lambda"""
+    clip_range: float = 0.2
+    """PPO clipping parameter"""
+    ent_coef: float = 0.0
+    """entropy bonus coefficient"""
+    vf_coef: float = 0.5
+    """value loss coefficient"""
+    max_grad_norm: float = 0.5
+    """gradient clipping norm"""
+    log_std_init: float = -0.5
+    """initial log standard deviation of the Gaussian policy"""
+    net_arch: str = "64,64"
+    """hidden layer sizes of policy and value MLPs, comma separated"""
+    normalize_reward: bool = True
+    """scale rewards by a running estimate of the return's std (VecNormalize, obs untouched)"""
+    seed: int = 0
+    """seed of torch, the policy and the env copies (copy c is reset with seed + c)"""
+    torch_threads: int = 1
+    """torch CPU threads"""
+    runs_dir: str = "runs"
+    """parent folder of the run directory"""
+    run_name: str | None = None
+    """run directory name (none: {scenario}__ppo__{seed}__{unix time})"""
+    tensorboard: bool = True
+    """write TensorBoard logs when the tensorboard package is installed"""
+    progress: bool = True
+    """show a tqdm progress bar"""
+    verbose: int = 0
+    """SB3 verbosity (0 quiet, 1 training stats)"""
+
+
+def _check(args: Args) -> None:
+    positive = (
+        "n_agents",
+        "n_copies",
+        "total_timesteps",
+        "n_steps",
+        "batch_size",
+        "n_epochs",
+        "torch_threads",
+    )
+    for name in positive:
+        if getattr(args, name) < 1:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    if args.max_cycles is not None and args.max_cycles < 1:
+        raise ValueError(f"--max-cycles must be >= 1, got {args.max_cycles}")
+    if not (0 < args.gamma <= 1):
+        raise ValueError(f"--gamma must be in (0, 1], got {args.gamma}")
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    _net_arch(args.net_arch)
+    env_kwargs_from_args(args)
+
+
+def _net_arch(text: str) -> list[int]:
+    try:
+        sizes = [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise ValueError(f"--net-arch must be comma-separated ints, got {text!r}") from None
+    if not sizes or min(sizes) < 1:
+        raise ValueError(f"--net-arch must list positive layer sizes, got {text!r}")
+    return sizes
+
+
+def env_kwargs_from_args(args: Any) -> dict[str, Any]:
+    """Keyword arguments of ``voronoi_coverage_v0.parallel_env`` for these arguments."""
+    try:
+        extra = json.loads(args.env_kwargs)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"--env-kwargs is not valid JSON ({e}): {args.env_kwargs!r}") from None
+    if not isinstance(extra, dict):
+        raise ValueError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
+    kwargs: dict[str, Any] = {
+        "scenario": args.scenario,
+        "n_agents": args.n_agents,
+        "reward": args.reward,
+    }
+    if args.max_cycles is not None:
+        kwargs["max_cycles"] = args.max_cycles
+    kwargs.update(extra)
+    return kwargs
+
+
+def make_env_fn(env_kwargs: dict[str, Any]):
+    """A zero-argument constructor of the PettingZoo parallel env with ``env_kwargs``."""
+    from coverage_env import voronoi_coverage_v0
+
+    def make() -> Any:
+        return voronoi_coverage_v0.parallel_env(**env_kwargs)
+
+    return make
+
+
+def _episode_callback(csv_path: Path, venv: Any, total: int, progress: bool):
+    """SB3 callback: one CSV row per finished copy episode, and a tqdm bar."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    copy_slots = [
+        [i for i, (c, _) in enumerate(venv.slot_agents) if c == copy]
+        for copy in range(venv.n_copies)
+    ]
+
+    class EpisodeLogger(BaseCallback):
+        def _on_training_start(self) -> None:
+            self._file = open(csv_path, "w", newline="")  # noqa: SIM115
+            self._writer = csv.writer(self._file)
+            self._writer.writerow(
+                ["agent_steps", "copy", "episode_return", "episode_length", "final_H_V", "n_alive"]
+            )
+            self._returns: list[list[float]] = [[] for _ in copy_slots]
+            self._last: tuple[float, float] | None = None
+            self._bar = None
+            if progress:
+                from tqdm.auto import tqdm
+
+                self._bar = tqdm(total=total, unit="agent-step", smoothing=0.05)
+
+        def _on_step(self) -> bool:
+            infos = self.locals["infos"]
+            dones = self.locals["dones"]
+            for c, slots in enumerate(copy_slots):
+                for i in slots:
+                    ep = infos[i].get("episode")
+                    if ep is not None:
+                        self._returns[c].append(float(ep["r"]))
+                if all(dones[i] for i in slots):
+                    alive = [i for i in slots if "episode" in infos[i]]
+                    h_v = float("nan")
+                    for i in alive:
+                        if "H_V" in infos[i]:
+                            h_v = float(infos[i]["H_V"])
+                            break
+                    rets = self._returns[c]
+                    ret = float(np.mean(rets)) if rets else float("nan")
+                    length = max((int(infos[i]["episode"]["l"]) for i in alive), default=0)
+                    self._writer.writerow(
+                        [self.num_timesteps, c, f"{ret:.6g}", length, f"{h_v:.6g}", len(alive)]
+                    )
+                    self._returns[c] = []
+                    self._last = (ret, h_v)
+            if self._bar is not None:
+                self._bar.update(self.training_env.num_envs)
+                if self._last is not None:
+                    self._bar.set_postfix(ret=f"{self._last[0]:.2f}", H_V=f"{self._last[1]:.4g}")
+            return True
+
+        def _on_training_end(self) -> None:
+            self._file.close()
+            if self._bar is not None:
+                self._bar.close()
+
+    return EpisodeLogger()
+
+
+def train(args: Args) -> Path:
+    """Train with ``args``; return the run directory (holds model.zip and config.json)."""
+    _check(args)
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from coverage_env.wrappers.sb3 import SharedPolicyVecEnv
+
+    torch.set_num_threads(args.torch_threads)
+    env_kwargs = env_kwargs_from_args(args)
+    run_name = args.run_name or f"{args.scenario}__ppo__{args.seed}__{int(time.time())}"
+    run_dir = Path(args.runs_dir) / run_name
+    run_dir.mkdir(parents=True, exist_ok=True)
+
+    venv = SharedPolicyVecEnv([make_env_fn(env_kwargs)] * args.n_copies)
+    train_env: Any = venv
+    if args.normalize_reward:
+        train_env = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=args.gamma)
+
+    tb_dir = None
+    if args.tensorboard and importlib.util.find_spec("tensorboard") is not None:
+        tb_dir = str(run_dir / "tb")
+    rollout = args.n_steps * venv.num_envs
+    batch_size = min(args.batch_size, rollout)
+    model = PPO(
+        "MlpPolicy",
+        train_env,
+        learning_rate=args.learning_rate,
+        n_steps=args.n_steps,
+        batch_size=batch_size,
+        n_epochs=args.n_epochs,
+        gamma=args.gamma,
+        gae_lambda=args.gae_lambda,
+        clip_range=args.clip_range,
+        ent_coef=args.ent_coef,
+        vf_coef=args.vf_coef,
+        max_grad_norm=args.max_grad_norm,
+        policy_kwargs={"net_arch": _net_arch(args.net_arch), "log_std_init": args.log_std_init},
+        tensorboard_log=tb_dir,
+        seed=args.seed,
+        device="cpu",
+        verbose=args.verbose,
+    )
+    config = {
+        "args": dataclasses.asdict(args),
+        "env_kwargs": env_kwargs,
+        "algorithm": "PPO",
+        "n_slots": venv.num_envs,
+        "rollout_agent_steps": rollout,
+        "command": " ".join([os.path.basename(sys.executable), "-m", "training.train_ppo"]),
+        "argv": sys.argv[1:],
+        "versions": _versions(),
+    }
+    (run_dir / "config.json").write_text(json.dumps(config, indent=2, default=str))
+    callback = _episode_callback(
+        run_dir / "episodes.csv", venv, args.total_timesteps, args.progress
+    )
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=args.total_timesteps, callback=callback, tb_log_name="ppo")
+    wall = time.perf_counter() - t0
+    model.save(run_dir / "model.zip")
+    config["wall_time_s"] = round(wall, 1)
+    config["agent_steps"] = int(model.num_timesteps)
+    config["agent_steps_per_s"] = round(model.num_timesteps / wall, 1)
+    config["dead_slot_fraction"] = venv.dead_fraction
+    (run_dir / "config.json").write_text(json.dumps(config, indent=2, default=str))
+    train_env.close()
+    return run_dir
+
+
+def _versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for mod in ("numpy", "torch", "stable_baselines3", "gymnasium", "pettingzoo"):
+        try:
+            out[mod] = __import__(mod).__version__
+        except Exception:  # pragma: no cover - informational only
+            out[mod] = "?"
+    return out
+
+
+def main(argv: list[str] | None = None) -> Path:
+    args = parse_args(Args, argv)
+    try:
+        run_dir = train(args)
+    except ValueError as e:
+        raise SystemExit(f"error: {e}") from None
+    cfg = json.loads((run_dir / "config.json").read_text())
+    print(
+        f"saved {run_dir / 'model.zip'}  ({cfg['agent_steps']} agent-steps in "
+        f"{cfg['wall_time_s']} s, {cfg['agent_steps_per_s']} agent-steps/s)"
+    )
+    return run_dir
+
+
+if __name__ == "__main__":
+    main()
