@@ -15,6 +15,7 @@ from baselines.controllers import (
     make_controller,
 )
 from baselines.optimal import OptimalResult, clear_cache, lloyd_fixed_point, optimal_cost
+from baselines.rollout import Rollout, rollout
 
 __all__ = [
     "CONTROLLERS",
@@ -24,6 +25,7 @@ __all__ = [
     "OptimalResult",
     "PCenter",
     "RandomController",
+    "Rollout",
     "SecondOrderPD",
     "Tracking",
     "Unicycle",
@@ -32,4 +34,5 @@ __all__ = [
     "lloyd_fixed_point",
     "make_controller",
     "optimal_cost",
+    "rollout",
 ]

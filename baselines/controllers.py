@@ -221,13 +221,18 @@ class SecondOrderPD(Controller):
     Parameters
     ----------
     k_prop, k_deriv : float
-        Positive gains. ``k_prop`` multiplies the mass M, so it scales with 1 / total mass.
+        Positive gains. The spring term is mass-weighted (stiffness 2 k_prop M_i), so the
+        useful ``k_prop`` scales with 1 / (mass per cell). The defaults suit the built-in
+        scenarios' scale (paper-fig1: total mass about 0.6; with n = 8 the stiffness is about
+        150 near the peak and about 1 in the low-density corner where the agents start);
+        with much smaller gains agents that overshoot into cells of negligible mass there
+        barely feel the spring and the damping stops them.
     """
 
     name = "pd"
     supported_dynamics = ("double_integrator",)
 
-    def __init__(self, k_prop: float = 1.0, k_deriv: float = 2.0) -> None:
+    def __init__(self, k_prop: float = 500.0, k_deriv: float = 4.0) -> None:
         self.k_prop = _positive("k_prop", k_prop)
         self.k_deriv = _positive("k_deriv", k_deriv)
 

@@ -1,0 +1,190 @@
+"""Matplotlib drawing of partitions and trajectories in the style of the paper's figures.
+
+Each of the paper's Figures 1-4 has three panels: the initial configuration and its
+Voronoi partition, the trajectories of the gradient flow, and the final configuration and
+partition. :func:`three_panel_figure` draws exactly that from a :class:`~baselines.Rollout`
+(or plain arrays); the density is shaded in light grey behind the cells.
+
+matplotlib is imported lazily and always with the non-interactive Agg backend.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coverage_env.densities import Density, as_density
+from coverage_env.domain import ConvexPolygon
+
+__all__ = [
+    "import_pyplot",
+    "draw_density",
+    "draw_partition",
+    "draw_trajectories",
+    "three_panel_figure",
+]
+
+_F = NDArray[np.float64]
+
+
+def import_pyplot() -> Any:
+    """``matplotlib.pyplot`` on the Agg backend (error message names the extra to install)."""
+    try:
+        import matplotlib
+    except ImportError as e:  # pragma: no cover - depends on the installation
+        raise ImportError("plotting needs matplotlib: pip install 'coverage-env[render]'") from e
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _outline(ax: Any, verts: _F, **kw: Any) -> None:
+    v = np.vstack([verts, verts[:1]])
+    ax.plot(v[:, 0], v[:, 1], **kw)
+
+
+def draw_density(
+    ax: Any, domain: ConvexPolygon, density: Density | None, t: float = 0.0, *, res: int = 240
+) -> None:
+    """Shade phi(., t) over Q in light grey (darker = more density), masked to Q."""
+    density = as_density(density)
+    xmin, ymin, xmax, ymax = domain.bounds
+    xs = np.linspace(xmin, xmax, res)
+    ys = np.linspace(ymin, ymax, res)
+    gx, gy = np.meshgrid(xs, ys)
+    q = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    z = np.asarray(density(q, t), dtype=np.float64).reshape(res, res)
+    inside = domain.contains(q, tol=0.0).reshape(res, res)
+    top = float(z[inside].max()) if inside.any() else 1.0
+    z = np.where(inside, z / (top if top > 0 else 1.0), np.nan)
+    ax.imshow(
+        z,
+        origin="lower",
+        extent=(xmin, xmax, ymin, ymax),
+        cmap="Greys",
+        vmin=0.0,
+        vmax=2.2,  # keep the darkest shade a light grey so cells stay readable
+        interpolation="bilinear",
+        zorder=0,
+    )
+
+
+def draw_partition(
+    ax: Any,
+    domain: ConvexPolygon,
+    points: _F,
+    density: Density | None = None,
+    t: float = 0.0,
+    *,
+    show_centroids: bool = False,
+    marker: str = "o",
+    color: str = "black",
+) -> None:
+    """Draw the bounded Voronoi cells of ``points`` (n, 2) and the generators."""
+    from coverage_env.geometry import partition
+
+    part = partition(points, domain, density, t, compute_mec=False, compute_rates=False)
+    for cell in part.cells:
+        if cell.shape[0] >= 3:
+            _outline(ax, cell, color="0.25", lw=0.7, zorder=2)
+    _outline(ax, domain.vertices, color="black", lw=1.6, zorder=3)
+    ax.plot(points[:, 0], points[:, 1], marker, color=color, ms=4, zorder=5, ls="none")
+    if show_centroids:
+        ax.plot(part.centroid[:, 0], part.centroid[:, 1], "x", color="tab:red", ms=4, zorder=4)
+
+
+def draw_trajectories(
+    ax: Any,
+    positions: _F,
+    alive: NDArray[np.bool_] | None = None,
+    *,
+    color: str = "tab:blue",
+) -> None:
+    """Draw the paths of ``positions`` (T + 1, n, 2): start as a hollow circle, end as a dot.
+    ``alive`` (T + 1, n) limits each path to the steps where the agent was alive."""
+    n = positions.shape[1]
+    for i in range(n):
+        path = positions[:, i]
+        if alive is not None:
+            path = path[alive[:, i]]
+        if path.shape[0] == 0:
+            continue
+        ax.plot(path[:, 0], path[:, 1], "-", color=color, lw=1.0, zorder=3)
+        ax.plot(path[0, 0], path[0, 1], "o", mfc="white", mec="black", ms=4, zorder=5)
+        ax.plot(path[-1, 0], path[-1, 1], "o", color="black", ms=4, zorder=6)
+
+
+def _frame(ax: Any, domain: ConvexPolygon) -> None:
+    xmin, ymin, xmax, ymax = domain.bounds
+    pad = 0.04 * domain.diameter
+    ax.set_xlim(xmin - pad, xmax + pad)
+    ax.set_ylim(ymin - pad, ymax + pad)
+    ax.set_aspect("equal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+    for s in ax.spines.values():
+        s.set_visible(False)
+
+
+def three_panel_figure(
+    domain: ConvexPolygon,
+    density: Density | None,
+    positions: _F,
+    *,
+    times: Sequence[float] | None = None,
+    alive: NDArray[np.bool_] | None = None,
+    title: str = "",
+    caption: str = "",
+    marks: _F | None = None,
+    path_marks: _F | None = None,
+    shade_time: float | None = None,
+) -> Any:
+    """The paper's three-panel figure: initial partition, trajectories, final partition.
+
+    Parameters
+    ----------
+    positions : (T + 1, n, 2) agent positions over time.
+    times : (T + 1,) times (densities are drawn at the first / last time in the outer
+        panels, at ``shade_time`` or the last time in the middle one).
+    alive : (T + 1, n) mask of live agents.
+    marks : (m, 2) points drawn as grey dots (e.g. the centre of a Gaussian).
+    path_marks : (k, 2) a curve drawn dashed in the middle panel (e.g. a target path).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    plt = import_pyplot()
+    t0 = 0.0 if times is None else float(times[0])
+    t1 = 0.0 if times is None else float(times[-1])
+    fig, axes = plt.subplots(1, 3, figsize=(11.5, 4.0))
+    first_alive = slice(None) if alive is None else alive[0]
+    last_alive = slice(None) if alive is None else alive[-1]
+    panels = [
+        ("initial configuration", t0, positions[0][first_alive]),
+        ("gradient flow", t1 if shade_time is None else shade_time, None),
+        ("final configuration", t1, positions[-1][last_alive]),
+    ]
+    for ax, (name, t, pts) in zip(axes, panels):
+        draw_density(ax, domain, density, t)
+        if pts is not None:
+            draw_partition(ax, domain, pts, density, t)
+        else:
+            _outline(ax, domain.vertices, color="black", lw=1.6, zorder=3)
+            draw_trajectories(ax, positions, alive)
+            if path_marks is not None:
+                ax.plot(path_marks[:, 0], path_marks[:, 1], "--", color="0.45", lw=1.0, zorder=2)
+        if marks is not None:
+            ax.plot(marks[:, 0], marks[:, 1], "o", color="0.55", ms=7, zorder=4)
+        _frame(ax, domain)
+        ax.set_title(name, fontsize=10)
+    if title:
+        fig.suptitle(title, fontsize=12)
+    if caption:
+        fig.text(0.5, 0.02, caption, ha="center", va="bottom", fontsize=8.5, wrap=True)
+    fig.tight_layout(rect=(0, 0.07 if caption else 0, 1, 0.94 if title else 1))
+    return fig
