@@ -127,15 +127,21 @@ def saturate_norm(u: _F, limit: float = 1.0) -> _F:
     return u * scale[..., None]
 
 
+def _kernels():
+    from coverage_env import _env_kernels
+
+    return _env_kernels
+
+
 def project_onto_domain(domain: ConvexPolygon, positions: _F) -> tuple[_F, NDArray[np.bool_]]:
-    """Project positions (..., n, 2) onto Q. Returns the projected positions and a mask
-    (..., n) of the rows that moved."""
-    flat = positions.reshape(-1, 2)
-    inside = domain.contains(flat, tol=0.0)
-    if inside.all():
-        return positions, np.zeros(positions.shape[:-1], dtype=bool)
-    proj = domain.project(flat).reshape(positions.shape)
-    return proj, ~inside.reshape(positions.shape[:-1])
+    """Project positions (..., n, 2) onto Q. Returns the projected positions (a new array)
+    and a mask (..., n) of the rows that moved."""
+    flat = np.array(positions, dtype=np.float64).reshape(-1, 2)
+    moved = np.empty(flat.shape[0], dtype=np.bool_)
+    _kernels().project_points(
+        flat, domain.edge_normals, domain.edge_offsets, domain.vertices, moved
+    )
+    return flat.reshape(positions.shape), moved.reshape(positions.shape[:-1])
 
 
 def separate_coincident(new: _F, old: _F, min_separation: float) -> NDArray[np.bool_]:
@@ -158,19 +164,15 @@ def separate_coincident(new: _F, old: _F, min_separation: float) -> NDArray[np.b
     held = np.zeros(n, dtype=bool)
     if n < 2:
         return held
-    thr2 = min_separation * min_separation
-    for _ in range(n):
-        if n <= 256:
-            d = new[:, None, :] - new[None, :, :]
-            d2 = d[..., 0] ** 2 + d[..., 1] ** 2
-            np.fill_diagonal(d2, np.inf)
-            close = (d2 < thr2).any(axis=1)
-        else:
-            from scipy.spatial import cKDTree
+    if n <= 256:
+        _kernels().separate(new, np.ascontiguousarray(old), min_separation**2, held)
+        return held
+    from scipy.spatial import cKDTree
 
-            pairs = cKDTree(new).query_pairs(min_separation, output_type="ndarray")
-            close = np.zeros(n, dtype=bool)
-            close[pairs.ravel()] = True
+    for _ in range(n):
+        pairs = cKDTree(new).query_pairs(min_separation, output_type="ndarray")
+        close = np.zeros(n, dtype=bool)
+        close[pairs.ravel()] = True
         close &= ~held
         if not close.any():
             break
@@ -203,6 +205,8 @@ class Dynamics:
         """One step of the unconstrained law (no projection)."""
         raise NotImplementedError
 
+    _kind: int = -1  # index of the fused compiled step (see coverage_env._env_kernels)
+
     def step(
         self,
         state: AgentState,
@@ -212,20 +216,60 @@ class Dynamics:
         min_separation: float = 0.0,
     ) -> AgentState:
         """Advance ``state`` by one step of length ``dt`` under ``actions`` (..., n, 2), then
-        project onto ``domain``. With ``min_separation > 0`` (single env only, positions
-        (n, 2)), agents that would coincide stay put (:func:`separate_coincident`)."""
+        project onto ``domain``. With ``min_separation > 0``, agents that would end closer
+        than that to another agent of the same env stay put (:func:`separate_coincident`,
+        applied to each env of a batch).
+
+        The three built-in models run one fused compiled pass (identical to
+        :meth:`step_numpy`, which subclasses may override instead)."""
+        if self._kind < 0:
+            nxt = self.step_numpy(state, actions, dt, domain)
+        else:
+            shape = state.positions.shape
+            p = np.ascontiguousarray(state.positions, dtype=np.float64).reshape(-1, 2)
+            out_p = np.empty_like(p)
+            out_v = np.empty_like(p)
+            out_h = np.empty(p.shape[0])
+            _kernels().advance_points(
+                self._kind,
+                p,
+                np.ascontiguousarray(state.velocities, dtype=np.float64).reshape(-1, 2),
+                np.ascontiguousarray(state.headings, dtype=np.float64).reshape(-1),
+                np.ascontiguousarray(actions, dtype=np.float64).reshape(-1, 2),
+                float(dt),
+                float(self.action_scale[0]),
+                float(self.action_scale[1]),
+                float(self.max_speed),
+                domain.edge_normals,
+                domain.edge_offsets,
+                domain.vertices,
+                out_p,
+                out_v,
+                out_h,
+            )
+            nxt = AgentState(out_p.reshape(shape), out_v.reshape(shape), out_h.reshape(shape[:-1]))
+        if min_separation > 0 and nxt.positions.shape[-2] > 1:
+            p = nxt.positions
+            n = p.shape[-2]
+            pb, ob = p.reshape(-1, n, 2), state.positions.reshape(-1, n, 2)
+            held = np.zeros(pb.shape[:2], dtype=bool)
+            for b in range(pb.shape[0]):
+                held[b] = separate_coincident(pb[b], ob[b], min_separation)
+            if held.any():
+                v = nxt.velocities.reshape(-1, n, 2)
+                v[held] = 0.0
+        return nxt
+
+    def step_numpy(
+        self, state: AgentState, actions: _F, dt: float, domain: ConvexPolygon
+    ) -> AgentState:
+        """The step in plain numpy: :meth:`command`, :meth:`integrate`, projection onto Q
+        (no separation rule)."""
         nxt = self.integrate(state, self.command(actions), dt)
         p, moved = project_onto_domain(domain, nxt.positions)
         v = nxt.velocities
         if moved.any():
             v = self._wall(nxt.positions, p, v, moved)
-        if min_separation > 0 and p.ndim == 2:
-            if p is nxt.positions:
-                p = p.copy()
-            held = separate_coincident(p, state.positions, min_separation)
-            if held.any():
-                v = v.copy()
-                v[held] = 0.0
         return self._finish(state, AgentState(p, v, nxt.headings), dt)
 
     def _wall(self, unprojected: _F, projected: _F, v: _F, moved: NDArray[np.bool_]) -> _F:
@@ -244,6 +288,7 @@ class SingleIntegrator(Dynamics):
     """p <- p + dt u with ``||u|| <= max_speed`` (the paper's Section 4 model)."""
 
     name = "single_integrator"
+    _kind = 0
 
     def __init__(self, max_speed: float = 1.0) -> None:
         self.max_speed = _positive("max_speed", max_speed)
@@ -261,6 +306,7 @@ class DoubleIntegrator(Dynamics):
     p <- p + dt v; the outward velocity component is zeroed at the boundary of Q."""
 
     name = "double_integrator"
+    _kind = 1
 
     def __init__(self, max_speed: float = 1.0, max_accel: float | None = None) -> None:
         self.max_speed = _positive("max_speed", max_speed)
@@ -293,6 +339,7 @@ class Unicycle(Dynamics):
     ``|omega| <= max_turn_rate``."""
 
     name = "unicycle"
+    _kind = 2
 
     def __init__(self, max_speed: float = 1.0, max_turn_rate: float = np.pi) -> None:
         self.max_speed = _positive("max_speed", max_speed)

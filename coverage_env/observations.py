@@ -36,11 +36,12 @@ flat vector apart; ``observation="dict"`` returns the same blocks as a ``Dict`` 
 A cell with more than ``Vmax`` vertices keeps ``Vmax`` of them, evenly spaced along its
 boundary (a coarser outline; all mask entries 1). More than ``Nmax`` neighbours: the nearest
 ``Nmax`` are kept. Under limited sensing (radius R_i) the cell is W(p_i, R_i) of eq. (5) and
-the neighbours are the Voronoi neighbours within R_i.
+the neighbours are the sensed ones: agents within R_i whose bisector bounds W(p_i, R_i).
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,6 +58,7 @@ __all__ = [
     "flat_observation_space",
     "dict_observation_space",
     "build_observations",
+    "build_observations_numpy",
     "split_observations",
     "density_scale",
     "patch_offsets",
@@ -64,6 +66,9 @@ __all__ = [
 
 _F = NDArray[np.float64]
 _I = NDArray[np.int64]
+_EMPTY = np.zeros(0)
+_EMPTY2 = np.zeros((0, 2))
+_EMPTY_B = np.zeros(0, dtype=np.bool_)
 
 
 def _int_at_least(name: str, value: object, lo: int) -> int:
@@ -265,6 +270,30 @@ def _to_frame(vec: _F, cos: _F | None, sin: _F | None) -> _F:
     return np.stack([c * x + s * y, c * y - s * x], axis=-1)
 
 
+def _kernels():
+    from coverage_env import _env_kernels
+
+    return _env_kernels
+
+
+@functools.lru_cache(maxsize=64)
+def _layout_array(cfg: ObservationConfig) -> _I:
+    lay = observation_layout(cfg)
+    names = (
+        "position", "velocity", "cell", "cell_mask", "neighbors", "neighbor_mask",
+        "density_patch", "mass", "centroid",
+    )  # fmt: skip
+    a = [lay[k].start if k in lay else -1 for k in names]
+    return np.array(a + [cfg.max_vertices, cfg.max_neighbors, cfg.patch_size**2], dtype=np.int64)
+
+
+@functools.lru_cache(maxsize=64)
+def _flags(cfg: ObservationConfig, use_radii: bool) -> _I:
+    return np.array(
+        [cfg.has_velocity, cfg.rotates, use_radii, cfg.include_mass_centroid], dtype=np.int64
+    )
+
+
 def build_observations(
     inp: ObservationInputs,
     cfg: ObservationConfig,
@@ -278,8 +307,70 @@ def build_observations(
     """Flat observations (m, observation_size(cfg)) float32 of all m agents at once.
 
     ``offsets_grid`` is :func:`patch_offsets` (pass it to avoid recomputing it each step);
-    ``density`` is evaluated once on all m k^2 patch points.
+    ``density`` is evaluated once on all m k^2 patch points; everything else runs in one
+    compiled pass.
     """
+    k = _kernels()
+    p = np.ascontiguousarray(inp.positions, dtype=np.float64)
+    m = p.shape[0]
+    out = np.empty((m, observation_size(cfg)), dtype=np.float32)
+    if cfg.rotates:
+        cos, sin = np.cos(inp.headings), np.sin(inp.headings)
+    else:
+        cos = sin = _EMPTY
+    kk = cfg.patch_size * cfg.patch_size
+    if kk > 0:
+        g = patch_offsets(cfg, domain.diameter) if offsets_grid is None else offsets_grid
+        q = np.empty((m * kk, 2))
+        inside = np.empty(m * kk, dtype=np.bool_)
+        tol = 1e-12 * max(1.0, domain.diameter)
+        k.patch_points(
+            p, cos, sin, cfg.rotates, g, domain.edge_normals, domain.edge_offsets, tol, q, inside
+        )
+        vals = np.asarray(density(q, inp.t), dtype=np.float64)
+    else:
+        vals, inside = _EMPTY, _EMPTY_B
+    flags = _flags(cfg, inp.sensing_radii is not None)
+    if cfg.include_mass_centroid and (inp.mass is None or inp.centroid is None):
+        raise ValueError("include_mass_centroid needs mass and centroid inputs")
+    k.fill_observations(
+        out,
+        _layout_array(cfg),
+        p,
+        np.ascontiguousarray(inp.velocities, dtype=np.float64),
+        cos,
+        sin,
+        flags,
+        np.ascontiguousarray(inp.cell_vertices, dtype=np.float64),
+        np.ascontiguousarray(inp.cell_offsets, dtype=np.int64),
+        np.ascontiguousarray(inp.neighbor_index, dtype=np.int64),
+        np.ascontiguousarray(inp.neighbor_offsets, dtype=np.int64),
+        _EMPTY if inp.sensing_radii is None else np.asarray(inp.sensing_radii, dtype=np.float64),
+        _EMPTY if inp.mass is None else np.asarray(inp.mass, dtype=np.float64),
+        _EMPTY2 if inp.centroid is None else np.asarray(inp.centroid, dtype=np.float64),
+        vals,
+        inside,
+        domain.centroid,
+        1.0 / domain.diameter,
+        1.0 / max_speed,
+        1.0 / phi_scale,
+        float(inp.total_mass),
+    )
+    return out
+
+
+def build_observations_numpy(
+    inp: ObservationInputs,
+    cfg: ObservationConfig,
+    domain: ConvexPolygon,
+    density,
+    *,
+    max_speed: float = 1.0,
+    phi_scale: float = 1.0,
+    offsets_grid: _F | None = None,
+) -> NDArray[np.float32]:
+    """Plain numpy twin of :func:`build_observations` (same arguments and result; slower,
+    kept as its test oracle)."""
     p = inp.positions
     m = p.shape[0]
     inv_d = 1.0 / domain.diameter

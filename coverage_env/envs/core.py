@@ -54,6 +54,7 @@ __all__ = [
 
 _F = NDArray[np.float64]
 _I = NDArray[np.int64]
+_NO_ROWS = np.zeros(0, dtype=np.intp)
 
 
 def check_sensing_radius(radius: object) -> float | str | None:
@@ -144,18 +145,24 @@ class SensedCells:
     Attributes
     ----------
     vertices : (V, 2); offsets : (m + 1,); radii : (m,) R_i used.
+    neighbor_index, neighbor_offsets : (E,), (m + 1,) the sensed neighbours (agents within
+        R_i whose bisector bounds W by an edge), nearest first.
     mass, centroid : (m,), (m, 2) integrals over W (None until computed).
     """
 
     vertices: _F
     offsets: _I
     radii: _F
+    neighbor_index: _I
+    neighbor_offsets: _I
     mass: _F | None = None
     centroid: _F | None = None
 
 
 def check_actions(actions: _F) -> NDArray[np.intp]:
     """Row indices of actions (m, 2) that are not finite (empty when all are)."""
+    if np.isfinite(actions).all():
+        return _NO_ROWS
     return np.flatnonzero(~np.isfinite(actions).all(axis=1))
 
 
@@ -194,11 +201,15 @@ def sense(
     mass and centroid of each sensed cell."""
     if cfg.sensing_radius is None:
         return None
-    v, o, r = geometry.sensed_cells(positions, cfg.domain, cfg.sensing_radius)
-    if not integrals:
-        return SensedCells(v, np.asarray(o, dtype=np.int64), np.asarray(r, dtype=np.float64))
-    mass, cen, _, _, _ = geometry.cell_integrals(v, o, positions, cfg.density, t, cfg.subdivisions)
-    return SensedCells(v, np.asarray(o, dtype=np.int64), np.asarray(r, dtype=np.float64), mass, cen)
+    v, o, r, ni, no = geometry.sensed_cells(
+        positions, cfg.domain, cfg.sensing_radius, return_neighbors=True
+    )
+    mass = cen = None
+    if integrals:
+        mass, cen, _, _, _ = geometry.cell_integrals(
+            v, o, positions, cfg.density, t, cfg.subdivisions
+        )
+    return SensedCells(v, o, np.asarray(r, dtype=np.float64), ni, no, mass, cen)
 
 
 def observe(
@@ -211,9 +222,11 @@ def observe(
     """Observations (m, D) float32 of the m agents (layout in :mod:`coverage_env.observations`)."""
     if sensed is None:
         verts, offs, radii = part.vertices, part.offsets, None
+        nbi, nbo = part.neighbor_index, part.neighbor_offsets
         mass, cen = part.mass, part.centroid
     else:
         verts, offs, radii = sensed.vertices, sensed.offsets, sensed.radii
+        nbi, nbo = sensed.neighbor_index, sensed.neighbor_offsets
         mass, cen = sensed.mass, sensed.centroid
     inp = ObservationInputs(
         positions=state.positions,
@@ -221,8 +234,8 @@ def observe(
         headings=state.headings,
         cell_vertices=verts,
         cell_offsets=offs,
-        neighbor_index=part.neighbor_index,
-        neighbor_offsets=part.neighbor_offsets,
+        neighbor_index=nbi,
+        neighbor_offsets=nbo,
         sensing_radii=radii,
         mass=mass,
         centroid=cen,

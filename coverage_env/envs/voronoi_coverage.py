@@ -706,12 +706,14 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         if cfg.sensing_radius is None:
             part = core.evaluate(cfg, s.positions, t, compute_mec=True, compute_rates=rates)
             verts, offs = part.vertices, part.offsets
+            nbi, nbo = part.neighbor_index, part.neighbor_offsets
             mass, cen, mr, cr = part.mass, part.centroid, part.mass_rate, part.centroid_rate
             mec_c, mec_r = part.mec_center, part.mec_radius
             radii = np.full(m, np.inf)
         else:
             sensed = core.sense(cfg, s.positions, t)
             verts, offs, radii = sensed.vertices, sensed.offsets, sensed.radii
+            nbi, nbo = sensed.neighbor_index, sensed.neighbor_offsets
             mass, cen, _, mr, cr = geometry.cell_integrals(
                 verts, offs, s.positions, cfg.density, t, cfg.subdivisions
             )
@@ -723,14 +725,10 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
                 if cell.shape[0]:
                     c, r = geometry.minimum_enclosing_circle(cell)
                     mec_c[i], mec_r[i] = c, r
-        true = self._part
         views = {}
         scale = cfg.dynamics.action_scale
         for i, a in enumerate(self.agents):
-            nb = true.neighbor_index[true.neighbor_offsets[i] : true.neighbor_offsets[i + 1]]
-            rel = s.positions[nb] - s.positions[i]
-            if np.isfinite(radii[i]):
-                rel = rel[np.einsum("ij,ij->i", rel, rel) <= radii[i] ** 2]
+            rel = s.positions[nbi[nbo[i] : nbo[i + 1]]] - s.positions[i]
             views[a] = AgentView(
                 agent=a,
                 position=s.positions[i].copy(),

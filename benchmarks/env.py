@@ -1,0 +1,106 @@
+"""Time ``env.step`` of the coverage env with random actions.
+
+Run ``python -m benchmarks.env`` (``--scenario``, ``--steps``, ``--n`` to change the case).
+Prints a table of microseconds per step (median of repeats) for n = 8, 16, 32 on
+``paper-fig1``, split into the array core (dynamics + partition + observations + rewards,
+what a batched env pays) and the PettingZoo dict overhead, plus the AEC and centralized
+envs for reference. The target is <= 100 us per parallel step at n = 16.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+os.environ.setdefault("NUMBA_CACHE_DIR", "/tmp/numba_cache")
+
+
+def _time_parallel(env, steps: int, rng: np.random.Generator) -> float:
+    env.reset(seed=0)
+    acts = rng.uniform(-1, 1, size=(steps, len(env.possible_agents), 2)).astype(np.float32)
+    names = env.possible_agents
+    t0 = time.perf_counter()
+    for k in range(steps):
+        if not env.agents:
+            env.reset()
+        env.step(dict(zip(names, acts[k])))
+    return (time.perf_counter() - t0) / steps * 1e6
+
+
+def _time_core(env, steps: int, rng: np.random.Generator) -> float:
+    from coverage_env.envs import core
+
+    env.reset(seed=0)
+    cfg = env.config
+    state = env._state
+    acts = rng.uniform(-1, 1, size=(steps, state.positions.shape[0], 2))
+    prev = None
+    t0 = time.perf_counter()
+    for k in range(steps):
+        core.check_actions(acts[k])
+        state = core.advance(cfg, state, acts[k])
+        part = core.evaluate(cfg, state.positions, k * cfg.dt)
+        core.observe(cfg, state, part, None, k * cfg.dt)
+        core.rewards(cfg, part, prev)
+        prev = part.cost
+    return (time.perf_counter() - t0) / steps * 1e6
+
+
+def _time_aec(mod, n: int, scenario: str, steps: int) -> float:
+    env = mod.env(scenario=scenario, n_agents=n, max_cycles=10**9)
+    env.reset(seed=0)
+    count = 0
+    t0 = time.perf_counter()
+    for agent in env.agent_iter(steps * n):
+        env.step(env.action_space(agent).sample())
+        count += 1
+    return (time.perf_counter() - t0) / (count / n) * 1e6
+
+
+def _time_centralized(n: int, scenario: str, steps: int) -> float:
+    from coverage_env.centralized import CoverageCentralizedEnv
+
+    env = CoverageCentralizedEnv(scenario=scenario, n_agents=n, max_cycles=10**9)
+    env.reset(seed=0)
+    a = env.action_space.sample()
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        env.step(a)
+    return (time.perf_counter() - t0) / steps * 1e6
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="paper-fig1")
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--n", type=int, nargs="+", default=[8, 16, 32])
+    args = ap.parse_args(argv)
+
+    from coverage_env import geometry, voronoi_coverage_v0
+
+    geometry.warmup()
+    rng = np.random.default_rng(0)
+    print(
+        f"env.step, scenario={args.scenario}, random actions, median of {args.repeats} x "
+        f"{args.steps} steps (us per step)"
+    )
+    head = ("n", "parallel step", "array core", "dict overhead", "AEC (per cycle)", "centralized")
+    print("| " + " | ".join(head) + " |")
+    print("|" + "---|" * len(head))
+    for n in args.n:
+        env = voronoi_coverage_v0.parallel_env(scenario=args.scenario, n_agents=n, max_cycles=10**9)
+        _time_parallel(env, 50, rng)  # warm caches
+        par = np.median([_time_parallel(env, args.steps, rng) for _ in range(args.repeats)])
+        cor = np.median([_time_core(env, args.steps, rng) for _ in range(args.repeats)])
+        short = max(50, args.steps // 4)
+        aec = np.median([_time_aec(voronoi_coverage_v0, n, args.scenario, short) for _ in range(3)])
+        cen = np.median([_time_centralized(n, args.scenario, short) for _ in range(3)])
+        print(f"| {n} | {par:.1f} | {cor:.1f} | {par - cor:.1f} | {aec:.1f} | {cen:.1f} |")
+
+
+if __name__ == "__main__":
+    main()

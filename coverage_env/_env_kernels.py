@@ -1,0 +1,334 @@
+"""Compiled kernels of the env's hot path (numba, cached on disk, compiled on first use).
+
+- :func:`project_points`: nearest point of a convex polygon, in place;
+- :func:`separate`: hold back agents that would coincide;
+- :func:`patch_points`: the density patch's sample points and their inside-Q mask;
+- :func:`fill_observations`: every observation block of every agent in one pass.
+
+:mod:`coverage_env.dynamics` and :mod:`coverage_env.observations` import this module on
+first use only, so importing ``coverage_env`` stays cheap. Each kernel has a plain numpy
+twin in those modules' tests.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def project_points(pts, normals, offsets, verts, moved):
+    """Project the rows of ``pts`` (N, 2) onto the convex polygon (CCW ``verts`` (k, 2),
+    outward ``normals`` (k, 2), ``offsets`` (k,)) in place; ``moved`` (N,) bool is set for
+    rows outside the polygon. Returns the number of moved rows."""
+    n = pts.shape[0]
+    k = verts.shape[0]
+    count = 0
+    for i in range(n):
+        x = pts[i, 0]
+        y = pts[i, 1]
+        out = False
+        for e in range(k):
+            if normals[e, 0] * x + normals[e, 1] * y - offsets[e] > 0.0:
+                out = True
+                break
+        moved[i] = out
+        if not out:
+            continue
+        count += 1
+        best = np.inf
+        bx = x
+        by = y
+        for e in range(k):
+            ax = verts[e, 0]
+            ay = verts[e, 1]
+            f = e + 1 if e + 1 < k else 0
+            ex = verts[f, 0] - ax
+            ey = verts[f, 1] - ay
+            t = ((x - ax) * ex + (y - ay) * ey) / (ex * ex + ey * ey)
+            if t < 0.0:
+                t = 0.0
+            elif t > 1.0:
+                t = 1.0
+            qx = ax + t * ex
+            qy = ay + t * ey
+            d = (qx - x) * (qx - x) + (qy - y) * (qy - y)
+            if d < best:
+                best = d
+                bx = qx
+                by = qy
+        pts[i, 0] = bx
+        pts[i, 1] = by
+    return count
+
+
+@njit(cache=True)
+def separate(new, old, thr2, held):
+    """While two rows of ``new`` (n, 2) are closer than sqrt(thr2), reset both to ``old``
+    (those not yet reset); ``held`` (n,) bool marks the reset rows. Returns their count."""
+    n = new.shape[0]
+    total = 0
+    for _ in range(n):
+        changed = 0
+        for i in range(n):
+            if held[i]:
+                continue
+            for j in range(n):
+                if j == i:
+                    continue
+                dx = new[i, 0] - new[j, 0]
+                dy = new[i, 1] - new[j, 1]
+                if dx * dx + dy * dy < thr2:
+                    held[i] = True
+                    changed += 1
+                    break
+        if changed == 0:
+            break
+        for i in range(n):
+            if held[i]:
+                new[i, 0] = old[i, 0]
+                new[i, 1] = old[i, 1]
+        total += changed
+    return total
+
+
+@njit(cache=True)
+def patch_points(p, cos, sin, rotates, grid, normals, offsets, tol, q, inside):
+    """Sample points q (m * g, 2) = p_i + R(theta_i) grid_j and their inside mask (m * g,)."""
+    m = p.shape[0]
+    g = grid.shape[0]
+    k = normals.shape[0]
+    for i in range(m):
+        c = cos[i] if rotates else 1.0
+        s = sin[i] if rotates else 0.0
+        for j in range(g):
+            x = p[i, 0] + c * grid[j, 0] - s * grid[j, 1]
+            y = p[i, 1] + s * grid[j, 0] + c * grid[j, 1]
+            r = i * g + j
+            q[r, 0] = x
+            q[r, 1] = y
+            ok = True
+            for e in range(k):
+                if normals[e, 0] * x + normals[e, 1] * y - offsets[e] > tol:
+                    ok = False
+                    break
+            inside[r] = ok
+
+
+@njit(cache=True)
+def _put(out, i, col, v):
+    if v > 1.0:
+        v = 1.0
+    elif v < -1.0:
+        v = -1.0
+    out[i, col] = v
+
+
+@njit(cache=True)
+def fill_observations(
+    out,
+    lay,
+    p,
+    vel,
+    cos,
+    sin,
+    flags,
+    verts,
+    voff,
+    nbi,
+    noff,
+    radii,
+    mass,
+    cen,
+    patch,
+    inside,
+    dom_c,
+    inv_d,
+    inv_v,
+    inv_phi,
+    total_mass,
+):
+    """Write all observation blocks (layout in :mod:`coverage_env.observations`).
+
+    ``lay`` int64: [position, velocity, cell, cell_mask, neighbors, neighbor_mask,
+    density_patch, mass, centroid] start columns (-1 when absent), then Vmax, Nmax, k^2.
+    ``flags`` int64: [has_velocity, rotates, use_radii, include_mass_centroid].
+    """
+    m = p.shape[0]
+    vmax = lay[9]
+    nmax = lay[10]
+    kk = lay[11]
+    has_v = flags[0] != 0
+    rot = flags[1] != 0
+    use_r = flags[2] != 0
+    inc_mc = flags[3] != 0
+    for i in range(m):
+        px = p[i, 0]
+        py = p[i, 1]
+        c = cos[i] if rot else 1.0
+        s = sin[i] if rot else 0.0
+        _put(out, i, lay[0], (px - dom_c[0]) * inv_d)
+        _put(out, i, lay[0] + 1, (py - dom_c[1]) * inv_d)
+        if has_v:
+            if rot:
+                _put(out, i, lay[1], c)
+                _put(out, i, lay[1] + 1, s)
+            else:
+                _put(out, i, lay[1], vel[i, 0] * inv_v)
+                _put(out, i, lay[1] + 1, vel[i, 1] * inv_v)
+        # cell: evenly subsampled when longer than vmax
+        a = voff[i]
+        cnt = voff[i + 1] - a
+        for j in range(vmax):
+            if j < cnt:
+                loc = (j * cnt) // vmax if cnt > vmax else j
+                dx = (verts[a + loc, 0] - px) * inv_d
+                dy = (verts[a + loc, 1] - py) * inv_d
+                _put(out, i, lay[2] + 2 * j, c * dx + s * dy)
+                _put(out, i, lay[2] + 2 * j + 1, c * dy - s * dx)
+                out[i, lay[3] + j] = 1.0
+            else:
+                out[i, lay[2] + 2 * j] = 0.0
+                out[i, lay[2] + 2 * j + 1] = 0.0
+                out[i, lay[3] + j] = 0.0
+        # neighbours, nearest first, within the sensing radius
+        if nmax > 0:
+            a = noff[i]
+            cnt = noff[i + 1] - a
+            r2 = radii[i] * radii[i] if use_r else np.inf
+            j = 0
+            for e in range(cnt):
+                if j >= nmax:
+                    break
+                q = nbi[a + e]
+                dx = p[q, 0] - px
+                dy = p[q, 1] - py
+                if dx * dx + dy * dy > r2:
+                    continue
+                dx *= inv_d
+                dy *= inv_d
+                _put(out, i, lay[4] + 2 * j, c * dx + s * dy)
+                _put(out, i, lay[4] + 2 * j + 1, c * dy - s * dx)
+                out[i, lay[5] + j] = 1.0
+                j += 1
+            while j < nmax:
+                out[i, lay[4] + 2 * j] = 0.0
+                out[i, lay[4] + 2 * j + 1] = 0.0
+                out[i, lay[5] + j] = 0.0
+                j += 1
+        if kk > 0:
+            for j in range(kk):
+                r = i * kk + j
+                if inside[r]:
+                    v = patch[r] * inv_phi
+                    if not v > 0.0:  # also catches NaN
+                        v = 0.0
+                    _put(out, i, lay[6] + j, v)
+                else:
+                    out[i, lay[6] + j] = -1.0
+        if inc_mc:
+            fm = mass[i] / total_mass if total_mass > 0 else 0.0
+            if not fm > 0.0:
+                fm = 0.0
+            _put(out, i, lay[7], fm)
+            dx = (cen[i, 0] - px) * inv_d
+            dy = (cen[i, 1] - py) * inv_d
+            _put(out, i, lay[8], c * dx + s * dy)
+            _put(out, i, lay[8] + 1, c * dy - s * dx)
+
+
+@njit(cache=True)
+def advance_points(
+    kind, p, v, h, a, dt, scale0, scale1, vmax, normals, offsets, verts, out_p, out_v, out_h
+):
+    """One step of a dynamics model over N agents (any batch flattened), fused: clip the
+    actions (N, 2) to [-1, 1], saturate (integrators), scale, integrate, project onto Q.
+
+    ``kind``: 0 single integrator, 1 double integrator, 2 unicycle. ``(scale0, scale1)`` is
+    the action scale; ``vmax`` the speed cap. Writes ``out_p`` (N, 2), ``out_v`` (N, 2)
+    (realised velocity; the velocity state with the outward part zeroed at the wall for the
+    double integrator) and ``out_h`` (N,). Returns the number of projected rows."""
+    n = p.shape[0]
+    k = verts.shape[0]
+    moved = 0
+    for i in range(n):
+        ax = a[i, 0]
+        ay = a[i, 1]
+        ax = -1.0 if ax < -1.0 else (1.0 if ax > 1.0 else ax)
+        ay = -1.0 if ay < -1.0 else (1.0 if ay > 1.0 else ay)
+        if kind != 2:
+            nrm = np.sqrt(ax * ax + ay * ay)
+            if nrm > 1.0:
+                ax /= nrm
+                ay /= nrm
+        ux = ax * scale0
+        uy = ay * scale1
+        hh = h[i]
+        if kind == 0:
+            vx = ux
+            vy = uy
+        elif kind == 1:
+            vx = v[i, 0] + dt * ux
+            vy = v[i, 1] + dt * uy
+            sp = np.sqrt(vx * vx + vy * vy)
+            if sp > vmax:
+                vx *= vmax / sp
+                vy *= vmax / sp
+        else:
+            hh = hh + dt * uy
+            hh = (hh + np.pi) % (2.0 * np.pi) - np.pi
+            vx = ux * np.cos(hh)
+            vy = ux * np.sin(hh)
+        x = p[i, 0] + dt * vx
+        y = p[i, 1] + dt * vy
+        out_h[i] = hh
+        out = False
+        for e in range(k):
+            if normals[e, 0] * x + normals[e, 1] * y - offsets[e] > 0.0:
+                out = True
+                break
+        if out:
+            moved += 1
+            best = np.inf
+            bx = x
+            by = y
+            for e in range(k):
+                qx0 = verts[e, 0]
+                qy0 = verts[e, 1]
+                f = e + 1 if e + 1 < k else 0
+                ex = verts[f, 0] - qx0
+                ey = verts[f, 1] - qy0
+                t = ((x - qx0) * ex + (y - qy0) * ey) / (ex * ex + ey * ey)
+                if t < 0.0:
+                    t = 0.0
+                elif t > 1.0:
+                    t = 1.0
+                qx = qx0 + t * ex
+                qy = qy0 + t * ey
+                d = (qx - x) * (qx - x) + (qy - y) * (qy - y)
+                if d < best:
+                    best = d
+                    bx = qx
+                    by = qy
+            if kind == 1:
+                nx = x - bx
+                ny = y - by
+                nn = np.sqrt(nx * nx + ny * ny)
+                if nn > 0.0:
+                    nx /= nn
+                    ny /= nn
+                    vn = vx * nx + vy * ny
+                    if vn > 0.0:
+                        vx -= vn * nx
+                        vy -= vn * ny
+            x = bx
+            y = by
+        out_p[i, 0] = x
+        out_p[i, 1] = y
+        if kind == 1:
+            out_v[i, 0] = vx
+            out_v[i, 1] = vy
+        else:
+            out_v[i, 0] = (x - p[i, 0]) / dt
+            out_v[i, 1] = (y - p[i, 1]) / dt
+    return moved

@@ -1,0 +1,161 @@
+"""The centralized twin of the coverage env: one Gymnasium agent commands the whole team.
+
+Registered as ``coverage_env/CoverageCentralized-v0``::
+
+    import gymnasium, coverage_env
+    env = gymnasium.make("coverage_env/CoverageCentralized-v0", scenario="paper-fig1")
+
+=================== ===========================================================
+Action space        ``Box(-1, 1, (2 n,), float32)``: agent i's action is
+                    ``action[2 i : 2 i + 2]``, with the meaning of the parallel env
+Observation space   the parallel env's global ``state()`` (``state_space``)
+Reward              the team reward ``-H_V n / (M_total area(Q))`` (or its per-step
+                    improvement with ``reward="improvement"``)
+Episode end         truncation after ``max_cycles`` steps; termination only with
+                    ``terminate_on_convergence``
+Info                ``cost`` (H_V), ``cost_lower_bound`` (H_V,1), ``covering_radius``
+=================== ===========================================================
+
+It runs exactly the same dynamics, geometry and reward as
+:class:`~coverage_env.envs.voronoi_coverage.VoronoiCoverageEnv` (it wraps one), without
+agent failures (the team size is fixed).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import EzPickle
+from numpy.typing import ArrayLike, NDArray
+
+from coverage_env.envs.voronoi_coverage import VoronoiCoverageEnv
+
+__all__ = ["CoverageCentralizedEnv"]
+
+
+class CoverageCentralizedEnv(gymnasium.Env, EzPickle):
+    """Single-agent Gymnasium env over the whole team (see the module docstring).
+
+    Keyword arguments are those of :class:`VoronoiCoverageEnv` that make sense for a fixed
+    team; ``reward`` is ``"team"`` or ``"improvement"``.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        *,
+        scenario: str = "paper-fig1",
+        n_agents: int | None = None,
+        domain: Any = None,
+        density: Any = None,
+        max_cycles: int | None = None,
+        dt: float | None = None,
+        max_speed: float | None = None,
+        dynamics: str = "single_integrator",
+        max_accel: float | None = None,
+        max_turn_rate: float | None = None,
+        initial_positions: str | ArrayLike | None = None,
+        cluster_corner: int | str | None = None,
+        reward: str = "team",
+        terminate_on_convergence: float | None = None,
+        subdivisions: int | None = None,
+        geometry_method: str = "fast",
+        render_mode: str | None = None,
+        render_size: int = 512,
+    ) -> None:
+        EzPickle.__init__(
+            self,
+            scenario=scenario,
+            n_agents=n_agents,
+            domain=domain,
+            density=density,
+            max_cycles=max_cycles,
+            dt=dt,
+            max_speed=max_speed,
+            dynamics=dynamics,
+            max_accel=max_accel,
+            max_turn_rate=max_turn_rate,
+            initial_positions=initial_positions,
+            cluster_corner=cluster_corner,
+            reward=reward,
+            terminate_on_convergence=terminate_on_convergence,
+            subdivisions=subdivisions,
+            geometry_method=geometry_method,
+            render_mode=render_mode,
+            render_size=render_size,
+        )
+        if reward not in ("team", "improvement"):
+            raise ValueError(f"reward must be 'team' or 'improvement', got {reward!r}")
+        self.team = VoronoiCoverageEnv(
+            scenario=scenario,
+            n_agents=n_agents,
+            domain=domain,
+            density=density,
+            max_cycles=max_cycles,
+            dt=dt,
+            max_speed=max_speed,
+            dynamics=dynamics,
+            max_accel=max_accel,
+            max_turn_rate=max_turn_rate,
+            initial_positions=initial_positions,
+            cluster_corner=cluster_corner,
+            reward=reward,
+            terminate_on_convergence=terminate_on_convergence,
+            subdivisions=subdivisions,
+            geometry_method=geometry_method,
+            render_mode=render_mode,
+            render_size=render_size,
+            patch_size=0,
+            max_neighbors=0,
+        )
+        self.render_mode = render_mode
+        self.n_agents = len(self.team.possible_agents)
+        self.observation_space = self.team.state_space
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2 * self.n_agents,), dtype=np.float32)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        super().reset(seed=seed)
+        # the team env draws from this env's generator, so seeding here seeds everything
+        self.team.np_random = self.np_random
+        self.team.reset(options=options)
+        return self.team.state(), self._info()
+
+    def step(
+        self, action: ArrayLike
+    ) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2 * self.n_agents,):
+            raise ValueError(f"action must have shape ({2 * self.n_agents},), got {a.shape}")
+        if not self.team.agents:
+            raise ValueError("step() called after the episode ended; call reset()")
+        rows = a.reshape(self.n_agents, 2)
+        acts = dict(zip(self.team.agents, rows))
+        _, rew, term, trunc, _ = self.team.step(acts)
+        first = self.team.possible_agents[0]
+        return (
+            self.team.state(),
+            float(rew[first]),
+            bool(term[first]),
+            bool(trunc[first]),
+            self._info(),
+        )
+
+    def _info(self) -> dict[str, Any]:
+        p = self.team.partition
+        return {
+            "cost": p.cost,
+            "cost_lower_bound": p.cost_lower_bound,
+            "covering_radius": p.covering_radius,
+        }
+
+    def render(self) -> NDArray[np.uint8] | None:
+        return self.team.render()
+
+    def close(self) -> None:
+        self.team.close()
