@@ -235,3 +235,40 @@ def test_shared_policy_vec_env__ppo_same_seed_same_result():
     a, b = train(7), train(7)
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, train(8))
+
+
+def test_shared_policy_vec_env__real_env_with_failures_matches_the_parallel_env():
+    from coverage_env import voronoi_coverage_v0
+
+    kw = dict(scenario="paper-fig1", n_agents=4, max_cycles=6, failure_schedule={3: ["agent_2"]})
+    venv = SharedPolicyVecEnv([lambda: voronoi_coverage_v0.parallel_env(**kw)])
+    ref = voronoi_coverage_v0.parallel_env(**kw)
+    assert venv.observation_space is ref.observation_space("agent_0") or (
+        venv.observation_space == ref.observation_space("agent_0")
+    )
+    venv.seed(2)
+    obs = venv.reset()
+    ref_obs, _ = ref.reset(seed=2)
+    np.testing.assert_array_equal(obs, np.stack([ref_obs[a] for a in ref.possible_agents]))
+    rng = np.random.default_rng(1)
+    for t in range(1, 7):
+        act = rng.uniform(-1, 1, (4, 2)).astype(np.float32)
+        obs, rew, done, infos = venv.step(act)
+        live = list(ref.agents)
+        ref_obs, ref_rew, ref_term, _, _ = ref.step(
+            {a: act[ref.possible_agents.index(a)] for a in live}
+        )
+        assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
+        for k, a in enumerate(ref.possible_agents):
+            if a in live:
+                assert rew[k] == pytest.approx(ref_rew[a], rel=1e-6)
+                if not done[k]:
+                    np.testing.assert_array_equal(obs[k], ref_obs[a])
+            else:
+                assert rew[k] == 0.0 and not infos[k]["alive"]
+                if t < 6:  # at t = 6 the copy has been reset: new episode's observation
+                    np.testing.assert_array_equal(obs[k], 0.0)
+        if t == 3:
+            assert done[2] and infos[2]["TimeLimit.truncated"] is False
+            assert not done[[0, 1, 3]].any()
+    assert done.all() and venv.alive_mask.all()

@@ -88,6 +88,8 @@ class Args:
     """parent folder of the run directory"""
     run_name: str | None = None
     """run directory name (none: {scenario}__ppo__{seed}__{unix time})"""
+    checkpoint_every: int = 1_000_000
+    """save model.zip every this many agent-steps during training (0: only at the end)"""
     tensorboard: bool = True
     """write TensorBoard logs when the tensorboard package is installed"""
     progress: bool = True
@@ -109,6 +111,8 @@ def _check(args: Args) -> None:
     for name in positive:
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    if args.checkpoint_every < 0:
+        raise ValueError(f"--checkpoint-every must be >= 0, got {args.checkpoint_every}")
     if args.max_cycles is not None and args.max_cycles < 1:
         raise ValueError(f"--max-cycles must be >= 1, got {args.max_cycles}")
     if not (0 < args.gamma <= 1):
@@ -144,6 +148,15 @@ def env_kwargs_from_args(args: Any) -> dict[str, Any]:
     }
     if args.max_cycles is not None:
         kwargs["max_cycles"] = args.max_cycles
+    schedule = extra.get("failure_schedule")
+    if isinstance(schedule, dict):
+        # JSON object keys are strings; the env counts steps with ints.
+        try:
+            extra["failure_schedule"] = {int(k): v for k, v in schedule.items()}
+        except ValueError:
+            raise ValueError(
+                f"--env-kwargs failure_schedule keys must be step numbers, got {list(schedule)}"
+            ) from None
     kwargs.update(extra)
     return kwargs
 
@@ -158,8 +171,15 @@ def make_env_fn(env_kwargs: dict[str, Any]):
     return make
 
 
-def _episode_callback(csv_path: Path, venv: Any, total: int, progress: bool):
-    """SB3 callback: one CSV row per finished copy episode, and a tqdm bar."""
+def _episode_callback(
+    csv_path: Path,
+    venv: Any,
+    total: int,
+    progress: bool,
+    checkpoint_every: int = 0,
+    checkpoint_path: Path | None = None,
+):
+    """SB3 callback: one CSV row per finished copy episode, a tqdm bar, periodic saves."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     copy_slots = [
@@ -176,6 +196,7 @@ def _episode_callback(csv_path: Path, venv: Any, total: int, progress: bool):
             )
             self._returns: list[list[float]] = [[] for _ in copy_slots]
             self._last: tuple[float, float] | None = None
+            self._next_checkpoint = checkpoint_every
             self._bar = None
             if progress:
                 from tqdm.auto import tqdm
@@ -194,8 +215,8 @@ def _episode_callback(csv_path: Path, venv: Any, total: int, progress: bool):
                     alive = [i for i in slots if "episode" in infos[i]]
                     h_v = float("nan")
                     for i in alive:
-                        if "H_V" in infos[i]:
-                            h_v = float(infos[i]["H_V"])
+                        if "cost" in infos[i]:
+                            h_v = float(infos[i]["cost"])
                             break
                     rets = self._returns[c]
                     ret = float(np.mean(rets)) if rets else float("nan")
@@ -203,8 +224,12 @@ def _episode_callback(csv_path: Path, venv: Any, total: int, progress: bool):
                     self._writer.writerow(
                         [self.num_timesteps, c, f"{ret:.6g}", length, f"{h_v:.6g}", len(alive)]
                     )
+                    self._file.flush()
                     self._returns[c] = []
                     self._last = (ret, h_v)
+            if checkpoint_every and self.num_timesteps >= self._next_checkpoint:
+                self.model.save(checkpoint_path)
+                self._next_checkpoint += checkpoint_every
             if self._bar is not None:
                 self._bar.update(self.training_env.num_envs)
                 if self._last is not None:

@@ -126,8 +126,8 @@ def _final_metrics_callback() -> type:
             except Exception:  # an episode without infos: nothing to log
                 return
             for info in (infos or {}).values():
-                if isinstance(info, dict) and "H_V" in info:
-                    metrics_logger.log_value("final_H_V", float(info["H_V"]), reduce="mean")
+                if isinstance(info, dict) and "cost" in info:
+                    metrics_logger.log_value("final_H_V", float(info["cost"]), reduce="mean")
                     return
 
     return FinalCost

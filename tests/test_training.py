@@ -1,0 +1,169 @@
+"""Training scripts on the real coverage env: smoke run, determinism, learning, CLI."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from coverage_env import voronoi_coverage_v0  # noqa: E402
+from training.cli import field_docs, parse_args  # noqa: E402
+from training.train_ppo import Args, train  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+SMALL = dict(n_agents=4, max_cycles=32, n_copies=2, n_steps=64, batch_size=128, n_epochs=2)
+
+
+def _params(model) -> np.ndarray:
+    return np.concatenate([p.detach().numpy().ravel() for p in model.policy.parameters()])
+
+
+def test_train_ppo__smoke_run_writes_model_config_and_log(tmp_path):
+    env = dict(os.environ, NUMBA_CACHE_DIR=os.environ.get("NUMBA_CACHE_DIR", "/tmp/numba_cache"))
+    cmd = [
+        sys.executable,
+        "-m",
+        "training.train_ppo",
+        "--n-agents=4",
+        "--max-cycles=16",
+        "--n-copies=2",
+        "--n-steps=32",
+        "--batch-size=64",
+        "--total-timesteps=2048",
+        f"--runs-dir={tmp_path}",
+        "--no-progress",
+        "--no-tensorboard",
+    ]
+    out = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    (run_dir,) = tmp_path.iterdir()
+    assert run_dir.name.startswith("paper-fig1__ppo__0__")
+    assert (run_dir / "model.zip").stat().st_size > 0
+    cfg = json.loads((run_dir / "config.json").read_text())
+    assert cfg["env_kwargs"] == {
+        "scenario": "paper-fig1",
+        "n_agents": 4,
+        "reward": "team",
+        "max_cycles": 16,
+    }
+    assert cfg["agent_steps"] >= 2048 and cfg["n_slots"] == 8
+    rows = list(csv.DictReader((run_dir / "episodes.csv").open()))
+    # 2048 agent-steps = 256 steps of each of 2 copies = 16 episodes of 16 steps per copy
+    assert len(rows) == 2 * (2048 // 8 // 16)
+    for row in rows:
+        assert int(row["episode_length"]) == 16 and int(row["n_alive"]) == 4
+        assert np.isfinite(float(row["final_H_V"])) and float(row["final_H_V"]) > 0
+        assert float(row["episode_return"]) < 0  # team reward is -H_V (scaled), never positive
+
+
+def test_train_ppo__same_seed_same_model(tmp_path):
+    from stable_baselines3 import PPO
+
+    def run(seed, name):
+        args = Args(
+            **SMALL,
+            total_timesteps=1024,
+            seed=seed,
+            runs_dir=str(tmp_path),
+            run_name=name,
+            progress=False,
+            tensorboard=False,
+        )
+        return _params(PPO.load(train(args) / "model.zip", device="cpu"))
+
+    a, b = run(3, "a"), run(3, "b")
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, run(4, "c"))
+
+
+def test_train_ppo__agent_failures_train_and_are_counted(tmp_path):
+    args = Args(
+        **SMALL,
+        total_timesteps=1024,
+        runs_dir=str(tmp_path),
+        run_name="f",
+        env_kwargs='{"failure_schedule": {"5": ["agent_1"]}}',
+        progress=False,
+        tensorboard=False,
+    )
+    cfg = json.loads((train(args) / "config.json").read_text())
+    # agent_1 of each copy is dead for 27 of every 32 steps: 1/4 * 27/32 of the slot-steps
+    assert cfg["dead_slot_fraction"] == pytest.approx(27 / 128, abs=0.01)
+
+
+def _mean_return(policy, seeds, **env_kwargs) -> float:
+    totals = []
+    for seed in seeds:
+        env = voronoi_coverage_v0.parallel_env(**env_kwargs)
+        obs, _ = env.reset(seed=seed)
+        total = 0.0
+        while env.agents:
+            obs, rew, _, _, _ = env.step(policy(env, obs))
+            total += float(np.mean(list(rew.values())))
+        totals.append(total)
+    return float(np.mean(totals))
+
+
+def test_train_ppo__short_training_beats_random_actions(tmp_path):
+    from stable_baselines3 import PPO
+
+    from baselines import make_controller
+
+    kw = dict(scenario="paper-fig1", n_agents=4, max_cycles=40)
+    args = Args(
+        scenario="paper-fig1",
+        n_agents=4,
+        max_cycles=40,
+        total_timesteps=20_000,
+        n_copies=2,
+        n_steps=128,
+        batch_size=256,
+        seed=0,
+        runs_dir=str(tmp_path),
+        progress=False,
+        tensorboard=False,
+    )
+    model = PPO.load(train(args) / "model.zip", device="cpu")
+    rand = make_controller("random")
+    rand.reset(0)
+    seeds = range(100, 104)
+    learned = _mean_return(
+        lambda env, obs: {a: model.predict(o, deterministic=True)[0] for a, o in obs.items()},
+        seeds,
+        **kw,
+    )
+    random_ = _mean_return(lambda env, obs: rand.act(env.agent_views()), seeds, **kw)
+    # From the clustered start, random actions barely spread the team in 40 steps.
+    assert learned > random_ + 0.2 * abs(random_), (learned, random_)
+
+
+def test_train_ppo__bad_arguments_exit_with_the_bad_value():
+    from training.train_ppo import main
+
+    with pytest.raises(SystemExit, match="n-agents must be >= 1, got 0"):
+        main(["--n-agents=0", "--no-progress"])
+    with pytest.raises(SystemExit, match="env-kwargs is not valid JSON"):
+        main(["--env-kwargs={oops", "--no-progress"])
+    with pytest.raises(SystemExit, match="net-arch"):
+        main(["--net-arch=64,x", "--no-progress"])
+
+
+def test_cli__docstrings_become_help_and_types_are_parsed():
+    docs = field_docs(Args)
+    assert docs["n_agents"] == "number of agents per env copy"
+    args = parse_args(
+        Args,
+        ["--n-agents", "12", "--max-cycles", "none", "--no-progress", "--learning-rate", "1e-3"],
+    )
+    assert args.n_agents == 12 and args.max_cycles is None and args.progress is False
+    assert args.learning_rate == pytest.approx(1e-3)
+    with pytest.raises(SystemExit):
+        parse_args(Args, ["--n-agents", "many"])
