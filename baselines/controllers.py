@@ -118,12 +118,15 @@ class Lloyd(Controller):
     ----------
     k : float
         Positive gain (1/s). Without saturation H_V,2 decays as exp(-2 k t) (Lemma 3.1).
+        The default 4 gives k dt = 0.4 at the scenarios' dt = 0.1, well inside the range
+        0 < k dt < 2 where the forward-Euler step is stable (k dt = 1 jumps to the centroid:
+        the discrete Lloyd algorithm).
     """
 
     name = "lloyd"
     supported_dynamics = ("single_integrator",)
 
-    def __init__(self, k: float = 1.0) -> None:
+    def __init__(self, k: float = 4.0) -> None:
         self.k = _positive("k", k)
 
     def command(self, view: AgentView) -> _F:
@@ -172,7 +175,7 @@ class PCenter(Controller):
     name = "pcenter"
     supported_dynamics = ("single_integrator",)
 
-    def __init__(self, k: float = 1.0) -> None:
+    def __init__(self, k: float = 4.0) -> None:
         self.k = _positive("k", k)
 
     def command(self, view: AgentView) -> _F:
@@ -198,7 +201,7 @@ class Tracking(Controller):
     name = "tracking"
     supported_dynamics = ("single_integrator",)
 
-    def __init__(self, k: float = 1.0) -> None:
+    def __init__(self, k: float = 4.0) -> None:
         self.k = _positive("k", k)
 
     def command(self, view: AgentView) -> _F:
@@ -268,7 +271,7 @@ class Unicycle(Controller):
     name = "unicycle"
     supported_dynamics = ("unicycle",)
 
-    def __init__(self, k: float = 1.0) -> None:
+    def __init__(self, k: float = 4.0) -> None:
         self.k = _positive("k", k)
 
     def command(self, view: AgentView) -> _F:
