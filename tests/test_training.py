@@ -167,3 +167,80 @@ def test_cli__docstrings_become_help_and_types_are_parsed():
     assert args.learning_rate == pytest.approx(1e-3)
     with pytest.raises(SystemExit):
         parse_args(Args, ["--n-agents", "many"])
+
+
+def test_improvement_share__closed_form():
+    from training.evaluate import improvement_share
+
+    assert improvement_share(0.1, 0.5, 0.1) == pytest.approx(1.0)
+    assert improvement_share(0.5, 0.5, 0.1) == pytest.approx(0.0)
+    assert improvement_share(0.3, 0.5, 0.1) == pytest.approx(0.5)
+    assert np.isnan(improvement_share(0.3, 0.1, 0.1))  # no room to improve: undefined
+
+
+def test_evaluate__policy_scored_beside_baselines_on_the_same_seeds(tmp_path):
+    from training.evaluate import Args as EvalArgs
+    from training.evaluate import evaluate_policy, format_table
+
+    args = Args(
+        **SMALL,
+        total_timesteps=512,
+        runs_dir=str(tmp_path),
+        run_name="m",
+        progress=False,
+        tensorboard=False,
+    )
+    run_dir = train(args)
+    res = evaluate_policy(
+        EvalArgs(
+            model=str(run_dir / "model.zip"),
+            seeds=2,
+            max_cycles=8,
+            n_agents=5,
+            optimal_starts=2,
+            progress=False,
+            plot=False,
+        )
+    )
+    assert res["n_agents"] == 5 and res["trained_n_agents"] == 4 and res["seeds"] == [0, 1]
+    rows = {r["policy"]: r for r in res["summary"]}
+    assert set(rows) == {"ppo", "lloyd", "pcenter", "random"}
+    assert rows["random"]["S"] == pytest.approx(0.0)
+    h_star = res["H_star"]
+    for r in res["runs"]:
+        assert r["final_cost"] >= h_star * (1 - 1e-6)  # nothing beats the optimum
+    for name, row in rows.items():
+        h_random = rows["random"]["final_H_V_mean"]
+        expect = (h_random - row["final_H_V_mean"]) / (h_random - h_star)
+        assert row["S"] == pytest.approx(expect), name
+    # Same seeds: every policy starts from the same clustered positions.
+    assert len({round(float(c[0]), 12) for c in res["curves_mean"].values()}) == 1
+    assert "| ppo |" in format_table(res)
+    assert (run_dir / "eval__paper-fig1__n5.json").exists()
+
+
+def test_policy_controller__acts_on_the_env_observations():
+    from stable_baselines3 import PPO
+
+    from baselines.rollout import rollout
+    from coverage_env.wrappers.sb3 import SharedPolicyVecEnv
+    from training.evaluate import ObservationTap, PolicyController
+
+    kw = dict(scenario="paper-fig1", n_agents=3, max_cycles=5)
+    model = PPO(
+        "MlpPolicy",
+        SharedPolicyVecEnv([lambda: voronoi_coverage_v0.parallel_env(**kw)]),
+        seed=0,
+        n_steps=8,
+        batch_size=8,
+    )
+    tap = ObservationTap(voronoi_coverage_v0.parallel_env(**kw))
+    r = rollout(tap, PolicyController(model, tap), seed=4)
+    ref = voronoi_coverage_v0.parallel_env(**kw)
+    obs, _ = ref.reset(seed=4)
+    for t in range(5):
+        stacked = np.stack([obs[a] for a in ref.possible_agents])
+        act = np.clip(model.predict(stacked, deterministic=True)[0], -1, 1)
+        np.testing.assert_allclose(r.actions[t], act, rtol=1e-6)
+        obs, *_ = ref.step({a: act[k] for k, a in enumerate(ref.possible_agents)})
+    assert r.controller == "ppo" and r.steps == 5

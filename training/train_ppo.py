@@ -300,7 +300,12 @@ def train(args: Args) -> Path:
     }
     (run_dir / "config.json").write_text(json.dumps(config, indent=2, default=str))
     callback = _episode_callback(
-        run_dir / "episodes.csv", venv, args.total_timesteps, args.progress
+        run_dir / "episodes.csv",
+        venv,
+        args.total_timesteps,
+        args.progress,
+        checkpoint_every=args.checkpoint_every,
+        checkpoint_path=run_dir / "model.zip",
     )
     t0 = time.perf_counter()
     model.learn(total_timesteps=args.total_timesteps, callback=callback, tb_log_name="ppo")
