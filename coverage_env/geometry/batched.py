@@ -1,0 +1,410 @@
+"""Bounded Voronoi partitions of B environments at once (same domain, same density).
+
+:func:`batched_partition` computes, for points ``(B, n, 2)``, exactly what
+:func:`coverage_env.geometry.partition` computes for each ``points[b]`` (with
+``compute_mec=False, compute_rates=False``, f = d^2), but with a handful of compiled calls
+for the whole batch instead of B rounds of Python dispatch:
+
+1. one compiled loop runs the engine's own cell clipper
+   (:func:`coverage_env.geometry._kernels.clip_cells`) on every environment, so every
+   cell is bit-for-bit the cell the single-env engine builds;
+2. the B n cells are stacked (neighbour labels shifted to stacked indices) and flattened by
+   the engine's ``assemble`` kernel in one call, which also yields the closed-form uniform
+   moments or the fan-quadrature nodes of all cells of all environments;
+3. the density is evaluated once on the nodes of all environments (once per distinct time
+   for a time-varying density), and the engine's ``reduce_nodes`` kernel integrates all
+   cells in one call.
+
+Per-cell arithmetic is that of the single-env engine, so results agree to the last bit;
+only the bookkeeping is batched. ``method="reference"`` (the shapely oracle) falls back to
+one :func:`~coverage_env.geometry.partition` call per environment.
+
+The compiled loop of step 1 is compiled once per process (about a second) and not cached
+on disk: numba's disk cache does not notice edits to a kernel called from another module,
+and a stale copy of the clipper would silently break the equality with the engine.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coverage_env.densities import Density, as_density
+from coverage_env.domain import ConvexPolygon
+from coverage_env.geometry.types import Partition
+
+__all__ = ["BatchedPartition", "batched_partition"]
+
+_F = NDArray[np.float64]
+_I = NDArray[np.int64]
+_TABLE0 = np.zeros((1, 3))
+_EMPTY_F = np.zeros(0)
+
+_loop: Any = None
+
+
+def _clip_loop() -> Any:
+    """The compiled per-environment loop over the engine's clipper (built on first use)."""
+    global _loop
+    if _loop is None:
+        from numba import njit
+
+        from coverage_env.geometry._kernels import clip_cells
+
+        @njit(cache=False)
+        def clip_all(points, qv, qn, qo, diam, todo, radius, cx, cy, cl, cnt, used, status):
+            # points (B, n, 2); cx, cy, cl (B, n, cap); cnt, used, status (B, n)
+            for b in range(points.shape[0]):
+                bad = clip_cells(
+                    points[b], qv, qn, qo, diam, todo, radius, False,
+                    cx[b], cy[b], cl[b], cnt[b], used[b], status[b],
+                )  # fmt: skip
+                if bad >= 0:
+                    return b, bad
+            return -1, -1
+
+        _loop = clip_all
+    return _loop
+
+
+@dataclass(frozen=True, eq=False)
+class BatchedPartition:
+    """Partitions of B environments of n agents each, stacked.
+
+    Per-agent arrays have shape (B, n, ...); cells and neighbours are stored flat over the
+    B n stacked agents (stacked agent ``b * n + i`` is agent i of env b): cell of agent
+    (b, i) is ``vertices[offsets[b*n+i] : offsets[b*n+i+1]]`` and its neighbours are
+    ``neighbor_index[neighbor_offsets[b*n+i] : ...]``, as *stacked* indices (subtract
+    ``b * n`` for the index within env b). :meth:`env` returns env b as a
+    :class:`~coverage_env.geometry.types.Partition`.
+
+    Attributes
+    ----------
+    points : (B, n, 2); t : (B,).
+    vertices : (V, 2); offsets : (B n + 1,) int64.
+    mass, cost_per_agent, polar_moment : (B, n); centroid, gradient : (B, n, 2).
+    cost, cost_lower_bound, covering_radius, total_mass : (B,).
+    neighbor_index : (E,) int64 stacked indices; neighbor_offsets : (B n + 1,) int64.
+    """
+
+    points: _F
+    t: _F
+    vertices: _F
+    offsets: _I
+    mass: _F
+    centroid: _F
+    cost_per_agent: _F
+    cost: _F
+    polar_moment: _F
+    cost_lower_bound: _F
+    gradient: _F
+    covering_radius: _F
+    total_mass: _F
+    neighbor_index: _I
+    neighbor_offsets: _I
+
+    @property
+    def num_envs(self) -> int:
+        return int(self.points.shape[0])
+
+    @property
+    def n(self) -> int:
+        return int(self.points.shape[1])
+
+    def env(self, b: int) -> Partition:
+        """Env b as a :class:`Partition` (copies; neighbour indices local to env b; no MEC
+        and zero rates, as computed)."""
+        B, n = self.num_envs, self.n
+        if isinstance(b, bool) or not isinstance(b, (int, np.integer)) or not 0 <= b < B:
+            raise ValueError(f"env index must be an integer in [0, {B}), got {b!r}")
+        lo, hi = b * n, (b + 1) * n
+        o = self.offsets[lo : hi + 1]
+        no = self.neighbor_offsets[lo : hi + 1]
+        obj = object.__new__(Partition)
+        obj.__dict__.update(
+            points=self.points[b].copy(),
+            t=float(self.t[b]),
+            vertices=self.vertices[o[0] : o[-1]].copy(),
+            offsets=o - o[0],
+            mass=self.mass[b].copy(),
+            centroid=self.centroid[b].copy(),
+            cost_per_agent=self.cost_per_agent[b].copy(),
+            cost=float(self.cost[b]),
+            polar_moment=self.polar_moment[b].copy(),
+            cost_lower_bound=float(self.cost_lower_bound[b]),
+            gradient=self.gradient[b].copy(),
+            mass_rate=np.zeros(n),
+            centroid_rate=np.zeros((n, 2)),
+            mec_center=self.points[b].copy(),
+            mec_radius=np.zeros(n),
+            covering_radius=float(self.covering_radius[b]),
+            neighbor_index=self.neighbor_index[no[0] : no[-1]] - lo,
+            neighbor_offsets=no - no[0],
+        )
+        return obj
+
+
+def _from_partitions(parts: list[Partition], t: _F) -> BatchedPartition:
+    """Stack single-env partitions (the fallback path)."""
+    n = parts[0].n
+    offs = [np.zeros(1, dtype=np.int64)]
+    noffs = [np.zeros(1, dtype=np.int64)]
+    v0 = 0
+    e0 = 0
+    nbs = []
+    for b, p in enumerate(parts):
+        offs.append(p.offsets[1:] + v0)
+        noffs.append(p.neighbor_offsets[1:] + e0)
+        nbs.append(p.neighbor_index + b * n)
+        v0 += p.vertices.shape[0]
+        e0 += p.neighbor_index.shape[0]
+    return BatchedPartition(
+        points=np.stack([p.points for p in parts]),
+        t=t,
+        vertices=np.concatenate([p.vertices for p in parts]),
+        offsets=np.concatenate(offs),
+        mass=np.stack([p.mass for p in parts]),
+        centroid=np.stack([p.centroid for p in parts]),
+        cost_per_agent=np.stack([p.cost_per_agent for p in parts]),
+        cost=np.array([p.cost for p in parts]),
+        polar_moment=np.stack([p.polar_moment for p in parts]),
+        cost_lower_bound=np.array([p.cost_lower_bound for p in parts]),
+        gradient=np.stack([p.gradient for p in parts]),
+        covering_radius=np.array([p.covering_radius for p in parts]),
+        total_mass=np.array([float(p.mass.sum()) for p in parts]),
+        neighbor_index=np.concatenate(nbs).astype(np.int64),
+        neighbor_offsets=np.concatenate(noffs),
+    )
+
+
+def batched_partition(
+    points: NDArray[np.float64],
+    domain: ConvexPolygon,
+    density: Density | None = None,
+    t: NDArray[np.float64] | float = 0.0,
+    *,
+    subdivisions: int | None = None,
+    method: str = "fast",
+) -> BatchedPartition:
+    """Partitions of Q by ``points[b]`` for every environment b.
+
+    Parameters
+    ----------
+    points : (B, n, 2) generators, each inside Q.
+    domain : Q (shared by all environments).
+    density : phi(q, t) (shared); None means uniform 1.
+    t : (B,) times (or one float for all).
+    subdivisions, method : as in :func:`coverage_env.geometry.partition`.
+
+    Returns
+    -------
+    BatchedPartition
+        ``result.env(b)`` equals ``partition(points[b], domain, density, t[b],
+        compute_mec=False, compute_rates=False)``.
+
+    Raises
+    ------
+    ValueError
+        A point not finite or outside Q (the message names the env and the agent), or a
+        density value that is not finite and non-negative.
+    """
+    from coverage_env.geometry import engine
+
+    p = np.ascontiguousarray(points, dtype=np.float64)
+    if p.ndim != 3 or p.shape[2] != 2 or p.shape[0] == 0 or p.shape[1] == 0:
+        raise ValueError(f"points must have shape (B, n, 2) with B, n >= 1, got {p.shape}")
+    B, n, _ = p.shape
+    tt = np.broadcast_to(np.asarray(t, dtype=np.float64), (B,)).copy()
+    if not np.isfinite(tt).all():
+        raise ValueError(f"t must be finite, got {tt.tolist()}")
+    dens = density if isinstance(density, Density) else as_density(density)
+    if method == "reference":
+        parts = [
+            engine.partition(
+                p[b],
+                domain,
+                dens,
+                tt[b],
+                subdivisions=subdivisions,
+                method="reference",
+                compute_mec=False,
+                compute_rates=False,
+            )  # fmt: skip
+            for b in range(B)
+        ]
+        return _from_partitions(parts, tt)
+    if method != "fast":
+        raise ValueError(f"method must be 'fast' or 'reference', got {method!r}")
+    K = engine._k()
+    qv, qn, qo = engine._domain_arrays(domain)
+    todo = np.arange(n, dtype=np.int64)
+    radius = np.full(n, np.inf)
+    clip_all = _clip_loop()
+    cap = qv.shape[0] + 24
+    while True:
+        cx = np.empty((B, n, cap))
+        cy = np.empty((B, n, cap))
+        cl = np.empty((B, n, cap), dtype=np.int64)
+        cnt = np.zeros((B, n), dtype=np.int64)
+        used = np.empty((B, n))
+        status = np.zeros((B, n), dtype=np.int64)
+        bad_env, bad = clip_all(
+            p, qv, qn, qo, domain.diameter, todo, radius, cx, cy, cl, cnt, used, status
+        )
+        if bad_env >= 0:
+            try:
+                domain.validate_points(p[bad_env])
+            except ValueError as err:
+                raise ValueError(f"env {bad_env}: {err}") from None
+            raise ValueError(f"env {bad_env}: points[{bad}] is not valid")  # pragma: no cover
+        if not status.any():
+            break
+        cap = qv.shape[0] + n + 4  # each clip adds at most one vertex
+    uniform = dens.is_uniform
+    if uniform:
+        value = float(dens(p[0, :1], float(tt[0]))[0])
+        table = _TABLE0
+    else:
+        value = 1.0
+        s = dens.subdivisions if subdivisions is None else subdivisions
+        table = engine.fan_node_table(s)
+    # Envs are integrated in chunks of about NODE_BUDGET quadrature nodes, so that the
+    # node arrays and the density's temporaries stay in cache.
+    per_env = table.shape[0] * cnt.sum(axis=1)  # (B,) nodes per env (mode 1)
+    chunks = [(0, B)] if uniform else _chunks(per_env, NODE_BUDGET)
+    parts = [
+        _assemble_chunk(K, p, cx, cy, cl, cnt, b0, b1, domain.diameter, uniform, value, table,
+                        dens, tt)
+        for b0, b1 in chunks
+    ]  # fmt: skip
+    return parts[0] if len(parts) == 1 else _concat(parts)
+
+
+NODE_BUDGET = 1 << 16  # quadrature nodes per chunk of environments
+
+
+def _chunks(per_env: _I, budget: int) -> list[tuple[int, int]]:
+    """Consecutive env ranges [b0, b1) holding about ``budget`` nodes each (at least one env)."""
+    out = []
+    b0 = 0
+    acc = 0
+    for b, k in enumerate(per_env.tolist()):
+        if acc and acc + k > budget:
+            out.append((b0, b))
+            b0, acc = b, 0
+        acc += k
+    out.append((b0, per_env.shape[0]))
+    return out
+
+
+def _assemble_chunk(
+    K: Any, p: _F, cx: _F, cy: _F, cl: _I, cnt: _I, b0: int, b1: int, diam: float,
+    uniform: bool, value: float, table: _F, dens: Density, tt: _F,
+) -> BatchedPartition:  # fmt: skip
+    """Flatten and integrate the cells of envs [b0, b1) (stacked indices local to the chunk)."""
+    B = b1 - b0
+    n = p.shape[1]
+    cap = cx.shape[2]
+    N = B * n
+    shift = (np.arange(B, dtype=np.int64) * n)[:, None, None]
+    lab = cl[b0:b1]
+    lab = np.where(lab >= 0, lab + shift, lab)  # neighbour labels -> stacked indices
+    ps = p[b0:b1].reshape(N, 2)
+    verts, offs, nb_idx, nb_off, _, _, _, fin, nodes, weights = K.assemble(
+        ps, cx[b0:b1].reshape(N, cap), cy[b0:b1].reshape(N, cap), lab.reshape(N, cap),
+        cnt[b0:b1].reshape(N), diam, False, True, 0 if uniform else 1, value, table,
+    )  # fmt: skip
+    t = tt[b0:b1]
+    if not uniform:
+        fin = _reduce_batched(K, ps, offs, table.shape[0], nodes, weights, dens, t, n)
+    mass, centroid, cost, polar, grad, _, _ = fin
+    # covering radius per env: the farthest cell vertex from its generator
+    owner = np.repeat(np.arange(N), np.diff(offs))
+    dv = verts - ps[owner]
+    dist = np.sqrt(dv[:, 0] * dv[:, 0] + dv[:, 1] * dv[:, 1])
+    cover = np.maximum.reduceat(dist, offs[np.arange(B) * n])
+    mass = mass.reshape(B, n)
+    cost = cost.reshape(B, n)
+    polar = polar.reshape(B, n)
+    return BatchedPartition(
+        points=p[b0:b1],
+        t=t,
+        vertices=verts,
+        offsets=offs,
+        mass=mass,
+        centroid=centroid.reshape(B, n, 2),
+        cost_per_agent=cost,
+        cost=cost.sum(axis=1),
+        polar_moment=polar,
+        cost_lower_bound=polar.sum(axis=1),
+        gradient=grad.reshape(B, n, 2),
+        covering_radius=cover,
+        total_mass=mass.sum(axis=1),
+        neighbor_index=nb_idx,
+        neighbor_offsets=nb_off,
+    )
+
+
+def _concat(parts: list[BatchedPartition]) -> BatchedPartition:
+    """Join chunk results (shifting offsets and stacked neighbour indices)."""
+    offs = [np.zeros(1, dtype=np.int64)]
+    noffs = [np.zeros(1, dtype=np.int64)]
+    nbs = []
+    v0 = e0 = a0 = 0
+    for c in parts:
+        offs.append(c.offsets[1:] + v0)
+        noffs.append(c.neighbor_offsets[1:] + e0)
+        nbs.append(c.neighbor_index + a0)
+        v0 += c.vertices.shape[0]
+        e0 += c.neighbor_index.shape[0]
+        a0 += c.num_envs * c.n
+    cat = lambda k: np.concatenate([getattr(c, k) for c in parts])  # noqa: E731
+    return BatchedPartition(
+        points=cat("points"),
+        t=cat("t"),
+        vertices=cat("vertices"),
+        offsets=np.concatenate(offs),
+        mass=cat("mass"),
+        centroid=cat("centroid"),
+        cost_per_agent=cat("cost_per_agent"),
+        cost=cat("cost"),
+        polar_moment=cat("polar_moment"),
+        cost_lower_bound=cat("cost_lower_bound"),
+        gradient=cat("gradient"),
+        covering_radius=cat("covering_radius"),
+        total_mass=cat("total_mass"),
+        neighbor_index=np.concatenate(nbs),
+        neighbor_offsets=np.concatenate(noffs),
+    )
+
+
+def _reduce_batched(
+    K: Any, ps: _F, offs: _I, m: int, nodes: _F, weights: _F, dens: Density, t: _F, n: int
+) -> Any:
+    """Density on all nodes of all environments (one call per distinct time when the
+    density varies in time), then the engine's reduction over all cells."""
+    q = nodes.T  # (N, 2)
+    if dens.is_static or np.all(t == t[0]):
+        phi = np.asarray(dens(q, float(t[0])), dtype=np.float64)
+    else:
+        B = t.shape[0]
+        env_start = m * offs[np.arange(B + 1) * n]  # node range of env b
+        node_env = np.repeat(np.arange(B), np.diff(env_start))
+        phi = np.empty(q.shape[0])
+        for tv in np.unique(t):
+            sel = np.flatnonzero(t == tv)
+            mask = np.isin(node_env, sel)
+            phi[mask] = np.asarray(dens(q[mask], float(tv)), dtype=np.float64)
+    if phi.shape != (q.shape[0],):
+        raise ValueError(f"density returned shape {phi.shape} for {q.shape[0]} points")
+    bad, fin, _ = K.reduce_nodes(ps, offs, m, nodes, weights, phi, _EMPTY_F, 2.0)
+    if bad < 0:
+        b = -1 - bad
+        raise ValueError(
+            f"density returned an invalid value phi={phi[b]!r} at q = {q[b].tolist()} "
+            "(densities must be finite and non-negative)"
+        )
+    return fin

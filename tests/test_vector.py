@@ -1,0 +1,318 @@
+"""VectorCoverageEnv: the same trajectories as B independent parallel envs, auto-reset,
+shapes and dtypes, seeding, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coverage_env import voronoi_coverage_v0
+from coverage_env.geometry import partition
+from coverage_env.geometry.batched import batched_partition
+from coverage_env.scenarios import get_scenario
+from coverage_env.vector import VectorCoverageEnv
+
+
+def _rollout_pair(kwargs: dict, B: int, steps: int, seed: int = 3, act_seed: int = 11):
+    """Step a VectorCoverageEnv and B parallel envs with the same seeds and actions; return
+    the per-step arrays of both (vector, reference)."""
+    venv = VectorCoverageEnv(num_envs=B, **kwargs)
+    envs = [voronoi_coverage_v0.parallel_env(**kwargs) for _ in range(B)]
+    n = venv.num_agents
+    names = venv.possible_agents
+    vobs, _ = venv.reset(seed=seed)
+    robs = np.stack(
+        [
+            np.stack([o[a] for a in names])
+            for o in (e.reset(seed=seed + b)[0] for b, e in enumerate(envs))
+        ]
+    )
+    rng = np.random.default_rng(act_seed)
+    rec = {"obs": [(vobs, robs)], "pos": [], "rew": [], "final": [], "done": []}
+    for _ in range(steps):
+        act = rng.uniform(-1.5, 1.5, size=(B, n, 2))  # also out of range: clipped by both
+        vobs, vrew, vterm, vtrunc, vinf = venv.step(act)
+        ro, rr, rd, rpos, rfinal = [], [], [], [], []
+        for b, e in enumerate(envs):
+            o, r, te, tr, _ = e.step({a: act[b, i] for i, a in enumerate(names)})
+            last = np.stack([o[a] for a in names])
+            rr.append([r[a] for a in names])
+            done = te[names[0]] or tr[names[0]]
+            rd.append(done)
+            if done:
+                rfinal.append(last)
+                o, _ = e.reset()
+                last = np.stack([o[a] for a in names])
+            else:
+                rfinal.append(None)
+            ro.append(last)
+            rpos.append(e.positions)  # after the auto-reset, like venv.positions
+        rec["obs"].append((vobs, np.stack(ro)))
+        rec["rew"].append((vrew, np.array(rr)))
+        rec["done"].append(((vterm | vtrunc)[:, 0], np.array(rd)))
+        rec["pos"].append((venv.positions, np.stack(rpos)))
+        vf = vinf.get("final_obs", np.full(B, None, dtype=object))
+        rec["final"].append((list(vf), rfinal))
+    return rec
+
+
+def _assert_same(rec: dict, exact: bool = True) -> None:
+    check = (
+        np.testing.assert_array_equal
+        if exact
+        else (lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9))
+    )
+    for key in ("obs", "rew", "done", "pos"):
+        for k, (v, r) in enumerate(rec[key]):
+            try:
+                check(v, r)
+            except AssertionError as err:
+                raise AssertionError(f"{key} differs at step {k}") from err
+    for k, (vf, rf) in enumerate(rec["final"]):
+        for b, (x, y) in enumerate(zip(vf, rf)):
+            assert (x is None) == (y is None), f"final obs presence differs, step {k} env {b}"
+            if x is not None:
+                check(x, y)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"scenario": "paper-fig1", "max_cycles": 7},
+        {"scenario": "uniform", "n_agents": 9, "max_cycles": 5},
+        {"scenario": "paper-fig2", "n_agents": 6, "max_cycles": 4},
+        {"scenario": "moving-target", "max_cycles": 6},
+        {
+            "scenario": "uniform",
+            "n_agents": 5,
+            "dynamics": "double_integrator",
+            "reward": "local",
+            "max_cycles": 6,
+        },
+        {
+            "scenario": "line",
+            "dynamics": "unicycle",
+            "reward": "improvement",
+            "max_cycles": 6,
+            "include_mass_centroid": True,
+        },
+        {
+            "scenario": "uniform",
+            "n_agents": 7,
+            "sensing_radius": 0.3,
+            "max_cycles": 5,
+            "include_mass_centroid": True,
+        },
+        {"scenario": "uniform", "n_agents": 7, "sensing_radius": "adaptive", "max_cycles": 5},
+    ],
+    ids=lambda k: "-".join(f"{v}" for v in k.values()),
+)
+def test_vector__matches_parallel_envs_over_episodes(kwargs: dict) -> None:
+    rec = _rollout_pair(kwargs, B=3, steps=2 * kwargs["max_cycles"] + 2)
+    _assert_same(rec)
+    # episodes ended (and auto-reset) at max_cycles in every env
+    assert sum(int(d[0].all()) for d in rec["done"]) == 2
+
+
+def test_vector__matches_parallel_envs_when_episodes_desynchronise() -> None:
+    # a loose convergence test ends the envs' episodes at different steps (partial resets)
+    kw = {"scenario": "uniform", "n_agents": 4, "terminate_on_convergence": 0.12, "max_cycles": 9}
+    rec = _rollout_pair(kw, B=4, steps=30, seed=0)
+    _assert_same(rec)
+    dones = np.array([d[0] for d in rec["done"]])  # (steps, B)
+    partial = dones.any(axis=1) & ~dones.all(axis=1)
+    assert partial.any(), "the configuration should end some episodes before others"
+
+
+@pytest.mark.parametrize("scenario", ["paper-fig1", "uniform", "paper-fig2", "moving-target"])
+def test_batched_partition__equals_the_engine_env_by_env(scenario: str) -> None:
+    sc = get_scenario(scenario)
+    q, dens = sc.make_domain(), sc.make_density()
+    rng = np.random.default_rng(7)
+    pts = np.stack([q.sample_uniform(rng, 11) for _ in range(5)])
+    t = np.array([0.0, 0.3, 0.3, 1.1, 2.0])
+    bp = batched_partition(pts, q, dens, t)
+    for b in range(5):
+        ref = partition(pts[b], q, dens, t[b], compute_mec=False, compute_rates=False)
+        got = bp.env(b)
+        for key in (
+            "vertices",
+            "offsets",
+            "mass",
+            "centroid",
+            "cost_per_agent",
+            "polar_moment",
+            "gradient",
+            "neighbor_index",
+            "neighbor_offsets",
+        ):
+            np.testing.assert_array_equal(getattr(got, key), getattr(ref, key), err_msg=key)
+        for key in ("cost", "cost_lower_bound", "covering_radius"):
+            assert getattr(got, key) == getattr(ref, key), key
+    np.testing.assert_array_equal(bp.total_mass, bp.mass.sum(axis=1))
+
+
+def test_batched_partition__chunked_integration_is_the_same() -> None:
+    from coverage_env.geometry import batched
+
+    sc = get_scenario("paper-fig2")  # many nodes per cell: several chunks
+    q, dens = sc.make_domain(), sc.make_density()
+    rng = np.random.default_rng(1)
+    pts = np.stack([q.sample_uniform(rng, 16) for _ in range(6)])
+    whole = batched_partition(pts, q, dens)
+    old = batched.NODE_BUDGET
+    try:
+        batched.NODE_BUDGET = 1
+        chunked = batched_partition(pts, q, dens)
+    finally:
+        batched.NODE_BUDGET = old
+    for key in (
+        "vertices",
+        "offsets",
+        "mass",
+        "cost",
+        "neighbor_index",
+        "neighbor_offsets",
+        "covering_radius",
+    ):
+        np.testing.assert_array_equal(getattr(chunked, key), getattr(whole, key), err_msg=key)
+
+
+def test_batched_partition__bad_point_names_env_and_index() -> None:
+    q = get_scenario("uniform").make_domain()
+    pts = np.full((3, 4, 2), 0.5) + np.arange(4)[None, :, None] * 0.1
+    pts[2, 1] = [2.0, 0.5]
+    with pytest.raises(ValueError, match=r"env 2.*1"):
+        batched_partition(pts, q)
+    with pytest.raises(ValueError, match="shape"):
+        batched_partition(pts[0], q)
+
+
+def test_vector__shapes_and_dtypes() -> None:
+    venv = VectorCoverageEnv(num_envs=3, scenario="paper-fig1", n_agents=5)
+    obs, infos = venv.reset(seed=0)
+    D = venv.obs_dim
+    assert obs.shape == (3, 5, D) and obs.dtype == np.float32
+    assert venv.observation_space.shape == (3, 5, D)
+    assert venv.single_observation_space.shape == (D,)
+    assert venv.action_space.shape == (3, 5, 2)
+    assert venv.observation_space.contains(obs)
+    obs, rew, term, trunc, infos = venv.step(venv.action_space.sample())
+    assert obs.shape == (3, 5, D) and obs.dtype == np.float32
+    assert rew.shape == (3, 5) and rew.dtype == np.float64
+    assert term.shape == trunc.shape == (3, 5) and term.dtype == trunc.dtype == np.bool_
+    assert infos["cost"].shape == (3,) and infos["mass"].shape == (3, 5)
+    assert infos["centroid"].shape == (3, 5, 2)
+    assert venv.positions.shape == (3, 5, 2)
+    # team reward: every agent gets -H_V n / (M A)
+    expect = -infos["cost"] * 5 / (infos["mass"].sum(axis=1) * venv.config.domain.area)
+    np.testing.assert_allclose(rew, np.repeat(expect[:, None], 5, axis=1), rtol=1e-12)
+    assert np.all(venv.config.domain.contains(venv.positions.reshape(-1, 2)))
+
+
+def test_vector__dict_observations_have_the_parallel_blocks() -> None:
+    venv = VectorCoverageEnv(num_envs=2, scenario="uniform", n_agents=4, observation="dict")
+    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=4, observation="dict")
+    obs, _ = venv.reset(seed=4)
+    ref, _ = env.reset(seed=5)  # env 1 of the vector env
+    assert set(obs) == set(ref["agent_0"])
+    for k, v in obs.items():
+        assert v.shape == (2, 4, *ref["agent_0"][k].shape)
+        np.testing.assert_array_equal(v[1, 2], ref["agent_2"][k])
+    assert venv.observation_space.contains(obs)
+
+
+def test_vector__auto_reset_same_step() -> None:
+    venv = VectorCoverageEnv(num_envs=2, scenario="uniform", n_agents=4, max_cycles=3)
+    venv.reset(seed=1)
+    zero = np.zeros((2, 4, 2))
+    for k in range(1, 3):
+        obs, _, term, trunc, infos = venv.step(zero)
+        assert not trunc.any() and "final_obs" not in infos
+        assert (infos["step"] == k).all()
+    before = venv.positions
+    obs, rew, term, trunc, infos = venv.step(zero)
+    assert trunc.all() and not term.any()
+    assert infos["_final_obs"].all() and (infos["step"] == 0).all()
+    final = infos["final_obs"]
+    assert final.dtype == object and final[0].shape == (4, venv.obs_dim)
+    # zero actions: the last observation is that of the unchanged positions, and differs
+    # from the first observation of the new episode returned in obs
+    assert not np.array_equal(final[0], obs[0])
+    assert infos["final_info"]["cost"].shape == (2,) and infos["final_info"]["_cost"].all()
+    assert not np.array_equal(venv.positions, before)
+    _, _, _, trunc, infos = venv.step(zero)
+    assert not trunc.any() and (infos["step"] == 1).all()
+
+
+def test_vector__reset_seeding_rule() -> None:
+    a = VectorCoverageEnv(num_envs=3, scenario="uniform", n_agents=4)
+    b = VectorCoverageEnv(num_envs=3, scenario="uniform", n_agents=4)
+    a.reset(seed=10)
+    b.reset(seed=[10, 11, 12])
+    np.testing.assert_array_equal(a.positions, b.positions)
+    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=4)
+    env.reset(seed=12)
+    np.testing.assert_array_equal(a.positions[2], env.positions)
+    # reset() continues each env's generator, as the parallel env's reset() does
+    a.reset()
+    env.reset()
+    np.testing.assert_array_equal(a.positions[2], env.positions)
+    with pytest.raises(ValueError, match="entries"):
+        a.reset(seed=[1, 2])
+    with pytest.raises(ValueError, match=r"seed\[1\]"):
+        a.reset(seed=[1, -2, 3])
+
+
+def test_vector__reset_mask_resets_only_those_envs() -> None:
+    venv = VectorCoverageEnv(num_envs=3, scenario="uniform", n_agents=4)
+    venv.reset(seed=0)
+    venv.step(np.ones((3, 4, 2)))
+    before = venv.positions
+    obs, infos = venv.reset(options={"reset_mask": np.array([False, True, False])})
+    after = venv.positions
+    np.testing.assert_array_equal(after[[0, 2]], before[[0, 2]])
+    assert not np.array_equal(after[1], before[1])
+    np.testing.assert_array_equal(venv.steps, [1, 0, 1])
+    # the merged partition is that of the new positions
+    ref = partition(after[1], venv.config.domain, venv.config.density)
+    assert venv.partition.env(1).cost == ref.cost
+
+
+def test_vector__bad_actions_name_env_and_agent_and_leave_state() -> None:
+    venv = VectorCoverageEnv(num_envs=3, scenario="uniform", n_agents=4)
+    venv.reset(seed=0)
+    before = venv.positions
+    act = np.zeros((3, 4, 2))
+    act[2, 3, 1] = np.nan
+    with pytest.raises(ValueError, match=r"env 2, agent 'agent_3'"):
+        venv.step(act)
+    act[2, 3, 1] = np.inf
+    with pytest.raises(ValueError, match=r"env 2, agent 'agent_3'"):
+        venv.step(act)
+    with pytest.raises(ValueError, match=r"shape \(3, 4, 2\)"):
+        venv.step(np.zeros((3, 4)))
+    with pytest.raises(ValueError, match="numeric"):
+        venv.step([["a"]])
+    np.testing.assert_array_equal(venv.positions, before)
+    np.testing.assert_array_equal(venv.steps, [0, 0, 0])
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"num_envs": 0}, "num_envs"),
+        ({"num_envs": 2, "failure_prob": 0.1}, "failure_prob"),
+        ({"num_envs": 2, "failure_schedule": {2: [0]}}, "failure_schedule"),
+        ({"num_envs": 2, "render_mode": "human"}, "render_mode"),
+        ({"num_envs": 2, "n_agents": 0}, "n_agents"),
+    ],
+)
+def test_vector__bad_construction_raises(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        VectorCoverageEnv(**kwargs)
+
+
+def test_vector__step_before_reset_raises() -> None:
+    with pytest.raises(ValueError, match="reset"):
+        VectorCoverageEnv(num_envs=2).step(np.zeros((2, 16, 2)))
