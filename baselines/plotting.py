@@ -25,6 +25,7 @@ __all__ = [
     "draw_partition",
     "draw_trajectories",
     "three_panel_figure",
+    "snapshot_figure",
 ]
 
 _F = NDArray[np.float64]
@@ -142,6 +143,7 @@ def three_panel_figure(
     marks: _F | None = None,
     path_marks: _F | None = None,
     shade_time: float | None = None,
+    headings: _F | None = None,
 ) -> Any:
     """The paper's three-panel figure: initial partition, trajectories, final partition.
 
@@ -153,6 +155,7 @@ def three_panel_figure(
     alive : (T + 1, n) mask of live agents.
     marks : (m, 2) points drawn as grey dots (e.g. the centre of a Gaussian).
     path_marks : (k, 2) a curve drawn dashed in the middle panel (e.g. a target path).
+    headings : (T + 1, n) unicycle headings, drawn as arrows in the outer panels.
 
     Returns
     -------
@@ -165,14 +168,29 @@ def three_panel_figure(
     first_alive = slice(None) if alive is None else alive[0]
     last_alive = slice(None) if alive is None else alive[-1]
     panels = [
-        ("initial configuration", t0, positions[0][first_alive]),
-        ("gradient flow", t1 if shade_time is None else shade_time, None),
-        ("final configuration", t1, positions[-1][last_alive]),
+        ("initial configuration", t0, positions[0][first_alive], 0),
+        ("gradient flow", t1 if shade_time is None else shade_time, None, None),
+        ("final configuration", t1, positions[-1][last_alive], -1),
     ]
-    for ax, (name, t, pts) in zip(axes, panels):
+    for ax, (name, t, pts, k) in zip(axes, panels):
         draw_density(ax, domain, density, t)
         if pts is not None:
             draw_partition(ax, domain, pts, density, t)
+            if headings is not None and k is not None:
+                th = headings[k][first_alive if k == 0 else last_alive]
+                ln = 0.04 * domain.diameter
+                ax.quiver(
+                    pts[:, 0],
+                    pts[:, 1],
+                    ln * np.cos(th),
+                    ln * np.sin(th),
+                    angles="xy",
+                    scale_units="xy",
+                    scale=1.0,
+                    width=0.006,
+                    color="tab:red",
+                    zorder=6,
+                )
         else:
             _outline(ax, domain.vertices, color="black", lw=1.6, zorder=3)
             draw_trajectories(ax, positions, alive)
@@ -182,6 +200,53 @@ def three_panel_figure(
             ax.plot(marks[:, 0], marks[:, 1], "o", color="0.55", ms=7, zorder=4)
         _frame(ax, domain)
         ax.set_title(name, fontsize=10)
+    if title:
+        fig.suptitle(title, fontsize=12)
+    if caption:
+        fig.text(0.5, 0.02, caption, ha="center", va="bottom", fontsize=8.5, wrap=True)
+    fig.tight_layout(rect=(0, 0.07 if caption else 0, 1, 0.94 if title else 1))
+    return fig
+
+
+def snapshot_figure(
+    domain: ConvexPolygon,
+    density: Density | None,
+    positions: _F,
+    times: _F,
+    snapshots: Sequence[int],
+    *,
+    trail: int = 20,
+    title: str = "",
+    caption: str = "",
+    target: Any = None,
+    path_marks: _F | None = None,
+) -> Any:
+    """Partitions at several steps of a time-varying run, each with the density at that
+    time, the agents' last ``trail`` steps and (``target(t) -> (2,)``) the target.
+
+    Parameters
+    ----------
+    positions : (T + 1, n, 2); times : (T + 1,); snapshots : step indices to draw.
+    path_marks : (k, 2) a curve drawn dashed in every panel (e.g. the target's path).
+    """
+    plt = import_pyplot()
+    fig, axes = plt.subplots(1, len(snapshots), figsize=(3.9 * len(snapshots), 4.0))
+    axes = np.atleast_1d(axes)
+    for ax, k in zip(axes, snapshots):
+        t = float(times[k])
+        draw_density(ax, domain, density, t)
+        if path_marks is not None:
+            ax.plot(path_marks[:, 0], path_marks[:, 1], "--", color="0.45", lw=1.0, zorder=2)
+        lo = max(0, k - trail)
+        for i in range(positions.shape[1]):
+            seg = positions[lo : k + 1, i]
+            ax.plot(seg[:, 0], seg[:, 1], "-", color="tab:blue", lw=1.2, zorder=4)
+        draw_partition(ax, domain, positions[k], density, t)
+        if target is not None:
+            q = np.asarray(target(t), dtype=np.float64)
+            ax.plot(q[0], q[1], "o", color="0.45", ms=8, zorder=4)
+        _frame(ax, domain)
+        ax.set_title(f"t = {t:.1f}", fontsize=10)
     if title:
         fig.suptitle(title, fontsize=12)
     if caption:
