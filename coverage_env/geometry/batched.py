@@ -5,9 +5,11 @@
 ``compute_mec=False, compute_rates=False``, f = d^2), but with a handful of compiled calls
 for the whole batch instead of B rounds of Python dispatch:
 
-1. one compiled loop runs the engine's own cell clipper
-   (:func:`coverage_env.geometry._kernels.clip_cells`) on every environment, so every
-   cell is bit-for-bit the cell the single-env engine builds;
+1. the engine's own cell clipper (:func:`coverage_env.geometry._kernels.clip_cells`) runs
+   on every environment into one (B, n, cap) buffer, so every cell is bit-for-bit the cell
+   the single-env engine builds (one compiled call per env: a compiled loop over the envs
+   measured no faster, costs a cold compile per process, and numba's disk cache would not
+   notice edits to the clipper it calls);
 2. the B n cells are stacked (neighbour labels shifted to stacked indices) and flattened by
    the engine's ``assemble`` kernel in one call, which also yields the closed-form uniform
    moments or the fan-quadrature nodes of all cells of all environments;
@@ -18,10 +20,6 @@ for the whole batch instead of B rounds of Python dispatch:
 Per-cell arithmetic is that of the single-env engine, so results agree to the last bit;
 only the bookkeeping is batched. ``method="reference"`` (the shapely oracle) falls back to
 one :func:`~coverage_env.geometry.partition` call per environment.
-
-The compiled loop of step 1 is compiled once per process (about a second) and not cached
-on disk: numba's disk cache does not notice edits to a kernel called from another module,
-and a stale copy of the clipper would silently break the equality with the engine.
 """
 
 from __future__ import annotations
@@ -42,32 +40,6 @@ _F = NDArray[np.float64]
 _I = NDArray[np.int64]
 _TABLE0 = np.zeros((1, 3))
 _EMPTY_F = np.zeros(0)
-
-_loop: Any = None
-
-
-def _clip_loop() -> Any:
-    """The compiled per-environment loop over the engine's clipper (built on first use)."""
-    global _loop
-    if _loop is None:
-        from numba import njit
-
-        from coverage_env.geometry._kernels import clip_cells
-
-        @njit(cache=False)
-        def clip_all(points, qv, qn, qo, diam, todo, radius, cx, cy, cl, cnt, used, status):
-            # points (B, n, 2); cx, cy, cl (B, n, cap); cnt, used, status (B, n)
-            for b in range(points.shape[0]):
-                bad = clip_cells(
-                    points[b], qv, qn, qo, diam, todo, radius, False,
-                    cx[b], cy[b], cl[b], cnt[b], used[b], status[b],
-                )  # fmt: skip
-                if bad >= 0:
-                    return b, bad
-            return -1, -1
-
-        _loop = clip_all
-    return _loop
 
 
 @dataclass(frozen=True, eq=False)
@@ -242,7 +214,6 @@ def batched_partition(
     qv, qn, qo = engine._domain_arrays(domain)
     todo = np.arange(n, dtype=np.int64)
     radius = np.full(n, np.inf)
-    clip_all = _clip_loop()
     cap = qv.shape[0] + 24
     while True:
         cx = np.empty((B, n, cap))
@@ -251,9 +222,15 @@ def batched_partition(
         cnt = np.zeros((B, n), dtype=np.int64)
         used = np.empty((B, n))
         status = np.zeros((B, n), dtype=np.int64)
-        bad_env, bad = clip_all(
-            p, qv, qn, qo, domain.diameter, todo, radius, cx, cy, cl, cnt, used, status
-        )
+        bad_env = bad = -1
+        for b in range(B):  # the engine's own clipper, env by env
+            bad = K.clip_cells(
+                p[b], qv, qn, qo, domain.diameter, todo, radius, False,
+                cx[b], cy[b], cl[b], cnt[b], used[b], status[b],
+            )  # fmt: skip
+            if bad >= 0:
+                bad_env = b
+                break
         if bad_env >= 0:
             try:
                 domain.validate_points(p[bad_env])

@@ -1,0 +1,234 @@
+"""Parameter sharing for stable-baselines3 on the batched env: one SB3 ``VecEnv`` slot per
+(env, agent) of a :class:`~coverage_env.vector.VectorCoverageEnv`.
+
+:class:`BatchedSharedPolicyVecEnv` exposes the ``B`` environments of ``n`` agents of a
+``VectorCoverageEnv`` as an SB3 ``VecEnv`` with ``num_envs = B * n`` slots: slot
+``b * n + i`` is agent ``possible_agents[i]`` of env b. One SB3 policy acts for every agent
+of every env (parameter sharing). Observations, actions, rewards and dones move as whole
+arrays (``(B, n, ...)`` reshaped to ``(B n, ...)``); there is no per-agent dict and no
+per-agent Python work except the list of ``B n`` info dicts that SB3's API requires (empty
+dicts, filled only for slots whose episode ended).
+
+Example
+-------
+>>> from stable_baselines3 import PPO
+>>> from coverage_env.wrappers.sb3_vector import make_vec_env
+>>> venv = make_vec_env(num_envs=8, scenario="paper-fig1")  # 8 x 16 = 128 slots
+>>> model = PPO("MlpPolicy", venv, n_steps=64, seed=0)  # doctest: +SKIP
+
+Semantics (what SB3 expects of a ``VecEnv``)
+--------------------------------------------
+- ``step`` returns ``(obs, rewards, dones, infos)`` with ``obs`` of shape
+  ``(num_envs, obs_dim)`` float32, ``rewards`` ``(num_envs,)`` float32 and ``dones``
+  ``(num_envs,)`` bool.
+- **Auto-reset.** An env whose episode ends is reset at once by the vector env; its slots
+  return the first observations of the new episode and each slot's
+  ``infos[s]["terminal_observation"]`` holds its last observation.
+- **Truncation.** ``infos[s]["TimeLimit.truncated"]`` is True when the episode ended at
+  ``max_cycles`` and not by termination, so SB3 bootstraps from ``terminal_observation``.
+- **Episode statistics.** ``infos[s]["episode"] = {"r": return, "l": length, "t": seconds}``
+  at the end of each slot's episode (what SB3's ``ep_rew_mean`` logging reads); no
+  ``VecMonitor`` is needed. The per-step team metrics (``cost`` etc.) are not copied into
+  the slot infos; read them from :attr:`last_infos` (the vector env's dict of arrays).
+- **Seeding.** ``seed(s)`` (which ``PPO(..., seed=s)`` calls) makes the next ``reset`` seed
+  env b with ``s + b`` (the vector env's rule) and seeds the action space; automatic
+  resets then continue each env's own generator, so ``PPO(seed=s)`` is reproducible.
+
+Agent failures are not supported by the vector env (see :mod:`coverage_env.vector`); use
+:class:`coverage_env.wrappers.sb3.SharedPolicyVecEnv` for them.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+from stable_baselines3.common.vec_env.base_vec_env import (
+    VecEnv,
+    VecEnvIndices,
+    VecEnvObs,
+    VecEnvStepReturn,
+)
+
+from coverage_env.vector import VectorCoverageEnv
+
+__all__ = ["BatchedSharedPolicyVecEnv", "make_vec_env"]
+
+
+class BatchedSharedPolicyVecEnv(VecEnv):
+    """SB3 ``VecEnv`` over a :class:`VectorCoverageEnv`, one slot per (env, agent).
+
+    Parameters
+    ----------
+    vector_env : VectorCoverageEnv
+        The batched env (flat observations). Its ``B * n`` agents become the slots.
+
+    Attributes
+    ----------
+    vector_env : the wrapped env. n_copies : B. n_agents : n.
+    last_infos : the vector env's infos (dict of (B, ...) arrays) of the last step/reset.
+
+    Raises
+    ------
+    ValueError
+        If ``vector_env`` is not a VectorCoverageEnv or uses dict observations.
+
+    Notes
+    -----
+    ``get_attr``/``env_method`` act on the one vector env and return its result once per
+    requested slot; ``set_attr`` sets the attribute on it; ``get_images`` renders env 0.
+    """
+
+    def __init__(self, vector_env: VectorCoverageEnv) -> None:
+        if not isinstance(vector_env, VectorCoverageEnv):
+            raise ValueError(f"vector_env must be a VectorCoverageEnv, got {vector_env!r}")
+        if vector_env.observation_mode != "flat":
+            raise ValueError(
+                "BatchedSharedPolicyVecEnv needs flat observations; got "
+                f"observation={vector_env.observation_mode!r}"
+            )
+        self.vector_env = vector_env
+        self.n_copies = vector_env.num_envs
+        self.n_agents = vector_env.num_agents
+        num_envs = self.n_copies * self.n_agents
+        self._ep_return = np.zeros(num_envs, dtype=np.float64)  # (S,)
+        self._ep_len = np.zeros(num_envs, dtype=np.int64)  # (S,)
+        self._actions: NDArray[np.float64] | None = None
+        self._next_seed: int | None = None
+        self._t_start = time.time()
+        self.last_infos: dict[str, Any] = {}
+        self.num_envs = num_envs  # get_attr (called by VecEnv.__init__) needs it
+        super().__init__(
+            num_envs, vector_env.single_observation_space, vector_env.single_action_space
+        )
+
+    # ------------------------------------------------------------------ seeding
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        """Seed the next ``reset``: env b is reset with ``seed + b`` (all its slots).
+
+        Returns the seed of each slot's env (length ``num_envs``). ``seed=None`` leaves the
+        envs to continue (or draw) their own generators.
+        """
+        if seed is None:
+            self._next_seed = None
+            return [None] * self.num_envs
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
+        self._next_seed = int(seed)
+        self.action_space.seed(int(seed))
+        return np.repeat(int(seed) + np.arange(self.n_copies), self.n_agents).tolist()
+
+    # ------------------------------------------------------------------ core API
+    def reset(self) -> VecEnvObs:
+        """Reset every env (with the seed set by :meth:`seed`, used once); returns obs
+        (num_envs, obs_dim)."""
+        obs, infos = self.vector_env.reset(seed=self._next_seed)
+        self._next_seed = None
+        self.last_infos = infos
+        self._ep_return[:] = 0.0
+        self._ep_len[:] = 0
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        return obs.reshape(self.num_envs, -1)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        try:
+            a = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"actions must be a numeric array, got {actions!r}") from None
+        expected = (self.num_envs, *self.action_space.shape)
+        if a.shape != expected and a.size != int(np.prod(expected)):
+            raise ValueError(f"actions has shape {a.shape}, expected {expected}")
+        a = a.reshape(self.n_copies, self.n_agents, 2)
+        if not np.isfinite(a).all():
+            s = int(np.flatnonzero(~np.isfinite(a.reshape(self.num_envs, 2)).all(axis=1))[0])
+            b, i = divmod(s, self.n_agents)
+            raise ValueError(
+                f"action of slot {s} (env {b}, agent {self.vector_env.possible_agents[i]!r}) "
+                f"is not finite: {a[b, i].tolist()}"
+            )
+        self._actions = a
+
+    def step_wait(self) -> VecEnvStepReturn:
+        if self._actions is None:
+            raise RuntimeError("step_wait called without step_async")
+        actions, self._actions = self._actions, None
+        obs, rew, term, trunc, infos = self.vector_env.step(actions)
+        self.last_infos = infos
+        S = self.num_envs
+        rewards = rew.reshape(S).astype(np.float32)
+        dones = (term | trunc).reshape(S)
+        self._ep_return += rew.reshape(S)
+        self._ep_len += 1
+        slot_infos: list[dict[str, Any]] = [{} for _ in range(S)]
+        if dones.any():
+            finals = infos["final_obs"]
+            trunc_s = (trunc & ~term).reshape(S)
+            now = round(time.time() - self._t_start, 6)
+            for s in np.flatnonzero(dones).tolist():
+                b, i = divmod(s, self.n_agents)
+                slot_infos[s] = {
+                    "terminal_observation": finals[b][i].copy(),
+                    "TimeLimit.truncated": bool(trunc_s[s]),
+                    "episode": {
+                        "r": float(self._ep_return[s]),
+                        "l": int(self._ep_len[s]),
+                        "t": now,
+                    },
+                }
+            self._ep_return[dones] = 0.0
+            self._ep_len[dones] = 0
+        return obs.reshape(S, -1), rewards, dones, slot_infos
+
+    def close(self) -> None:
+        self.vector_env.close()
+
+    # ------------------------------------------------------------------ attribute access
+    def _slots(self, indices: VecEnvIndices) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        idx: Iterable[int] = [indices] if isinstance(indices, (int, np.integer)) else indices
+        out = [int(i) for i in idx]
+        for i in out:
+            if not 0 <= i < self.num_envs:
+                raise ValueError(f"slot index {i} out of range [0, {self.num_envs})")
+        return out
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """The vector env's attribute, once per requested slot."""
+        value = getattr(self.vector_env, attr_name)
+        return [value for _ in self._slots(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Set an attribute of the vector env (shared by all slots)."""
+        self._slots(indices)
+        setattr(self.vector_env, attr_name, value)
+
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs
+    ) -> list[Any]:
+        """Call a method of the vector env once; its result is repeated per requested slot."""
+        slots = self._slots(indices)
+        result = getattr(self.vector_env, method_name)(*method_args, **method_kwargs)
+        return [result for _ in slots]
+
+    def env_is_wrapped(
+        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
+    ) -> list[bool]:
+        """The vector env is not Gymnasium-wrapped: always False."""
+        return [False for _ in self._slots(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        """One frame (env 0)."""
+        if self.render_mode != "rgb_array":
+            return [None]
+        return [self.vector_env.render(0)]
+
+
+def make_vec_env(num_envs: int, **kwargs: Any) -> BatchedSharedPolicyVecEnv:
+    """``BatchedSharedPolicyVecEnv(VectorCoverageEnv(num_envs, **kwargs))``: ``num_envs`` envs
+    of ``voronoi_coverage_v0`` (same keyword arguments) as ``num_envs * n_agents`` slots."""
+    return BatchedSharedPolicyVecEnv(VectorCoverageEnv(num_envs, **kwargs))
