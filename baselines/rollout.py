@@ -161,9 +161,19 @@ def rollout(
     _, infos = env.reset(seed=seed, options=options)
     live = list(env.agents)
 
-    times, cost, lb, cov = [], [], [], []
-    pos, vel, head, cen, mass, alive = [], [], [], [], [], []
-    acts, cmds, rews = [], [], []
+    times: list[float] = []
+    cost: list[float] = []
+    lb: list[float] = []
+    cov: list[float] = []
+    pos: list[_F] = []
+    vel: list[_F] = []
+    head: list[_F] = []
+    cen: list[_F] = []
+    mass: list[_F] = []
+    alive: list[NDArray[np.bool_]] = []
+    acts: list[_F] = []
+    cmds: list[_F] = []
+    rews: list[_F] = []
     last_pos = np.zeros((n, 2))
 
     def record(names: list[str], views: dict | None) -> None:

@@ -149,3 +149,15 @@ def test_controller__runs_to_the_end_on_every_supported_scenario(scenario, name,
         np.testing.assert_array_equal(r.positions[-1], r.positions[0])
     elif name not in ("random", "zero"):
         assert r.final_cost < r.cost[0]  # every coverage law lowers H_V
+
+
+@pytest.mark.parametrize("scenario", scenario_names())
+@pytest.mark.parametrize("radius", ["adaptive", 0.4])
+def test_distributed_lloyd__runs_to_the_end_under_limited_sensing(scenario, radius):
+    env = voronoi_coverage_v0.parallel_env(
+        scenario=scenario, n_agents=5, max_cycles=25, sensing_radius=radius
+    )
+    r = rollout(env, make_controller("distributed_lloyd"), seed=0)
+    assert r.steps == 25
+    assert np.all(np.isfinite(r.positions)) and np.all(np.isfinite(r.cost))
+    assert r.final_cost < r.cost[0]
