@@ -112,7 +112,8 @@ Arguments
 ---------
 ``scenario`` (``"paper-fig1"``, ``"paper-fig2"``, ``"paper-fig3"``, ``"line"``,
 ``"moving-target"``, ``"uniform"``; see :mod:`coverage_env.scenarios`) supplies defaults for
-``n_agents, domain, density, max_cycles, dt, max_speed, initial_positions, cluster_corner``;
+``n_agents, domain, density, max_cycles, dt, max_speed, initial_positions, cluster_corner``
+(and ``subdivisions`` for ``line``);
 any of them given explicitly wins. Other arguments: ``dynamics``, ``max_accel``,
 ``max_turn_rate``, ``sensing_radius`` (None, R or ``"adaptive"``), ``observation``
 (``"flat"``/``"dict"``), ``max_vertices``, ``max_neighbors``, ``patch_size``,
@@ -281,7 +282,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             observation=ocfg,
             reward=reward,
             sensing_radius=sensing_radius,
-            subdivisions=subdivisions,
+            subdivisions=dflt.get("subdivisions") if subdivisions is None else subdivisions,
             geometry_method=geometry_method,
         )
 
