@@ -21,8 +21,7 @@ from numba import njit
 
 # status codes of clip_cells
 OK = 0
-NEED_MORE = 1  # the candidate list was too short to certify the cell
-OVERFLOW = 2  # the cell has more vertices than the buffer holds
+OVERFLOW = 1  # the cell has more vertices than the buffer holds
 
 
 @njit(cache=True, inline="always")
@@ -31,55 +30,94 @@ def _sq(x: float) -> float:
 
 
 @njit(cache=True)
-def _clip_halfplane(vx, vy, lab, k, ox, oy, olab, px, py, ux, uy, h, j, eps):
-    """Clip the convex polygon (vx, vy)[:k] by {q : (q - p) . u <= h}; edge k goes from
-    vertex k to k + 1 and carries label lab[k]; the new edge gets label j. Writes into
-    (ox, oy, olab) and returns the new vertex count (-1 if the buffer is too small)."""
-    cap = ox.shape[0]
+def _clip_by(px, py, qx, qy, d, j, X, Y, L, S, cur, k, eps):
+    """Clip the convex polygon in buffer ``cur`` of (X, Y, L) by the half-plane of points at
+    least as close to p = (px, py) as to q = (qx, qy) (at distance d). Edge a runs from vertex
+    a to a + 1 and carries label L[cur, a]; the new edge gets label j. Returns the new vertex
+    count and buffer (count -1: the buffer is too small)."""
+    ux = (qx - px) / d
+    uy = (qy - py) / d
+    h = 0.5 * d
+    smax = -np.inf
+    for a in range(k):
+        s = (X[cur, a] - px) * ux + (Y[cur, a] - py) * uy - h
+        S[a] = s
+        if s > smax:
+            smax = s
+    if smax <= eps:  # nothing is cut off
+        return k, cur
+    nxt = 1 - cur
+    cap = X.shape[1]
     m = 0
     for a in range(k):
         b = a + 1 if a + 1 < k else 0
-        sa = (vx[a] - px) * ux + (vy[a] - py) * uy - h
-        sb = (vx[b] - px) * ux + (vy[b] - py) * uy - h
+        sa = S[a]
+        sb = S[b]
         if sa <= eps:  # a is inside or on the line
             if m >= cap:
-                return -1
-            ox[m] = vx[a]
-            oy[m] = vy[a]
+                return -1, cur
+            X[nxt, m] = X[cur, a]
+            Y[nxt, m] = Y[cur, a]
             if sb > eps:
                 if sa < -eps:  # leave through the interior of edge a: a -> x -> ...
-                    olab[m] = lab[a]
+                    L[nxt, m] = L[cur, a]
                     m += 1
                     if m >= cap:
-                        return -1
+                        return -1, cur
                     tt = sa / (sa - sb)
-                    ox[m] = vx[a] + tt * (vx[b] - vx[a])
-                    oy[m] = vy[a] + tt * (vy[b] - vy[a])
-                    olab[m] = j
+                    X[nxt, m] = X[cur, a] + tt * (X[cur, b] - X[cur, a])
+                    Y[nxt, m] = Y[cur, a] + tt * (Y[cur, b] - Y[cur, a])
+                    L[nxt, m] = j
                 else:  # a on the line, b outside: the edge from a runs along the bisector
-                    olab[m] = j
+                    L[nxt, m] = j
             else:
-                olab[m] = lab[a]
+                L[nxt, m] = L[cur, a]
             m += 1
         elif sb < -eps:  # enter through the interior of edge a
             if m >= cap:
-                return -1
+                return -1, cur
             tt = sa / (sa - sb)
-            ox[m] = vx[a] + tt * (vx[b] - vx[a])
-            oy[m] = vy[a] + tt * (vy[b] - vy[a])
-            olab[m] = lab[a]
+            X[nxt, m] = X[cur, a] + tt * (X[cur, b] - X[cur, a])
+            Y[nxt, m] = Y[cur, a] + tt * (Y[cur, b] - Y[cur, a])
+            L[nxt, m] = L[cur, a]
             m += 1
-    return m
+    return m, nxt
 
 
 @njit(cache=True)
-def _farthest(vx, vy, k, px, py) -> float:
+def _farthest(X, Y, cur, k, px, py) -> float:
     r2 = 0.0
     for a in range(k):
-        d2 = _sq(vx[a] - px) + _sq(vy[a] - py)
+        d2 = _sq(X[cur, a] - px) + _sq(Y[cur, a] - py)
         if d2 > r2:
             r2 = d2
     return np.sqrt(r2)
+
+
+@njit(cache=True)
+def _sort_pairs(idx, dist, c):
+    """Insertion sort of the first c (dist, idx) pairs by distance (short lists)."""
+    for a in range(1, c):
+        dj = dist[a]
+        j = idx[a]
+        b = a - 1
+        while b >= 0 and dist[b] > dj:
+            dist[b + 1] = dist[b]
+            idx[b + 1] = idx[b]
+            b -= 1
+        dist[b + 1] = dj
+        idx[b + 1] = j
+
+
+@njit(cache=True)
+def _gather(b, start, items, points, px, py, ring_idx, ring_d, c):
+    """Append the agents of bucket b and their distances to p; returns the new count."""
+    for e in range(start[b], start[b + 1]):
+        j = items[e]
+        ring_idx[c] = j
+        ring_d[c] = np.sqrt(_sq(points[j, 0] - px) + _sq(points[j, 1] - py))
+        c += 1
+    return c
 
 
 @njit(cache=True)
@@ -90,17 +128,24 @@ def clip_cells(
     qo,  # (kq,) edge offsets
     diam,  # diameter of Q
     todo,  # (t,) agents to compute
-    cand,  # (n, c) candidate neighbours sorted by distance (c == 0: all agents, brute force)
-    radius,  # (n,) sensing radius R_i (inf: Voronoi cell), or r0 when adaptive
-    adaptive,  # grow R_i by doubling until R_i >= 2 max_v ||v - p_i||
+    radius,  # (n,) sensing radius R_i (inf: the Voronoi cell), or r0 when adaptive
+    adaptive,  # compute V_i and report R_i = r0 2^m, the first with R_i >= 2 max ||v - p_i||
     cell_x,  # (n, cap) out: vertex x per cell
     cell_y,  # (n, cap) out
     cell_lab,  # (n, cap) out: label of edge v_k -> v_k+1 (j >= 0 agent, -1 - e domain edge e)
     cell_cnt,  # (n,) out: vertex counts
     radius_used,  # (n,) out
-    status,  # (n,) out: OK / NEED_MORE / OVERFLOW
+    status,  # (n,) out: OK / OVERFLOW
 ):
-    """Returns -1 when every point is finite and inside Q, else the first bad index."""
+    """Cells W(p_i, R_i) of eq. (5) for the agents in ``todo``.
+
+    Candidates come from a uniform bucket grid, visited in square rings around p_i's
+    bucket (each ring sorted by distance). A candidate at distance d cuts the cell only if
+    d <= 2 rho (rho = current max_v ||v - p_i||) and d <= R_i; the sweep stops once every
+    unvisited agent is farther than min(R_i, 2 rho), so the cell is exact.
+
+    Returns -1 when every point is finite and inside Q, else the first bad index.
+    """
     n = points.shape[0]
     kq = qv.shape[0]
     cap = cell_x.shape[1]
@@ -115,52 +160,82 @@ def clip_cells(
                 return i
     ctol = 1e-12 * diam
     eps = 1e-14 * diam
-    brute = cand.shape[1] == 0
-    nc = n if brute else cand.shape[1]
-    order = np.empty(nc, dtype=np.int64)
-    dist = np.empty(nc)
-    ax = np.empty(cap)
-    ay = np.empty(cap)
-    al = np.empty(cap, dtype=np.int64)
-    bx = np.empty(cap)
-    by = np.empty(cap)
-    bl = np.empty(cap, dtype=np.int64)
+    # bucket grid over the bounding box of Q, about two agents per bucket
+    xmin = qv[0, 0]
+    xmax = qv[0, 0]
+    ymin = qv[0, 1]
+    ymax = qv[0, 1]
+    for e in range(kq):
+        xmin = min(xmin, qv[e, 0])
+        xmax = max(xmax, qv[e, 0])
+        ymin = min(ymin, qv[e, 1])
+        ymax = max(ymax, qv[e, 1])
+    w = max(xmax - xmin, 1e-300)
+    hgt = max(ymax - ymin, 1e-300)
+    hb = np.sqrt(2.0 * w * hgt / n)
+    gx = max(1, min(int(w / hb) + 1, 4096))
+    gy = max(1, min(int(hgt / hb) + 1, 4096))
+    hx = w / gx
+    hy = hgt / gy
+    bucket = np.empty(n, dtype=np.int64)
+    start = np.zeros(gx * gy + 1, dtype=np.int64)
+    for j in range(n):
+        bx = min(max(int((points[j, 0] - xmin) / hx), 0), gx - 1)
+        by = min(max(int((points[j, 1] - ymin) / hy), 0), gy - 1)
+        bucket[j] = by * gx + bx
+        start[bucket[j] + 1] += 1
+    for b in range(gx * gy):
+        start[b + 1] += start[b]
+    fill = start[:-1].copy()
+    items = np.empty(n, dtype=np.int64)
+    for j in range(n):
+        items[fill[bucket[j]]] = j
+        fill[bucket[j]] += 1
+    X = np.empty((2, cap))
+    Y = np.empty((2, cap))
+    L = np.empty((2, cap), dtype=np.int64)
+    S = np.empty(cap)
+    ring_idx = np.empty(n, dtype=np.int64)
+    ring_d = np.empty(n)
     for ti in range(todo.shape[0]):
         i = todo[ti]
         px = points[i, 0]
         py = points[i, 1]
-        if brute:
-            for j in range(n):
-                dist[j] = np.sqrt(_sq(points[j, 0] - px) + _sq(points[j, 1] - py))
-            srt = np.argsort(dist, kind="mergesort")
-            d_s = dist[srt]
-            for c in range(n):
-                order[c] = srt[c]
-            for c in range(n):
-                dist[c] = d_s[c]
-        else:
-            for c in range(nc):
-                j = cand[i, c]
-                order[c] = j
-                dist[c] = np.sqrt(_sq(points[j, 0] - px) + _sq(points[j, 1] - py))
-        truncated = (not brute) and nc < n
+        big_r = np.inf if adaptive else radius[i]
+        cur = 0
         k = kq
         for a in range(kq):
-            ax[a] = qv[a, 0]
-            ay[a] = qv[a, 1]
-            al[a] = -1 - a
-        rho = _farthest(ax, ay, k, px, py)
-        big_r = radius[i]
+            X[0, a] = qv[a, 0]
+            Y[0, a] = qv[a, 1]
+            L[0, a] = -1 - a
+        rho = _farthest(X, Y, cur, k, px, py)
         st = OK
         empty = False
-        c = 0
+        bx0 = bucket[i] % gx
+        by0 = bucket[i] // gx
+        r = 0
         while True:
-            while c < nc:
-                j = order[c]
-                d = dist[c]
+            # gather ring r: buckets at Chebyshev distance r from (bx0, by0)
+            c = 0
+            for by in range(max(0, by0 - r), min(gy - 1, by0 + r) + 1):
+                if by == by0 - r or by == by0 + r:
+                    for bx in range(max(0, bx0 - r), min(gx - 1, bx0 + r) + 1):
+                        c = _gather(by * gx + bx, start, items, points, px, py, ring_idx, ring_d, c)
+                else:
+                    if bx0 - r >= 0:
+                        c = _gather(
+                            by * gx + bx0 - r, start, items, points, px, py, ring_idx, ring_d, c
+                        )
+                    if bx0 + r <= gx - 1:
+                        c = _gather(
+                            by * gx + bx0 + r, start, items, points, px, py, ring_idx, ring_d, c
+                        )
+            _sort_pairs(ring_idx, ring_d, c)
+            for e in range(c):
+                d = ring_d[e]
                 if d > big_r or d > 2.0 * rho:
                     break
-                c += 1
+                j = ring_idx[e]
                 if j == i:
                     continue
                 if d <= ctol:  # coincident: the lowest index owns the cell
@@ -168,27 +243,39 @@ def clip_cells(
                         empty = True
                         break
                     continue
-                ux = (points[j, 0] - px) / d
-                uy = (points[j, 1] - py) / d
-                m = _clip_halfplane(ax, ay, al, k, bx, by, bl, px, py, ux, uy, 0.5 * d, j, eps)
+                m, cur2 = _clip_by(
+                    px, py, points[j, 0], points[j, 1], d, j, X, Y, L, S, cur, k, eps
+                )
                 if m < 0:
                     st = OVERFLOW
                     break
-                ax, bx = bx, ax
-                ay, by = by, ay
-                al, bl = bl, al
-                k = m
-                rho = _farthest(ax, ay, k, px, py)
+                if cur2 != cur:
+                    cur = cur2
+                    k = m
+                    rho = _farthest(X, Y, cur, k, px, py)
             if empty or st != OK:
                 break
-            if truncated and c == nc and dist[nc - 1] <= min(big_r, 2.0 * rho):
-                st = NEED_MORE
+            # every agent outside the visited block is at least `reach` away
+            reach = np.inf
+            if bx0 - r > 0:
+                reach = min(reach, px - (xmin + (bx0 - r) * hx))
+            if bx0 + r < gx - 1:
+                reach = min(reach, xmin + (bx0 + r + 1) * hx - px)
+            if by0 - r > 0:
+                reach = min(reach, py - (ymin + (by0 - r) * hy))
+            if by0 + r < gy - 1:
+                reach = min(reach, ymin + (by0 + r + 1) * hy - py)
+            if reach >= min(big_r, 2.0 * rho):
                 break
-            if (not adaptive) or big_r >= 2.0 * rho:
-                break
-            big_r *= 2.0
+            r += 1
         status[i] = st
-        radius_used[i] = big_r
+        if adaptive:
+            rr = radius[i]
+            while rr < 2.0 * rho:
+                rr *= 2.0
+            radius_used[i] = rr
+        else:
+            radius_used[i] = radius[i]
         if empty:
             cell_cnt[i] = 0
             continue
@@ -196,12 +283,15 @@ def clip_cells(
         m = 0
         dtol2 = _sq(4.0 * eps)
         for a in range(k):
-            if m > 0 and _sq(ax[a] - cell_x[i, m - 1]) + _sq(ay[a] - cell_y[i, m - 1]) <= dtol2:
-                cell_lab[i, m - 1] = al[a]
+            if (
+                m > 0
+                and _sq(X[cur, a] - cell_x[i, m - 1]) + _sq(Y[cur, a] - cell_y[i, m - 1]) <= dtol2
+            ):
+                cell_lab[i, m - 1] = L[cur, a]
                 continue
-            cell_x[i, m] = ax[a]
-            cell_y[i, m] = ay[a]
-            cell_lab[i, m] = al[a]
+            cell_x[i, m] = X[cur, a]
+            cell_y[i, m] = Y[cur, a]
+            cell_lab[i, m] = L[cur, a]
             m += 1
         if (
             m > 1

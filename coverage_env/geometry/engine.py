@@ -5,11 +5,11 @@ How a partition is computed (see also ``DESIGN.md``, "Geometry engine"):
 1. Cells. Cell i starts as Q and is clipped by the bisector half-planes of its
    candidate neighbours in order of distance, stopping as soon as the next candidate
    is farther than twice the current cell radius max_v ||v - p_i|| (no farther agent
-   can cut the cell: the paper's R_min argument of Section 4). Below
-   :data:`BRUTE_FORCE_MAX` agents every agent is a candidate (sorted per cell); above,
-   the candidates are the k nearest neighbours from a k-d tree, and a cell whose
-   candidate list ran out before the stopping rule certified it is redone with a longer
-   list, so the result is exact for every configuration.
+   can cut the cell: the paper's R_min argument of Section 4). Candidates come from a
+   uniform bucket grid visited in square rings around p_i, each ring sorted by distance;
+   the sweep ends once every unvisited agent is provably farther than that bound, so the
+   cells are exact for every configuration (no Delaunay triangulation is needed, and
+   coincident or collinear generators need no special case).
 2. Integrals. A uniform density with f = d^2 uses closed-form polygon moments about
    p_i. Otherwise each cell is fan-triangulated from its generator, each triangle
    subdivided s x s and integrated with the symmetric 16-point degree-8 rule
@@ -52,15 +52,11 @@ __all__ = [
     "cell_integrals",
     "minimum_enclosing_circle",
     "warmup",
-    "BRUTE_FORCE_MAX",
 ]
 
 _F = NDArray[np.float64]
 _I = NDArray[np.int64]
 
-BRUTE_FORCE_MAX = 64  # below this many agents every agent is a clipping candidate
-_KNN0 = 16  # first candidate list length from the k-d tree
-_EMPTY_CAND = np.zeros((0, 0), dtype=np.int64)
 _EMPTY_F = np.zeros(0)
 _TABLE0 = np.zeros((1, 3))
 _INF = float("inf")
@@ -128,43 +124,15 @@ def _compute_cells(
         cy = np.empty((n, cap))
         cl = np.empty((n, cap), dtype=np.int64)
         cnt = np.zeros(n, dtype=np.int64)
-        used = np.array(radius, dtype=np.float64)
+        used = np.empty(n)
         status = np.zeros(n, dtype=np.int64)
-        if n < BRUTE_FORCE_MAX or todo.shape[0] < 4:
-            bad = K.clip_cells(
-                p, qv, qn, qo, domain.diameter, todo, _EMPTY_CAND, radius, adaptive,
-                cx, cy, cl, cnt, used, status,
-            )  # fmt: skip
-            if bad >= 0:
-                domain.validate_points(p)
-                raise ValueError(f"points[{bad}] = {p[bad].tolist()} is not valid")  # unreachable
-        else:
-            from scipy.spatial import cKDTree
-
-            bad_rows = ~np.isfinite(p).all(axis=1)
-            if bad_rows.any():
-                domain.validate_points(p)
-            tree = cKDTree(p)
-            k = min(n, _KNN0)
-            rows = todo
-            first = True
-            while rows.size:
-                _, idx = tree.query(p[rows], k=k)
-                cand = np.zeros((n, k), dtype=np.int64)
-                cand[rows] = idx.reshape(rows.size, k)
-                bad = K.clip_cells(
-                    p, qv, qn, qo, domain.diameter, rows, cand, radius, adaptive,
-                    cx, cy, cl, cnt, used, status,
-                )  # fmt: skip
-                if bad >= 0 and first:
-                    domain.validate_points(p)
-                first = False
-                again = rows[status[rows] == K.NEED_MORE]
-                if again.size and k == n:  # cannot happen: a full list is never short
-                    raise RuntimeError("internal error: candidate list of all agents too short")
-                rows = again
-                k = min(n, 4 * k)
-        if not np.any(status[todo] == K.OVERFLOW):
+        bad = K.clip_cells(
+            p, qv, qn, qo, domain.diameter, todo, radius, adaptive, cx, cy, cl, cnt, used, status
+        )
+        if bad >= 0:
+            domain.validate_points(p)  # raises, naming the index
+            raise ValueError(f"points[{bad}] = {p[bad].tolist()} is not valid")  # pragma: no cover
+        if not status.any():
             return cx, cy, cl, cnt, used
         cap = qv.shape[0] + n + 4  # each clip adds at most one vertex
 
@@ -505,7 +473,7 @@ def warmup() -> None:
     from coverage_env.densities import Gaussian, MovingTarget
 
     q = ConvexPolygon.unit_square()
-    for n in (3, BRUTE_FORCE_MAX + 4):
+    for n in (3, 40):
         pts = (np.arange(2 * n).reshape(n, 2) * 0.618034 % 1.0) * 0.9 + 0.05
         partition(pts, q)
         partition(pts, q, Gaussian((0.5, 0.5), 0.1))

@@ -16,7 +16,8 @@ Conventions shared with the fast engine (:func:`coverage_env.geometry.partition`
   generators the lowest index owns the cell, the others get an empty cell (no
   vertices, zero mass, centroid = generator, MEC = generator with radius 0);
 - a zero-mass cell has centroid = generator and zero rates;
-- Voronoi neighbours share an edge longer than ``1e-10 * diameter(Q)``.
+- Voronoi neighbours share an edge of positive length (the fast engine: longer than
+  ``1e-10 * diameter(Q)``; here: boundaries within 1e-9 for longer than 1e-7 diameters).
 """
 
 from __future__ import annotations
@@ -190,25 +191,28 @@ def reference_mec(vertices: _F) -> tuple[_F, float]:
         uy = ((a @ a) * (c[0] - b[0]) + (b @ b) * (a[0] - c[0]) + (c @ c) * (b[0] - a[0])) / d
         cc = np.array([ux, uy])
         cands.append((cc, float(np.linalg.norm(a - cc))))
+    spread = float(np.max(np.ptp(v, axis=0)))
     for c, r in cands:
-        if r < best_r and np.all(np.linalg.norm(v - c, axis=1) <= r * (1 + 1e-12) + 1e-15 * scale):
+        if r < best_r and np.all(np.linalg.norm(v - c, axis=1) <= r + 1e-10 * spread):
             best_c, best_r = c, r
     return np.array(best_c, dtype=np.float64), float(best_r)
 
 
 def _neighbors(cells: list[_F], p: _F, domain: ConvexPolygon) -> list[NDArray[np.int64]]:
+    """j is a neighbour of i when the boundaries of their cells run together (within a
+    tolerance band of 1e-9 diameter) for longer than 1e-7 diameter."""
     n = len(cells)
-    polys = [shapely.Polygon(c) if c.shape[0] >= 3 else shapely.Polygon() for c in cells]
-    tol = EDGE_TOL * domain.diameter
+    band = 1e-9 * domain.diameter
+    polys = np.array([shapely.Polygon(c) if c.shape[0] >= 3 else shapely.Polygon() for c in cells])
+    rings = shapely.boundary(polys)
     nbrs: list[list[int]] = [[] for _ in range(n)]
-    tree = shapely.STRtree(polys)
-    a, b = tree.query(polys, predicate="intersects")
+    a, b = shapely.STRtree(polys).query(polys, predicate="dwithin", distance=band)
     keep = a < b
     a, b = a[keep], b[keep]
     if a.size:
-        lengths = shapely.length(shapely.intersection(np.array(polys)[a], np.array(polys)[b]))
-        for i, j, ell in zip(a, b, lengths):
-            if ell > tol:
+        shared = shapely.length(shapely.intersection(rings[a], shapely.buffer(rings[b], band)))
+        for i, j, ell in zip(a, b, shared):
+            if ell > 100 * band:
                 nbrs[int(i)].append(int(j))
                 nbrs[int(j)].append(int(i))
     out = []

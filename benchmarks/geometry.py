@@ -1,0 +1,141 @@
+"""Geometry engine benchmark: ``python -m benchmarks.geometry``.
+
+Prints the median time of :func:`coverage_env.geometry.partition` for n = 4 ... 1024
+agents with a uniform density, the paper's Figure-1-like Gaussian and the ellipse
+ring of Figure 2, beside the shapely reference and the qhull Delaunay floor, then the
+accuracy of the quadrature against a very fine subdivision, and compile times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+from scipy.spatial import Delaunay
+
+from coverage_env import ConvexPolygon
+from coverage_env.densities import EllipseRing, Gaussian, Uniform
+from coverage_env.geometry import partition, warmup
+
+SIZES = (4, 16, 64, 256, 1024)
+
+
+def _median_time(fn, repeats: int, budget: float = 1.0) -> float:
+    fn()
+    times = []
+    start = time.perf_counter()
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+        if time.perf_counter() - start > budget and len(times) >= 3:
+            break
+    return float(np.median(times))
+
+
+def _fmt(sec: float) -> str:
+    if sec < 1e-3:
+        return f"{sec * 1e6:7.1f} us"
+    return f"{sec * 1e3:7.2f} ms"
+
+
+def scenarios():
+    """(name, domain, density) of the benchmark."""
+    fig1 = ConvexPolygon.paper_fig1()
+    box = ConvexPolygon.box(-1.0, -1.0, 1.0, 1.0)
+    return [
+        ("uniform", fig1, Uniform()),
+        ("gaussian", fig1, Gaussian(mean=(0.35, 0.25), cov=0.1)),
+        ("ring", box, EllipseRing()),
+    ]
+
+
+def timing_table(repeats: int, sizes=SIZES, reference: bool = True) -> None:
+    rng = np.random.default_rng(0)
+    head = (
+        f"{'density':9s} {'n':>5s} {'fast':>10s} {'reference':>10s} {'delaunay':>10s} {'nodes':>8s}"
+    )
+    print(head)
+    print("-" * len(head))
+    for name, dom, dens in scenarios():
+        for n in sizes:
+            p = dom.sample_uniform(rng, n)
+            fast = _median_time(lambda p=p, d=dens, q=dom: partition(p, q, d), repeats)
+            if reference:
+                ref = _median_time(
+                    lambda p=p, d=dens, q=dom: partition(p, q, d, method="reference"),
+                    max(3, repeats // 50),
+                    budget=2.0,
+                )
+                ref_s = _fmt(ref)
+            else:
+                ref_s = "-"
+            dl = _median_time(lambda p=p: Delaunay(p), repeats) if n >= 3 else float("nan")
+            P = partition(p, dom, dens)
+            nodes = 0 if dens.is_uniform else int(P.offsets[-1]) * 16 * dens.subdivisions**2
+            print(f"{name:9s} {n:5d} {_fmt(fast):>10s} {ref_s:>10s} {_fmt(dl):>10s} {nodes:8d}")
+
+
+def accuracy_table(fine: int = 40) -> None:
+    """Relative errors of mass, centroid (scaled by the cell's size) and cost at the
+    density's default subdivision (and s = 1..8) against s = ``fine``."""
+    rng = np.random.default_rng(1)
+    print(f"\naccuracy vs s={fine} (max over cells; centroid error / cell diameter)")
+    head = f"{'density':9s} {'n':>4s} {'s':>3s} {'mass':>9s} {'centroid':>9s} {'cost':>9s}"
+    print(head)
+    print("-" * len(head))
+    for name, dom, dens in scenarios()[1:]:
+        for n in (4, 16, 64):
+            p = dom.sample_uniform(rng, n)
+            ref = partition(p, dom, dens, subdivisions=fine, compute_mec=False)
+            size = np.array([np.ptp(c, axis=0).max() for c in ref.cells])
+            big = ref.mass > 1e-12 * ref.mass.max()
+            for s in sorted({1, 2, 3, 4, 5, 6, 8, dens.subdivisions}):
+                P = partition(p, dom, dens, subdivisions=s, compute_mec=False)
+                em = np.max(np.abs(P.mass - ref.mass)[big] / ref.mass[big])
+                ec = np.max(np.linalg.norm(P.centroid - ref.centroid, axis=1)[big] / size[big])
+                eh = np.max(
+                    np.abs(P.cost_per_agent - ref.cost_per_agent)[big] / ref.cost_per_agent[big]
+                )
+                mark = " (default)" if s == dens.subdivisions else ""
+                print(f"{name:9s} {n:4d} {s:3d} {em:9.2e} {ec:9.2e} {eh:9.2e}{mark}")
+
+
+def compile_times() -> None:
+    """Cold compile (empty cache) and cached load of all kernels, in fresh processes."""
+    code = (
+        "import time; t=time.perf_counter(); from coverage_env.geometry import warmup; warmup(); "
+        "print(time.perf_counter()-t)"
+    )
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        env = dict(os.environ, NUMBA_CACHE_DIR=d)
+        cold = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+        warm = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    print(
+        f"\nwarmup(): cold compile {float(cold.stdout):.2f} s, cached load {float(warm.stdout):.2f} s"
+    )
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=200)
+    ap.add_argument("--no-reference", action="store_true")
+    ap.add_argument("--no-accuracy", action="store_true")
+    ap.add_argument("--no-compile", action="store_true")
+    args = ap.parse_args(argv)
+    warmup()
+    timing_table(args.repeats, reference=not args.no_reference)
+    if not args.no_accuracy:
+        accuracy_table()
+    if not args.no_compile:
+        compile_times()
+
+
+if __name__ == "__main__":
+    main()
