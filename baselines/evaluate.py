@@ -310,7 +310,7 @@ def plot_costs(ev: Evaluation, path: str | Path) -> None:
     from baselines.plotting import import_pyplot
 
     plt = import_pyplot()
-    fig, ax = plt.subplots(figsize=(7.0, 4.2))
+    fig, ax = plt.subplots(figsize=(8.6, 4.2))
     for name, curves in ev.cost_curves.items():
         t = ev.times[: curves.shape[1]]
         med = np.median(curves, axis=0)
@@ -324,7 +324,7 @@ def plot_costs(ev: Evaluation, path: str | Path) -> None:
     ax.set_ylabel("H_V (locational cost)")
     ax.set_title(f"{ev.scenario}, n = {ev.n_agents}, {len(ev.seeds)} seeds (median, 10-90 %)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=9)
+    ax.legend(fontsize=8.5, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)

@@ -251,3 +251,22 @@ def test_failures__lloyd_reconverges_and_the_survivors_cover_q():
     assert r.masses[-1].sum() == pytest.approx(total, rel=1e-4)  # the 5 cells tile Q
     h5 = optimal_cost(c.domain, c.density, 5, n_starts=4).cost
     assert r.final_cost <= 1.05 * h5  # a centroidal configuration of the 5 survivors
+
+
+def test_tracking__after_a_transient_from_a_uniform_start_the_lag_is_smaller_than_lloyds():
+    # same target, agents start uniformly in Q; compare H_V,2 averaged over t in [5, 10]
+    dom = ConvexPolygon.box(-2.0, -1.5, 2.0, 1.5)
+    h2 = {}
+    for ctrl in (Tracking(k=1.0), Lloyd(k=1.0)):
+        env = make_env(
+            scenario="moving-target",
+            n_agents=6,
+            domain=dom,
+            density=MovingTarget.linear((-0.5, 0.0), (0.1, 0.0), k=5.0),
+            initial_positions="uniform",
+            max_cycles=100,
+        )
+        r = rollout(env, ctrl, seed=0)
+        h2[ctrl.name] = float(np.mean((r.cost - r.cost_lower_bound)[50:]))
+    # measured ratio 0.42 for seed 0 (0.41 to 0.73 over seeds 0-3)
+    assert h2["tracking"] < 0.75 * h2["lloyd"]
