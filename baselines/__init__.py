@@ -1,5 +1,19 @@
 """Scripted baselines: the paper's coverage controllers, a near-optimal reference H*,
-and the evaluation harness that scores them in :mod:`coverage_env`."""
+and the evaluation harness that scores them in :mod:`coverage_env`.
+
+Example
+-------
+>>> from coverage_env import voronoi_coverage_v0
+>>> from baselines import Lloyd, rollout, scenario_optimal_cost
+>>> env = voronoi_coverage_v0.parallel_env(scenario="paper-fig1", n_agents=8)
+>>> r = rollout(env, Lloyd(), seed=0)
+>>> h_star = scenario_optimal_cost("paper-fig1", 8).cost
+>>> bool(r.final_cost < 1.05 * h_star)
+True
+
+Command lines: ``python -m baselines.demo``, ``python -m baselines.evaluate``,
+``python -m baselines.figures``.
+"""
 
 from baselines.controllers import (
     CONTROLLERS,
@@ -14,7 +28,13 @@ from baselines.controllers import (
     ZeroController,
     make_controller,
 )
-from baselines.optimal import OptimalResult, clear_cache, lloyd_fixed_point, optimal_cost
+from baselines.optimal import (
+    OptimalResult,
+    clear_cache,
+    lloyd_fixed_point,
+    optimal_cost,
+    scenario_optimal_cost,
+)
 from baselines.rollout import Rollout, rollout
 
 __all__ = [
@@ -35,4 +55,5 @@ __all__ = [
     "make_controller",
     "optimal_cost",
     "rollout",
+    "scenario_optimal_cost",
 ]

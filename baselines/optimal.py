@@ -34,7 +34,13 @@ from scipy.optimize import minimize
 from coverage_env.densities import Density, as_density
 from coverage_env.domain import ConvexPolygon
 
-__all__ = ["OptimalResult", "optimal_cost", "clear_cache", "lloyd_fixed_point"]
+__all__ = [
+    "OptimalResult",
+    "optimal_cost",
+    "scenario_optimal_cost",
+    "clear_cache",
+    "lloyd_fixed_point",
+]
 
 _F = NDArray[np.float64]
 
@@ -254,3 +260,21 @@ def optimal_cost(
     if use_cache:
         _CACHE[key] = result
     return result
+
+
+def scenario_optimal_cost(
+    scenario: str, n_agents: int | None = None, *, t: float = 0.0, n_starts: int = 8, seed: int = 0
+) -> OptimalResult:
+    """:func:`optimal_cost` for a named scenario's domain and density (cached like it).
+
+    Parameters
+    ----------
+    scenario : a name from :func:`coverage_env.scenarios.scenario_names`.
+    n_agents : number of agents (None: the scenario's default).
+    t : time at which a time-varying density is frozen.
+    """
+    from coverage_env.scenarios import get_scenario
+
+    sc = get_scenario(scenario)
+    n = sc.defaults["n_agents"] if n_agents is None else n_agents
+    return optimal_cost(sc.make_domain(), sc.make_density(), n, t=t, n_starts=n_starts, seed=seed)

@@ -84,3 +84,16 @@ def test_optimal_cost__rejects_a_non_polygon_domain():
 def test_lloyd_fixed_point__rejects_points_outside_q():
     with pytest.raises(ValueError, match=r"points\[1\]"):
         lloyd_fixed_point(np.array([[0.5, 0.5], [2.0, 0.5]]), ConvexPolygon.unit_square())
+
+
+def test_scenario_optimal_cost__matches_optimal_cost_on_the_scenario():
+    from baselines import scenario_optimal_cost
+    from coverage_env.scenarios import get_scenario
+
+    sc = get_scenario("uniform")
+    a = scenario_optimal_cost("uniform", 4, n_starts=2)
+    b = optimal_cost(sc.make_domain(), sc.make_density(), 4, n_starts=2)
+    assert a is b  # same cache entry
+    assert a.cost == pytest.approx(1 / 24, rel=1e-9)
+    with pytest.raises(ValueError, match="nowhere"):
+        scenario_optimal_cost("nowhere")
