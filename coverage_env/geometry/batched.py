@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 
 from coverage_env.densities import Density, as_density
 from coverage_env.domain import ConvexPolygon
+from coverage_env.geometry import engine
 from coverage_env.geometry.types import Partition
 
 __all__ = ["BatchedPartition", "batched_partition"]
@@ -40,6 +41,45 @@ _F = NDArray[np.float64]
 _I = NDArray[np.int64]
 _TABLE0 = np.zeros((1, 3))
 _EMPTY_F = np.zeros(0)
+
+_small: Any = None
+
+
+def _small_kernels() -> Any:
+    """Two bookkeeping kernels (compiled on first use, cached on disk: they call no other
+    compiled function, so numba's cache stays valid)."""
+    global _small
+    if _small is None:
+        from numba import njit
+
+        @njit(cache=True)
+        def stack_labels(cl, b0, n):  # (Bc, n, cap) int64, in place
+            for b in range(cl.shape[0]):
+                shift = b * n
+                for i in range(n):
+                    for a in range(cl.shape[2]):
+                        if cl[b, i, a] >= 0:
+                            cl[b, i, a] += shift
+            return b0
+
+        @njit(cache=True)
+        def env_cover(ps, verts, offs, n):  # -> (B,) farthest vertex from its generator
+            B = ps.shape[0] // n
+            out = np.zeros(B)
+            for c in range(ps.shape[0]):
+                b = c // n
+                px = ps[c, 0]
+                py = ps[c, 1]
+                for v in range(offs[c], offs[c + 1]):
+                    dx = verts[v, 0] - px
+                    dy = verts[v, 1] - py
+                    d = np.sqrt(dx * dx + dy * dy)
+                    if d > out[b]:
+                        out[b] = d
+            return out
+
+        _small = (stack_labels, env_cover)
+    return _small
 
 
 @dataclass(frozen=True, eq=False)
@@ -183,13 +223,16 @@ def batched_partition(
         A point not finite or outside Q (the message names the env and the agent), or a
         density value that is not finite and non-negative.
     """
-    from coverage_env.geometry import engine
-
     p = np.ascontiguousarray(points, dtype=np.float64)
     if p.ndim != 3 or p.shape[2] != 2 or p.shape[0] == 0 or p.shape[1] == 0:
         raise ValueError(f"points must have shape (B, n, 2) with B, n >= 1, got {p.shape}")
     B, n, _ = p.shape
-    tt = np.broadcast_to(np.asarray(t, dtype=np.float64), (B,)).copy()
+    if np.ndim(t) == 0:
+        tt = np.full(B, float(t))  # type: ignore[arg-type]
+    else:
+        tt = np.array(t, dtype=np.float64)
+        if tt.shape != (B,):
+            raise ValueError(f"t must be a float or have shape ({B},), got {tt.shape}")
     if not np.isfinite(tt).all():
         raise ValueError(f"t must be finite, got {tt.tolist()}")
     dens = density if isinstance(density, Density) else as_density(density)
@@ -287,11 +330,13 @@ def _assemble_chunk(
     n = p.shape[1]
     cap = cx.shape[2]
     N = B * n
-    shift = (np.arange(B, dtype=np.int64) * n)[:, None, None]
+    stack_labels, env_cover = _small_kernels()
     lab = cl[b0:b1]
-    lab = np.where(lab >= 0, lab + shift, lab)  # neighbour labels -> stacked indices
+    if B > 1:
+        lab = lab.copy()
+        stack_labels(lab, b0, n)  # neighbour labels -> stacked indices
     ps = p[b0:b1].reshape(N, 2)
-    verts, offs, nb_idx, nb_off, _, _, _, fin, nodes, weights = K.assemble(
+    verts, offs, nb_idx, nb_off, _, _, cov, fin, nodes, weights = K.assemble(
         ps, cx[b0:b1].reshape(N, cap), cy[b0:b1].reshape(N, cap), lab.reshape(N, cap),
         cnt[b0:b1].reshape(N), diam, False, True, 0 if uniform else 1, value, table,
     )  # fmt: skip
@@ -300,10 +345,7 @@ def _assemble_chunk(
         fin = _reduce_batched(K, ps, offs, table.shape[0], nodes, weights, dens, t, n)
     mass, centroid, cost, polar, grad, _, _ = fin
     # covering radius per env: the farthest cell vertex from its generator
-    owner = np.repeat(np.arange(N), np.diff(offs))
-    dv = verts - ps[owner]
-    dist = np.sqrt(dv[:, 0] * dv[:, 0] + dv[:, 1] * dv[:, 1])
-    cover = np.maximum.reduceat(dist, offs[np.arange(B) * n])
+    cover = np.array([cov]) if B == 1 else env_cover(ps, verts, offs, n)
     mass = mass.reshape(B, n)
     cost = cost.reshape(B, n)
     polar = polar.reshape(B, n)

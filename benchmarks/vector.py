@@ -1,0 +1,191 @@
+"""Batched env throughput: ``python -m benchmarks.vector``.
+
+Agent-steps per second of :class:`coverage_env.vector.VectorCoverageEnv` (random actions,
+n = 16, exact geometry) for the Figure-1 Gaussian, the uniform density (both on the
+Figure-1 polygon) and the Figure-2 ellipse ring (on [-1, 1]^2), for B = 1, 16, 64, 256
+environments, beside what bounds it, measured in the same run:
+
+- ``geometry floor``: :func:`coverage_env.geometry.batched.batched_partition` alone on the
+  same B n positions (cells, density on every quadrature node, integrals): the part of a
+  step no env can skip;
+- ``SB3 VecEnv``: the same step through
+  :class:`coverage_env.wrappers.sb3_vector.BatchedSharedPolicyVecEnv` (B n slots);
+- ``parallel env``: B = 1 through the PettingZoo parallel API (``voronoi_coverage_v0``).
+
+Agents start uniformly in Q (the scenarios' clustered start would time the first steps of
+an episode only). Times are medians of repeats; the machine's load shows in the floor too,
+so the ratio to the floor is the stable figure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+os.environ.setdefault("NUMBA_CACHE_DIR", "/tmp/numba_cache")
+
+N_AGENTS = 16
+BATCHES = (1, 16, 64, 256)
+
+
+def cases() -> list[tuple[str, dict[str, Any]]]:
+    """(name, env keyword arguments) of the benchmark densities (those of
+    ``benchmarks.geometry.scenarios`` when it exists)."""
+    try:
+        from benchmarks.geometry import scenarios
+
+        table = {name: (dom, dens) for name, dom, dens in scenarios()}
+    except ImportError:  # pragma: no cover - the geometry benchmark is optional
+        from coverage_env import ConvexPolygon
+        from coverage_env.densities import EllipseRing, Gaussian, Uniform
+
+        fig1 = ConvexPolygon.paper_fig1()
+        table = {
+            "uniform": (fig1, Uniform()),
+            "gaussian": (fig1, Gaussian(mean=(0.35, 0.25), cov=0.1)),
+            "ring": (ConvexPolygon.box(-1.0, -1.0, 1.0, 1.0), EllipseRing()),
+        }
+    out = []
+    for name in ("gaussian", "uniform", "ring"):
+        dom, dens = table[name]
+        out.append(
+            (
+                name,
+                {
+                    "scenario": "paper-fig2" if name == "ring" else "paper-fig1",
+                    "domain": dom,
+                    "density": dens,
+                    "n_agents": N_AGENTS,
+                    "initial_positions": "uniform",
+                    "max_cycles": 10**9,
+                },
+            )
+        )
+    return out
+
+
+def median_time(fn: Callable[[], Any], repeats: int, min_time: float) -> float:
+    """Median over ``repeats`` of the mean time of ``fn`` over a loop lasting >= min_time."""
+    fn()
+    t0 = time.perf_counter()
+    fn()
+    one = max(time.perf_counter() - t0, 1e-7)
+    k = max(1, int(min_time / one))
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(k):
+            fn()
+        times.append((time.perf_counter() - t0) / k)
+    return float(np.median(times))
+
+
+def measure_batched(
+    kwargs: dict[str, Any], B: int, repeats: int = 5, min_time: float = 0.2, sb3: bool = True
+) -> dict[str, float]:
+    """Seconds per step of the vector env, its geometry floor and (optionally) the SB3 VecEnv
+    over it, for B envs."""
+    from coverage_env.geometry.batched import batched_partition
+    from coverage_env.vector import VectorCoverageEnv
+    from coverage_env.wrappers.sb3_vector import BatchedSharedPolicyVecEnv
+
+    venv = VectorCoverageEnv(B, **kwargs)
+    venv.reset(seed=0)
+    n = venv.num_agents
+    rng = np.random.default_rng(0)
+    acts = rng.uniform(-1, 1, size=(8, B, n, 2))
+    it = iter(range(10**12))
+
+    def step() -> None:
+        venv.step(acts[next(it) % 8])
+
+    for _ in range(5):
+        step()
+    out = {"step": median_time(step, repeats, min_time)}
+    cfg = venv.config
+    pos = venv.positions
+    t = venv.time
+    out["floor"] = median_time(
+        lambda: batched_partition(pos, cfg.domain, cfg.density, t, subdivisions=cfg.subdivisions),
+        repeats,
+        min_time,
+    )
+    if sb3:
+        vec = BatchedSharedPolicyVecEnv(venv)
+        vec.seed(0)
+        vec.reset()
+        flat = acts.reshape(8, B * n, 2).astype(np.float32)
+
+        def sb3_step() -> None:
+            vec.step_async(flat[next(it) % 8])
+            vec.step_wait()
+
+        out["sb3"] = median_time(sb3_step, repeats, min_time)
+    out["agents"] = float(B * n)
+    return out
+
+
+def measure_parallel(kwargs: dict[str, Any], steps: int = 300, repeats: int = 5) -> float:
+    """Seconds per step of the PettingZoo parallel env (``benchmarks.env``'s timer)."""
+    from coverage_env import voronoi_coverage_v0
+
+    env = voronoi_coverage_v0.parallel_env(**kwargs)
+    rng = np.random.default_rng(0)
+    try:
+        from benchmarks.env import _time_parallel
+
+        _time_parallel(env, 20, rng)
+        return float(np.median([_time_parallel(env, steps, rng) for _ in range(repeats)])) * 1e-6
+    except ImportError:  # pragma: no cover - the env benchmark is optional
+        env.reset(seed=0)
+        names = env.possible_agents
+        a = rng.uniform(-1, 1, size=(len(names), 2))
+        return median_time(lambda: env.step(dict(zip(names, a))), repeats, 0.2)
+
+
+def table(batches=BATCHES, repeats: int = 5, min_time: float = 0.2) -> list[dict[str, Any]]:
+    """Rows of the batched-env table (and print it)."""
+    from coverage_env import geometry
+
+    geometry.warmup()
+    head = (
+        f"{'density':9s} {'B':>4s} {'agent-steps/s':>14s} {'us/agent':>9s} "
+        f"{'geometry floor':>15s} {'of floor':>9s} {'SB3 VecEnv':>12s} {'parallel env':>13s}"
+    )
+    print(f"VectorCoverageEnv, n = {N_AGENTS}, random actions (agent-steps per second)")
+    print(head)
+    print("-" * len(head))
+    rows = []
+    for name, kw in cases():
+        par = measure_parallel(kw, repeats=repeats)
+        for B in batches:
+            m = measure_batched(kw, B, repeats, min_time)
+            rate = m["agents"] / m["step"]
+            floor = m["agents"] / m["floor"]
+            sb3 = m["agents"] / m["sb3"]
+            prate = N_AGENTS / par
+            print(
+                f"{name:9s} {B:4d} {rate:14.3e} {1e6 / rate:9.2f} {floor:15.3e} "
+                f"{rate / floor:8.0%} {sb3:12.3e} {prate if B == 1 else float('nan'):13.3e}"
+            )
+            rows.append({"density": name, "B": B, "rate": rate, "floor": floor, "sb3": sb3,
+                         "parallel": prate})  # fmt: skip
+    return rows
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--batches", type=int, nargs="+", default=list(BATCHES))
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--min-time", type=float, default=0.2, help="seconds per timed loop")
+    args = ap.parse_args(argv)
+    table(tuple(args.batches), args.repeats, args.min_time)
+
+
+if __name__ == "__main__":
+    main()
