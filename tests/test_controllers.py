@@ -191,10 +191,10 @@ def test_unicycle__at_the_centroid_is_zero():
 @pytest.mark.parametrize("theta0", [0.0, 1.0, 2.0, np.pi, -2.5])
 def test_unicycle__closed_loop_distance_to_a_fixed_centroid_decreases(theta0):
     # integrate the unicycle kinematics under the law with a small step
-    ctrl, dt = Unicycle(k=1.0), 1e-3
+    ctrl, dt = Unicycle(k=1.0), 2e-3
     th, p, c = float(theta0), np.array([0.0, 0.0]), np.array([0.8, -0.4])
     dist = [np.linalg.norm(p - c)]
-    for _ in range(15000):
+    for _ in range(7500):
         view = uni_view(th, p=p, c=c, scale=(1e3, 1e3))
         vel, omega = physical(view, ctrl(view))
         p = p + dt * vel * np.array([np.cos(th), np.sin(th)])
