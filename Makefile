@@ -16,9 +16,9 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 
 setup: $(VENV)/.installed
 
-## A short demo episode: Lloyd on the paper's Figure 1 scenario; prints costs, writes demo.png
+## A short demo episode: Lloyd on the paper's Figure 1 scenario; prints costs, writes results/demo/lloyd_paper-fig1.png
 demo: setup
-	$(PY) -m baselines.demo --out demo.png
+	$(PY) -m baselines.demo
 
 ## Lint, format check, type check, then the fast test suite (slow tests: make test-all)
 test: setup lint type
