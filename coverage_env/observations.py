@@ -149,6 +149,7 @@ def observation_layout(cfg: ObservationConfig) -> dict[str, slice]:
     return out
 
 
+@functools.lru_cache(maxsize=64)
 def observation_size(cfg: ObservationConfig) -> int:
     """Length of the flat observation vector."""
     return sum(size for _, size in _blocks(cfg))

@@ -19,8 +19,9 @@ name              domain Q                              density                 
 ================= ===================================== ================================ === ===========
 
 All scenarios: ``dt = 0.1``, ``max_speed = 1.0``, ``max_cycles = 200`` (the unit square uses
-``max_speed = 0.5``); ``line`` integrates with ``subdivisions = 3`` (its ridge is sharp). ``clustered`` places all agents in a small region near one corner of Q
-(corner 0, the lower left of the heptagon, as in the paper's Figure 1).
+``max_speed = 0.5``); ``line`` integrates with ``subdivisions = 4`` (its ridge is sharp).
+``clustered`` places all agents in a small region near one corner of Q (corner 0, the lower
+left of the heptagon, as in the paper's Figure 1).
 """
 
 from __future__ import annotations
@@ -98,8 +99,8 @@ SCENARIOS: dict[str, Scenario] = {
             "Section 5: line density phi_1 along y = x on [-1, 1]^2",
             _box,
             lambda: densities.Line(1.0, -1.0, 0.0, k=50.0),
-            # phi_1 with k = 50 is a sharp ridge: s = 3 keeps cell masses within ~1e-4
-            {**_COMMON, "n_agents": 8, "initial_positions": "uniform", "subdivisions": 3},
+            # phi_1 with k = 50 is a sharp ridge: s = 4 keeps masses within ~1e-3 even for n = 1
+            {**_COMMON, "n_agents": 8, "initial_positions": "uniform", "subdivisions": 4},
         ),
         Scenario(
             "moving-target",

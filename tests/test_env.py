@@ -495,3 +495,27 @@ def test_env__step_before_reset_raises():
 def test_env__bad_configuration_raises(kwargs):
     with pytest.raises(ValueError):
         small(**kwargs)
+
+
+# ---------------------------------------------------------------- the array core
+@pytest.mark.parametrize("sensing", [None, 0.5])
+def test_env__step_equals_composition_of_core_functions(sensing):
+    from coverage_env.envs import core
+
+    env = voronoi_coverage_v0.parallel_env(
+        scenario="moving-target", n_agents=6, dynamics="double_integrator", sensing_radius=sensing
+    )
+    env.reset(seed=2)
+    cfg, state, cost = env.config, env._state, env.partition.cost
+    rng = np.random.default_rng(0)
+    for k in range(1, 6):
+        acts = rng.uniform(-2, 2, (6, 2))
+        obs, rew, *_ = env.step(dict(zip(env.agents, acts)))
+        t = k * cfg.dt
+        state = core.advance(cfg, state, acts)
+        part = core.evaluate(cfg, state.positions, t)
+        sensed = core.sense(cfg, state.positions, t)
+        mine = core.observe(cfg, state, part, sensed, t)
+        np.testing.assert_array_equal(mine, np.stack([obs[a] for a in env.agents]))
+        np.testing.assert_array_equal(core.rewards(cfg, part, cost), list(rew.values()))
+        cost = part.cost
