@@ -1,7 +1,8 @@
 """Time ``env.step`` of the coverage env with random actions.
 
 Run ``python -m benchmarks.env`` (``--scenario``, ``--steps``, ``--n`` to change the case).
-Prints a table of microseconds per step (median of repeats) for n = 8, 16, 32 on
+Prints a table of CPU microseconds per step (median of repeats; CPU time of this process,
+so other jobs on the machine inflate it less than wall time) for n = 8, 16, 32 on
 ``paper-fig1``, split into the array core (dynamics + partition + observations + rewards,
 what a batched env pays) and the PettingZoo dict overhead, plus the AEC and centralized
 envs for reference. The target is <= 100 us per parallel step at n = 16.
@@ -17,17 +18,20 @@ import numpy as np
 
 os.environ.setdefault("NUMBA_CACHE_DIR", "/tmp/numba_cache")
 
+# CPU time of this process: robust to other jobs sharing the machine (wall time is not)
+_clock = time.process_time
+
 
 def _time_parallel(env, steps: int, rng: np.random.Generator) -> float:
     env.reset(seed=0)
     acts = rng.uniform(-1, 1, size=(steps, len(env.possible_agents), 2)).astype(np.float32)
     names = env.possible_agents
-    t0 = time.perf_counter()
+    t0 = _clock()
     for k in range(steps):
         if not env.agents:
             env.reset()
         env.step(dict(zip(names, acts[k])))
-    return (time.perf_counter() - t0) / steps * 1e6
+    return (_clock() - t0) / steps * 1e6
 
 
 def _time_core(env, steps: int, rng: np.random.Generator) -> float:
@@ -38,7 +42,7 @@ def _time_core(env, steps: int, rng: np.random.Generator) -> float:
     state = env._state
     acts = rng.uniform(-1, 1, size=(steps, state.positions.shape[0], 2))
     prev = None
-    t0 = time.perf_counter()
+    t0 = _clock()
     for k in range(steps):
         core.check_actions(acts[k])
         state = core.advance(cfg, state, acts[k])
@@ -46,18 +50,18 @@ def _time_core(env, steps: int, rng: np.random.Generator) -> float:
         core.observe(cfg, state, part, None, k * cfg.dt)
         core.rewards(cfg, part, prev)
         prev = part.cost
-    return (time.perf_counter() - t0) / steps * 1e6
+    return (_clock() - t0) / steps * 1e6
 
 
 def _time_aec(mod, n: int, scenario: str, steps: int) -> float:
     env = mod.env(scenario=scenario, n_agents=n, max_cycles=10**9)
     env.reset(seed=0)
     count = 0
-    t0 = time.perf_counter()
+    t0 = _clock()
     for agent in env.agent_iter(steps * n):
         env.step(env.action_space(agent).sample())
         count += 1
-    return (time.perf_counter() - t0) / (count / n) * 1e6
+    return (_clock() - t0) / (count / n) * 1e6
 
 
 def _time_centralized(n: int, scenario: str, steps: int) -> float:
@@ -66,10 +70,10 @@ def _time_centralized(n: int, scenario: str, steps: int) -> float:
     env = CoverageCentralizedEnv(scenario=scenario, n_agents=n, max_cycles=10**9)
     env.reset(seed=0)
     a = env.action_space.sample()
-    t0 = time.perf_counter()
+    t0 = _clock()
     for _ in range(steps):
         env.step(a)
-    return (time.perf_counter() - t0) / steps * 1e6
+    return (_clock() - t0) / steps * 1e6
 
 
 def main(argv: list[str] | None = None) -> None:

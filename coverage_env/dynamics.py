@@ -127,10 +127,17 @@ def saturate_norm(u: _F, limit: float = 1.0) -> _F:
     return u * scale[..., None]
 
 
-def _kernels():
-    from coverage_env import _env_kernels
+_KERNELS = None
 
-    return _env_kernels
+
+def _kernels():
+    # compiled on first use, so that importing coverage_env does not import numba
+    global _KERNELS
+    if _KERNELS is None:
+        from coverage_env import _env_kernels
+
+        _KERNELS = _env_kernels
+    return _KERNELS
 
 
 def project_onto_domain(domain: ConvexPolygon, positions: _F) -> tuple[_F, NDArray[np.bool_]]:
@@ -226,20 +233,20 @@ class Dynamics:
             nxt = self.step_numpy(state, actions, dt, domain)
         else:
             shape = state.positions.shape
-            p = np.ascontiguousarray(state.positions, dtype=np.float64).reshape(-1, 2)
-            out_p = np.empty_like(p)
-            out_v = np.empty_like(p)
+            p = state.positions.reshape(-1, 2)
+            out_p = np.empty(p.shape)
+            out_v = np.empty(p.shape)
             out_h = np.empty(p.shape[0])
             _kernels().advance_points(
                 self._kind,
                 p,
-                np.ascontiguousarray(state.velocities, dtype=np.float64).reshape(-1, 2),
-                np.ascontiguousarray(state.headings, dtype=np.float64).reshape(-1),
-                np.ascontiguousarray(actions, dtype=np.float64).reshape(-1, 2),
+                state.velocities.reshape(-1, 2),
+                state.headings.reshape(-1),
+                np.asarray(actions, dtype=np.float64).reshape(-1, 2),
                 float(dt),
-                float(self.action_scale[0]),
-                float(self.action_scale[1]),
-                float(self.max_speed),
+                self._scale0,
+                self._scale1,
+                self.max_speed,
                 domain.edge_normals,
                 domain.edge_offsets,
                 domain.vertices,
@@ -247,17 +254,23 @@ class Dynamics:
                 out_v,
                 out_h,
             )
-            nxt = AgentState(out_p.reshape(shape), out_v.reshape(shape), out_h.reshape(shape[:-1]))
-        if min_separation > 0 and nxt.positions.shape[-2] > 1:
-            p = nxt.positions
-            n = p.shape[-2]
-            pb, ob = p.reshape(-1, n, 2), state.positions.reshape(-1, n, 2)
-            held = np.zeros(pb.shape[:2], dtype=bool)
-            for b in range(pb.shape[0]):
-                held[b] = separate_coincident(pb[b], ob[b], min_separation)
-            if held.any():
-                v = nxt.velocities.reshape(-1, n, 2)
-                v[held] = 0.0
+            if len(shape) > 2:
+                out_p, out_v = out_p.reshape(shape), out_v.reshape(shape)
+                out_h = out_h.reshape(shape[:-1])
+            nxt = AgentState(out_p, out_v, out_h)
+        n = nxt.positions.shape[-2]
+        if min_separation > 0 and n > 1:
+            if nxt.positions.ndim == 2:
+                held = separate_coincident(nxt.positions, state.positions, min_separation)
+                if held.any():
+                    nxt.velocities[held] = 0.0
+            else:
+                pb, ob = nxt.positions.reshape(-1, n, 2), state.positions.reshape(-1, n, 2)
+                vb = nxt.velocities.reshape(-1, n, 2)
+                for b in range(pb.shape[0]):
+                    held = separate_coincident(pb[b], ob[b], min_separation)
+                    if held.any():
+                        vb[b][held] = 0.0
         return nxt
 
     def step_numpy(
@@ -280,7 +293,11 @@ class Dynamics:
         return AgentState(new.positions, (new.positions - old.positions) / dt, new.headings)
 
     def __repr__(self) -> str:
-        fields = ", ".join(f"{k}={v!r}" for k, v in vars(self).items() if k != "action_scale")
+        fields = ", ".join(
+            f"{k}={v!r}"
+            for k, v in vars(self).items()
+            if not k.startswith("_") and k != "action_scale"
+        )
         return f"{type(self).__name__}({fields})"
 
 
@@ -293,6 +310,7 @@ class SingleIntegrator(Dynamics):
     def __init__(self, max_speed: float = 1.0) -> None:
         self.max_speed = _positive("max_speed", max_speed)
         self.action_scale = np.array([self.max_speed, self.max_speed])
+        self._scale0 = self._scale1 = self.max_speed
 
     def command(self, actions: _F) -> _F:
         return saturate_norm(clip_actions(actions)) * self.max_speed
@@ -314,6 +332,7 @@ class DoubleIntegrator(Dynamics):
             2.0 * self.max_speed if max_accel is None else _positive("max_accel", max_accel)
         )
         self.action_scale = np.array([self.max_accel, self.max_accel])
+        self._scale0 = self._scale1 = self.max_accel
 
     def command(self, actions: _F) -> _F:
         return saturate_norm(clip_actions(actions)) * self.max_accel
@@ -345,6 +364,7 @@ class Unicycle(Dynamics):
         self.max_speed = _positive("max_speed", max_speed)
         self.max_turn_rate = _positive("max_turn_rate", max_turn_rate)
         self.action_scale = np.array([self.max_speed, self.max_turn_rate])
+        self._scale0, self._scale1 = self.max_speed, self.max_turn_rate
 
     def command(self, actions: _F) -> _F:
         return clip_actions(actions) * self.action_scale

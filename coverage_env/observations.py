@@ -271,10 +271,17 @@ def _to_frame(vec: _F, cos: _F | None, sin: _F | None) -> _F:
     return np.stack([c * x + s * y, c * y - s * x], axis=-1)
 
 
-def _kernels():
-    from coverage_env import _env_kernels
+_KERNELS = None
 
-    return _env_kernels
+
+def _kernels():
+    # compiled on first use, so that importing coverage_env does not import numba
+    global _KERNELS
+    if _KERNELS is None:
+        from coverage_env import _env_kernels
+
+        _KERNELS = _env_kernels
+    return _KERNELS
 
 
 @functools.lru_cache(maxsize=64)

@@ -525,7 +525,11 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
                 f"actions must be a dict agent -> action, got {type(actions).__name__}"
             )
         agents = self.agents
-        if len(actions) != len(agents) or not all(a in actions for a in agents):
+        try:
+            rows = [actions[a] for a in agents]
+        except KeyError:
+            rows = None
+        if rows is None or len(actions) != len(agents):
             for a in actions:
                 if a not in self.agent_name_mapping:
                     raise ValueError(f"action given for unknown agent {a!r}")
@@ -534,7 +538,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             missing = [a for a in agents if a not in actions]
             raise ValueError(f"missing action for live agent {missing[0]!r}")
         try:
-            arr = np.array([actions[a] for a in agents], dtype=np.float64)
+            arr = np.array(rows, dtype=np.float64)
         except (ValueError, TypeError):
             arr = None
         if arr is None or arr.shape != (len(agents), 2):
