@@ -13,8 +13,9 @@ environments, beside what bounds it, measured in the same run:
 - ``parallel env``: B = 1 through the PettingZoo parallel API (``voronoi_coverage_v0``).
 
 Agents start uniformly in Q (the scenarios' clustered start would time the first steps of
-an episode only). Times are medians of repeats; the machine's load shows in the floor too,
-so the ratio to the floor is the stable figure.
+an episode only). Times are medians of repeats of this process's CPU time
+(``time.process_time``), which on a shared machine leaves out the time spent waiting for a
+core; the ratio to the floor is the most stable figure.
 """
 
 from __future__ import annotations
@@ -69,27 +70,47 @@ def cases() -> list[tuple[str, dict[str, Any]]]:
     return out
 
 
-def median_time(fn: Callable[[], Any], repeats: int, min_time: float) -> float:
-    """Median over ``repeats`` of the mean time of ``fn`` over a loop lasting >= min_time."""
+def timed(fn: Callable[[], Any], repeats: int, min_time: float) -> tuple[float, float]:
+    """Medians over ``repeats`` of the mean (wall, CPU) seconds of ``fn`` over a loop lasting
+    about ``min_time`` wall seconds.
+
+    CPU time is this process's (``time.process_time``): on a shared machine it excludes the
+    time spent waiting for a core, so it is the figure to compare with a quiet machine's
+    wall clock (single-threaded code only)."""
     fn()
     t0 = time.perf_counter()
     fn()
     one = max(time.perf_counter() - t0, 1e-7)
     k = max(1, int(min_time / one))
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(k):
             fn()
-        times.append((time.perf_counter() - t0) / k)
-    return float(np.median(times))
+        wall.append((time.perf_counter() - t0) / k)
+        cpu.append((time.process_time() - c0) / k)
+    return float(np.median(wall)), float(np.median(cpu))
+
+
+def median_time(fn: Callable[[], Any], repeats: int, min_time: float) -> float:
+    """Median CPU seconds of ``fn`` (see :func:`timed`)."""
+    return timed(fn, repeats, min_time)[1]
+
+
+def load_note() -> str:
+    """The machine's load average and core count, for the table headers."""
+    try:
+        la = os.getloadavg()
+        return f"load average {la[0]:.1f} on {os.cpu_count()} cores"
+    except OSError:  # pragma: no cover
+        return f"{os.cpu_count()} cores"
 
 
 def measure_batched(
     kwargs: dict[str, Any], B: int, repeats: int = 5, min_time: float = 0.2, sb3: bool = True
 ) -> dict[str, float]:
-    """Seconds per step of the vector env, its geometry floor and (optionally) the SB3 VecEnv
-    over it, for B envs."""
+    """CPU seconds per step of the vector env, its geometry floor and (optionally) the SB3
+    VecEnv over it, for B envs (see :func:`timed`)."""
     from coverage_env.geometry.batched import batched_partition
     from coverage_env.vector import VectorCoverageEnv
     from coverage_env.wrappers.sb3_vector import BatchedSharedPolicyVecEnv
@@ -131,7 +152,7 @@ def measure_batched(
 
 
 def measure_parallel(kwargs: dict[str, Any], steps: int = 300, repeats: int = 5) -> float:
-    """Seconds per step of the PettingZoo parallel env (``benchmarks.env``'s timer)."""
+    """CPU seconds per step of the PettingZoo parallel env (``benchmarks.env``'s loop)."""
     from coverage_env import voronoi_coverage_v0
 
     env = voronoi_coverage_v0.parallel_env(**kwargs)
@@ -140,7 +161,12 @@ def measure_parallel(kwargs: dict[str, Any], steps: int = 300, repeats: int = 5)
         from benchmarks.env import _time_parallel
 
         _time_parallel(env, 20, rng)
-        return float(np.median([_time_parallel(env, steps, rng) for _ in range(repeats)])) * 1e-6
+        cpu = []
+        for _ in range(repeats):
+            c0 = time.process_time()
+            _time_parallel(env, steps, rng)  # its own wall-clock result is not used here
+            cpu.append((time.process_time() - c0) / steps)
+        return float(np.median(cpu))
     except ImportError:  # pragma: no cover - the env benchmark is optional
         env.reset(seed=0)
         names = env.possible_agents
@@ -157,7 +183,10 @@ def table(batches=BATCHES, repeats: int = 5, min_time: float = 0.2) -> list[dict
         f"{'density':9s} {'B':>4s} {'agent-steps/s':>14s} {'us/agent':>9s} "
         f"{'geometry floor':>15s} {'of floor':>9s} {'SB3 VecEnv':>12s} {'parallel env':>13s}"
     )
-    print(f"VectorCoverageEnv, n = {N_AGENTS}, random actions (agent-steps per second)")
+    print(
+        f"VectorCoverageEnv, n = {N_AGENTS}, random actions: agent-steps per CPU second "
+        f"({load_note()})"
+    )
     print(head)
     print("-" * len(head))
     rows = []

@@ -37,6 +37,8 @@ def test_sb3_vector__slots_shapes_and_auto_reset() -> None:
         assert info["terminal_observation"].shape == obs[s].shape
         assert info["episode"]["l"] == 5
         assert info["episode"]["r"] == pytest.approx(total[s], rel=1e-6)
+        assert info["cost"] > 0
+    assert venv.slot_agents[5] == (1, "agent_1") and venv.dead_fraction == 0.0
     # zero actions: the terminal observation is that of the unchanged start, the returned
     # observation is the next episode's
     assert not np.array_equal(infos[0]["terminal_observation"], obs[0])

@@ -27,9 +27,13 @@ Semantics (what SB3 expects of a ``VecEnv``)
 - **Truncation.** ``infos[s]["TimeLimit.truncated"]`` is True when the episode ended at
   ``max_cycles`` and not by termination, so SB3 bootstraps from ``terminal_observation``.
 - **Episode statistics.** ``infos[s]["episode"] = {"r": return, "l": length, "t": seconds}``
-  at the end of each slot's episode (what SB3's ``ep_rew_mean`` logging reads); no
-  ``VecMonitor`` is needed. The per-step team metrics (``cost`` etc.) are not copied into
-  the slot infos; read them from :attr:`last_infos` (the vector env's dict of arrays).
+  at the end of each slot's episode (what SB3's ``ep_rew_mean`` logging reads; no
+  ``VecMonitor`` is needed), with ``infos[s]["cost"]`` the raw H_V of the episode's last
+  step. The per-step team metrics are not copied into every slot's info; read them from
+  :attr:`last_infos` (the vector env's dict of (B, ...) arrays).
+- The attributes ``n_copies``, ``slot_agents``, ``alive_mask`` and ``dead_fraction`` match
+  :class:`~coverage_env.wrappers.sb3.SharedPolicyVecEnv`, so code written for it (logging
+  callbacks) works unchanged.
 - **Seeding.** ``seed(s)`` (which ``PPO(..., seed=s)`` calls) makes the next ``reset`` seed
   env b with ``s + b`` (the vector env's rule) and seeds the action space; automatic
   resets then continue each env's own generator, so ``PPO(seed=s)`` is reproducible.
@@ -106,6 +110,23 @@ class BatchedSharedPolicyVecEnv(VecEnv):
             num_envs, vector_env.single_observation_space, vector_env.single_action_space
         )
 
+    # ------------------------------------------------------------------ properties
+    @property
+    def slot_agents(self) -> list[tuple[int, str]]:
+        """``(env_index, agent_name)`` of each slot (as :class:`SharedPolicyVecEnv`)."""
+        names = self.vector_env.possible_agents
+        return [(b, a) for b in range(self.n_copies) for a in names]
+
+    @property
+    def alive_mask(self) -> NDArray[np.bool_]:
+        """(num_envs,) bool: always True (the vector env has no agent failures)."""
+        return np.ones(self.num_envs, dtype=bool)
+
+    @property
+    def dead_fraction(self) -> float:
+        """Share of dead slot-steps: always 0.0 (no agent failures)."""
+        return 0.0
+
     # ------------------------------------------------------------------ seeding
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Seed the next ``reset``: env b is reset with ``seed + b`` (all its slots).
@@ -166,6 +187,7 @@ class BatchedSharedPolicyVecEnv(VecEnv):
         slot_infos: list[dict[str, Any]] = [{} for _ in range(S)]
         if dones.any():
             finals = infos["final_obs"]
+            final_cost = infos["final_info"]["cost"]
             trunc_s = (trunc & ~term).reshape(S)
             now = round(time.time() - self._t_start, 6)
             for s in np.flatnonzero(dones).tolist():
@@ -173,6 +195,7 @@ class BatchedSharedPolicyVecEnv(VecEnv):
                 slot_infos[s] = {
                     "terminal_observation": finals[b][i].copy(),
                     "TimeLimit.truncated": bool(trunc_s[s]),
+                    "cost": float(final_cost[b]),
                     "episode": {
                         "r": float(self._ep_return[s]),
                         "l": int(self._ep_len[s]),
