@@ -148,6 +148,8 @@ class CoverageCentralizedEnv(gymnasium.Env, EzPickle):
 
     def _info(self) -> dict[str, Any]:
         p = self.team.partition
+        if p is None:  # pragma: no cover - reset always builds one
+            return {}
         return {
             "cost": p.cost,
             "cost_lower_bound": p.cost_lower_bound,

@@ -203,6 +203,8 @@ class Dynamics:
     action_size: int = 2
     max_speed: float
     action_scale: _F
+    _scale0: float = 1.0
+    _scale1: float = 1.0
 
     def command(self, actions: _F) -> _F:
         """Physical commands (..., 2) from actions (..., 2): clip, saturate, scale."""
@@ -234,9 +236,9 @@ class Dynamics:
         else:
             shape = state.positions.shape
             p = state.positions.reshape(-1, 2)
-            out_p = np.empty(p.shape)
-            out_v = np.empty(p.shape)
-            out_h = np.empty(p.shape[0])
+            out_p: _F = np.empty(p.shape)
+            out_v: _F = np.empty(p.shape)
+            out_h: _F = np.empty(p.shape[0])
             _kernels().advance_points(
                 self._kind,
                 p,

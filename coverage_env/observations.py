@@ -264,7 +264,7 @@ def _gather_segments(offsets: _I, width: int, subsample: bool) -> tuple[_I, NDAr
 
 def _to_frame(vec: _F, cos: _F | None, sin: _F | None) -> _F:
     """Rotate (m, w, 2) vectors by -theta_i (no-op when cos is None)."""
-    if cos is None:
+    if cos is None or sin is None:
         return vec
     c, s = cos[:, None], sin[:, None]
     x, y = vec[..., 0], vec[..., 1]
@@ -384,14 +384,14 @@ def build_observations_numpy(
     inv_d = 1.0 / domain.diameter
     lay = observation_layout(cfg)
     out = np.empty((m, observation_size(cfg)), dtype=np.float32)
+    cos: _F | None = None
+    sin: _F | None = None
     if cfg.rotates:
         cos, sin = np.cos(inp.headings), np.sin(inp.headings)
-    else:
-        cos = sin = None
 
     out[:, lay["position"]] = (p - domain.centroid) * inv_d
     if cfg.has_velocity:
-        if cfg.rotates:
+        if cos is not None and sin is not None:
             out[:, lay["velocity"]] = np.stack([cos, sin], axis=1)
         else:
             out[:, lay["velocity"]] = inp.velocities * (1.0 / max_speed)
@@ -424,7 +424,7 @@ def build_observations_numpy(
     # density patch
     if cfg.patch_size > 0:
         g = patch_offsets(cfg, domain.diameter) if offsets_grid is None else offsets_grid
-        if cfg.rotates:  # agent-frame grid -> world: rotate by +theta
+        if cos is not None and sin is not None:  # agent-frame grid -> world: rotate by +theta
             c, s = cos[:, None], sin[:, None]
             wx = c * g[None, :, 0] - s * g[None, :, 1]
             wy = s * g[None, :, 0] + c * g[None, :, 1]

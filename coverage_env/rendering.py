@@ -98,8 +98,8 @@ class Renderer:
         self._scale = self.size / span
         self._x0 = 0.5 * (xmin + xmax) - 0.5 * span
         self._y0 = 0.5 * (ymin + ymax) - 0.5 * span
-        self._window = None
-        self._clock = None
+        self._window: Any = None
+        self._clock: Any = None
         self._heat_cache = None  # pygame Surface of the static heatmap
         self._canvas = self.pygame.Surface((self.size, self.size))
         self._phi_scale: float | None = None
@@ -245,14 +245,15 @@ def write_video(frames: Sequence[NDArray[np.uint8]], path: str | os.PathLike, fp
     except ImportError as e:  # pragma: no cover
         raise ImportError(f"writing videos needs imageio; {_EXTRA}") from e
     frames = [np.asarray(f, dtype=np.uint8) for f in frames]
+    write: Any = imageio.mimsave
     if ext == ".gif":
-        imageio.mimsave(path, frames, duration=1000.0 / fps, loop=0)
+        write(path, frames, duration=1000.0 / fps, loop=0)
     else:
         try:
             import imageio_ffmpeg  # noqa: F401
         except ImportError as e:  # pragma: no cover
             raise ImportError(f"MP4 output needs imageio-ffmpeg; {_EXTRA}") from e
-        imageio.mimsave(path, frames, fps=fps, macro_block_size=1)
+        write(path, frames, fps=fps, macro_block_size=1)
     return path
 
 

@@ -220,8 +220,11 @@ def observe(
     t: float,
 ) -> NDArray[np.float32]:
     """Observations (m, D) float32 of the m agents (layout in :mod:`coverage_env.observations`)."""
+    radii: _F | None = None
+    mass: _F | None
+    cen: _F | None
     if sensed is None:
-        verts, offs, radii = part.vertices, part.offsets, None
+        verts, offs = part.vertices, part.offsets
         nbi, nbo = part.neighbor_index, part.neighbor_offsets
         mass, cen = part.mass, part.centroid
     else:

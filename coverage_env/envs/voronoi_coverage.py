@@ -174,7 +174,7 @@ def _check_positive(name: str, value: object) -> float:
 class VoronoiCoverageEnv(ParallelEnv, EzPickle):
     """The coverage env (PettingZoo parallel API); see the module docstring for the spec."""
 
-    metadata = {
+    metadata: dict[str, Any] = {
         "name": "voronoi_coverage_v0",
         "render_modes": ["human", "rgb_array"],
         "render_fps": 10,
@@ -322,7 +322,8 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             raise ValueError(f"failure_prob must be in [0, 1], got {failure_prob!r}")
         self.failure_prob = float(failure_prob)
 
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+        modes: list[str] = self.metadata["render_modes"]
+        if render_mode is not None and render_mode not in modes:
             raise ValueError(
                 f"render_mode must be None or one of {self.metadata['render_modes']}, "
                 f"got {render_mode!r}"
@@ -330,7 +331,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         self.render_mode = render_mode
         self.render_size = _check_int("render_size", render_size, 64)
         self.trail_length = _check_int("trail_length", trail_length, 0)
-        self._renderer = None  # built on the first render() call
+        self._renderer: Any = None  # a coverage_env.rendering.Renderer, built on first render()
 
         flat = flat_observation_space(ocfg)
         self._obs_spaces = {
@@ -717,6 +718,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             radii = np.full(m, np.inf)
         else:
             sensed = core.sense(cfg, s.positions, t)
+            assert sensed is not None  # limited sensing always senses
             verts, offs, radii = sensed.vertices, sensed.offsets, sensed.radii
             nbi, nbo = sensed.neighbor_index, sensed.neighbor_offsets
             mass, cen, _, mr, cr = geometry.cell_integrals(
@@ -758,7 +760,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
 
     # ------------------------------------------------------------------ rendering
     def _record_trail(self) -> None:
-        if self.render_mode is None or self.trail_length == 0:
+        if self.render_mode is None or self.trail_length == 0 or self._state is None:
             return
         full = np.full((len(self.possible_agents), 2), np.nan)
         full[self._alive] = self._state.positions
@@ -781,7 +783,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
                 self.config.density,
                 size=self.render_size,
                 mode=self.render_mode,
-                fps=self.metadata["render_fps"],
+                fps=int(self.metadata["render_fps"]),
             )
         if self._state is None:
             raise ValueError("render() called before reset()")
