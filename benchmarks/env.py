@@ -4,8 +4,8 @@ Run ``python -m benchmarks.env`` (``--scenario``, ``--steps``, ``--n`` to change
 Prints a table of CPU microseconds per step (median of repeats; CPU time of this process,
 so other jobs on the machine inflate it less than wall time) for n = 8, 16, 32 on
 ``paper-fig1``, split into the array core (dynamics + partition + observations + rewards,
-what a batched env pays) and the PettingZoo dict overhead, plus the AEC and centralized
-envs for reference. The target is <= 100 us per parallel step at n = 16.
+what a batched env pays; the partition alone is shown too) and the PettingZoo dict
+overhead, plus the AEC and centralized envs for reference. The target is <= 100 us per parallel step at n = 16.
 """
 
 from __future__ import annotations
@@ -53,6 +53,21 @@ def _time_core(env, steps: int, rng: np.random.Generator) -> float:
     return (_clock() - t0) / steps * 1e6
 
 
+def _time_geometry(env, steps: int, rng: np.random.Generator) -> float:
+    from coverage_env.envs import core
+
+    env.reset(seed=0)
+    cfg = env.config
+    pts = env.positions
+    n = pts.shape[0]
+    t0 = _clock()
+    for k in range(steps):
+        core.evaluate(cfg, pts, k * cfg.dt)
+        if k % 8 == 7:  # fresh, clustered-ish configurations like those of the rollout
+            pts = cfg.domain.project(pts + rng.normal(0.0, 0.02, (n, 2)))
+    return (_clock() - t0) / steps * 1e6
+
+
 def _time_aec(mod, n: int, scenario: str, steps: int) -> float:
     env = mod.env(scenario=scenario, n_agents=n, max_cycles=10**9)
     env.reset(seed=0)
@@ -92,7 +107,15 @@ def main(argv: list[str] | None = None) -> None:
         f"env.step, scenario={args.scenario}, random actions, median of {args.repeats} x "
         f"{args.steps} steps (us per step)"
     )
-    head = ("n", "parallel step", "array core", "dict overhead", "AEC (per cycle)", "centralized")
+    head = (
+        "n",
+        "parallel step",
+        "array core",
+        "of which partition",
+        "dict overhead",
+        "AEC (per cycle)",
+        "centralized",
+    )
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for n in args.n:
@@ -100,10 +123,13 @@ def main(argv: list[str] | None = None) -> None:
         _time_parallel(env, 50, rng)  # warm caches
         par = np.median([_time_parallel(env, args.steps, rng) for _ in range(args.repeats)])
         cor = np.median([_time_core(env, args.steps, rng) for _ in range(args.repeats)])
+        geo = np.median([_time_geometry(env, args.steps, rng) for _ in range(args.repeats)])
         short = max(50, args.steps // 4)
         aec = np.median([_time_aec(voronoi_coverage_v0, n, args.scenario, short) for _ in range(3)])
         cen = np.median([_time_centralized(n, args.scenario, short) for _ in range(3)])
-        print(f"| {n} | {par:.1f} | {cor:.1f} | {par - cor:.1f} | {aec:.1f} | {cen:.1f} |")
+        print(
+            f"| {n} | {par:.1f} | {cor:.1f} | {geo:.1f} | {par - cor:.1f} | {aec:.1f} | {cen:.1f} |"
+        )
 
 
 if __name__ == "__main__":
