@@ -114,9 +114,11 @@ def test_vector__matches_parallel_envs_over_episodes(kwargs: dict) -> None:
     assert sum(int(d[0].all()) for d in rec["done"]) == 2
 
 
-def test_vector__matches_parallel_envs_when_episodes_desynchronise() -> None:
-    # a loose convergence test ends the envs' episodes at different steps (partial resets)
-    kw = {"scenario": "uniform", "n_agents": 4, "terminate_on_convergence": 0.12, "max_cycles": 9}
+@pytest.mark.parametrize("scenario", ["uniform", "moving-target"])
+def test_vector__matches_parallel_envs_when_episodes_desynchronise(scenario: str) -> None:
+    # a loose convergence test ends the envs' episodes at different steps (partial resets;
+    # with the moving target, envs then see the density at different times)
+    kw = {"scenario": scenario, "n_agents": 4, "terminate_on_convergence": 0.12, "max_cycles": 9}
     rec = _rollout_pair(kw, B=4, steps=30, seed=0)
     _assert_same(rec)
     dones = np.array([d[0] for d in rec["done"]])  # (steps, B)

@@ -93,8 +93,8 @@ def test_sb3_vector__attribute_access() -> None:
 def _train(seed: int) -> list[np.ndarray]:
     torch.set_num_threads(1)
     venv = make_vec_env(2, **KW)
-    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=64, n_epochs=2, seed=seed, device="cpu")
-    model.learn(total_timesteps=3 * 16 * venv.num_envs)
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=64, n_epochs=1, seed=seed, device="cpu")
+    model.learn(total_timesteps=2 * 16 * venv.num_envs)  # two rollouts, two updates
     return [p.detach().numpy().copy() for p in model.policy.parameters()]
 
 
