@@ -85,9 +85,9 @@ agents, M_total the integral of phi over Q). For the uniform density the optimum
 same scale. Rewards always use the true partition, whatever the sensing. Failed agents get 0.
 For concentrated densities the optimum is closer to 0 (the mass sits in less than area(Q)).
 Team reward after 200 steps of Lloyd's rule (seed 0, scenario defaults): ``uniform`` -0.166,
-``paper-fig1`` -0.085, ``paper-fig2`` -0.021, ``paper-fig3`` -0.044, ``line`` -0.026,
+``paper-fig1`` -0.085, ``paper-fig2`` -0.021, ``paper-fig3`` -0.044, ``line`` -0.029,
 ``moving-target`` about -0.073 (it keeps moving); from the start -0.28, -6.5, -0.093,
--0.15, -0.083 and -0.23.
+-0.15, -0.085 and -0.23.
 
 Infos
 -----
