@@ -19,7 +19,9 @@ scale          env step, n = 1024 uniform                     qhull Delaunay (n 
 rendering      ``render()`` rgb_array frame, 512 x 512        an empty pygame frame (fill,
                                                               blit, copy out)
 PPO            SB3 PPO agent-steps/s end to end through       the same VecEnv stepped with
-               ``BatchedSharedPolicyVecEnv``                  random actions (no learning)
+               ``BatchedSharedPolicyVecEnv`` (and, without    random actions (no learning);
+               ``--quick``, the dict-based                    the batched VecEnv's PPO run
+               ``SharedPolicyVecEnv``)
 ============== ============================================= ===============================
 
 Times are this process's CPU time (``time.process_time``; on a shared machine it leaves out
@@ -174,35 +176,45 @@ def render_rows(tab: Table, quick: bool) -> None:
             f"empty frame {_fmt_time(floor)}", f"{frame / floor:.1f}x")  # fmt: skip
 
 
-def ppo_rows(tab: Table, quick: bool) -> None:
-    import torch
+def _ppo_rate(vec: Any, rollouts: int, n_steps: int = 32) -> tuple[float, float]:
+    """(CPU, wall) agent-steps per second of a short SB3 PPO run on ``vec``."""
     from stable_baselines3 import PPO
 
+    model = PPO("MlpPolicy", vec, n_steps=n_steps, batch_size=1024, n_epochs=5, seed=0,
+                device="cpu")  # fmt: skip
+    model.learn(total_timesteps=n_steps * vec.num_envs)  # warm-up rollout and update
+    total = rollouts * n_steps * vec.num_envs
+    c0, w0 = time.process_time(), time.perf_counter()
+    model.learn(total_timesteps=total, reset_num_timesteps=False)
+    return total / (time.process_time() - c0), total / (time.perf_counter() - w0)
+
+
+def ppo_rows(tab: Table, quick: bool) -> None:
+    import torch
+
+    from coverage_env import voronoi_coverage_v0
+    from coverage_env.wrappers.sb3 import SharedPolicyVecEnv
     from coverage_env.wrappers.sb3_vector import make_vec_env
 
     torch.set_num_threads(1)
     B = 8
     kw = {"scenario": "paper-fig1", "n_agents": 16, "max_cycles": 100}
     vec = make_vec_env(B, **kw)
-    n_steps = 32
-    rollouts = 2 if quick else 4
-    model = PPO("MlpPolicy", vec, n_steps=n_steps, batch_size=1024, n_epochs=5, seed=0,
-                device="cpu")  # fmt: skip
-    total = rollouts * n_steps * vec.num_envs
-    model.learn(total_timesteps=n_steps * vec.num_envs)  # warm-up rollout
-    c0, w0 = time.process_time(), time.perf_counter()
-    model.learn(total_timesteps=total, reset_num_timesteps=False)
-    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
-    rate = total / cpu
+    rate, wall = _ppo_rate(vec, 2 if quick else 4)
     vec.seed(0)
     vec.reset()
     acts = np.random.default_rng(0).uniform(-1, 1, size=(4, vec.num_envs, 2)).astype(np.float32)
     it = iter(range(10**12))
     _, step = timed(lambda: vec.step(acts[next(it) % 4]), 3, 0.2)
     env_rate = vec.num_envs / step
-    tab.add("PPO", f"SB3 PPO B={B} x n=16 slots, paper-fig1",
-            f"{rate:.3g} agent-steps/s (wall {total / wall:.3g})",
+    case = f"SB3 PPO, B={B} x n=16 slots, paper-fig1"
+    tab.add("PPO", case + ", BatchedSharedPolicyVecEnv", f"{rate:.3g} agent-steps/s",
             f"VecEnv alone {env_rate:.3g} agent-steps/s", f"{rate / env_rate:.0%} of env")  # fmt: skip
+    if not quick:
+        slow = SharedPolicyVecEnv([lambda: voronoi_coverage_v0.parallel_env(**kw)] * B)
+        ref, _ = _ppo_rate(slow, 2)
+        tab.add("PPO", case + ", SharedPolicyVecEnv (dicts)", f"{ref:.3g} agent-steps/s",
+                f"batched VecEnv PPO {rate:.3g} agent-steps/s", f"{ref / rate:.0%}")  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> None:

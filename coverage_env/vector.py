@@ -54,7 +54,7 @@ Example
 >>> venv = VectorCoverageEnv(num_envs=4, scenario="uniform", n_agents=8)
 >>> obs, infos = venv.reset(seed=0)
 >>> obs.shape, infos["cost"].shape
-((4, 8, 83), (4,))
+((4, 8, 87), (4,))
 >>> obs, rew, term, trunc, infos = venv.step(np.zeros((4, 8, 2)))
 >>> rew.shape, term.dtype
 ((4, 8), dtype('bool'))
@@ -68,6 +68,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 
 from coverage_env.dynamics import AgentState
@@ -109,7 +110,7 @@ class VectorCoverageEnv:
     See the module docstring for seeding, auto-reset and infos.
     """
 
-    metadata = {"autoreset_mode": "same_step", "render_modes": ["rgb_array"]}
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": ["rgb_array"]}
 
     def __init__(self, num_envs: int, **kwargs: Any) -> None:
         if (

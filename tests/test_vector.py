@@ -225,7 +225,10 @@ def test_vector__dict_observations_have_the_parallel_blocks() -> None:
 
 
 def test_vector__auto_reset_same_step() -> None:
+    from gymnasium.vector import AutoresetMode
+
     venv = VectorCoverageEnv(num_envs=2, scenario="uniform", n_agents=4, max_cycles=3)
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
     venv.reset(seed=1)
     zero = np.zeros((2, 4, 2))
     for k in range(1, 3):
