@@ -503,24 +503,23 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         return {a: {k: v[i] for k, v in blocks.items()} for i, a in enumerate(names)}
 
     def _infos(self, names: list[str], alive: NDArray[np.int64], part: Partition) -> dict:
-        glob = {
-            "cost": part.cost,
-            "cost_lower_bound": part.cost_lower_bound,
-            "covering_radius": part.covering_radius,
-            "failed": False,
-        }
+        c, lb, cr = part.cost, part.cost_lower_bound, part.covering_radius
         mass = part.mass.tolist()
         cost = part.cost_per_agent.tolist()
         nb = alive[part.neighbor_index]
         no = part.neighbor_offsets.tolist()
         cen = part.centroid
+        # one literal per agent: measurably cheaper than merging a shared dict
         return {
             a: {
                 "mass": mass[i],
                 "centroid": cen[i],
                 "cost_i": cost[i],
                 "neighbors": nb[no[i] : no[i + 1]],
-                **glob,
+                "cost": c,
+                "cost_lower_bound": lb,
+                "covering_radius": cr,
+                "failed": False,
             }
             for i, a in enumerate(names)
         }
