@@ -13,7 +13,8 @@ environments, beside what bounds it, measured in the same run:
 - ``parallel env``: B = 1 through the PettingZoo parallel API (``voronoi_coverage_v0``).
 
 Agents start uniformly in Q (the scenarios' clustered start would time the first steps of
-an episode only). Times are medians of repeats of this process's CPU time
+an episode only); episodes last the scenario's ``max_cycles``, so the automatic resets are
+part of the time. Times are medians of repeats of this process's CPU time
 (``time.process_time``), which on a shared machine leaves out the time spent waiting for a
 core; the ratio to the floor is the most stable figure.
 """
@@ -63,7 +64,6 @@ def cases() -> list[tuple[str, dict[str, Any]]]:
                     "density": dens,
                     "n_agents": N_AGENTS,
                     "initial_positions": "uniform",
-                    "max_cycles": 10**9,
                 },
             )
         )

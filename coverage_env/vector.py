@@ -71,7 +71,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 
-from coverage_env.dynamics import AgentState
+from coverage_env.dynamics import AgentState, separate_coincident
 from coverage_env.envs import core
 from coverage_env.envs.voronoi_coverage import VoronoiCoverageEnv
 from coverage_env.geometry.batched import BatchedPartition, batched_partition
@@ -81,6 +81,7 @@ from coverage_env.rewards import REWARD_KINDS
 __all__ = ["VectorCoverageEnv"]
 
 _F = NDArray[np.float64]
+_FAST_SEPARATION_MAX = 64  # teams up to this size check separation with one (B, n, n) pass
 
 
 class VectorCoverageEnv:
@@ -367,7 +368,7 @@ class VectorCoverageEnv:
         a = self._check_actions(actions)  # validated before any state changes
         cfg = self.config
         B, n = self.num_envs, self.num_agents
-        new = core.advance(cfg, self._state, a)
+        new = self._advance(self._state, a)
         steps = self._steps + 1
         t = steps * cfg.dt
         prev_cost = self._part.cost
@@ -405,6 +406,36 @@ class VectorCoverageEnv:
         term = np.repeat(terminated[:, None], n, axis=1)
         trunc = np.repeat(truncated[:, None], n, axis=1)
         return self._out_obs(self._obs), rew, term, trunc, infos
+
+    def _advance(self, state: AgentState, actions: _F) -> AgentState:
+        """:func:`core.advance` for all envs.
+
+        ``core.advance`` ends with :func:`coverage_env.dynamics.separate_coincident`, env by
+        env (agents that would end within ``min_separation`` of another stay put, with zero
+        velocity). For small teams the batch is advanced without that rule, every env is
+        checked in one (B, n, n) pass for a pair closer than ``2 min_separation`` (a
+        superset of the pairs the rule acts on), and the rule is applied to the flagged envs
+        only; the other envs are untouched by it, so the result is identical."""
+        cfg = self.config
+        B, n = self.num_envs, self.num_agents
+        if n == 1 or n > _FAST_SEPARATION_MAX or B == 1:
+            return core.advance(cfg, state, actions)
+        new = cfg.dynamics.step(state, actions, cfg.dt, cfg.domain, 0.0)
+        x = np.ascontiguousarray(new.positions[..., 0])  # (B, n)
+        y = np.ascontiguousarray(new.positions[..., 1])
+        dx = x[:, :, None] - x[:, None, :]
+        dy = y[:, :, None] - y[:, None, :]
+        dx *= dx
+        dy *= dy
+        dx += dy  # (B, n, n) squared distances
+        close = ((dx < 4.0 * cfg.min_separation**2) & _off_diagonal(n)).any(axis=(1, 2))
+        if not close.any():
+            return new
+        pos, vel = new.positions.copy(), new.velocities.copy()
+        for b in np.flatnonzero(close):
+            held = separate_coincident(pos[b], state.positions[b], cfg.min_separation)
+            vel[b][held] = 0.0
+        return AgentState(pos, vel, new.headings)
 
     # ------------------------------------------------------------------ evaluation
     def _evaluate(self, state: AgentState, t: _F) -> tuple[BatchedPartition, NDArray[np.float32]]:
@@ -534,6 +565,17 @@ class VectorCoverageEnv:
 
 
 # ---------------------------------------------------------------------- helpers
+def _off_diagonal(n: int) -> NDArray[np.bool_]:
+    """(n, n) True off the diagonal (cached)."""
+    m = _OFF_DIAG.get(n)
+    if m is None:
+        m = _OFF_DIAG[n] = ~np.eye(n, dtype=bool)
+    return m
+
+
+_OFF_DIAG: dict[int, NDArray[np.bool_]] = {}
+
+
 def state_take(state: AgentState, idx: NDArray[np.intp]) -> AgentState:
     """The envs ``idx`` of a batched state."""
     return AgentState(state.positions[idx], state.velocities[idx], state.headings[idx])
