@@ -321,3 +321,24 @@ def test_vector__bad_construction_raises(kwargs: dict, match: str) -> None:
 def test_vector__step_before_reset_raises() -> None:
     with pytest.raises(ValueError, match="reset"):
         VectorCoverageEnv(num_envs=2).step(np.zeros((2, 16, 2)))
+
+
+def test_vector__coincident_agents_are_held_back_as_in_the_parallel_env() -> None:
+    # agents 0 and 1 of env 1 are pushed into the corner (0, 0) of the unit square: both
+    # would be projected onto the vertex, so the env holds them back
+    kw = {"scenario": "uniform", "n_agents": 3, "max_speed": 1.0, "dt": 0.1}
+    start = np.array([[[0.5, 0.5], [0.6, 0.6], [0.2, 0.8]]] * 3)
+    start[1, :2] = [[0.004, 0.002], [0.002, 0.004]]
+    act = np.zeros((3, 3, 2))
+    act[:, :2] = -1.0
+    venv = VectorCoverageEnv(num_envs=3, **kw)
+    venv.reset(seed=0, options={"initial_positions": start})
+    venv.step(act)
+    for b in range(3):
+        env = voronoi_coverage_v0.parallel_env(**kw)
+        env.reset(seed=b, options={"initial_positions": start[b]})
+        env.step({a: act[b, i] for i, a in enumerate(env.possible_agents)})
+        np.testing.assert_array_equal(venv.positions[b], env.positions)
+        np.testing.assert_array_equal(venv.state.velocities[b], env._state.velocities)
+    np.testing.assert_array_equal(venv.positions[1, :2], start[1, :2])  # held back
+    assert not np.array_equal(venv.positions[0, :2], start[0, :2])
