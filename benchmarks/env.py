@@ -91,12 +91,27 @@ def _time_centralized(n: int, scenario: str, steps: int) -> float:
     return (_clock() - t0) / steps * 1e6
 
 
+def _time_render(scenario: str, frames: int) -> float:
+    from coverage_env import voronoi_coverage_v0
+
+    env = voronoi_coverage_v0.parallel_env(scenario=scenario, render_mode="rgb_array")
+    env.reset(seed=0)
+    for _ in range(10):
+        env.step({a: env.action_space(a).sample() for a in env.agents})
+    env.render()  # builds the renderer and the static heatmap
+    t0 = _clock()
+    for _ in range(frames):
+        env.render()
+    return (_clock() - t0) / frames * 1e3
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="paper-fig1")
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--n", type=int, nargs="+", default=[8, 16, 32])
+    ap.add_argument("--render", action=argparse.BooleanOptionalAction, default=True)
     args = ap.parse_args(argv)
 
     from coverage_env import geometry, voronoi_coverage_v0
@@ -130,6 +145,11 @@ def main(argv: list[str] | None = None) -> None:
         print(
             f"| {n} | {par:.1f} | {cor:.1f} | {geo:.1f} | {par - cor:.1f} | {aec:.1f} | {cen:.1f} |"
         )
+    if args.render:
+        print("\nrender_mode='rgb_array', 512 x 512, trails of 30 steps (CPU ms per frame)")
+        print("| scenario | ms/frame |\n|---|---|")
+        for sc in ("paper-fig1", "moving-target"):
+            print(f"| {sc} | {np.median([_time_render(sc, 100) for _ in range(3)]):.2f} |")
 
 
 if __name__ == "__main__":

@@ -30,8 +30,25 @@ block              length       content
 ``centroid``       2            optional: (C_i - p_i) / D in the agent frame
 ================== ============ ===========================================================
 
-:func:`observation_layout` returns the exact ``slice`` of every block, so learners can cut the
-flat vector apart; ``observation="dict"`` returns the same blocks as a ``Dict`` space.
+Index ranges with the defaults (``max_vertices=12, max_neighbors=8, patch_size=5``):
+
+================== =================== =============================
+block              single integrator   double integrator / unicycle
+================== =================== =============================
+``position``       0:2                 0:2
+``velocity``       --                  2:4
+``cell``           2:26                4:28
+``cell_mask``      26:38               28:40
+``neighbors``      38:54               40:56
+``neighbor_mask``  54:62               56:64
+``density_patch``  62:87               64:89
+``mass``           87:88 (optional)    89:90 (optional)
+``centroid``       88:90 (optional)    90:92 (optional)
+================== =================== =============================
+
+:func:`observation_layout` returns the exact ``slice`` of every block for any configuration,
+so learners can cut the flat vector apart; ``observation="dict"`` returns the same blocks as
+a ``Dict`` space.
 
 A cell with more than ``Vmax`` vertices keeps ``Vmax`` of them, evenly spaced along its
 boundary (a coarser outline; all mask entries 1). More than ``Nmax`` neighbours: the nearest

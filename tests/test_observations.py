@@ -195,3 +195,19 @@ def test_split_observations__round_trips_the_flat_vector():
 def test_observation_config__bad_values_raise(kwargs):
     with pytest.raises(ValueError):
         ObservationConfig(**kwargs)
+
+
+def test_observation_layout__documented_default_ranges():
+    lay = observation_layout(ObservationConfig(dynamics="unicycle", include_mass_centroid=True))
+    got = {k: (v.start, v.stop) for k, v in lay.items()}
+    assert got == {
+        "position": (0, 2),
+        "velocity": (2, 4),
+        "cell": (4, 28),
+        "cell_mask": (28, 40),
+        "neighbors": (40, 56),
+        "neighbor_mask": (56, 64),
+        "density_patch": (64, 89),
+        "mass": (89, 90),
+        "centroid": (90, 92),
+    }
