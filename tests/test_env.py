@@ -519,3 +519,26 @@ def test_env__step_equals_composition_of_core_functions(sensing):
         np.testing.assert_array_equal(mine, np.stack([obs[a] for a in env.agents]))
         np.testing.assert_array_equal(core.rewards(cfg, part, cost), list(rew.values()))
         cost = part.cost
+
+
+@pytest.mark.parametrize("scenario", ["paper-fig1", "moving-target"])
+def test_env__using_agent_views_does_not_change_the_episode(scenario):
+    from coverage_env.envs import core
+
+    rng1, rng2 = np.random.default_rng(0), np.random.default_rng(0)
+    env_v, env_p = small(scenario=scenario, n_agents=6), small(scenario=scenario, n_agents=6)
+    env_v.reset(seed=1)
+    env_p.reset(seed=1)
+    for _ in range(6):
+        # after the first call the views come from the step's own partition
+        views = env_v.agent_views()
+        full = core.evaluate(
+            env_v.config, env_v.positions, env_v.time, compute_mec=True, compute_rates=True
+        )
+        for i, a in enumerate(env_v.agents):
+            assert views[a].mass == full.mass[i] == env_v.partition.mass[i]
+            np.testing.assert_array_equal(views[a].mec_center, full.mec_center[i])
+            assert views[a].mass_rate == full.mass_rate[i]
+        a = env_v.step(random_actions(env_v, rng1))
+        b = env_p.step(random_actions(env_p, rng2))
+        assert _same(a, b)

@@ -357,6 +357,10 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         self._obs = np.zeros((0, flat.shape[0]), dtype=np.float32)
         self._steps = 0
         self._views: dict[str, AgentView] | None = None
+        # once agent_views() has been used, steps also compute the MEC and rates it needs
+        # (cheap next to a second partition); _part_full says the partition has them
+        self._views_used = False
+        self._part_full = False
         self._trails: list[_F] = []
 
     # ------------------------------------------------------------------ validation helpers
@@ -477,7 +481,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         self._alive = np.arange(n, dtype=np.int64)
         self._steps = 0
         self._views = None
-        self._part = core.evaluate(cfg, p, 0.0)
+        self._part = self._evaluate(p, 0.0)
         self._obs = self._observe(self._state, self._part, 0.0)
         self.agents = self.possible_agents[:]
         if self.render_mode is not None:
@@ -486,6 +490,17 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         if self.render_mode == "human":
             self.render()
         return self._obs_dict(self.agents, self._obs), infos
+
+    def _evaluate(self, positions: _F, t: float) -> Partition:
+        full = self._views_used and self.config.sensing_radius is None
+        self._part_full = full
+        return core.evaluate(
+            self.config,
+            positions,
+            t,
+            compute_mec=full,
+            compute_rates=full and not self.config.density.is_static,
+        )
 
     def _observe(self, state: AgentState, part: Partition, t: float) -> NDArray[np.float32]:
         cfg = self.config
@@ -591,7 +606,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         if fail.any():
             return self._step_with_failures(new, fail, t, prev_cost)
 
-        part = core.evaluate(cfg, new.positions, t)
+        part = self._evaluate(new.positions, t)
         obs = self._observe(new, part, t)
         rew = core.rewards(cfg, part, prev_cost)
         self._state, self._part, self._obs = new, part, obs
@@ -630,7 +645,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         terminated = False
         if keep.size:
             state = new.take(keep)
-            part = core.evaluate(cfg, state.positions, t)
+            part = self._evaluate(state.positions, t)
             obs = self._observe(state, part, t)
             rew = core.rewards(cfg, part, prev_cost)
             obs_d = self._obs_dict(survivors, obs)
@@ -699,6 +714,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         *sensed* cell: the exact Voronoi cell, or W(p_i, R_i) under limited sensing.
         Computed on demand and cached until the next step.
         """
+        self._views_used = True
         if self._views is not None:
             return self._views
         if self._state is None:
@@ -714,7 +730,10 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             return self._views
         rates = not cfg.density.is_static
         if cfg.sensing_radius is None:
-            part = core.evaluate(cfg, s.positions, t, compute_mec=True, compute_rates=rates)
+            if self._part_full and self._part is not None and self._part.n == m:
+                part = self._part
+            else:
+                part = core.evaluate(cfg, s.positions, t, compute_mec=True, compute_rates=rates)
             verts, offs = part.vertices, part.offsets
             nbi, nbo = part.neighbor_index, part.neighbor_offsets
             mass, cen, mr, cr = part.mass, part.centroid, part.mass_rate, part.centroid_rate
