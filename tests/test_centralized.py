@@ -78,3 +78,17 @@ def test_centralized__bad_input_raises():
         env.step(np.zeros(6))
     with pytest.raises(ValueError, match="reward"):
         CoverageCentralizedEnv(reward="local")
+
+
+def test_centralized__renders_rgb_frames():
+    pytest.importorskip("pygame")
+    env = gymnasium.make(
+        "coverage_env/CoverageCentralized-v0",
+        scenario="uniform",
+        n_agents=3,
+        render_mode="rgb_array",
+    )
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (512, 512, 3) and frame.dtype == np.uint8
+    env.close()
