@@ -110,3 +110,13 @@ def test_rendering__renderer_validates_arguments():
         Renderer(ConvexPolygon.unit_square(), densities.Uniform(), mode="ascii")
     with pytest.raises(ValueError, match="size"):
         Renderer(ConvexPolygon.unit_square(), densities.Uniform(), size=10)
+
+
+def test_rendering__missing_pygame_names_the_extra(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "pygame", None)  # import pygame now raises ImportError
+    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=2, render_mode="rgb_array")
+    env.reset(seed=0)
+    with pytest.raises(ImportError, match=r"coverage-env\[render\]"):
+        env.render()
