@@ -20,6 +20,7 @@ from scipy.spatial import Delaunay
 from coverage_env import ConvexPolygon
 from coverage_env.densities import EllipseRing, Gaussian, Uniform
 from coverage_env.geometry import partition, warmup
+from coverage_env.geometry.reference import reference_partition
 
 SIZES = (4, 16, 64, 256, 1024)
 
@@ -67,7 +68,7 @@ def timing_table(repeats: int, sizes=SIZES, reference: bool = True) -> None:
             fast = _median_time(lambda p=p, d=dens, q=dom: partition(p, q, d), repeats)
             if reference:
                 ref = _median_time(
-                    lambda p=p, d=dens, q=dom: partition(p, q, d, method="reference"),
+                    lambda p=p, d=dens, q=dom: reference_partition(p, q, d, algorithm="voronoi"),
                     max(3, repeats // 50),
                     budget=2.0,
                 )

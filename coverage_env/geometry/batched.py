@@ -159,6 +159,27 @@ class BatchedPartition:
         return obj
 
 
+def _wrap_one(part: Partition, t: _F) -> BatchedPartition:
+    """A single-env partition as a batch of one (views, no copies)."""
+    return BatchedPartition(
+        points=part.points[None],
+        t=t,
+        vertices=part.vertices,
+        offsets=part.offsets,
+        mass=part.mass[None],
+        centroid=part.centroid[None],
+        cost_per_agent=part.cost_per_agent[None],
+        cost=np.array([part.cost]),
+        polar_moment=part.polar_moment[None],
+        cost_lower_bound=np.array([part.cost_lower_bound]),
+        gradient=part.gradient[None],
+        covering_radius=np.array([part.covering_radius]),
+        total_mass=part.mass.sum(keepdims=True),
+        neighbor_index=part.neighbor_index,
+        neighbor_offsets=part.neighbor_offsets,
+    )
+
+
 def _from_partitions(parts: list[Partition], t: _F) -> BatchedPartition:
     """Stack single-env partitions (the fallback path)."""
     n = parts[0].n
@@ -253,6 +274,12 @@ def batched_partition(
         return _from_partitions(parts, tt)
     if method != "fast":
         raise ValueError(f"method must be 'fast' or 'reference', got {method!r}")
+    if B == 1:  # one env: the engine itself (less bookkeeping)
+        one = engine.partition(
+            p[0], domain, dens, tt[0], subdivisions=subdivisions, compute_mec=False,
+            compute_rates=False,
+        )  # fmt: skip
+        return _wrap_one(one, tt)
     K = engine._k()
     qv, qn, qo = engine._domain_arrays(domain)
     todo = np.arange(n, dtype=np.int64)

@@ -2,9 +2,10 @@
 
 Cells are built with shapely straight from the definitions: the bounded Voronoi cell
 V_i is Q intersected with the half-planes S_ij = {q : ||q - p_i|| <= ||q - p_j||}
-(eq. (5) with R = inf), or, when no two generators coincide, by
-``shapely.voronoi_polygons(..., ordered=True)`` clipped to Q (the two agree; the
-tests check it). Integrals use closed-form polygon moments for a uniform density
+(eq. (5) with R = inf). ``algorithm="voronoi"`` instead clips
+``shapely.voronoi_polygons(..., ordered=True)`` to Q: much faster for many agents (the
+benchmark uses it), but GEOS mishandles some degenerate inputs (coincident generators
+raise, eight cocircular generators give overlapping cells), so it is not the default. Integrals use closed-form polygon moments for a uniform density
 with f = d^2 and otherwise the same fan quadrature as the fast engine (16-point
 degree-8 rule on the s x s subdivision of the triangles (p_i, v_k, v_k+1)), in plain
 numpy, one cell at a time. Minimum enclosing circles are found by brute force over
@@ -68,7 +69,19 @@ def _ccw_vertices(g: shapely.Geometry) -> _F:
             (x for x in getattr(g, "geoms", []) if x.geom_type == "Polygon"), key=lambda x: x.area
         )
     g = shapely.geometry.polygon.orient(g, 1.0)
-    return np.asarray(g.exterior.coords, dtype=np.float64)[:-1]
+    v = np.asarray(g.exterior.coords, dtype=np.float64)[:-1]
+    # drop repeated and collinear vertices (shapely keeps some), so that the fan
+    # triangulation from the generator matches the fast engine's
+    while v.shape[0] > 3:
+        e_in = v - np.roll(v, 1, axis=0)
+        e_out = np.roll(v, -1, axis=0) - v
+        cross = e_in[:, 0] * e_out[:, 1] - e_in[:, 1] * e_out[:, 0]
+        lens = np.linalg.norm(e_in, axis=1) * np.linalg.norm(e_out, axis=1)
+        flat = np.abs(cross) <= 1e-12 * lens
+        if not flat.any():
+            break
+        v = np.delete(v, int(np.flatnonzero(flat)[0]), axis=0)
+    return v
 
 
 def _owners(points: _F, domain: ConvexPolygon) -> NDArray[np.bool_]:
@@ -84,20 +97,18 @@ def _owners(points: _F, domain: ConvexPolygon) -> NDArray[np.bool_]:
 
 
 def reference_cells(
-    points: _F, domain: ConvexPolygon, radius: float = np.inf, algorithm: str = "auto"
+    points: _F, domain: ConvexPolygon, radius: float = np.inf, algorithm: str = "halfplanes"
 ) -> list[_F]:
     """Cells W(p_i, radius) of eq. (5) (the Voronoi cells for ``radius = inf``), CCW.
 
-    ``algorithm`` is ``"halfplanes"`` (intersect Q with every S_ij, j within radius),
-    ``"voronoi"`` (shapely's ordered Voronoi diagram clipped to Q; needs distinct
-    generators and ``radius = inf``) or ``"auto"`` (voronoi when possible).
+    ``algorithm`` is ``"halfplanes"`` (intersect Q with every S_ij, j within radius; the
+    default) or ``"voronoi"`` (shapely's ordered Voronoi diagram clipped to Q; needs
+    distinct generators in general position and ``radius = inf``).
     """
     p = domain.validate_points(points)
     n = p.shape[0]
     Q = shapely.Polygon(domain.vertices)
     own = _owners(p, domain)
-    if algorithm == "auto":
-        algorithm = "voronoi" if (own.all() and n >= 2 and np.isinf(radius)) else "halfplanes"
     if algorithm == "voronoi":
         if not own.all() or not np.isinf(radius):
             raise ValueError("the voronoi algorithm needs distinct generators and radius = inf")
@@ -115,10 +126,17 @@ def reference_cells(
             cells.append(np.zeros((0, 2)))
             continue
         cell = Q
-        for j in range(n):
-            d = np.linalg.norm(p[j] - p[i])
-            if j != i and tol < d <= radius:
-                cell = cell.intersection(_halfplane(p[i], p[j], size))
+        verts = np.array(domain.vertices)
+        dist = np.linalg.norm(p - p[i], axis=1)
+        for j in np.argsort(dist, kind="stable"):
+            if j == i or not tol < dist[j] <= radius:
+                continue
+            # skip half-planes that contain the whole (convex) cell: the intersection is a no-op
+            u = p[j] - p[i]
+            if np.all((verts - 0.5 * (p[i] + p[j])) @ u <= 0.0):
+                continue
+            cell = cell.intersection(_halfplane(p[i], p[j], size))
+            verts = np.asarray(cell.exterior.coords) if not cell.is_empty else verts[:0]
         cells.append(_ccw_vertices(cell))
     return cells
 
@@ -175,27 +193,28 @@ def reference_mec(vertices: _F) -> tuple[_F, float]:
     v = np.asarray(vertices, dtype=np.float64)
     if v.shape[0] == 0:
         raise ValueError("minimum enclosing circle of an empty point set")
-    if v.shape[0] == 1:
-        return v[0].copy(), 0.0
-    scale = max(1.0, float(np.max(np.abs(v))))
-    best_c, best_r = v[0], np.inf
+    origin = v[0].copy()
+    v = v - origin  # work relative to one point: small sets far from 0 keep their digits
+    spread = float(np.max(np.ptp(v, axis=0)))
+    if spread == 0.0:
+        return origin, 0.0
     cands = []
     for i, j in itertools.combinations(range(v.shape[0]), 2):
         cands.append((0.5 * (v[i] + v[j]), 0.5 * float(np.linalg.norm(v[i] - v[j]))))
     for i, j, k in itertools.combinations(range(v.shape[0]), 3):
         a, b, c = v[i], v[j], v[k]
         d = 2.0 * (a[0] * (b[1] - c[1]) + b[0] * (c[1] - a[1]) + c[0] * (a[1] - b[1]))
-        if abs(d) < 1e-14 * scale * scale:
+        if abs(d) < 1e-14 * spread * spread:
             continue
         ux = ((a @ a) * (b[1] - c[1]) + (b @ b) * (c[1] - a[1]) + (c @ c) * (a[1] - b[1])) / d
         uy = ((a @ a) * (c[0] - b[0]) + (b @ b) * (a[0] - c[0]) + (c @ c) * (b[0] - a[0])) / d
         cc = np.array([ux, uy])
         cands.append((cc, float(np.linalg.norm(a - cc))))
-    spread = float(np.max(np.ptp(v, axis=0)))
+    best_c, best_r = np.zeros(2), np.inf
     for c, r in cands:
         if r < best_r and np.all(np.linalg.norm(v - c, axis=1) <= r + 1e-10 * spread):
             best_c, best_r = c, r
-    return np.array(best_c, dtype=np.float64), float(best_r)
+    return origin + best_c, float(best_r)
 
 
 def _neighbors(cells: list[_F], p: _F, domain: ConvexPolygon) -> list[NDArray[np.int64]]:
@@ -233,11 +252,12 @@ def reference_partition(
     subdivisions: int | None = None,
     compute_mec: bool = True,
     compute_rates: bool = True,
-    algorithm: str = "auto",
+    algorithm: str = "halfplanes",
 ) -> Partition:
     """The partition and its integrals computed the slow, obvious way (the test oracle).
 
-    Same arguments and result as :func:`coverage_env.geometry.partition`.
+    Same arguments and result as :func:`coverage_env.geometry.partition`; ``algorithm`` as
+    in :func:`reference_cells`.
     """
     dens = as_density(density)
     perf = as_performance(performance)
