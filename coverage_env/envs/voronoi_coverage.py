@@ -115,16 +115,48 @@ cells grow to cover Q.
 
 Arguments
 ---------
-``scenario`` (``"paper-fig1"``, ``"paper-fig2"``, ``"paper-fig3"``, ``"line"``,
-``"moving-target"``, ``"uniform"``; see :mod:`coverage_env.scenarios`) supplies defaults for
-``n_agents, domain, density, max_cycles, dt, max_speed, initial_positions, cluster_corner``
-(and ``subdivisions`` for ``line``);
-any of them given explicitly wins. Other arguments: ``dynamics``, ``max_accel``,
-``max_turn_rate``, ``sensing_radius`` (None, R or ``"adaptive"``), ``observation``
-(``"flat"``/``"dict"``), ``max_vertices``, ``max_neighbors``, ``patch_size``,
-``patch_extent``, ``include_mass_centroid``, ``reward``, ``terminate_on_convergence``,
-``failure_schedule``, ``failure_prob``, ``subdivisions``, ``geometry_method``,
-``render_mode`` (None, ``"human"``, ``"rgb_array"``), ``render_size``, ``trail_length``.
+All keyword-only, validated on construction (``ValueError`` quoting the bad value).
+``None`` means "the scenario's value" (see :mod:`coverage_env.scenarios`).
+
+============================= =================== =============================================
+argument                      default             meaning
+============================= =================== =============================================
+``scenario``                  ``"paper-fig1"``    ``paper-fig1/2/3``, ``line``, ``moving-target``,
+                                                  ``uniform``
+``n_agents``                  None (16 for fig1)  team size
+``domain``                    None                a ConvexPolygon or its (k, 2) vertices
+``density``                   None                a Density or a vectorised callable phi(q)
+``max_cycles``                None (200)          truncation step
+``dt``                        None (0.1)          step length
+``max_speed``                 None (1.0)          v_max
+``dynamics``                  single_integrator   or ``double_integrator``, ``unicycle``
+``max_accel``                 None (2 v_max)      double integrator's a_max
+``max_turn_rate``             None (pi)           unicycle's omega_max
+``initial_positions``         None                ``"uniform"``, ``"clustered"`` or (n, 2) array
+``cluster_corner``            None                vertex index for ``"clustered"``, or
+                                                  ``"random"`` (scenario default, else random)
+``sensing_radius``            None                None (exact cell), R > 0, or ``"adaptive"``
+``observation``               ``"flat"``          or ``"dict"``
+``max_vertices``              12                  cell vertices observed
+``max_neighbors``             8                   neighbours observed
+``patch_size``                5                   k of the k x k density patch (0: none)
+``patch_extent``              0.15                patch half-width / D
+``include_mass_centroid``     False               add M_i / M_total and (C_i - p_i) / D
+``reward``                    ``"team"``          or ``"local"``, ``"improvement"``
+``terminate_on_convergence``  None                tolerance (fraction of D) or None
+``failure_schedule``          None                ``{k: [agent names or indices]}``, k >= 1
+``failure_prob``              0.0                 per-agent, per-step failure probability
+``subdivisions``              None                quadrature subdivision (density's own choice;
+                                                  4 for ``line``)
+``geometry_method``           ``"fast"``          or ``"reference"`` (shapely oracle, slow)
+``render_mode``               None                ``"human"`` or ``"rgb_array"``
+``render_size``               512                 frame width and height in pixels
+``trail_length``              30                  steps of trajectory drawn
+============================= =================== =============================================
+
+Public attributes besides the PettingZoo API: ``config`` (the
+:class:`~coverage_env.envs.core.CoverageConfig`), ``partition`` (the true partition after the
+last step), ``positions``, ``time``, ``agent_views()``.
 
 Version History
 ---------------
