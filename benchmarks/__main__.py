@@ -15,7 +15,8 @@ env.step       parallel API step, n = 16 ``paper-fig1``       the array core alo
                                                               pays), ``benchmarks.env``
 batched env    ``VectorCoverageEnv`` agent-steps/s, n = 16    ``batched_partition`` alone on
                                                               the same B n agents
-scale          env step, n = 1024 uniform                     qhull Delaunay (n = 1024)
+scale          env step, n = 1024 uniform (parallel env and    qhull Delaunay (n = 1024)
+               ``VectorCoverageEnv`` with B = 1)
 rendering      ``render()`` rgb_array frame, 512 x 512        an empty pygame frame (fill,
                                                               blit, copy out)
 PPO            SB3 PPO agent-steps/s end to end through       the same VecEnv stepped with
@@ -139,8 +140,10 @@ def scale_rows(tab: Table, quick: bool) -> None:
 
     for n in (1024,) if quick else (64, 1024):
         r = measure(n, repeats=3)
-        tab.add("scale", f"env step n={n} uniform", _fmt_time(r["parallel"]),
-                f"Delaunay {_fmt_time(r['delaunay'])}", f"{r['parallel'] / r['delaunay']:.1f}x")  # fmt: skip
+        ref = f"Delaunay {_fmt_time(r['delaunay'])}"
+        for key, what in (("parallel", "parallel env"), ("vector", "VectorCoverageEnv B=1")):
+            tab.add("scale", f"env step n={n} uniform, {what}", _fmt_time(r[key]), ref,
+                    f"{r[key] / r['delaunay']:.1f}x")  # fmt: skip
 
 
 def render_rows(tab: Table, quick: bool) -> None:
