@@ -342,3 +342,30 @@ def test_vector__coincident_agents_are_held_back_as_in_the_parallel_env() -> Non
         np.testing.assert_array_equal(venv.state.velocities[b], env._state.velocities)
     np.testing.assert_array_equal(venv.positions[1, :2], start[1, :2])  # held back
     assert not np.array_equal(venv.positions[0, :2], start[0, :2])
+
+
+def test_vector__reference_geometry_matches_parallel_envs() -> None:
+    kw = {"scenario": "uniform", "n_agents": 4, "max_cycles": 3, "geometry_method": "reference"}
+    _assert_same(_rollout_pair(kw, B=2, steps=4))
+
+
+def test_vector__rgb_array_frame_of_one_env() -> None:
+    pytest.importorskip("pygame")
+    venv = VectorCoverageEnv(num_envs=2, scenario="uniform", n_agents=4, render_mode="rgb_array",
+                             render_size=128)  # fmt: skip
+    venv.reset(seed=0)
+    frame = venv.render(1)
+    assert frame.shape == (128, 128, 3) and frame.dtype == np.uint8
+    assert not np.array_equal(frame, venv.render(0))  # different agents drawn
+    with pytest.raises(ValueError, match="env_index"):
+        venv.render(2)
+    venv.close()
+
+
+def test_vector__initial_positions_option_checked() -> None:
+    venv = VectorCoverageEnv(num_envs=2, scenario="uniform", n_agents=3)
+    with pytest.raises(ValueError, match="initial_positions"):
+        venv.reset(options={"initial_positions": np.zeros((2, 2, 2))})
+    bad = np.array([[[0.1, 0.1], [0.5, 0.5], [0.9, 0.9]], [[0.1, 0.1], [0.5, 0.5], [2.0, 0.5]]])
+    with pytest.raises(ValueError, match="env 1"):
+        venv.reset(options={"initial_positions": bad})
