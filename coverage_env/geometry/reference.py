@@ -237,8 +237,9 @@ def _neighbors(cells: list[_F], p: _F, domain: ConvexPolygon) -> list[NDArray[np
     out = []
     for i in range(n):
         js = np.array(sorted(nbrs[i]), dtype=np.int64)
-        d = np.linalg.norm(p[js] - p[i], axis=1) if js.size else np.zeros(0)
-        out.append(js[np.lexsort((js, d))] if js.size else js)
+        dx, dy = p[js, 0] - p[i, 0], p[js, 1] - p[i, 1]
+        d2 = dx * dx + dy * dy  # the same rounding as the fast engine, so ties break alike
+        out.append(js[np.lexsort((js, d2))] if js.size else js)
     return out
 
 
