@@ -92,8 +92,15 @@ def geometry_rows(tab: Table, quick: bool) -> None:
     for name, n in (("gaussian", 16), ("uniform", 1024)):
         dom, dens = table[name]
         p = dom.sample_uniform(rng, n)
-        _, t = timed(lambda p=p, q=dom, f=dens: partition(p, q, f), reps, 0.1)
-        _, d = timed(lambda p=p: Delaunay(p), reps, 0.1)
+
+        def geo(p: np.ndarray = p, q: Any = dom, f: Any = dens) -> Any:
+            return partition(p, q, f)
+
+        def tri(p: np.ndarray = p) -> Any:
+            return Delaunay(p)
+
+        _, t = timed(geo, reps, 0.1)
+        _, d = timed(tri, reps, 0.1)
         tab.add("geometry", f"partition n={n} {name}", _fmt_time(t),
                 f"Delaunay {_fmt_time(d)}", f"{t / d:.1f}x")  # fmt: skip
 

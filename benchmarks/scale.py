@@ -55,6 +55,8 @@ def measure(n: int, repeats: int = 5) -> dict[str, float]:
     out["vector"] = _median(lambda: venv.step(acts[next(it) % 4][None]), repeats)
     cfg = env.config
     state = env._state  # the live state (read only here)
+    if state is None:  # pragma: no cover - reset above
+        raise RuntimeError("env not reset")
     p = state.positions.copy()
     t = env.time
     out["advance"] = _median(lambda: core.advance(cfg, state, acts[0]), repeats)

@@ -63,7 +63,7 @@ Example
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from gymnasium import spaces
@@ -165,23 +165,25 @@ class VectorCoverageEnv:
             from coverage_env.observations import flat_observation_space
 
             self.obs_dim = int(flat_observation_space(self.config.observation).shape[0])
+            blocks = {k: cast(spaces.Box, b) for k, b in cast(spaces.Dict, flat).spaces.items()}
             self.observation_space = spaces.Dict(
                 {
                     k: spaces.Box(
-                        np.broadcast_to(s.low, (B, n, *s.shape)),
-                        np.broadcast_to(s.high, (B, n, *s.shape)),
+                        np.broadcast_to(b.low, (B, n, *b.shape)),
+                        np.broadcast_to(b.high, (B, n, *b.shape)),
                         dtype=np.float32,
                     )
-                    for k, s in flat.spaces.items()
+                    for k, b in blocks.items()
                 }
             )
         self.action_space = spaces.Box(-1.0, 1.0, shape=(B, n, 2), dtype=np.float32)
         self.np_randoms: list[np.random.Generator | None] = [None] * B
-        self._state: AgentState | None = None
-        self._part: BatchedPartition | None = None
+        self._ready = False  # True once reset() ran; _state and _part are valid then
+        self._state: AgentState = None  # type: ignore[assignment]
+        self._part: BatchedPartition = None  # type: ignore[assignment]
         self._obs = np.zeros((B, n, self.obs_dim), dtype=np.float32)  # (B, n, D)
         self._steps = np.zeros(B, dtype=np.int64)  # (B,)
-        self._renderer = None
+        self._renderer: Any = None
 
     # ------------------------------------------------------------------ read-only views
     @property
@@ -210,10 +212,10 @@ class VectorCoverageEnv:
     @property
     def time(self) -> _F:
         """(B,) time of each env."""
-        return self._steps * self.config.dt
+        return np.multiply(self._steps, self.config.dt, dtype=np.float64)
 
     def _require_reset(self) -> None:
-        if self._state is None:
+        if not self._ready:
             raise ValueError("call reset() first")
 
     # ------------------------------------------------------------------ reset
@@ -240,6 +242,8 @@ class VectorCoverageEnv:
         cfg = self.config
         n = self.num_agents
         rng = self.np_randoms[b]
+        if rng is None:  # pragma: no cover - reset() seeds every env it resets
+            raise RuntimeError(f"env {b} has no generator")
         if given is not None:
             p = self._template._check_positions(given, n)
         elif isinstance(self._init_positions, str):
@@ -283,7 +287,7 @@ class VectorCoverageEnv:
             m = np.asarray(mask)
             if m.shape != (B,) or m.dtype != np.bool_:
                 raise ValueError(f"reset_mask must be a ({B},) bool array, got {m!r}")
-            if self._state is None and not m.all():
+            if not self._ready and not m.all():
                 raise ValueError("the first reset must reset every env (reset_mask all True)")
             idx = np.flatnonzero(m)
         seeds = self._seeds(seed)
@@ -318,9 +322,10 @@ class VectorCoverageEnv:
         fresh = AgentState.at(pos, headings=heads)
         t0 = np.zeros(idx.size)
         part, obs = self._evaluate(fresh, t0)
-        if self._state is None or idx.size == B:
+        if not self._ready or idx.size == B:
             self._state, self._part, self._obs = fresh, part, obs
             self._steps = np.zeros(B, dtype=np.int64)
+            self._ready = True
             return
         s = self._state
         p2, v2, h2 = s.positions.copy(), s.velocities.copy(), s.headings.copy()
@@ -370,7 +375,7 @@ class VectorCoverageEnv:
         B, n = self.num_envs, self.num_agents
         new = self._advance(self._state, a)
         steps = self._steps + 1
-        t = steps * cfg.dt
+        t = np.multiply(steps, cfg.dt, dtype=np.float64)
         prev_cost = self._part.cost
         part, obs = self._evaluate(new, t)
         rew = _rewards(cfg.reward, part, prev_cost, cfg.domain.area)
@@ -470,14 +475,16 @@ class VectorCoverageEnv:
         mass, which one stacked call cannot express: then core.observe runs per env."""
         cfg = self.config
         Bs, n = state.positions.shape[:2]
-        sensed = None
+        sensed: list[core.SensedCells] | None = None
         if cfg.needs_sensed_cells:
-            sensed = [
-                core.sense(
+            sensed = []
+            for b in range(Bs):
+                sc = core.sense(
                     cfg, state.positions[b], t, integrals=cfg.observation.include_mass_centroid
                 )
-                for b in range(Bs)
-            ]
+                if sc is None:  # pragma: no cover - needs_sensed_cells guarantees cells
+                    raise RuntimeError("core.sense returned no cells under limited sensing")
+                sensed.append(sc)
         if cfg.observation.include_mass_centroid:
             out = np.empty((Bs, n, self.obs_dim), dtype=np.float32)
             for b in range(Bs):
@@ -500,7 +507,9 @@ class VectorCoverageEnv:
             centroid=part.centroid.reshape(N, 2),
         )
         stacked_sensed = None if sensed is None else _stack_sensed(sensed, n)
-        return core.observe(cfg, flat_state, stacked, stacked_sensed, t).reshape(Bs, n, -1)
+        # core.observe reads only the fields _StackedPartition has
+        out = core.observe(cfg, flat_state, cast(Any, stacked), stacked_sensed, t)
+        return out.reshape(Bs, n, -1)
 
     def _out_obs(self, obs: NDArray[np.float32]) -> Any:
         if self.observation_mode == "flat":
@@ -576,7 +585,7 @@ def _off_diagonal(n: int) -> NDArray[np.bool_]:
 _OFF_DIAG: dict[int, NDArray[np.bool_]] = {}
 
 
-def state_take(state: AgentState, idx: NDArray[np.intp]) -> AgentState:
+def state_take(state: AgentState, idx: int | NDArray[np.intp]) -> AgentState:
     """The envs ``idx`` of a batched state."""
     return AgentState(state.positions[idx], state.velocities[idx], state.headings[idx])
 

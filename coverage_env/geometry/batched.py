@@ -322,12 +322,12 @@ def batched_partition(
     # node arrays and the density's temporaries stay in cache.
     per_env = table.shape[0] * cnt.sum(axis=1)  # (B,) nodes per env (mode 1)
     chunks = [(0, B)] if uniform else _chunks(per_env, NODE_BUDGET)
-    parts = [
+    done = [
         _assemble_chunk(K, p, cx, cy, cl, cnt, b0, b1, domain.diameter, uniform, value, table,
                         dens, tt)
         for b0, b1 in chunks
     ]  # fmt: skip
-    return parts[0] if len(parts) == 1 else _concat(parts)
+    return done[0] if len(done) == 1 else _concat(done)
 
 
 NODE_BUDGET = 1 << 15  # quadrature nodes per chunk of environments (measured: 2x faster than

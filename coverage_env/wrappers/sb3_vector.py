@@ -160,7 +160,7 @@ class BatchedSharedPolicyVecEnv(VecEnv):
             a = np.asarray(actions, dtype=np.float64)
         except (TypeError, ValueError):
             raise ValueError(f"actions must be a numeric array, got {actions!r}") from None
-        expected = (self.num_envs, *self.action_space.shape)
+        expected = (self.num_envs, *(self.action_space.shape or ()))
         if a.shape != expected and a.size != int(np.prod(expected)):
             raise ValueError(f"actions has shape {a.shape}, expected {expected}")
         a = a.reshape(self.n_copies, self.n_agents, 2)
