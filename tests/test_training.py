@@ -244,3 +244,33 @@ def test_policy_controller__acts_on_the_env_observations():
         np.testing.assert_allclose(r.actions[t], act, rtol=1e-6)
         obs, *_ = ref.step({a: act[k] for k, a in enumerate(ref.possible_agents)})
     assert r.controller == "ppo" and r.steps == 5
+
+
+def test_train_ppo__batched_and_dict_bridges_train_the_same_model(tmp_path):
+    from stable_baselines3 import PPO
+
+    def run(vec_env):
+        args = Args(
+            **SMALL,
+            total_timesteps=1024,
+            seed=1,
+            vec_env=vec_env,
+            runs_dir=str(tmp_path),
+            run_name=vec_env,
+            progress=False,
+            tensorboard=False,
+        )
+        run_dir = train(args)
+        cfg = json.loads((run_dir / "config.json").read_text())
+        return _params(PPO.load(run_dir / "model.zip", device="cpu")), cfg["vec_env"]
+
+    (a, name_a), (b, name_b) = run("dict"), run("batched")
+    assert (name_a, name_b) == ("SharedPolicyVecEnv", "BatchedSharedPolicyVecEnv")
+    np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6)
+
+
+def test_train_ppo__batched_bridge_refuses_agent_failures():
+    with pytest.raises(ValueError, match="does not support agent failures"):
+        train(Args(vec_env="batched", env_kwargs='{"failure_prob": 0.01}', progress=False))
+    with pytest.raises(ValueError, match="--vec-env must be"):
+        train(Args(vec_env="fast", progress=False))

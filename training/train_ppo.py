@@ -33,7 +33,7 @@ import numpy as np
 
 from training.cli import parse_args
 
-__all__ = ["Args", "make_env_fn", "env_kwargs_from_args", "train", "main"]
+__all__ = ["Args", "make_env_fn", "make_vec_env", "env_kwargs_from_args", "train", "main"]
 
 
 @dataclass
@@ -52,6 +52,9 @@ class Args:
     """extra env keyword arguments as a JSON object, e.g. '{"include_mass_centroid": true}'"""
     n_copies: int = 4
     """env copies stepped in one VecEnv (slots = n_copies * n_agents)"""
+    vec_env: str = "auto"
+    """SB3 bridge: batched (array path, coverage_env.vector), dict (per-agent PettingZoo dicts,
+    supports agent failures) or auto (batched unless failures are configured)"""
     total_timesteps: int = 1_000_000
     """training budget in agent-steps (one slot for one step)"""
     learning_rate: float = 3e-4
@@ -119,8 +122,12 @@ def _check(args: Args) -> None:
         raise ValueError(f"--gamma must be in (0, 1], got {args.gamma}")
     if args.seed < 0:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    if args.vec_env not in ("auto", "batched", "dict"):
+        raise ValueError(f"--vec-env must be auto, batched or dict, got {args.vec_env!r}")
     _net_arch(args.net_arch)
-    env_kwargs_from_args(args)
+    kwargs = env_kwargs_from_args(args)
+    if args.vec_env == "batched" and _has_failures(kwargs):
+        raise ValueError("--vec-env batched does not support agent failures; use dict or auto")
 
 
 def _net_arch(text: str) -> list[int]:
@@ -159,6 +166,31 @@ def env_kwargs_from_args(args: Any) -> dict[str, Any]:
             ) from None
     kwargs.update(extra)
     return kwargs
+
+
+def _has_failures(env_kwargs: dict[str, Any]) -> bool:
+    return bool(env_kwargs.get("failure_schedule")) or float(env_kwargs.get("failure_prob", 0)) > 0
+
+
+def make_vec_env(vec_env: str, env_kwargs: dict[str, Any], n_copies: int) -> Any:
+    """The SB3 parameter-sharing VecEnv of ``n_copies`` envs built from ``env_kwargs``.
+
+    ``vec_env="batched"`` steps the copies together on arrays
+    (:class:`~coverage_env.wrappers.sb3_vector.BatchedSharedPolicyVecEnv`); ``"dict"`` steps
+    PettingZoo envs one by one (:class:`~coverage_env.wrappers.sb3.SharedPolicyVecEnv`, the
+    only one that handles agent failures); ``"auto"`` picks batched unless failures are set.
+    """
+    if vec_env == "auto":
+        vec_env = "dict" if _has_failures(env_kwargs) else "batched"
+    if vec_env == "batched":
+        from coverage_env.wrappers.sb3_vector import make_vec_env as make_batched
+
+        return make_batched(n_copies, **env_kwargs)
+    if vec_env == "dict":
+        from coverage_env.wrappers.sb3 import SharedPolicyVecEnv
+
+        return SharedPolicyVecEnv([make_env_fn(env_kwargs)] * n_copies)
+    raise ValueError(f"vec_env must be auto, batched or dict, got {vec_env!r}")
 
 
 def make_env_fn(env_kwargs: dict[str, Any]):
@@ -251,15 +283,13 @@ def train(args: Args) -> Path:
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from coverage_env.wrappers.sb3 import SharedPolicyVecEnv
-
     torch.set_num_threads(args.torch_threads)
     env_kwargs = env_kwargs_from_args(args)
     run_name = args.run_name or f"{args.scenario}__ppo__{args.seed}__{int(time.time())}"
     run_dir = Path(args.runs_dir) / run_name
     run_dir.mkdir(parents=True, exist_ok=True)
 
-    venv = SharedPolicyVecEnv([make_env_fn(env_kwargs)] * args.n_copies)
+    venv = make_vec_env(args.vec_env, env_kwargs, args.n_copies)
     train_env: Any = venv
     if args.normalize_reward:
         train_env = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=args.gamma)
@@ -292,6 +322,7 @@ def train(args: Args) -> Path:
         "args": dataclasses.asdict(args),
         "env_kwargs": env_kwargs,
         "algorithm": "PPO",
+        "vec_env": type(venv).__name__,
         "n_slots": venv.num_envs,
         "rollout_agent_steps": rollout,
         "command": " ".join([os.path.basename(sys.executable), "-m", "training.train_ppo"]),
