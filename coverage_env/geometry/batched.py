@@ -43,6 +43,23 @@ _TABLE0 = np.zeros((1, 3))
 _EMPTY_F = np.zeros(0)
 
 _small: Any = None
+_API: dict[str, bool] = {}
+
+
+def _api() -> dict[str, bool]:
+    """Which calling convention the engine's kernels have (read from their signatures, so
+    this module follows the engine as it evolves): whether ``assemble`` takes ``l_ref``
+    (fan triangles longer than it are split) and ``reduce_nodes`` takes per-cell node
+    offsets instead of a fixed node count per triangle."""
+    if not _API:
+        import inspect
+
+        K = engine._k()
+        a = inspect.signature(K.assemble.py_func).parameters
+        r = inspect.signature(K.reduce_nodes.py_func).parameters
+        _API["assemble_l_ref"] = "l_ref" in a
+        _API["reduce_by_node_offsets"] = "m" not in r
+    return _API
 
 
 def _small_kernels() -> Any:
@@ -322,9 +339,12 @@ def batched_partition(
     # node arrays and the density's temporaries stay in cache.
     per_env = table.shape[0] * cnt.sum(axis=1)  # (B,) nodes per env (mode 1)
     chunks = [(0, B)] if uniform else _chunks(per_env, NODE_BUDGET)
+    l_ref = None
+    if _api()["assemble_l_ref"]:
+        l_ref = float(engine._reference_edge(domain.bounds))
     done = [
         _assemble_chunk(K, p, cx, cy, cl, cnt, b0, b1, domain.diameter, uniform, value, table,
-                        dens, tt)
+                        dens, tt, l_ref)
         for b0, b1 in chunks
     ]  # fmt: skip
     return done[0] if len(done) == 1 else _concat(done)
@@ -350,7 +370,7 @@ def _chunks(per_env: _I, budget: int) -> list[tuple[int, int]]:
 
 def _assemble_chunk(
     K: Any, p: _F, cx: _F, cy: _F, cl: _I, cnt: _I, b0: int, b1: int, diam: float,
-    uniform: bool, value: float, table: _F, dens: Density, tt: _F,
+    uniform: bool, value: float, table: _F, dens: Density, tt: _F, l_ref: float | None,
 ) -> BatchedPartition:  # fmt: skip
     """Flatten and integrate the cells of envs [b0, b1) (stacked indices local to the chunk)."""
     B = b1 - b0
@@ -363,13 +383,20 @@ def _assemble_chunk(
         lab = lab.copy()
         stack_labels(lab, b0, n)  # neighbour labels -> stacked indices
     ps = p[b0:b1].reshape(N, 2)
-    verts, offs, nb_idx, nb_off, _, _, cov, fin, nodes, weights = K.assemble(
+    args = [
         ps, cx[b0:b1].reshape(N, cap), cy[b0:b1].reshape(N, cap), lab.reshape(N, cap),
         cnt[b0:b1].reshape(N), diam, False, True, 0 if uniform else 1, value, table,
-    )  # fmt: skip
+    ]  # fmt: skip
+    if l_ref is not None:
+        args.append(l_ref)
+    out = K.assemble(*args)
+    verts, offs, nb_idx, nb_off, _, _, cov, fin, nodes, weights = out[:10]
+    m = table.shape[0]
+    # node range of each cell: returned by engines that split long fan triangles
+    node_off = out[10] if len(out) > 10 else m * offs
     t = tt[b0:b1]
     if not uniform:
-        fin = _reduce_batched(K, ps, offs, table.shape[0], nodes, weights, dens, t, n)
+        fin = _reduce_batched(K, ps, offs, node_off, m, nodes, weights, dens, t, n)
     mass, centroid, cost, polar, grad, _, _ = fin
     # covering radius per env: the farthest cell vertex from its generator
     cover = np.array([cov]) if B == 1 else env_cover(ps, verts, offs, n)
@@ -429,8 +456,9 @@ def _concat(parts: list[BatchedPartition]) -> BatchedPartition:
 
 
 def _reduce_batched(
-    K: Any, ps: _F, offs: _I, m: int, nodes: _F, weights: _F, dens: Density, t: _F, n: int
-) -> Any:
+    K: Any, ps: _F, offs: _I, node_off: _I, m: int, nodes: _F, weights: _F, dens: Density,
+    t: _F, n: int,
+) -> Any:  # fmt: skip
     """Density on all nodes of all environments (one call per distinct time when the
     density varies in time), then the engine's reduction over all cells."""
     q = nodes.T  # (N, 2)
@@ -438,7 +466,7 @@ def _reduce_batched(
         phi = np.asarray(dens(q, float(t[0])), dtype=np.float64)
     else:
         B = t.shape[0]
-        env_start = m * offs[np.arange(B + 1) * n]  # node range of env b
+        env_start = node_off[np.arange(B + 1) * n]  # node range of env b
         node_env = np.repeat(np.arange(B), np.diff(env_start))
         phi = np.empty(q.shape[0])
         for tv in np.unique(t):
@@ -447,7 +475,10 @@ def _reduce_batched(
             phi[mask] = np.asarray(dens(q[mask], float(tv)), dtype=np.float64)
     if phi.shape != (q.shape[0],):
         raise ValueError(f"density returned shape {phi.shape} for {q.shape[0]} points")
-    bad, fin, _ = K.reduce_nodes(ps, offs, m, nodes, weights, phi, _EMPTY_F, 2.0)
+    if _api()["reduce_by_node_offsets"]:
+        bad, fin, _ = K.reduce_nodes(ps, node_off, nodes, weights, phi, _EMPTY_F, 2.0)
+    else:
+        bad, fin, _ = K.reduce_nodes(ps, offs, m, nodes, weights, phi, _EMPTY_F, 2.0)
     if bad < 0:
         b = -1 - bad
         raise ValueError(
