@@ -1,4 +1,4 @@
-"""The benchmark suite: ``python -m benchmarks`` (about 4 minutes; ``--quick``: about 1).
+"""The benchmark suite: ``python -m benchmarks`` (about 2 minutes; ``--quick``: under 1).
 
 Prints one table: the geometry engine, ``env.step`` through the PettingZoo parallel API, the
 batched env, rendering, and PPO training throughput end to end, each beside its floor or
@@ -108,7 +108,7 @@ def geometry_rows(tab: Table, quick: bool) -> None:
 def env_rows(tab: Table, quick: bool) -> None:
     from coverage_env import voronoi_coverage_v0
 
-    steps = 300 if quick else 1000
+    steps = 300 if quick else 2000
     env = voronoi_coverage_v0.parallel_env(scenario="paper-fig1", n_agents=16, max_cycles=10**9)
     rng = np.random.default_rng(0)
     try:
@@ -132,11 +132,12 @@ def env_rows(tab: Table, quick: bool) -> None:
 
 
 def batched_rows(tab: Table, quick: bool) -> None:
-    want = {"gaussian": (64,) if quick else (64, 256), "uniform": () if quick else (256,),
+    want = {"gaussian": (64,) if quick else (16, 64, 256), "uniform": () if quick else (64, 256),
             "ring": () if quick else (16,)}  # fmt: skip
     for name, kw in cases():
         for B in want[name]:
-            m = measure_batched(kw, B, repeats=3, min_time=0.1 if quick else 0.25, sb3=False)
+            reps, span = (3, 0.1) if quick else (5, 0.4)
+            m = measure_batched(kw, B, repeats=reps, min_time=span, sb3=False)
             rate, floor = m["agents"] / m["step"], m["agents"] / m["floor"]
             tab.add("batched env", f"B={B} n=16 {name}", f"{rate:.3g} agent-steps/s",
                     f"geometry {floor:.3g} agent-steps/s", f"{rate / floor:.0%} of floor")  # fmt: skip
@@ -210,7 +211,7 @@ def ppo_rows(tab: Table, quick: bool) -> None:
     B = 8
     kw = {"scenario": "paper-fig1", "n_agents": 16, "max_cycles": 100}
     vec = make_vec_env(B, **kw)
-    rate, wall = _ppo_rate(vec, 2 if quick else 4)
+    rate, wall = _ppo_rate(vec, 2 if quick else 6)
     vec.seed(0)
     vec.reset()
     acts = np.random.default_rng(0).uniform(-1, 1, size=(4, vec.num_envs, 2)).astype(np.float32)
@@ -222,7 +223,7 @@ def ppo_rows(tab: Table, quick: bool) -> None:
             f"VecEnv alone {env_rate:.3g} agent-steps/s", f"{rate / env_rate:.0%} of env")  # fmt: skip
     if not quick:
         slow = SharedPolicyVecEnv([lambda: voronoi_coverage_v0.parallel_env(**kw)] * B)
-        ref, _ = _ppo_rate(slow, 2)
+        ref, _ = _ppo_rate(slow, 3)
         tab.add("PPO", case + ", SharedPolicyVecEnv (dicts)", f"{ref:.3g} agent-steps/s",
                 f"batched VecEnv PPO {rate:.3g} agent-steps/s", f"{ref / rate:.0%}")  # fmt: skip
 

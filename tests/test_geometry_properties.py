@@ -92,7 +92,9 @@ def test_partition__properties_hold_on_random_inputs(sc):
         turn = e[:, 0] * np.roll(e[:, 1], -1) - e[:, 1] * np.roll(e[:, 0], -1)
         assert np.all(turn >= -1e-12 * dom.diameter**2)  # convex, CCW
         # MEC contains the cell and is no larger than the circle about the generator
-        assert np.all(np.linalg.norm(c - P.mec_center[i], axis=1) <= P.mec_radius[i] * (1 + 1e-9) + 1e-12)
+        assert np.all(
+            np.linalg.norm(c - P.mec_center[i], axis=1) <= P.mec_radius[i] * (1 + 1e-9) + 1e-12
+        )
         assert P.mec_radius[i] <= np.max(np.linalg.norm(c - p[i], axis=1)) * (1 + 1e-12) + 1e-15
         if P.mass[i] > 0:  # centroids of a non-negative density lie in the cell
             assert poly.buffer(1e-7 * dom.diameter).contains(shapely.Point(P.centroid[i]))
@@ -100,7 +102,9 @@ def test_partition__properties_hold_on_random_inputs(sc):
     h2 = np.sum(P.mass * np.sum((p - P.centroid) ** 2, axis=1))
     assert P.cost == pytest.approx(P.cost_lower_bound + h2, rel=1e-10, abs=1e-300)
     np.testing.assert_allclose(
-        P.gradient, 2 * P.mass[:, None] * (p - P.centroid), atol=1e-10 * max(1e-300, P.mass.max()) * dom.diameter
+        P.gradient,
+        2 * P.mass[:, None] * (p - P.centroid),
+        atol=1e-10 * max(1e-300, P.mass.max()) * dom.diameter,
     )
     # neighbours are symmetric
     for i in range(n):
@@ -120,7 +124,9 @@ def test_partition__fast_matches_reference_on_random_inputs(sc):
     scale = max(1e-300, float(B.mass.max()))
     np.testing.assert_allclose(A.mass, B.mass, atol=1e-10 * scale)
     np.testing.assert_allclose(A.centroid, B.centroid, atol=1e-10 * dom.diameter)
-    np.testing.assert_allclose(A.cost_per_agent, B.cost_per_agent, atol=1e-10 * scale * dom.diameter**2)
+    np.testing.assert_allclose(
+        A.cost_per_agent, B.cost_per_agent, atol=1e-10 * scale * dom.diameter**2
+    )
     np.testing.assert_allclose(A.mec_radius, B.mec_radius, atol=1e-9 * dom.diameter)
     assert A.covering_radius == pytest.approx(B.covering_radius, rel=1e-10)
     for i in range(p.shape[0]):

@@ -412,12 +412,22 @@ def _finish(points, raw, rates):
 
 
 @njit(cache=True)
-def _integrate(points, vertices, offsets, mode, value, table):
+def _split(x0, y0, x1, y1, l_ref):
+    """Extra subdivision f of the fan triangle (0, a, b): ceil(longest edge / l_ref), 1..16."""
+    e = max(x0 * x0 + y0 * y0, x1 * x1 + y1 * y1, _sq(x1 - x0) + _sq(y1 - y0))
+    f = int(np.ceil(np.sqrt(e) / l_ref))
+    return min(max(f, 1), 16)
+
+
+@njit(cache=True)
+def _integrate(points, vertices, offsets, mode, value, table, l_ref):
     """mode 0: raw sums (n, 10) of the closed-form uniform moments (density ``value``),
-    f = d^2; mode 1: fan quadrature nodes (2, N) and weights (N,), node block of cell i
-    starting at m * offsets[i]."""
+    f = d^2. mode 1: fan quadrature nodes (2, N), weights (N,) and node offsets (n + 1,):
+    the fan triangle (p_i, v_a, v_a+1) is split f x f (f = ceil(longest edge / l_ref)) and
+    each piece carries the node ``table`` (its own s x s subdivision)."""
     n = points.shape[0]
     raw = np.zeros((n, 10))
+    node_off = np.zeros(n + 1, dtype=np.int64)
     if mode == 0:
         nodes = np.empty((2, 0))
         weights = np.empty(0)
@@ -450,38 +460,80 @@ def _integrate(points, vertices, offsets, mode, value, table):
             raw[i, 4] = raw[i, 3]
             raw[i, 5] = -2.0 * raw[i, 1]
             raw[i, 6] = -2.0 * raw[i, 2]
-    else:
-        m = table.shape[0]
-        nn = m * offsets[n]
-        nodes = np.empty((2, nn))
-        weights = np.empty(nn)
-        for i in range(n):
-            o = offsets[i]
-            k = offsets[i + 1] - o
+        return raw, nodes, weights, node_off
+    m = table.shape[0]
+    for i in range(n):
+        o = offsets[i]
+        k = offsets[i + 1] - o
+        c = 0
+        if k >= 3:
             px = points[i, 0]
             py = points[i, 1]
             for a in range(k):
                 b = a + 1 if a + 1 < k else 0
-                x0 = vertices[o + a, 0] - px
-                y0 = vertices[o + a, 1] - py
-                x1 = vertices[o + b, 0] - px
-                y1 = vertices[o + b, 1] - py
-                area = 0.5 * (x0 * y1 - x1 * y0) if k >= 3 else 0.0
-                base = (o + a) * m
+                f = _split(vertices[o + a, 0] - px, vertices[o + a, 1] - py,
+                           vertices[o + b, 0] - px, vertices[o + b, 1] - py, l_ref)  # fmt: skip
+                c += f * f * m
+        node_off[i + 1] = node_off[i] + c
+    nn = node_off[n]
+    nodes = np.empty((2, nn))
+    weights = np.empty(nn)
+    for i in range(n):
+        o = offsets[i]
+        k = offsets[i + 1] - o
+        if k < 3:
+            continue
+        px = points[i, 0]
+        py = points[i, 1]
+        q = node_off[i]
+        for a in range(k):
+            b = a + 1 if a + 1 < k else 0
+            x0 = vertices[o + a, 0] - px
+            y0 = vertices[o + a, 1] - py
+            x1 = vertices[o + b, 0] - px
+            y1 = vertices[o + b, 1] - py
+            area = 0.5 * (x0 * y1 - x1 * y0)
+            f = _split(x0, y0, x1, y1, l_ref)
+            if f == 1:
                 for r in range(m):
                     la = table[r, 0]
                     lb = table[r, 1]
-                    nodes[0, base + r] = px + la * x0 + lb * x1
-                    nodes[1, base + r] = py + la * y0 + lb * y1
-                    weights[base + r] = area * table[r, 2]
-    return raw, nodes, weights
+                    nodes[0, q] = px + la * x0 + lb * x1
+                    nodes[1, q] = py + la * y0 + lb * y1
+                    weights[q] = area * table[r, 2]
+                    q += 1
+                continue
+            inv = 1.0 / f
+            wf = area * inv * inv
+            for si in range(f):
+                for sj in range(f - si):
+                    for up in range(2):
+                        if up == 1 and sj == f - si - 1:
+                            continue
+                        # piece corners (c0, c1, c2) in (la, lb) coordinates
+                        if up == 0:
+                            c0a, c0b = si * inv, sj * inv
+                            c1a, c1b = c0a + inv, c0b
+                            c2a, c2b = c0a, c0b + inv
+                        else:
+                            c0a, c0b = (si + 1) * inv, sj * inv
+                            c1a, c1b = c0a, c0b + inv
+                            c2a, c2b = c0a - inv, c0b + inv
+                        for r in range(m):
+                            la = c0a + table[r, 0] * (c1a - c0a) + table[r, 1] * (c2a - c0a)
+                            lb = c0b + table[r, 0] * (c1b - c0b) + table[r, 1] * (c2b - c0b)
+                            nodes[0, q] = px + la * x0 + lb * x1
+                            nodes[1, q] = py + la * y0 + lb * y1
+                            weights[q] = wf * table[r, 2]
+                            q += 1
+    return raw, nodes, weights, node_off
 
 
 @njit(cache=True)
-def integrate_cells(points, vertices, offsets, mode, value, table):
+def integrate_cells(points, vertices, offsets, mode, value, table, l_ref):
     """Entry point of :func:`_integrate` for given flat cells (vertices (V, 2), offsets)."""
-    raw, nodes, weights = _integrate(points, vertices, offsets, mode, value, table)
-    return _finish(points, raw, False), raw, nodes, weights
+    raw, nodes, weights, node_off = _integrate(points, vertices, offsets, mode, value, table, l_ref)
+    return _finish(points, raw, False), raw, nodes, weights, node_off
 
 
 @njit(cache=True)
@@ -497,13 +549,14 @@ def assemble(
     mode,  # 0: closed-form uniform moments; 1: quadrature nodes
     value,  # uniform density value (mode 0)
     table,  # (m, 3) fan node table (mode 1)
+    l_ref,  # fan triangles longer than this are split further (mode 1)
 ):
     """Flatten the cells and compute what does not need the density.
 
     Returns vertices (V, 2), offsets (n+1,), neighbour index (E,), neighbour offsets (n+1,),
     mec centre (n, 2), mec radius (n,), covering radius, the finished integrals (see
     _finish; meaningful in mode 0 only), and in mode 1 the nodes as a (2, N) array (x row,
-    y row) and their weights (N,)."""
+    y row), their weights (N,) and the node offsets per cell (n + 1,)."""
     n = points.shape[0]
     offsets = np.zeros(n + 1, dtype=np.int64)
     for i in range(n):
@@ -580,16 +633,15 @@ def assemble(
         else:
             mec_c[i, 0] = points[i, 0]
             mec_c[i, 1] = points[i, 1]
-    raw, nodes, weights = _integrate(points, vertices, offsets, mode, value, table)
+    raw, nodes, weights, node_off = _integrate(points, vertices, offsets, mode, value, table, l_ref)
     fin = _finish(points, raw, False)
-    return vertices, offsets, nb_idx, nb_off, mec_c, mec_r, cover, fin, nodes, weights
+    return vertices, offsets, nb_idx, nb_off, mec_c, mec_r, cover, fin, nodes, weights, node_off
 
 
 @njit(cache=True)
 def reduce_nodes(
     points,  # (n, 2)
-    offsets,  # (n + 1,) vertex offsets; cell i owns nodes m * offsets[i] .. m * offsets[i+1]
-    m,  # nodes per fan triangle
+    node_off,  # (n + 1,) cell i owns nodes node_off[i] .. node_off[i+1]
     nodes,  # (2, N)
     weights,  # (N,)
     phi,  # (N,)
@@ -622,7 +674,7 @@ def reduce_nodes(
         r0 = 0.0
         rx = 0.0
         ry = 0.0
-        for q in range(m * offsets[i], m * offsets[i + 1]):
+        for q in range(node_off[i], node_off[i + 1]):
             w = weights[q] * phi[q]
             x = nodes[0, q] - px
             y = nodes[1, q] - py

@@ -14,7 +14,10 @@ How a partition is computed (see also ``DESIGN.md``, "Geometry engine"):
    p_i. Otherwise each cell is fan-triangulated from its generator, each triangle
    subdivided s x s and integrated with the symmetric 16-point degree-8 rule
    (:mod:`coverage_env.geometry.quadrature`); the density is evaluated once on all
-   nodes, the reductions are compiled.
+   nodes, the reductions are compiled. s (``density.subdivisions`` by default) is the
+   subdivision of a triangle whose longest edge is at most a quarter of the diagonal of
+   Q's bounding box; a longer triangle is first split f x f, f = ceil(edge / that), so
+   the few large cells of a small team are integrated as accurately as small ones.
 
 Conventions (shared with :mod:`coverage_env.geometry.reference`):
 
@@ -59,6 +62,7 @@ _I = NDArray[np.int64]
 
 _EMPTY_F = np.zeros(0)
 _TABLE0 = np.zeros((1, 3))
+REFERENCE_EDGE_FRACTION = 0.25  # see _reference_edge
 _INF = float("inf")
 
 _kernels: Any = None
@@ -225,12 +229,12 @@ def partition(
         value = 1.0
         s = dens.subdivisions if subdivisions is None else subdivisions
         table = fan_node_table(s)
-    verts, offs, nb_idx, nb_off, mec_c, mec_r, cover, fin, nodes, weights = K.assemble(
+    verts, offs, nb_idx, nb_off, mec_c, mec_r, cover, fin, nodes, weights, node_off = K.assemble(
         p, cx, cy, cl, cnt, domain.diameter, bool(compute_mec), True, 0 if uniform else 1,
-        value, table,
+        value, table, _reference_edge(domain.bounds),
     )  # fmt: skip
     if not uniform:
-        fin = _reduce(K, p, offs, table.shape[0], nodes, weights, dens, t, alpha, compute_rates)[0]
+        fin = _reduce(K, p, node_off, nodes, weights, dens, t, alpha, compute_rates)[0]
     mass, centroid, cost, polar, grad, mrate, crate = fin
     return _new_partition(
         points=p,
@@ -254,8 +258,15 @@ def partition(
     )
 
 
+def _reference_edge(bounds: tuple[float, float, float, float]) -> float:
+    """Fan triangles whose longest edge exceeds this (a quarter of the diagonal of the
+    bounding box) are split further, so large cells keep the accuracy of small ones."""
+    xmin, ymin, xmax, ymax = bounds
+    return REFERENCE_EDGE_FRACTION * float(np.hypot(xmax - xmin, ymax - ymin))
+
+
 def _reduce(
-    K: Any, p: _F, offs: _I, m: int, nodes: _F, weights: _F, dens: Density, t: float,
+    K: Any, p: _F, node_off: _I, nodes: _F, weights: _F, dens: Density, t: float,
     alpha: float, rates: bool,
 ) -> tuple[Any, _F]:  # fmt: skip
     q = nodes.T  # (N, 2), column-major: each coordinate column is contiguous
@@ -269,7 +280,7 @@ def _reduce(
         raise ValueError(
             f"density returned shape {phi.shape} (derivative {dphi.shape}) for {q.shape[0]} points"
         )
-    bad, fin, raw = K.reduce_nodes(p, offs, m, nodes, weights, phi, dphi, alpha)
+    bad, fin, raw = K.reduce_nodes(p, node_off, nodes, weights, phi, dphi, alpha)
     if bad < 0:
         b = -1 - bad
         raise ValueError(
@@ -385,7 +396,7 @@ def sensed_cells(
         adaptive = False
     cx, cy, cl, cnt, used = _compute_cells(p, domain, np.full(n, r), adaptive)
     out = _k().assemble(
-        p, cx, cy, cl, cnt, domain.diameter, False, bool(return_neighbors), 0, 1.0, _TABLE0
+        p, cx, cy, cl, cnt, domain.diameter, False, bool(return_neighbors), 0, 1.0, _TABLE0, 1.0
     )
     if return_neighbors:
         return out[0], out[1], used, out[2], out[3]
@@ -399,6 +410,8 @@ def cell_integrals(
     density: Density | None = None,
     t: float = 0.0,
     subdivisions: int | None = None,
+    *,
+    domain: ConvexPolygon | None = None,
 ) -> tuple[_F, _F, _F, _F, _F]:
     """Integrals of the density over given convex cells, with the engine's quadrature.
 
@@ -409,6 +422,10 @@ def cell_integrals(
     generators : (n, 2) p_i, the root of each cell's fan (each p_i must lie in its cell,
         as generators do).
     density, t, subdivisions : as in :func:`partition`.
+    domain : ConvexPolygon, optional
+        The domain the cells live in; its bounding box sets the length above which fan
+        triangles are split further (as in :func:`partition`, which this then matches
+        exactly). Default: the bounding box of the given vertices.
 
     Returns
     -------
@@ -434,12 +451,20 @@ def cell_integrals(
     t = float(t)
     if dens.is_uniform:
         value = float(dens(g[:1], t)[0]) if g.shape[0] else 1.0
-        fin, raw, _, _ = K.integrate_cells(g, v, o, 0, value, _TABLE0)
+        fin, raw, _, _, _ = K.integrate_cells(g, v, o, 0, value, _TABLE0, 1.0)
     else:
         s = dens.subdivisions if subdivisions is None else subdivisions
         table = fan_node_table(s)
-        _, _, nodes, weights = K.integrate_cells(g, v, o, 1, 1.0, table)
-        fin, raw = _reduce(K, g, o, table.shape[0], nodes, weights, dens, t, 2.0, True)
+        if domain is not None:
+            bounds = domain.bounds
+        elif v.shape[0]:
+            lo, hi = v.min(axis=0), v.max(axis=0)
+            bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+        else:
+            bounds = (0.0, 0.0, 1.0, 1.0)
+        l_ref = max(_reference_edge(bounds), 1e-300)
+        _, _, nodes, weights, node_off = K.integrate_cells(g, v, o, 1, 1.0, table, l_ref)
+        fin, raw = _reduce(K, g, node_off, nodes, weights, dens, t, 2.0, True)
     mass, centroid, _, _, _, mrate, crate = fin
     return mass, centroid, raw[:, 3].copy(), mrate, crate
 

@@ -156,23 +156,27 @@ def polygon_moments(cell: _F, origin: _F) -> tuple[float, _F, float]:
 
 
 def fan_integrals(
-    cell: _F, p: _F, density: Density, t: float, s: int, alpha: float
+    cell: _F, p: _F, density: Density, t: float, s: int, alpha: float, l_ref: float = np.inf
 ) -> tuple[float, _F, float, float, _F, float, _F]:
     """Fan quadrature over one cell about its generator p.
 
-    Returns mass, first moment about p (2,), polar moment about p, cost
-    integral of ||q - p||^alpha phi, gradient (2,) of eq. (2), mass rate and rate of the
-    first moment about p (2,).
+    The triangle (p, v_k, v_k+1) gets the regular (f s) x (f s) subdivision, with
+    f = ceil(longest edge / l_ref) in 1..16 (the engine's rule). Returns mass, first moment
+    about p (2,), polar moment about p, cost integral of ||q - p||^alpha phi, gradient (2,)
+    of eq. (2), mass rate and rate of the first moment about p (2,).
     """
     if cell.shape[0] < 3:
         return 0.0, np.zeros(2), 0.0, 0.0, np.zeros(2), 0.0, np.zeros(2)
-    table = fan_node_table(s)
-    a = cell - p
-    b = np.roll(a, -1, axis=0)
-    area = 0.5 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])  # (k,)
-    r = table[None, :, :1] * a[:, None, :] + table[None, :, 1:2] * b[:, None, :]  # (k, m, 2)
-    r = r.reshape(-1, 2)
-    w = (area[:, None] * table[None, :, 2]).reshape(-1)
+    rs, ws = [], []
+    for k in range(cell.shape[0]):
+        a, b = cell[k] - p, cell[(k + 1) % cell.shape[0]] - p
+        edge = max(np.linalg.norm(a), np.linalg.norm(b), np.linalg.norm(b - a))
+        f = min(max(int(np.ceil(edge / l_ref)), 1), 16)
+        table = fan_node_table(f * s)
+        rs.append(table[:, :1] * a + table[:, 1:2] * b)
+        ws.append(0.5 * (a[0] * b[1] - a[1] * b[0]) * table[:, 2])
+    r = np.concatenate(rs)
+    w = np.concatenate(ws)
     q = p + r
     phi = np.asarray(density(q, t), dtype=np.float64)
     dphi = np.zeros_like(phi) if density.is_static else np.asarray(density.time_derivative(q, t))
@@ -270,6 +274,8 @@ def reference_partition(
     if n == 0:
         raise ValueError("points must hold at least one generator, got shape (0, 2)")
     cells = reference_cells(p, domain, algorithm=algorithm)
+    xmin, ymin, xmax, ymax = domain.bounds
+    l_ref = 0.25 * float(np.hypot(xmax - xmin, ymax - ymin))  # as the engine
     mass = np.zeros(n)
     centroid = p.copy()
     cost = np.zeros(n)
@@ -284,7 +290,7 @@ def reference_partition(
             m, first, polar = value * area, value * first, value * polar
             h, g, md, fd = polar, -2.0 * first, 0.0, np.zeros(2)
         else:
-            m, first, polar, h, g, md, fd = fan_integrals(c, p[i], dens, t, s, perf.alpha)
+            m, first, polar, h, g, md, fd = fan_integrals(c, p[i], dens, t, s, perf.alpha, l_ref)
         mass[i], cost[i], grad[i] = m, h, g
         if m > 0.0:
             off = first / m  # C - p
