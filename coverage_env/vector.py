@@ -13,8 +13,9 @@ Same env, same numbers
 ----------------------
 Env b of a ``VectorCoverageEnv(num_envs=B, **kwargs)`` reset with ``seed=s`` follows the
 trajectory of ``voronoi_coverage_v0.parallel_env(**kwargs)`` reset with ``seed=s + b`` and
-given the same actions (positions, observations and rewards agree to the last bit; the
-test suite checks it over full episodes with auto-resets). The seeding rule is the one of
+given the same actions: positions and observations agree to the last bit, rewards to
+within 1e-15 relative (H_V is a sum of the H_i, whose order the geometry engine may change;
+today they are equal too); the test suite checks it over full episodes with auto-resets. The seeding rule is the one of
 Gymnasium's vector envs: ``reset(seed=s)`` seeds env b with ``s + b``; ``reset(seed=[s_0,
 ..., s_{B-1}])`` gives each env its own seed; ``reset()`` without a seed (and every
 automatic reset) continues each env's own generator, as the parallel env's ``reset()`` does.
@@ -81,7 +82,7 @@ from coverage_env.rewards import REWARD_KINDS
 __all__ = ["VectorCoverageEnv"]
 
 _F = NDArray[np.float64]
-_FAST_SEPARATION_MAX = 64  # teams up to this size check separation with one (B, n, n) pass
+_FAST_SEPARATION_MAX = 64  # teams up to this size check separation with one O(B n^2) pass
 
 
 class VectorCoverageEnv:
@@ -426,14 +427,7 @@ class VectorCoverageEnv:
         if n == 1 or n > _FAST_SEPARATION_MAX or B == 1:
             return core.advance(cfg, state, actions)
         new = cfg.dynamics.step(state, actions, cfg.dt, cfg.domain, 0.0)
-        x = np.ascontiguousarray(new.positions[..., 0])  # (B, n)
-        y = np.ascontiguousarray(new.positions[..., 1])
-        dx = x[:, :, None] - x[:, None, :]
-        dy = y[:, :, None] - y[:, None, :]
-        dx *= dx
-        dy *= dy
-        dx += dy  # (B, n, n) squared distances
-        close = ((dx < 4.0 * cfg.min_separation**2) & _off_diagonal(n)).any(axis=(1, 2))
+        close = _close_pairs()(new.positions, 4.0 * cfg.min_separation**2)  # (B,) bool
         if not close.any():
             return new
         pos, vel = new.positions.copy(), new.velocities.copy()
@@ -574,15 +568,37 @@ class VectorCoverageEnv:
 
 
 # ---------------------------------------------------------------------- helpers
-def _off_diagonal(n: int) -> NDArray[np.bool_]:
-    """(n, n) True off the diagonal (cached)."""
-    m = _OFF_DIAG.get(n)
-    if m is None:
-        m = _OFF_DIAG[n] = ~np.eye(n, dtype=bool)
-    return m
+_close_kernel: Any = None
 
 
-_OFF_DIAG: dict[int, NDArray[np.bool_]] = {}
+def _close_pairs() -> Any:
+    """Compiled check (cached on disk; it calls no other compiled code): for positions
+    (B, n, 2) and a squared threshold, a (B,) bool array, True where env b has two agents
+    closer than the threshold."""
+    global _close_kernel
+    if _close_kernel is None:
+        from numba import njit
+
+        @njit(cache=True)
+        def close_pairs(p, thr2):
+            B, n = p.shape[0], p.shape[1]
+            out = np.zeros(B, dtype=np.bool_)
+            for b in range(B):
+                for i in range(n):
+                    xi = p[b, i, 0]
+                    yi = p[b, i, 1]
+                    for j in range(i + 1, n):
+                        dx = p[b, j, 0] - xi
+                        dy = p[b, j, 1] - yi
+                        if dx * dx + dy * dy < thr2:
+                            out[b] = True
+                            break
+                    if out[b]:
+                        break
+            return out
+
+        _close_kernel = close_pairs
+    return _close_kernel
 
 
 def state_take(state: AgentState, idx: int | NDArray[np.intp]) -> AgentState:

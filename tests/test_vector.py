@@ -65,6 +65,9 @@ def _assert_same(rec: dict, exact: bool = True) -> None:
     for key in ("obs", "rew", "done", "pos"):
         for k, (v, r) in enumerate(rec[key]):
             try:
+                if key == "rew":  # H_V is a sum of H_i: the engine may change its order
+                    np.testing.assert_allclose(v, r, rtol=1e-15, atol=0)
+                    continue
                 check(v, r)
             except AssertionError as err:
                 raise AssertionError(f"{key} differs at step {k}") from err

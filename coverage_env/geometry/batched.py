@@ -43,22 +43,44 @@ _TABLE0 = np.zeros((1, 3))
 _EMPTY_F = np.zeros(0)
 
 _small: Any = None
-_API: dict[str, bool] = {}
+_API: dict[str, Any] = {}
 
 
-def _api() -> dict[str, bool]:
-    """Which calling convention the engine's kernels have (read from their signatures, so
-    this module follows the engine as it evolves): whether ``assemble`` takes ``l_ref``
-    (fan triangles longer than it are split) and ``reduce_nodes`` takes per-cell node
-    offsets instead of a fixed node count per triangle."""
+def _params(fn: Any) -> list[str]:
+    import inspect
+
+    return list(inspect.signature(getattr(fn, "py_func", fn)).parameters)
+
+
+def _api() -> dict[str, Any]:
+    """The engine's kernels this module calls, found by name and signature (the engine
+    evolves; this module follows it):
+
+    - ``clip``: the buffer-filling clipper ``(points, qv, qn, qo, diam, todo, radius,
+      adaptive, cell_x, cell_y, cell_lab, cell_cnt, radius_used, status) -> bad``;
+    - ``assemble``: flattening and node generation (``l_ref``: whether it takes the edge
+      length above which fan triangles are split, and returns per-cell node offsets);
+    - ``reduce_by_node_offsets``: whether ``reduce_nodes`` takes per-cell node offsets.
+
+    ``fast`` is False when one of them is not found: :func:`batched_partition` then calls
+    :func:`coverage_env.geometry.partition` env by env (same results, slower)."""
     if not _API:
-        import inspect
-
         K = engine._k()
-        a = inspect.signature(K.assemble.py_func).parameters
-        r = inspect.signature(K.reduce_nodes.py_func).parameters
-        _API["assemble_l_ref"] = "l_ref" in a
-        _API["reduce_by_node_offsets"] = "m" not in r
+        clip = None
+        for name in ("_clip", "clip_cells"):
+            fn = getattr(K, name, None)
+            if fn is not None and len(_params(fn)) == 14 and "cand" not in _params(fn):
+                clip = fn
+                break
+        asm = getattr(K, "assemble", None) or getattr(K, "_assemble", None)
+        red = getattr(K, "reduce_nodes", None)
+        ok = clip is not None and asm is not None and red is not None
+        _API["fast"] = ok
+        _API["clip"] = clip
+        _API["assemble"] = asm
+        _API["assemble_l_ref"] = ok and "l_ref" in _params(asm)
+        _API["reduce_by_node_offsets"] = ok and "m" not in _params(red)
+        _API["kernel_totals"] = hasattr(K, "cells_and_integrals")
     return _API
 
 
@@ -95,7 +117,18 @@ def _small_kernels() -> Any:
                         out[b] = d
             return out
 
-        _small = (stack_labels, env_cover)
+        @njit(cache=True)
+        def env_sums(x, n):  # (B n,) -> (B,) sums in index order (as a compiled arr.sum())
+            B = x.shape[0] // n
+            out = np.zeros(B)
+            for b in range(B):
+                acc = 0.0
+                for i in range(b * n, (b + 1) * n):
+                    acc += x[i]
+                out[b] = acc
+            return out
+
+        _small = (stack_labels, env_cover, env_sums)
     return _small
 
 
@@ -297,7 +330,23 @@ def batched_partition(
             compute_rates=False,
         )  # fmt: skip
         return _wrap_one(one, tt)
+    api = _api()
+    if not api["fast"]:  # pragma: no cover - only if the engine's kernels are renamed
+        parts = [
+            engine.partition(
+                p[b],
+                domain,
+                dens,
+                tt[b],
+                subdivisions=subdivisions,
+                compute_mec=False,
+                compute_rates=False,
+            )  # fmt: skip
+            for b in range(B)
+        ]
+        return _from_partitions(parts, tt)
     K = engine._k()
+    clip = api["clip"]
     qv, qn, qo = engine._domain_arrays(domain)
     todo = np.arange(n, dtype=np.int64)
     radius = np.full(n, np.inf)
@@ -311,7 +360,7 @@ def batched_partition(
         status = np.zeros((B, n), dtype=np.int64)
         bad_env = bad = -1
         for b in range(B):  # the engine's own clipper, env by env
-            bad = K.clip_cells(
+            bad = clip(
                 p[b], qv, qn, qo, domain.diameter, todo, radius, False,
                 cx[b], cy[b], cl[b], cnt[b], used[b], status[b],
             )  # fmt: skip
@@ -377,7 +426,7 @@ def _assemble_chunk(
     n = p.shape[1]
     cap = cx.shape[2]
     N = B * n
-    stack_labels, env_cover = _small_kernels()
+    stack_labels, env_cover, env_sums = _small_kernels()
     lab = cl[b0:b1]
     if B > 1:
         lab = lab.copy()
@@ -389,7 +438,7 @@ def _assemble_chunk(
     ]  # fmt: skip
     if l_ref is not None:
         args.append(l_ref)
-    out = K.assemble(*args)
+    out = _api()["assemble"](*args)
     verts, offs, nb_idx, nb_off, _, _, cov, fin, nodes, weights = out[:10]
     m = table.shape[0]
     # node range of each cell: returned by engines that split long fan triangles
@@ -400,6 +449,11 @@ def _assemble_chunk(
     mass, centroid, cost, polar, grad, _, _ = fin
     # covering radius per env: the farthest cell vertex from its generator
     cover = np.array([cov]) if B == 1 else env_cover(ps, verts, offs, n)
+    if uniform and _api()["kernel_totals"]:
+        # the engine sums H_i in its compiled kernel for the closed-form case
+        cost_tot, polar_tot = env_sums(cost, n), env_sums(polar, n)
+    else:
+        cost_tot, polar_tot = cost.reshape(B, n).sum(axis=1), polar.reshape(B, n).sum(axis=1)
     mass = mass.reshape(B, n)
     cost = cost.reshape(B, n)
     polar = polar.reshape(B, n)
@@ -411,9 +465,9 @@ def _assemble_chunk(
         mass=mass,
         centroid=centroid.reshape(B, n, 2),
         cost_per_agent=cost,
-        cost=cost.sum(axis=1),
+        cost=cost_tot,
         polar_moment=polar,
-        cost_lower_bound=polar.sum(axis=1),
+        cost_lower_bound=polar_tot,
         gradient=grad.reshape(B, n, 2),
         covering_radius=cover,
         total_mass=mass.sum(axis=1),
