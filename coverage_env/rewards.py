@@ -66,10 +66,11 @@ def compute_rewards(
     """
     n = int(cost_per_agent.shape[0])
     s = reward_scale(n, total_mass, area)
+    # "+ 0.0" turns the -0.0 of an empty density (s = 0) into 0.0
     if kind == "team":
-        return np.full(n, -cost * s)
+        return np.full(n, -cost * s + 0.0)
     if kind == "local":
-        return -cost_per_agent * s
+        return -cost_per_agent * s + 0.0
     if kind == "improvement":
         gain = 0.0 if previous_cost is None else (previous_cost - cost)
         return np.full(n, gain * s)

@@ -542,3 +542,15 @@ def test_env__using_agent_views_does_not_change_the_episode(scenario):
         a = env_v.step(random_actions(env_v, rng1))
         b = env_p.step(random_actions(env_p, rng2))
         assert _same(a, b)
+
+
+def test_env__zero_density_gives_zero_rewards_not_nan():
+    far = densities.Gaussian(mean=(100.0, 100.0), cov=0.01)  # underflows to 0 on Q
+    for reward in ("team", "local", "improvement"):
+        env = small(density=far, reward=reward, include_mass_centroid=True)
+        env.reset(seed=0)
+        obs, rew, _, _, infos = env.step({a: np.ones(2) for a in env.agents})
+        assert all(r == 0.0 and not np.signbit(r) for r in rew.values())
+        assert all(np.isfinite(o).all() for o in obs.values())
+        assert infos["agent_0"]["mass"] == 0.0
+        assert env.state_space.contains(env.state())
