@@ -120,7 +120,7 @@ def main(argv: list[str] | None = None) -> None:
     rng = np.random.default_rng(0)
     print(
         f"env.step, scenario={args.scenario}, random actions, median of {args.repeats} x "
-        f"{args.steps} steps (us per step)"
+        f"{args.steps} steps (CPU us per step)"
     )
     head = (
         "n",
