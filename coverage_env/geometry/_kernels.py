@@ -1,12 +1,13 @@
 """Compiled kernels of the geometry engine (numba, cached on disk, compiled on first use).
 
-Four entry points, kept few because each costs a cold compile of a few seconds:
+Five entry points, kept few because each costs a cold compile of a few seconds:
 
-- :func:`clip_cells`: the cells W(p_i, R) of eq. (5) for a set of agents, by clipping Q
-  with bisector half-planes of candidate neighbours in order of distance;
-- :func:`assemble`: flattens the cells, finds Voronoi neighbours, minimum enclosing
-  circles, the covering radius, and either the closed-form uniform integrals or the
-  quadrature nodes of the fan triangulation;
+- :func:`cells_and_integrals`: a whole partition short of the density: the cells
+  W(p_i, R) of eq. (5) (Q clipped by bisector half-planes of candidate neighbours in
+  order of distance), Voronoi neighbours, minimum enclosing circles, the covering
+  radius, and either the closed-form uniform integrals or the quadrature nodes;
+- :func:`clip_cells`: the cells of a chosen subset of agents (single-cell queries);
+- :func:`integrate_cells`: closed-form moments or quadrature nodes of given cells;
 - :func:`reduce_nodes`: the integrals from density values on the nodes;
 - :func:`mec`: the minimum enclosing circle of a point set (Welzl).
 
@@ -121,14 +122,14 @@ def _gather(b, start, items, points, px, py, ring_idx, ring_d, c):
 
 
 @njit(cache=True)
-def clip_cells(
+def _clip(
     points,  # (n, 2)
     qv,  # (kq, 2) domain vertices, CCW
     qn,  # (kq, 2) outward unit normals
     qo,  # (kq,) edge offsets
     diam,  # diameter of Q
     todo,  # (t,) agents to compute
-    radius,  # (n,) sensing radius R_i (inf: the Voronoi cell), or r0 when adaptive
+    radius,  # sensing radius R (inf: the Voronoi cell), or r0 when adaptive
     adaptive,  # compute V_i and report R_i = r0 2^m, the first with R_i >= 2 max ||v - p_i||
     cell_x,  # (n, cap) out: vertex x per cell
     cell_y,  # (n, cap) out
@@ -201,7 +202,7 @@ def clip_cells(
         i = todo[ti]
         px = points[i, 0]
         py = points[i, 1]
-        big_r = np.inf if adaptive else radius[i]
+        big_r = np.inf if adaptive else radius
         cur = 0
         k = kq
         for a in range(kq):
@@ -230,8 +231,16 @@ def clip_cells(
                         c = _gather(
                             by * gx + bx0 + r, start, items, points, px, py, ring_idx, ring_d, c
                         )
-            _sort_pairs(ring_idx, ring_d, c)
+            # keep only candidates that can cut the cell now, then sort those by distance
+            lim = min(big_r, 2.0 * rho)
+            kept = 0
             for e in range(c):
+                if ring_d[e] <= lim:
+                    ring_idx[kept] = ring_idx[e]
+                    ring_d[kept] = ring_d[e]
+                    kept += 1
+            _sort_pairs(ring_idx, ring_d, kept)
+            for e in range(kept):
                 d = ring_d[e]
                 if d > big_r or d > 2.0 * rho:
                     break
@@ -270,12 +279,12 @@ def clip_cells(
             r += 1
         status[i] = st
         if adaptive:
-            rr = radius[i]
+            rr = radius
             while rr < 2.0 * rho:
                 rr *= 2.0
             radius_used[i] = rr
         else:
-            radius_used[i] = radius[i]
+            radius_used[i] = radius
         if empty:
             cell_cnt[i] = 0
             continue
@@ -300,6 +309,53 @@ def clip_cells(
             m -= 1
         cell_cnt[i] = m
     return -1
+
+
+@njit(cache=True)
+def _clip_all(points, qv, qn, qo, diam, todo, radius, adaptive):
+    """Allocate the cell buffers and run :func:`_clip`, growing the buffers on overflow.
+
+    Returns (bad, cell_x, cell_y, cell_lab, cell_cnt, radius_used); bad >= 0 is the index of
+    the first point that is not finite or lies outside Q (then nothing else is computed)."""
+    n = points.shape[0]
+    cap = qv.shape[0] + 24
+    while True:
+        cell_x = np.empty((n, cap))
+        cell_y = np.empty((n, cap))
+        cell_lab = np.empty((n, cap), dtype=np.int64)
+        cell_cnt = np.zeros(n, dtype=np.int64)
+        used = np.empty(n)
+        status = np.zeros(n, dtype=np.int64)
+        bad = _clip(points, qv, qn, qo, diam, todo, radius, adaptive,
+                    cell_x, cell_y, cell_lab, cell_cnt, used, status)  # fmt: skip
+        if bad >= 0 or status.max() == OK or cap >= qv.shape[0] + n + 4:
+            return bad, cell_x, cell_y, cell_lab, cell_cnt, used
+        cap = qv.shape[0] + n + 4  # each clip adds at most one vertex
+
+
+@njit(cache=True)
+def clip_cells(points, qv, qn, qo, diam, todo, radius, adaptive):
+    """Cells of the agents in ``todo`` (see :func:`_clip`); entry point for single cells."""
+    return _clip_all(points, qv, qn, qo, diam, todo, radius, adaptive)
+
+
+@njit(cache=True)
+def cells_and_integrals(
+    points, qv, qn, qo, diam, radius, adaptive, want_mec, want_nbrs, mode, value, table, l_ref
+):
+    """Everything of a partition that does not need the density, in one call: the cells of
+    all agents (:func:`_clip_all`), then :func:`_assemble`. Returns bad (see _clip_all),
+    then the outputs of :func:`_assemble`, with the radius used per agent in S[S_RADIUS]."""
+    n = points.shape[0]
+    todo = np.arange(n)
+    bad, cx, cy, cl, cnt, used = _clip_all(points, qv, qn, qo, diam, todo, radius, adaptive)
+    if bad >= 0:
+        cnt[:] = 0
+    verts, I, nb_idx, nodes, S, V, cover, total, lower = _assemble(
+        points, cx, cy, cl, cnt, diam, want_mec, want_nbrs, mode, value, table, l_ref
+    )
+    S[S_RADIUS, :] = used
+    return bad, verts, I, nb_idx, nodes, S, V, cover, total, lower
 
 
 @njit(cache=True)
@@ -376,39 +432,46 @@ def mec(points):  # (k, 2)
     return _mec_xy(xs, ys, k, 1e-12 * scale)
 
 
+# Rows of the packed per-agent outputs. S (7, n): scalars; V (4, n, 2): vectors.
+S_MASS, S_COST, S_POLAR, S_MRATE, S_MECR, S_JP, S_RADIUS = range(7)
+V_CENTROID, V_GRAD, V_CRATE, V_MEC = range(4)
+
+
 @njit(cache=True)
-def _finish(points, raw, rates):
-    """From raw per-cell sums (n, 10) (see reduce_nodes) to the Partition arrays: mass (n,),
-    centroid (n, 2), cost (n,), polar moment about the centroid (n,), gradient (n, 2),
-    mass rate (n,), centroid rate (n, 2). Zero-mass cells: centroid = generator, zero rates."""
+def _finish(points, raw, rates, S, V):
+    """From raw per-cell sums (n, 10) (see reduce_nodes) to the partition's arrays, written
+    into the packed outputs S and V; returns (total cost, total polar moment).
+    Zero-mass cells: centroid = generator, zero polar moment and rates."""
     n = points.shape[0]
-    mass = np.empty(n)
-    centroid = np.empty((n, 2))
-    cost = np.empty(n)
-    polar = np.zeros(n)
-    grad = np.empty((n, 2))
-    mrate = np.zeros(n)
-    crate = np.zeros((n, 2))
+    total = 0.0
+    lower = 0.0
     for i in range(n):
         mm = raw[i, 0]
-        mass[i] = mm
-        cost[i] = raw[i, 4]
-        grad[i, 0] = raw[i, 5]
-        grad[i, 1] = raw[i, 6]
-        centroid[i, 0] = points[i, 0]
-        centroid[i, 1] = points[i, 1]
+        S[S_MASS, i] = mm
+        S[S_COST, i] = raw[i, 4]
+        S[S_JP, i] = raw[i, 3]
+        S[S_POLAR, i] = 0.0
+        S[S_MRATE, i] = 0.0
+        V[V_GRAD, i, 0] = raw[i, 5]
+        V[V_GRAD, i, 1] = raw[i, 6]
+        V[V_CENTROID, i, 0] = points[i, 0]
+        V[V_CENTROID, i, 1] = points[i, 1]
+        V[V_CRATE, i, 0] = 0.0
+        V[V_CRATE, i, 1] = 0.0
         if mm > 0.0:
             ox = raw[i, 1] / mm
             oy = raw[i, 2] / mm
             if np.isfinite(ox) and np.isfinite(oy):
-                centroid[i, 0] += ox
-                centroid[i, 1] += oy
-                polar[i] = max(0.0, raw[i, 3] - mm * (ox * ox + oy * oy))
+                V[V_CENTROID, i, 0] += ox
+                V[V_CENTROID, i, 1] += oy
+                S[S_POLAR, i] = max(0.0, raw[i, 3] - mm * (ox * ox + oy * oy))
                 if rates:
-                    mrate[i] = raw[i, 7]
-                    crate[i, 0] = (raw[i, 8] - raw[i, 7] * ox) / mm
-                    crate[i, 1] = (raw[i, 9] - raw[i, 7] * oy) / mm
-    return mass, centroid, cost, polar, grad, mrate, crate
+                    S[S_MRATE, i] = raw[i, 7]
+                    V[V_CRATE, i, 0] = (raw[i, 8] - raw[i, 7] * ox) / mm
+                    V[V_CRATE, i, 1] = (raw[i, 9] - raw[i, 7] * oy) / mm
+        total += S[S_COST, i]
+        lower += S[S_POLAR, i]
+    return total, lower
 
 
 @njit(cache=True)
@@ -422,15 +485,14 @@ def _split(x0, y0, x1, y1, l_ref):
 @njit(cache=True)
 def _integrate(points, vertices, offsets, mode, value, table, l_ref):
     """mode 0: raw sums (n, 10) of the closed-form uniform moments (density ``value``),
-    f = d^2. mode 1: fan quadrature nodes (2, N), weights (N,) and node offsets (n + 1,):
+    f = d^2. mode 1: fan quadrature nodes (3, N) (rows x, y, weight), node offsets (n + 1,):
     the fan triangle (p_i, v_a, v_a+1) is split f x f (f = ceil(longest edge / l_ref)) and
     each piece carries the node ``table`` (its own s x s subdivision)."""
     n = points.shape[0]
     raw = np.zeros((n, 10))
     node_off = np.zeros(n + 1, dtype=np.int64)
     if mode == 0:
-        nodes = np.empty((2, 0))
-        weights = np.empty(0)
+        nodes = np.empty((3, 0))
         for i in range(n):
             o = offsets[i]
             k = offsets[i + 1] - o
@@ -460,7 +522,7 @@ def _integrate(points, vertices, offsets, mode, value, table, l_ref):
             raw[i, 4] = raw[i, 3]
             raw[i, 5] = -2.0 * raw[i, 1]
             raw[i, 6] = -2.0 * raw[i, 2]
-        return raw, nodes, weights, node_off
+        return raw, nodes, node_off
     m = table.shape[0]
     for i in range(n):
         o = offsets[i]
@@ -476,8 +538,7 @@ def _integrate(points, vertices, offsets, mode, value, table, l_ref):
                 c += f * f * m
         node_off[i + 1] = node_off[i] + c
     nn = node_off[n]
-    nodes = np.empty((2, nn))
-    weights = np.empty(nn)
+    nodes = np.empty((3, nn))
     for i in range(n):
         o = offsets[i]
         k = offsets[i + 1] - o
@@ -500,7 +561,7 @@ def _integrate(points, vertices, offsets, mode, value, table, l_ref):
                     lb = table[r, 1]
                     nodes[0, q] = px + la * x0 + lb * x1
                     nodes[1, q] = py + la * y0 + lb * y1
-                    weights[q] = area * table[r, 2]
+                    nodes[2, q] = area * table[r, 2]
                     q += 1
                 continue
             inv = 1.0 / f
@@ -524,20 +585,25 @@ def _integrate(points, vertices, offsets, mode, value, table, l_ref):
                             lb = c0b + table[r, 0] * (c1b - c0b) + table[r, 1] * (c2b - c0b)
                             nodes[0, q] = px + la * x0 + lb * x1
                             nodes[1, q] = py + la * y0 + lb * y1
-                            weights[q] = wf * table[r, 2]
+                            nodes[2, q] = wf * table[r, 2]
                             q += 1
-    return raw, nodes, weights, node_off
+    return raw, nodes, node_off
 
 
 @njit(cache=True)
 def integrate_cells(points, vertices, offsets, mode, value, table, l_ref):
-    """Entry point of :func:`_integrate` for given flat cells (vertices (V, 2), offsets)."""
-    raw, nodes, weights, node_off = _integrate(points, vertices, offsets, mode, value, table, l_ref)
-    return _finish(points, raw, False), raw, nodes, weights, node_off
+    """:func:`_integrate` for given flat cells (vertices (V, 2), offsets (n + 1,)).
+    Returns (nodes (3, N), node offsets (n + 1,), S, V); S and V are final in mode 0."""
+    n = points.shape[0]
+    raw, nodes, node_off = _integrate(points, vertices, offsets, mode, value, table, l_ref)
+    S = np.zeros((7, n))
+    V = np.zeros((4, n, 2))
+    _finish(points, raw, False, S, V)
+    return nodes, node_off, S, V
 
 
 @njit(cache=True)
-def assemble(
+def _assemble(
     points,  # (n, 2)
     cell_x,  # (n, cap)
     cell_y,
@@ -553,12 +619,13 @@ def assemble(
 ):
     """Flatten the cells and compute what does not need the density.
 
-    Returns vertices (V, 2), offsets (n+1,), neighbour index (E,), neighbour offsets (n+1,),
-    mec centre (n, 2), mec radius (n,), covering radius, the finished integrals (see
-    _finish; meaningful in mode 0 only), and in mode 1 the nodes as a (2, N) array (x row,
-    y row), their weights (N,) and the node offsets per cell (n + 1,)."""
+    Returns vertices (V, 2); I (3, n + 1) int rows: vertex offsets, neighbour offsets, node
+    offsets; neighbour index (E,); nodes (3, N) (mode 1: rows x, y, weight); the packed
+    S (7, n) and V (4, n, 2) (see S_* and V_*; integrals final in mode 0 only); the
+    covering radius; total cost and total polar moment (mode 0)."""
     n = points.shape[0]
-    offsets = np.zeros(n + 1, dtype=np.int64)
+    I = np.zeros((3, n + 1), dtype=np.int64)
+    offsets = I[0]
     for i in range(n):
         offsets[i + 1] = offsets[i] + cell_cnt[i]
     nv = offsets[n]
@@ -609,15 +676,15 @@ def assemble(
                         break
                 nb_tmp[o + b + 1] = j
             nb_cnt[i] = c
-    nb_off = np.zeros(n + 1, dtype=np.int64)
+    nb_off = I[1]
     for i in range(n):
         nb_off[i + 1] = nb_off[i] + nb_cnt[i]
     nb_idx = np.empty(nb_off[n], dtype=np.int64)
     for i in range(n):
         for e in range(nb_cnt[i]):
             nb_idx[nb_off[i] + e] = nb_tmp[offsets[i] + e]
-    mec_c = np.empty((n, 2))
-    mec_r = np.zeros(n)
+    S = np.zeros((7, n))
+    V = np.zeros((4, n, 2))
     for i in range(n):
         k = cell_cnt[i]
         if want_mec and k > 0:
@@ -627,38 +694,41 @@ def assemble(
                     scale, abs(cell_x[i, a] - cell_x[i, 0]), abs(cell_y[i, a] - cell_y[i, 0])
                 )
             cx, cy, r = _mec_xy(cell_x[i], cell_y[i], k, 1e-12 * scale)
-            mec_c[i, 0] = cx
-            mec_c[i, 1] = cy
-            mec_r[i] = r
+            V[V_MEC, i, 0] = cx
+            V[V_MEC, i, 1] = cy
+            S[S_MECR, i] = r
         else:
-            mec_c[i, 0] = points[i, 0]
-            mec_c[i, 1] = points[i, 1]
-    raw, nodes, weights, node_off = _integrate(points, vertices, offsets, mode, value, table, l_ref)
-    fin = _finish(points, raw, False)
-    return vertices, offsets, nb_idx, nb_off, mec_c, mec_r, cover, fin, nodes, weights, node_off
+            V[V_MEC, i, 0] = points[i, 0]
+            V[V_MEC, i, 1] = points[i, 1]
+    raw, nodes, node_off = _integrate(points, vertices, offsets, mode, value, table, l_ref)
+    I[2, :] = node_off
+    total, lower = _finish(points, raw, False, S, V)
+    return vertices, I, nb_idx, nodes, S, V, cover, total, lower
 
 
 @njit(cache=True)
 def reduce_nodes(
     points,  # (n, 2)
     node_off,  # (n + 1,) cell i owns nodes node_off[i] .. node_off[i+1]
-    nodes,  # (2, N)
-    weights,  # (N,)
+    nodes,  # (3, N) rows x, y, weight
     phi,  # (N,)
     dphi,  # (N,) or (0,)
     alpha,  # exponent of f(d) = d^alpha
+    S,  # (7, n) packed scalars, integral rows overwritten
+    V,  # (4, n, 2) packed vectors, integral rows overwritten
 ):
-    """Integrals from density values on the nodes; returns the tuple of :func:`_finish` and
-    the raw (n, 10) sums per cell: mass, first moment about p (2), polar moment about p,
-    cost, gradient (2), mass rate, rate of the first moment about p (2)."""
+    """Integrals from density values on the nodes, written into S and V.
+
+    Returns (bad, total cost, total polar moment); bad = -1 - q when phi[q] is negative or
+    not finite (or dphi[q] is not finite), else 0 (then S and V are untouched)."""
     n = points.shape[0]
-    out = np.zeros((n, 10))
     rates = dphi.shape[0] > 0
     for q in range(phi.shape[0]):
         if not (np.isfinite(phi[q]) and phi[q] >= 0.0):
-            return -1 - q, _finish(points, out, False), out
+            return -1 - q, 0.0, 0.0
         if rates and not np.isfinite(dphi[q]):
-            return -1 - q, _finish(points, out, False), out
+            return -1 - q, 0.0, 0.0
+    raw = np.zeros((n, 10))
     d2_only = alpha == 2.0
     half = 0.5 * alpha
     for i in range(n):
@@ -674,38 +744,50 @@ def reduce_nodes(
         r0 = 0.0
         rx = 0.0
         ry = 0.0
-        for q in range(node_off[i], node_off[i + 1]):
-            w = weights[q] * phi[q]
-            x = nodes[0, q] - px
-            y = nodes[1, q] - py
-            d2 = x * x + y * y
-            s0 += w
-            sx += w * x
-            sy += w * y
-            sj += w * d2
-            if not d2_only and d2 > 0.0:
-                f = d2 ** (half - 1.0)
-                sc += w * f * d2
-                gx += w * f * x
-                gy += w * f * y
-            if rates:
-                wd = weights[q] * dphi[q]
-                r0 += wd
-                rx += wd * x
-                ry += wd * y
-        out[i, 0] = s0
-        out[i, 1] = sx
-        out[i, 2] = sy
-        out[i, 3] = sj
         if d2_only:
-            out[i, 4] = sj
-            out[i, 5] = -2.0 * sx
-            out[i, 6] = -2.0 * sy
+            for q in range(node_off[i], node_off[i + 1]):
+                w = nodes[2, q] * phi[q]
+                x = nodes[0, q] - px
+                y = nodes[1, q] - py
+                s0 += w
+                sx += w * x
+                sy += w * y
+                sj += w * (x * x + y * y)
+            sc = sj
+            gx = -2.0 * sx
+            gy = -2.0 * sy
         else:
-            out[i, 4] = sc
-            out[i, 5] = -alpha * gx
-            out[i, 6] = -alpha * gy
-        out[i, 7] = r0
-        out[i, 8] = rx
-        out[i, 9] = ry
-    return 0, _finish(points, out, rates), out
+            for q in range(node_off[i], node_off[i + 1]):
+                w = nodes[2, q] * phi[q]
+                x = nodes[0, q] - px
+                y = nodes[1, q] - py
+                d2 = x * x + y * y
+                s0 += w
+                sx += w * x
+                sy += w * y
+                sj += w * d2
+                if d2 > 0.0:
+                    f = d2 ** (half - 1.0)
+                    sc += w * f * d2
+                    gx += w * f * x
+                    gy += w * f * y
+            gx *= -alpha
+            gy *= -alpha
+        if rates:
+            for q in range(node_off[i], node_off[i + 1]):
+                wd = nodes[2, q] * dphi[q]
+                r0 += wd
+                rx += wd * (nodes[0, q] - px)
+                ry += wd * (nodes[1, q] - py)
+        raw[i, 0] = s0
+        raw[i, 1] = sx
+        raw[i, 2] = sy
+        raw[i, 3] = sj
+        raw[i, 4] = sc
+        raw[i, 5] = gx
+        raw[i, 6] = gy
+        raw[i, 7] = r0
+        raw[i, 8] = rx
+        raw[i, 9] = ry
+    total, lower = _finish(points, raw, rates, S, V)
+    return 0, total, lower

@@ -330,26 +330,92 @@ def batched_partition(
             compute_rates=False,
         )  # fmt: skip
         return _wrap_one(one, tt)
-    api = _api()
-    if not api["fast"]:  # pragma: no cover - only if the engine's kernels are renamed
-        parts = [
-            engine.partition(
-                p[b],
-                domain,
-                dens,
-                tt[b],
-                subdivisions=subdivisions,
-                compute_mec=False,
-                compute_rates=False,
-            )  # fmt: skip
-            for b in range(B)
+    if _fast_path_ok():
+        return _fast_partition(p, domain, dens, tt, subdivisions)
+    return _per_env(p, domain, dens, tt, subdivisions)  # pragma: no cover
+
+
+def _per_env(
+    p: _F, domain: ConvexPolygon, dens: Density, tt: _F, subdivisions: int | None
+) -> BatchedPartition:
+    """The slow path: the engine env by env."""
+    parts = [
+        engine.partition(
+            p[b],
+            domain,
+            dens,
+            tt[b],
+            subdivisions=subdivisions,
+            compute_mec=False,
+            compute_rates=False,
+        )  # fmt: skip
+        for b in range(p.shape[0])
+    ]
+    return _from_partitions(parts, tt)
+
+
+_FAST: dict[str, Any] = {}
+
+
+def _fast_path_ok() -> bool:
+    """Whether the batched path runs with this engine and reproduces it exactly.
+
+    Checked once per process on small batches (uniform and Gaussian densities, with a
+    quadrilateral and a triangle): :func:`_fast_partition` against :func:`_per_env`, bit
+    for bit. The engine's kernels are internal and may change; if the batched path fails
+    or disagrees, :func:`batched_partition` uses the engine env by env (same results,
+    slower). :data:`FAST_PATH` records the outcome (None until checked)."""
+    global FAST_PATH
+    if "ok" not in _FAST:
+        from coverage_env.densities import Gaussian, Uniform
+
+        ok = _api()["fast"]
+        rng = np.random.default_rng(12345)
+        cases = [
+            (ConvexPolygon.unit_square(), Uniform(), 9),
+            (ConvexPolygon([[0.0, 0.0], [1.0, 0.1], [0.3, 0.9]]), Gaussian((0.4, 0.3), 0.05), 6),
         ]
-        return _from_partitions(parts, tt)
+        for radius_kind in ("array", "scalar"):
+            _FAST["radius"] = radius_kind
+            ok = _api()["fast"]
+            for q, d, n in cases:
+                if not ok:
+                    break
+                pts = np.stack([q.sample_uniform(rng, n) for _ in range(3)])
+                t = np.array([0.0, 0.5, 1.0])
+                try:
+                    got = _fast_partition(pts, q, d, t, None)
+                except Exception:  # noqa: BLE001 - any failure means: do not use it
+                    ok = False
+                    break
+                ref = _per_env(pts, q, d, t, None)
+                ok = all(
+                    np.array_equal(getattr(got, k), getattr(ref, k))
+                    for k in ("vertices", "offsets", "mass", "centroid", "cost_per_agent",
+                              "cost", "cost_lower_bound", "covering_radius", "neighbor_index",
+                              "neighbor_offsets", "total_mass")
+                )  # fmt: skip
+            if ok:
+                break
+        _FAST["ok"] = ok
+        FAST_PATH = ok
+    return bool(_FAST["ok"])
+
+
+FAST_PATH: bool | None = None
+
+
+def _fast_partition(
+    p: _F, domain: ConvexPolygon, dens: Density, tt: _F, subdivisions: int | None
+) -> BatchedPartition:
+    """The batched path (see the module docstring); p (B, n, 2) C-contiguous, tt (B,)."""
+    B, n, _ = p.shape
+    api = _api()
     K = engine._k()
     clip = api["clip"]
     qv, qn, qo = engine._domain_arrays(domain)
     todo = np.arange(n, dtype=np.int64)
-    radius = np.full(n, np.inf)
+    radius: Any = np.full(n, np.inf) if _FAST.get("radius") == "array" else np.inf
     cap = qv.shape[0] + 24
     while True:
         cx = np.empty((B, n, cap))

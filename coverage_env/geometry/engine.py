@@ -35,12 +35,13 @@ Numba compiles the kernels on first use and caches them on disk (set
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from coverage_env.densities import Density, as_density
+from coverage_env.densities import Density, Uniform, as_density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry.performance import PerformanceLike, as_performance
 from coverage_env.geometry.quadrature import fan_node_table
@@ -110,35 +111,24 @@ def _as_points(points: ArrayLike, domain: ConvexPolygon) -> _F:
     return p
 
 
-def _compute_cells(
-    p: _F, domain: ConvexPolygon, radius: _F, adaptive: bool, todo: _I | None = None
-) -> tuple[_F, _F, _I, _I, _F]:
-    """Cells of the agents in ``todo`` (all when None) into (n, cap) buffers.
-
-    Returns cell_x, cell_y, cell_lab, cell_cnt, radius_used. Raises ValueError for bad points.
-    """
-    K = _k()
+def _single_cell(
+    p: _F, domain: ConvexPolygon, i: int, radius: float, adaptive: bool
+) -> tuple[_F, float]:
+    """Cell i alone: W(p_i, radius), or V_i and the doubling radius when adaptive."""
     qv, qn, qo = _domain_arrays(domain)
-    n = p.shape[0]
-    cap = qv.shape[0] + 24
-    if todo is None:
-        todo = np.arange(n, dtype=np.int64)
-    while True:
-        cx = np.empty((n, cap))
-        cy = np.empty((n, cap))
-        cl = np.empty((n, cap), dtype=np.int64)
-        cnt = np.zeros(n, dtype=np.int64)
-        used = np.empty(n)
-        status = np.zeros(n, dtype=np.int64)
-        bad = K.clip_cells(
-            p, qv, qn, qo, domain.diameter, todo, radius, adaptive, cx, cy, cl, cnt, used, status
-        )
-        if bad >= 0:
-            domain.validate_points(p)  # raises, naming the index
-            raise ValueError(f"points[{bad}] = {p[bad].tolist()} is not valid")  # pragma: no cover
-        if not status.any():
-            return cx, cy, cl, cnt, used
-        cap = qv.shape[0] + n + 4  # each clip adds at most one vertex
+    todo = np.array([i], dtype=np.int64)
+    bad, cx, cy, _, cnt, used = _k().clip_cells(
+        p, qv, qn, qo, domain.diameter, todo, float(radius), adaptive
+    )
+    if bad >= 0:
+        _raise_bad_point(p, domain, bad)
+    k = int(cnt[i])
+    return np.stack([cx[i, :k], cy[i, :k]], axis=1), float(used[i])
+
+
+def _raise_bad_point(p: _F, domain: ConvexPolygon, bad: int) -> None:
+    domain.validate_points(p)  # raises, naming the index
+    raise ValueError(f"points[{bad}] = {p[bad].tolist()} is not valid")  # pragma: no cover
 
 
 def _new_partition(**fields: Any) -> Partition:
@@ -215,46 +205,46 @@ def partition(
     perf = performance if performance == "d2" else as_performance(performance)
     alpha = 2.0 if perf == "d2" else perf.alpha  # type: ignore[union-attr]
     t = float(t)
-    if not np.isfinite(t):
+    if not math.isfinite(t):
         raise ValueError(f"t must be finite, got {t!r}")
     p = _as_points(points, domain)
-    n = p.shape[0]
     K = _k()
-    cx, cy, cl, cnt, _ = _compute_cells(p, domain, np.full(n, _INF), False)
     uniform = dens.is_uniform and alpha == 2.0
     if uniform:
-        value = float(dens(p[:1], t)[0])
+        value = float(dens.value) if isinstance(dens, Uniform) else float(dens(p[:1], t)[0])
         table = _TABLE0
     else:
         value = 1.0
         s = dens.subdivisions if subdivisions is None else subdivisions
         table = fan_node_table(s)
-    verts, offs, nb_idx, nb_off, mec_c, mec_r, cover, fin, nodes, weights, node_off = K.assemble(
-        p, cx, cy, cl, cnt, domain.diameter, bool(compute_mec), True, 0 if uniform else 1,
-        value, table, _reference_edge(domain.bounds),
+    qv, qn, qo = _domain_arrays(domain)
+    bad, verts, I, nb_idx, nodes, S, V, cover, total, lower = K.cells_and_integrals(
+        p, qv, qn, qo, domain.diameter, _INF, False, bool(compute_mec), True,
+        0 if uniform else 1, value, table, _reference_edge(domain.bounds),
     )  # fmt: skip
+    if bad >= 0:
+        _raise_bad_point(p, domain, bad)
     if not uniform:
-        fin = _reduce(K, p, node_off, nodes, weights, dens, t, alpha, compute_rates)[0]
-    mass, centroid, cost, polar, grad, mrate, crate = fin
+        total, lower = _reduce(K, p, I[2], nodes, dens, t, alpha, compute_rates, S, V)
     return _new_partition(
         points=p,
         t=t,
         vertices=verts,
-        offsets=offs,
-        mass=mass,
-        centroid=centroid,
-        cost_per_agent=cost,
-        cost=float(cost.sum()),
-        polar_moment=polar,
-        cost_lower_bound=float(polar.sum()),
-        gradient=grad,
-        mass_rate=mrate,
-        centroid_rate=crate,
-        mec_center=mec_c,
-        mec_radius=mec_r,
-        covering_radius=float(cover),
+        offsets=I[0],
+        mass=S[0],
+        centroid=V[0],
+        cost_per_agent=S[1],
+        cost=total,
+        polar_moment=S[2],
+        cost_lower_bound=lower,
+        gradient=V[1],
+        mass_rate=S[3],
+        centroid_rate=V[2],
+        mec_center=V[3],
+        mec_radius=S[4],
+        covering_radius=cover,
         neighbor_index=nb_idx,
-        neighbor_offsets=nb_off,
+        neighbor_offsets=I[1],
     )
 
 
@@ -262,14 +252,15 @@ def _reference_edge(bounds: tuple[float, float, float, float]) -> float:
     """Fan triangles whose longest edge exceeds this (a quarter of the diagonal of the
     bounding box) are split further, so large cells keep the accuracy of small ones."""
     xmin, ymin, xmax, ymax = bounds
-    return REFERENCE_EDGE_FRACTION * float(np.hypot(xmax - xmin, ymax - ymin))
+    return REFERENCE_EDGE_FRACTION * math.hypot(xmax - xmin, ymax - ymin)
 
 
 def _reduce(
-    K: Any, p: _F, node_off: _I, nodes: _F, weights: _F, dens: Density, t: float,
-    alpha: float, rates: bool,
-) -> tuple[Any, _F]:  # fmt: skip
-    q = nodes.T  # (N, 2), column-major: each coordinate column is contiguous
+    K: Any, p: _F, node_off: _I, nodes: _F, dens: Density, t: float, alpha: float,
+    rates: bool, S: _F, V: _F,
+) -> tuple[float, float]:  # fmt: skip
+    """Evaluate the density on the nodes and reduce into S, V; returns the cost totals."""
+    q = nodes[:2].T  # (N, 2), column-major: each coordinate column is contiguous
     if dens.is_uniform:
         phi = np.full(q.shape[0], float(dens(p[:1], t)[0]))
     else:
@@ -280,7 +271,7 @@ def _reduce(
         raise ValueError(
             f"density returned shape {phi.shape} (derivative {dphi.shape}) for {q.shape[0]} points"
         )
-    bad, fin, raw = K.reduce_nodes(p, node_off, nodes, weights, phi, dphi, alpha)
+    bad, total, lower = K.reduce_nodes(p, node_off, nodes, phi, dphi, alpha, S, V)
     if bad < 0:
         b = -1 - bad
         raise ValueError(
@@ -288,7 +279,7 @@ def _reduce(
             + (f", dphi/dt={dphi[b]!r}" if want else "")
             + f" at q = {q[b].tolist()} (densities must be finite and non-negative)"
         )
-    return fin, raw
+    return total, lower
 
 
 def _check_radius(radius: Any) -> float:
@@ -323,11 +314,7 @@ def limited_range_cell(i: int, points: ArrayLike, domain: ConvexPolygon, radius:
     """
     p = _as_points(points, domain)
     i = _check_index(i, p.shape[0])
-    r = _check_radius(radius)
-    radii = np.full(p.shape[0], r)
-    cx, cy, _, cnt, _ = _compute_cells(p, domain, radii, False, np.array([i], dtype=np.int64))
-    k = int(cnt[i])
-    return np.stack([cx[i, :k], cy[i, :k]], axis=1)
+    return _single_cell(p, domain, i, _check_radius(radius), False)[0]
 
 
 def adaptive_range_cell(
@@ -350,11 +337,7 @@ def adaptive_range_cell(
     n = p.shape[0]
     i = _check_index(i, n)
     r = _default_r0(domain, n) if r0 is None else _check_radius(r0)
-    cx, cy, _, cnt, used = _compute_cells(
-        p, domain, np.full(n, r), True, np.array([i], dtype=np.int64)
-    )
-    k = int(cnt[i])
-    return np.stack([cx[i, :k], cy[i, :k]], axis=1), float(used[i])
+    return _single_cell(p, domain, i, r, True)
 
 
 def sensed_cells(
@@ -394,13 +377,16 @@ def sensed_cells(
     else:
         r = _check_radius(radius)
         adaptive = False
-    cx, cy, cl, cnt, used = _compute_cells(p, domain, np.full(n, r), adaptive)
-    out = _k().assemble(
-        p, cx, cy, cl, cnt, domain.diameter, False, bool(return_neighbors), 0, 1.0, _TABLE0, 1.0
-    )
+    qv, qn, qo = _domain_arrays(domain)
+    bad, verts, I, nb_idx, _, S, _, _, _, _ = _k().cells_and_integrals(
+        p, qv, qn, qo, domain.diameter, r, adaptive, False, bool(return_neighbors),
+        0, 1.0, _TABLE0, 1.0,
+    )  # fmt: skip
+    if bad >= 0:
+        _raise_bad_point(p, domain, bad)
     if return_neighbors:
-        return out[0], out[1], used, out[2], out[3]
-    return out[0], out[1], used
+        return verts, I[0], S[6], nb_idx, I[1]
+    return verts, I[0], S[6]
 
 
 def cell_integrals(
@@ -451,7 +437,7 @@ def cell_integrals(
     t = float(t)
     if dens.is_uniform:
         value = float(dens(g[:1], t)[0]) if g.shape[0] else 1.0
-        fin, raw, _, _, _ = K.integrate_cells(g, v, o, 0, value, _TABLE0, 1.0)
+        _, _, S, V = K.integrate_cells(g, v, o, 0, value, _TABLE0, 1.0)
     else:
         s = dens.subdivisions if subdivisions is None else subdivisions
         table = fan_node_table(s)
@@ -463,10 +449,9 @@ def cell_integrals(
         else:
             bounds = (0.0, 0.0, 1.0, 1.0)
         l_ref = max(_reference_edge(bounds), 1e-300)
-        _, _, nodes, weights, node_off = K.integrate_cells(g, v, o, 1, 1.0, table, l_ref)
-        fin, raw = _reduce(K, g, node_off, nodes, weights, dens, t, 2.0, True)
-    mass, centroid, _, _, _, mrate, crate = fin
-    return mass, centroid, raw[:, 3].copy(), mrate, crate
+        nodes, node_off, S, V = K.integrate_cells(g, v, o, 1, 1.0, table, l_ref)
+        _reduce(K, g, node_off, nodes, dens, t, 2.0, True, S, V)
+    return S[0], V[0], S[5], S[3], V[2]
 
 
 def minimum_enclosing_circle(points: ArrayLike) -> tuple[_F, float]:
