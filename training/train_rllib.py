@@ -200,7 +200,13 @@ def train(args: Args) -> Path:
         if args.address is not None:
             ray.init(address=args.address)
         else:
-            ray.init(num_cpus=args.num_cpus, include_dashboard=False, log_to_driver=False)
+            # address="local": always a fresh private instance, never a cluster found on the host
+            ray.init(
+                address="local",
+                num_cpus=args.num_cpus,
+                include_dashboard=False,
+                log_to_driver=False,
+            )
     meta = {
         "args": dataclasses.asdict(args),
         "env_kwargs": env_kwargs_from_args(args),
