@@ -341,7 +341,21 @@ def clip_cells(points, qv, qn, qo, diam, todo, radius, adaptive):
 
 @njit(cache=True)
 def cells_and_integrals(
-    points, qv, qn, qo, diam, radius, adaptive, want_mec, want_nbrs, mode, value, table, l_ref
+    points,
+    qv,
+    qn,
+    qo,
+    diam,
+    radius,
+    adaptive,
+    want_mec,
+    want_nbrs,
+    mode,
+    value,
+    table,
+    tab_off,
+    s,
+    l_ref,
 ):
     """Everything of a partition that does not need the density, in one call: the cells of
     all agents (:func:`_clip_all`), then :func:`_assemble`. Returns bad (see _clip_all),
@@ -352,7 +366,7 @@ def cells_and_integrals(
     if bad >= 0:
         cnt[:] = 0
     verts, I, nb_idx, nodes, S, V, cover, total, lower = _assemble(
-        points, cx, cy, cl, cnt, diam, want_mec, want_nbrs, mode, value, table, l_ref
+        points, cx, cy, cl, cnt, diam, want_mec, want_nbrs, mode, value, table, tab_off, s, l_ref
     )
     S[S_RADIUS, :] = used
     return bad, verts, I, nb_idx, nodes, S, V, cover, total, lower
@@ -475,19 +489,20 @@ def _finish(points, raw, rates, S, V):
 
 
 @njit(cache=True)
-def _split(x0, y0, x1, y1, l_ref):
-    """Extra subdivision f of the fan triangle (0, a, b): ceil(longest edge / l_ref), 1..16."""
-    e = max(x0 * x0 + y0 * y0, x1 * x1 + y1 * y1, _sq(x1 - x0) + _sq(y1 - y0))
-    f = int(np.ceil(np.sqrt(e) / l_ref))
-    return min(max(f, 1), 16)
+def _subdivision(x0, y0, x1, y1, s, l_ref):
+    """Subdivision of the fan triangle (0, a, b): s, raised in proportion to its longest
+    edge beyond l_ref, max(s, ceil(s * edge / l_ref)), at most 4 s."""
+    e = np.sqrt(max(x0 * x0 + y0 * y0, x1 * x1 + y1 * y1, _sq(x1 - x0) + _sq(y1 - y0)))
+    k = int(np.ceil(s * e / l_ref))
+    return min(max(k, s), 4 * s)
 
 
 @njit(cache=True)
-def _integrate(points, vertices, offsets, mode, value, table, l_ref):
+def _integrate(points, vertices, offsets, mode, value, table, tab_off, s, l_ref):
     """mode 0: raw sums (n, 10) of the closed-form uniform moments (density ``value``),
     f = d^2. mode 1: fan quadrature nodes (3, N) (rows x, y, weight), node offsets (n + 1,):
-    the fan triangle (p_i, v_a, v_a+1) is split f x f (f = ceil(longest edge / l_ref)) and
-    each piece carries the node ``table`` (its own s x s subdivision)."""
+    the fan triangle (p_i, v_a, v_a+1) gets the node table of its subdivision
+    (:func:`_subdivision`)."""
     n = points.shape[0]
     raw = np.zeros((n, 10))
     node_off = np.zeros(n + 1, dtype=np.int64)
@@ -523,7 +538,6 @@ def _integrate(points, vertices, offsets, mode, value, table, l_ref):
             raw[i, 5] = -2.0 * raw[i, 1]
             raw[i, 6] = -2.0 * raw[i, 2]
         return raw, nodes, node_off
-    m = table.shape[0]
     for i in range(n):
         o = offsets[i]
         k = offsets[i + 1] - o
@@ -533,12 +547,11 @@ def _integrate(points, vertices, offsets, mode, value, table, l_ref):
             py = points[i, 1]
             for a in range(k):
                 b = a + 1 if a + 1 < k else 0
-                f = _split(vertices[o + a, 0] - px, vertices[o + a, 1] - py,
-                           vertices[o + b, 0] - px, vertices[o + b, 1] - py, l_ref)  # fmt: skip
-                c += f * f * m
+                sub = _subdivision(vertices[o + a, 0] - px, vertices[o + a, 1] - py,
+                                   vertices[o + b, 0] - px, vertices[o + b, 1] - py, s, l_ref)  # fmt: skip
+                c += tab_off[sub + 1] - tab_off[sub]
         node_off[i + 1] = node_off[i] + c
-    nn = node_off[n]
-    nodes = np.empty((3, nn))
+    nodes = np.empty((3, node_off[n]))
     for i in range(n):
         o = offsets[i]
         k = offsets[i + 1] - o
@@ -554,48 +567,25 @@ def _integrate(points, vertices, offsets, mode, value, table, l_ref):
             x1 = vertices[o + b, 0] - px
             y1 = vertices[o + b, 1] - py
             area = 0.5 * (x0 * y1 - x1 * y0)
-            f = _split(x0, y0, x1, y1, l_ref)
-            if f == 1:
-                for r in range(m):
-                    la = table[r, 0]
-                    lb = table[r, 1]
-                    nodes[0, q] = px + la * x0 + lb * x1
-                    nodes[1, q] = py + la * y0 + lb * y1
-                    nodes[2, q] = area * table[r, 2]
-                    q += 1
-                continue
-            inv = 1.0 / f
-            wf = area * inv * inv
-            for si in range(f):
-                for sj in range(f - si):
-                    for up in range(2):
-                        if up == 1 and sj == f - si - 1:
-                            continue
-                        # piece corners (c0, c1, c2) in (la, lb) coordinates
-                        if up == 0:
-                            c0a, c0b = si * inv, sj * inv
-                            c1a, c1b = c0a + inv, c0b
-                            c2a, c2b = c0a, c0b + inv
-                        else:
-                            c0a, c0b = (si + 1) * inv, sj * inv
-                            c1a, c1b = c0a, c0b + inv
-                            c2a, c2b = c0a - inv, c0b + inv
-                        for r in range(m):
-                            la = c0a + table[r, 0] * (c1a - c0a) + table[r, 1] * (c2a - c0a)
-                            lb = c0b + table[r, 0] * (c1b - c0b) + table[r, 1] * (c2b - c0b)
-                            nodes[0, q] = px + la * x0 + lb * x1
-                            nodes[1, q] = py + la * y0 + lb * y1
-                            nodes[2, q] = wf * table[r, 2]
-                            q += 1
+            sub = _subdivision(x0, y0, x1, y1, s, l_ref)
+            for r in range(tab_off[sub], tab_off[sub + 1]):
+                la = table[r, 0]
+                lb = table[r, 1]
+                nodes[0, q] = px + la * x0 + lb * x1
+                nodes[1, q] = py + la * y0 + lb * y1
+                nodes[2, q] = area * table[r, 2]
+                q += 1
     return raw, nodes, node_off
 
 
 @njit(cache=True)
-def integrate_cells(points, vertices, offsets, mode, value, table, l_ref):
+def integrate_cells(points, vertices, offsets, mode, value, table, tab_off, s, l_ref):
     """:func:`_integrate` for given flat cells (vertices (V, 2), offsets (n + 1,)).
     Returns (nodes (3, N), node offsets (n + 1,), S, V); S and V are final in mode 0."""
     n = points.shape[0]
-    raw, nodes, node_off = _integrate(points, vertices, offsets, mode, value, table, l_ref)
+    raw, nodes, node_off = _integrate(
+        points, vertices, offsets, mode, value, table, tab_off, s, l_ref
+    )
     S = np.zeros((7, n))
     V = np.zeros((4, n, 2))
     _finish(points, raw, False, S, V)
@@ -614,7 +604,9 @@ def _assemble(
     want_nbrs,
     mode,  # 0: closed-form uniform moments; 1: quadrature nodes
     value,  # uniform density value (mode 0)
-    table,  # (m, 3) fan node table (mode 1)
+    table,  # (M, 3) fan node tables for subdivisions 0 .. 4 s, stacked (mode 1)
+    tab_off,  # (4 s + 2,) rows of the table for subdivision k: tab_off[k] .. tab_off[k + 1]
+    s,  # base subdivision
     l_ref,  # fan triangles longer than this are split further (mode 1)
 ):
     """Flatten the cells and compute what does not need the density.
@@ -700,7 +692,9 @@ def _assemble(
         else:
             V[V_MEC, i, 0] = points[i, 0]
             V[V_MEC, i, 1] = points[i, 1]
-    raw, nodes, node_off = _integrate(points, vertices, offsets, mode, value, table, l_ref)
+    raw, nodes, node_off = _integrate(
+        points, vertices, offsets, mode, value, table, tab_off, s, l_ref
+    )
     I[2, :] = node_off
     total, lower = _finish(points, raw, False, S, V)
     return vertices, I, nb_idx, nodes, S, V, cover, total, lower

@@ -339,18 +339,16 @@ def _per_env(
     p: _F, domain: ConvexPolygon, dens: Density, tt: _F, subdivisions: int | None
 ) -> BatchedPartition:
     """The slow path: the engine env by env."""
-    parts = [
-        engine.partition(
-            p[b],
-            domain,
-            dens,
-            tt[b],
-            subdivisions=subdivisions,
-            compute_mec=False,
-            compute_rates=False,
-        )  # fmt: skip
-        for b in range(p.shape[0])
-    ]
+    parts = []
+    for b in range(p.shape[0]):
+        try:
+            one = engine.partition(
+                p[b], domain, dens, tt[b], subdivisions=subdivisions, compute_mec=False,
+                compute_rates=False,
+            )  # fmt: skip
+        except ValueError as err:
+            raise ValueError(f"env {b}: {err}") from None
+        parts.append(one)
     return _from_partitions(parts, tt)
 
 

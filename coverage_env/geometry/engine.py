@@ -15,9 +15,9 @@ How a partition is computed (see also ``DESIGN.md``, "Geometry engine"):
    subdivided s x s and integrated with the symmetric 16-point degree-8 rule
    (:mod:`coverage_env.geometry.quadrature`); the density is evaluated once on all
    nodes, the reductions are compiled. s (``density.subdivisions`` by default) is the
-   subdivision of a triangle whose longest edge is at most a quarter of the diagonal of
-   Q's bounding box; a longer triangle is first split f x f, f = ceil(edge / that), so
-   the few large cells of a small team are integrated as accurately as small ones.
+   subdivision of a triangle whose longest edge is at most l = a quarter of the diagonal
+   of Q's bounding box; a longer triangle gets max(s, ceil(s * edge / l)) (at most 4 s),
+   so the few large cells of a small team are integrated as accurately as small ones.
 
 Conventions (shared with :mod:`coverage_env.geometry.reference`):
 
@@ -44,7 +44,7 @@ from numpy.typing import ArrayLike, NDArray
 from coverage_env.densities import Density, Uniform, as_density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry.performance import PerformanceLike, as_performance
-from coverage_env.geometry.quadrature import fan_node_table
+from coverage_env.geometry.quadrature import stacked_tables
 from coverage_env.geometry.reference import reference_partition
 from coverage_env.geometry.types import Partition
 
@@ -63,6 +63,7 @@ _I = NDArray[np.int64]
 
 _EMPTY_F = np.zeros(0)
 _TABLE0 = np.zeros((1, 3))
+_TAB_OFF0 = np.zeros(2, dtype=np.int64)
 REFERENCE_EDGE_FRACTION = 0.25  # see _reference_edge
 _INF = float("inf")
 
@@ -212,15 +213,15 @@ def partition(
     uniform = dens.is_uniform and alpha == 2.0
     if uniform:
         value = float(dens.value) if isinstance(dens, Uniform) else float(dens(p[:1], t)[0])
-        table = _TABLE0
+        table, tab_off, s = _TABLE0, _TAB_OFF0, 1
     else:
         value = 1.0
         s = dens.subdivisions if subdivisions is None else subdivisions
-        table = fan_node_table(s)
+        table, tab_off = stacked_tables(s)
     qv, qn, qo = _domain_arrays(domain)
     bad, verts, I, nb_idx, nodes, S, V, cover, total, lower = K.cells_and_integrals(
         p, qv, qn, qo, domain.diameter, _INF, False, bool(compute_mec), True,
-        0 if uniform else 1, value, table, _reference_edge(domain.bounds),
+        0 if uniform else 1, value, table, tab_off, int(s), _reference_edge(domain.bounds),
     )  # fmt: skip
     if bad >= 0:
         _raise_bad_point(p, domain, bad)
@@ -380,7 +381,7 @@ def sensed_cells(
     qv, qn, qo = _domain_arrays(domain)
     bad, verts, I, nb_idx, _, S, _, _, _, _ = _k().cells_and_integrals(
         p, qv, qn, qo, domain.diameter, r, adaptive, False, bool(return_neighbors),
-        0, 1.0, _TABLE0, 1.0,
+        0, 1.0, _TABLE0, _TAB_OFF0, 1, 1.0,
     )  # fmt: skip
     if bad >= 0:
         _raise_bad_point(p, domain, bad)
@@ -437,10 +438,10 @@ def cell_integrals(
     t = float(t)
     if dens.is_uniform:
         value = float(dens(g[:1], t)[0]) if g.shape[0] else 1.0
-        _, _, S, V = K.integrate_cells(g, v, o, 0, value, _TABLE0, 1.0)
+        _, _, S, V = K.integrate_cells(g, v, o, 0, value, _TABLE0, _TAB_OFF0, 1, 1.0)
     else:
         s = dens.subdivisions if subdivisions is None else subdivisions
-        table = fan_node_table(s)
+        table, tab_off = stacked_tables(s)
         if domain is not None:
             bounds = domain.bounds
         elif v.shape[0]:
@@ -449,7 +450,7 @@ def cell_integrals(
         else:
             bounds = (0.0, 0.0, 1.0, 1.0)
         l_ref = max(_reference_edge(bounds), 1e-300)
-        nodes, node_off, S, V = K.integrate_cells(g, v, o, 1, 1.0, table, l_ref)
+        nodes, node_off, S, V = K.integrate_cells(g, v, o, 1, 1.0, table, tab_off, int(s), l_ref)
         _reduce(K, g, node_off, nodes, dens, t, 2.0, True, S, V)
     return S[0], V[0], S[5], S[3], V[2]
 

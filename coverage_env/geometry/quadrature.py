@@ -19,7 +19,7 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["triangle_rule", "fan_node_table", "RULE_DEGREE", "RULE_SIZE"]
+__all__ = ["triangle_rule", "fan_node_table", "stacked_tables", "RULE_DEGREE", "RULE_SIZE"]
 
 RULE_DEGREE = 8
 RULE_SIZE = 16
@@ -84,3 +84,16 @@ def fan_node_table(s: int) -> NDArray[np.float64]:
         out[k * RULE_SIZE : (k + 1) * RULE_SIZE, 2] = w / (s * s)
     out.setflags(write=False)
     return out
+
+
+@lru_cache(maxsize=16)
+def stacked_tables(s: int) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """The node tables of subdivisions 0 .. 4 s stacked (M, 3), and offsets (4 s + 2,): the
+    table of subdivision k is rows ``offsets[k]:offsets[k + 1]`` (subdivision 0 is empty)."""
+    fan_node_table(s)  # validates s
+    s = int(s)
+    tabs = [np.zeros((0, 3))] + [fan_node_table(k) for k in range(1, 4 * s + 1)]
+    off = np.zeros(len(tabs) + 1, dtype=np.int64)
+    off[1:] = np.cumsum([t.shape[0] for t in tabs])
+    # left writable: the compiled kernels are specialised on array types, read-only included
+    return np.ascontiguousarray(np.concatenate(tabs)), off

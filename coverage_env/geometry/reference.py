@@ -160,8 +160,8 @@ def fan_integrals(
 ) -> tuple[float, _F, float, float, _F, float, _F]:
     """Fan quadrature over one cell about its generator p.
 
-    The triangle (p, v_k, v_k+1) gets the regular (f s) x (f s) subdivision, with
-    f = ceil(longest edge / l_ref) in 1..16 (the engine's rule). Returns mass, first moment
+    The triangle (p, v_k, v_k+1) gets the regular subdivision max(s, ceil(s * edge /
+    l_ref)), at most 4 s, for its longest edge (the engine's rule). Returns mass, first moment
     about p (2,), polar moment about p, cost integral of ||q - p||^alpha phi, gradient (2,)
     of eq. (2), mass rate and rate of the first moment about p (2,).
     """
@@ -171,8 +171,8 @@ def fan_integrals(
     for k in range(cell.shape[0]):
         a, b = cell[k] - p, cell[(k + 1) % cell.shape[0]] - p
         edge = max(np.linalg.norm(a), np.linalg.norm(b), np.linalg.norm(b - a))
-        f = min(max(int(np.ceil(edge / l_ref)), 1), 16)
-        table = fan_node_table(f * s)
+        sub = min(max(int(np.ceil(s * edge / l_ref)), s), 4 * s)
+        table = fan_node_table(sub)
         rs.append(table[:, :1] * a + table[:, 1:2] * b)
         ws.append(0.5 * (a[0] * b[1] - a[1] * b[0]) * table[:, 2])
     r = np.concatenate(rs)
