@@ -338,7 +338,13 @@ def build_observations(
     k = _kernels()
     p = np.ascontiguousarray(inp.positions, dtype=np.float64)
     m = p.shape[0]
-    out = np.empty((m, observation_size(cfg)), dtype=np.float32)
+    # per-config constants, cached on the (frozen) config: hashing it per step costs more
+    const = cfg.__dict__.get("_kernel_constants")
+    if const is None:
+        const = (observation_size(cfg), _layout_array(cfg), _flags(cfg, False), _flags(cfg, True))
+        object.__setattr__(cfg, "_kernel_constants", const)
+    size, layout, flags_exact, flags_sensed = const
+    out = np.empty((m, size), dtype=np.float32)
     if cfg.rotates:
         cos, sin = np.cos(inp.headings), np.sin(inp.headings)
     else:
@@ -355,12 +361,12 @@ def build_observations(
         vals = np.asarray(density(q, inp.t), dtype=np.float64)
     else:
         vals, inside = _EMPTY, _EMPTY_B
-    flags = _flags(cfg, inp.sensing_radii is not None)
+    flags = flags_exact if inp.sensing_radii is None else flags_sensed
     if cfg.include_mass_centroid and (inp.mass is None or inp.centroid is None):
         raise ValueError("include_mass_centroid needs mass and centroid inputs")
     k.fill_observations(
         out,
-        _layout_array(cfg),
+        layout,
         p,
         np.ascontiguousarray(inp.velocities, dtype=np.float64),
         cos,
