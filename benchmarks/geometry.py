@@ -15,12 +15,12 @@ import sys
 import time
 
 import numpy as np
+import shapely
 from scipy.spatial import Delaunay
 
 from coverage_env import ConvexPolygon
 from coverage_env.densities import EllipseRing, Gaussian, Uniform
 from coverage_env.geometry import partition, warmup
-from coverage_env.geometry.reference import reference_partition
 
 SIZES = (4, 16, 64, 256, 1024)
 
@@ -55,10 +55,27 @@ def scenarios():
     ]
 
 
-def timing_table(repeats: int, sizes=SIZES, reference: bool = True) -> None:
+def _shapely_cells(p: np.ndarray, dom: ConvexPolygon) -> None:
+    """Cells, areas and centroids with shapely: ordered Voronoi polygons clipped to Q."""
+    q = shapely.Polygon(dom.vertices)
+    cells = shapely.intersection(
+        np.asarray(
+            shapely.voronoi_polygons(shapely.MultiPoint(p), extend_to=q, ordered=True).geoms
+        ),
+        q,
+    )
+    shapely.area(cells)
+    shapely.centroid(cells)
+
+
+def timing_table(repeats: int, sizes=SIZES, reference_max: int = 64) -> None:
+    """Median times. ``shapely``: ordered Voronoi polygons clipped to Q with areas and
+    centroids only (no integrals of the density); ``reference``: the full shapely oracle
+    (every integral, brute-force MECs), up to ``reference_max`` agents."""
     rng = np.random.default_rng(0)
     head = (
-        f"{'density':9s} {'n':>5s} {'fast':>10s} {'reference':>10s} {'delaunay':>10s} {'nodes':>8s}"
+        f"{'density':9s} {'n':>5s} {'fast':>10s} {'shapely':>10s} {'reference':>10s} "
+        f"{'delaunay':>10s}"
     )
     print(head)
     print("-" * len(head))
@@ -66,26 +83,29 @@ def timing_table(repeats: int, sizes=SIZES, reference: bool = True) -> None:
         for n in sizes:
             p = dom.sample_uniform(rng, n)
             fast = _median_time(lambda p=p, d=dens, q=dom: partition(p, q, d), repeats)
-            if reference:
+            shp = _median_time(lambda p=p, q=dom: _shapely_cells(p, q), repeats) if n >= 2 else 0
+            if n <= reference_max:
                 ref = _median_time(
-                    lambda p=p, d=dens, q=dom: reference_partition(p, q, d, algorithm="voronoi"),
-                    max(3, repeats // 50),
+                    lambda p=p, d=dens, q=dom: partition(p, q, d, method="reference"),
+                    3,
                     budget=2.0,
                 )
                 ref_s = _fmt(ref)
             else:
                 ref_s = "-"
             dl = _median_time(lambda p=p: Delaunay(p), repeats) if n >= 3 else float("nan")
-            P = partition(p, dom, dens)
-            nodes = 0 if dens.is_uniform else int(P.offsets[-1]) * 16 * dens.subdivisions**2
-            print(f"{name:9s} {n:5d} {_fmt(fast):>10s} {ref_s:>10s} {_fmt(dl):>10s} {nodes:8d}")
+            print(
+                f"{name:9s} {n:5d} {_fmt(fast):>10s} {_fmt(shp):>10s} {ref_s:>10s} {_fmt(dl):>10s}"
+            )
 
 
 def accuracy_table(fine: int = 40) -> None:
     """Relative errors of mass, centroid (scaled by the cell's size) and cost at the
     density's default subdivision (and s = 1..8) against s = ``fine``."""
     rng = np.random.default_rng(1)
-    print(f"\naccuracy vs s={fine} (max over cells; centroid error / cell diameter)")
+    print(
+        f"\naccuracy vs s={fine} (max over cells with >= 1e-6 of the mass; centroid error / cell size)"
+    )
     head = f"{'density':9s} {'n':>4s} {'s':>3s} {'mass':>9s} {'centroid':>9s} {'cost':>9s}"
     print(head)
     print("-" * len(head))
@@ -94,7 +114,7 @@ def accuracy_table(fine: int = 40) -> None:
             p = dom.sample_uniform(rng, n)
             ref = partition(p, dom, dens, subdivisions=fine, compute_mec=False)
             size = np.array([np.ptp(c, axis=0).max() for c in ref.cells])
-            big = ref.mass > 1e-12 * ref.mass.max()
+            big = ref.mass > 1e-6 * ref.mass.sum()  # cells holding a non-negligible share
             for s in sorted({1, 2, 3, 4, 5, 6, 8, dens.subdivisions}):
                 P = partition(p, dom, dens, subdivisions=s, compute_mec=False)
                 em = np.max(np.abs(P.mass - ref.mass)[big] / ref.mass[big])
@@ -131,7 +151,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--no-compile", action="store_true")
     args = ap.parse_args(argv)
     warmup()
-    timing_table(args.repeats, reference=not args.no_reference)
+    timing_table(args.repeats, reference_max=0 if args.no_reference else 64)
     if not args.no_accuracy:
         accuracy_table()
     if not args.no_compile:

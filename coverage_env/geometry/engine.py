@@ -44,7 +44,7 @@ from numpy.typing import ArrayLike, NDArray
 from coverage_env.densities import Density, Uniform, as_density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry.performance import PerformanceLike, as_performance
-from coverage_env.geometry.quadrature import stacked_tables
+from coverage_env.geometry.quadrature import fan_node_table, stacked_tables  # noqa: F401
 from coverage_env.geometry.reference import reference_partition
 from coverage_env.geometry.types import Partition
 
@@ -107,9 +107,9 @@ def _as_points(points: ArrayLike, domain: ConvexPolygon) -> _F:
         p = domain.validate_points(points)  # raises on a bad shape
         if p.shape[0] == 0:
             raise ValueError("points must hold at least one generator, got shape (0, 2)")
-    if not p.flags.c_contiguous:
-        p = np.ascontiguousarray(p)
-    return p
+    # an own contiguous, writable copy: the Partition keeps it (callers may move their
+    # agents in place), and numba would compile a second specialisation for read-only input
+    return np.array(p, dtype=np.float64, order="C", copy=True)
 
 
 def _single_cell(
@@ -197,7 +197,7 @@ def partition(
     """
     if method == "reference":
         return reference_partition(
-            points, domain, density, t, performance=performance, subdivisions=subdivisions,
+            np.asarray(points, dtype=np.float64), domain, density, t, performance=performance, subdivisions=subdivisions,
             compute_mec=compute_mec, compute_rates=compute_rates,
         )  # fmt: skip
     if method != "fast":
@@ -490,6 +490,9 @@ def warmup() -> None:
         partition(pts, q, Gaussian((0.5, 0.5), 0.1))
         partition(pts, q, MovingTarget.circle((0.5, 0.5), 0.2), performance=("power", 3.0))
     v, o, r = sensed_cells(pts, q, 0.3, return_neighbors=True)[:3]
+    sensed_cells(pts, q, "adaptive")
+    limited_range_cell(0, pts, q, 0.3)
+    adaptive_range_cell(0, pts, q)
     cell_integrals(v, o, pts)
     cell_integrals(v, o, pts, Gaussian((0.5, 0.5), 0.1))
     minimum_enclosing_circle(pts)
