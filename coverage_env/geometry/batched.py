@@ -30,9 +30,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from coverage_env.densities import Density, as_density
+from coverage_env.densities import Density, Uniform, as_density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry import engine
+from coverage_env.geometry.quadrature import fan_node_table, stacked_tables
 from coverage_env.geometry.types import Partition
 
 __all__ = ["BatchedPartition", "batched_partition"]
@@ -58,9 +59,10 @@ def _api() -> dict[str, Any]:
 
     - ``clip``: the buffer-filling clipper ``(points, qv, qn, qo, diam, todo, radius,
       adaptive, cell_x, cell_y, cell_lab, cell_cnt, radius_used, status) -> bad``;
-    - ``assemble``: flattening and node generation (``l_ref``: whether it takes the edge
-      length above which fan triangles are split, and returns per-cell node offsets);
-    - ``reduce_by_node_offsets``: whether ``reduce_nodes`` takes per-cell node offsets.
+    - ``assemble``: flattening and node generation, returning the packed per-cell
+      outputs S (scalars) and V (vectors) and the per-cell node offsets (``l_ref``: the
+      edge length above which fan triangles are split);
+    - ``reduce_nodes``: the integrals from density values, into S and V.
 
     ``fast`` is False when one of them is not found: :func:`batched_partition` then calls
     :func:`coverage_env.geometry.partition` env by env (same results, slower)."""
@@ -72,20 +74,23 @@ def _api() -> dict[str, Any]:
             if fn is not None and len(_params(fn)) == 14 and "cand" not in _params(fn):
                 clip = fn
                 break
-        asm = getattr(K, "assemble", None) or getattr(K, "_assemble", None)
+        asm = getattr(K, "_assemble", None) or getattr(K, "assemble", None)
         red = getattr(K, "reduce_nodes", None)
-        ok = clip is not None and asm is not None and red is not None
+        packed = all(hasattr(K, c) for c in ("S_MASS", "S_COST", "S_POLAR", "V_CENTROID"))
+        ok = clip is not None and asm is not None and red is not None and packed
         _API["fast"] = ok
         _API["clip"] = clip
         _API["assemble"] = asm
-        _API["assemble_l_ref"] = ok and "l_ref" in _params(asm)
-        _API["reduce_by_node_offsets"] = ok and "m" not in _params(red)
-        _API["kernel_totals"] = hasattr(K, "cells_and_integrals")
+        known = {"points", "cell_x", "cell_y", "cell_lab", "cell_cnt", "diam", "want_mec",
+                 "want_nbrs", "mode", "value", "table", "tab_off", "s", "l_ref"}  # fmt: skip
+        _API["assemble_params"] = _params(asm) if asm is not None else []
+        if not set(_API["assemble_params"]) <= known:
+            _API["fast"] = False
     return _API
 
 
 def _small_kernels() -> Any:
-    """Two bookkeeping kernels (compiled on first use, cached on disk: they call no other
+    """Three bookkeeping kernels (compiled on first use, cached on disk: they call no other
     compiled function, so numba's cache stays valid)."""
     global _small
     if _small is None:
@@ -441,23 +446,28 @@ def _fast_partition(
             break
         cap = qv.shape[0] + n + 4  # each clip adds at most one vertex
     uniform = dens.is_uniform
+    s = 1 if uniform else int(dens.subdivisions if subdivisions is None else subdivisions)
     if uniform:
-        value = float(dens(p[0, :1], float(tt[0]))[0])
-        table = _TABLE0
+        value = float(dens.value) if isinstance(dens, Uniform) else float(dens(p[0, :1], tt[0])[0])
     else:
         value = 1.0
-        s = dens.subdivisions if subdivisions is None else subdivisions
-        table = engine.fan_node_table(s)
+    named = {"diam": domain.diameter, "want_mec": False, "want_nbrs": True,
+             "mode": 0 if uniform else 1, "value": value, "s": s,
+             "l_ref": float(engine._reference_edge(domain.bounds))
+             if hasattr(engine, "_reference_edge") else 1.0}  # fmt: skip
+    if "tab_off" in api["assemble_params"]:  # stacked tables of subdivisions 0 .. 4 s
+        if uniform:
+            named["table"], named["tab_off"] = engine._TABLE0, engine._TAB_OFF0
+        else:
+            named["table"], named["tab_off"] = stacked_tables(s)
+    else:
+        named["table"] = _TABLE0 if uniform else fan_node_table(s)
     # Envs are integrated in chunks of about NODE_BUDGET quadrature nodes, so that the
     # node arrays and the density's temporaries stay in cache.
-    per_env = table.shape[0] * cnt.sum(axis=1)  # (B,) nodes per env (mode 1)
+    per_env = 16 * s * s * cnt.sum(axis=1)  # (B,) estimated nodes per env (mode 1)
     chunks = [(0, B)] if uniform else _chunks(per_env, NODE_BUDGET)
-    l_ref = None
-    if _api()["assemble_l_ref"]:
-        l_ref = float(engine._reference_edge(domain.bounds))
     done = [
-        _assemble_chunk(K, p, cx, cy, cl, cnt, b0, b1, domain.diameter, uniform, value, table,
-                        dens, tt, l_ref)
+        _assemble_chunk(K, p, cx, cy, cl, cnt, b0, b1, uniform, named, dens, tt)
         for b0, b1 in chunks
     ]  # fmt: skip
     return done[0] if len(done) == 1 else _concat(done)
@@ -482,10 +492,11 @@ def _chunks(per_env: _I, budget: int) -> list[tuple[int, int]]:
 
 
 def _assemble_chunk(
-    K: Any, p: _F, cx: _F, cy: _F, cl: _I, cnt: _I, b0: int, b1: int, diam: float,
-    uniform: bool, value: float, table: _F, dens: Density, tt: _F, l_ref: float | None,
+    K: Any, p: _F, cx: _F, cy: _F, cl: _I, cnt: _I, b0: int, b1: int, uniform: bool,
+    named: dict[str, Any], dens: Density, tt: _F,
 ) -> BatchedPartition:  # fmt: skip
-    """Flatten and integrate the cells of envs [b0, b1) (stacked indices local to the chunk)."""
+    """Flatten and integrate the cells of envs [b0, b1) (stacked indices local to the chunk)
+    with the engine's ``_assemble`` and ``reduce_nodes`` (packed outputs S, V)."""
     B = b1 - b0
     n = p.shape[1]
     cap = cx.shape[2]
@@ -496,43 +507,34 @@ def _assemble_chunk(
         lab = lab.copy()
         stack_labels(lab, b0, n)  # neighbour labels -> stacked indices
     ps = p[b0:b1].reshape(N, 2)
-    args = [
-        ps, cx[b0:b1].reshape(N, cap), cy[b0:b1].reshape(N, cap), lab.reshape(N, cap),
-        cnt[b0:b1].reshape(N), diam, False, True, 0 if uniform else 1, value, table,
-    ]  # fmt: skip
-    if l_ref is not None:
-        args.append(l_ref)
-    out = _api()["assemble"](*args)
-    verts, offs, nb_idx, nb_off, _, _, cov, fin, nodes, weights = out[:10]
-    m = table.shape[0]
-    # node range of each cell: returned by engines that split long fan triangles
-    node_off = out[10] if len(out) > 10 else m * offs
+    args = dict(named, points=ps, cell_x=cx[b0:b1].reshape(N, cap),
+                cell_y=cy[b0:b1].reshape(N, cap), cell_lab=lab.reshape(N, cap),
+                cell_cnt=cnt[b0:b1].reshape(N))  # fmt: skip
+    api = _api()
+    out = api["assemble"](*[args[k] for k in api["assemble_params"]])
+    verts, I, nb_idx, nodes, S, V, cov, _, _ = out
+    offs, nb_off, node_off = I[0], I[1], I[2]
     t = tt[b0:b1]
     if not uniform:
-        fin = _reduce_batched(K, ps, offs, node_off, m, nodes, weights, dens, t, n)
-    mass, centroid, cost, polar, grad, _, _ = fin
+        _reduce_batched(K, ps, node_off, nodes, dens, t, n, S, V)
     # covering radius per env: the farthest cell vertex from its generator
     cover = np.array([cov]) if B == 1 else env_cover(ps, verts, offs, n)
-    if uniform and _api()["kernel_totals"]:
-        # the engine sums H_i in its compiled kernel for the closed-form case
-        cost_tot, polar_tot = env_sums(cost, n), env_sums(polar, n)
-    else:
-        cost_tot, polar_tot = cost.reshape(B, n).sum(axis=1), polar.reshape(B, n).sum(axis=1)
-    mass = mass.reshape(B, n)
-    cost = cost.reshape(B, n)
-    polar = polar.reshape(B, n)
+    cost, polar = S[K.S_COST], S[K.S_POLAR]
+    # the engine sums H_i in index order in its compiled kernel: so does env_sums
+    cost_tot, polar_tot = env_sums(cost, n), env_sums(polar, n)
+    mass = S[K.S_MASS].reshape(B, n)
     return BatchedPartition(
         points=p[b0:b1],
         t=t,
         vertices=verts,
         offsets=offs,
         mass=mass,
-        centroid=centroid.reshape(B, n, 2),
-        cost_per_agent=cost,
+        centroid=V[K.V_CENTROID].reshape(B, n, 2),
+        cost_per_agent=cost.reshape(B, n),
         cost=cost_tot,
-        polar_moment=polar,
+        polar_moment=polar.reshape(B, n),
         cost_lower_bound=polar_tot,
-        gradient=grad.reshape(B, n, 2),
+        gradient=V[K.V_GRAD].reshape(B, n, 2),
         covering_radius=cover,
         total_mass=mass.sum(axis=1),
         neighbor_index=nb_idx,
@@ -574,12 +576,11 @@ def _concat(parts: list[BatchedPartition]) -> BatchedPartition:
 
 
 def _reduce_batched(
-    K: Any, ps: _F, offs: _I, node_off: _I, m: int, nodes: _F, weights: _F, dens: Density,
-    t: _F, n: int,
-) -> Any:  # fmt: skip
+    K: Any, ps: _F, node_off: _I, nodes: _F, dens: Density, t: _F, n: int, S: _F, V: _F
+) -> None:
     """Density on all nodes of all environments (one call per distinct time when the
-    density varies in time), then the engine's reduction over all cells."""
-    q = nodes.T  # (N, 2)
+    density varies in time), then the engine's reduction over all cells into S, V."""
+    q = nodes[:2].T  # (N, 2), column-major: each coordinate column is contiguous
     if dens.is_static or np.all(t == t[0]):
         phi = np.asarray(dens(q, float(t[0])), dtype=np.float64)
     else:
@@ -593,14 +594,10 @@ def _reduce_batched(
             phi[mask] = np.asarray(dens(q[mask], float(tv)), dtype=np.float64)
     if phi.shape != (q.shape[0],):
         raise ValueError(f"density returned shape {phi.shape} for {q.shape[0]} points")
-    if _api()["reduce_by_node_offsets"]:
-        bad, fin, _ = K.reduce_nodes(ps, node_off, nodes, weights, phi, _EMPTY_F, 2.0)
-    else:
-        bad, fin, _ = K.reduce_nodes(ps, offs, m, nodes, weights, phi, _EMPTY_F, 2.0)
+    bad, _, _ = K.reduce_nodes(ps, node_off, nodes, phi, _EMPTY_F, 2.0, S, V)
     if bad < 0:
         b = -1 - bad
         raise ValueError(
             f"density returned an invalid value phi={phi[b]!r} at q = {q[b].tolist()} "
             "(densities must be finite and non-negative)"
         )
-    return fin
