@@ -5,21 +5,25 @@
 ``compute_mec=False, compute_rates=False``, f = d^2), but with a handful of compiled calls
 for the whole batch instead of B rounds of Python dispatch:
 
-1. the engine's own cell clipper (:func:`coverage_env.geometry._kernels.clip_cells`) runs
-   on every environment into one (B, n, cap) buffer, so every cell is bit-for-bit the cell
-   the single-env engine builds (one compiled call per env: a compiled loop over the envs
-   measured no faster, costs a cold compile per process, and numba's disk cache would not
-   notice edits to the clipper it calls);
+1. the engine's own cell clipper (``_kernels._clip``) runs on every environment into one
+   (B, n, cap) buffer, so every cell is bit-for-bit the cell the single-env engine builds
+   (one compiled call per env: a compiled loop over the envs measured no faster, costs a
+   cold compile per process, and numba's disk cache would not notice edits to the clipper
+   it calls);
 2. the B n cells are stacked (neighbour labels shifted to stacked indices) and flattened by
-   the engine's ``assemble`` kernel in one call, which also yields the closed-form uniform
-   moments or the fan-quadrature nodes of all cells of all environments;
-3. the density is evaluated once on the nodes of all environments (once per distinct time
-   for a time-varying density), and the engine's ``reduce_nodes`` kernel integrates all
-   cells in one call.
+   the engine's ``_assemble`` kernel in chunks of envs, which also yields the closed-form
+   uniform moments or the fan-quadrature nodes of all their cells;
+3. the density is evaluated once per chunk on the nodes of all its environments (once per
+   distinct time for a time-varying density), and the engine's ``reduce_nodes`` kernel
+   integrates all its cells in one call.
 
 Per-cell arithmetic is that of the single-env engine, so results agree to the last bit;
-only the bookkeeping is batched. ``method="reference"`` (the shapely oracle) falls back to
-one :func:`~coverage_env.geometry.partition` call per environment.
+only the bookkeeping is batched. The kernels are the engine's internals and change with
+it: they are bound by parameter name, and once per process the batched path is checked
+against the engine bit for bit on small batches; if it fails or disagrees,
+``batched_partition`` calls the engine env by env (same results, slower; ``FAST_PATH``
+tells which). One env, and ``method="reference"`` (the shapely oracle), always go through
+:func:`~coverage_env.geometry.partition`.
 """
 
 from __future__ import annotations
@@ -451,7 +455,7 @@ def _fast_partition(
         value = float(dens.value) if isinstance(dens, Uniform) else float(dens(p[0, :1], tt[0])[0])
     else:
         value = 1.0
-    named = {"diam": domain.diameter, "want_mec": False, "want_nbrs": True,
+    named: dict[str, Any] = {"diam": domain.diameter, "want_mec": False, "want_nbrs": True,
              "mode": 0 if uniform else 1, "value": value, "s": s,
              "l_ref": float(engine._reference_edge(domain.bounds))
              if hasattr(engine, "_reference_edge") else 1.0}  # fmt: skip
