@@ -274,3 +274,25 @@ def test_train_ppo__batched_bridge_refuses_agent_failures():
         train(Args(vec_env="batched", env_kwargs='{"failure_prob": 0.01}', progress=False))
     with pytest.raises(ValueError, match="--vec-env must be"):
         train(Args(vec_env="fast", progress=False))
+
+
+def test_train_ppo__mixed_team_sizes_share_one_policy(tmp_path):
+    args = Args(
+        mixed_n_agents="3,5",
+        max_cycles=10,
+        n_steps=32,
+        batch_size=64,
+        n_epochs=1,
+        total_timesteps=1024,
+        runs_dir=str(tmp_path),
+        run_name="mix",
+        progress=False,
+        tensorboard=False,
+    )
+    run_dir = train(args)
+    cfg = json.loads((run_dir / "config.json").read_text())
+    assert cfg["n_slots"] == 8 and cfg["n_agents_per_copy"] == [3, 5]
+    rows = list(csv.DictReader((run_dir / "episodes.csv").open()))
+    assert {(r["copy"], r["n_alive"]) for r in rows} == {("0", "3"), ("1", "5")}
+    with pytest.raises(ValueError, match="mixed-n-agents needs"):
+        train(Args(mixed_n_agents="3,5", vec_env="batched", progress=False))

@@ -52,6 +52,9 @@ class Args:
     """extra env keyword arguments as a JSON object, e.g. '{"include_mass_centroid": true}'"""
     n_copies: int = 4
     """env copies stepped in one VecEnv (slots = n_copies * n_agents)"""
+    mixed_n_agents: str = ""
+    """comma-separated team sizes, one env copy each (e.g. 8,16,32): trains one policy on
+    several team sizes at once through the dict bridge; overrides n_agents and n_copies"""
     vec_env: str = "auto"
     """SB3 bridge: batched (array path, coverage_env.vector), dict (per-agent PettingZoo dicts,
     supports agent failures) or auto (batched unless failures are configured)"""
@@ -126,6 +129,9 @@ def _check(args: Args) -> None:
         raise ValueError(f"--vec-env must be auto, batched or dict, got {args.vec_env!r}")
     _net_arch(args.net_arch)
     kwargs = env_kwargs_from_args(args)
+    sizes = _mixed_sizes(args.mixed_n_agents)
+    if sizes and args.vec_env == "batched":
+        raise ValueError("--mixed-n-agents needs --vec-env dict or auto (copies differ in n)")
     if args.vec_env == "batched" and _has_failures(kwargs):
         raise ValueError("--vec-env batched does not support agent failures; use dict or auto")
 
@@ -166,6 +172,18 @@ def env_kwargs_from_args(args: Any) -> dict[str, Any]:
             ) from None
     kwargs.update(extra)
     return kwargs
+
+
+def _mixed_sizes(text: str) -> list[int]:
+    if not text.strip():
+        return []
+    try:
+        sizes = [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise ValueError(f"--mixed-n-agents must be comma-separated ints, got {text!r}") from None
+    if not sizes or min(sizes) < 1:
+        raise ValueError(f"--mixed-n-agents must list positive team sizes, got {text!r}")
+    return sizes
 
 
 def _has_failures(env_kwargs: dict[str, Any]) -> bool:
@@ -289,7 +307,14 @@ def train(args: Args) -> Path:
     run_dir = Path(args.runs_dir) / run_name
     run_dir.mkdir(parents=True, exist_ok=True)
 
-    venv = make_vec_env(args.vec_env, env_kwargs, args.n_copies)
+    sizes = _mixed_sizes(args.mixed_n_agents)
+    if sizes:
+        from coverage_env.wrappers.sb3 import SharedPolicyVecEnv
+
+        env_kwargs["n_agents"] = sizes[0]
+        venv = SharedPolicyVecEnv([make_env_fn({**env_kwargs, "n_agents": k}) for k in sizes])
+    else:
+        venv = make_vec_env(args.vec_env, env_kwargs, args.n_copies)
     train_env: Any = venv
     if args.normalize_reward:
         train_env = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=args.gamma)
@@ -324,6 +349,7 @@ def train(args: Args) -> Path:
         "algorithm": "PPO",
         "vec_env": type(venv).__name__,
         "n_slots": venv.num_envs,
+        "n_agents_per_copy": sizes or [args.n_agents] * args.n_copies,
         "rollout_agent_steps": rollout,
         "command": " ".join([os.path.basename(sys.executable), "-m", "training.train_ppo"]),
         "argv": sys.argv[1:],
