@@ -90,9 +90,12 @@ def test_sb3_vector__attribute_access() -> None:
         venv.get_attr("max_cycles", indices=[8])
 
 
-def _train(seed: int) -> list[np.ndarray]:
+def _train(seed: int, dict_bridge: bool = False) -> list[np.ndarray]:
     torch.set_num_threads(1)
-    venv = make_vec_env(2, **KW)
+    if dict_bridge:
+        venv = SharedPolicyVecEnv([lambda: voronoi_coverage_v0.parallel_env(**KW)] * 2)
+    else:
+        venv = make_vec_env(2, **KW)
     model = PPO("MlpPolicy", venv, n_steps=16, batch_size=64, n_epochs=1, seed=seed, device="cpu")
     model.learn(total_timesteps=2 * 16 * venv.num_envs)  # two rollouts, two updates
     return [p.detach().numpy().copy() for p in model.policy.parameters()]
@@ -103,3 +106,6 @@ def test_sb3_vector__ppo_runs_and_same_seed_gives_same_parameters() -> None:
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
     assert not all(np.array_equal(x, y) for x, y in zip(a, c))
     assert all(np.isfinite(x).all() for x in a)
+    # the dict-based bridge sees the same transitions: PPO ends with the same parameters
+    d = _train(3, dict_bridge=True)
+    assert all(np.array_equal(x, y) for x, y in zip(a, d))
