@@ -192,6 +192,24 @@ def _clip(
     for j in range(n):
         items[fill[bucket[j]]] = j
         fill[bucket[j]] += 1
+    # coincident generators (closer than ctol): the lowest index owns the cell, the others
+    # get none and cut no other cell (their owner's bisector is theirs)
+    owner = np.ones(n, dtype=np.bool_)
+    ctol2 = ctol * ctol
+    for j in range(n):
+        bx0 = bucket[j] % gx
+        by0 = bucket[j] // gx
+        for by in range(max(0, by0 - 1), min(gy - 1, by0 + 1) + 1):
+            for bx in range(max(0, bx0 - 1), min(gx - 1, bx0 + 1) + 1):
+                b = by * gx + bx
+                for e in range(start[b], start[b + 1]):
+                    k = items[e]
+                    if (
+                        k < j
+                        and _sq(points[k, 0] - points[j, 0]) + _sq(points[k, 1] - points[j, 1])
+                        <= ctol2
+                    ):
+                        owner[j] = False
     X = np.empty((2, cap))
     Y = np.empty((2, cap))
     L = np.empty((2, cap), dtype=np.int64)
@@ -211,11 +229,13 @@ def _clip(
             L[0, a] = -1 - a
         rho = _farthest(X, Y, cur, k, px, py)
         st = OK
-        empty = False
+        empty = not owner[i]
+        if empty:
+            rho = 0.0
         bx0 = bucket[i] % gx
         by0 = bucket[i] // gx
         r = 0
-        while True:
+        while not empty:
             # gather ring r: buckets at Chebyshev distance r from (bx0, by0)
             c = 0
             for by in range(max(0, by0 - r), min(gy - 1, by0 + r) + 1):
@@ -247,10 +267,7 @@ def _clip(
                 j = ring_idx[e]
                 if j == i:
                     continue
-                if d <= ctol:  # coincident: the lowest index owns the cell
-                    if j < i:
-                        empty = True
-                        break
+                if d <= ctol or not owner[j]:  # a coincident generator adds no bisector
                     continue
                 m, cur2 = _clip_by(
                     px, py, points[j, 0], points[j, 1], d, j, X, Y, L, S, cur, k, eps

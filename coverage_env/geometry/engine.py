@@ -23,7 +23,7 @@ Conventions (shared with :mod:`coverage_env.geometry.reference`):
 
 - Coincident generators (closer than ``1e-12 * diameter(Q)``): the lowest index owns
   the cell; the others get an empty cell (no vertices) with zero mass, centroid =
-  generator, MEC = the generator with radius 0, no neighbours.
+  generator, MEC = the generator with radius 0, and are nobody's neighbour.
 - A cell of zero mass (e.g. a density that underflows there) has centroid = generator
   and zero rates; no output is ever NaN.
 - Voronoi neighbours share an edge longer than ``1e-10 * diameter(Q)``; each list is

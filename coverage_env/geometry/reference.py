@@ -15,7 +15,8 @@ Conventions shared with the fast engine (:func:`coverage_env.geometry.partition`
 
 - generators closer than ``1e-12 * diameter(Q)`` are coincident; among coincident
   generators the lowest index owns the cell, the others get an empty cell (no
-  vertices, zero mass, centroid = generator, MEC = generator with radius 0);
+  vertices, zero mass, centroid = generator, MEC = generator with radius 0) and are
+  nobody's neighbour (they cut no cell: their bisectors are their owner's);
 - a zero-mass cell has centroid = generator and zero rates;
 - Voronoi neighbours share an edge of positive length (the fast engine: longer than
   ``1e-10 * diameter(Q)``; here: boundaries within 1e-9 for longer than 1e-7 diameters).
@@ -129,8 +130,8 @@ def reference_cells(
         verts = np.array(domain.vertices)
         dist = np.linalg.norm(p - p[i], axis=1)
         for j in np.argsort(dist, kind="stable"):
-            if j == i or not tol < dist[j] <= radius:
-                continue
+            if j == i or not own[j] or not tol < dist[j] <= radius:
+                continue  # (a coincident non-owner's bisector is its owner's)
             # skip half-planes that contain the whole (convex) cell: the intersection is a no-op
             u = p[j] - p[i]
             if np.all((verts - 0.5 * (p[i] + p[j])) @ u <= 0.0):
