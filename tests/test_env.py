@@ -554,3 +554,22 @@ def test_env__zero_density_gives_zero_rewards_not_nan():
         assert all(np.isfinite(o).all() for o in obs.values())
         assert infos["agent_0"]["mass"] == 0.0
         assert env.state_space.contains(env.state())
+
+
+def test_env__velocity_and_heading_accessors_follow_the_dynamics():
+    env = voronoi_coverage_v0.parallel_env(
+        scenario="uniform", n_agents=4, dynamics="double_integrator", max_speed=1.0, dt=0.1
+    )
+    env.reset(seed=0)
+    np.testing.assert_array_equal(env.velocities, 0.0)
+    scale = env.agent_views()["agent_0"].action_scale
+    env.step({a: np.array([0.5, 0.0], dtype=np.float32) for a in env.agents})
+    # from rest: v = dt * a (unless the wall projection removed an outward component)
+    np.testing.assert_allclose(env.velocities[:, 1], 0.0, atol=1e-12)
+    assert np.all(env.velocities[:, 0] <= 0.1 * 0.5 * scale[0] + 1e-12)
+    uni = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=3, dynamics="unicycle")
+    uni.reset(seed=1)
+    h0 = uni.headings
+    uni.step({a: np.array([0.0, 1.0], dtype=np.float32) for a in uni.agents})
+    turn = uni.agent_views()["agent_0"].action_scale[1] * uni.config.dt
+    np.testing.assert_allclose(np.angle(np.exp(1j * (uni.headings - h0))), turn, atol=1e-9)

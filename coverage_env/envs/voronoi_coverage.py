@@ -479,7 +479,19 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         return np.zeros((0, 2)) if self._state is None else self._state.positions.copy()
 
     @property
+    def velocities(self) -> _F:
+        """Velocities (m, 2) of the live agents (a copy): the double integrator's state, else
+        the velocity realised over the last step (zero after reset)."""
+        return np.zeros((0, 2)) if self._state is None else self._state.velocities.copy()
+
+    @property
+    def headings(self) -> _F:
+        """Headings (m,) in radians of the live agents (a copy); zeros unless unicycle."""
+        return np.zeros(0) if self._state is None else self._state.headings.copy()
+
+    @property
     def time(self) -> float:
+        """Simulated time t = steps * dt since the last reset."""
         return self._steps * self.config.dt
 
     # ------------------------------------------------------------------ API
