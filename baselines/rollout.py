@@ -10,11 +10,9 @@ Agents are indexed by ``env.possible_agents``. An agent that fails keeps its las
 zero from then on, so no array carries NaN.
 
 What is read from the env, all public: ``reset``/``step`` and their ``infos`` (global
-``cost``, ``cost_lower_bound``, ``covering_radius``), ``agent_views()`` (velocities and
-headings), ``positions``, ``partition`` (true cells: centroids and masses), ``time``,
-``config`` (``dt`` and the dynamics' ``command``) and ``state()`` (velocities or headings
-of the final state after the episode has ended, when no views are served any more; those
-are float32, normalised by ``max_speed``).
+``cost``, ``cost_lower_bound``, ``covering_radius``), ``agent_views()`` (what the controller
+acts on), ``positions``, ``velocities``, ``headings``, ``partition`` (true cells: centroids
+and masses), ``time`` and ``config`` (``dt`` and the dynamics' ``command``).
 """
 
 from __future__ import annotations
@@ -190,19 +188,9 @@ def rollout(
             m[idx] = part.mass
         v = np.zeros((n, 2))
         h = np.zeros(n)
-        if views:
-            for a, view in views.items():
-                v[index[a]] = view.velocity
-                h[index[a]] = view.heading
-        elif idx.size and dyn_name != "single_integrator":
-            st = np.asarray(env.state(), dtype=np.float64)
-            block = st[2 * n : 4 * n].reshape(n, 2)[idx]
-            if dyn_name == "unicycle":
-                h[idx] = np.arctan2(block[:, 1], block[:, 0])
-            else:
-                v[idx] = block * dyn.max_speed
-        elif idx.size and len(pos) > 0:
-            v[idx] = (p[idx] - pos[-1][idx]) / dt  # realised velocity of the last step
+        if idx.size:
+            v[idx] = env.velocities
+            h[idx] = env.headings
         al = np.zeros(n, dtype=bool)
         al[idx] = True
         hv, hv1, r = _global(infos, names) if idx.size else (cost[-1], lb[-1], cov[-1])
