@@ -30,8 +30,12 @@ def _rng(seed: int) -> np.random.Generator:
 def _same_polygon(a: np.ndarray, b: np.ndarray, tol: float = 1e-10) -> bool:
     if a.shape[0] == 0 or b.shape[0] == 0:
         return a.shape[0] == b.shape[0]
+    # Hausdorff distance of the outlines (GEOS overlays of near-identical polygons can fail)
     pa, pb = shapely.Polygon(a), shapely.Polygon(b)
-    return pa.symmetric_difference(pb).area <= tol and abs(pa.area - pb.area) <= tol
+    return (
+        shapely.hausdorff_distance(pa.exterior, pb.exterior) <= tol
+        and abs(pa.area - pb.area) <= tol
+    )
 
 
 def _assert_close(A: Partition, B: Partition, tol: float = 1e-10) -> None:
