@@ -539,3 +539,25 @@ def test_cell_integrals__invalid_offsets_raise():
         cell_integrals(np.zeros((3, 2)), [0, 2], np.zeros((1, 2)))
     with pytest.raises(ValueError):
         cell_integrals(np.zeros((3, 2)), [0, 3], np.zeros((2, 2)))
+
+
+# ---------------------------------------------------------------- packaging
+
+
+def test_geometry__import_compiles_nothing():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, coverage_env.geometry; "
+        "assert 'numba' not in sys.modules, 'numba imported at import time'; "
+        "assert 'coverage_env.geometry._kernels' not in sys.modules"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_geometry__warmup_runs():
+    from coverage_env.geometry import warmup
+
+    warmup()
+    assert partition([[0.1, 0.1]], FIG1).mass[0] == pytest.approx(FIG1.area, rel=1e-13)
