@@ -112,11 +112,11 @@ def _sort_pairs(idx, dist, c):
 
 @njit(cache=True)
 def _gather(b, start, items, points, px, py, ring_idx, ring_d, c):
-    """Append the agents of bucket b and their distances to p; returns the new count."""
+    """Append the agents of bucket b and their squared distances to p; returns the count."""
     for e in range(start[b], start[b + 1]):
         j = items[e]
         ring_idx[c] = j
-        ring_d[c] = np.sqrt(_sq(points[j, 0] - px) + _sq(points[j, 1] - py))
+        ring_d[c] = _sq(points[j, 0] - px) + _sq(points[j, 1] - py)  # squared
         c += 1
     return c
 
@@ -253,15 +253,16 @@ def _clip(
                         )
             # keep only candidates that can cut the cell now, then sort those by distance
             lim = min(big_r, 2.0 * rho)
+            lim2 = lim * lim
             kept = 0
             for e in range(c):
-                if ring_d[e] <= lim:
+                if ring_d[e] <= lim2:
                     ring_idx[kept] = ring_idx[e]
                     ring_d[kept] = ring_d[e]
                     kept += 1
             _sort_pairs(ring_idx, ring_d, kept)
             for e in range(kept):
-                d = ring_d[e]
+                d = np.sqrt(ring_d[e])
                 if d > big_r or d > 2.0 * rho:
                     break
                 j = ring_idx[e]
