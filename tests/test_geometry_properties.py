@@ -83,7 +83,7 @@ def test_partition__properties_hold_on_random_inputs(sc):
     assert sum(areas) == pytest.approx(dom.area, rel=1e-11)
     for i, c in enumerate(P.cells):
         if c.shape[0] == 0:  # only a coincident generator of higher index
-            assert np.any(np.linalg.norm(p[:i] - p[i], axis=1) <= 1e-12 * dom.diameter)
+            assert np.any(np.linalg.norm(p[:i] - p[i], axis=1) <= 1e-9 * dom.diameter)
             assert P.mass[i] == 0 and np.all(P.centroid[i] == p[i])
             continue
         poly = shapely.Polygon(c)

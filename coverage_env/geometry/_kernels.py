@@ -159,7 +159,7 @@ def _clip(
         for e in range(kq):
             if x * qn[e, 0] + y * qn[e, 1] - qo[e] > vtol:
                 return i
-    ctol = 1e-12 * diam
+    ctol = 1e-9 * diam  # COINCIDENT_TOL of the reference
     eps = 1e-14 * diam
     # bucket grid over the bounding box of Q, about two agents per bucket
     xmin = qv[0, 0]

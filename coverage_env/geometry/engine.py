@@ -21,7 +21,7 @@ How a partition is computed (see also ``DESIGN.md``, "Geometry engine"):
 
 Conventions (shared with :mod:`coverage_env.geometry.reference`):
 
-- Coincident generators (closer than ``1e-12 * diameter(Q)``): the lowest index owns
+- Coincident generators (closer than ``1e-9 * diameter(Q)``): the lowest index owns
   the cell; the others get an empty cell (no vertices) with zero mass, centroid =
   generator, MEC = the generator with radius 0, and are nobody's neighbour.
 - A cell of zero mass (e.g. a density that underflows there) has centroid = generator

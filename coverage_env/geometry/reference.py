@@ -13,7 +13,7 @@ all pairs and triples of cell vertices.
 
 Conventions shared with the fast engine (:func:`coverage_env.geometry.partition`):
 
-- generators closer than ``1e-12 * diameter(Q)`` are coincident; among coincident
+- generators closer than ``1e-9 * diameter(Q)`` are coincident; among coincident
   generators the lowest index owns the cell, the others get an empty cell (no
   vertices, zero mass, centroid = generator, MEC = generator with radius 0) and are
   nobody's neighbour (they cut no cell: their bisectors are their owner's);
@@ -48,7 +48,8 @@ __all__ = [
 
 _F = NDArray[np.float64]
 
-COINCIDENT_TOL = 1e-12  # times diameter(Q): generators closer than this coincide
+COINCIDENT_TOL = 1e-9  # times diameter(Q): closer generators coincide (closer pairs than
+# this give cells thinner than rounding, whose neighbour relations are not resolvable)
 EDGE_TOL = 1e-10  # times diameter(Q): shorter shared boundaries do not make neighbours
 
 
