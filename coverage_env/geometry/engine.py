@@ -167,8 +167,10 @@ def partition(
     performance : "d2", ("power", alpha) or Performance
         f(d) of eq. (1): d^2 (default) or d^alpha with alpha >= 1.
     subdivisions : int, optional
-        s of the s x s subdivision of each quadrature triangle; default
-        ``density.subdivisions``. Unused for a uniform density with f = d^2 (closed form).
+        s of the s x s subdivision of each quadrature triangle (raised for triangles longer
+        than a quarter of the diagonal of Q's bounding box, see the module docstring);
+        default ``density.subdivisions``. Unused for a uniform density with f = d^2
+        (closed form).
     method : "fast" or "reference"
         The compiled engine or the slow shapely oracle (same result to ~1e-10).
     compute_mec : bool
@@ -180,7 +182,8 @@ def partition(
     -------
     Partition
         Everything in agent order; see :class:`Partition`. The conventions for
-        coincident generators and zero-mass cells are in this module's docstring.
+        coincident generators and zero-mass cells are in this module's docstring. The
+        per-agent arrays are views into two packed arrays owned by the partition.
 
     Raises
     ------
