@@ -561,3 +561,11 @@ def test_geometry__warmup_runs():
 
     warmup()
     assert partition([[0.1, 0.1]], FIG1).mass[0] == pytest.approx(FIG1.area, rel=1e-13)
+
+
+def test_geometry__benchmark_script_runs(capsys):
+    from benchmarks.geometry import timing_table
+
+    timing_table(repeats=1, sizes=(4,), reference_max=4)
+    out = capsys.readouterr().out
+    assert out.count("\n") >= 5 and "ring" in out
