@@ -64,6 +64,7 @@ _I = NDArray[np.int64]
 _EMPTY_F = np.zeros(0)
 _TABLE0 = np.zeros((1, 3))
 _TAB_OFF0 = np.zeros(2, dtype=np.int64)
+_UNIFORM = Uniform()  # density=None
 REFERENCE_EDGE_FRACTION = 0.25  # see _reference_edge
 _INF = float("inf")
 
@@ -205,7 +206,10 @@ def partition(
         )  # fmt: skip
     if method != "fast":
         raise ValueError(f"method must be 'fast' or 'reference', got {method!r}")
-    dens = density if isinstance(density, Density) else as_density(density)
+    if isinstance(density, Density):
+        dens = density
+    else:
+        dens = _UNIFORM if density is None else as_density(density)
     perf = performance if performance == "d2" else as_performance(performance)
     alpha = 2.0 if perf == "d2" else perf.alpha  # type: ignore[union-attr]
     t = float(t)
