@@ -132,10 +132,6 @@ def env_rows(tab: Table, quick: bool) -> None:
 
 
 def batched_rows(tab: Table, quick: bool) -> None:
-    from coverage_env.geometry import batched
-
-    batched._fast_path_ok()
-    path = "" if batched.FAST_PATH else " (engine env by env: batched path unavailable)"
     want = {"gaussian": (64,) if quick else (16, 64, 256), "uniform": () if quick else (64, 256),
             "ring": () if quick else (16,)}  # fmt: skip
     for name, kw in cases():
@@ -143,7 +139,7 @@ def batched_rows(tab: Table, quick: bool) -> None:
             reps, span = (3, 0.1) if quick else (5, 0.4)
             m = measure_batched(kw, B, repeats=reps, min_time=span, sb3=False)
             rate, floor = m["agents"] / m["step"], m["agents"] / m["floor"]
-            tab.add("batched env", f"B={B} n=16 {name}{path}", f"{rate:.3g} agent-steps/s",
+            tab.add("batched env", f"B={B} n=16 {name}", f"{rate:.3g} agent-steps/s",
                     f"geometry {floor:.3g} agent-steps/s", f"{rate / floor:.0%} of floor")  # fmt: skip
 
 

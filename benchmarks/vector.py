@@ -183,13 +183,9 @@ def table(batches=BATCHES, repeats: int = 5, min_time: float = 0.2) -> list[dict
         f"{'density':9s} {'B':>4s} {'agent-steps/s':>14s} {'us/agent':>9s} "
         f"{'geometry floor':>15s} {'of floor':>9s} {'SB3 VecEnv':>12s} {'parallel env':>13s}"
     )
-    from coverage_env.geometry import batched
-
-    batched._fast_path_ok()
-    path = "compiled batch" if batched.FAST_PATH else "engine env by env (fallback)"
     print(
         f"VectorCoverageEnv, n = {N_AGENTS}, random actions: agent-steps per CPU second "
-        f"({load_note()}; batched geometry path: {path})"
+        f"({load_note()})"
     )
     print(head)
     print("-" * len(head))

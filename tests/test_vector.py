@@ -372,14 +372,3 @@ def test_vector__initial_positions_option_checked() -> None:
     bad = np.array([[[0.1, 0.1], [0.5, 0.5], [0.9, 0.9]], [[0.1, 0.1], [0.5, 0.5], [2.0, 0.5]]])
     with pytest.raises(ValueError, match="env 1"):
         venv.reset(options={"initial_positions": bad})
-
-
-def test_batched_partition__compiled_batch_path_is_active() -> None:
-    # The batched path binds the engine's internal kernels; when they change it falls back
-    # to the engine env by env (still exact, slower). This test flags that fallback.
-    from coverage_env.geometry import batched
-
-    assert batched._fast_path_ok(), (
-        "batched_partition fell back to the engine env by env: the engine's kernels changed; "
-        f"adapt coverage_env/geometry/batched.py (bound kernels: {batched._api()})"
-    )

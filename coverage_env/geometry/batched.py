@@ -18,12 +18,11 @@ for the whole batch instead of B rounds of Python dispatch:
    integrates all its cells in one call.
 
 Per-cell arithmetic is that of the single-env engine, so results agree to the last bit;
-only the bookkeeping is batched. The kernels are the engine's internals and change with
-it: they are bound by parameter name, and once per process the batched path is checked
-against the engine bit for bit on small batches; if it fails or disagrees,
-``batched_partition`` calls the engine env by env (same results, slower; ``FAST_PATH``
-tells which). One env, and ``method="reference"`` (the shapely oracle), always go through
-:func:`~coverage_env.geometry.partition`.
+only the bookkeeping is batched. The kernels are the engine's own (private to this
+package, versioned with it); ``tests/test_vector.py`` checks the batched result against
+:func:`~coverage_env.geometry.partition` env by env, bit for bit. One env, and
+``method="reference"`` (the shapely oracle), go through
+:func:`~coverage_env.geometry.partition` directly.
 """
 
 from __future__ import annotations
@@ -37,60 +36,16 @@ from numpy.typing import NDArray
 from coverage_env.densities import Density, Uniform, as_density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry import engine
-from coverage_env.geometry.quadrature import fan_node_table, stacked_tables
+from coverage_env.geometry.quadrature import stacked_tables
 from coverage_env.geometry.types import Partition
 
 __all__ = ["BatchedPartition", "batched_partition"]
 
 _F = NDArray[np.float64]
 _I = NDArray[np.int64]
-_TABLE0 = np.zeros((1, 3))
 _EMPTY_F = np.zeros(0)
 
 _small: Any = None
-_API: dict[str, Any] = {}
-
-
-def _params(fn: Any) -> list[str]:
-    import inspect
-
-    return list(inspect.signature(getattr(fn, "py_func", fn)).parameters)
-
-
-def _api() -> dict[str, Any]:
-    """The engine's kernels this module calls, found by name and signature (the engine
-    evolves; this module follows it):
-
-    - ``clip``: the buffer-filling clipper ``(points, qv, qn, qo, diam, todo, radius,
-      adaptive, cell_x, cell_y, cell_lab, cell_cnt, radius_used, status) -> bad``;
-    - ``assemble``: flattening and node generation, returning the packed per-cell
-      outputs S (scalars) and V (vectors) and the per-cell node offsets (``l_ref``: the
-      edge length above which fan triangles are split);
-    - ``reduce_nodes``: the integrals from density values, into S and V.
-
-    ``fast`` is False when one of them is not found: :func:`batched_partition` then calls
-    :func:`coverage_env.geometry.partition` env by env (same results, slower)."""
-    if not _API:
-        K = engine._k()
-        clip = None
-        for name in ("_clip", "clip_cells"):
-            fn = getattr(K, name, None)
-            if fn is not None and len(_params(fn)) == 14 and "cand" not in _params(fn):
-                clip = fn
-                break
-        asm = getattr(K, "_assemble", None) or getattr(K, "assemble", None)
-        red = getattr(K, "reduce_nodes", None)
-        packed = all(hasattr(K, c) for c in ("S_MASS", "S_COST", "S_POLAR", "V_CENTROID"))
-        ok = clip is not None and asm is not None and red is not None and packed
-        _API["fast"] = ok
-        _API["clip"] = clip
-        _API["assemble"] = asm
-        known = {"points", "cell_x", "cell_y", "cell_lab", "cell_cnt", "diam", "want_mec",
-                 "want_nbrs", "mode", "value", "table", "tab_off", "s", "l_ref"}  # fmt: skip
-        _API["assemble_params"] = _params(asm) if asm is not None else []
-        if not set(_API["assemble_params"]) <= known:
-            _API["fast"] = False
-    return _API
 
 
 def _small_kernels() -> Any:
@@ -339,77 +294,7 @@ def batched_partition(
             compute_rates=False,
         )  # fmt: skip
         return _wrap_one(one, tt)
-    if _fast_path_ok():
-        return _fast_partition(p, domain, dens, tt, subdivisions)
-    return _per_env(p, domain, dens, tt, subdivisions)  # pragma: no cover
-
-
-def _per_env(
-    p: _F, domain: ConvexPolygon, dens: Density, tt: _F, subdivisions: int | None
-) -> BatchedPartition:
-    """The slow path: the engine env by env."""
-    parts = []
-    for b in range(p.shape[0]):
-        try:
-            one = engine.partition(
-                p[b], domain, dens, tt[b], subdivisions=subdivisions, compute_mec=False,
-                compute_rates=False,
-            )  # fmt: skip
-        except ValueError as err:
-            raise ValueError(f"env {b}: {err}") from None
-        parts.append(one)
-    return _from_partitions(parts, tt)
-
-
-_FAST: dict[str, Any] = {}
-
-
-def _fast_path_ok() -> bool:
-    """Whether the batched path runs with this engine and reproduces it exactly.
-
-    Checked once per process on small batches (uniform and Gaussian densities, with a
-    quadrilateral and a triangle): :func:`_fast_partition` against :func:`_per_env`, bit
-    for bit. The engine's kernels are internal and may change; if the batched path fails
-    or disagrees, :func:`batched_partition` uses the engine env by env (same results,
-    slower). :data:`FAST_PATH` records the outcome (None until checked)."""
-    global FAST_PATH
-    if "ok" not in _FAST:
-        from coverage_env.densities import Gaussian, Uniform
-
-        ok = _api()["fast"]
-        rng = np.random.default_rng(12345)
-        cases = [
-            (ConvexPolygon.unit_square(), Uniform(), 9),
-            (ConvexPolygon([[0.0, 0.0], [1.0, 0.1], [0.3, 0.9]]), Gaussian((0.4, 0.3), 0.05), 6),
-        ]
-        for radius_kind in ("array", "scalar"):
-            _FAST["radius"] = radius_kind
-            ok = _api()["fast"]
-            for q, d, n in cases:
-                if not ok:
-                    break
-                pts = np.stack([q.sample_uniform(rng, n) for _ in range(3)])
-                t = np.array([0.0, 0.5, 1.0])
-                try:
-                    got = _fast_partition(pts, q, d, t, None)
-                except Exception:  # noqa: BLE001 - any failure means: do not use it
-                    ok = False
-                    break
-                ref = _per_env(pts, q, d, t, None)
-                ok = all(
-                    np.array_equal(getattr(got, k), getattr(ref, k))
-                    for k in ("vertices", "offsets", "mass", "centroid", "cost_per_agent",
-                              "cost", "cost_lower_bound", "covering_radius", "neighbor_index",
-                              "neighbor_offsets", "total_mass")
-                )  # fmt: skip
-            if ok:
-                break
-        _FAST["ok"] = ok
-        FAST_PATH = ok
-    return bool(_FAST["ok"])
-
-
-FAST_PATH: bool | None = None
+    return _fast_partition(p, domain, dens, tt, subdivisions)
 
 
 def _fast_partition(
@@ -417,12 +302,10 @@ def _fast_partition(
 ) -> BatchedPartition:
     """The batched path (see the module docstring); p (B, n, 2) C-contiguous, tt (B,)."""
     B, n, _ = p.shape
-    api = _api()
     K = engine._k()
-    clip = api["clip"]
     qv, qn, qo = engine._domain_arrays(domain)
     todo = np.arange(n, dtype=np.int64)
-    radius: Any = np.full(n, np.inf) if _FAST.get("radius") == "array" else np.inf
+    radius = np.inf  # exact Voronoi cells
     cap = qv.shape[0] + 24
     while True:
         cx = np.empty((B, n, cap))
@@ -433,7 +316,7 @@ def _fast_partition(
         status = np.zeros((B, n), dtype=np.int64)
         bad_env = bad = -1
         for b in range(B):  # the engine's own clipper, env by env
-            bad = clip(
+            bad = K._clip(
                 p[b], qv, qn, qo, domain.diameter, todo, radius, False,
                 cx[b], cy[b], cl[b], cnt[b], used[b], status[b],
             )  # fmt: skip
@@ -455,17 +338,13 @@ def _fast_partition(
         value = float(dens.value) if isinstance(dens, Uniform) else float(dens(p[0, :1], tt[0])[0])
     else:
         value = 1.0
-    named: dict[str, Any] = {"diam": domain.diameter, "want_mec": False, "want_nbrs": True,
-             "mode": 0 if uniform else 1, "value": value, "s": s,
-             "l_ref": float(engine._reference_edge(domain.bounds))
-             if hasattr(engine, "_reference_edge") else 1.0}  # fmt: skip
-    if "tab_off" in api["assemble_params"]:  # stacked tables of subdivisions 0 .. 4 s
-        if uniform:
-            named["table"], named["tab_off"] = engine._TABLE0, engine._TAB_OFF0
-        else:
-            named["table"], named["tab_off"] = stacked_tables(s)
-    else:
-        named["table"] = _TABLE0 if uniform else fan_node_table(s)
+    l_ref = float(engine._reference_edge(domain.bounds))
+    if uniform:
+        table, tab_off = engine._TABLE0, engine._TAB_OFF0
+    else:  # stacked tables of subdivisions 0 .. 4 s
+        table, tab_off = stacked_tables(s)
+    # the engine's _assemble arguments after the cell buffers
+    named = (domain.diameter, False, True, 0 if uniform else 1, value, table, tab_off, s, l_ref)
     # Envs are integrated in chunks of about NODE_BUDGET quadrature nodes, so that the
     # node arrays and the density's temporaries stay in cache.
     per_env = 16 * s * s * cnt.sum(axis=1)  # (B,) estimated nodes per env (mode 1)
@@ -497,7 +376,7 @@ def _chunks(per_env: _I, budget: int) -> list[tuple[int, int]]:
 
 def _assemble_chunk(
     K: Any, p: _F, cx: _F, cy: _F, cl: _I, cnt: _I, b0: int, b1: int, uniform: bool,
-    named: dict[str, Any], dens: Density, tt: _F,
+    named: tuple[Any, ...], dens: Density, tt: _F,
 ) -> BatchedPartition:  # fmt: skip
     """Flatten and integrate the cells of envs [b0, b1) (stacked indices local to the chunk)
     with the engine's ``_assemble`` and ``reduce_nodes`` (packed outputs S, V)."""
@@ -511,11 +390,10 @@ def _assemble_chunk(
         lab = lab.copy()
         stack_labels(lab, b0, n)  # neighbour labels -> stacked indices
     ps = p[b0:b1].reshape(N, 2)
-    args = dict(named, points=ps, cell_x=cx[b0:b1].reshape(N, cap),
-                cell_y=cy[b0:b1].reshape(N, cap), cell_lab=lab.reshape(N, cap),
-                cell_cnt=cnt[b0:b1].reshape(N))  # fmt: skip
-    api = _api()
-    out = api["assemble"](*[args[k] for k in api["assemble_params"]])
+    out = K._assemble(
+        ps, cx[b0:b1].reshape(N, cap), cy[b0:b1].reshape(N, cap), lab.reshape(N, cap),
+        cnt[b0:b1].reshape(N), *named,
+    )  # fmt: skip
     verts, I, nb_idx, nodes, S, V, cov, _, _ = out
     offs, nb_off, node_off = I[0], I[1], I[2]
     t = tt[b0:b1]
