@@ -143,6 +143,8 @@ class SharedPolicyVecEnv(VecEnv):
                 self.slot_agents.append((c, agent))
             self._copy_slots.append(slots)
         num_envs = len(self.slot_agents)
+        self._act_shape: tuple[int, ...] = tuple(act_space.shape or ())
+        self._act_dtype = act_space.dtype
         self._slot_copy = np.array([c for c, _ in self.slot_agents], dtype=np.int64)  # (S,)
         self._obs = np.zeros((num_envs, *obs_space.shape), dtype=obs_space.dtype)  # (S, d)
         self._alive = np.zeros(num_envs, dtype=bool)  # (S,)
@@ -213,7 +215,7 @@ class SharedPolicyVecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         actions = np.asarray(actions)
-        expected = (self.num_envs, *self.action_space.shape)
+        expected = (self.num_envs, *self._act_shape)
         if actions.shape != expected:
             if actions.size == int(np.prod(expected)):
                 actions = actions.reshape(expected)
@@ -226,11 +228,11 @@ class SharedPolicyVecEnv(VecEnv):
             raise RuntimeError("step_wait called without step_async")
         actions = self._actions
         self._actions = None
-        dtype = self.action_space.dtype
+        dtype = self._act_dtype
         rewards = np.zeros(self.num_envs, dtype=np.float32)  # (S,)
         dones = np.zeros(self.num_envs, dtype=bool)  # (S,)
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        zero_obs = np.zeros(self.observation_space.shape, dtype=self.observation_space.dtype)
+        zero_obs = np.zeros_like(self._obs[0])  # (d,)
         for c, env in enumerate(self.envs):
             slots = self._copy_slots[c]
             live = set(env.agents)
