@@ -6,7 +6,7 @@ export NUMBA_CACHE_DIR ?= $(CURDIR)/.numba_cache
 export SDL_VIDEODRIVER ?= dummy
 export MPLBACKEND ?= Agg
 
-.PHONY: setup demo test test-all lint format type bench figures clean
+.PHONY: setup demo test test-all test-rllib lint format type bench figures clean
 
 $(VENV)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +27,17 @@ test: setup lint type
 test-all: setup
 	$(PY) -m pytest -q -m "slow or not slow"
 
+## The Ray RLlib path in its own venv (ray[rllib] pins gymnasium 1.2.2): one training iteration
+RLLIB_VENV ?= .venv-rllib
+$(RLLIB_VENV)/.installed: pyproject.toml constraints.txt
+	$(PYTHON) -m venv $(RLLIB_VENV)
+	$(RLLIB_VENV)/bin/python -m pip install --quiet --upgrade pip
+	$(RLLIB_VENV)/bin/python -m pip install --quiet -c constraints.txt -c constraints-rllib.txt -e '.[rllib]'
+	touch $@
+
+test-rllib: $(RLLIB_VENV)/.installed
+	RAY_AUTH_MODE=disabled $(RLLIB_VENV)/bin/python -m pytest -q -p no:cacheprovider -m rllib tests/test_rllib.py
+
 lint: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
@@ -45,4 +56,4 @@ figures: setup
 	$(PY) -m baselines.figures
 
 clean:
-	rm -rf $(VENV) .numba_cache .pytest_cache .mypy_cache
+	rm -rf $(VENV) $(RLLIB_VENV) .numba_cache .pytest_cache .mypy_cache
