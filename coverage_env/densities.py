@@ -130,10 +130,24 @@ class Gaussian(Density):
         self._prec = np.linalg.inv(self.cov)
 
     def __call__(self, q: ArrayLike, t: float = 0.0) -> _F:
-        d = _points(q) - self.mean
+        # in place on two temporaries: this runs on every quadrature node of every step
+        q = _points(q)
+        x = q[:, 0] - self.mean[0]
+        y = q[:, 1] - self.mean[1]
         p = self._prec
-        e = p[0, 0] * d[:, 0] ** 2 + 2 * p[0, 1] * d[:, 0] * d[:, 1] + p[1, 1] * d[:, 1] ** 2
-        return self.amplitude * np.exp(-0.5 * e)
+        if p[0, 1] != 0.0:
+            x, y = x * x * p[0, 0] + 2.0 * p[0, 1] * x * y, y * y
+        else:
+            x *= x
+            x *= p[0, 0]
+            y *= y
+        y *= p[1, 1]
+        x += y
+        x *= -0.5
+        np.exp(x, out=x)
+        if self.amplitude != 1.0:
+            x *= self.amplitude
+        return x
 
 
 class GaussianMixture(Density):
