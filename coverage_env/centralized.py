@@ -67,8 +67,7 @@ class CoverageCentralizedEnv(gymnasium.Env, EzPickle):
         render_mode: str | None = None,
         render_size: int = 512,
     ) -> None:
-        EzPickle.__init__(
-            self,
+        kwargs: dict[str, Any] = dict(
             scenario=scenario,
             n_agents=n_agents,
             domain=domain,
@@ -88,30 +87,11 @@ class CoverageCentralizedEnv(gymnasium.Env, EzPickle):
             render_mode=render_mode,
             render_size=render_size,
         )
+        EzPickle.__init__(self, **kwargs)
         if reward not in ("team", "improvement"):
             raise ValueError(f"reward must be 'team' or 'improvement', got {reward!r}")
-        self.team = VoronoiCoverageEnv(
-            scenario=scenario,
-            n_agents=n_agents,
-            domain=domain,
-            density=density,
-            max_cycles=max_cycles,
-            dt=dt,
-            max_speed=max_speed,
-            dynamics=dynamics,
-            max_accel=max_accel,
-            max_turn_rate=max_turn_rate,
-            initial_positions=initial_positions,
-            cluster_corner=cluster_corner,
-            reward=reward,
-            terminate_on_convergence=terminate_on_convergence,
-            subdivisions=subdivisions,
-            geometry_method=geometry_method,
-            render_mode=render_mode,
-            render_size=render_size,
-            patch_size=0,
-            max_neighbors=0,
-        )
+        # the team env without the local-only observation parts (the state is global)
+        self.team = VoronoiCoverageEnv(**kwargs, patch_size=0, max_neighbors=0)
         self.render_mode = render_mode
         self.n_agents = len(self.team.possible_agents)
         self.observation_space = self.team.state_space
