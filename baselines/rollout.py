@@ -174,7 +174,7 @@ def rollout(
     rews: list[_F] = []
     last_pos = np.zeros((n, 2))
 
-    def record(names: list[str], views: dict | None) -> None:
+    def record(names: list[str]) -> None:
         idx = np.array([index[a] for a in names], dtype=np.intp)
         p = np.array(last_pos)
         if idx.size:
@@ -206,7 +206,7 @@ def rollout(
         alive.append(al)
 
     views = env.agent_views() if live else {}
-    record(live, views)
+    record(live)
     steps = 0
     while live and (max_steps is None or steps < max_steps):
         actions = controller.act(views)
@@ -225,7 +225,7 @@ def rollout(
         rews.append(r_arr)
         survivors = [a for a in live if not infos.get(a, {}).get("failed", False)]
         views = env.agent_views() if env.agents else None
-        record(survivors, views)
+        record(survivors)
         live = list(env.agents)
         if not survivors:
             break
