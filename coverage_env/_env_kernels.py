@@ -16,47 +16,59 @@ import numpy as np
 from numba import njit
 
 
+@njit(cache=True, inline="always")
+def _outside(x, y, normals, offsets):
+    """Whether (x, y) lies strictly outside the convex polygon."""
+    for e in range(normals.shape[0]):
+        if normals[e, 0] * x + normals[e, 1] * y - offsets[e] > 0.0:
+            return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def _nearest_on_boundary(x, y, verts):
+    """Nearest point of the boundary of the polygon (CCW ``verts`` (k, 2)) to (x, y)."""
+    k = verts.shape[0]
+    best = np.inf
+    bx = x
+    by = y
+    for e in range(k):
+        ax = verts[e, 0]
+        ay = verts[e, 1]
+        f = e + 1 if e + 1 < k else 0
+        ex = verts[f, 0] - ax
+        ey = verts[f, 1] - ay
+        t = ((x - ax) * ex + (y - ay) * ey) / (ex * ex + ey * ey)
+        if t < 0.0:
+            t = 0.0
+        elif t > 1.0:
+            t = 1.0
+        qx = ax + t * ex
+        qy = ay + t * ey
+        d = (qx - x) * (qx - x) + (qy - y) * (qy - y)
+        if d < best:
+            best = d
+            bx = qx
+            by = qy
+    return bx, by
+
+
 @njit(cache=True)
 def project_points(pts, normals, offsets, verts, moved):
     """Project the rows of ``pts`` (N, 2) onto the convex polygon (CCW ``verts`` (k, 2),
     outward ``normals`` (k, 2), ``offsets`` (k,)) in place; ``moved`` (N,) bool is set for
     rows outside the polygon. Returns the number of moved rows."""
     n = pts.shape[0]
-    k = verts.shape[0]
     count = 0
     for i in range(n):
         x = pts[i, 0]
         y = pts[i, 1]
-        out = False
-        for e in range(k):
-            if normals[e, 0] * x + normals[e, 1] * y - offsets[e] > 0.0:
-                out = True
-                break
+        out = _outside(x, y, normals, offsets)
         moved[i] = out
         if not out:
             continue
         count += 1
-        best = np.inf
-        bx = x
-        by = y
-        for e in range(k):
-            ax = verts[e, 0]
-            ay = verts[e, 1]
-            f = e + 1 if e + 1 < k else 0
-            ex = verts[f, 0] - ax
-            ey = verts[f, 1] - ay
-            t = ((x - ax) * ex + (y - ay) * ey) / (ex * ex + ey * ey)
-            if t < 0.0:
-                t = 0.0
-            elif t > 1.0:
-                t = 1.0
-            qx = ax + t * ex
-            qy = ay + t * ey
-            d = (qx - x) * (qx - x) + (qy - y) * (qy - y)
-            if d < best:
-                best = d
-                bx = qx
-                by = qy
+        bx, by = _nearest_on_boundary(x, y, verts)
         pts[i, 0] = bx
         pts[i, 1] = by
     return count
@@ -249,7 +261,6 @@ def advance_points(
     (realised velocity; the velocity state with the outward part zeroed at the wall for the
     double integrator) and ``out_h`` (N,). Returns the number of projected rows."""
     n = p.shape[0]
-    k = verts.shape[0]
     moved = 0
     for i in range(n):
         ax = a[i, 0]
@@ -282,34 +293,9 @@ def advance_points(
         x = p[i, 0] + dt * vx
         y = p[i, 1] + dt * vy
         out_h[i] = hh
-        out = False
-        for e in range(k):
-            if normals[e, 0] * x + normals[e, 1] * y - offsets[e] > 0.0:
-                out = True
-                break
-        if out:
+        if _outside(x, y, normals, offsets):
             moved += 1
-            best = np.inf
-            bx = x
-            by = y
-            for e in range(k):
-                qx0 = verts[e, 0]
-                qy0 = verts[e, 1]
-                f = e + 1 if e + 1 < k else 0
-                ex = verts[f, 0] - qx0
-                ey = verts[f, 1] - qy0
-                t = ((x - qx0) * ex + (y - qy0) * ey) / (ex * ex + ey * ey)
-                if t < 0.0:
-                    t = 0.0
-                elif t > 1.0:
-                    t = 1.0
-                qx = qx0 + t * ex
-                qy = qy0 + t * ey
-                d = (qx - x) * (qx - x) + (qy - y) * (qy - y)
-                if d < best:
-                    best = d
-                    bx = qx
-                    by = qy
+            bx, by = _nearest_on_boundary(x, y, verts)
             if kind == 1:
                 nx = x - bx
                 ny = y - by
