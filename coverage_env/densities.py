@@ -15,6 +15,12 @@ Flags:
   typical size (1 for smooth densities; more for sharp ones such as the
   paper's rings with k = 500). The geometry engine uses it unless told
   otherwise.
+- ``compiled_form(t)``: the built-in analytic densities (Gaussian and mixtures,
+  the paper's phi_1, phi_2, phi_3 and the moving target) also describe
+  themselves as parameters of a few closed forms that the compiled geometry
+  kernels evaluate on the quadrature nodes directly (no node arrays, no numpy
+  call per step). Other densities return None and are called as above; the
+  two paths agree to rounding (about 1e-15 relative).
 
 The paper's formation densities of Section 5 are :class:`Line` (phi_1),
 :class:`EllipseRing` (phi_2) and :class:`EllipseDisk` (phi_3); the target
@@ -39,6 +45,9 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "Density",
+    "KIND_GAUSSIANS",
+    "KIND_RING",
+    "KIND_DISK",
     "Uniform",
     "Gaussian",
     "GaussianMixture",
@@ -53,6 +62,14 @@ __all__ = [
 ]
 
 _F = NDArray[np.float64]
+
+# Closed forms of :meth:`Density.compiled_form`; each row of the parameter array is one term.
+KIND_GAUSSIANS = 1  # rows (mx, my, p00, p01, p11, amp, vx, vy): sum of
+# amp * exp(-(d' P d) / 2), d = q - m, P = [[p00, p01], [p01, p11]] positive semi-definite;
+# (vx, vy) = dm/dt, so that d(phi)/dt = sum of amp * exp(...) * (P d) . v
+KIND_RING = 2  # one row (k, a, b, xc, yc, r2, 0, 0): exp(-k e^2), e = a dx^2 + b dy^2 - r2
+KIND_DISK = 3  # one row as KIND_RING: exp(-k SR_k(e))
+FORM_WIDTH = 8
 
 
 def _points(q: ArrayLike) -> _F:
@@ -79,6 +96,23 @@ class Density:
     def time_derivative(self, q: ArrayLike, t: float = 0.0) -> _F:
         """d(phi)/dt at the points q (m, 2); zero for static densities."""
         return np.zeros(_points(q).shape[0])
+
+    def compiled_form(self, t: float = 0.0) -> tuple[int, _F] | None:
+        """phi(., t) as one of the closed forms the compiled kernels evaluate, or None.
+
+        Returns
+        -------
+        (kind, params) with kind one of ``KIND_GAUSSIANS``, ``KIND_RING``, ``KIND_DISK``
+        and params a (m, 8) float64 array (see those constants), or None when the density
+        has no such form (then the engine calls it on arrays of nodes). A subclass that
+        overrides ``__call__`` of a built-in density gets None, so its own values are used.
+        """
+        return None
+
+    def _overrides(self, cls: type) -> bool:
+        """True when ``type(self)`` redefines the values of the built-in ``cls``."""
+        t = type(self)
+        return t.__call__ is not cls.__call__ or t.time_derivative is not cls.time_derivative
 
     def __repr__(self) -> str:
         fields = ", ".join(f"{k}={v!r}" for k, v in vars(self).items() if not k.startswith("_"))
@@ -149,6 +183,16 @@ class Gaussian(Density):
             x *= self.amplitude
         return x
 
+    def _row(self) -> list[float]:
+        p = self._prec
+        m = self.mean
+        return [m[0], m[1], p[0, 0], p[0, 1], p[1, 1], self.amplitude, 0.0, 0.0]
+
+    def compiled_form(self, t: float = 0.0) -> tuple[int, _F] | None:
+        if self._overrides(Gaussian):
+            return None
+        return KIND_GAUSSIANS, np.array([self._row()])
+
 
 class GaussianMixture(Density):
     """Sum of unnormalised Gaussians: sum_j weights[j] * exp(-(q - m_j)' S_j^{-1} (q - m_j) / 2)."""
@@ -176,6 +220,11 @@ class GaussianMixture(Density):
             out = out + g(q)
         return out
 
+    def compiled_form(self, t: float = 0.0) -> tuple[int, _F] | None:
+        if self._overrides(GaussianMixture):
+            return None
+        return KIND_GAUSSIANS, np.array([g._row() for g in self.components])
+
 
 class Line(Density):
     """The paper's phi_1(q) = exp(-k (a x + b y + c)^2): agents gather along the line
@@ -191,6 +240,16 @@ class Line(Density):
         q = _points(q)
         s = self.a * q[:, 0] + self.b * q[:, 1] + self.c
         return np.exp(-self.k * s * s)
+
+    def compiled_form(self, t: float = 0.0) -> tuple[int, _F] | None:
+        if self._overrides(Line):
+            return None
+        # exp(-k s^2) is a Gaussian with P = 2 k (a, b)(a, b)' about the line's point
+        # nearest the origin
+        a, b, c, k = self.a, self.b, self.c, self.k
+        nn = a * a + b * b
+        row = [-a * c / nn, -b * c / nn, 2 * k * a * a, 2 * k * a * b, 2 * k * b * b, 1.0, 0, 0]
+        return KIND_GAUSSIANS, np.array([row], dtype=np.float64)
 
 
 class _Ellipse(Density):
@@ -214,6 +273,11 @@ class _Ellipse(Density):
         q = _points(q)
         return self.a * (q[:, 0] - self.xc) ** 2 + self.b * (q[:, 1] - self.yc) ** 2 - self.r2
 
+    def _form(self, kind: int, cls: type) -> tuple[int, _F] | None:
+        if self._overrides(cls):
+            return None
+        return kind, np.array([[self.k, self.a, self.b, self.xc, self.yc, self.r2, 0.0, 0.0]])
+
 
 class EllipseRing(_Ellipse):
     """The paper's phi_2(q) = exp(-k (a (x - xc)^2 + b (y - yc)^2 - r^2)^2) (Figure 2): agents
@@ -222,6 +286,9 @@ class EllipseRing(_Ellipse):
     def __call__(self, q: ArrayLike, t: float = 0.0) -> _F:
         e = self._e(q)
         return np.exp(-self.k * e * e)
+
+    def compiled_form(self, t: float = 0.0) -> tuple[int, _F] | None:
+        return self._form(KIND_RING, EllipseRing)
 
 
 def smooth_ramp(x: ArrayLike, k: float) -> _F:
@@ -236,6 +303,9 @@ class EllipseDisk(_Ellipse):
 
     def __call__(self, q: ArrayLike, t: float = 0.0) -> _F:
         return np.exp(-self.k * smooth_ramp(self._e(q), self.k))
+
+    def compiled_form(self, t: float = 0.0) -> tuple[int, _F] | None:
+        return self._form(KIND_DISK, EllipseDisk)
 
 
 class MovingTarget(Density):
@@ -300,6 +370,20 @@ class MovingTarget(Density):
         d = q - self.target(t)
         v = np.asarray(self.velocity(t), dtype=np.float64)
         return np.exp(-self.k * np.einsum("ij,ij->i", d, d)) * 2.0 * self.k * (d @ v)
+
+    def compiled_form(self, t: float = 0.0) -> tuple[int, _F] | None:
+        if self._overrides(MovingTarget):
+            return None
+        m = self.target(t)
+        v = np.asarray(self.velocity(t), dtype=np.float64)
+        if (
+            m.shape != (2,)
+            or v.shape != (2,)
+            or not (np.isfinite(m).all() and np.isfinite(v).all())
+        ):
+            return None  # the node path reports the bad values
+        k2 = 2.0 * self.k
+        return KIND_GAUSSIANS, np.array([[m[0], m[1], k2, 0.0, k2, 1.0, v[0], v[1]]])
 
 
 class _CircleTrajectory:

@@ -18,11 +18,20 @@ loads from its cache) on the first call.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 # status codes of clip_cells
 OK = 0
 OVERFLOW = 1  # the cell has more vertices than the buffer holds
+
+# integration modes of _integrate / _assemble
+MODE_UNIFORM = 0  # closed-form uniform moments
+MODE_NODES = 1  # quadrature nodes out, the density is evaluated by the caller
+MODE_FORM = 2  # quadrature with the density's compiled form, evaluated here
+# the compiled forms of coverage_env.densities (same values)
+KIND_GAUSSIANS = 1
+KIND_RING = 2
+KIND_DISK = 3
 
 
 @njit(cache=True, inline="always")
@@ -374,18 +383,23 @@ def cells_and_integrals(
     tab_off,
     s,
     l_ref,
+    kind,
+    form,
+    rates,
 ):
-    """Everything of a partition that does not need the density, in one call: the cells of
-    all agents (:func:`_clip_all`), then :func:`_assemble`. Returns bad (see _clip_all),
-    then the outputs of :func:`_assemble`, with the radius used per agent in S[S_RADIUS]."""
+    """A whole partition in one call (the density evaluated by the caller in mode 1): the
+    cells of all agents (:func:`_clip_all`), then :func:`_assemble`. Returns bad (see
+    _clip_all), then the outputs of :func:`_assemble`, with the radius used per agent in
+    S[S_RADIUS]."""
     n = points.shape[0]
     todo = np.arange(n)
     bad, cx, cy, cl, cnt, used = _clip_all(points, qv, qn, qo, diam, todo, radius, adaptive)
     if bad >= 0:
         cnt[:] = 0
     verts, I, nb_idx, nodes, S, V, cover, total, lower = _assemble(
-        points, cx, cy, cl, cnt, diam, want_mec, want_nbrs, mode, value, table, tab_off, s, l_ref
-    )
+        points, cx, cy, cl, cnt, diam, want_mec, want_nbrs, mode, value, table, tab_off, s,
+        l_ref, kind, form, rates,
+    )  # fmt: skip
     S[S_RADIUS, :] = used
     return bad, verts, I, nb_idx, nodes, S, V, cover, total, lower
 
@@ -515,15 +529,204 @@ def _subdivision(x0, y0, x1, y1, s, l_ref):
     return min(max(k, s), 4 * s)
 
 
+_LOG2E = 1.4426950408889634
+_LN2_HI = 0.6931471803691238  # ln 2 split for the range reduction (Cody and Waite)
+_LN2_LO = 1.9082149292705877e-10
+_EXP_MIN = -708.0  # below this exp() returns 0 (the true value is < 3.3e-308)
+_EXP_MAX = 709.0
+
+
+@njit(cache=True, fastmath={"contract"})
+def _exp_inplace(x, bits, m):
+    """x[:m] <- exp(x[:m]) (relative error ~2e-16; 0 below ``_EXP_MIN``), in two loops that
+    the compiler vectorises: exp(x) = 2^k exp(r), r = x - k ln 2 in [-ln2/2, ln2/2] by a
+    degree-13 Taylor polynomial, 2^k built in the exponent bits of ``bits`` (int64 scratch).
+    Only FMA contraction is allowed (no reassociation), so the result is the same however
+    the loops are vectorised."""
+    for q in range(m):
+        xi = min(max(x[q], _EXP_MIN), _EXP_MAX)
+        kf = np.floor(xi * _LOG2E + 0.5)
+        r = (xi - kf * _LN2_HI) - kf * _LN2_LO
+        p = 1.0 / 6227020800.0
+        p = p * r + 1.0 / 479001600.0
+        p = p * r + 1.0 / 39916800.0
+        p = p * r + 1.0 / 3628800.0
+        p = p * r + 1.0 / 362880.0
+        p = p * r + 1.0 / 40320.0
+        p = p * r + 1.0 / 5040.0
+        p = p * r + 1.0 / 720.0
+        p = p * r + 1.0 / 120.0
+        p = p * r + 1.0 / 24.0
+        p = p * r + 1.0 / 6.0
+        p = p * r + 0.5
+        p = p * r + 1.0
+        p = p * r + 1.0
+        x[q] = p if x[q] >= _EXP_MIN else 0.0
+        bits[q] = (np.int64(kf) + 1023) << 52
+    scale = bits.view(np.float64)
+    for q in range(m):
+        x[q] *= scale[q]
+
+
+@njit(cache=True, fastmath={"contract"})
+def _form_values(kind, form, px, py, xs, ys, m, rates, phi, dphi, ex, bits):
+    """phi and (when ``rates``) d(phi)/dt at the m nodes (px + xs, py + ys) of a density's
+    compiled form (see ``coverage_env.densities.KIND_*``; form (rows, 8))."""
+    if kind == KIND_GAUSSIANS:
+        for q in range(m):
+            phi[q] = 0.0
+            dphi[q] = 0.0
+        for r in range(form.shape[0]):
+            mx = px - form[r, 0]
+            my = py - form[r, 1]
+            p00 = form[r, 2]
+            p01 = form[r, 3]
+            p11 = form[r, 4]
+            for q in range(m):
+                dx = xs[q] + mx
+                dy = ys[q] + my
+                ex[q] = -0.5 * (dx * (p00 * dx + p01 * dy) + dy * (p01 * dx + p11 * dy))
+            _exp_inplace(ex, bits, m)
+            amp = form[r, 5]
+            for q in range(m):
+                phi[q] += amp * ex[q]
+            if rates:
+                vx = form[r, 6]
+                vy = form[r, 7]
+                for q in range(m):
+                    dx = xs[q] + mx
+                    dy = ys[q] + my
+                    u = (p00 * dx + p01 * dy) * vx + (p01 * dx + p11 * dy) * vy  # (P d) . v
+                    dphi[q] += amp * ex[q] * u
+        return
+    k = form[0, 0]
+    a = form[0, 1]
+    b = form[0, 2]
+    mx = px - form[0, 3]
+    my = py - form[0, 4]
+    r2 = form[0, 5]
+    for q in range(m):
+        dx = xs[q] + mx
+        dy = ys[q] + my
+        e = a * dx * dx + b * dy * dy - r2
+        if kind == KIND_RING:
+            ex[q] = -k * e * e
+        else:  # KIND_DISK: exp(-k SR_k(e))
+            ex[q] = -k * (e * (np.arctan(k * e) / np.pi + 0.5))
+        dphi[q] = 0.0
+    _exp_inplace(ex, bits, m)
+    for q in range(m):
+        phi[q] = ex[q]
+
+
 @njit(cache=True)
-def _integrate(points, vertices, offsets, mode, value, table, tab_off, s, l_ref):
+def _integrate_form(points, vertices, offsets, kind, form, rates, table, tab_off, s, l_ref, raw):
+    """Raw sums (n, 10) (see reduce_nodes, f = d^2) of the fan quadrature with the density's
+    compiled form: cell by cell, the nodes of all its fan triangles are generated into
+    scratch arrays, the form is evaluated on them in one vectorised pass, and the sums run
+    over the nodes in the order of the node path (mode 1 + reduce_nodes)."""
+    n = points.shape[0]
+    M = table.shape[0]
+    la = np.empty(M)
+    lb = np.empty(M)
+    lw = np.empty(M)
+    for r in range(M):
+        la[r] = table[r, 0]
+        lb[r] = table[r, 1]
+        lw[r] = table[r, 2]
+    size = 0
+    xs = np.empty(size)
+    ys = np.empty(size)
+    ws = np.empty(size)
+    phi = np.empty(size)
+    dphi = np.empty(size)
+    ex = np.empty(size)
+    bits = np.empty(size, dtype=np.int64)
+    for i in range(n):
+        o = offsets[i]
+        k = offsets[i + 1] - o
+        if k < 3:
+            continue
+        px = points[i, 0]
+        py = points[i, 1]
+        need = 0
+        for a in range(k):
+            b = a + 1 if a + 1 < k else 0
+            sub = _subdivision(vertices[o + a, 0] - px, vertices[o + a, 1] - py,
+                               vertices[o + b, 0] - px, vertices[o + b, 1] - py, s, l_ref)  # fmt: skip
+            need += tab_off[sub + 1] - tab_off[sub]
+        if need > size:
+            size = 2 * need
+            xs = np.empty(size)
+            ys = np.empty(size)
+            ws = np.empty(size)
+            phi = np.empty(size)
+            dphi = np.empty(size)
+            ex = np.empty(size)
+            bits = np.empty(size, dtype=np.int64)
+        c = 0
+        for a in range(k):
+            b = a + 1 if a + 1 < k else 0
+            x0 = vertices[o + a, 0] - px
+            y0 = vertices[o + a, 1] - py
+            x1 = vertices[o + b, 0] - px
+            y1 = vertices[o + b, 1] - py
+            area = 0.5 * (x0 * y1 - x1 * y0)
+            sub = _subdivision(x0, y0, x1, y1, s, l_ref)
+            t = tab_off[sub]
+            m = tab_off[sub + 1] - t
+            for q in range(m):
+                xs[c + q] = la[t + q] * x0 + lb[t + q] * x1
+                ys[c + q] = la[t + q] * y0 + lb[t + q] * y1
+                ws[c + q] = area * lw[t + q]
+            c += m
+        _form_values(kind, form, px, py, xs, ys, c, rates, phi, dphi, ex, bits)
+        s0 = 0.0
+        sx = 0.0
+        sy = 0.0
+        sj = 0.0
+        for q in range(c):
+            w = ws[q] * phi[q]
+            x = xs[q]
+            y = ys[q]
+            s0 += w
+            sx += w * x
+            sy += w * y
+            sj += w * (x * x + y * y)
+        raw[i, 0] = s0
+        raw[i, 1] = sx
+        raw[i, 2] = sy
+        raw[i, 3] = sj
+        raw[i, 4] = sj
+        raw[i, 5] = -2.0 * sx
+        raw[i, 6] = -2.0 * sy
+        if rates:
+            r0 = 0.0
+            rx = 0.0
+            ry = 0.0
+            for q in range(c):
+                wd = ws[q] * dphi[q]
+                r0 += wd
+                rx += wd * xs[q]
+                ry += wd * ys[q]
+            raw[i, 7] = r0
+            raw[i, 8] = rx
+            raw[i, 9] = ry
+
+
+@njit(cache=True)
+def _integrate(points, vertices, offsets, mode, value, table, tab_off, s, l_ref, kind, form, rates):
     """mode 0: raw sums (n, 10) of the closed-form uniform moments (density ``value``),
     f = d^2. mode 1: fan quadrature nodes (3, N) (rows x, y, weight), node offsets (n + 1,):
     the fan triangle (p_i, v_a, v_a+1) gets the node table of its subdivision
-    (:func:`_subdivision`)."""
+    (:func:`_subdivision`). mode 2: raw sums of that quadrature with the compiled form
+    (kind, form) of the density (:func:`_integrate_form`; rates too when ``rates``)."""
     n = points.shape[0]
     raw = np.zeros((n, 10))
     node_off = np.zeros(n + 1, dtype=np.int64)
+    if mode == MODE_FORM:
+        _integrate_form(points, vertices, offsets, kind, form, rates, table, tab_off, s, l_ref, raw)
+        return raw, np.empty((3, 0)), node_off
     if mode == 0:
         nodes = np.empty((3, 0))
         for i in range(n):
@@ -597,16 +800,18 @@ def _integrate(points, vertices, offsets, mode, value, table, tab_off, s, l_ref)
 
 
 @njit(cache=True)
-def integrate_cells(points, vertices, offsets, mode, value, table, tab_off, s, l_ref):
+def integrate_cells(
+    points, vertices, offsets, mode, value, table, tab_off, s, l_ref, kind, form, rates
+):
     """:func:`_integrate` for given flat cells (vertices (V, 2), offsets (n + 1,)).
-    Returns (nodes (3, N), node offsets (n + 1,), S, V); S and V are final in mode 0."""
+    Returns (nodes (3, N), node offsets (n + 1,), S, V); S and V are final in modes 0, 2."""
     n = points.shape[0]
     raw, nodes, node_off = _integrate(
-        points, vertices, offsets, mode, value, table, tab_off, s, l_ref
+        points, vertices, offsets, mode, value, table, tab_off, s, l_ref, kind, form, rates
     )
     S = np.zeros((7, n))
     V = np.zeros((4, n, 2))
-    _finish(points, raw, False, S, V)
+    _finish(points, raw, rates, S, V)
     return nodes, node_off, S, V
 
 
@@ -625,9 +830,12 @@ def _assemble(
     table,  # (M, 3) fan node tables for subdivisions 0 .. 4 s, stacked (mode 1)
     tab_off,  # (4 s + 2,) rows of the table for subdivision k: tab_off[k] .. tab_off[k + 1]
     s,  # base subdivision
-    l_ref,  # fan triangles longer than this are split further (mode 1)
+    l_ref,  # fan triangles longer than this are split further (modes 1, 2)
+    kind,  # compiled form of the density (mode 2)
+    form,  # (m, 8) its parameters (mode 2)
+    rates,  # also M_dot, C_dot (mode 2)
 ):
-    """Flatten the cells and compute what does not need the density.
+    """Flatten the cells and compute what does not need the density (mode 2: everything).
 
     Returns vertices (V, 2); I (3, n + 1) int rows: vertex offsets, neighbour offsets, node
     offsets; neighbour index (E,); nodes (3, N) (mode 1: rows x, y, weight); the packed
@@ -711,10 +919,10 @@ def _assemble(
             V[V_MEC, i, 0] = points[i, 0]
             V[V_MEC, i, 1] = points[i, 1]
     raw, nodes, node_off = _integrate(
-        points, vertices, offsets, mode, value, table, tab_off, s, l_ref
+        points, vertices, offsets, mode, value, table, tab_off, s, l_ref, kind, form, rates
     )
     I[2, :] = node_off
-    total, lower = _finish(points, raw, False, S, V)
+    total, lower = _finish(points, raw, rates and mode == MODE_FORM, S, V)
     return vertices, I, nb_idx, nodes, S, V, cover, total, lower
 
 
@@ -803,3 +1011,133 @@ def reduce_nodes(
         raw[i, 9] = ry
     total, lower = _finish(points, raw, rates, S, V)
     return 0, total, lower
+
+
+@njit(cache=True)
+def _batch_env(
+    b, points, qv, qn, qo, diam, cap, mode, value, table, tab_off, s, l_ref, kind, forms,
+    vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal,
+):  # fmt: skip
+    """Env b of :func:`batched_cells`: its cells (:func:`_clip`, exact Voronoi cells) and
+    :func:`_assemble` (modes 0 and 2), the same calls as :func:`cells_and_integrals` makes
+    for one env, written into the per-env buffers. Returns the status of the env (see
+    batched_cells)."""
+    n = points.shape[1]
+    p = points[b]
+    todo = np.arange(n)
+    cx = np.empty((n, cap))
+    cy = np.empty((n, cap))
+    cl = np.empty((n, cap), dtype=np.int64)
+    cnt = np.zeros(n, dtype=np.int64)
+    used = np.empty(n)
+    status = np.zeros(n, dtype=np.int64)
+    bad = _clip(p, qv, qn, qo, diam, todo, np.inf, False, cx, cy, cl, cnt, used, status)
+    if bad >= 0:
+        return bad
+    if status.max() != OK:
+        return -2
+    form = forms[b] if forms.shape[0] > 1 else forms[0]
+    verts, I, nb_idx, _, S, V, cover, total, lower = _assemble(
+        p, cx, cy, cl, cnt, diam, False, True, mode, value, table, tab_off, s, l_ref, kind,
+        form, False,
+    )  # fmt: skip
+    nv = verts.shape[0]
+    ne = nb_idx.shape[0]
+    vbuf[b, :nv] = verts
+    nbuf[b, :ne] = nb_idx
+    ibuf[b, 0] = I[0]
+    ibuf[b, 1] = I[1]
+    S_all[b] = S
+    V_all[b] = V
+    scal[b, 0] = cover
+    scal[b, 1] = total
+    scal[b, 2] = lower
+    lbuf[b, 0] = nv
+    lbuf[b, 1] = ne
+    return -1
+
+
+@njit(cache=True)
+def _batch_buffers(B, n, cap):
+    vbuf = np.empty((B, n * cap, 2))
+    lbuf = np.zeros((B, 2), dtype=np.int64)
+    nbuf = np.empty((B, n * cap), dtype=np.int64)
+    ibuf = np.zeros((B, 2, n + 1), dtype=np.int64)
+    S_all = np.empty((B, 7, n))
+    V_all = np.empty((B, 4, n, 2))
+    scal = np.empty((B, 3))
+    codes = np.full(B, -1, dtype=np.int64)
+    return vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal, codes
+
+
+@njit(cache=True)
+def _batch_stack(points, vbuf, lbuf, nbuf, ibuf):
+    """Stack the per-env cells and neighbour lists into flat arrays over the B n agents
+    (stacked agent b n + i; neighbour indices shifted to stacked indices)."""
+    B = points.shape[0]
+    n = points.shape[1]
+    offsets = np.zeros(B * n + 1, dtype=np.int64)
+    nb_off = np.zeros(B * n + 1, dtype=np.int64)
+    nv = 0
+    ne = 0
+    for b in range(B):
+        for i in range(n):
+            offsets[b * n + i + 1] = nv + ibuf[b, 0, i + 1]
+            nb_off[b * n + i + 1] = ne + ibuf[b, 1, i + 1]
+        nv += lbuf[b, 0]
+        ne += lbuf[b, 1]
+    vertices = np.empty((nv, 2))
+    nb_idx = np.empty(ne, dtype=np.int64)
+    for b in range(B):
+        v0 = offsets[b * n]
+        for v in range(lbuf[b, 0]):
+            vertices[v0 + v, 0] = vbuf[b, v, 0]
+            vertices[v0 + v, 1] = vbuf[b, v, 1]
+        e0 = nb_off[b * n]
+        shift = b * n
+        for e in range(lbuf[b, 1]):
+            nb_idx[e0 + e] = nbuf[b, e] + shift
+    return vertices, offsets, nb_idx, nb_off
+
+
+@njit(cache=True)
+def batched_cells(
+    points, qv, qn, qo, diam, cap, mode, value, table, tab_off, s, l_ref, kind, forms
+):  # fmt: skip
+    """Partitions of B environments (points (B, n, 2), exact Voronoi cells, f = d^2, modes 0
+    and 2 of :func:`_assemble`, no MEC), env after env; every env gets exactly the
+    arithmetic of :func:`cells_and_integrals`. ``forms`` is (1, m, 8) (shared) or (B, m, 8).
+
+    Returns (codes (B,), vertices, offsets, neighbour index, neighbour offsets (flat over
+    the stacked agents), S (B, 7, n), V (B, 4, n, 2), scal (B, 3) = covering radius, cost,
+    polar moment); codes[b] is -1 when env b is done, the index of its first bad point, or
+    -2 when its cells need more than ``cap`` vertices (then call again with a larger cap).
+    """
+    B = points.shape[0]
+    n = points.shape[1]
+    vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal, codes = _batch_buffers(B, n, cap)
+    for b in range(B):
+        codes[b] = _batch_env(
+            b, points, qv, qn, qo, diam, cap, mode, value, table, tab_off, s, l_ref, kind,
+            forms, vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal,
+        )  # fmt: skip
+    vertices, offsets, nb_idx, nb_off = _batch_stack(points, vbuf, lbuf, nbuf, ibuf)
+    return codes, vertices, offsets, nb_idx, nb_off, S_all, V_all, scal
+
+
+@njit(cache=True, parallel=True)
+def batched_cells_parallel(
+    points, qv, qn, qo, diam, cap, mode, value, table, tab_off, s, l_ref, kind, forms
+):  # fmt: skip
+    """:func:`batched_cells` with the envs spread over numba's threads (the same numbers:
+    each env is computed by one thread with the same arithmetic)."""
+    B = points.shape[0]
+    n = points.shape[1]
+    vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal, codes = _batch_buffers(B, n, cap)
+    for b in prange(B):
+        codes[b] = _batch_env(
+            b, points, qv, qn, qo, diam, cap, mode, value, table, tab_off, s, l_ref, kind,
+            forms, vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal,
+        )  # fmt: skip
+    vertices, offsets, nb_idx, nb_off = _batch_stack(points, vbuf, lbuf, nbuf, ibuf)
+    return codes, vertices, offsets, nb_idx, nb_off, S_all, V_all, scal

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from coverage_env.densities import Density, Uniform, as_density
+from coverage_env.densities import Density, as_density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry import engine
 from coverage_env.geometry.quadrature import stacked_tables
@@ -235,6 +235,7 @@ def batched_partition(
     *,
     subdivisions: int | None = None,
     method: str = "fast",
+    parallel: bool | None = None,
 ) -> BatchedPartition:
     """Partitions of Q by ``points[b]`` for every environment b.
 
@@ -245,6 +246,10 @@ def batched_partition(
     density : phi(q, t) (shared); None means uniform 1.
     t : (B,) times (or one float for all).
     subdivisions, method : as in :func:`coverage_env.geometry.partition`.
+    parallel : bool, optional
+        Spread the envs over numba's threads (``numba.set_num_threads`` sets how many).
+        Default: when there are at least ``PARALLEL_MIN_ENVS`` envs and more than one
+        thread. The result is the same either way (each env is computed by one thread).
 
     Returns
     -------
@@ -294,13 +299,100 @@ def batched_partition(
             compute_rates=False,
         )  # fmt: skip
         return _wrap_one(one, tt)
-    return _fast_partition(p, domain, dens, tt, subdivisions)
+    return _fast_partition(p, domain, dens, tt, subdivisions, parallel)
+
+
+PARALLEL_MIN_ENVS = 4  # fewer envs than this run on the calling thread
+
+
+def _forms(dens: Density, tt: _F) -> NDArray[np.float64] | None:
+    """The density's compiled forms, (1, m, 8) when one serves every env (static density or
+    one time), else (B, m, 8); None when it has none (or their shapes differ in time)."""
+    if dens.is_static or np.all(tt == tt[0]):
+        spec = dens.compiled_form(float(tt[0]))
+        return None if spec is None else np.ascontiguousarray(spec[1], np.float64)[None]
+    specs = [dens.compiled_form(float(v)) for v in tt]
+    if any(sp is None for sp in specs):
+        return None
+    rows = [np.asarray(sp[1], dtype=np.float64) for sp in specs]  # type: ignore[index]
+    if len({sp[0] for sp in specs}) != 1 or len({r.shape for r in rows}) != 1:  # type: ignore[index]
+        return None
+    return np.ascontiguousarray(np.stack(rows))
+
+
+def _compiled_partition(
+    p: _F, domain: ConvexPolygon, dens: Density, tt: _F, subdivisions: int | None,
+    parallel: bool | None,
+) -> BatchedPartition | None:  # fmt: skip
+    """All B envs in one compiled call (:func:`_kernels.batched_cells`, over numba's threads
+    when ``parallel``) for densities the kernels integrate themselves: uniform, or with a
+    compiled form. None for the others."""
+    B, n, _ = p.shape
+    mode, value, table, tab_off, s, kind, form = engine._integration(
+        dens, 2.0, float(tt[0]), subdivisions, p[0]
+    )
+    if mode == engine.MODE_NODES:
+        return None
+    forms = form[None] if mode == engine.MODE_UNIFORM else _forms(dens, tt)
+    if forms is None:
+        return None
+    K = engine._k()
+    qv, qn, qo = engine._domain_arrays(domain)
+    if parallel is None:
+        parallel = B >= PARALLEL_MIN_ENVS and _num_threads() > 1
+    kernel = K.batched_cells_parallel if parallel else K.batched_cells
+    l_ref = float(engine._reference_edge(domain.bounds))
+    cap = qv.shape[0] + 24
+    while True:
+        codes, verts, offs, nb_idx, nb_off, S, V, scal = kernel(
+            p, qv, qn, qo, domain.diameter, cap, mode, value, table, tab_off, s, l_ref, kind,
+            forms,
+        )  # fmt: skip
+        bad_envs = np.flatnonzero(codes >= 0)
+        if bad_envs.size:
+            b = int(bad_envs[0])
+            try:
+                domain.validate_points(p[b])
+            except ValueError as err:
+                raise ValueError(f"env {b}: {err}") from None
+            raise ValueError(f"env {b}: points[{int(codes[b])}] is not valid")  # pragma: no cover
+        if not (codes == -2).any():
+            break
+        cap = qv.shape[0] + n + 4  # each clip adds at most one vertex
+    mass = S[:, K.S_MASS]
+    return BatchedPartition(
+        points=p,
+        t=tt,
+        vertices=verts,
+        offsets=offs,
+        mass=mass,
+        centroid=V[:, K.V_CENTROID],
+        cost_per_agent=S[:, K.S_COST],
+        cost=scal[:, 1],
+        polar_moment=S[:, K.S_POLAR],
+        cost_lower_bound=scal[:, 2],
+        gradient=V[:, K.V_GRAD],
+        covering_radius=scal[:, 0],
+        total_mass=mass.sum(axis=1),
+        neighbor_index=nb_idx,
+        neighbor_offsets=nb_off,
+    )
+
+
+def _num_threads() -> int:
+    import numba
+
+    return int(numba.get_num_threads())
 
 
 def _fast_partition(
-    p: _F, domain: ConvexPolygon, dens: Density, tt: _F, subdivisions: int | None
-) -> BatchedPartition:
+    p: _F, domain: ConvexPolygon, dens: Density, tt: _F, subdivisions: int | None,
+    parallel: bool | None = None,
+) -> BatchedPartition:  # fmt: skip
     """The batched path (see the module docstring); p (B, n, 2) C-contiguous, tt (B,)."""
+    done = _compiled_partition(p, domain, dens, tt, subdivisions, parallel)
+    if done is not None:
+        return done
     B, n, _ = p.shape
     K = engine._k()
     qv, qn, qo = engine._domain_arrays(domain)
@@ -332,19 +424,16 @@ def _fast_partition(
         if not status.any():
             break
         cap = qv.shape[0] + n + 4  # each clip adds at most one vertex
-    uniform = dens.is_uniform
-    s = 1 if uniform else int(dens.subdivisions if subdivisions is None else subdivisions)
-    if uniform:
-        value = float(dens.value) if isinstance(dens, Uniform) else float(dens(p[0, :1], tt[0])[0])
-    else:
-        value = 1.0
+    # here the density is called on the quadrature nodes (it has no compiled form)
+    uniform = False
+    s = int(dens.subdivisions if subdivisions is None else subdivisions)
     l_ref = float(engine._reference_edge(domain.bounds))
-    if uniform:
-        table, tab_off = engine._TABLE0, engine._TAB_OFF0
-    else:  # stacked tables of subdivisions 0 .. 4 s
-        table, tab_off = stacked_tables(s)
+    table, tab_off = stacked_tables(s)  # subdivisions 0 .. 4 s
     # the engine's _assemble arguments after the cell buffers
-    named = (domain.diameter, False, True, 0 if uniform else 1, value, table, tab_off, s, l_ref)
+    named = (
+        domain.diameter, False, True, engine.MODE_NODES, 1.0, table, tab_off, s, l_ref, 0,
+        engine._FORM0, False,
+    )  # fmt: skip
     # Envs are integrated in chunks of about NODE_BUDGET quadrature nodes, so that the
     # node arrays and the density's temporaries stay in cache.
     per_env = 16 * s * s * cnt.sum(axis=1)  # (B,) estimated nodes per env (mode 1)

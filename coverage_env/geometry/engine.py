@@ -217,22 +217,16 @@ def partition(
         raise ValueError(f"t must be finite, got {t!r}")
     p = _as_points(points, domain)
     K = _k()
-    uniform = dens.is_uniform and alpha == 2.0
-    if uniform:
-        value = float(dens.value) if isinstance(dens, Uniform) else float(dens(p[:1], t)[0])
-        table, tab_off, s = _TABLE0, _TAB_OFF0, 1
-    else:
-        value = 1.0
-        s = dens.subdivisions if subdivisions is None else subdivisions
-        table, tab_off = stacked_tables(s)
+    mode, value, table, tab_off, s, kind, form = _integration(dens, alpha, t, subdivisions, p)
+    rates = bool(compute_rates) and not dens.is_static
     qv, qn, qo = _domain_arrays(domain)
     bad, verts, I, nb_idx, nodes, S, V, cover, total, lower = K.cells_and_integrals(
         p, qv, qn, qo, domain.diameter, _INF, False, bool(compute_mec), True,
-        0 if uniform else 1, value, table, tab_off, int(s), _reference_edge(domain.bounds),
+        mode, value, table, tab_off, s, _reference_edge(domain.bounds), kind, form, rates,
     )  # fmt: skip
     if bad >= 0:
         _raise_bad_point(p, domain, bad)
-    if not uniform:
+    if mode == MODE_NODES:
         total, lower = _reduce(K, p, I[2], nodes, dens, t, alpha, compute_rates, S, V)
     return _new_partition(
         points=p,
@@ -254,6 +248,30 @@ def partition(
         neighbor_index=nb_idx,
         neighbor_offsets=I[1],
     )
+
+
+MODE_UNIFORM, MODE_NODES, MODE_FORM = 0, 1, 2  # as in _kernels
+_FORM0 = np.zeros((1, 8))  # placeholder compiled form (modes 0 and 1)
+
+
+def _integration(
+    dens: Density, alpha: float, t: float, subdivisions: int | None, p: _F
+) -> tuple[int, float, _F, _I, int, int, _F]:
+    """How the engine integrates ``dens``: (mode, uniform value, node tables, table offsets,
+    s, form kind, form). Closed-form moments for a uniform density with f = d^2; the
+    density's compiled form evaluated inside the kernels when it has one (f = d^2);
+    otherwise quadrature nodes that the density is called on."""
+    if dens.is_uniform and alpha == 2.0:
+        value = float(dens.value) if isinstance(dens, Uniform) else float(dens(p[:1], t)[0])
+        return MODE_UNIFORM, value, _TABLE0, _TAB_OFF0, 1, 0, _FORM0
+    sub = dens.subdivisions if subdivisions is None else subdivisions
+    table, tab_off = stacked_tables(sub)  # validates it
+    s = int(sub)
+    spec = dens.compiled_form(t) if alpha == 2.0 else None
+    if spec is None:
+        return MODE_NODES, 1.0, table, tab_off, s, 0, _FORM0
+    kind, form = spec
+    return MODE_FORM, 1.0, table, tab_off, s, int(kind), np.ascontiguousarray(form, np.float64)
 
 
 def _reference_edge(bounds: tuple[float, float, float, float]) -> float:
@@ -388,7 +406,7 @@ def sensed_cells(
     qv, qn, qo = _domain_arrays(domain)
     bad, verts, I, nb_idx, _, S, _, _, _, _ = _k().cells_and_integrals(
         p, qv, qn, qo, domain.diameter, r, adaptive, False, bool(return_neighbors),
-        0, 1.0, _TABLE0, _TAB_OFF0, 1, 1.0,
+        0, 1.0, _TABLE0, _TAB_OFF0, 1, 1.0, 0, _FORM0, False,
     )  # fmt: skip
     if bad >= 0:
         _raise_bad_point(p, domain, bad)
@@ -445,10 +463,11 @@ def cell_integrals(
     t = float(t)
     if dens.is_uniform:
         value = float(dens(g[:1], t)[0]) if g.shape[0] else 1.0
-        _, _, S, V = K.integrate_cells(g, v, o, 0, value, _TABLE0, _TAB_OFF0, 1, 1.0)
+        _, _, S, V = K.integrate_cells(
+            g, v, o, 0, value, _TABLE0, _TAB_OFF0, 1, 1.0, 0, _FORM0, False
+        )
     else:
-        s = dens.subdivisions if subdivisions is None else subdivisions
-        table, tab_off = stacked_tables(s)
+        mode, _, table, tab_off, s, kind, form = _integration(dens, 2.0, t, subdivisions, g)
         if domain is not None:
             bounds = domain.bounds
         elif v.shape[0]:
@@ -457,8 +476,12 @@ def cell_integrals(
         else:
             bounds = (0.0, 0.0, 1.0, 1.0)
         l_ref = max(_reference_edge(bounds), 1e-300)
-        nodes, node_off, S, V = K.integrate_cells(g, v, o, 1, 1.0, table, tab_off, int(s), l_ref)
-        _reduce(K, g, node_off, nodes, dens, t, 2.0, True, S, V)
+        rates = not dens.is_static
+        nodes, node_off, S, V = K.integrate_cells(
+            g, v, o, mode, 1.0, table, tab_off, s, l_ref, kind, form, rates
+        )
+        if mode == MODE_NODES:
+            _reduce(K, g, node_off, nodes, dens, t, 2.0, True, S, V)
     return S[0], V[0], S[5], S[3], V[2]
 
 
