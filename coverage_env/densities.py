@@ -205,7 +205,10 @@ class GaussianMixture(Density):
             raise ValueError(f"means must have shape (j, 2) with j >= 1, got {np.shape(means)}")
         j = m.shape[0]
         # a scalar variance is shared; otherwise one covariance spec per component
-        cov_list = [covs] * j if np.ndim(covs) == 0 else list(covs)  # type: ignore[arg-type]
+        shared = isinstance(covs, (int, float, np.number)) or (
+            isinstance(covs, np.ndarray) and covs.ndim == 0
+        )
+        cov_list = [covs] * j if shared else list(covs)  # type: ignore[arg-type]
         if len(cov_list) != j:
             raise ValueError(f"need one covariance per component ({j}), got {len(cov_list)}")
         w = np.ones(j) if weights is None else np.asarray(weights, dtype=np.float64)
