@@ -3,11 +3,15 @@
 - :func:`project_points`: nearest point of a convex polygon, in place;
 - :func:`separate`: hold back agents that would coincide;
 - :func:`patch_points`: the density patch's sample points and their inside-Q mask;
-- :func:`fill_observations`: every observation block of every agent in one pass.
+- :func:`fill_observations`: every observation block of every agent in one pass;
+- :func:`advance_points`: one step of a dynamics model, fused with the projection onto Q;
+- :func:`step_agents`: the env's whole move (finite check, :func:`advance_points`,
+  :func:`separate`) in one call.
 
-:mod:`coverage_env.dynamics` and :mod:`coverage_env.observations` import this module on
-first use only, so importing ``coverage_env`` stays cheap. Each kernel has a plain numpy
-twin in those modules' tests.
+:mod:`coverage_env.dynamics`, :mod:`coverage_env.observations` and
+:mod:`coverage_env.envs.core` import this module on first use only, so importing
+``coverage_env`` stays cheap. Each kernel has a plain numpy twin in those modules' tests
+(:func:`step_agents`: :meth:`coverage_env.dynamics.Dynamics.step`).
 """
 
 from __future__ import annotations
@@ -318,3 +322,47 @@ def advance_points(
             out_v[i, 0] = (x - p[i, 0]) / dt
             out_v[i, 1] = (y - p[i, 1]) / dt
     return moved
+
+
+@njit(cache=True)
+def step_agents(
+    kind,
+    p,
+    v,
+    h,
+    a,
+    dt,
+    scale0,
+    scale1,
+    vmax,
+    normals,
+    offsets,
+    verts,
+    thr2,
+    out_p,
+    out_v,
+    out_h,
+    held,
+):
+    """One env's whole move in one call: check that the actions (n, 2) are finite, then
+    :func:`advance_points`, then (``thr2 > 0``, n > 1) :func:`separate` against the old
+    positions ``p`` with the held agents' velocities zeroed.
+
+    Returns -1, or the first row of ``a`` with a non-finite entry (then nothing is written).
+    ``held`` (n,) bool marks the agents held back."""
+    n = p.shape[0]
+    for i in range(n):
+        if not (np.isfinite(a[i, 0]) and np.isfinite(a[i, 1])):
+            return i
+    advance_points(
+        kind, p, v, h, a, dt, scale0, scale1, vmax, normals, offsets, verts, out_p, out_v, out_h
+    )
+    for i in range(n):
+        held[i] = False
+    if thr2 > 0.0 and n > 1:
+        if separate(out_p, p, thr2, held) > 0:
+            for i in range(n):
+                if held[i]:
+                    out_v[i, 0] = 0.0
+                    out_v[i, 1] = 0.0
+    return -1

@@ -335,57 +335,113 @@ def build_observations(
     ``density`` is evaluated once on all m k^2 patch points; everything else runs in one
     compiled pass.
     """
-    k = _kernels()
-    p = np.ascontiguousarray(inp.positions, dtype=np.float64)
-    m = p.shape[0]
+    f64, i64 = np.float64, np.int64
+    return _build_from_arrays(
+        cfg,
+        domain,
+        density,
+        np.ascontiguousarray(inp.positions, dtype=f64),
+        np.ascontiguousarray(inp.velocities, dtype=f64),
+        inp.headings,
+        np.ascontiguousarray(inp.cell_vertices, dtype=f64),
+        np.ascontiguousarray(inp.cell_offsets, dtype=i64),
+        np.ascontiguousarray(inp.neighbor_index, dtype=i64),
+        np.ascontiguousarray(inp.neighbor_offsets, dtype=i64),
+        None if inp.sensing_radii is None else np.asarray(inp.sensing_radii, dtype=f64),
+        None if inp.mass is None else np.asarray(inp.mass, dtype=f64),
+        None if inp.centroid is None else np.asarray(inp.centroid, dtype=f64),
+        float(inp.total_mass),
+        inp.t,
+        max_speed,
+        phi_scale,
+        offsets_grid,
+    )
+
+
+def _kernel_constants(cfg: ObservationConfig) -> tuple:
     # per-config constants, cached on the (frozen) config: hashing it per step costs more
     const = cfg.__dict__.get("_kernel_constants")
     if const is None:
-        const = (observation_size(cfg), _layout_array(cfg), _flags(cfg, False), _flags(cfg, True))
+        const = (
+            observation_size(cfg),
+            _layout_array(cfg),
+            _flags(cfg, False),
+            _flags(cfg, True),
+            cfg.rotates,
+            cfg.patch_size * cfg.patch_size,
+            cfg.include_mass_centroid,
+        )
         object.__setattr__(cfg, "_kernel_constants", const)
-    size, layout, flags_exact, flags_sensed = const
+    return const
+
+
+def _build_from_arrays(
+    cfg: ObservationConfig,
+    domain: ConvexPolygon,
+    density,
+    positions: _F,
+    velocities: _F,
+    headings: _F,
+    cell_vertices: _F,
+    cell_offsets: _I,
+    neighbor_index: _I,
+    neighbor_offsets: _I,
+    sensing_radii: _F | None,
+    mass: _F | None,
+    centroid: _F | None,
+    total_mass: float,
+    t: float,
+    max_speed: float,
+    phi_scale: float,
+    offsets_grid: _F | None,
+) -> NDArray[np.float32]:
+    """:func:`build_observations` over plain arrays (the fields of
+    :class:`ObservationInputs`, in order), without converting them: float64 and int64
+    ndarrays as :class:`~coverage_env.geometry.types.Partition` holds them. The env's step
+    calls this directly (building the inputs record and converting costs more than the
+    compiled passes at small m)."""
+    k = _kernels()
+    size, layout, flags_exact, flags_sensed, rotates, kk, inc_mc = _kernel_constants(cfg)
+    if inc_mc and (mass is None or centroid is None):
+        raise ValueError("include_mass_centroid needs mass and centroid inputs")
+    m = positions.shape[0]
     out = np.empty((m, size), dtype=np.float32)
-    if cfg.rotates:
-        cos, sin = np.cos(inp.headings), np.sin(inp.headings)
+    if rotates:
+        cos, sin = np.cos(headings), np.sin(headings)
     else:
         cos = sin = _EMPTY
-    kk = cfg.patch_size * cfg.patch_size
     if kk > 0:
         g = patch_offsets(cfg, domain.diameter) if offsets_grid is None else offsets_grid
         q = np.empty((m * kk, 2))
         inside = np.empty(m * kk, dtype=np.bool_)
         tol = 1e-12 * max(1.0, domain.diameter)
-        k.patch_points(
-            p, cos, sin, cfg.rotates, g, domain.edge_normals, domain.edge_offsets, tol, q, inside
-        )
-        vals = np.asarray(density(q, inp.t), dtype=np.float64)
+        nrm, off = domain.edge_normals, domain.edge_offsets
+        k.patch_points(positions, cos, sin, rotates, g, nrm, off, tol, q, inside)
+        vals = np.asarray(density(q, t), dtype=np.float64)
     else:
         vals, inside = _EMPTY, _EMPTY_B
-    flags = flags_exact if inp.sensing_radii is None else flags_sensed
-    if cfg.include_mass_centroid and (inp.mass is None or inp.centroid is None):
-        raise ValueError("include_mass_centroid needs mass and centroid inputs")
     k.fill_observations(
         out,
         layout,
-        p,
-        np.ascontiguousarray(inp.velocities, dtype=np.float64),
+        positions,
+        velocities,
         cos,
         sin,
-        flags,
-        np.ascontiguousarray(inp.cell_vertices, dtype=np.float64),
-        np.ascontiguousarray(inp.cell_offsets, dtype=np.int64),
-        np.ascontiguousarray(inp.neighbor_index, dtype=np.int64),
-        np.ascontiguousarray(inp.neighbor_offsets, dtype=np.int64),
-        _EMPTY if inp.sensing_radii is None else np.asarray(inp.sensing_radii, dtype=np.float64),
-        _EMPTY if inp.mass is None else np.asarray(inp.mass, dtype=np.float64),
-        _EMPTY2 if inp.centroid is None else np.asarray(inp.centroid, dtype=np.float64),
+        flags_exact if sensing_radii is None else flags_sensed,
+        cell_vertices,
+        cell_offsets,
+        neighbor_index,
+        neighbor_offsets,
+        _EMPTY if sensing_radii is None else sensing_radii,
+        _EMPTY if mass is None else mass,
+        _EMPTY2 if centroid is None else centroid,
         vals,
         inside,
         domain.centroid,
         1.0 / domain.diameter,
         1.0 / max_speed,
         1.0 / phi_scale,
-        float(inp.total_mass),
+        total_mass,
     )
     return out
 

@@ -21,10 +21,18 @@ agents alive before it, so a failure shows up as a negative improvement.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["REWARD_KINDS", "reward_scale", "compute_rewards", "check_reward_kind"]
+__all__ = [
+    "REWARD_KINDS",
+    "reward_scale",
+    "compute_rewards",
+    "compute_reward_values",
+    "check_reward_kind",
+]
 
 REWARD_KINDS = ("team", "local", "improvement")
 
@@ -41,7 +49,7 @@ def check_reward_kind(kind: object) -> str:
 def reward_scale(n: int, total_mass: float, area: float) -> float:
     """``n / (M_total * area)``; 0 when the total mass is 0 (nothing to cover)."""
     denom = float(total_mass) * float(area)
-    if not (np.isfinite(denom) and denom > 0):
+    if not (math.isfinite(denom) and denom > 0):
         return 0.0
     return float(n) / denom
 
@@ -64,14 +72,31 @@ def compute_rewards(
     total_mass, area : M_total and area(Q) for the scale.
     previous_cost : H_V before the step (``"improvement"`` only; None gives 0).
     """
+    r = compute_reward_values(kind, cost, cost_per_agent, total_mass, area, previous_cost)
+    if isinstance(r, float):
+        return np.full(int(cost_per_agent.shape[0]), r)
+    return r
+
+
+def compute_reward_values(
+    kind: str,
+    cost: float,
+    cost_per_agent: _F,
+    total_mass: float,
+    area: float,
+    previous_cost: float | None = None,
+) -> float | _F:
+    """:func:`compute_rewards` before the broadcast: the common reward as a float for the
+    kinds that give every agent the same (``"team"``, ``"improvement"``), the (n,) array for
+    ``"local"``. Same arguments; ``compute_rewards`` is ``np.full(n, value)`` of a float."""
     n = int(cost_per_agent.shape[0])
     s = reward_scale(n, total_mass, area)
     # "+ 0.0" turns the -0.0 of an empty density (s = 0) into 0.0
     if kind == "team":
-        return np.full(n, -cost * s + 0.0)
+        return float(-cost * s + 0.0)
     if kind == "local":
         return -cost_per_agent * s + 0.0
     if kind == "improvement":
         gain = 0.0 if previous_cost is None else (previous_cost - cost)
-        return np.full(n, gain * s)
+        return float(gain * s)
     raise ValueError(f"unknown reward {kind!r}; expected one of {REWARD_KINDS}")

@@ -31,22 +31,23 @@ from coverage_env.dynamics import AgentState, Dynamics
 from coverage_env.geometry.types import Partition
 from coverage_env.observations import (
     ObservationConfig,
-    ObservationInputs,
-    build_observations,
+    _build_from_arrays,
     density_scale,
     patch_offsets,
 )
-from coverage_env.rewards import check_reward_kind, compute_rewards
+from coverage_env.rewards import check_reward_kind, compute_reward_values, compute_rewards
 
 __all__ = [
     "CoverageConfig",
     "SensedCells",
     "check_actions",
     "advance",
+    "advance_checked",
     "evaluate",
     "sense",
     "observe",
     "rewards",
+    "reward_values",
     "converged",
     "initial_positions",
     "check_sensing_radius",
@@ -55,6 +56,21 @@ __all__ = [
 _F = NDArray[np.float64]
 _I = NDArray[np.int64]
 _NO_ROWS = np.zeros(0, dtype=np.intp)
+# more agents than this: separation goes through a k-d tree (coverage_env.dynamics), so the
+# fused compiled step is not used
+_FUSED_MAX_AGENTS = 256
+
+_KERNELS = None
+
+
+def _kernels():
+    # compiled on first use, so that importing coverage_env does not import numba
+    global _KERNELS
+    if _KERNELS is None:
+        from coverage_env import _env_kernels
+
+        _KERNELS = _env_kernels
+    return _KERNELS
 
 
 def check_sensing_radius(radius: object) -> float | str | None:
@@ -132,6 +148,10 @@ class CoverageConfig:
         object.__setattr__(
             self, "patch_grid", patch_offsets(self.observation, self.domain.diameter)
         )
+        # the built-in models whose step is the fused compiled pass; -1: call dynamics.step
+        dyn = self.dynamics
+        fused = type(dyn).step is Dynamics.step and getattr(dyn, "_kind", -1) >= 0
+        object.__setattr__(self, "_fused_kind", int(dyn._kind) if fused else -1)
 
     @property
     def needs_sensed_cells(self) -> bool:
@@ -170,6 +190,60 @@ def advance(cfg: CoverageConfig, state: AgentState, actions: _F) -> AgentState:
     """Apply finite actions (m, 2): clip and saturate, integrate the dynamics for ``dt``,
     project onto Q, and hold back agents that would coincide."""
     return cfg.dynamics.step(state, actions, cfg.dt, cfg.domain, cfg.min_separation)
+
+
+def advance_checked(cfg: CoverageConfig, state: AgentState, actions: _F) -> tuple[AgentState, int]:
+    """:func:`check_actions` and :func:`advance` in one pass for one env.
+
+    Returns ``(new_state, -1)``, or ``(state, i)`` with ``i`` the first row of ``actions``
+    (m, 2) that is not finite (nothing is computed then). For the built-in dynamics models
+    and m <= 256 this is a single compiled call (the same arithmetic as
+    :meth:`Dynamics.step <coverage_env.dynamics.Dynamics.step>`); otherwise it calls the
+    two functions.
+    """
+    p = state.positions
+    kind = cfg._fused_kind  # type: ignore[attr-defined]
+    if (
+        kind < 0
+        or p.ndim != 2
+        or p.shape[0] > _FUSED_MAX_AGENTS
+        or not isinstance(actions, np.ndarray)
+        or actions.dtype != np.float64
+        or actions.shape != p.shape
+    ):
+        bad = check_actions(actions)
+        if bad.size:
+            return state, int(bad[0])
+        return advance(cfg, state, actions), -1
+    m = p.shape[0]
+    dyn = cfg.dynamics
+    dom = cfg.domain
+    out_p = np.empty((m, 2))
+    out_v = np.empty((m, 2))
+    out_h = np.empty(m)
+    sep = cfg.min_separation
+    bad = _kernels().step_agents(
+        kind,
+        p,
+        state.velocities,
+        state.headings,
+        actions,
+        cfg.dt,
+        dyn._scale0,
+        dyn._scale1,
+        dyn.max_speed,
+        dom.edge_normals,
+        dom.edge_offsets,
+        dom.vertices,
+        sep * sep if sep > 0 else 0.0,
+        out_p,
+        out_v,
+        out_h,
+        np.empty(m, dtype=np.bool_),
+    )
+    if bad >= 0:
+        return state, int(bad)
+    return AgentState(out_p, out_v, out_h), -1
 
 
 def evaluate(
@@ -218,8 +292,13 @@ def observe(
     part: Partition,
     sensed: SensedCells | None,
     t: float,
+    *,
+    total_mass: float | None = None,
 ) -> NDArray[np.float32]:
-    """Observations (m, D) float32 of the m agents (layout in :mod:`coverage_env.observations`)."""
+    """Observations (m, D) float32 of the m agents (layout in :mod:`coverage_env.observations`).
+
+    ``total_mass`` is ``part.mass.sum()`` when the caller has it already (None: summed here).
+    """
     radii: _F | None = None
     mass: _F | None
     cen: _F | None
@@ -231,28 +310,27 @@ def observe(
         verts, offs, radii = sensed.vertices, sensed.offsets, sensed.radii
         nbi, nbo = sensed.neighbor_index, sensed.neighbor_offsets
         mass, cen = sensed.mass, sensed.centroid
-    inp = ObservationInputs(
-        positions=state.positions,
-        velocities=state.velocities,
-        headings=state.headings,
-        cell_vertices=verts,
-        cell_offsets=offs,
-        neighbor_index=nbi,
-        neighbor_offsets=nbo,
-        sensing_radii=radii,
-        mass=mass,
-        centroid=cen,
-        total_mass=float(part.mass.sum()),
-        t=t,
-    )
-    return build_observations(
-        inp,
+    # the arrays go to the compiled passes as they are (any real dtype and layout compiles;
+    # the partition's own float64 / int64 arrays need no conversion)
+    return _build_from_arrays(
         cfg.observation,
         cfg.domain,
         cfg.density,
-        max_speed=cfg.dynamics.max_speed,
-        phi_scale=cfg.phi_scale,
-        offsets_grid=cfg.patch_grid,
+        state.positions,
+        state.velocities,
+        state.headings,
+        verts,
+        offs,
+        nbi,
+        nbo,
+        radii,
+        mass,
+        cen,
+        float(part.mass.sum()) if total_mass is None else float(total_mass),
+        t,
+        cfg.dynamics.max_speed,
+        cfg.phi_scale,
+        cfg.patch_grid,
     )
 
 
@@ -263,6 +341,26 @@ def rewards(cfg: CoverageConfig, part: Partition, previous_cost: float | None) -
         part.cost,
         part.cost_per_agent,
         float(part.mass.sum()),
+        cfg.domain.area,
+        previous_cost,
+    )
+
+
+def reward_values(
+    cfg: CoverageConfig,
+    part: Partition,
+    previous_cost: float | None,
+    *,
+    total_mass: float | None = None,
+) -> float | _F:
+    """:func:`rewards` without the broadcast: a float when every agent gets the same reward
+    (``"team"``, ``"improvement"``), else the (m,) array. ``total_mass`` as in
+    :func:`observe`."""
+    return compute_reward_values(
+        cfg.reward,
+        part.cost,
+        part.cost_per_agent,
+        float(part.mass.sum()) if total_mass is None else float(total_mass),
         cfg.domain.area,
         previous_cost,
     )
