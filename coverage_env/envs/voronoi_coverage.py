@@ -96,6 +96,11 @@ Infos
 H_V), ``cost_lower_bound`` (H_V,1), ``covering_radius``; ``failed`` is True for an agent
 removed in this step.
 
+``info_level="minimal"`` keeps only ``cost_i``, ``cost`` and ``failed`` (False) per live
+agent: a learner that does not read the rest saves building the per-agent neighbour arrays
+and centroids each step (the partition still holds them: ``env.partition``). A failed agent's
+info is ``{"failed": True}`` at both levels.
+
 Starting State
 --------------
 ``initial_positions="uniform"`` (uniform in Q), ``"clustered"`` (all agents in a small
@@ -149,6 +154,7 @@ argument                      default             meaning
 ``subdivisions``              None                quadrature subdivision (density's own choice;
                                                   4 for ``line``)
 ``geometry_method``           ``"fast"``          or ``"reference"`` (shapely oracle, slow)
+``info_level``                ``"full"``          or ``"minimal"`` (see Infos)
 ``render_mode``               None                ``"human"`` or ``"rgb_array"``
 ``render_size``               512                 frame width and height in pixels
 ``trail_length``              30                  steps of trajectory drawn
@@ -246,6 +252,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         failure_prob: float = 0.0,
         subdivisions: int | None = None,
         geometry_method: str = "fast",
+        info_level: str = "full",
         render_mode: str | None = None,
         render_size: int = 512,
         trail_length: int = 30,
@@ -277,6 +284,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             failure_prob=failure_prob,
             subdivisions=subdivisions,
             geometry_method=geometry_method,
+            info_level=info_level,
             render_mode=render_mode,
             render_size=render_size,
             trail_length=trail_length,
@@ -350,6 +358,10 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             )
         self.terminate_on_convergence = terminate_on_convergence
 
+        if info_level not in ("full", "minimal"):
+            raise ValueError(f"info_level must be 'full' or 'minimal', got {info_level!r}")
+        self.info_level = info_level
+
         self.possible_agents = [f"agent_{i}" for i in range(n)]
         self.agent_name_mapping = {a: i for i, a in enumerate(self.possible_agents)}
         self._failure_schedule = self._check_schedule(failure_schedule)
@@ -358,6 +370,8 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         if not (0.0 <= float(failure_prob) <= 1.0):
             raise ValueError(f"failure_prob must be in [0, 1], got {failure_prob!r}")
         self.failure_prob = float(failure_prob)
+        # {name: False} over possible_agents, copied for the termination/truncation dicts
+        self._all_false = dict.fromkeys(self.possible_agents, False)
 
         modes: list[str] = self.metadata["render_modes"]
         if render_mode is not None and render_mode not in modes:
@@ -546,14 +560,16 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             compute_rates=full and not self.config.density.is_static,
         )
 
-    def _observe(self, state: AgentState, part: Partition, t: float) -> NDArray[np.float32]:
+    def _observe(
+        self, state: AgentState, part: Partition, t: float, total_mass: float | None = None
+    ) -> NDArray[np.float32]:
         cfg = self.config
         sensed = None
-        if cfg.needs_sensed_cells:
+        if cfg.sensing_radius is not None:
             sensed = core.sense(
                 cfg, state.positions, t, integrals=cfg.observation.include_mass_centroid
             )
-        return core.observe(cfg, state, part, sensed, t)
+        return core.observe(cfg, state, part, sensed, t, total_mass=total_mass)
 
     def _obs_dict(self, names: list[str], obs: NDArray[np.float32]) -> dict[str, Any]:
         if self.observation_mode == "flat":
@@ -562,35 +578,41 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         return {a: {k: v[i] for k, v in blocks.items()} for i, a in enumerate(names)}
 
     def _infos(self, names: list[str], alive: NDArray[np.int64], part: Partition) -> dict:
-        c, lb, cr = part.cost, part.cost_lower_bound, part.covering_radius
-        mass = part.mass.tolist()
+        c = part.cost
         cost = part.cost_per_agent.tolist()
-        nb = alive[part.neighbor_index]
+        if self.info_level == "minimal":
+            return {a: {"cost_i": ci, "cost": c, "failed": False} for a, ci in zip(names, cost)}
+        lb, cr = part.cost_lower_bound, part.covering_radius
+        nb = alive[part.neighbor_index]  # a fresh array: the infos' views never alias part
         no = part.neighbor_offsets.tolist()
-        cen = part.centroid
         # one literal per agent: measurably cheaper than merging a shared dict
         return {
             a: {
-                "mass": mass[i],
-                "centroid": cen[i],
-                "cost_i": cost[i],
-                "neighbors": nb[no[i] : no[i + 1]],
+                "mass": mi,
+                "centroid": ce,
+                "cost_i": ci,
+                "neighbors": nb[lo:hi],
                 "cost": c,
                 "cost_lower_bound": lb,
                 "covering_radius": cr,
                 "failed": False,
             }
-            for i, a in enumerate(names)
+            for a, mi, ce, ci, lo, hi in zip(
+                names, part.mass.tolist(), part.centroid, cost, no, no[1:]
+            )
         }
 
     def _actions_to_array(self, actions: dict[str, Any]) -> _F:
+        """The actions of ``self.agents`` stacked (m, 2) float64, shape and keys checked
+        (finiteness is checked by :func:`core.advance_checked` in the same pass as the move).
+        """
         if not isinstance(actions, dict):
             raise ValueError(
                 f"actions must be a dict agent -> action, got {type(actions).__name__}"
             )
         agents = self.agents
         try:
-            rows = [actions[a] for a in agents]
+            rows = list(map(actions.__getitem__, agents))
         except KeyError:
             rows = None
         if rows is None or len(actions) != len(agents):
@@ -616,13 +638,12 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
                 if x.shape != (2,):
                     raise ValueError(f"action of {a!r} must have shape (2,), got {x.shape}")
             raise ValueError("actions could not be stacked")  # pragma: no cover
-        bad = core.check_actions(arr)
-        if bad.size:
-            a = agents[int(bad[0])]
-            raise ValueError(f"action of {a!r} is not finite: {arr[bad[0]].tolist()}")
         return arr
 
-    def _failures(self) -> NDArray[np.bool_]:
+    def _failures(self) -> NDArray[np.bool_] | None:
+        """Mask (m,) of the live agents that fail in this step; None when none can."""
+        if not self._failure_schedule and self.failure_prob <= 0:
+            return None
         m = self._alive.size
         fail = np.zeros(m, dtype=bool)
         sched = self._failure_schedule.get(self._steps + 1)
@@ -636,41 +657,52 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         """Advance all live agents one step (see the module docstring)."""
         if self._state is None:
             raise ValueError("step() called before reset()")
-        if not self.agents:
+        names = self.agents
+        if not names:
             raise ValueError("step() called with no live agents; call reset()")
-        arr = self._actions_to_array(actions)  # validated before any state changes
+        arr = self._actions_to_array(actions)
         cfg = self.config
+        # the move is pure: an error here leaves the env (and its RNG) as it was
+        new, bad = core.advance_checked(cfg, self._state, arr)
+        if bad >= 0:
+            raise ValueError(f"action of {names[bad]!r} is not finite: {arr[bad].tolist()}")
         fail = self._failures()
-        new = core.advance(cfg, self._state, arr)
         self._steps += 1
         t = self._steps * cfg.dt
         prev_cost = self._part.cost if self._part is not None else None
         self._views = None
 
-        if fail.any():
+        if fail is not None and fail.any():
             return self._step_with_failures(new, fail, t, prev_cost)
 
         part = self._evaluate(new.positions, t)
-        obs = self._observe(new, part, t)
-        rew = core.rewards(cfg, part, prev_cost)
+        total_mass = float(part.mass.sum())
+        obs = self._observe(new, part, t, total_mass)
+        rew = core.reward_values(cfg, part, prev_cost, total_mass=total_mass)
         self._state, self._part, self._obs = new, part, obs
-        names = self.agents
         truncated = self._steps >= self.max_cycles
         terminated = self.terminate_on_convergence is not None and core.converged(
             part, self.terminate_on_convergence, cfg.domain.diameter
         )
+        if len(names) == len(self._all_false) and not (terminated or truncated):
+            term = self._all_false.copy()  # names are all agents, in order
+            trunc = self._all_false.copy()
+        else:
+            term = dict.fromkeys(names, terminated)
+            trunc = dict.fromkeys(names, truncated)
         out = (
             self._obs_dict(names, obs),
-            dict(zip(names, rew.tolist())),
-            dict.fromkeys(names, terminated),
-            dict.fromkeys(names, truncated),
+            dict.fromkeys(names, rew) if isinstance(rew, float) else dict(zip(names, rew.tolist())),
+            term,
+            trunc,
             self._infos(names, self._alive, part),
         )
         if truncated or terminated:
             self.agents = []
-        self._record_trail()
-        if self.render_mode == "human":
-            self.render()
+        if self.render_mode is not None:
+            self._record_trail()
+            if self.render_mode == "human":
+                self.render()
         return out
 
     def _step_with_failures(
