@@ -34,12 +34,12 @@ KIND_RING = 2
 KIND_DISK = 3
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _sq(x: float) -> float:
     return x * x
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _clip_by(px, py, qx, qy, d, j, X, Y, L, S, cur, k, eps):
     """Clip the convex polygon in buffer ``cur`` of (X, Y, L) by the half-plane of points at
     least as close to p = (px, py) as to q = (qx, qy) (at distance d). Edge a runs from vertex
@@ -94,7 +94,7 @@ def _clip_by(px, py, qx, qy, d, j, X, Y, L, S, cur, k, eps):
     return m, nxt
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _farthest(X, Y, cur, k, px, py) -> float:
     r2 = 0.0
     for a in range(k):
@@ -104,7 +104,7 @@ def _farthest(X, Y, cur, k, px, py) -> float:
     return np.sqrt(r2)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _sort_pairs(idx, dist, c):
     """Insertion sort of the first c (dist, idx) pairs by distance (short lists)."""
     for a in range(1, c):
@@ -119,7 +119,7 @@ def _sort_pairs(idx, dist, c):
         idx[b + 1] = j
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _gather(b, start, items, points, px, py, ring_idx, ring_d, c):
     """Append the agents of bucket b and their squared distances to p; returns the count."""
     for e in range(start[b], start[b + 1]):
@@ -130,7 +130,7 @@ def _gather(b, start, items, points, px, py, ring_idx, ring_d, c):
     return c
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _clip(
     points,  # (n, 2)
     qv,  # (kq, 2) domain vertices, CCW
@@ -170,6 +170,10 @@ def _clip(
                 return i
     ctol = 1e-9 * diam  # COINCIDENT_TOL of the reference
     eps = 1e-14 * diam
+    if n <= SMALL_TEAM:
+        _clip_small(points, qv, diam, todo, radius, adaptive, cell_x, cell_y, cell_lab,
+                    cell_cnt, radius_used, status, ctol, eps)  # fmt: skip
+        return -1
     # bucket grid over the bounding box of Q, about two agents per bucket
     xmin = qv[0, 0]
     xmax = qv[0, 0]
@@ -304,41 +308,120 @@ def _clip(
             if reach >= min(big_r, 2.0 * rho):
                 break
             r += 1
-        status[i] = st
-        if adaptive:
-            rr = radius
-            while rr < 2.0 * rho:
-                rr *= 2.0
-            radius_used[i] = rr
-        else:
-            radius_used[i] = radius
-        if empty:
-            cell_cnt[i] = 0
-            continue
-        # drop consecutive near-duplicates (keep the later edge label)
-        m = 0
-        dtol2 = _sq(4.0 * eps)
-        for a in range(k):
-            if (
-                m > 0
-                and _sq(X[cur, a] - cell_x[i, m - 1]) + _sq(Y[cur, a] - cell_y[i, m - 1]) <= dtol2
-            ):
-                cell_lab[i, m - 1] = L[cur, a]
-                continue
-            cell_x[i, m] = X[cur, a]
-            cell_y[i, m] = Y[cur, a]
-            cell_lab[i, m] = L[cur, a]
-            m += 1
-        if (
-            m > 1
-            and _sq(cell_x[i, 0] - cell_x[i, m - 1]) + _sq(cell_y[i, 0] - cell_y[i, m - 1]) <= dtol2
-        ):
-            m -= 1
-        cell_cnt[i] = m
+        _store_cell(i, st, empty, adaptive, radius, rho, X, Y, L, cur, k, eps,
+                    cell_x, cell_y, cell_lab, cell_cnt, radius_used, status)  # fmt: skip
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def _store_cell(
+    i, st, empty, adaptive, radius, rho, X, Y, L, cur, k, eps, cell_x, cell_y, cell_lab,
+    cell_cnt, radius_used, status,
+):  # fmt: skip
+    """Write cell i (buffer ``cur`` of X, Y, L, k vertices) into the outputs of _clip,
+    dropping consecutive near-duplicate vertices (the later edge label is kept)."""
+    status[i] = st
+    if adaptive:
+        rr = radius
+        while rr < 2.0 * rho:
+            rr *= 2.0
+        radius_used[i] = rr
+    else:
+        radius_used[i] = radius
+    if empty:
+        cell_cnt[i] = 0
+        return
+    m = 0
+    dtol2 = _sq(4.0 * eps)
+    for a in range(k):
+        if m > 0 and _sq(X[cur, a] - cell_x[i, m - 1]) + _sq(Y[cur, a] - cell_y[i, m - 1]) <= dtol2:
+            cell_lab[i, m - 1] = L[cur, a]
+            continue
+        cell_x[i, m] = X[cur, a]
+        cell_y[i, m] = Y[cur, a]
+        cell_lab[i, m] = L[cur, a]
+        m += 1
+    if (
+        m > 1
+        and _sq(cell_x[i, 0] - cell_x[i, m - 1]) + _sq(cell_y[i, 0] - cell_y[i, m - 1]) <= dtol2
+    ):
+        m -= 1
+    cell_cnt[i] = m
+
+
+SMALL_TEAM = 32  # up to this many agents _clip orders all candidates by distance directly
+
+
+@njit(cache=True, error_model="numpy")
+def _clip_small(
+    points, qv, diam, todo, radius, adaptive, cell_x, cell_y, cell_lab, cell_cnt,
+    radius_used, status, ctol, eps,
+):  # fmt: skip
+    """:func:`_clip` for small teams: every other agent is a candidate, all sorted by
+    distance (no bucket grid); the same stopping rule (d > min(R_i, 2 rho)), so the same
+    exact cells."""
+    n = points.shape[0]
+    kq = qv.shape[0]
+    cap = cell_x.shape[1]
+    ctol2 = ctol * ctol
+    owner = np.ones(n, dtype=np.bool_)
+    for j in range(n):
+        for k in range(j):
+            if _sq(points[k, 0] - points[j, 0]) + _sq(points[k, 1] - points[j, 1]) <= ctol2:
+                owner[j] = False
+                break
+    X = np.empty((2, cap))
+    Y = np.empty((2, cap))
+    L = np.empty((2, cap), dtype=np.int64)
+    S = np.empty(cap)
+    idx = np.empty(n, dtype=np.int64)
+    dist = np.empty(n)
+    for ti in range(todo.shape[0]):
+        i = todo[ti]
+        px = points[i, 0]
+        py = points[i, 1]
+        big_r = np.inf if adaptive else radius
+        cur = 0
+        k = kq
+        for a in range(kq):
+            X[0, a] = qv[a, 0]
+            Y[0, a] = qv[a, 1]
+            L[0, a] = -1 - a
+        rho = _farthest(X, Y, cur, k, px, py)
+        st = OK
+        empty = not owner[i]
+        if empty:
+            rho = 0.0
+        else:
+            c = 0
+            for j in range(n):
+                if j != i and owner[j]:
+                    idx[c] = j
+                    dist[c] = _sq(points[j, 0] - px) + _sq(points[j, 1] - py)
+                    c += 1
+            _sort_pairs(idx, dist, c)
+            for e in range(c):
+                d = np.sqrt(dist[e])
+                if d > big_r or d > 2.0 * rho:
+                    break
+                if d <= ctol:  # a coincident generator adds no bisector
+                    continue
+                j = idx[e]
+                m, cur2 = _clip_by(
+                    px, py, points[j, 0], points[j, 1], d, j, X, Y, L, S, cur, k, eps
+                )
+                if m < 0:
+                    st = OVERFLOW
+                    break
+                if cur2 != cur:
+                    cur = cur2
+                    k = m
+                    rho = _farthest(X, Y, cur, k, px, py)
+        _store_cell(i, st, empty, adaptive, radius, rho, X, Y, L, cur, k, eps,
+                    cell_x, cell_y, cell_lab, cell_cnt, radius_used, status)  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
 def _clip_all(points, qv, qn, qo, diam, todo, radius, adaptive):
     """Allocate the cell buffers and run :func:`_clip`, growing the buffers on overflow.
 
@@ -360,13 +443,13 @@ def _clip_all(points, qv, qn, qo, diam, todo, radius, adaptive):
         cap = qv.shape[0] + n + 4  # each clip adds at most one vertex
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def clip_cells(points, qv, qn, qo, diam, todo, radius, adaptive):
     """Cells of the agents in ``todo`` (see :func:`_clip`); entry point for single cells."""
     return _clip_all(points, qv, qn, qo, diam, todo, radius, adaptive)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def cells_and_integrals(
     points,
     qv,
@@ -404,12 +487,12 @@ def cells_and_integrals(
     return bad, verts, I, nb_idx, nodes, S, V, cover, total, lower
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _circle2(ax, ay, bx, by):
     return 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * np.sqrt(_sq(ax - bx) + _sq(ay - by))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _circle3(ax, ay, bx, by, cx, cy):
     bxr = bx - ax
     byr = by - ay
@@ -433,7 +516,7 @@ def _circle3(ax, ay, bx, by, cx, cy):
     return ax + ux, ay + uy, np.sqrt(ux * ux + uy * uy)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _mec_xy(xs, ys, k, tol):
     """Welzl's algorithm in its iterative (triple loop) form on k points; deterministic order,
     shuffled with a fixed xorshift when k is large so the expected time stays linear."""
@@ -467,7 +550,7 @@ def _mec_xy(xs, ys, k, tol):
     return cx, cy, r
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def mec(points):  # (k, 2)
     k = points.shape[0]
     xs = np.ascontiguousarray(points[:, 0])
@@ -483,7 +566,7 @@ S_MASS, S_COST, S_POLAR, S_MRATE, S_MECR, S_JP, S_RADIUS = range(7)
 V_CENTROID, V_GRAD, V_CRATE, V_MEC = range(4)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _finish(points, raw, rates, S, V):
     """From raw per-cell sums (n, 10) (see reduce_nodes) to the partition's arrays, written
     into the packed outputs S and V; returns (total cost, total polar moment).
@@ -520,7 +603,7 @@ def _finish(points, raw, rates, S, V):
     return total, lower
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _subdivision(x0, y0, x1, y1, s, l_ref):
     """Subdivision of the fan triangle (0, a, b): s, raised in proportion to its longest
     edge beyond l_ref, max(s, ceil(s * edge / l_ref)), at most 4 s."""
@@ -536,7 +619,7 @@ _EXP_MIN = -708.0  # below this exp() returns 0 (the true value is < 3.3e-308)
 _EXP_MAX = 709.0
 
 
-@njit(cache=True, fastmath={"contract"})
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _exp_inplace(x, bits, m):
     """x[:m] <- exp(x[:m]) (relative error ~2e-16; 0 below ``_EXP_MIN``), in two loops that
     the compiler vectorises: exp(x) = 2^k exp(r), r = x - k ln 2 in [-ln2/2, ln2/2] by a
@@ -568,7 +651,7 @@ def _exp_inplace(x, bits, m):
         x[q] *= scale[q]
 
 
-@njit(cache=True, fastmath={"contract"})
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
 def _form_values(kind, form, px, py, xs, ys, m, rates, phi, dphi, ex, bits):
     """phi and (when ``rates``) d(phi)/dt at the m nodes (px + xs, py + ys) of a density's
     compiled form (see ``coverage_env.densities.KIND_*``; form (rows, 8))."""
@@ -619,7 +702,7 @@ def _form_values(kind, form, px, py, xs, ys, m, rates, phi, dphi, ex, bits):
         phi[q] = ex[q]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _integrate_form(points, vertices, offsets, kind, form, rates, table, tab_off, s, l_ref, raw):
     """Raw sums (n, 10) (see reduce_nodes, f = d^2) of the fan quadrature with the density's
     compiled form: cell by cell, the nodes of all its fan triangles are generated into
@@ -714,7 +797,7 @@ def _integrate_form(points, vertices, offsets, kind, form, rates, table, tab_off
             raw[i, 9] = ry
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _integrate(points, vertices, offsets, mode, value, table, tab_off, s, l_ref, kind, form, rates):
     """mode 0: raw sums (n, 10) of the closed-form uniform moments (density ``value``),
     f = d^2. mode 1: fan quadrature nodes (3, N) (rows x, y, weight), node offsets (n + 1,):
@@ -799,7 +882,7 @@ def _integrate(points, vertices, offsets, mode, value, table, tab_off, s, l_ref,
     return raw, nodes, node_off
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def integrate_cells(
     points, vertices, offsets, mode, value, table, tab_off, s, l_ref, kind, form, rates
 ):
@@ -815,7 +898,7 @@ def integrate_cells(
     return nodes, node_off, S, V
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _assemble(
     points,  # (n, 2)
     cell_x,  # (n, cap)
@@ -926,7 +1009,7 @@ def _assemble(
     return vertices, I, nb_idx, nodes, S, V, cover, total, lower
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def reduce_nodes(
     points,  # (n, 2)
     node_off,  # (n + 1,) cell i owns nodes node_off[i] .. node_off[i+1]
@@ -1013,7 +1096,7 @@ def reduce_nodes(
     return 0, total, lower
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _batch_env(
     b, points, qv, qn, qo, diam, cap, mode, value, table, tab_off, s, l_ref, kind, forms,
     vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal,
@@ -1057,7 +1140,7 @@ def _batch_env(
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _batch_buffers(B, n, cap):
     vbuf = np.empty((B, n * cap, 2))
     lbuf = np.zeros((B, 2), dtype=np.int64)
@@ -1070,7 +1153,7 @@ def _batch_buffers(B, n, cap):
     return vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal, codes
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _batch_stack(points, vbuf, lbuf, nbuf, ibuf):
     """Stack the per-env cells and neighbour lists into flat arrays over the B n agents
     (stacked agent b n + i; neighbour indices shifted to stacked indices)."""
@@ -1100,7 +1183,7 @@ def _batch_stack(points, vbuf, lbuf, nbuf, ibuf):
     return vertices, offsets, nb_idx, nb_off
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def batched_cells(
     points, qv, qn, qo, diam, cap, mode, value, table, tab_off, s, l_ref, kind, forms
 ):  # fmt: skip
@@ -1125,7 +1208,7 @@ def batched_cells(
     return codes, vertices, offsets, nb_idx, nb_off, S_all, V_all, scal
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def batched_cells_parallel(
     points, qv, qn, qo, diam, cap, mode, value, table, tab_off, s, l_ref, kind, forms
 ):  # fmt: skip
