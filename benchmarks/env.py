@@ -1,11 +1,14 @@
 """Time ``env.step`` of the coverage env with random actions.
 
 Run ``python -m benchmarks.env`` (``--scenario``, ``--steps``, ``--n`` to change the case).
-Prints a table of CPU microseconds per step (median of repeats; CPU time of this process,
-so other jobs on the machine inflate it less than wall time) for n = 8, 16, 32 on
+Prints a table of CPU microseconds per step (median of interleaved repeats; CPU time of this
+process, so other jobs on the machine inflate it less than wall time) for n = 8, 16, 32 on
 ``paper-fig1``, split into the array core (dynamics + partition + observations + rewards,
-what a batched env pays; the partition alone is shown too) and the PettingZoo dict
-overhead, plus the AEC and centralized envs for reference. The target is <= 100 us per parallel step at n = 16.
+the same core functions the env's step calls; the partition alone is shown too) and the
+PettingZoo dict overhead, plus the step with ``info_level="minimal"`` and the AEC and
+centralized envs for reference. The action dicts are built before the clock starts (they are
+the caller's cost, a few us at n = 16). The target is <= 100 us per parallel step at
+n = 16.
 """
 
 from __future__ import annotations
@@ -26,11 +29,12 @@ def _time_parallel(env, steps: int, rng: np.random.Generator) -> float:
     env.reset(seed=0)
     acts = rng.uniform(-1, 1, size=(steps, len(env.possible_agents), 2)).astype(np.float32)
     names = env.possible_agents
+    dicts = [dict(zip(names, a)) for a in acts]
     t0 = _clock()
-    for k in range(steps):
+    for d in dicts:
         if not env.agents:
             env.reset()
-        env.step(dict(zip(names, acts[k])))
+        env.step(d)
     return (_clock() - t0) / steps * 1e6
 
 
@@ -44,11 +48,11 @@ def _time_core(env, steps: int, rng: np.random.Generator) -> float:
     prev = None
     t0 = _clock()
     for k in range(steps):
-        core.check_actions(acts[k])
-        state = core.advance(cfg, state, acts[k])
+        state, _ = core.advance_checked(cfg, state, acts[k])
         part = core.evaluate(cfg, state.positions, k * cfg.dt)
-        core.observe(cfg, state, part, None, k * cfg.dt)
-        core.rewards(cfg, part, prev)
+        total = float(part.mass.sum())
+        core.observe(cfg, state, part, None, k * cfg.dt, total_mass=total)
+        core.reward_values(cfg, part, prev, total_mass=total)
         prev = part.cost
     return (_clock() - t0) / steps * 1e6
 
@@ -128,6 +132,7 @@ def main(argv: list[str] | None = None) -> None:
         "array core",
         "of which partition",
         "dict overhead",
+        "minimal infos",
         "AEC (per cycle)",
         "centralized",
     )
@@ -135,15 +140,25 @@ def main(argv: list[str] | None = None) -> None:
     print("|" + "---|" * len(head))
     for n in args.n:
         env = voronoi_coverage_v0.parallel_env(scenario=args.scenario, n_agents=n, max_cycles=10**9)
+        slim = voronoi_coverage_v0.parallel_env(
+            scenario=args.scenario, n_agents=n, max_cycles=10**9, info_level="minimal"
+        )
         _time_parallel(env, 50, rng)  # warm caches
-        par = np.median([_time_parallel(env, args.steps, rng) for _ in range(args.repeats)])
-        cor = np.median([_time_core(env, args.steps, rng) for _ in range(args.repeats)])
-        geo = np.median([_time_geometry(env, args.steps, rng) for _ in range(args.repeats)])
+        _time_parallel(slim, 50, rng)
+        # the four cases take turns, so a change in the machine's load hits them alike
+        times: dict[str, list[float]] = {"par": [], "mini": [], "core": [], "geo": []}
+        for _ in range(args.repeats):
+            times["par"].append(_time_parallel(env, args.steps, rng))
+            times["mini"].append(_time_parallel(slim, args.steps, rng))
+            times["core"].append(_time_core(env, args.steps, rng))
+            times["geo"].append(_time_geometry(env, args.steps, rng))
+        par, mini, cor, geo = (float(np.median(times[k])) for k in ("par", "mini", "core", "geo"))
         short = max(50, args.steps // 4)
         aec = np.median([_time_aec(voronoi_coverage_v0, n, args.scenario, short) for _ in range(3)])
         cen = np.median([_time_centralized(n, args.scenario, short) for _ in range(3)])
         print(
-            f"| {n} | {par:.1f} | {cor:.1f} | {geo:.1f} | {par - cor:.1f} | {aec:.1f} | {cen:.1f} |"
+            f"| {n} | {par:.1f} | {cor:.1f} | {geo:.1f} | {par - cor:.1f} | {mini:.1f} "
+            f"| {aec:.1f} | {cen:.1f} |"
         )
     if args.render:
         print("\nrender_mode='rgb_array', 512 x 512, trails of 30 steps (CPU ms per frame)")
