@@ -12,6 +12,10 @@ environments, beside what bounds it, measured in the same run:
   :class:`coverage_env.wrappers.sb3_vector.BatchedSharedPolicyVecEnv` (B n slots);
 - ``parallel env``: B = 1 through the PettingZoo parallel API (``voronoi_coverage_v0``).
 
+Two rates per row: ``1 thread`` (``VectorCoverageEnv(parallel=False)``, CPU time) and
+``threads`` (``parallel=True``: the B partitions spread over numba's threads, wall time,
+which is what threads buy; it needs the other cores idle to mean anything).
+
 Agents start uniformly in Q (the scenarios' clustered start would time the first steps of
 an episode only); episodes last the scenario's ``max_cycles``, so the automatic resets are
 part of the time. Times are medians of repeats of this process's CPU time
@@ -107,15 +111,33 @@ def load_note() -> str:
 
 
 def measure_batched(
-    kwargs: dict[str, Any], B: int, repeats: int = 5, min_time: float = 0.2, sb3: bool = True
-) -> dict[str, float]:
-    """CPU seconds per step of the vector env, its geometry floor and (optionally) the SB3
-    VecEnv over it, for B envs (see :func:`timed`)."""
+    kwargs: dict[str, Any], B: int, repeats: int = 5, min_time: float = 0.2, sb3: bool = True,
+    threads: bool = False,
+) -> dict[str, float]:  # fmt: skip
+    """CPU seconds per step of the vector env (one thread), its geometry floor and
+    (optionally) the SB3 VecEnv over it, for B envs (see :func:`timed`); with ``threads``
+    also the wall seconds per step of the threaded env ("threaded") and its floor."""
     from coverage_env.geometry.batched import batched_partition
     from coverage_env.vector import VectorCoverageEnv
     from coverage_env.wrappers.sb3_vector import BatchedSharedPolicyVecEnv
 
-    venv = VectorCoverageEnv(B, **kwargs)
+    if threads:
+        tv = VectorCoverageEnv(B, parallel=True, **kwargs)
+        tv.reset(seed=0)
+        n = tv.num_agents
+        tacts = np.random.default_rng(0).uniform(-1, 1, size=(8, B, n, 2))
+        tit = iter(range(10**12))
+        threaded = timed(lambda: tv.step(tacts[next(tit) % 8]), repeats, min_time)[0]
+        c = tv.config
+        tpos, tt = tv.positions, tv.time
+        threaded_floor = timed(
+            lambda: batched_partition(
+                tpos, c.domain, c.density, tt, subdivisions=c.subdivisions, parallel=True
+            ),
+            repeats,
+            min_time,
+        )[0]
+    venv = VectorCoverageEnv(B, parallel=False, **kwargs)
     venv.reset(seed=0)
     n = venv.num_agents
     rng = np.random.default_rng(0)
@@ -132,10 +154,14 @@ def measure_batched(
     pos = venv.positions
     t = venv.time
     out["floor"] = median_time(
-        lambda: batched_partition(pos, cfg.domain, cfg.density, t, subdivisions=cfg.subdivisions),
+        lambda: batched_partition(
+            pos, cfg.domain, cfg.density, t, subdivisions=cfg.subdivisions, parallel=False
+        ),
         repeats,
         min_time,
     )
+    if threads:
+        out["threaded"], out["threaded_floor"] = threaded, threaded_floor
     if sb3:
         vec = BatchedSharedPolicyVecEnv(venv)
         vec.seed(0)
@@ -176,16 +202,19 @@ def measure_parallel(kwargs: dict[str, Any], steps: int = 300, repeats: int = 5)
 
 def table(batches=BATCHES, repeats: int = 5, min_time: float = 0.2) -> list[dict[str, Any]]:
     """Rows of the batched-env table (and print it)."""
+    import numba
+
     from coverage_env import geometry
 
     geometry.warmup()
     head = (
-        f"{'density':9s} {'B':>4s} {'agent-steps/s':>14s} {'us/agent':>9s} "
-        f"{'geometry floor':>15s} {'of floor':>9s} {'SB3 VecEnv':>12s} {'parallel env':>13s}"
+        f"{'density':9s} {'B':>4s} {'1 thread':>10s} {'us/agent':>9s} {'floor':>10s} "
+        f"{'of floor':>8s} {'threads':>10s} {'floor':>10s} {'SB3 VecEnv':>11s} "
+        f"{'parallel env':>12s}"
     )
     print(
-        f"VectorCoverageEnv, n = {N_AGENTS}, random actions: agent-steps per CPU second "
-        f"({load_note()})"
+        f"VectorCoverageEnv, n = {N_AGENTS}, random actions, agent-steps/s: 1 thread per CPU "
+        f"second, {numba.config.NUMBA_NUM_THREADS} threads per wall second ({load_note()})"
     )
     print(head)
     print("-" * len(head))
@@ -193,16 +222,20 @@ def table(batches=BATCHES, repeats: int = 5, min_time: float = 0.2) -> list[dict
     for name, kw in cases():
         par = measure_parallel(kw, repeats=repeats)
         for B in batches:
-            m = measure_batched(kw, B, repeats, min_time)
+            m = measure_batched(kw, B, repeats, min_time, threads=True)
             rate = m["agents"] / m["step"]
             floor = m["agents"] / m["floor"]
+            trate = m["agents"] / m["threaded"]
+            tfloor = m["agents"] / m["threaded_floor"]
             sb3 = m["agents"] / m["sb3"]
             prate = N_AGENTS / par
             print(
-                f"{name:9s} {B:4d} {rate:14.3e} {1e6 / rate:9.2f} {floor:15.3e} "
-                f"{rate / floor:8.0%} {sb3:12.3e} {prate if B == 1 else float('nan'):13.3e}"
+                f"{name:9s} {B:4d} {rate:10.3e} {1e6 / rate:9.2f} {floor:10.3e} "
+                f"{rate / floor:8.0%} {trate:10.3e} {tfloor:10.3e} {sb3:11.3e} "
+                f"{prate if B == 1 else float('nan'):12.3e}"
             )
             rows.append({"density": name, "B": B, "rate": rate, "floor": floor, "sb3": sb3,
+                         "threaded": trate, "threaded_floor": tfloor,
                          "parallel": prate})  # fmt: skip
     return rows
 

@@ -92,6 +92,11 @@ class VectorCoverageEnv:
     ----------
     num_envs : int
         B >= 1.
+    parallel : bool, optional
+        Compute the B partitions on numba's threads (``numba.set_num_threads`` sets how
+        many). Default None: threaded for batches of at least
+        :data:`coverage_env.geometry.batched.PARALLEL_MIN_AGENTS` agents. Results are
+        identical either way; threads pay off on a machine whose other cores are idle.
     **kwargs
         The keyword arguments of ``voronoi_coverage_v0.parallel_env`` (scenario, n_agents,
         domain, density, dynamics, sensing_radius, reward, ...), validated by the same code.
@@ -114,13 +119,16 @@ class VectorCoverageEnv:
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": ["rgb_array"]}
 
-    def __init__(self, num_envs: int, **kwargs: Any) -> None:
+    def __init__(self, num_envs: int, *, parallel: bool | None = None, **kwargs: Any) -> None:
         if (
             isinstance(num_envs, bool)
             or not isinstance(num_envs, (int, np.integer))
             or num_envs < 1
         ):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if parallel is not None and not isinstance(parallel, bool):
+            raise ValueError(f"parallel must be True, False or None, got {parallel!r}")
+        self.parallel = parallel
         if kwargs.get("failure_schedule"):
             raise ValueError(
                 "failure_schedule is not supported by VectorCoverageEnv (a fixed (B, n) "
@@ -447,6 +455,7 @@ class VectorCoverageEnv:
             t,
             subdivisions=cfg.subdivisions,
             method=cfg.geometry_method,
+            parallel=self.parallel,
         )
         Bs, n = state.positions.shape[:2]
         if cfg.density.is_static or np.all(t == t[0]):

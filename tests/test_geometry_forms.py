@@ -146,3 +146,30 @@ def test_batched_kernel__cells_that_need_a_larger_buffer() -> None:
         ref = partition(p[e], SQUARE, D.Gaussian((0.5, 0.5), 0.2), compute_mec=False)
         np.testing.assert_array_equal(got.env(e).vertices, ref.vertices)
         assert got.cost[e] == ref.cost
+
+
+@pytest.mark.parametrize("name,domain,dens", BUILT_INS, ids=[b[0] for b in BUILT_INS])
+def test_density_values__compiled_form_equals_the_density(name, domain, dens) -> None:
+    from coverage_env.geometry import density_values
+
+    q = np.random.default_rng(4).uniform(-1.6, 1.6, size=(500, 2))
+    ref = dens(q, 0.3)
+    got = density_values(dens, q, 0.3)
+    # the exponent x of phi = e^x is rounded differently (by ~|x| eps): compare log phi
+    ok = ref > 1e-300
+    x = np.log(ref[ok])
+    err = np.abs(np.log(got[ok]) - x)
+    assert np.all(err <= 1e-14 * (1.0 + np.abs(x))), err.max()
+    assert np.all(got[~ok] <= 1e-300)
+
+
+def test_density_values__checks_input_and_user_values() -> None:
+    from coverage_env.geometry import density_values
+
+    with pytest.raises(ValueError, match=r"shape \(m, 2\)"):
+        density_values(D.Gaussian(), np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="finite"):
+        density_values(D.Gaussian(), [[0.0, np.nan]])
+    with pytest.raises(ValueError, match=r"invalid value -1.0 at q\[0\]"):
+        density_values(lambda q: -np.ones(len(q)), [[0.1, 0.2]])
+    assert density_values(None, [[0.1, 0.2]]).tolist() == [1.0]

@@ -10,6 +10,7 @@ from __future__ import annotations
 from coverage_env.geometry.engine import (
     adaptive_range_cell,
     cell_integrals,
+    density_values,
     limited_range_cell,
     minimum_enclosing_circle,
     partition,
@@ -29,6 +30,7 @@ __all__ = [
     "sensed_cells",
     "cell_integrals",
     "minimum_enclosing_circle",
+    "density_values",
     "warmup",
     "triangle_rule",
     "fan_node_table",

@@ -1224,3 +1224,18 @@ def batched_cells_parallel(
         )  # fmt: skip
     vertices, offsets, nb_idx, nb_off = _batch_stack(points, vbuf, lbuf, nbuf, ibuf)
     return codes, vertices, offsets, nb_idx, nb_off, S_all, V_all, scal
+
+
+@njit(cache=True, error_model="numpy")
+def form_at(kind, form, q):
+    """Values (m,) of a density's compiled form at the points q (m, 2)."""
+    m = q.shape[0]
+    xs = np.empty(m)
+    ys = np.empty(m)
+    for r in range(m):
+        xs[r] = q[r, 0]
+        ys[r] = q[r, 1]
+    out = np.empty(m)
+    _form_values(kind, form, 0.0, 0.0, xs, ys, m, False, out, np.empty(m), np.empty(m),
+                 np.empty(m, dtype=np.int64))  # fmt: skip
+    return out

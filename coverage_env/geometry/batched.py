@@ -248,8 +248,10 @@ def batched_partition(
     subdivisions, method : as in :func:`coverage_env.geometry.partition`.
     parallel : bool, optional
         Spread the envs over numba's threads (``numba.set_num_threads`` sets how many).
-        Default: when there are at least ``PARALLEL_MIN_ENVS`` envs and more than one
-        thread. The result is the same either way (each env is computed by one thread).
+        Default: when the batch holds at least ``PARALLEL_MIN_AGENTS`` agents and numba
+        has more than one thread (smaller batches finish before threads pay off, and on
+        a machine whose other cores are busy a threaded call waits for them). The result
+        is the same either way: each env is computed by one thread, in the same order.
 
     Returns
     -------
@@ -302,7 +304,7 @@ def batched_partition(
     return _fast_partition(p, domain, dens, tt, subdivisions, parallel)
 
 
-PARALLEL_MIN_ENVS = 4  # fewer envs than this run on the calling thread
+PARALLEL_MIN_AGENTS = 512  # smaller batches run on the calling thread by default
 
 
 def _forms(dens: Density, tt: _F) -> NDArray[np.float64] | None:
@@ -339,7 +341,7 @@ def _compiled_partition(
     K = engine._k()
     qv, qn, qo = engine._domain_arrays(domain)
     if parallel is None:
-        parallel = B >= PARALLEL_MIN_ENVS and _num_threads() > 1
+        parallel = B > 1 and B * n >= PARALLEL_MIN_AGENTS and _num_threads() > 1
     kernel = K.batched_cells_parallel if parallel else K.batched_cells
     l_ref = float(engine._reference_edge(domain.bounds))
     cap = qv.shape[0] + 24
@@ -382,7 +384,7 @@ def _compiled_partition(
 def _num_threads() -> int:
     import numba
 
-    return int(numba.get_num_threads())
+    return int(numba.config.NUMBA_NUM_THREADS)  # the pool size (get_num_threads is slower)
 
 
 def _fast_partition(

@@ -55,6 +55,7 @@ __all__ = [
     "sensed_cells",
     "cell_integrals",
     "minimum_enclosing_circle",
+    "density_values",
     "warmup",
 ]
 
@@ -485,6 +486,38 @@ def cell_integrals(
     return S[0], V[0], S[5], S[3], V[2]
 
 
+def density_values(density: Density, q: ArrayLike, t: float = 0.0) -> _F:
+    """phi(q, t) at the points q (m, 2), as the engine evaluates it: with the density's
+    compiled form when it has one (the value the partition integrates, equal to
+    ``density(q, t)`` to rounding), else by calling it (checked: finite, non-negative).
+
+    Raises
+    ------
+    ValueError
+        If q is not (m, 2) finite, or the density returns a bad shape or value.
+    """
+    a = np.ascontiguousarray(q, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != 2:
+        raise ValueError(f"q must have shape (m, 2), got {a.shape}")
+    dens = as_density(density)
+    spec = dens.compiled_form(float(t))
+    if spec is not None:
+        if not np.isfinite(a).all():
+            raise ValueError("q must be finite")
+        return _k().form_at(int(spec[0]), np.ascontiguousarray(spec[1], np.float64), a)
+    out = np.asarray(dens(a, t), dtype=np.float64)
+    if out.shape != (a.shape[0],):
+        raise ValueError(f"density returned shape {out.shape} for {a.shape[0]} points")
+    bad = ~(np.isfinite(out) & (out >= 0))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(
+            f"density returned an invalid value {float(out[i])!r} at q[{i}] = {a[i].tolist()} "
+            "(densities must be finite and non-negative)"
+        )
+    return out
+
+
 def minimum_enclosing_circle(points: ArrayLike) -> tuple[_F, float]:
     """The smallest circle containing all points (Welzl's algorithm, exact up to rounding).
 
@@ -526,3 +559,10 @@ def warmup() -> None:
     cell_integrals(v, o, pts)
     cell_integrals(v, o, pts, Gaussian((0.5, 0.5), 0.1))
     minimum_enclosing_circle(pts)
+    density_values(Gaussian((0.5, 0.5), 0.1), pts)
+    from coverage_env.geometry.batched import batched_partition
+
+    batch = np.stack([pts, pts[::-1].copy()])
+    for threaded in (False, True):
+        batched_partition(batch, q, parallel=threaded)
+        batched_partition(batch, q, Gaussian((0.5, 0.5), 0.1), parallel=threaded)
