@@ -107,6 +107,22 @@ def test_advance_checked__other_inputs_give_the_same_move(actions):
     np.testing.assert_array_equal(new.velocities, ref.velocities)
 
 
+def test_advance_checked__large_teams_take_the_k_d_tree_separation_path():
+    env = _env()  # the config does not depend on the team size
+    cfg = env.config
+    rng = np.random.default_rng(11)
+    p = cfg.domain.sample_uniform(rng, 300)
+    s = AgentState.at(p)
+    a = rng.normal(size=(300, 2)) * 4.0  # many agents pushed onto the boundary and vertices
+    new, bad = core.advance_checked(cfg, s, a)
+    ref = core.advance(cfg, s, a)
+    assert bad == -1
+    np.testing.assert_array_equal(new.positions, ref.positions)
+    np.testing.assert_array_equal(new.velocities, ref.velocities)
+    a[299, 0] = -np.inf
+    assert core.advance_checked(cfg, s, a) == (s, 299)
+
+
 def test_advance_checked__respects_a_dynamics_subclass_that_overrides_step():
     class Frozen(SingleIntegrator):
         def step(self, state, actions, dt, domain, min_separation=0.0):
