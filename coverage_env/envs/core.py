@@ -12,6 +12,9 @@ env and any batched vector env compose the same functions, in this order::
                     --observe-------->  (m, D) float32 observations
                     --rewards-------->  (m,) rewards (:mod:`coverage_env.rewards`)
 
+The env's step runs the first two as one compiled call (:func:`advance_checked`) and takes
+the common reward as a float (:func:`reward_values`); both equal the separate functions.
+
 :class:`CoverageConfig` holds every constant these functions need (domain, density,
 dynamics model, dt, observation layout, reward kind, sensing). The functions keep no
 state and draw no random numbers; the env owns the state and the RNG.

@@ -37,7 +37,8 @@ The env only composes pure functions over arrays (:mod:`coverage_env.envs.core`)
 ``check_actions -> advance`` (clip/saturate, :mod:`coverage_env.dynamics`, projection onto
 Q) ``-> evaluate`` (true partition, :mod:`coverage_env.geometry`) ``-> sense`` (limited
 range cells) ``-> observe`` (:mod:`coverage_env.observations`) ``-> rewards``
-(:mod:`coverage_env.rewards`). A batched env reuses the same functions and
+(:mod:`coverage_env.rewards`); ``step`` fuses the first two into one compiled call
+(``core.advance_checked``). A batched env reuses the same functions and
 :class:`~coverage_env.envs.core.CoverageConfig`.
 
 Action Space
