@@ -26,7 +26,8 @@ PPO            SB3 PPO agent-steps/s end to end through       the same VecEnv st
 ============== ============================================= ===============================
 
 Times are this process's CPU time (``time.process_time``; on a shared machine it leaves out
-the time spent waiting for a core), medians of repeats; torch runs on one thread so that
+the time spent waiting for a core), medians of repeats, except the threaded batched-env rows
+(``VectorCoverageEnv(parallel=True)``), which are wall time; torch runs on one thread so that
 CPU time is also the PPO figure. The sections have their own scripts with larger tables:
 ``benchmarks.geometry``, ``benchmarks.env``, ``benchmarks.vector``, ``benchmarks.scale``,
 ``benchmarks.memory``.
@@ -137,10 +138,19 @@ def batched_rows(tab: Table, quick: bool) -> None:
     for name, kw in cases():
         for B in want[name]:
             reps, span = (3, 0.1) if quick else (5, 0.4)
-            m = measure_batched(kw, B, repeats=reps, min_time=span, sb3=False)
+            threads = B >= 64 and name != "ring"
+            m = measure_batched(kw, B, repeats=reps, min_time=span, sb3=False, threads=threads)
             rate, floor = m["agents"] / m["step"], m["agents"] / m["floor"]
-            tab.add("batched env", f"B={B} n=16 {name}", f"{rate:.3g} agent-steps/s",
+            tab.add("batched env", f"B={B} n=16 {name}, 1 thread", f"{rate:.3g} agent-steps/s",
                     f"geometry {floor:.3g} agent-steps/s", f"{rate / floor:.0%} of floor")  # fmt: skip
+            if threads:
+                import numba
+
+                k = numba.config.NUMBA_NUM_THREADS
+                tr, tf = m["agents"] / m["threaded"], m["agents"] / m["threaded_floor"]
+                tab.add("batched env", f"B={B} n=16 {name}, {k} threads (wall)",
+                        f"{tr:.3g} agent-steps/s", f"geometry {tf:.3g} agent-steps/s",
+                        f"{tr / tf:.0%} of floor")  # fmt: skip
 
 
 def scale_rows(tab: Table, quick: bool) -> None:
