@@ -709,14 +709,6 @@ def _integrate_form(points, vertices, offsets, kind, form, rates, table, tab_off
     scratch arrays, the form is evaluated on them in one vectorised pass, and the sums run
     over the nodes in the order of the node path (mode 1 + reduce_nodes)."""
     n = points.shape[0]
-    M = table.shape[0]
-    la = np.empty(M)
-    lb = np.empty(M)
-    lw = np.empty(M)
-    for r in range(M):
-        la[r] = table[r, 0]
-        lb[r] = table[r, 1]
-        lw[r] = table[r, 2]
     size = 0
     xs = np.empty(size)
     ys = np.empty(size)
@@ -759,9 +751,11 @@ def _integrate_form(points, vertices, offsets, kind, form, rates, table, tab_off
             t = tab_off[sub]
             m = tab_off[sub + 1] - t
             for q in range(m):
-                xs[c + q] = la[t + q] * x0 + lb[t + q] * x1
-                ys[c + q] = la[t + q] * y0 + lb[t + q] * y1
-                ws[c + q] = area * lw[t + q]
+                la = table[t + q, 0]
+                lb = table[t + q, 1]
+                xs[c + q] = la * x0 + lb * x1
+                ys[c + q] = la * y0 + lb * y1
+                ws[c + q] = area * table[t + q, 2]
             c += m
         _form_values(kind, form, px, py, xs, ys, c, rates, phi, dphi, ex, bits)
         s0 = 0.0
