@@ -150,6 +150,9 @@ def test_env__non_finite_action_leaves_state_and_rng_as_they_were():
             bad[a.agents[-1]] = np.array([0.0, np.nan], dtype=np.float32)
             with pytest.raises(ValueError, match=repr(a.agents[-1])):
                 a.step(bad)
+            assert a.np_random.bit_generator.state == b.np_random.bit_generator.state
+            np.testing.assert_array_equal(a.positions, b.positions)
+            assert a.time == b.time
         out_a = a.step(dict(zip(a.agents, act[: len(a.agents)])))
         out_b = b.step(dict(zip(b.agents, act[: len(b.agents)])))
         assert a.agents == b.agents
