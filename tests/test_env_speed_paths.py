@@ -259,8 +259,9 @@ def test_env__info_level_minimal_keeps_cost_fields_and_changes_nothing_else():
     _, inf_m = mini.reset(seed=9)
     for _ in range(15):
         for a in full.agents:
-            assert set(inf_m[a]) == {"cost_i", "cost", "failed"}
-            assert inf_m[a] == {k: inf_f[a][k] for k in ("cost_i", "cost", "failed")}
+            keys = ["cost_i", "cost", "cost_lower_bound", "covering_radius", "failed"]
+            assert list(inf_m[a]) == keys
+            assert inf_m[a] == {k: inf_f[a][k] for k in keys}
         assert sum(i["cost_i"] for i in inf_m.values()) == pytest.approx(
             mini.partition.cost, rel=1e-12
         )
@@ -283,6 +284,21 @@ def test_env__info_level_minimal_failed_agent_info():
     assert infos["agent_3"] == {"failed": True} and term["agent_3"]
     assert all(infos[a]["failed"] is False for a in env.agents)
     assert "agent_3" not in env.agents
+
+
+def test_env__info_level_minimal_serves_the_rollout_recorder():
+    from baselines.controllers import make_controller
+    from baselines.rollout import rollout
+
+    kw = {"scenario": "uniform", "n_agents": 4, "max_cycles": 12}
+    full = rollout(voronoi_coverage_v0.parallel_env(**kw), make_controller("lloyd"), seed=3)
+    mini = rollout(
+        voronoi_coverage_v0.parallel_env(**kw, info_level="minimal"),
+        make_controller("lloyd"),
+        seed=3,
+    )
+    np.testing.assert_array_equal(mini.cost, full.cost)
+    np.testing.assert_array_equal(mini.positions, full.positions)
 
 
 def test_env__info_level_minimal_passes_parallel_api_test():

@@ -97,10 +97,10 @@ Infos
 H_V), ``cost_lower_bound`` (H_V,1), ``covering_radius``; ``failed`` is True for an agent
 removed in this step.
 
-``info_level="minimal"`` keeps only ``cost_i``, ``cost`` and ``failed`` (False) per live
-agent: a learner that does not read the rest saves building the per-agent neighbour arrays
-and centroids each step (the partition still holds them: ``env.partition``). A failed agent's
-info is ``{"failed": True}`` at both levels.
+``info_level="minimal"`` keeps ``cost_i``, the three global values and ``failed`` (False)
+per live agent and drops ``mass``, ``centroid`` and ``neighbors``: a learner that does not
+read those saves building the per-agent arrays each step (the partition still holds them:
+``env.partition``). A failed agent's info is ``{"failed": True}`` at both levels.
 
 Starting State
 --------------
@@ -579,11 +579,19 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         return {a: {k: v[i] for k, v in blocks.items()} for i, a in enumerate(names)}
 
     def _infos(self, names: list[str], alive: NDArray[np.int64], part: Partition) -> dict:
-        c = part.cost
+        c, lb, cr = part.cost, part.cost_lower_bound, part.covering_radius
         cost = part.cost_per_agent.tolist()
         if self.info_level == "minimal":
-            return {a: {"cost_i": ci, "cost": c, "failed": False} for a, ci in zip(names, cost)}
-        lb, cr = part.cost_lower_bound, part.covering_radius
+            return {
+                a: {
+                    "cost_i": ci,
+                    "cost": c,
+                    "cost_lower_bound": lb,
+                    "covering_radius": cr,
+                    "failed": False,
+                }
+                for a, ci in zip(names, cost)
+            }
         nb = alive[part.neighbor_index]  # a fresh array: the infos' views never alias part
         no = part.neighbor_offsets.tolist()
         # one literal per agent: measurably cheaper than merging a shared dict
