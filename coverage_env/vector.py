@@ -93,10 +93,11 @@ class VectorCoverageEnv:
     num_envs : int
         B >= 1.
     parallel : bool, optional
-        Compute the B partitions on numba's threads (``numba.set_num_threads`` sets how
-        many). Default None: threaded for batches of at least
+        Compute the B partitions on several threads (one per CPU this process may use,
+        :func:`coverage_env.geometry.batched.num_threads`; the compiled kernel releases the
+        GIL). Default None: threaded for batches of at least
         :data:`coverage_env.geometry.batched.PARALLEL_MIN_AGENTS` agents. Results are
-        identical either way; threads pay off on a machine whose other cores are idle.
+        identical either way; threads pay off when the other cores are idle.
     **kwargs
         The keyword arguments of ``voronoi_coverage_v0.parallel_env`` (scenario, n_agents,
         domain, density, dynamics, sensing_radius, reward, ...), validated by the same code.

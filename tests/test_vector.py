@@ -157,30 +157,30 @@ def test_batched_partition__equals_the_engine_env_by_env(scenario: str) -> None:
     np.testing.assert_array_equal(bp.total_mass, bp.mass.sum(axis=1))
 
 
-def test_batched_partition__chunked_integration_is_the_same() -> None:
-    from coverage_env.geometry import batched
+def test_batched_partition__density_without_compiled_form_equals_the_engine() -> None:
+    """A user callable (no compiled form) is integrated env by env by the engine: the same
+    numbers as partition(), at each env's own time, for the ring of Figure 2."""
+    from coverage_env.densities import DensityFunction
 
-    sc = get_scenario("paper-fig2")  # many nodes per cell: several chunks
-    q, dens = sc.make_domain(), sc.make_density()
+    sc = get_scenario("paper-fig2")
+    q, ring = sc.make_domain(), sc.make_density()
+    dens = DensityFunction(lambda x, t: ring(x) * (1.0 + 0.5 * np.sin(t)), static=False,
+                           subdivisions=ring.subdivisions)  # fmt: skip
+    assert dens.compiled_form(0.0) is None
     rng = np.random.default_rng(1)
-    pts = np.stack([q.sample_uniform(rng, 16) for _ in range(6)])
-    whole = batched_partition(pts, q, dens)
-    old = batched.NODE_BUDGET
-    try:
-        batched.NODE_BUDGET = 1
-        chunked = batched_partition(pts, q, dens)
-    finally:
-        batched.NODE_BUDGET = old
-    for key in (
-        "vertices",
-        "offsets",
-        "mass",
-        "cost",
-        "neighbor_index",
-        "neighbor_offsets",
-        "covering_radius",
-    ):
-        np.testing.assert_array_equal(getattr(chunked, key), getattr(whole, key), err_msg=key)
+    pts = np.stack([q.sample_uniform(rng, 16) for _ in range(4)])
+    t = np.array([0.0, 0.5, 0.5, 1.5])
+    got = batched_partition(pts, q, dens, t)
+    for b in range(4):
+        ref = partition(pts[b], q, dens, t[b], compute_mec=False, compute_rates=False)
+        env = got.env(b)
+        for key in ("vertices", "mass", "centroid", "neighbor_index"):
+            np.testing.assert_array_equal(getattr(env, key), getattr(ref, key), err_msg=key)
+        assert env.cost == ref.cost
+    with pytest.raises(ValueError, match=r"env 3: .*points\[2\]"):
+        bad = pts.copy()
+        bad[3, 2] = [5.0, 5.0]
+        batched_partition(bad, q, dens, t)
 
 
 def test_batched_partition__bad_point_names_env_and_index() -> None:

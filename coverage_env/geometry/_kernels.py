@@ -18,7 +18,7 @@ loads from its cache) on the first call.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 # status codes of clip_cells
 OK = 0
@@ -1135,22 +1135,10 @@ def _batch_env(
 
 
 @njit(cache=True, error_model="numpy")
-def _batch_buffers(B, n, cap):
-    vbuf = np.empty((B, n * cap, 2))
-    lbuf = np.zeros((B, 2), dtype=np.int64)
-    nbuf = np.empty((B, n * cap), dtype=np.int64)
-    ibuf = np.zeros((B, 2, n + 1), dtype=np.int64)
-    S_all = np.empty((B, 7, n))
-    V_all = np.empty((B, 4, n, 2))
-    scal = np.empty((B, 3))
-    codes = np.full(B, -1, dtype=np.int64)
-    return vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal, codes
-
-
-@njit(cache=True, error_model="numpy")
-def _batch_stack(points, vbuf, lbuf, nbuf, ibuf):
-    """Stack the per-env cells and neighbour lists into flat arrays over the B n agents
-    (stacked agent b n + i; neighbour indices shifted to stacked indices)."""
+def batch_stack(points, vbuf, lbuf, nbuf, ibuf):
+    """Stack the per-env cells and neighbour lists of :func:`batched_cells` into flat arrays
+    over the B n agents (stacked agent b n + i; neighbour indices shifted to stacked
+    indices). Returns vertices, offsets, neighbour index, neighbour offsets."""
     B = points.shape[0]
     n = points.shape[1]
     offsets = np.zeros(B * n + 1, dtype=np.int64)
@@ -1177,47 +1165,27 @@ def _batch_stack(points, vbuf, lbuf, nbuf, ibuf):
     return vertices, offsets, nb_idx, nb_off
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def batched_cells(
-    points, qv, qn, qo, diam, cap, mode, value, table, tab_off, s, l_ref, kind, forms
+    b0, b1, points, qv, qn, qo, diam, cap, mode, value, table, tab_off, s, l_ref, kind, forms,
+    vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal, codes,
 ):  # fmt: skip
-    """Partitions of B environments (points (B, n, 2), exact Voronoi cells, f = d^2, modes 0
-    and 2 of :func:`_assemble`, no MEC), env after env; every env gets exactly the
-    arithmetic of :func:`cells_and_integrals`. ``forms`` is (1, m, 8) (shared) or (B, m, 8).
+    """Partitions of envs b0 .. b1 - 1 of points (B, n, 2) (exact Voronoi cells, f = d^2,
+    modes 0 and 2 of :func:`_assemble`, no MEC), written into the per-env buffers
+    (allocated by the caller: vbuf (B, n cap, 2), lbuf (B, 2) int, nbuf (B, n cap) int,
+    ibuf (B, 2, n + 1) int, S_all (B, 7, n), V_all (B, 4, n, 2), scal (B, 3) = covering
+    radius, cost, polar moment; codes (B,) int). Every env gets exactly the arithmetic of
+    :func:`cells_and_integrals`. ``forms`` is (1, m, 8) (shared) or (B, m, 8).
 
-    Returns (codes (B,), vertices, offsets, neighbour index, neighbour offsets (flat over
-    the stacked agents), S (B, 7, n), V (B, 4, n, 2), scal (B, 3) = covering radius, cost,
-    polar moment); codes[b] is -1 when env b is done, the index of its first bad point, or
-    -2 when its cells need more than ``cap`` vertices (then call again with a larger cap).
-    """
-    B = points.shape[0]
-    n = points.shape[1]
-    vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal, codes = _batch_buffers(B, n, cap)
-    for b in range(B):
+    codes[b] becomes -1 when env b is done, the index of its first bad point, or -2 when
+    its cells need more than ``cap`` vertices (then call again with a larger cap). The GIL
+    is released, so disjoint env ranges can run on several threads at once; then
+    :func:`batch_stack` flattens the cells."""
+    for b in range(b0, b1):
         codes[b] = _batch_env(
             b, points, qv, qn, qo, diam, cap, mode, value, table, tab_off, s, l_ref, kind,
             forms, vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal,
         )  # fmt: skip
-    vertices, offsets, nb_idx, nb_off = _batch_stack(points, vbuf, lbuf, nbuf, ibuf)
-    return codes, vertices, offsets, nb_idx, nb_off, S_all, V_all, scal
-
-
-@njit(cache=True, error_model="numpy", parallel=True)
-def batched_cells_parallel(
-    points, qv, qn, qo, diam, cap, mode, value, table, tab_off, s, l_ref, kind, forms
-):  # fmt: skip
-    """:func:`batched_cells` with the envs spread over numba's threads (the same numbers:
-    each env is computed by one thread with the same arithmetic)."""
-    B = points.shape[0]
-    n = points.shape[1]
-    vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal, codes = _batch_buffers(B, n, cap)
-    for b in prange(B):
-        codes[b] = _batch_env(
-            b, points, qv, qn, qo, diam, cap, mode, value, table, tab_off, s, l_ref, kind,
-            forms, vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal,
-        )  # fmt: skip
-    vertices, offsets, nb_idx, nb_off = _batch_stack(points, vbuf, lbuf, nbuf, ibuf)
-    return codes, vertices, offsets, nb_idx, nb_off, S_all, V_all, scal
 
 
 @njit(cache=True, error_model="numpy")

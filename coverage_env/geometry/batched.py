@@ -2,32 +2,29 @@
 
 :func:`batched_partition` computes, for points ``(B, n, 2)``, exactly what
 :func:`coverage_env.geometry.partition` computes for each ``points[b]`` (with
-``compute_mec=False, compute_rates=False``, f = d^2), but with a handful of compiled calls
-for the whole batch instead of B rounds of Python dispatch:
+``compute_mec=False, compute_rates=False``, f = d^2), in one compiled call for the whole
+batch instead of B rounds of Python dispatch:
 
-1. the engine's own cell clipper (``_kernels._clip``) runs on every environment into one
-   (B, n, cap) buffer, so every cell is bit-for-bit the cell the single-env engine builds
-   (one compiled call per env: a compiled loop over the envs measured no faster, costs a
-   cold compile per process, and numba's disk cache would not notice edits to the clipper
-   it calls);
-2. the B n cells are stacked (neighbour labels shifted to stacked indices) and flattened by
-   the engine's ``_assemble`` kernel in chunks of envs, which also yields the closed-form
-   uniform moments or the fan-quadrature nodes of all their cells;
-3. the density is evaluated once per chunk on the nodes of all its environments (once per
-   distinct time for a time-varying density), and the engine's ``reduce_nodes`` kernel
-   integrates all its cells in one call.
+- for a uniform density, or one with a compiled form (:meth:`Density.compiled_form`: the
+  built-in analytic densities, time-varying ones included, each env at its own time), the
+  engine's kernel ``_kernels.batched_cells`` runs every env through the same clipper and
+  integrals as the single-env engine, into per-env buffers, and ``batch_stack`` flattens
+  the cells. The kernel releases the GIL, so with ``parallel`` the env range is split over
+  a small pool of threads (results are the same: each env is computed by one thread);
+- any other density (a user callable, a ``Raster``) is integrated env by env by the
+  engine itself (one density call per env).
 
-Per-cell arithmetic is that of the single-env engine, so results agree to the last bit;
-only the bookkeeping is batched. The kernels are the engine's own (private to this
-package, versioned with it); ``tests/test_vector.py`` checks the batched result against
-:func:`~coverage_env.geometry.partition` env by env, bit for bit. One env, and
-``method="reference"`` (the shapely oracle), go through
+Either way the per-cell arithmetic is the single-env engine's, so results agree to the
+last bit; ``tests/test_vector.py`` and ``tests/test_geometry_forms.py`` check it env by env.
+One env, and ``method="reference"`` (the shapely oracle), go through
 :func:`~coverage_env.geometry.partition` directly.
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -36,64 +33,13 @@ from numpy.typing import NDArray
 from coverage_env.densities import Density, as_density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry import engine
-from coverage_env.geometry.quadrature import stacked_tables
 from coverage_env.geometry.types import Partition
 
-__all__ = ["BatchedPartition", "batched_partition"]
+__all__ = ["BatchedPartition", "batched_partition", "num_threads", "PARALLEL_MIN_AGENTS"]
 
 _F = NDArray[np.float64]
 _I = NDArray[np.int64]
 _EMPTY_F = np.zeros(0)
-
-_small: Any = None
-
-
-def _small_kernels() -> Any:
-    """Three bookkeeping kernels (compiled on first use, cached on disk: they call no other
-    compiled function, so numba's cache stays valid)."""
-    global _small
-    if _small is None:
-        from numba import njit
-
-        @njit(cache=True)
-        def stack_labels(cl, b0, n):  # (Bc, n, cap) int64, in place
-            for b in range(cl.shape[0]):
-                shift = b * n
-                for i in range(n):
-                    for a in range(cl.shape[2]):
-                        if cl[b, i, a] >= 0:
-                            cl[b, i, a] += shift
-            return b0
-
-        @njit(cache=True)
-        def env_cover(ps, verts, offs, n):  # -> (B,) farthest vertex from its generator
-            B = ps.shape[0] // n
-            out = np.zeros(B)
-            for c in range(ps.shape[0]):
-                b = c // n
-                px = ps[c, 0]
-                py = ps[c, 1]
-                for v in range(offs[c], offs[c + 1]):
-                    dx = verts[v, 0] - px
-                    dy = verts[v, 1] - py
-                    d = np.sqrt(dx * dx + dy * dy)
-                    if d > out[b]:
-                        out[b] = d
-            return out
-
-        @njit(cache=True)
-        def env_sums(x, n):  # (B n,) -> (B,) sums in index order (as a compiled arr.sum())
-            B = x.shape[0] // n
-            out = np.zeros(B)
-            for b in range(B):
-                acc = 0.0
-                for i in range(b * n, (b + 1) * n):
-                    acc += x[i]
-                out[b] = acc
-            return out
-
-        _small = (stack_labels, env_cover, env_sums)
-    return _small
 
 
 @dataclass(frozen=True, eq=False)
@@ -247,11 +193,12 @@ def batched_partition(
     t : (B,) times (or one float for all).
     subdivisions, method : as in :func:`coverage_env.geometry.partition`.
     parallel : bool, optional
-        Spread the envs over numba's threads (``numba.set_num_threads`` sets how many).
-        Default: when the batch holds at least ``PARALLEL_MIN_AGENTS`` agents and numba
-        has more than one thread (smaller batches finish before threads pay off, and on
-        a machine whose other cores are busy a threaded call waits for them). The result
-        is the same either way: each env is computed by one thread, in the same order.
+        Split the envs over :func:`num_threads` threads (the compiled kernel releases the
+        GIL). Default: when the batch holds at least ``PARALLEL_MIN_AGENTS`` agents
+        (smaller batches finish before threads pay off; on a machine whose other cores
+        are busy a threaded call waits for them). The result is the same either way: each
+        env is computed by one thread, with the same arithmetic. Only densities the
+        kernels evaluate themselves (uniform, or with a compiled form) are threaded.
 
     Returns
     -------
@@ -305,6 +252,7 @@ def batched_partition(
 
 
 PARALLEL_MIN_AGENTS = 512  # smaller batches run on the calling thread by default
+_pool: Any = None
 
 
 def _forms(dens: Density, tt: _F) -> NDArray[np.float64] | None:
@@ -322,13 +270,39 @@ def _forms(dens: Density, tt: _F) -> NDArray[np.float64] | None:
     return np.ascontiguousarray(np.stack(rows))
 
 
+def num_threads() -> int:
+    """Threads a parallel :func:`batched_partition` uses: the CPUs this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _run_ranges(fn: Any, B: int, k: int) -> None:
+    """fn(b0, b1) over k contiguous env ranges, on a thread pool (fn releases the GIL)."""
+    global _pool
+    if _pool is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _pool = ThreadPoolExecutor(max_workers=num_threads(), thread_name_prefix="coverage-geom")
+    cuts = np.linspace(0, B, k + 1).round().astype(int).tolist()
+    futures = [_pool.submit(fn, cuts[j], cuts[j + 1]) for j in range(1, k)]
+    fn(cuts[0], cuts[1])  # the first range on the calling thread
+    for f in futures:
+        f.result()
+
+
+def _run_envs(kernel: Any, args: tuple[Any, ...], b0: int, b1: int) -> None:
+    kernel(b0, b1, *args)
+
+
 def _compiled_partition(
     p: _F, domain: ConvexPolygon, dens: Density, tt: _F, subdivisions: int | None,
     parallel: bool | None,
 ) -> BatchedPartition | None:  # fmt: skip
-    """All B envs in one compiled call (:func:`_kernels.batched_cells`, over numba's threads
-    when ``parallel``) for densities the kernels integrate themselves: uniform, or with a
-    compiled form. None for the others."""
+    """All B envs through ``_kernels.batched_cells`` (on several threads when ``parallel``)
+    for densities the kernels integrate themselves: uniform, or with a compiled form. None
+    for the others."""
     B, n, _ = p.shape
     mode, value, table, tab_off, s, kind, form = engine._integration(
         dens, 2.0, float(tt[0]), subdivisions, p[0]
@@ -340,16 +314,28 @@ def _compiled_partition(
         return None
     K = engine._k()
     qv, qn, qo = engine._domain_arrays(domain)
+    k = num_threads()
     if parallel is None:
-        parallel = B > 1 and B * n >= PARALLEL_MIN_AGENTS and _num_threads() > 1
-    kernel = K.batched_cells_parallel if parallel else K.batched_cells
+        parallel = B * n >= PARALLEL_MIN_AGENTS
+    k = min(k, B) if parallel else 1
     l_ref = float(engine._reference_edge(domain.bounds))
     cap = qv.shape[0] + 24
     while True:
-        codes, verts, offs, nb_idx, nb_off, S, V, scal = kernel(
-            p, qv, qn, qo, domain.diameter, cap, mode, value, table, tab_off, s, l_ref, kind,
-            forms,
-        )  # fmt: skip
+        vbuf = np.empty((B, n * cap, 2))
+        lbuf = np.zeros((B, 2), dtype=np.int64)
+        nbuf = np.empty((B, n * cap), dtype=np.int64)
+        ibuf = np.zeros((B, 2, n + 1), dtype=np.int64)
+        S = np.empty((B, 7, n))
+        V = np.empty((B, 4, n, 2))
+        scal = np.empty((B, 3))
+        codes = np.full(B, -1, dtype=np.int64)
+        args = (p, qv, qn, qo, domain.diameter, cap, mode, value, table, tab_off, s, l_ref,
+                kind, forms, vbuf, lbuf, nbuf, ibuf, S, V, scal, codes)  # fmt: skip
+        run = partial(_run_envs, K.batched_cells, args)
+        if k > 1:
+            _run_ranges(run, B, k)
+        else:
+            run(0, B)
         bad_envs = np.flatnonzero(codes >= 0)
         if bad_envs.size:
             b = int(bad_envs[0])
@@ -361,6 +347,7 @@ def _compiled_partition(
         if not (codes == -2).any():
             break
         cap = qv.shape[0] + n + 4  # each clip adds at most one vertex
+    verts, offs, nb_idx, nb_off = K.batch_stack(p, vbuf, lbuf, nbuf, ibuf)
     mass = S[:, K.S_MASS]
     return BatchedPartition(
         points=p,
@@ -381,12 +368,6 @@ def _compiled_partition(
     )
 
 
-def _num_threads() -> int:
-    import numba
-
-    return int(numba.config.NUMBA_NUM_THREADS)  # the pool size (get_num_threads is slower)
-
-
 def _fast_partition(
     p: _F, domain: ConvexPolygon, dens: Density, tt: _F, subdivisions: int | None,
     parallel: bool | None = None,
@@ -395,182 +376,22 @@ def _fast_partition(
     done = _compiled_partition(p, domain, dens, tt, subdivisions, parallel)
     if done is not None:
         return done
-    B, n, _ = p.shape
-    K = engine._k()
-    qv, qn, qo = engine._domain_arrays(domain)
-    todo = np.arange(n, dtype=np.int64)
-    radius = np.inf  # exact Voronoi cells
-    cap = qv.shape[0] + 24
-    while True:
-        cx = np.empty((B, n, cap))
-        cy = np.empty((B, n, cap))
-        cl = np.empty((B, n, cap), dtype=np.int64)
-        cnt = np.zeros((B, n), dtype=np.int64)
-        used = np.empty((B, n))
-        status = np.zeros((B, n), dtype=np.int64)
-        bad_env = bad = -1
-        for b in range(B):  # the engine's own clipper, env by env
-            bad = K._clip(
-                p[b], qv, qn, qo, domain.diameter, todo, radius, False,
-                cx[b], cy[b], cl[b], cnt[b], used[b], status[b],
-            )  # fmt: skip
-            if bad >= 0:
-                bad_env = b
-                break
-        if bad_env >= 0:
-            try:
-                domain.validate_points(p[bad_env])
-            except ValueError as err:
-                raise ValueError(f"env {bad_env}: {err}") from None
-            raise ValueError(f"env {bad_env}: points[{bad}] is not valid")  # pragma: no cover
-        if not status.any():
-            break
-        cap = qv.shape[0] + n + 4  # each clip adds at most one vertex
-    # here the density is called on the quadrature nodes (it has no compiled form)
-    uniform = False
-    s = int(dens.subdivisions if subdivisions is None else subdivisions)
-    l_ref = float(engine._reference_edge(domain.bounds))
-    table, tab_off = stacked_tables(s)  # subdivisions 0 .. 4 s
-    # the engine's _assemble arguments after the cell buffers
-    named = (
-        domain.diameter, False, True, engine.MODE_NODES, 1.0, table, tab_off, s, l_ref, 0,
-        engine._FORM0, False,
-    )  # fmt: skip
-    # Envs are integrated in chunks of about NODE_BUDGET quadrature nodes, so that the
-    # node arrays and the density's temporaries stay in cache.
-    per_env = 16 * s * s * cnt.sum(axis=1)  # (B,) estimated nodes per env (mode 1)
-    chunks = [(0, B)] if uniform else _chunks(per_env, NODE_BUDGET)
-    done = [
-        _assemble_chunk(K, p, cx, cy, cl, cnt, b0, b1, uniform, named, dens, tt)
-        for b0, b1 in chunks
-    ]  # fmt: skip
-    return done[0] if len(done) == 1 else _concat(done)
-
-
-NODE_BUDGET = 1 << 15  # quadrature nodes per chunk of environments (measured: 2x faster than
-# one chunk for the ring of Figure 2 at B = 128, no change for the Gaussian)
-
-
-def _chunks(per_env: _I, budget: int) -> list[tuple[int, int]]:
-    """Consecutive env ranges [b0, b1) holding about ``budget`` nodes each (at least one env)."""
-    out = []
-    b0 = 0
-    acc = 0
-    for b, k in enumerate(per_env.tolist()):
-        if acc and acc + k > budget:
-            out.append((b0, b))
-            b0, acc = b, 0
-        acc += k
-    out.append((b0, per_env.shape[0]))
-    return out
-
-
-def _assemble_chunk(
-    K: Any, p: _F, cx: _F, cy: _F, cl: _I, cnt: _I, b0: int, b1: int, uniform: bool,
-    named: tuple[Any, ...], dens: Density, tt: _F,
-) -> BatchedPartition:  # fmt: skip
-    """Flatten and integrate the cells of envs [b0, b1) (stacked indices local to the chunk)
-    with the engine's ``_assemble`` and ``reduce_nodes`` (packed outputs S, V)."""
-    B = b1 - b0
-    n = p.shape[1]
-    cap = cx.shape[2]
-    N = B * n
-    stack_labels, env_cover, env_sums = _small_kernels()
-    lab = cl[b0:b1]
-    if B > 1:
-        lab = lab.copy()
-        stack_labels(lab, b0, n)  # neighbour labels -> stacked indices
-    ps = p[b0:b1].reshape(N, 2)
-    out = K._assemble(
-        ps, cx[b0:b1].reshape(N, cap), cy[b0:b1].reshape(N, cap), lab.reshape(N, cap),
-        cnt[b0:b1].reshape(N), *named,
-    )  # fmt: skip
-    verts, I, nb_idx, nodes, S, V, cov, _, _ = out
-    offs, nb_off, node_off = I[0], I[1], I[2]
-    t = tt[b0:b1]
-    if not uniform:
-        _reduce_batched(K, ps, node_off, nodes, dens, t, n, S, V)
-    # covering radius per env: the farthest cell vertex from its generator
-    cover = np.array([cov]) if B == 1 else env_cover(ps, verts, offs, n)
-    cost, polar = S[K.S_COST], S[K.S_POLAR]
-    # the engine sums H_i in index order in its compiled kernel: so does env_sums
-    cost_tot, polar_tot = env_sums(cost, n), env_sums(polar, n)
-    mass = S[K.S_MASS].reshape(B, n)
-    return BatchedPartition(
-        points=p[b0:b1],
-        t=t,
-        vertices=verts,
-        offsets=offs,
-        mass=mass,
-        centroid=V[K.V_CENTROID].reshape(B, n, 2),
-        cost_per_agent=cost.reshape(B, n),
-        cost=cost_tot,
-        polar_moment=polar.reshape(B, n),
-        cost_lower_bound=polar_tot,
-        gradient=V[K.V_GRAD].reshape(B, n, 2),
-        covering_radius=cover,
-        total_mass=mass.sum(axis=1),
-        neighbor_index=nb_idx,
-        neighbor_offsets=nb_off,
-    )
-
-
-def _concat(parts: list[BatchedPartition]) -> BatchedPartition:
-    """Join chunk results (shifting offsets and stacked neighbour indices)."""
-    offs = [np.zeros(1, dtype=np.int64)]
-    noffs = [np.zeros(1, dtype=np.int64)]
-    nbs = []
-    v0 = e0 = a0 = 0
-    for c in parts:
-        offs.append(c.offsets[1:] + v0)
-        noffs.append(c.neighbor_offsets[1:] + e0)
-        nbs.append(c.neighbor_index + a0)
-        v0 += c.vertices.shape[0]
-        e0 += c.neighbor_index.shape[0]
-        a0 += c.num_envs * c.n
-    cat = lambda k: np.concatenate([getattr(c, k) for c in parts])  # noqa: E731
-    return BatchedPartition(
-        points=cat("points"),
-        t=cat("t"),
-        vertices=cat("vertices"),
-        offsets=np.concatenate(offs),
-        mass=cat("mass"),
-        centroid=cat("centroid"),
-        cost_per_agent=cat("cost_per_agent"),
-        cost=cat("cost"),
-        polar_moment=cat("polar_moment"),
-        cost_lower_bound=cat("cost_lower_bound"),
-        gradient=cat("gradient"),
-        covering_radius=cat("covering_radius"),
-        total_mass=cat("total_mass"),
-        neighbor_index=np.concatenate(nbs),
-        neighbor_offsets=np.concatenate(noffs),
-    )
-
-
-def _reduce_batched(
-    K: Any, ps: _F, node_off: _I, nodes: _F, dens: Density, t: _F, n: int, S: _F, V: _F
-) -> None:
-    """Density on all nodes of all environments (one call per distinct time when the
-    density varies in time), then the engine's reduction over all cells into S, V."""
-    q = nodes[:2].T  # (N, 2), column-major: each coordinate column is contiguous
-    if dens.is_static or np.all(t == t[0]):
-        phi = np.asarray(dens(q, float(t[0])), dtype=np.float64)
-    else:
-        B = t.shape[0]
-        env_start = node_off[np.arange(B + 1) * n]  # node range of env b
-        node_env = np.repeat(np.arange(B), np.diff(env_start))
-        phi = np.empty(q.shape[0])
-        for tv in np.unique(t):
-            sel = np.flatnonzero(t == tv)
-            mask = np.isin(node_env, sel)
-            phi[mask] = np.asarray(dens(q[mask], float(tv)), dtype=np.float64)
-    if phi.shape != (q.shape[0],):
-        raise ValueError(f"density returned shape {phi.shape} for {q.shape[0]} points")
-    bad, _, _ = K.reduce_nodes(ps, node_off, nodes, phi, _EMPTY_F, 2.0, S, V)
-    if bad < 0:
-        b = -1 - bad
-        raise ValueError(
-            f"density returned an invalid value phi={phi[b]!r} at q = {q[b].tolist()} "
-            "(densities must be finite and non-negative)"
-        )
+    parts = []
+    for b in range(p.shape[0]):  # a density called on nodes: the engine, env by env
+        try:
+            parts.append(
+                engine.partition(
+                    p[b],
+                    domain,
+                    dens,
+                    tt[b],
+                    subdivisions=subdivisions,
+                    compute_mec=False,
+                    compute_rates=False,
+                )  # fmt: skip
+            )
+        except ValueError as err:
+            if "points[" in str(err):
+                raise ValueError(f"env {b}: {err}") from None
+            raise
+    return _from_partitions(parts, tt)
