@@ -66,6 +66,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from coverage_env.domain import ConvexPolygon
+from coverage_env.geometry.engine import density_values
 
 __all__ = [
     "ObservationConfig",
@@ -417,7 +418,7 @@ def _build_from_arrays(
         tol = 1e-12 * max(1.0, domain.diameter)
         nrm, off = domain.edge_normals, domain.edge_offsets
         k.patch_points(positions, cos, sin, rotates, g, nrm, off, tol, q, inside)
-        vals = np.asarray(density(q, t), dtype=np.float64)
+        vals = density_values(density, q, t)  # compiled form of built-in densities
     else:
         vals, inside = _EMPTY, _EMPTY_B
     k.fill_observations(
