@@ -1190,14 +1190,23 @@ def batched_cells(
 
 @njit(cache=True, error_model="numpy")
 def form_at(kind, form, q):
-    """Values (m,) of a density's compiled form at the points q (m, 2)."""
+    """Values (m,) of a density's compiled form at the points q (m, 2), in blocks of 512
+    points (the scratch arrays stay in cache)."""
     m = q.shape[0]
-    xs = np.empty(m)
-    ys = np.empty(m)
-    for r in range(m):
-        xs[r] = q[r, 0]
-        ys[r] = q[r, 1]
     out = np.empty(m)
-    _form_values(kind, form, 0.0, 0.0, xs, ys, m, False, out, np.empty(m), np.empty(m),
-                 np.empty(m, dtype=np.int64))  # fmt: skip
+    blk = 512
+    xs = np.empty(blk)
+    ys = np.empty(blk)
+    phi = np.empty(blk)
+    dphi = np.empty(blk)
+    ex = np.empty(blk)
+    bits = np.empty(blk, dtype=np.int64)
+    for b0 in range(0, m, blk):
+        c = min(blk, m - b0)
+        for r in range(c):
+            xs[r] = q[b0 + r, 0]
+            ys[r] = q[b0 + r, 1]
+        _form_values(kind, form, 0.0, 0.0, xs, ys, c, False, phi, dphi, ex, bits)
+        for r in range(c):
+            out[b0 + r] = phi[r]
     return out
