@@ -108,7 +108,7 @@ def separate(new, old, thr2, held):
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # callers may run disjoint agent ranges on threads
 def patch_points(p, cos, sin, rotates, grid, normals, offsets, tol, q, inside):
     """Sample points q (m * g, 2) = p_i + R(theta_i) grid_j and their inside mask (m * g,)."""
     m = p.shape[0]
@@ -140,7 +140,7 @@ def _put(out, i, col, v):
     out[i, col] = v
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # callers may run disjoint agent ranges on threads
 def fill_observations(
     out,
     lay,
