@@ -75,7 +75,13 @@ from numpy.typing import NDArray
 from coverage_env.dynamics import AgentState, separate_coincident
 from coverage_env.envs import core
 from coverage_env.envs.voronoi_coverage import VoronoiCoverageEnv
-from coverage_env.geometry.batched import BatchedPartition, batched_partition
+from coverage_env.geometry.batched import (
+    PARALLEL_MIN_AGENTS,
+    BatchedPartition,
+    batched_partition,
+    num_threads,
+    run_on_threads,
+)
 from coverage_env.observations import split_observations
 from coverage_env.rewards import REWARD_KINDS
 
@@ -502,18 +508,32 @@ class VectorCoverageEnv:
             state.velocities.reshape(N, 2),
             state.headings.reshape(N),
         )
-        stacked = _StackedPartition(
-            vertices=part.vertices,
-            offsets=part.offsets,
-            neighbor_index=part.neighbor_index,
-            neighbor_offsets=part.neighbor_offsets,
-            mass=part.mass.reshape(N),
-            centroid=part.centroid.reshape(N, 2),
-        )
+        if sensed is None and self._threaded(Bs):
+            # env ranges on the geometry's thread pool (the compiled passes release the GIL)
+            out = np.empty((Bs, n, self.obs_dim), dtype=np.float32)
+
+            def chunk(b0: int, b1: int) -> None:
+                out[b0:b1] = core.observe(
+                    cfg,
+                    state_take(flat_state, np.s_[b0 * n : b1 * n]),
+                    cast(Any, _stacked_range(part, b0, b1)),
+                    None,
+                    t,
+                ).reshape(b1 - b0, n, -1)
+
+            run_on_threads(chunk, Bs)
+            return out
+        stacked = _stacked_range(part, 0, Bs)
         stacked_sensed = None if sensed is None else _stack_sensed(sensed, n)
         # core.observe reads only the fields _StackedPartition has
         out = core.observe(cfg, flat_state, cast(Any, stacked), stacked_sensed, t)
         return out.reshape(Bs, n, -1)
+
+    def _threaded(self, B: int) -> bool:
+        """Whether work over B envs is split over threads (the rule of batched_partition)."""
+        if self.parallel is None:
+            return B > 1 and B * self.num_agents >= PARALLEL_MIN_AGENTS and num_threads() > 1
+        return bool(self.parallel) and B > 1 and num_threads() > 1
 
     def _out_obs(self, obs: NDArray[np.float32]) -> Any:
         if self.observation_mode == "flat":
@@ -611,7 +631,7 @@ def _close_pairs() -> Any:
     return _close_kernel
 
 
-def state_take(state: AgentState, idx: int | NDArray[np.intp]) -> AgentState:
+def state_take(state: AgentState, idx: int | slice | NDArray[np.intp]) -> AgentState:
     """The envs ``idx`` of a batched state."""
     return AgentState(state.positions[idx], state.velocities[idx], state.headings[idx])
 
@@ -627,6 +647,23 @@ class _StackedPartition:
     neighbor_offsets: NDArray[np.int64]
     mass: _F
     centroid: _F
+
+
+def _stacked_range(part: BatchedPartition, b0: int, b1: int) -> _StackedPartition:
+    """The cells of envs b0 .. b1 - 1 of ``part`` as one flat stack (offsets and neighbour
+    indices rebased to the range; views where possible)."""
+    n = part.n
+    lo, hi = b0 * n, b1 * n
+    off = part.offsets[lo : hi + 1]
+    noff = part.neighbor_offsets[lo : hi + 1]
+    return _StackedPartition(
+        vertices=part.vertices[off[0] : off[-1]],
+        offsets=off - off[0] if off[0] else off,
+        neighbor_index=part.neighbor_index[noff[0] : noff[-1]] - lo if lo else part.neighbor_index,
+        neighbor_offsets=noff - noff[0] if noff[0] else noff,
+        mass=part.mass[b0:b1].reshape(-1),
+        centroid=part.centroid[b0:b1].reshape(-1, 2),
+    )
 
 
 def _stack_sensed(sensed: list[core.SensedCells], n: int) -> core.SensedCells:

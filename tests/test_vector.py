@@ -372,3 +372,22 @@ def test_vector__initial_positions_option_checked() -> None:
     bad = np.array([[[0.1, 0.1], [0.5, 0.5], [0.9, 0.9]], [[0.1, 0.1], [0.5, 0.5], [2.0, 0.5]]])
     with pytest.raises(ValueError, match="env 1"):
         venv.reset(options={"initial_positions": bad})
+
+
+@pytest.mark.parametrize("scenario", ["paper-fig1", "uniform", "moving-target"])
+def test_vector__threaded_and_single_thread_runs_are_identical(scenario: str) -> None:
+    """parallel=True splits geometry and observations over threads: same numbers."""
+    a = VectorCoverageEnv(num_envs=5, scenario=scenario, n_agents=7, parallel=True)
+    b = VectorCoverageEnv(num_envs=5, scenario=scenario, n_agents=7, parallel=False)
+    oa, _ = a.reset(seed=4)
+    ob, _ = b.reset(seed=4)
+    np.testing.assert_array_equal(oa, ob)
+    rng = np.random.default_rng(0)
+    for _ in range(12):
+        act = rng.uniform(-1, 1, size=(5, 7, 2))
+        ra, rb = a.step(act), b.step(act)
+        for x, y in zip(ra[:4], rb[:4]):
+            np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(ra[4]["cost"], rb[4]["cost"])
+    with pytest.raises(ValueError, match="parallel"):
+        VectorCoverageEnv(num_envs=2, scenario="uniform", parallel="yes")

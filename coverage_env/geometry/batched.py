@@ -35,7 +35,13 @@ from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry import engine
 from coverage_env.geometry.types import Partition
 
-__all__ = ["BatchedPartition", "batched_partition", "num_threads", "PARALLEL_MIN_AGENTS"]
+__all__ = [
+    "BatchedPartition",
+    "batched_partition",
+    "num_threads",
+    "run_on_threads",
+    "PARALLEL_MIN_AGENTS",
+]
 
 _F = NDArray[np.float64]
 _I = NDArray[np.int64]
@@ -278,6 +284,13 @@ def num_threads() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def run_on_threads(fn: Any, B: int, k: int | None = None) -> None:
+    """``fn(b0, b1)`` over k (default :func:`num_threads`) contiguous ranges of B envs: the
+    first on the calling thread, the others on a shared pool. Pays off when fn spends its
+    time in compiled code that releases the GIL; exceptions propagate."""
+    _run_ranges(fn, B, min(B, num_threads() if k is None else k))
+
+
 def _run_ranges(fn: Any, B: int, k: int) -> None:
     """fn(b0, b1) over k contiguous env ranges, on a thread pool (fn releases the GIL)."""
     global _pool
@@ -287,9 +300,11 @@ def _run_ranges(fn: Any, B: int, k: int) -> None:
         _pool = ThreadPoolExecutor(max_workers=num_threads(), thread_name_prefix="coverage-geom")
     cuts = np.linspace(0, B, k + 1).round().astype(int).tolist()
     futures = [_pool.submit(fn, cuts[j], cuts[j + 1]) for j in range(1, k)]
-    fn(cuts[0], cuts[1])  # the first range on the calling thread
-    for f in futures:
-        f.result()
+    try:
+        fn(cuts[0], cuts[1])  # the first range on the calling thread
+    finally:
+        for f in futures:
+            f.result()
 
 
 def _run_envs(kernel: Any, args: tuple[Any, ...], b0: int, b1: int) -> None:
