@@ -109,7 +109,7 @@ class Density:
         """
         return None
 
-    def _overrides(self, cls: type) -> bool:
+    def _overrides(self, cls: type[Density]) -> bool:
         """True when ``type(self)`` redefines the values of the built-in ``cls``."""
         t = type(self)
         return t.__call__ is not cls.__call__ or t.time_derivative is not cls.time_derivative
