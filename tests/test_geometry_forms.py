@@ -173,3 +173,43 @@ def test_density_values__checks_input_and_user_values() -> None:
     with pytest.raises(ValueError, match=r"invalid value -1.0 at q\[0\]"):
         density_values(lambda q: -np.ones(len(q)), [[0.1, 0.2]])
     assert density_values(None, [[0.1, 0.2]]).tolist() == [1.0]
+
+
+def _child_partition(conn) -> None:  # runs in a forked child
+    rng = np.random.default_rng(3)
+    p = np.stack([SQUARE.sample_uniform(rng, 8) for _ in range(6)])
+    conn.send(float(batched_partition(p, SQUARE, D.Gaussian(), parallel=True).cost.sum()))
+
+
+def test_batched_threads__work_in_a_forked_child() -> None:
+    """The thread pool of the parent is not inherited by a forked child (its threads do not
+    exist there): the child builds its own instead of waiting forever."""
+    import multiprocessing as mp
+
+    rng = np.random.default_rng(3)
+    p = np.stack([SQUARE.sample_uniform(rng, 8) for _ in range(6)])
+    want = float(batched_partition(p, SQUARE, D.Gaussian(), parallel=True).cost.sum())
+    ctx = mp.get_context("fork")
+    a, b = ctx.Pipe()
+    proc = ctx.Process(target=_child_partition, args=(b,))
+    proc.start()
+    assert a.poll(60), "the forked child did not finish its threaded partition"
+    assert a.recv() == want
+    proc.join(10)
+
+
+def test_batched_threads__count_from_the_environment(monkeypatch) -> None:
+    from coverage_env.geometry import batched
+
+    monkeypatch.setenv(batched.THREADS_ENV, "3")
+    assert batched.num_threads() == 3
+    rng = np.random.default_rng(3)
+    p = np.stack([SQUARE.sample_uniform(rng, 8) for _ in range(7)])
+    three = batched_partition(p, SQUARE, D.Gaussian(), parallel=True)
+    monkeypatch.setenv(batched.THREADS_ENV, "1")
+    one = batched_partition(p, SQUARE, D.Gaussian(), parallel=True)
+    np.testing.assert_array_equal(three.mass, one.mass)
+    for bad in ("0", "two", "-1"):
+        monkeypatch.setenv(batched.THREADS_ENV, bad)
+        with pytest.raises(ValueError, match="COVERAGE_ENV_NUM_THREADS"):
+            batched.num_threads()

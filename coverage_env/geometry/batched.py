@@ -41,6 +41,7 @@ __all__ = [
     "num_threads",
     "run_on_threads",
     "PARALLEL_MIN_AGENTS",
+    "THREADS_ENV",
 ]
 
 _F = NDArray[np.float64]
@@ -276,8 +277,28 @@ def _forms(dens: Density, tt: _F) -> NDArray[np.float64] | None:
     return np.ascontiguousarray(np.stack(rows))
 
 
+THREADS_ENV = "COVERAGE_ENV_NUM_THREADS"
+
+
 def num_threads() -> int:
-    """Threads a parallel :func:`batched_partition` uses: the CPUs this process may run on."""
+    """Threads a parallel :func:`batched_partition` uses: the environment variable
+    ``COVERAGE_ENV_NUM_THREADS`` when set (a positive integer), else the CPUs this process
+    may run on.
+
+    Raises
+    ------
+    ValueError
+        If ``COVERAGE_ENV_NUM_THREADS`` is set to anything but a positive integer.
+    """
+    env = os.environ.get(THREADS_ENV)
+    if env:
+        try:
+            k = int(env)
+        except ValueError:
+            k = 0
+        if k < 1:
+            raise ValueError(f"{THREADS_ENV} must be a positive integer, got {env!r}")
+        return k
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not on Linux
@@ -294,12 +315,16 @@ def run_on_threads(fn: Any, B: int, k: int | None = None) -> None:
 def _run_ranges(fn: Any, B: int, k: int) -> None:
     """fn(b0, b1) over k contiguous env ranges, on a thread pool (fn releases the GIL)."""
     global _pool
-    if _pool is None:
+    if _pool is None or _pool[0] != os.getpid() or _pool[1] < k - 1:
+        # (re)created in a forked child, whose copy of the parent's pool has no threads
         from concurrent.futures import ThreadPoolExecutor
 
-        _pool = ThreadPoolExecutor(max_workers=num_threads(), thread_name_prefix="coverage-geom")
+        if _pool is not None and _pool[0] == os.getpid():
+            _pool[2].shutdown(wait=False)  # a larger pool replaces it
+        _pool = (os.getpid(), k - 1, ThreadPoolExecutor(max_workers=k - 1,
+                                                        thread_name_prefix="coverage-geom"))  # fmt: skip
     cuts = np.linspace(0, B, k + 1).round().astype(int).tolist()
-    futures = [_pool.submit(fn, cuts[j], cuts[j + 1]) for j in range(1, k)]
+    futures = [_pool[2].submit(fn, cuts[j], cuts[j + 1]) for j in range(1, k)]
     try:
         fn(cuts[0], cuts[1])  # the first range on the calling thread
     finally:
