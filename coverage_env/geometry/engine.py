@@ -16,9 +16,9 @@ How a partition is computed (see also ``DESIGN.md``, "Geometry engine"):
    (:mod:`coverage_env.geometry.quadrature`). A density with a compiled form
    (:meth:`~coverage_env.densities.Density.compiled_form`: the built-in analytic ones) is
    evaluated inside the kernel on each cell's nodes (a vectorised exp); any other density
-   is called once on all nodes and the reductions are compiled. s (``density.subdivisions`` by default) is the
-   subdivision of a triangle whose longest edge is at most l = a quarter of the diagonal
-   of Q's bounding box; a longer triangle gets max(s, ceil(s * edge / l)) (at most 4 s),
+   is called once on all nodes and the reductions are compiled. s
+   (``density.subdivisions`` by default) is the subdivision of a triangle whose longest
+   edge is at most l = a quarter of the diagonal of Q's bounding box; a longer triangle gets max(s, ceil(s * edge / l)) (at most 4 s),
    so the few large cells of a small team are integrated as accurately as small ones.
 
 Conventions (shared with :mod:`coverage_env.geometry.reference`):
