@@ -18,8 +18,9 @@ How a partition is computed (see also ``DESIGN.md``, "Geometry engine"):
    evaluated inside the kernel on each cell's nodes (a vectorised exp); any other density
    is called once on all nodes and the reductions are compiled. s
    (``density.subdivisions`` by default) is the subdivision of a triangle whose longest
-   edge is at most l = a quarter of the diagonal of Q's bounding box; a longer triangle gets max(s, ceil(s * edge / l)) (at most 4 s),
-   so the few large cells of a small team are integrated as accurately as small ones.
+   edge is at most l = a quarter of the diagonal of Q's bounding box; a longer triangle
+   gets max(s, ceil(s * edge / l)) (at most 4 s), so the few large cells of a small team
+   are integrated as accurately as small ones.
 
 Conventions (shared with :mod:`coverage_env.geometry.reference`):
 
