@@ -8,7 +8,7 @@ per-agent Python loops: one step runs the env's own pure functions
 (:mod:`coverage_env.envs.core`: dynamics, observations, rewards) on all B n agents at once
 and the partitions of all B environments with :func:`coverage_env.geometry.batched.
 batched_partition` (one compiled call for the whole batch). With ``parallel`` (by default
-for batches of at least 512 agents) the partitions and the observations are split by env
+for batches of at least 2048 agents) the partitions and the observations are split by env
 range over a pool of threads, one per CPU; the numbers are the same either way.
 
 Same env, same numbers

@@ -258,7 +258,9 @@ def batched_partition(
     return _fast_partition(p, domain, dens, tt, subdivisions, parallel)
 
 
-PARALLEL_MIN_AGENTS = 512  # smaller batches run on the calling thread by default
+PARALLEL_MIN_AGENTS = 2048  # smaller batches run on the calling thread by default (measured:
+# at n = 16, threads win from B = 128; at B = 64 the hand-off to the pool costs as much as
+# half the work saves)
 _pool: Any = None
 
 
