@@ -109,7 +109,9 @@ class VectorCoverageEnv:
     **kwargs
         The keyword arguments of ``voronoi_coverage_v0.parallel_env`` (scenario, n_agents,
         domain, density, dynamics, sensing_radius, reward, ...), validated by the same code.
-        ``failure_schedule``/``failure_prob`` and ``render_mode="human"`` are rejected.
+        ``failure_schedule``/``failure_prob`` and ``render_mode="human"`` are rejected;
+        ``info_level`` is accepted but has no effect (the infos here are a few arrays,
+        always complete: see the module docstring).
 
     Attributes
     ----------
