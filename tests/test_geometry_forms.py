@@ -213,3 +213,23 @@ def test_batched_threads__count_from_the_environment(monkeypatch) -> None:
         monkeypatch.setenv(batched.THREADS_ENV, bad)
         with pytest.raises(ValueError, match="COVERAGE_ENV_NUM_THREADS"):
             batched.num_threads()
+
+
+def test_run_on_threads__covers_every_env_once_for_any_count() -> None:
+    from coverage_env.geometry.batched import run_on_threads
+
+    for B, k in ((1, None), (5, 1), (5, 2), (7, 3), (2, 8)):
+        seen = np.zeros(B, dtype=int)
+
+        def mark(b0: int, b1: int, seen=seen) -> None:
+            seen[b0:b1] += 1
+
+        run_on_threads(mark, B, k)
+        assert (seen == 1).all(), (B, k, seen)
+
+    def boom(b0: int, b1: int) -> None:
+        if b0 > 0:
+            raise ValueError(f"bad range starting at {b0}")
+
+    with pytest.raises(ValueError, match="bad range"):
+        run_on_threads(boom, 4, 2)

@@ -317,6 +317,9 @@ def run_on_threads(fn: Any, B: int, k: int | None = None) -> None:
 def _run_ranges(fn: Any, B: int, k: int) -> None:
     """fn(b0, b1) over k contiguous env ranges, on a thread pool (fn releases the GIL)."""
     global _pool
+    if k <= 1:
+        fn(0, B)
+        return
     if _pool is None or _pool[0] != os.getpid() or _pool[1] < k - 1:
         # (re)created in a forked child, whose copy of the parent's pool has no threads
         from concurrent.futures import ThreadPoolExecutor
