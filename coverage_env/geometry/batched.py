@@ -233,20 +233,7 @@ def batched_partition(
         raise ValueError(f"t must be finite, got {tt.tolist()}")
     dens = density if isinstance(density, Density) else as_density(density)
     if method == "reference":
-        parts = [
-            engine.partition(
-                p[b],
-                domain,
-                dens,
-                tt[b],
-                subdivisions=subdivisions,
-                method="reference",
-                compute_mec=False,
-                compute_rates=False,
-            )  # fmt: skip
-            for b in range(B)
-        ]
-        return _from_partitions(parts, tt)
+        return _per_env(p, domain, dens, tt, subdivisions, "reference")
     if method != "fast":
         raise ValueError(f"method must be 'fast' or 'reference', got {method!r}")
     if B == 1:  # one env: the engine itself (less bookkeeping)
@@ -421,8 +408,15 @@ def _fast_partition(
     done = _compiled_partition(p, domain, dens, tt, subdivisions, parallel)
     if done is not None:
         return done
+    return _per_env(p, domain, dens, tt, subdivisions, "fast")  # called on nodes
+
+
+def _per_env(
+    p: _F, domain: ConvexPolygon, dens: Density, tt: _F, subdivisions: int | None, method: str
+) -> BatchedPartition:
+    """The engine (or its shapely oracle), env by env; a bad point is named with its env."""
     parts = []
-    for b in range(p.shape[0]):  # a density called on nodes: the engine, env by env
+    for b in range(p.shape[0]):
         try:
             parts.append(
                 engine.partition(
@@ -431,6 +425,7 @@ def _fast_partition(
                     dens,
                     tt[b],
                     subdivisions=subdivisions,
+                    method=method,
                     compute_mec=False,
                     compute_rates=False,
                 )  # fmt: skip
