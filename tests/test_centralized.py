@@ -81,7 +81,7 @@ def test_centralized__bad_input_raises():
 
 
 def test_centralized__renders_rgb_frames():
-    pytest.importorskip("pygame")
+    pytest.importorskip("pygame", reason="rendering needs the optional render extra (pygame-ce)")
     env = gymnasium.make(
         "coverage_env/CoverageCentralized-v0",
         scenario="uniform",

@@ -353,7 +353,7 @@ def test_vector__reference_geometry_matches_parallel_envs() -> None:
 
 
 def test_vector__rgb_array_frame_of_one_env() -> None:
-    pytest.importorskip("pygame")
+    pytest.importorskip("pygame", reason="rendering needs the optional render extra (pygame-ce)")
     venv = VectorCoverageEnv(num_envs=2, scenario="uniform", n_agents=4, render_mode="rgb_array",
                              render_size=128)  # fmt: skip
     venv.reset(seed=0)
