@@ -13,6 +13,13 @@ Five entry points, kept few because each costs a cold compile of a few seconds:
 
 Nothing here is imported by ``coverage_env`` at import time; numba compiles (or
 loads from its cache) on the first call.
+
+Compile time: numba specialises a compiled callee on the *literal* type of a constant
+argument (``False``, or a counter still at ``0`` when the call is first typed), so one
+constant at a call site compiles a second copy of the callee's whole call tree. Call sites
+here pass variables instead (``np.bool_(False)``, counters started at ``np.int64(0)``),
+and the two entry points that share the clipper and integrals (:func:`cells_and_integrals`,
+:func:`batched_cells`) reuse the same compiled callees.
 """
 
 from __future__ import annotations
@@ -234,7 +241,7 @@ def _clip(
         px = points[i, 0]
         py = points[i, 1]
         big_r = np.inf if adaptive else radius
-        cur = 0
+        cur = np.int64(0)
         k = kq
         for a in range(kq):
             X[0, a] = qv[a, 0]
@@ -250,7 +257,7 @@ def _clip(
         r = 0
         while not empty:
             # gather ring r: buckets at Chebyshev distance r from (bx0, by0)
-            c = 0
+            c = np.int64(0)
             for by in range(max(0, by0 - r), min(gy - 1, by0 + r) + 1):
                 if by == by0 - r or by == by0 + r:
                     for bx in range(max(0, bx0 - r), min(gx - 1, bx0 + r) + 1):
@@ -267,7 +274,7 @@ def _clip(
             # keep only candidates that can cut the cell now, then sort those by distance
             lim = min(big_r, 2.0 * rho)
             lim2 = lim * lim
-            kept = 0
+            kept = np.int64(0)
             for e in range(c):
                 if ring_d[e] <= lim2:
                     ring_idx[kept] = ring_idx[e]
@@ -381,7 +388,7 @@ def _clip_small(
         px = points[i, 0]
         py = points[i, 1]
         big_r = np.inf if adaptive else radius
-        cur = 0
+        cur = np.int64(0)
         k = kq
         for a in range(kq):
             X[0, a] = qv[a, 0]
@@ -393,7 +400,7 @@ def _clip_small(
         if empty:
             rho = 0.0
         else:
-            c = 0
+            c = np.int64(0)
             for j in range(n):
                 if j != i and owner[j]:
                     idx[c] = j
@@ -739,7 +746,7 @@ def _integrate_form(points, vertices, offsets, kind, form, rates, table, tab_off
             dphi = np.empty(size)
             ex = np.empty(size)
             bits = np.empty(size, dtype=np.int64)
-        c = 0
+        c = np.int64(0)
         for a in range(k):
             b = a + 1 if a + 1 < k else 0
             x0 = vertices[o + a, 0] - px
@@ -1108,15 +1115,17 @@ def _batch_env(
     cnt = np.zeros(n, dtype=np.int64)
     used = np.empty(n)
     status = np.zeros(n, dtype=np.int64)
-    bad = _clip(p, qv, qn, qo, diam, todo, np.inf, False, cx, cy, cl, cnt, used, status)
+    off = np.bool_(False)  # flags as variables (see the module docstring on literals)
+    on = np.bool_(True)
+    bad = _clip(p, qv, qn, qo, diam, todo, np.inf, off, cx, cy, cl, cnt, used, status)
     if bad >= 0:
         return bad
     if status.max() != OK:
         return -2
     form = forms[b] if forms.shape[0] > 1 else forms[0]
     verts, I, nb_idx, _, S, V, cover, total, lower = _assemble(
-        p, cx, cy, cl, cnt, diam, False, True, mode, value, table, tab_off, s, l_ref, kind,
-        form, False,
+        p, cx, cy, cl, cnt, diam, off, on, mode, value, table, tab_off, s, l_ref, kind, form,
+        off,
     )  # fmt: skip
     nv = verts.shape[0]
     ne = nb_idx.shape[0]
@@ -1206,7 +1215,7 @@ def form_at(kind, form, q):
         for r in range(c):
             xs[r] = q[b0 + r, 0]
             ys[r] = q[b0 + r, 1]
-        _form_values(kind, form, 0.0, 0.0, xs, ys, c, False, phi, dphi, ex, bits)
+        _form_values(kind, form, 0.0, 0.0, xs, ys, c, np.bool_(False), phi, dphi, ex, bits)
         for r in range(c):
             out[b0 + r] = phi[r]
     return out
