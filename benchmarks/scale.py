@@ -59,7 +59,7 @@ def measure(n: int, repeats: int = 5) -> dict[str, float]:
         raise RuntimeError("env not reset")
     p = state.positions.copy()
     t = env.time
-    out["advance"] = _median(lambda: core.advance(cfg, state, acts[0]), repeats)
+    out["advance"] = _median(lambda: core.advance_checked(cfg, state, acts[0]), repeats)
     out["partition"] = _median(lambda: core.evaluate(cfg, p, t), repeats)
     part = core.evaluate(cfg, p, t)
     out["observe"] = _median(lambda: core.observe(cfg, state, part, None, t), repeats)

@@ -78,26 +78,113 @@ def project_points(pts, normals, offsets, verts, moved):
     return count
 
 
+SEPARATE_GRID_MIN = 128  # from this many rows separate() finds close pairs on a bucket grid
+
+
+@njit(cache=True)
+def _flag_close_brute(new, thr2, held):
+    """Flag (in ``held``) every row not yet held that is closer than sqrt(thr2) to another
+    row; all pairs. Returns the number flagged."""
+    n = new.shape[0]
+    changed = 0
+    for i in range(n):
+        if held[i]:
+            continue
+        for j in range(n):
+            if j == i:
+                continue
+            dx = new[i, 0] - new[j, 0]
+            dy = new[i, 1] - new[j, 1]
+            if dx * dx + dy * dy < thr2:
+                held[i] = True
+                changed += 1
+                break
+    return changed
+
+
+@njit(cache=True)
+def _flag_close_grid(new, thr2, held):
+    """:func:`_flag_close_brute` in expected O(n): the rows are sorted into a bucket grid
+    whose buckets are at least sqrt(thr2) wide, so a close pair lies in adjacent buckets."""
+    n = new.shape[0]
+    r = np.sqrt(thr2)
+    xmin = new[0, 0]
+    xmax = new[0, 0]
+    ymin = new[0, 1]
+    ymax = new[0, 1]
+    for i in range(n):
+        xmin = min(xmin, new[i, 0])
+        xmax = max(xmax, new[i, 0])
+        ymin = min(ymin, new[i, 1])
+        ymax = max(ymax, new[i, 1])
+    w = xmax - xmin
+    hgt = ymax - ymin
+    h = max(r, np.sqrt(w * hgt / n))  # about one row per bucket, never narrower than r
+    gx = max(1, int(min(w / h, 2048.0)))
+    gy = max(1, int(min(hgt / h, 2048.0)))
+    sx = gx / w if w > 0.0 else 0.0  # buckets are w / gx >= h wide
+    sy = gy / hgt if hgt > 0.0 else 0.0
+    bucket = np.empty(n, dtype=np.int64)
+    start = np.zeros(gx * gy + 1, dtype=np.int64)
+    for i in range(n):
+        bx = min(int((new[i, 0] - xmin) * sx), gx - 1)
+        by = min(int((new[i, 1] - ymin) * sy), gy - 1)
+        bucket[i] = by * gx + bx
+        start[bucket[i] + 1] += 1
+    for b in range(gx * gy):
+        start[b + 1] += start[b]
+    fill = start[:-1].copy()
+    items = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        items[fill[bucket[i]]] = i
+        fill[bucket[i]] += 1
+    changed = 0
+    for i in range(n):
+        if held[i]:
+            continue
+        bx0 = bucket[i] % gx
+        by0 = bucket[i] // gx
+        hit = False
+        for by in range(max(0, by0 - 1), min(gy - 1, by0 + 1) + 1):
+            for bx in range(max(0, bx0 - 1), min(gx - 1, bx0 + 1) + 1):
+                b = by * gx + bx
+                for e in range(start[b], start[b + 1]):
+                    j = items[e]
+                    if j == i:
+                        continue
+                    dx = new[i, 0] - new[j, 0]
+                    dy = new[i, 1] - new[j, 1]
+                    if dx * dx + dy * dy < thr2:
+                        hit = True
+                        break
+                if hit:
+                    break
+            if hit:
+                break
+        if hit:
+            held[i] = True
+            changed += 1
+    return changed
+
+
 @njit(cache=True)
 def separate(new, old, thr2, held):
     """While two rows of ``new`` (n, 2) are closer than sqrt(thr2), reset both to ``old``
-    (those not yet reset); ``held`` (n,) bool marks the reset rows. Returns their count."""
+    (those not yet reset); ``held`` (n,) bool marks the reset rows. Returns their count.
+
+    Each round flags, from the positions at its start, every row not yet held that has
+    another row that close, then resets the flagged rows. Close pairs are found over all
+    pairs for small n and on a bucket grid from :data:`SEPARATE_GRID_MIN` rows (the same
+    pairs either way)."""
     n = new.shape[0]
     total = 0
+    if not thr2 > 0.0:
+        return 0
     for _ in range(n):
-        changed = 0
-        for i in range(n):
-            if held[i]:
-                continue
-            for j in range(n):
-                if j == i:
-                    continue
-                dx = new[i, 0] - new[j, 0]
-                dy = new[i, 1] - new[j, 1]
-                if dx * dx + dy * dy < thr2:
-                    held[i] = True
-                    changed += 1
-                    break
+        if n >= SEPARATE_GRID_MIN:
+            changed = _flag_close_grid(new, thr2, held)
+        else:
+            changed = _flag_close_brute(new, thr2, held)
         if changed == 0:
             break
         for i in range(n):

@@ -171,20 +171,7 @@ def separate_coincident(new: _F, old: _F, min_separation: float) -> NDArray[np.b
     held = np.zeros(n, dtype=bool)
     if n < 2:
         return held
-    if n <= 256:
-        _kernels().separate(new, np.ascontiguousarray(old), min_separation**2, held)
-        return held
-    from scipy.spatial import cKDTree
-
-    for _ in range(n):
-        pairs = cKDTree(new).query_pairs(min_separation, output_type="ndarray")
-        close = np.zeros(n, dtype=bool)
-        close[pairs.ravel()] = True
-        close &= ~held
-        if not close.any():
-            break
-        new[close] = old[close]
-        held |= close
+    _kernels().separate(new, np.ascontiguousarray(old), min_separation**2, held)
     return held
 
 

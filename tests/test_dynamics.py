@@ -139,6 +139,63 @@ def test_separate_coincident__cascade_resolves():
     np.testing.assert_array_equal(new, old)
 
 
+def _separate_by_all_pairs(new, old, sep):
+    """Plain numpy twin of the separation rule: rounds over all pairs."""
+    new = new.copy()
+    held = np.zeros(len(new), dtype=bool)
+    for _ in range(len(new)):
+        d2 = ((new[:, None] - new[None]) ** 2).sum(-1)
+        np.fill_diagonal(d2, np.inf)
+        flag = (d2 < sep * sep).any(axis=1) & ~held
+        if not flag.any():
+            break
+        held |= flag
+        new[held] = old[held]
+    return new, held
+
+
+@pytest.mark.parametrize("n", [40, 127, 128, 600])
+def test_separate_coincident__grid_and_all_pairs_agree(n):
+    # clusters of agents landing on a few points (and on the old spots of others), over
+    # both the all-pairs kernel (small n) and the bucket grid (n >= 128)
+    rng = np.random.default_rng(n)
+    old = rng.uniform(0, 1, (n, 2))
+    new = old + rng.normal(0, 0.01, (n, 2))
+    spots = rng.uniform(0, 1, (5, 2))
+    pick = rng.choice(n, n // 4, replace=False)
+    new[pick] = spots[rng.integers(0, 5, pick.size)]
+    land = rng.choice(n, 10, replace=False)
+    new[land[:5]] = old[land[5:]] + 1e-9
+    sep = 1e-6
+    want_pos, want_held = _separate_by_all_pairs(new, old, sep)
+    got = new.copy()
+    held = separate_coincident(got, old, sep)
+    np.testing.assert_array_equal(held, want_held)
+    np.testing.assert_array_equal(got, want_pos)
+    assert held.sum() >= 2  # collisions happened, and were resolved:
+    d2 = ((got[:, None] - got[None]) ** 2).sum(-1)
+    np.fill_diagonal(d2, np.inf)
+    assert d2.min() >= sep * sep
+
+
+def test_separate_coincident__grid_handles_collinear_and_one_point():
+    # a degenerate bounding box (all on one line, then all on one spot)
+    n = 300
+    old = np.column_stack([np.linspace(0, 1, n), np.zeros(n)])
+    new = old.copy()
+    new[::3] = new[1::3]  # every third lands on its neighbour
+    want_pos, want_held = _separate_by_all_pairs(new, old, 1e-6)
+    got = new.copy()
+    held = separate_coincident(got, old, 1e-6)
+    np.testing.assert_array_equal(held, want_held)
+    np.testing.assert_array_equal(got, want_pos)
+    same = np.tile([[0.5, 0.5]], (n, 1))
+    got = same.copy()
+    held = separate_coincident(got, old, 1e-6)
+    assert held.all()
+    np.testing.assert_array_equal(got, old)
+
+
 def test_project_onto_domain__matches_domain_project():
     rng = np.random.default_rng(0)
     q = rng.uniform(-2, 2, (200, 2))

@@ -59,9 +59,6 @@ __all__ = [
 _F = NDArray[np.float64]
 _I = NDArray[np.int64]
 _NO_ROWS = np.zeros(0, dtype=np.intp)
-# more agents than this: separation goes through a k-d tree (coverage_env.dynamics), so the
-# fused compiled step is not used
-_FUSED_MAX_AGENTS = 256
 
 _KERNELS = None
 
@@ -200,7 +197,7 @@ def advance_checked(cfg: CoverageConfig, state: AgentState, actions: _F) -> tupl
 
     Returns ``(new_state, -1)``, or ``(state, i)`` with ``i`` the first row of ``actions``
     (m, 2) that is not finite (nothing is computed then). For the built-in dynamics models
-    and m <= 256 this is a single compiled call (the same arithmetic as
+    this is a single compiled call (the same arithmetic as
     :meth:`Dynamics.step <coverage_env.dynamics.Dynamics.step>`); otherwise it calls the
     two functions.
     """
@@ -209,7 +206,6 @@ def advance_checked(cfg: CoverageConfig, state: AgentState, actions: _F) -> tupl
     if (
         kind < 0
         or p.ndim != 2
-        or p.shape[0] > _FUSED_MAX_AGENTS
         or not isinstance(actions, np.ndarray)
         or actions.dtype != np.float64
         or actions.shape != p.shape
