@@ -157,6 +157,26 @@ def test_batched_partition__equals_the_engine_env_by_env(scenario: str) -> None:
     np.testing.assert_array_equal(bp.total_mass, bp.mass.sum(axis=1))
 
 
+@pytest.mark.parametrize("per_agent", [0, 7])
+def test_batched_partition__buffer_retry_gives_the_same_partition(monkeypatch, per_agent) -> None:
+    # with no room per env every env overflows the first buffers and is recomputed with
+    # the worst-case ones; the result must not depend on which pass produced it
+    from coverage_env.geometry import batched
+
+    q = get_scenario("paper-fig1").make_domain()
+    dens = get_scenario("paper-fig1").make_density()
+    rng = np.random.default_rng(3)
+    pts = np.stack([q.sample_uniform(rng, 40) for _ in range(3)])
+    ref = batched_partition(pts, q, dens, np.zeros(3))
+    monkeypatch.setattr(batched, "_VERTICES_PER_AGENT", per_agent)
+    got = batched_partition(pts, q, dens, np.zeros(3))
+    for key in ("vertices", "offsets", "neighbor_index", "neighbor_offsets", "mass", "cost"):
+        np.testing.assert_array_equal(getattr(got, key), getattr(ref, key), err_msg=key)
+    for b in range(3):  # and the bound itself holds: 6 n - 6 + kq incidences at most
+        e = ref.env(b)
+        assert e.offsets[-1] <= 6 * 40 - 6 + q.vertices.shape[0]
+
+
 def test_batched_partition__density_without_compiled_form_equals_the_engine() -> None:
     """A user callable (no compiled form) is integrated env by env by the engine: the same
     numbers as partition(), at each env's own time, for the ring of Figure 2."""

@@ -1129,6 +1129,8 @@ def _batch_env(
     )  # fmt: skip
     nv = verts.shape[0]
     ne = nb_idx.shape[0]
+    if nv > vbuf.shape[1] or ne > nbuf.shape[1]:
+        return -2
     vbuf[b, :nv] = verts
     nbuf[b, :ne] = nb_idx
     ibuf[b, 0] = I[0]
@@ -1181,13 +1183,14 @@ def batched_cells(
 ):  # fmt: skip
     """Partitions of envs b0 .. b1 - 1 of points (B, n, 2) (exact Voronoi cells, f = d^2,
     modes 0 and 2 of :func:`_assemble`, no MEC), written into the per-env buffers
-    (allocated by the caller: vbuf (B, n cap, 2), lbuf (B, 2) int, nbuf (B, n cap) int,
+    (allocated by the caller: vbuf (B, V, 2), lbuf (B, 2) int, nbuf (B, V) int,
     ibuf (B, 2, n + 1) int, S_all (B, 7, n), V_all (B, 4, n, 2), scal (B, 3) = covering
     radius, cost, polar moment; codes (B,) int). Every env gets exactly the arithmetic of
     :func:`cells_and_integrals`. ``forms`` is (1, m, 8) (shared) or (B, m, 8).
 
     codes[b] becomes -1 when env b is done, the index of its first bad point, or -2 when
-    its cells need more than ``cap`` vertices (then call again with a larger cap). The GIL
+    a cell needs more than ``cap`` vertices or the env more than V vertices or neighbour
+    entries in all (then call again with larger buffers). The GIL
     is released, so disjoint env ranges can run on several threads at once; then
     :func:`batch_stack` flattens the cells."""
     for b in range(b0, b1):

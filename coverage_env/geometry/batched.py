@@ -47,6 +47,13 @@ __all__ = [
 _F = NDArray[np.float64]
 _I = NDArray[np.int64]
 _EMPTY_F = np.zeros(0)
+# Per-env buffer of the batched kernel: 7 n + kq vertices. A bounded Voronoi partition of n
+# cells in a convex kq-gon has at most 6 n - 6 + kq cell-vertex incidences (Euler's formula
+# with vertices of degree >= 3), and at most that many neighbour entries; the extra n
+# leaves room for near-degenerate cells. An env that needs more is recomputed with the
+# worst case (n cells of the largest cell size). The buffers stay a fraction of the worst
+# case (7 instead of about kq + 24 per agent), which keeps them in cache at large B.
+_VERTICES_PER_AGENT = 7
 
 
 @dataclass(frozen=True, eq=False)
@@ -352,10 +359,12 @@ def _compiled_partition(
     k = min(k, B) if parallel else 1
     l_ref = float(engine._reference_edge(domain.bounds))
     cap = qv.shape[0] + 24
+    # vertices (and neighbour entries) per env: see _VERTICES_PER_AGENT
+    env_cap = _VERTICES_PER_AGENT * n + qv.shape[0] + 8
     while True:
-        vbuf = np.empty((B, n * cap, 2))
+        vbuf = np.empty((B, env_cap, 2))
         lbuf = np.zeros((B, 2), dtype=np.int64)
-        nbuf = np.empty((B, n * cap), dtype=np.int64)
+        nbuf = np.empty((B, env_cap), dtype=np.int64)
         ibuf = np.zeros((B, 2, n + 1), dtype=np.int64)
         S = np.empty((B, 7, n))
         V = np.empty((B, 4, n, 2))
@@ -379,6 +388,7 @@ def _compiled_partition(
         if not (codes == -2).any():
             break
         cap = qv.shape[0] + n + 4  # each clip adds at most one vertex
+        env_cap = n * cap
     verts, offs, nb_idx, nb_off = K.batch_stack(p, vbuf, lbuf, nbuf, ibuf)
     mass = S[:, K.S_MASS]
     return BatchedPartition(
