@@ -197,21 +197,39 @@ def separate(new, old, thr2, held):
 
 @njit(cache=True, nogil=True)  # callers may run disjoint agent ranges on threads
 def patch_points(p, cos, sin, rotates, grid, normals, offsets, tol, q, inside):
-    """Sample points q (m * g, 2) = p_i + R(theta_i) grid_j and their inside mask (m * g,)."""
+    """Sample points q (m * g, 2) = p_i + R(theta_i) grid_j and their inside mask (m * g,).
+
+    A point is outside when ``normals[e] . q - offsets[e] > tol`` for some edge e. Only the
+    edges nearer to p_i than the patch's radius (plus a margin far above rounding) can
+    exclude a point of p_i's patch, so only those are tested: none for an agent deep inside
+    Q, one or two near the boundary."""
     m = p.shape[0]
     g = grid.shape[0]
     k = normals.shape[0]
+    rmax = 0.0
+    for j in range(g):
+        rmax = max(rmax, np.sqrt(grid[j, 0] * grid[j, 0] + grid[j, 1] * grid[j, 1]))
+    reach = rmax * (1.0 + 1e-9) + 4.0 * tol
+    near = np.empty(k, dtype=np.int64)
     for i in range(m):
         c = cos[i] if rotates else 1.0
         s = sin[i] if rotates else 0.0
+        px = p[i, 0]
+        py = p[i, 1]
+        kn = 0
+        for e in range(k):
+            if offsets[e] - (normals[e, 0] * px + normals[e, 1] * py) <= reach:
+                near[kn] = e
+                kn += 1
         for j in range(g):
-            x = p[i, 0] + c * grid[j, 0] - s * grid[j, 1]
-            y = p[i, 1] + s * grid[j, 0] + c * grid[j, 1]
+            x = px + c * grid[j, 0] - s * grid[j, 1]
+            y = py + s * grid[j, 0] + c * grid[j, 1]
             r = i * g + j
             q[r, 0] = x
             q[r, 1] = y
             ok = True
-            for e in range(k):
+            for a in range(kn):
+                e = near[a]
                 if normals[e, 0] * x + normals[e, 1] * y - offsets[e] > tol:
                     ok = False
                     break

@@ -136,6 +136,25 @@ def test_build_observations__uniform_patch_is_one_inside_minus_one_outside():
     np.testing.assert_array_equal(patch[:, 1:], 1.0)
 
 
+@pytest.mark.parametrize("dyn", ["single_integrator", "unicycle"])
+def test_build_observations__patch_inside_mask_equals_every_edge_test(dyn):
+    # the kernel tests only the edges near each agent; the numpy twin tests all of them:
+    # agents deep inside, near edges, on edges and at vertices, rotated frames too
+    rng = np.random.default_rng(5)
+    dom = ConvexPolygon.paper_fig1()
+    v = dom.vertices
+    on_edges = v + rng.uniform(0, 1, (len(v), 1)) * (np.roll(v, -1, axis=0) - v)
+    pts = np.concatenate([dom.sample_uniform(rng, 60), v, on_edges])
+    inp, _ = _inputs(pts, domain=dom, headings=rng.uniform(-3, 3, len(pts)))
+    cfg = ObservationConfig(dynamics=dyn, patch_size=9, patch_extent=0.2)
+    a = build_observations(inp, cfg, dom, densities.Uniform())
+    b = build_observations_numpy(inp, cfg, dom, densities.Uniform())
+    sl = observation_layout(cfg)["density_patch"]
+    np.testing.assert_array_equal(a[:, sl] < 0, b[:, sl] < 0)
+    outside = (a[:, sl] < 0).mean(axis=1)
+    assert outside[:60].min() == 0.0 and outside[60:].min() > 0.0  # both kinds present
+
+
 def test_build_observations__unicycle_frame_rotates_with_heading():
     pts = np.array([[0.5, 0.5], [0.7, 0.5]])
     cfg = ObservationConfig(dynamics="unicycle", max_neighbors=1, patch_size=0)
