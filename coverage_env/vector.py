@@ -8,8 +8,8 @@ per-agent Python loops: one step runs the env's own pure functions
 (:mod:`coverage_env.envs.core`: dynamics, observations, rewards) on all B n agents at once
 and the partitions of all B environments with :func:`coverage_env.geometry.batched.
 batched_partition` (one compiled call for the whole batch). With ``parallel`` (by default
-for batches of at least 2048 agents) the partitions and the observations are split by env
-range over a pool of threads, one per CPU; the numbers are the same either way.
+for batches of at least 1024 agents) each thread of a pool (one per CPU) takes a range of
+envs through the partition and the observations; the numbers are the same either way.
 
 Same env, same numbers
 ----------------------
@@ -81,6 +81,7 @@ from coverage_env.geometry.batched import (
     PARALLEL_MIN_AGENTS,
     BatchedPartition,
     batched_partition,
+    concat_batches,
     num_threads,
     run_on_threads,
 )
@@ -459,6 +460,15 @@ class VectorCoverageEnv:
     def _evaluate(self, state: AgentState, t: _F) -> tuple[BatchedPartition, NDArray[np.float32]]:
         """Partitions and observations of the envs in ``state`` (batch (Bs, n)) at times t."""
         cfg = self.config
+        Bs, n = state.positions.shape[:2]
+        if (
+            self._threaded(Bs)
+            and cfg.geometry_method == "fast"
+            and not cfg.needs_sensed_cells
+            and not cfg.observation.include_mass_centroid
+            and (cfg.density.is_static or np.all(t == t[0]))
+        ):
+            return self._evaluate_on_threads(state, t)
         part = batched_partition(
             state.positions,
             cfg.domain,
@@ -468,7 +478,6 @@ class VectorCoverageEnv:
             method=cfg.geometry_method,
             parallel=self.parallel,
         )
-        Bs, n = state.positions.shape[:2]
         if cfg.density.is_static or np.all(t == t[0]):
             obs = self._observe(state, part, np.arange(Bs), float(t[0]))
         else:  # a time-varying density seen at different times: one call per time
@@ -478,6 +487,34 @@ class VectorCoverageEnv:
                 sub = _take_partition(part, sel)
                 obs[sel] = self._observe(state_take(state, sel), sub, np.arange(sel.size), tv)
         return part, obs
+
+    def _evaluate_on_threads(
+        self, state: AgentState, t: _F
+    ) -> tuple[BatchedPartition, NDArray[np.float32]]:
+        """:meth:`_evaluate` with each thread taking a range of envs through the partition
+        and the observations (one hand-off per step; a thread's Python glue overlaps the
+        other's compiled work), then the range partitions joined. Every env is computed
+        exactly as on one thread."""
+        cfg = self.config
+        Bs, n = state.positions.shape[:2]
+        obs = np.empty((Bs, n, self.obs_dim), dtype=np.float32)
+        parts: dict[int, BatchedPartition] = {}
+        tv = float(t[0])
+
+        def chunk(b0: int, b1: int) -> None:
+            sub = batched_partition(
+                state.positions[b0:b1],
+                cfg.domain,
+                cfg.density,
+                t[b0:b1],
+                subdivisions=cfg.subdivisions,
+                parallel=False,
+            )
+            obs[b0:b1] = self._observe(state_take(state, np.s_[b0:b1]), sub, np.arange(b1 - b0), tv)
+            parts[b0] = sub
+
+        run_on_threads(chunk, Bs)
+        return concat_batches([parts[b] for b in sorted(parts)]), obs
 
     def _observe(
         self, state: AgentState, part: BatchedPartition, envs: NDArray[np.intp], t: float
@@ -512,21 +549,6 @@ class VectorCoverageEnv:
             state.velocities.reshape(N, 2),
             state.headings.reshape(N),
         )
-        if sensed is None and self._threaded(Bs):
-            # env ranges on the geometry's thread pool (the compiled passes release the GIL)
-            out = np.empty((Bs, n, self.obs_dim), dtype=np.float32)
-
-            def chunk(b0: int, b1: int) -> None:
-                out[b0:b1] = core.observe(
-                    cfg,
-                    state_take(flat_state, np.s_[b0 * n : b1 * n]),
-                    cast(Any, _stacked_range(part, b0, b1)),
-                    None,
-                    t,
-                ).reshape(b1 - b0, n, -1)
-
-            run_on_threads(chunk, Bs)
-            return out
         stacked = _stacked_range(part, 0, Bs)
         stacked_sensed = None if sensed is None else _stack_sensed(sensed, n)
         # core.observe reads only the fields _StackedPartition has

@@ -3,14 +3,18 @@ shapes and dtypes, seeding, bad input."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from coverage_env import voronoi_coverage_v0
 from coverage_env.geometry import partition
-from coverage_env.geometry.batched import batched_partition
+from coverage_env.geometry.batched import BatchedPartition, batched_partition
 from coverage_env.scenarios import get_scenario
 from coverage_env.vector import VectorCoverageEnv
+
+BatchedPartitionFields = [f.name for f in dataclasses.fields(BatchedPartition)]
 
 
 def _rollout_pair(kwargs: dict, B: int, steps: int, seed: int = 3, act_seed: int = 11):
@@ -175,6 +179,26 @@ def test_batched_partition__buffer_retry_gives_the_same_partition(monkeypatch, p
     for b in range(3):  # and the bound itself holds: 6 n - 6 + kq incidences at most
         e = ref.env(b)
         assert e.offsets[-1] <= 6 * 40 - 6 + q.vertices.shape[0]
+
+
+def test_concat_batches__joined_ranges_equal_the_whole_batch() -> None:
+    from coverage_env.geometry.batched import concat_batches
+
+    sc = get_scenario("moving-target")
+    q, dens = sc.make_domain(), sc.make_density()
+    rng = np.random.default_rng(2)
+    pts = np.stack([q.sample_uniform(rng, 9) for _ in range(6)])
+    t = np.linspace(0.0, 1.0, 6)
+    whole = batched_partition(pts, q, dens, t)
+    parts = [batched_partition(pts[a:b], q, dens, t[a:b]) for a, b in ((0, 1), (1, 4), (4, 6))]
+    joined = concat_batches(parts)
+    for key in BatchedPartitionFields:
+        np.testing.assert_array_equal(getattr(joined, key), getattr(whole, key), err_msg=key)
+    with pytest.raises(ValueError, match="at least one"):
+        concat_batches([])
+    other = batched_partition(pts[:1, :5], q, dens, t[:1])
+    with pytest.raises(ValueError, match="n = 9"):
+        concat_batches([parts[0], other])
 
 
 def test_batched_partition__density_without_compiled_form_equals_the_engine() -> None:
@@ -395,8 +419,9 @@ def test_vector__initial_positions_option_checked() -> None:
 
 
 @pytest.mark.parametrize("scenario", ["paper-fig1", "uniform", "moving-target"])
-def test_vector__threaded_and_single_thread_runs_are_identical(scenario: str) -> None:
+def test_vector__threaded_and_single_thread_runs_are_identical(scenario: str, monkeypatch) -> None:
     """parallel=True splits geometry and observations over threads: same numbers."""
+    monkeypatch.setenv("COVERAGE_ENV_NUM_THREADS", "2")  # threaded on any machine
     a = VectorCoverageEnv(num_envs=5, scenario=scenario, n_agents=7, parallel=True)
     b = VectorCoverageEnv(num_envs=5, scenario=scenario, n_agents=7, parallel=False)
     oa, _ = a.reset(seed=4)
@@ -408,6 +433,10 @@ def test_vector__threaded_and_single_thread_runs_are_identical(scenario: str) ->
         ra, rb = a.step(act), b.step(act)
         for x, y in zip(ra[:4], rb[:4]):
             np.testing.assert_array_equal(x, y)
-        np.testing.assert_array_equal(ra[4]["cost"], rb[4]["cost"])
+        for key in ("cost", "mass", "centroid", "cost_i"):
+            np.testing.assert_array_equal(ra[4][key], rb[4][key])
+    pa, pb = a.partition, b.partition  # the joined range partitions equal the whole
+    for key in ("vertices", "offsets", "neighbor_index", "neighbor_offsets", "gradient", "t"):
+        np.testing.assert_array_equal(getattr(pa, key), getattr(pb, key), err_msg=key)
     with pytest.raises(ValueError, match="parallel"):
         VectorCoverageEnv(num_envs=2, scenario="uniform", parallel="yes")

@@ -38,6 +38,7 @@ from coverage_env.geometry.types import Partition
 __all__ = [
     "BatchedPartition",
     "batched_partition",
+    "concat_batches",
     "num_threads",
     "run_on_threads",
     "PARALLEL_MIN_AGENTS",
@@ -187,6 +188,57 @@ def _from_partitions(parts: list[Partition], t: _F) -> BatchedPartition:
     )
 
 
+def concat_batches(parts: list[BatchedPartition]) -> BatchedPartition:
+    """Batched partitions of consecutive env ranges joined into one (in order): per-env
+    arrays concatenated, cell and neighbour offsets and stacked neighbour indices rebased.
+    The result equals the partition of the whole batch computed at once.
+
+    Raises
+    ------
+    ValueError
+        If ``parts`` is empty or the parts have different numbers of agents.
+    """
+    if not parts:
+        raise ValueError("concat_batches needs at least one batched partition")
+    n = parts[0].n
+    if any(p.n != n for p in parts):
+        raise ValueError(f"all parts must have n = {n} agents, got {[p.n for p in parts]}")
+    if len(parts) == 1:
+        return parts[0]
+    offs = [np.zeros(1, dtype=np.int64)]
+    noffs = [np.zeros(1, dtype=np.int64)]
+    nbs = []
+    v0 = e0 = b0 = 0
+    for p in parts:
+        offs.append(p.offsets[1:] + v0)
+        noffs.append(p.neighbor_offsets[1:] + e0)
+        nbs.append(p.neighbor_index + b0 * n)
+        v0 += p.vertices.shape[0]
+        e0 += p.neighbor_index.shape[0]
+        b0 += p.num_envs
+
+    def cat(name: str) -> Any:
+        return np.concatenate([getattr(p, name) for p in parts])
+
+    return BatchedPartition(
+        points=cat("points"),
+        t=cat("t"),
+        vertices=cat("vertices"),
+        offsets=np.concatenate(offs),
+        mass=cat("mass"),
+        centroid=cat("centroid"),
+        cost_per_agent=cat("cost_per_agent"),
+        cost=cat("cost"),
+        polar_moment=cat("polar_moment"),
+        cost_lower_bound=cat("cost_lower_bound"),
+        gradient=cat("gradient"),
+        covering_radius=cat("covering_radius"),
+        total_mass=cat("total_mass"),
+        neighbor_index=np.concatenate(nbs),
+        neighbor_offsets=np.concatenate(noffs),
+    )
+
+
 def batched_partition(
     points: NDArray[np.float64],
     domain: ConvexPolygon,
@@ -252,9 +304,9 @@ def batched_partition(
     return _fast_partition(p, domain, dens, tt, subdivisions, parallel)
 
 
-PARALLEL_MIN_AGENTS = 2048  # smaller batches run on the calling thread by default (measured:
-# at n = 16, threads win from B = 128; at B = 64 the hand-off to the pool costs as much as
-# half the work saves)
+PARALLEL_MIN_AGENTS = 1024  # smaller batches run on the calling thread by default (measured
+# at n = 16 on 2 cores: threads win from B = 64, break even at B = 32 and lose at B <= 16,
+# where handing work to the pool costs about as much as half the step)
 _pool: Any = None
 
 
