@@ -558,7 +558,7 @@ class VectorCoverageEnv:
     def _threaded(self, B: int) -> bool:
         """Whether work over B envs is split over threads (the rule of batched_partition)."""
         if self.parallel is None:
-            return B > 1 and B * self.num_agents >= PARALLEL_MIN_AGENTS and num_threads() > 1
+            return B * self.num_agents >= PARALLEL_MIN_AGENTS and B > 1 and num_threads() > 1
         return bool(self.parallel) and B > 1 and num_threads() > 1
 
     def _out_obs(self, obs: NDArray[np.float32]) -> Any:

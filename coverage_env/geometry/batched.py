@@ -400,15 +400,17 @@ def _compiled_partition(
     )
     if mode == engine.MODE_NODES:
         return None
-    forms = form[None] if mode == engine.MODE_UNIFORM else _forms(dens, tt)
-    if forms is None:
-        return None
+    if mode == engine.MODE_UNIFORM or dens.is_static or np.all(tt == tt[0]):
+        forms = form[None]  # the form at tt[0] serves every env
+    else:
+        forms = _forms(dens, tt)
+        if forms is None:
+            return None
     K = engine._k()
     qv, qn, qo = engine._domain_arrays(domain)
-    k = num_threads()
     if parallel is None:
         parallel = B * n >= PARALLEL_MIN_AGENTS
-    k = min(k, B) if parallel else 1
+    k = min(num_threads(), B) if parallel and B > 1 else 1
     l_ref = float(engine._reference_edge(domain.bounds))
     cap = qv.shape[0] + 24
     # vertices (and neighbour entries) per env: see _VERTICES_PER_AGENT
