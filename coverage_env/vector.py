@@ -102,8 +102,9 @@ class VectorCoverageEnv:
     num_envs : int
         B >= 1.
     parallel : bool, optional
-        Compute the B partitions on several threads (one per CPU this process may use,
-        :func:`coverage_env.geometry.batched.num_threads`; the compiled kernel releases the
+        Step the envs on several threads (one per CPU this process may use,
+        :func:`coverage_env.geometry.batched.num_threads`), each taking a range of envs
+        through the partition and the observations (the compiled kernels release the
         GIL). Default None: threaded for batches of at least
         :data:`coverage_env.geometry.batched.PARALLEL_MIN_AGENTS` agents. Results are
         identical either way; threads pay off when the other cores are idle.
@@ -502,14 +503,22 @@ class VectorCoverageEnv:
         tv = float(t[0])
 
         def chunk(b0: int, b1: int) -> None:
-            sub = batched_partition(
-                state.positions[b0:b1],
-                cfg.domain,
-                cfg.density,
-                t[b0:b1],
-                subdivisions=cfg.subdivisions,
-                parallel=False,
-            )
+            try:
+                sub = batched_partition(
+                    state.positions[b0:b1],
+                    cfg.domain,
+                    cfg.density,
+                    t[b0:b1],
+                    subdivisions=cfg.subdivisions,
+                    parallel=False,
+                )
+            except ValueError:  # name the bad env by its index in the whole batch
+                for b in range(b0, b1):
+                    try:
+                        cfg.domain.validate_points(state.positions[b])
+                    except ValueError as err:
+                        raise ValueError(f"env {b}: {err}") from None
+                raise
             obs[b0:b1] = self._observe(state_take(state, np.s_[b0:b1]), sub, np.arange(b1 - b0), tv)
             parts[b0] = sub
 

@@ -391,6 +391,21 @@ def test_vector__coincident_agents_are_held_back_as_in_the_parallel_env() -> Non
     assert not np.array_equal(venv.positions[0, :2], start[0, :2])
 
 
+def test_vector__threaded_evaluation_names_the_bad_env(monkeypatch) -> None:
+    # defensive: positions come out of the dynamics inside Q, but a bad one must still be
+    # reported by its env index in the whole batch, not within a thread's range
+    from coverage_env.dynamics import AgentState
+
+    monkeypatch.setenv("COVERAGE_ENV_NUM_THREADS", "2")
+    venv = VectorCoverageEnv(num_envs=4, scenario="uniform", n_agents=3, parallel=True)
+    venv.reset(seed=0)
+    pos = venv.positions.copy()
+    pos[3, 1] = np.nan
+    st = AgentState(pos, np.zeros_like(pos), np.zeros(pos.shape[:2]))
+    with pytest.raises(ValueError, match=r"env 3: points\[1\]"):
+        venv._evaluate(st, np.zeros(4))
+
+
 def test_vector__reference_geometry_matches_parallel_envs() -> None:
     kw = {"scenario": "uniform", "n_agents": 4, "max_cycles": 3, "geometry_method": "reference"}
     _assert_same(_rollout_pair(kw, B=2, steps=4))
