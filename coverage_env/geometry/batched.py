@@ -400,9 +400,8 @@ def _compiled_partition(
     )
     if mode == engine.MODE_NODES:
         return None
-    if mode == engine.MODE_UNIFORM or dens.is_static or np.all(tt == tt[0]):
-        forms = form[None]  # the form at tt[0] serves every env
-    else:
+    forms: NDArray[np.float64] | None = form[None]  # the form at tt[0] serves every env
+    if not (mode == engine.MODE_UNIFORM or dens.is_static or np.all(tt == tt[0])):
         forms = _forms(dens, tt)
         if forms is None:
             return None
