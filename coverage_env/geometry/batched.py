@@ -156,36 +156,8 @@ def _wrap_one(part: Partition, t: _F) -> BatchedPartition:
 
 
 def _from_partitions(parts: list[Partition], t: _F) -> BatchedPartition:
-    """Stack single-env partitions (the fallback path)."""
-    n = parts[0].n
-    offs = [np.zeros(1, dtype=np.int64)]
-    noffs = [np.zeros(1, dtype=np.int64)]
-    v0 = 0
-    e0 = 0
-    nbs = []
-    for b, p in enumerate(parts):
-        offs.append(p.offsets[1:] + v0)
-        noffs.append(p.neighbor_offsets[1:] + e0)
-        nbs.append(p.neighbor_index + b * n)
-        v0 += p.vertices.shape[0]
-        e0 += p.neighbor_index.shape[0]
-    return BatchedPartition(
-        points=np.stack([p.points for p in parts]),
-        t=t,
-        vertices=np.concatenate([p.vertices for p in parts]),
-        offsets=np.concatenate(offs),
-        mass=np.stack([p.mass for p in parts]),
-        centroid=np.stack([p.centroid for p in parts]),
-        cost_per_agent=np.stack([p.cost_per_agent for p in parts]),
-        cost=np.array([p.cost for p in parts]),
-        polar_moment=np.stack([p.polar_moment for p in parts]),
-        cost_lower_bound=np.array([p.cost_lower_bound for p in parts]),
-        gradient=np.stack([p.gradient for p in parts]),
-        covering_radius=np.array([p.covering_radius for p in parts]),
-        total_mass=np.array([float(p.mass.sum()) for p in parts]),
-        neighbor_index=np.concatenate(nbs).astype(np.int64),
-        neighbor_offsets=np.concatenate(noffs),
-    )
+    """Stack single-env partitions (the fallback path; env b at time t[b])."""
+    return concat_batches([_wrap_one(p, t[b : b + 1]) for b, p in enumerate(parts)])
 
 
 def concat_batches(parts: list[BatchedPartition]) -> BatchedPartition:
