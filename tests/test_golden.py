@@ -1,0 +1,78 @@
+"""Golden trajectories recorded from release 58621ec (before the batch-first core): every
+scenario x dynamics, sensing, rewards, observation forms, failures, info levels and
+termination, parallel and vector env, 2 seeds x 50 steps. The current code reproduces them
+bit for bit: positions, observations, rewards, terminations, neighbour sets and every info
+value (see ``tests/golden/cases.py``). Deliberate changes since then, applied here before
+comparing: the default infos became fixed-shape (the ragged neighbour lists are
+``info_level="ragged"``), and a failed agent's info carries every key (zeros)."""
+
+from __future__ import annotations
+
+import gzip
+import pickle
+
+import numpy as np
+import pytest
+from golden import cases, record
+
+with gzip.open(record.PATH, "rb") as _f:
+    GOLDEN = pickle.load(_f)
+
+
+def _ragged(kw: dict) -> dict:
+    """The old default info level under its new name, where the env has it."""
+    from coverage_env.envs.voronoi_coverage import VoronoiCoverageEnv
+
+    kw = dict(kw)
+    if kw.get("info_level", "full") == "full" and "ragged" in getattr(
+        VoronoiCoverageEnv, "INFO_LEVELS", ()
+    ):
+        kw["info_level"] = "ragged"
+    return kw
+
+
+def _canonical(recs: list[dict]) -> list[dict]:
+    """A failed agent's info as the release wrote it: only ``failed``."""
+    out = []
+    for r in recs:
+        r = dict(r)
+        if "failed" in r and "info_keys" in r:
+            r["info_keys"] = [
+                ["failed"]
+                if f
+                else [k for k in keys if k not in ("neighbors_mask", "num_neighbors")]
+                for f, keys in zip(r["failed"], r["info_keys"])
+            ]
+            for k in record.INTEGRAL_KEYS:
+                r["info_" + k] = [None if f else v for f, v in zip(r["failed"], r["info_" + k])]
+            r["neighbors"] = [None if f else v for f, v in zip(r["failed"], r["neighbors"])]
+        out.append(r)
+    return out
+
+
+def _compare(name: str, seed: int, got: dict, want: dict) -> None:
+    assert sorted(got) == sorted(want), f"{name} seed {seed}: quantities differ"
+    for key in sorted(want):
+        if key == "cost_value":
+            continue
+        bad = np.flatnonzero(got[key] != want[key])
+        assert bad.size == 0, (
+            f"{name} seed {seed}: {key} differs from step {bad[0]} on "
+            f"(cost then {got['cost_value'][bad[0]]!r}, golden {want['cost_value'][bad[0]]!r})"
+        )
+
+
+@pytest.mark.parametrize("ci,name", list(enumerate(n for n, _ in cases.CASES)))
+def test_golden__parallel_env_reproduces_release(ci: int, name: str) -> None:
+    kw = _ragged(cases.CASES[ci][1])
+    for seed in cases.SEEDS:
+        got = record.digest(_canonical(record.run_parallel(name, kw, seed, ci)))
+        _compare(name, seed, got, GOLDEN["parallel"][(name, seed)])
+
+
+@pytest.mark.parametrize("ci,name", list(enumerate(n for n, _ in cases.VECTOR_CASES)))
+def test_golden__vector_env_reproduces_release(ci: int, name: str) -> None:
+    kw = cases.VECTOR_CASES[ci][1]
+    for seed in cases.SEEDS:
+        got = record.digest(record.run_vector(name, kw, seed, ci))
+        _compare(name, seed, got, GOLDEN["vector"][(name, seed)])
