@@ -9,10 +9,13 @@ centralized Gymnasium twin (``coverage_env/CoverageCentralized-v0``).
 
 from __future__ import annotations
 
-from coverage_env import densities
+from coverage_env import (
+    _numba_setup,  # noqa: F401  (first: numba's cache rules, before numba loads)
+    densities,
+)
+from coverage_env._version import __version__
 from coverage_env.domain import ConvexPolygon
 
-__version__ = "0.1.0"
 __all__ = ["ConvexPolygon", "densities", "__version__"]
 
 

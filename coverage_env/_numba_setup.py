@@ -1,0 +1,273 @@
+"""Where numba caches coverage-env's compiled kernels, and what happens when nothing is writable.
+
+Imported first by ``coverage_env/__init__.py``; it does not import numba (importing
+``coverage_env`` stays cheap). When numba is imported (by a kernel module on first use, or
+by anything else), a cache locator for coverage-env's own source files is put in front of
+numba's locators. It affects only functions defined in files of this package; other numba
+users keep numba's rules.
+
+Rules for coverage-env's kernels (``@njit(cache=True)``):
+
+1. ``NUMBA_CACHE_DIR`` set: the cache lives there. Read-only (a container image or a cluster
+   node shipping a prebuilt cache): its entries are loaded and whatever is missing is
+   compiled in memory, never written.
+2. Otherwise a per-user cache directory: ``$XDG_CACHE_HOME/coverage-env/numba``, else
+   ``~/.cache/coverage-env/numba`` (``%LOCALAPPDATA%\\coverage-env\\numba`` on Windows,
+   ``~/Library/Caches/coverage-env/numba`` on macOS); never site-packages. It is keyed by
+   Python and numba versions and by package folder, not by install path, so a new
+   virtual environment with the same release reuses it (numba checks each file's stamp).
+3. No writable location at all: the kernels compile without caching (every new process
+   compiles again); nothing crashes.
+
+The first compile in a process prints one line to stderr (it takes tens of seconds);
+``python -m coverage_env.warmup`` compiles everything ahead.
+"""
+
+from __future__ import annotations
+
+import importlib.abc
+import importlib.machinery
+import os
+import sys
+import threading
+from pathlib import Path
+from typing import Any
+
+__all__ = ["cache_root", "cache_status", "install"]
+
+_PACKAGE_DIR = Path(__file__).resolve().parent
+_COMPILE_SECONDS = 40  # cold compile of every kernel on a laptop core (warmup measures it)
+_installed = False
+_lock = threading.Lock()
+_announced = False
+_status: dict[str, str] = {}
+
+
+def _user_cache_home() -> Path:
+    """The per-user cache folder of this platform (what platformdirs calls user_cache_dir)."""
+    if sys.platform == "win32":
+        base = os.environ.get("LOCALAPPDATA") or os.path.join(
+            os.path.expanduser("~"), "AppData", "Local"
+        )
+        return Path(base)
+    if sys.platform == "darwin":
+        return Path(os.path.expanduser("~/Library/Caches"))
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    if xdg and os.path.isabs(xdg):
+        return Path(xdg)
+    return Path(os.path.expanduser("~")) / ".cache"
+
+
+def cache_root() -> tuple[Path, str]:
+    """The folder coverage-env's kernels are cached under and where the choice came from
+    (``"NUMBA_CACHE_DIR"`` or ``"user cache"``). Read at every call, so it follows the
+    environment; numba itself reads ``NUMBA_CACHE_DIR`` once, when it is imported."""
+    env = os.environ.get("NUMBA_CACHE_DIR")
+    if "numba" in sys.modules:
+        from numba.core import config
+
+        env = getattr(config, "CACHE_DIR", "") or None
+    if env:
+        return Path(env), "NUMBA_CACHE_DIR"
+    return _user_cache_home() / "coverage-env" / "numba", "user cache"
+
+
+def _writable(path: Path) -> bool:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        import tempfile
+
+        tempfile.TemporaryFile(dir=path).close()
+    except OSError:
+        return False
+    return True
+
+
+def cache_status() -> dict[str, str]:
+    """How the kernels of this process are cached: ``mode`` (``"read-write"``,
+    ``"read-only"`` or ``"none"``), ``path`` and ``source``; empty before the first kernel."""
+    return dict(_status)
+
+
+def _subpath(py_file: str) -> str:
+    import numba
+
+    rel = Path(py_file).resolve().parent.relative_to(_PACKAGE_DIR)
+    folder = ".".join(("coverage_env", *rel.parts))
+    v = sys.version_info
+    return os.path.join(f"py{v[0]}{v[1]}-numba{numba.__version__}", folder)
+
+
+def _make_locator_classes() -> tuple[type, type]:
+    from numba.core import caching
+
+    class CoverageEnvLocator(caching._SourceFileBackedLocatorMixin, caching._CacheLocator):  # type: ignore[name-defined,misc]
+        """Caches a coverage-env kernel under :func:`cache_root` (read-write)."""
+
+        read_only = False
+
+        def __init__(self, py_func: Any, py_file: str, path: Path) -> None:
+            self._py_file = py_file
+            self._lineno = py_func.__code__.co_firstlineno
+            self._cache_path = str(path)
+
+        def get_cache_path(self) -> str:
+            return self._cache_path
+
+        @classmethod
+        def from_function(cls, py_func: Any, py_file: str) -> Any:
+            try:
+                Path(py_file).resolve().relative_to(_PACKAGE_DIR)
+            except (ValueError, OSError):
+                return None  # not ours: numba's own locators decide
+            if not os.path.exists(py_file):
+                return None
+            root, source = cache_root()
+            path = root / _subpath(py_file)
+            if _writable(path):
+                _status.update(mode="read-write", path=str(path), root=str(root), source=source)
+                return cls(py_func, py_file, path)
+            # Nothing writable: load what a prebuilt (read-only) cache holds, else nothing.
+            mode = "read-only" if root.is_dir() else "none"
+            _status.update(mode=mode, path=str(path), root=str(root), source=source)
+            return ReadOnlyLocator(py_func, py_file, path)
+
+    class ReadOnlyLocator(CoverageEnvLocator):
+        """Loads what the folder holds; never writes (see the patched save below)."""
+
+        read_only = True
+
+        def ensure_cache_path(self) -> None:
+            return None
+
+    return CoverageEnvLocator, ReadOnlyLocator
+
+
+class _CompileListener:
+    """Prints one line on the first compile of a coverage-env kernel in this process."""
+
+    def __init__(self) -> None:
+        from numba.core import event
+
+        class Listener(event.Listener):  # type: ignore[misc]
+            def on_start(self, ev: Any) -> None:
+                _announce(ev)
+
+            def on_end(self, ev: Any) -> None:
+                return None
+
+        event.register("numba:compile", Listener())
+
+
+def _announce(ev: Any) -> None:
+    global _announced
+    if _announced:
+        return
+    try:
+        module = ev.data["dispatcher"].py_func.__module__ or ""
+    except (AttributeError, KeyError, TypeError):
+        return
+    if not (module == "coverage_env" or module.startswith("coverage_env.")):
+        return
+    _announced = True
+    status = cache_status()
+    if status.get("mode") == "read-write":
+        where = f"cached in {status['root']}"
+    elif status.get("mode") == "read-only":
+        where = f"not saved: {status['source']} {status['root']} is read-only"
+    else:
+        where = "not cached: no writable cache directory (set NUMBA_CACHE_DIR)"
+    once = "once" if status.get("mode") == "read-write" else "in every new process"
+    print(
+        f"coverage-env: compiling kernels, about {_COMPILE_SECONDS} s, {once} ({where}); "
+        "`python -m coverage_env.warmup` compiles ahead",
+        file=sys.stderr,
+        flush=True,
+    )
+
+
+def _patch_save() -> bool:
+    """Make numba's cache skip saving for :class:`ReadOnlyLocator` (numba writes after
+    compiling and would raise on a read-only folder). Only our locators are affected."""
+    from numba.core import caching
+
+    cache_cls = getattr(caching, "Cache", None)
+    original = getattr(cache_cls, "save_overload", None)
+    if cache_cls is None or original is None:
+        return False
+    if getattr(original, "_coverage_env", False):
+        return True
+
+    def save_overload(self: Any, sig: Any, data: Any) -> Any:
+        locator = getattr(getattr(self, "_impl", None), "locator", None)
+        if getattr(locator, "read_only", False):
+            return None
+        return original(self, sig, data)
+
+    save_overload._coverage_env = True  # type: ignore[attr-defined]
+    cache_cls.save_overload = save_overload
+    return True
+
+
+def install() -> None:
+    """Put coverage-env's locator first in numba's list (idempotent; imports numba)."""
+    global _installed
+    with _lock:
+        if _installed:
+            return
+        _installed = True
+        from numba.core import caching
+
+        impl: Any = caching.CacheImpl
+        if not _patch_save():
+            return  # an unknown numba: keep numba's own behaviour
+        locator, _ = _make_locator_classes()
+        impl._locator_classes = [locator, *impl._locator_classes]
+        try:
+            _CompileListener()
+        except Exception:  # pragma: no cover - the message is a courtesy
+            pass
+
+
+class _Loader(importlib.abc.Loader):
+    """numba's own loader, then :func:`install` once numba's package is executed."""
+
+    def __init__(self, inner: Any) -> None:
+        self._inner = inner
+
+    def create_module(self, spec: Any) -> Any:
+        return self._inner.create_module(spec)
+
+    def exec_module(self, module: Any) -> None:
+        self._inner.exec_module(module)
+        install()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._inner, name)
+
+
+class _Finder(importlib.abc.MetaPathFinder):
+    """Waits for ``import numba`` (from anywhere) and installs the locator right after."""
+
+    def find_spec(self, fullname: str, path: Any, target: Any = None) -> Any:
+        if fullname != "numba":
+            # numba imported through a finder other than sys.path's: install before the
+            # next coverage-env module (a kernel module) runs.
+            if not _installed and fullname.startswith("coverage_env.") and "numba" in sys.modules:
+                install()
+            return None
+        spec = importlib.machinery.PathFinder.find_spec(fullname, path)
+        if spec is None or spec.loader is None:
+            return None
+        spec.loader = _Loader(spec.loader)
+        return spec
+
+
+def _hook() -> None:
+    if "numba" in sys.modules:
+        install()
+    elif not any(isinstance(f, _Finder) for f in sys.meta_path):
+        sys.meta_path.insert(0, _Finder())
+
+
+_hook()
