@@ -13,11 +13,21 @@ name                   law (paper)                                dynamics
 ``distributed_lloyd``  u = (C - p) / (1 + ||C - p||), Section 4   single integrator
 ``pcenter``            u = -k (p - c_MEC), Section 3              single integrator
 ``tracking``           u = C_dot - (k + M_dot / M)(p - C), (6)    single integrator
+``exact_tracking``     (I - dC/dP) p_dot = C_dot - k (p - C)      single integrator
+``distributed_         p_dot = (I + dC/dP) (C_dot - k (p - C))    single integrator
+tracking``
 ``pd``                 u = -2 k_prop M (p - C) - k_deriv p_dot    double integrator
 ``unicycle``           omega = 2 k arctan(..), v = -k h . (p - C)  unicycle
 ``random``             uniform actions from an owned Generator    any
 ``zero``               zero action                                any
 =====================  =========================================  =====================
+
+``exact_tracking`` and ``distributed_tracking`` (Lee, Diaz-Mercado and Egerstedt, IEEE T-RO
+2015) also account for how each centroid moves when the generators move (the Jacobian
+dC/dP of :mod:`coverage_env.geometry.jacobian`). They need every agent's position and the
+density, so they act on all views at once (:meth:`Controller.act`) and read the domain and
+the density from the env they are bound to (:meth:`Controller.bind`, which
+:func:`baselines.rollout` calls; or pass ``domain=`` and ``density=``).
 
 Example
 -------
@@ -34,6 +44,8 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from coverage_env.densities import Density, as_density
+from coverage_env.domain import ConvexPolygon
 from coverage_env.views import DYNAMICS_KINDS, AgentView
 
 __all__ = [
@@ -42,6 +54,8 @@ __all__ = [
     "DistributedLloyd",
     "PCenter",
     "Tracking",
+    "ExactTracking",
+    "DistributedTracking",
     "SecondOrderPD",
     "Unicycle",
     "RandomController",
@@ -84,6 +98,11 @@ class Controller:
 
     def reset(self, seed: int | None = None) -> None:
         """Clear internal state (stateless laws: nothing to do)."""
+
+    def bind(self, env: Any) -> None:
+        """Called by :func:`baselines.rollout` before each episode with the env the controller
+        drives. Local laws read only the agents' views and ignore it; centralized ones read
+        the env's ``config`` (domain, density, quadrature) there."""
 
     def command(self, view: AgentView) -> _F:
         """The physical command (2,) for one agent (velocity, acceleration or (v, omega))."""
@@ -210,6 +229,169 @@ class Tracking(Controller):
         if not np.isfinite(ratio):
             ratio = 0.0
         return view.centroid_rate - (self.k + ratio) * (view.position - view.centroid)
+
+
+class _CentroidTracking(Controller):
+    """Shared part of the tracking laws that use dC/dP: the partition of all agents, the
+    Jacobian and the open-loop term u = C_dot - k (p - C); subclasses map u to p_dot."""
+
+    supported_dynamics = ("single_integrator",)
+
+    def __init__(
+        self,
+        k: float = 4.0,
+        *,
+        domain: ConvexPolygon | None = None,
+        density: Density | None = None,
+        subdivisions: int | None = None,
+    ) -> None:
+        self.k = _positive("k", k)
+        if domain is not None and not isinstance(domain, ConvexPolygon):
+            raise ValueError(f"domain must be a ConvexPolygon or None, got {domain!r}")
+        if domain is None and density is not None:
+            raise ValueError("density given without a domain: pass domain= as well")
+        self._world: tuple[ConvexPolygon, Density, int | None, str] | None = (
+            None if domain is None else (domain, as_density(density), subdivisions, "fast")
+        )
+
+    def bind(self, env: Any) -> None:
+        """Read the domain, density, quadrature subdivision and geometry method of the env."""
+        cfg = env.config
+        self._world = (
+            cfg.domain,
+            cfg.density,
+            cfg.subdivisions,
+            getattr(cfg, "geometry_method", "fast"),
+        )
+
+    def __call__(self, view: AgentView) -> NDArray[np.float32]:
+        raise ValueError(
+            f"controller {self.name!r} is centralized (it couples all agents through dC/dP): "
+            "call act(env.agent_views()) with the views of all agents"
+        )
+
+    def velocities(self, positions: _F, t: float) -> _F:
+        """The law's p_dot (n, 2) for all agents at ``positions`` (n, 2) and time t."""
+        from coverage_env.geometry import partition
+        from coverage_env.geometry.jacobian import centroid_jacobian
+
+        if self._world is None:
+            raise ValueError(
+                f"controller {self.name!r} is not bound to an env: run it with "
+                "baselines.rollout, call bind(env), or pass domain= and density="
+            )
+        domain, density, subdivisions, method = self._world
+        part = partition(
+            positions, domain, density, t, subdivisions=subdivisions, method=method,
+            compute_mec=False, compute_rates=True,
+        )  # fmt: skip
+        J = centroid_jacobian(part, density, t, subdivisions=subdivisions)
+        dead = part.mass <= 0.0
+        # a zero-mass cell has C := p, no feedback and no feedforward: the agent holds still
+        J[dead] = 0.0
+        u = part.centroid_rate - self.k * (part.points - part.centroid)
+        u[dead] = 0.0
+        n = part.n
+        return self._map(J.reshape(2 * n, 2 * n), u.reshape(2 * n)).reshape(n, 2)
+
+    def _map(self, J: _F, u: _F) -> _F:
+        raise NotImplementedError
+
+    def act(self, views: Mapping[str, AgentView]) -> dict[str, NDArray[np.float32]]:
+        if not views:
+            return {}
+        vs = list(views.values())
+        for v in vs:
+            if v.dynamics not in self.supported_dynamics:
+                raise ValueError(
+                    f"controller {self.name!r} does not support dynamics {v.dynamics!r} "
+                    f"(supported: {', '.join(self.supported_dynamics)})"
+                )
+        positions = np.array([v.position for v in vs], dtype=np.float64)
+        pdot = self.velocities(positions, float(vs[0].t))
+        out = {}
+        for agent, v, u in zip(views, vs, pdot):
+            if not np.all(np.isfinite(u)):
+                u = np.zeros(2)
+            out[agent] = np.asarray(v.command_to_action(u), dtype=np.float32)
+        return out
+
+
+class ExactTracking(_CentroidTracking):
+    """Centralized exact tracking of the moving centroids (Lee, Diaz-Mercado and Egerstedt,
+    IEEE T-RO 2015): with e = p - C(p, t), de/dt = (I - dC/dP) p_dot - dC/dt|_cells, so
+
+        (I - dC/dP) p_dot = C_dot - k (p - C)
+
+    gives de/dt = -k e: started centroidal, the agents stay centroidal while the density
+    moves (law (6) ignores dC_i/dp_j and drifts off). C_dot is the rate at fixed cells
+    (``centroid_rate``); dC/dP comes from line integrals along the Voronoi edges
+    (:func:`coverage_env.geometry.jacobian.centroid_jacobian`). The 2n x 2n system is solved
+    for all agents at once; where it is singular the least-squares (minimum-norm) velocity
+    is used. An agent with a zero-mass cell holds still.
+
+    Parameters
+    ----------
+    k : float
+        Positive feedback gain (1/s).
+    domain, density, subdivisions : optional
+        The world the law integrates over; :meth:`bind` (called by
+        :func:`baselines.rollout`) takes them from the env instead.
+    """
+
+    name = "exact_tracking"
+
+    def _map(self, J: _F, u: _F) -> _F:
+        A = np.eye(J.shape[0]) - J
+        try:
+            return np.asarray(np.linalg.solve(A, u), dtype=np.float64)
+        except np.linalg.LinAlgError:
+            return np.asarray(np.linalg.lstsq(A, u, rcond=None)[0], dtype=np.float64)
+
+
+class DistributedTracking(_CentroidTracking):
+    """Distributed approximation of :class:`ExactTracking`: the Neumann series
+    (I - dC/dP)^-1 = I + dC/dP + (dC/dP)^2 + ... truncated after ``terms`` powers,
+
+        p_dot = (I + dC/dP + ... + (dC/dP)^terms) (C_dot - k (p - C)).
+
+    dC_i/dp_j is non-zero only for Voronoi neighbours, so with ``terms = 1`` agent i needs
+    its own cell's edge integrals and the open-loop terms of its neighbours (one hop of
+    communication; ``terms = m`` needs m hops). This is the TVD-D1 law of Lee,
+    Diaz-Mercado and Egerstedt (IEEE T-RO 2015) for ``terms = 1``.
+
+    Parameters
+    ----------
+    k : float
+        Positive feedback gain (1/s).
+    terms : int
+        Number of powers of dC/dP kept (>= 1).
+    domain, density, subdivisions : optional, as for :class:`ExactTracking`.
+    """
+
+    name = "distributed_tracking"
+
+    def __init__(
+        self,
+        k: float = 4.0,
+        *,
+        terms: int = 1,
+        domain: ConvexPolygon | None = None,
+        density: Density | None = None,
+        subdivisions: int | None = None,
+    ) -> None:
+        super().__init__(k, domain=domain, density=density, subdivisions=subdivisions)
+        if isinstance(terms, bool) or not isinstance(terms, (int, np.integer)) or terms < 1:
+            raise ValueError(f"terms must be an integer >= 1, got {terms!r}")
+        self.terms = int(terms)
+
+    def _map(self, J: _F, u: _F) -> _F:
+        out = u.copy()
+        power = u
+        for _ in range(self.terms):
+            power = J @ power
+            out += power
+        return out
 
 
 class SecondOrderPD(Controller):
@@ -340,6 +522,8 @@ CONTROLLERS: dict[str, type[Controller]] = {
         DistributedLloyd,
         PCenter,
         Tracking,
+        ExactTracking,
+        DistributedTracking,
         SecondOrderPD,
         Unicycle,
         RandomController,

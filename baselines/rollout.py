@@ -130,7 +130,8 @@ def rollout(
     Parameters
     ----------
     env : a ``voronoi_coverage_v0`` parallel env.
-    controller : acts on ``env.agent_views()``; ``controller.reset(seed)`` is called first.
+    controller : acts on ``env.agent_views()``; ``controller.bind(env)`` and
+        ``controller.reset(seed)`` are called first.
     seed : seed for ``env.reset`` (and the controller's own Generator).
     max_steps : stop after this many steps (default: until the env ends the episode).
     options : passed to ``env.reset`` (e.g. ``{"initial_positions": array}``).
@@ -155,6 +156,7 @@ def rollout(
     n = len(agents)
     dyn = env.config.dynamics
     dt = float(env.config.dt)
+    controller.bind(env)
     controller.reset(seed)
     _, infos = env.reset(seed=seed, options=options)
     live = list(env.agents)
