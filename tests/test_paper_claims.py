@@ -22,8 +22,9 @@ from baselines import (
     rollout,
 )
 from coverage_env import ConvexPolygon, voronoi_coverage_v0
-from coverage_env.densities import MovingTarget
+from coverage_env.densities import Gaussian, GaussianMixture, MovingTarget
 from coverage_env.geometry import partition
+from coverage_env.geometry.cost import cost_of_partition
 
 make_env = voronoi_coverage_v0.parallel_env
 
@@ -270,3 +271,150 @@ def test_tracking__after_a_transient_from_a_uniform_start_the_lag_is_smaller_tha
         h2[ctrl.name] = float(np.mean((r.cost - r.cost_lower_bound)[50:]))
     # measured ratio 0.42 for seed 0 (0.41 to 0.73 over seeds 0-3)
     assert h2["tracking"] < 0.75 * h2["lloyd"]
+
+
+# ------------------------------------------------------------------ Section 3, Voronoi claims
+@pytest.mark.parametrize("domain", [ConvexPolygon.unit_square(), ConvexPolygon.paper_fig1()])
+def test_voronoi__the_nearest_agent_is_always_a_voronoi_neighbour(domain):
+    # the midpoint of p_i and its nearest p_j is closer to both than to any other agent, and
+    # lies in Q (convex), so V_i and V_j share an edge through it
+    rng = np.random.default_rng(11)
+    checked = 0
+    for n in (2, 3, 5, 20, 100, 400):
+        for _ in range(5):
+            p = domain.sample_uniform(rng, n)
+            if n >= 20:  # also tightly clustered agents, where cells are long and thin
+                p[: n // 2] = domain.centroid + 0.01 * (p[: n // 2] - domain.centroid)
+            part = partition(p, domain, compute_mec=False, compute_rates=False)
+            d = np.linalg.norm(p[:, None] - p[None], axis=2)
+            np.fill_diagonal(d, np.inf)
+            nearest = np.argmin(d, axis=1)
+            for i, nb in enumerate(part.neighbors):
+                assert nearest[i] in nb, (n, i)
+            checked += n
+    assert checked > 2500
+
+
+def _interior_mean_degree(n: int, seed: int) -> tuple[float, float]:
+    sq = ConvexPolygon.unit_square()
+    p = sq.sample_uniform(np.random.default_rng(seed), n)
+    part = partition(p, sq, compute_mec=False, compute_rates=False)
+    deg = np.diff(part.neighbor_offsets)
+    v = part.vertices
+    on_boundary = ((np.abs(v) < 1e-12) | (np.abs(v - 1.0) < 1e-12)).any(axis=1)
+    touches = np.add.reduceat(on_boundary.astype(np.int64), part.offsets[:-1]) > 0
+    return float(deg[~touches].mean()), float(deg.mean())
+
+
+def test_voronoi__the_average_number_of_neighbours_tends_to_six():
+    # Euler's formula: the Delaunay graph of n points has 3 n - 3 - h edges, so the mean
+    # degree is 6 - (6 + 2 h) / n -> 6; cells touching the boundary of Q lose neighbours
+    interior, overall = zip(*(_interior_mean_degree(n, seed=0) for n in (100, 1000, 10000)))
+    # measured: interior 5.86, 5.97, 5.986; all cells 5.34, 5.76, 5.93
+    assert interior[0] < interior[1] < interior[2] < 6.0
+    assert abs(interior[2] - 6.0) < 0.03
+    assert overall[0] < overall[1] < overall[2] < interior[2]
+    # the boundary deficit 6 - mean shrinks like the share of boundary cells, ~ n^(-1/2)
+    gaps = 6.0 - np.array(overall)
+    assert gaps[2] < 0.5 * gaps[1] < 0.25 * gaps[0]
+
+
+def test_lloyd__bimodal_density_has_distinct_local_minima_reached_from_different_starts():
+    # two peaks of weights 1 and 0.7 and three agents: two on either peak are both centroidal
+    dom = ConvexPolygon.box(-1.0, -1.0, 1.0, 1.0)
+    dens = GaussianMixture([[-0.5, -0.5], [0.5, 0.5]], 0.05, [1.0, 0.7])
+    starts = {
+        "two on the heavy peak": np.array([[-0.6, -0.5], [-0.4, -0.5], [0.5, 0.5]]),
+        "two on the light peak": np.array([[-0.5, -0.5], [0.4, 0.5], [0.6, 0.5]]),
+    }
+    minima = {}
+    for name, p0 in starts.items():
+        x = lloyd_fixed_point(p0, dom, dens, tol=1e-10, max_iter=2000)
+        part = partition(x, dom, dens)
+        assert np.abs(part.centroid - x).max() < 1e-8  # centroidal
+        # a strict local minimum: the Hessian of H_V (finite differences of eq. (2)) is
+        # positive definite
+        h = 1e-6
+        H = np.zeros((6, 6))
+        for k in range(6):
+            up, down = x.copy(), x.copy()
+            up.flat[k] += h
+            down.flat[k] -= h
+            H[:, k] = (
+                partition(up, dom, dens).gradient - partition(down, dom, dens).gradient
+            ).ravel() / (2 * h)
+        eig = np.linalg.eigvalsh(0.5 * (H + H.T))
+        assert eig.min() > 1e-3 * eig.max(), eig
+        minima[name] = (x, part.cost)
+    (xa, ha), (xb, hb) = minima.values()
+    heavy = np.array([-0.5, -0.5])
+    assert np.sum(np.linalg.norm(xa - heavy, axis=1) < 0.4) == 2
+    assert np.sum(np.linalg.norm(xb - heavy, axis=1) < 0.4) == 1
+    # measured H_V 0.03886 and 0.04158: the second is a local, not a global, minimum
+    assert hb > 1.05 * ha
+
+
+def _power_cells(p: np.ndarray, w: np.ndarray, domain: ConvexPolygon) -> list[np.ndarray]:
+    """Cells {q : ||q - p_i||^2 - w_i <= ||q - p_j||^2 - w_j}: Q clipped by half-planes (a
+    convex partition of Q other than the Voronoi one for w != 0; cells may be empty)."""
+    cells = []
+    for i in range(p.shape[0]):
+        poly = np.array(domain.vertices, dtype=np.float64)
+        for j in range(p.shape[0]):
+            if j == i or poly.shape[0] == 0:
+                continue
+            a = 2.0 * (p[j] - p[i])  # keep a . q <= b
+            b = p[j] @ p[j] - p[i] @ p[i] + w[i] - w[j]
+            g = poly @ a - b
+            out = []
+            for k in range(poly.shape[0]):
+                u, v, gu, gv = (
+                    poly[k],
+                    poly[(k + 1) % poly.shape[0]],
+                    g[k],
+                    g[(k + 1) % poly.shape[0]],
+                )
+                if gu <= 0:
+                    out.append(u)
+                if (gu < 0 < gv) or (gv < 0 < gu):
+                    out.append(u + (v - u) * gu / (gu - gv))
+            poly = np.array(out) if len(out) >= 3 else np.zeros((0, 2))
+        cells.append(poly)
+    return cells
+
+
+@pytest.mark.parametrize(
+    "density", [None, Gaussian((0.35, 0.25), 0.1)], ids=["uniform", "gaussian"]
+)
+def test_voronoi__minimises_H_over_partitions_at_fixed_positions(density):
+    # H(P, W) >= H(P, V(P)) for every partition W; the Voronoi partition is stationary, so a
+    # perturbation of size eps of its edges raises H by O(eps^2)
+    dom = ConvexPolygon.paper_fig1()
+    rng = np.random.default_rng(5)
+    p = dom.sample_uniform(rng, 10)
+    s = 2  # the same quadrature for every partition (see test_cost_of_partition)
+    h_v = cost_of_partition(p, partition(p, dom, density).cells, dom, density, subdivisions=s)
+    assert h_v == pytest.approx(partition(p, dom, density, subdivisions=s).cost, rel=1e-12)
+    scale = dom.diameter
+    for trial in range(8):
+        # W = V(P') for moved generators P', and power partitions of P with random weights
+        dp = rng.standard_normal(p.shape)
+        dw = rng.standard_normal(p.shape[0])
+        gaps = []
+        for eps in (0.01, 0.005):
+            moved = dom.project(p + eps * scale * dp)
+            w_moved = partition(moved, dom, compute_mec=False, compute_rates=False).cells
+            w_power = _power_cells(p, 0.2 * eps * scale**2 * dw, dom)
+            g = [
+                cost_of_partition(p, w, dom, density, subdivisions=s) - h_v
+                for w in (w_moved, w_power)
+            ]
+            gaps.append(g)
+        gaps = np.array(gaps)  # (eps, kind)
+        assert np.all(gaps > 1e-12 * h_v), (trial, gaps)
+        # halving eps divides the excess by about 4 (second order): the Voronoi partition is
+        # the stationary point, not just a better one
+        np.testing.assert_allclose(gaps[0] / gaps[1], 4.0, rtol=0.15)  # measured 3.95 .. 4.22
+    # and a partition far from it: the agents' cells handed round by one
+    far = partition(p, dom, compute_mec=False, compute_rates=False).cells
+    assert cost_of_partition(p, far[1:] + far[:1], dom, density, subdivisions=s) > 2 * h_v
