@@ -24,7 +24,10 @@ def _register() -> None:
     import gymnasium
     import pettingzoo
 
-    if "coverage_env/voronoi_coverage-v0" not in pettingzoo.parallel_registry:
+    # pettingzoo.make and its registry are new in pettingzoo 1.27; older releases (e.g. the
+    # one AgileRL pins) still get the env through voronoi_coverage_v0.parallel_env().
+    registry = getattr(pettingzoo, "parallel_registry", None)
+    if registry is not None and "coverage_env/voronoi_coverage-v0" not in registry:
         pettingzoo.register(
             "parallel",
             "coverage_env/voronoi_coverage-v0",
