@@ -8,7 +8,8 @@ runs one episode of ``voronoi_coverage_v0`` (scenario ``paper-fig1``: Gaussian d
 an irregular convex polygon, agents starting clustered in a corner), prints how the
 locational cost H_V = H_V,1 + H_V,2 and the covering radius evolve, compares the final
 cost with the near-optimal reference H*, and writes a three-panel picture (initial
-partition, trajectories, final partition) like the paper's Figure 1.
+partition, trajectories, final partition) like the paper's Figure 1. Bad arguments and an
+unwritable ``--out`` are reported (exit code 2) before the episode runs.
 """
 
 from __future__ import annotations
@@ -17,10 +18,10 @@ import argparse
 import sys
 import time
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
 
+from baselines._cli import check_output_dir
 from baselines.controllers import CONTROLLERS, make_controller
 from baselines.optimal import optimal_cost
 from baselines.plotting import import_pyplot, three_panel_figure
@@ -44,6 +45,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     t0 = time.perf_counter()
     ctrl = make_controller(a.controller)
     try:
+        out = check_output_dir(a.out)
         env = voronoi_coverage_v0.parallel_env(
             scenario=a.scenario,
             n_agents=a.n_agents,
@@ -80,7 +82,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("  ".join(row))
     print(f"H* (multi-start Lloyd + L-BFGS-B) = {h_star:.6f}")
 
-    out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{a.controller}_{a.scenario}.png"
     dens = cfg.density

@@ -8,7 +8,8 @@ Command line::
 runs every controller on seeds 0..seeds-1 (the same seeds, hence the same initial
 positions, for every controller), prints a table and writes, under ``--out``,
 ``{scenario}__n{n}.csv`` (one row per run), ``.json`` (settings, H*, summary and runs) and
-``.png`` (H_V over time, mean and spread over seeds, with H* as a dashed line).
+``.png`` (H_V over time, mean and spread over seeds, with H* as a dashed line). Bad
+arguments and an unwritable ``--out`` are reported (exit code 2) before any episode runs.
 
 Metrics per run:
 
@@ -39,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from baselines._cli import check_output_dir
 from baselines.controllers import CONTROLLERS, make_controller
 from baselines.optimal import optimal_cost
 from baselines.rollout import Rollout, rollout
@@ -354,6 +356,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
     try:
+        check_output_dir(a.out)  # before the work, not after it
         ev = evaluate(
             a.scenario,
             a.controllers,

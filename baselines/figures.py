@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from baselines._cli import check_output_dir
 from baselines.controllers import Controller, Lloyd, Tracking, Unicycle
 from baselines.plotting import import_pyplot, snapshot_figure, three_panel_figure
 from baselines.rollout import Rollout, rollout
@@ -189,6 +190,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(
             f"error: unknown figure {bad[0]!r}; choose from {', '.join(FIGURES)}", file=sys.stderr
         )
+        return 2
+    try:
+        check_output_dir(a.out)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
         return 2
     for k in keys:
         t0 = time.perf_counter()

@@ -103,3 +103,22 @@ def test_figures__line_formation_and_tracking_pictures(tmp_path):
         assert r.final_cost < r.cost[0]
     with pytest.raises(ValueError, match="fig9"):
         figures.make_figure("fig9", tmp_path)
+
+
+@pytest.mark.parametrize("command", ["evaluate", "demo", "figures"])
+def test_cli__unwritable_out_is_reported_before_any_work(tmp_path, capsys, command):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    out = str(blocker / "results")
+    main = {"evaluate": ev_mod.main, "demo": demo_main, "figures": figures.main}[command]
+    assert main(["--out", out]) == 2
+    err = capsys.readouterr()
+    assert "--out" in err.err and "is a file" in err.err
+    assert err.out == ""  # nothing ran
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]
+
+
+def test_demo__bad_scenario_is_reported_with_exit_code_2(tmp_path, capsys):
+    assert demo_main(["--scenario", "nope", "--out", str(tmp_path / "d")]) == 2
+    assert "nope" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()

@@ -217,6 +217,9 @@ def test_evaluate__policy_scored_beside_baselines_on_the_same_seeds(tmp_path):
     assert len({round(float(c[0]), 12) for c in res["curves_mean"].values()}) == 1
     assert "| ppo |" in format_table(res)
     assert (run_dir / "eval__paper-fig1__n5.json").exists()
+    # --no-plot: no PNG written, and none reported
+    assert not (run_dir / "eval__paper-fig1__n5.png").exists()
+    assert [Path(f).suffix for f in res["out_files"]] == [".json", ".csv"]
 
 
 def test_policy_controller__acts_on_the_env_observations():
@@ -296,3 +299,114 @@ def test_train_ppo__mixed_team_sizes_share_one_policy(tmp_path):
     assert {(r["copy"], r["n_alive"]) for r in rows} == {("0", "3"), ("1", "5")}
     with pytest.raises(ValueError, match="mixed-n-agents needs"):
         train(Args(mixed_n_agents="3,5", vec_env="batched", progress=False))
+
+
+# ------------------------------------------------------------ CLI: validate first, then work
+
+
+def _run_main(argv, tmp_path):
+    from training.train_ppo import main
+
+    with pytest.raises(SystemExit) as err:
+        main([*argv, f"--runs-dir={tmp_path / 'runs'}", "--no-progress", "--no-tensorboard"])
+    return str(err.value)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (
+            ["--env-kwargs", '{"unknown_kw": 3}'],
+            "the env takes no argument 'unknown_kw' (given in --env-kwargs); it takes",
+        ),
+        (["--scenario", "nope"], "unknown scenario 'nope'"),
+        (["--env-kwargs", '{"dynamics": "teleport"}'], "teleport"),
+        (["--env-kwargs", '{"failure_prob": "often"}'], "failure_prob"),
+        (["--run-name", "../elsewhere"], "--run-name must be a plain folder name"),
+    ],
+)
+def test_train_ppo__bad_env_arguments_are_named_and_leave_no_folder(tmp_path, argv, message):
+    assert message in _run_main(argv, tmp_path)
+    assert not (tmp_path / "runs").exists()  # nothing was created
+
+
+def test_train_ppo__unwritable_runs_dir_fails_before_training(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    from training.train_ppo import main
+
+    with pytest.raises(SystemExit, match="--runs-dir .* cannot be created: .* is a file"):
+        main([f"--runs-dir={blocker / 'runs'}", "--no-progress"])
+
+
+def test_train_ppo__env_kwargs_n_agents_recorded_budget_rounded_and_said(tmp_path, capsys):
+    args = Args(
+        **{**SMALL, "n_steps": 32, "max_cycles": 8},
+        total_timesteps=100,
+        env_kwargs='{"n_agents": 3}',
+        runs_dir=str(tmp_path),
+        run_name="r3",
+        progress=False,
+        tensorboard=False,
+    )
+    run_dir = train(args)
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == f"run folder: {run_dir}"  # printed first
+    # 2 copies x 3 agents = 6 slots; a rollout is 32 x 6 = 192 agent-steps
+    assert lines[1].startswith("--total-timesteps 100 rounded up to 192: PPO trains whole")
+    cfg = json.loads((run_dir / "config.json").read_text())
+    assert cfg["n_agents_per_copy"] == [3, 3] and cfg["n_slots"] == 6
+    assert cfg["env_kwargs"]["n_agents"] == 3
+    assert cfg["total_timesteps_requested"] == 100 and cfg["total_timesteps"] == 192
+    assert cfg["agent_steps"] == 192
+
+
+def test_train_ppo__reused_run_name_refuses_unless_overwrite(tmp_path, capsys):
+    kw = dict(
+        **SMALL, total_timesteps=512, runs_dir=str(tmp_path), run_name="same", progress=False,
+        tensorboard=False,
+    )  # fmt: skip
+    run_dir = train(Args(**kw))
+    (run_dir / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="run folder .*same.* exists; pass --overwrite"):
+        train(Args(**kw))
+    assert (run_dir / "notes.txt").exists() and (run_dir / "model.zip").exists()
+    assert "rounded" not in capsys.readouterr().out  # 512 is whole rollouts (64 x 8)
+    assert train(Args(**kw, overwrite=True)) == run_dir
+    assert not (run_dir / "notes.txt").exists()  # replaced, not mixed
+    assert (run_dir / "model.zip").exists()
+
+
+def test_evaluate__bad_out_and_bad_model_fail_before_any_episode(tmp_path):
+    from training.evaluate import Args as EvalArgs
+    from training.evaluate import evaluate_policy
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "model.zip").write_bytes(b"not a zip")
+    (run / "config.json").write_text(json.dumps({"env_kwargs": {"scenario": "uniform"}}))
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    base = dict(model=str(run / "model.zip"), seeds=1, progress=False, plot=False)
+    with pytest.raises(ValueError, match="--out .* cannot be created"):
+        evaluate_policy(EvalArgs(**base, out=str(blocker / "out")))
+    with pytest.raises(ValueError, match="cannot load the SB3 model"):
+        evaluate_policy(EvalArgs(**base))
+    (run / "config.json").write_text(json.dumps({"env_kwargs": {"unknown_kw": 1}}))
+    with pytest.raises(ValueError, match="the env takes no argument 'unknown_kw'"):
+        evaluate_policy(EvalArgs(**base))
+    assert sorted(p.name for p in run.iterdir()) == ["config.json", "model.zip"]
+
+
+def test_train_rllib__arguments_checked_before_ray_and_the_run_folder(tmp_path):
+    from training import train_rllib
+
+    for kw, match in [
+        ({"env_kwargs": '{"unknown_kw": 3}'}, "takes no argument 'unknown_kw'"),
+        ({"scenario": "nope"}, "unknown scenario"),
+        ({"iterations": 0}, "--iterations must be >= 1"),
+        ({"hidden": "64,x"}, "--hidden"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            train_rllib.train(train_rllib.Args(runs_dir=str(tmp_path / "runs"), **kw))
+    assert not (tmp_path / "runs").exists()

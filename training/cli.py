@@ -3,7 +3,8 @@
 The training scripts follow CleanRL: a typed ``Args`` dataclass with a docstring under every
 field is the whole command line. :func:`parse_args` builds an ``argparse`` parser from it
 (``--field-name``; ``bool`` fields get ``--flag/--no-flag``; ``X | None`` fields accept
-``none``) and returns a filled instance.
+``none``) and returns a filled instance. :func:`check_env_kwargs` and
+:func:`check_run_dir` validate a run before anything is created.
 """
 
 from __future__ import annotations
@@ -12,13 +13,26 @@ import argparse
 import ast
 import dataclasses
 import inspect
+import math
+import os
+import shutil
 import textwrap
 import types
 import typing
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any, TypeVar
 
-__all__ = ["parse_args", "field_docs"]
+from baselines._cli import check_output_dir
+
+__all__ = [
+    "parse_args",
+    "field_docs",
+    "check_env_kwargs",
+    "check_run_dir",
+    "make_run_dir",
+    "rounded_budget",
+]
 
 T = TypeVar("T")
 
@@ -103,3 +117,69 @@ def parse_args(cls: type[T], argv: Sequence[str] | None = None, description: str
             raise TypeError(f"field {f.name!r} of {cls.__name__} has unsupported type {tp!r}")
     ns = parser.parse_args(argv)
     return cls(**vars(ns))
+
+
+def check_env_kwargs(kwargs: dict[str, Any], flag: str = "--env-kwargs") -> int:
+    """Build (and reset once) the env of ``kwargs``; return its number of agents.
+
+    Raises
+    ------
+    ValueError
+        Naming the bad key (and ``flag``, where unknown keys come from) with the list of
+        the arguments the env takes, or the env's own message for a value it rejects.
+    """
+    from coverage_env.envs.voronoi_coverage import VoronoiCoverageEnv
+
+    params = inspect.signature(VoronoiCoverageEnv.__init__).parameters
+    takes_any = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+    valid = [name for name in params if name != "self"]
+    unknown = [k for k in kwargs if k not in valid]
+    if unknown and not takes_any:
+        raise ValueError(
+            f"the env takes no argument {unknown[0]!r} (given in {flag}); it takes "
+            + ", ".join(valid)
+        )
+    try:
+        env = VoronoiCoverageEnv(**kwargs)
+        env.reset(seed=0)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"the env rejects its arguments {kwargs}: {e}") from None
+    n = len(env.possible_agents)
+    env.close()
+    return n
+
+
+def check_run_dir(runs_dir: str, run_name: str, overwrite: bool) -> Path:
+    """The run folder ``runs_dir/run_name``, checked before anything is created.
+
+    Raises
+    ------
+    ValueError
+        If ``run_name`` is not a plain folder name, ``runs_dir`` cannot be written, or the
+        run folder exists and is not empty while ``overwrite`` is false.
+    """
+    if not run_name or run_name in (".", "..") or "/" in run_name or os.sep in run_name:
+        raise ValueError(f"--run-name must be a plain folder name, got {run_name!r}")
+    root = check_output_dir(runs_dir, "--runs-dir")
+    run_dir = root / run_name
+    if run_dir.exists():
+        if not run_dir.is_dir():
+            raise ValueError(f"run folder {str(run_dir)!r} exists and is a file")
+        if any(run_dir.iterdir()) and not overwrite:
+            raise ValueError(
+                f"run folder {str(run_dir)!r} exists; pass --overwrite to replace it, or "
+                "choose another --run-name"
+            )
+    return run_dir
+
+
+def make_run_dir(run_dir: Path, overwrite: bool) -> None:
+    """Create the (checked) run folder; with ``overwrite`` an existing one is emptied first."""
+    if overwrite and run_dir.is_dir():
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+
+
+def rounded_budget(total: int, rollout: int) -> int:
+    """``total`` rounded up to whole rollouts of ``rollout`` steps (PPO trains no less)."""
+    return int(math.ceil(total / rollout)) * rollout

@@ -22,7 +22,9 @@ Metrics (final H_V averaged over the seeds):
 - ``return``: the team episode return per agent.
 
 Prints a table, writes ``eval__{scenario}__n{n}.json`` / ``.csv`` (one row per run) and a
-PNG of H_V over time (mean over seeds, H* dashed) in ``--out`` (default: the model's folder).
+PNG of H_V over time (mean over seeds, H* dashed; not with ``--no-plot``) in ``--out``
+(default: the model's folder). Every argument, the env of the policy and the output folder
+are checked before any episode runs.
 """
 
 from __future__ import annotations
@@ -37,9 +39,10 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from baselines._cli import check_output_dir
 from baselines.controllers import Controller, make_controller
 from coverage_env.views import DYNAMICS_KINDS, AgentView
-from training.cli import parse_args
+from training.cli import check_env_kwargs, parse_args
 
 __all__ = [
     "Args",
@@ -152,7 +155,13 @@ def _load_config(model_path: Path) -> dict[str, Any]:
     cfg_path = model_path.parent / "config.json"
     if not cfg_path.exists():
         raise ValueError(f"no config.json beside the model {str(model_path)!r}")
-    return json.loads(cfg_path.read_text())
+    try:
+        cfg = json.loads(cfg_path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{str(cfg_path)!r} is not valid JSON ({e})") from None
+    if not isinstance(cfg, dict) or not isinstance(cfg.get("env_kwargs"), dict):
+        raise ValueError(f"{str(cfg_path)!r} holds no env_kwargs object (not a training run?)")
+    return cfg
 
 
 def evaluate_policy(args: Args) -> dict[str, Any]:
@@ -192,9 +201,16 @@ def evaluate_policy(args: Args) -> dict[str, Any]:
         if args.max_cycles < 1:
             raise ValueError(f"--max-cycles must be >= 1, got {args.max_cycles}")
         env_kwargs["max_cycles"] = args.max_cycles
+    if args.optimal_starts < 1:
+        raise ValueError(f"--optimal-starts must be >= 1, got {args.optimal_starts}")
     controllers = [make_controller(c) for c in names]  # validates the names
+    out = check_output_dir(args.out if args.out else model_path.parent)
+    check_env_kwargs(env_kwargs, flag=str(model_path.parent / "config.json"))
 
-    model = PPO.load(model_path, device="cpu")
+    try:
+        model = PPO.load(model_path, device="cpu")
+    except Exception as e:  # a damaged or foreign zip: say which file
+        raise ValueError(f"cannot load the SB3 model {str(model_path)!r}: {e}") from None
     seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
     probe = voronoi_coverage_v0.parallel_env(**env_kwargs)
     if probe.observation_space(probe.possible_agents[0]).shape != model.observation_space.shape:
@@ -284,7 +300,6 @@ def evaluate_policy(args: Args) -> dict[str, Any]:
         "times": times.tolist(),
         "curves_mean": {p: c.mean(axis=0).tolist() for p, c in curves.items()},
     }
-    out = Path(args.out) if args.out else model_path.parent
     out.mkdir(parents=True, exist_ok=True)
     stem = f"eval__{env_kwargs.get('scenario', 'env')}__n{n}"
     (out / f"{stem}.json").write_text(json.dumps(result, indent=2))
@@ -292,9 +307,11 @@ def evaluate_policy(args: Args) -> dict[str, Any]:
         w = csv.DictWriter(fh, fieldnames=list(runs[0]))
         w.writeheader()
         w.writerows(runs)
+    written = ["json", "csv"]
     if args.plot:
         _plot(times, curves, h_star, out / f"{stem}.png", f"{env_kwargs.get('scenario')} n={n}")
-    result["out_files"] = [str(out / f"{stem}.{ext}") for ext in ("json", "csv", "png")]
+        written.append("png")
+    result["out_files"] = [str(out / f"{stem}.{ext}") for ext in written]
     return result
 
 

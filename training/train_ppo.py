@@ -8,6 +8,12 @@ Usage
     python -m training.train_ppo --scenario paper-fig1 --n-agents 8 --total-timesteps 2000000
     python -m training.train_ppo --help
 
+Every argument (the env's included: the env is built and reset once) is checked before the
+run folder is created, and the run folder is printed first. ``--total-timesteps`` is rounded
+up to whole rollouts (``n_steps`` x slots agent-steps; PPO trains no less), and the script
+says so when it rounds. An existing non-empty run folder is never overwritten unless
+``--overwrite`` is given.
+
 Writes ``runs/{scenario}__ppo__{seed}__{unix time}/`` holding ``model.zip`` (the SB3 model),
 ``config.json`` (these arguments, the env arguments and library versions), ``episodes.csv``
 (one row per finished episode of an env copy: agent-steps so far, mean episode return over
@@ -31,7 +37,13 @@ from typing import Any
 
 import numpy as np
 
-from training.cli import parse_args
+from training.cli import (
+    check_env_kwargs,
+    check_run_dir,
+    make_run_dir,
+    parse_args,
+    rounded_budget,
+)
 
 __all__ = ["Args", "make_env_fn", "make_vec_env", "env_kwargs_from_args", "train", "main"]
 
@@ -59,7 +71,8 @@ class Args:
     """SB3 bridge: batched (array path, coverage_env.vector), dict (per-agent PettingZoo dicts,
     supports agent failures) or auto (batched unless failures are configured)"""
     total_timesteps: int = 1_000_000
-    """training budget in agent-steps (one slot for one step)"""
+    """training budget in agent-steps (one slot for one step), rounded up to whole rollouts
+    (n_steps x slots)"""
     learning_rate: float = 3e-4
     """Adam learning rate"""
     n_steps: int = 256
@@ -94,6 +107,8 @@ class Args:
     """parent folder of the run directory"""
     run_name: str | None = None
     """run directory name (none: {scenario}__ppo__{seed}__{unix time})"""
+    overwrite: bool = False
+    """replace an existing run folder of the same name (default: refuse)"""
     checkpoint_every: int = 1_000_000
     """save model.zip every this many agent-steps during training (0: only at the end)"""
     tensorboard: bool = True
@@ -104,7 +119,9 @@ class Args:
     """SB3 verbosity (0 quiet, 1 training stats)"""
 
 
-def _check(args: Args) -> None:
+def _check(args: Args) -> tuple[dict[str, Any], list[int]]:
+    """Validate every argument (the env's by building and resetting it); returns the env
+    keyword arguments and the number of agents of each env copy."""
     positive = (
         "n_agents",
         "n_copies",
@@ -134,6 +151,11 @@ def _check(args: Args) -> None:
         raise ValueError("--mixed-n-agents needs --vec-env dict or auto (copies differ in n)")
     if args.vec_env == "batched" and _has_failures(kwargs):
         raise ValueError("--vec-env batched does not support agent failures; use dict or auto")
+    if sizes:
+        per_copy = [check_env_kwargs({**kwargs, "n_agents": k}) for k in sizes]
+    else:
+        per_copy = [check_env_kwargs(kwargs)] * args.n_copies
+    return kwargs, per_copy
 
 
 def _net_arch(text: str) -> list[int]:
@@ -187,7 +209,12 @@ def _mixed_sizes(text: str) -> list[int]:
 
 
 def _has_failures(env_kwargs: dict[str, Any]) -> bool:
-    return bool(env_kwargs.get("failure_schedule")) or float(env_kwargs.get("failure_prob", 0)) > 0
+    prob = env_kwargs.get("failure_prob", 0)
+    try:
+        prob = float(prob or 0)
+    except (TypeError, ValueError):
+        raise ValueError(f"--env-kwargs failure_prob must be a number, got {prob!r}") from None
+    return bool(env_kwargs.get("failure_schedule")) or prob > 0
 
 
 def make_vec_env(vec_env: str, env_kwargs: dict[str, Any], n_copies: int) -> Any:
@@ -296,16 +323,26 @@ def _episode_callback(
 
 def train(args: Args) -> Path:
     """Train with ``args``; return the run directory (holds model.zip and config.json)."""
-    _check(args)
+    env_kwargs, per_copy = _check(args)
+    scenario = env_kwargs.get("scenario", args.scenario)
+    run_name = args.run_name or f"{scenario}__ppo__{args.seed}__{int(time.time())}"
+    run_dir = check_run_dir(args.runs_dir, run_name, args.overwrite)
+    rollout = args.n_steps * sum(per_copy)
+    budget = rounded_budget(args.total_timesteps, rollout)
+    print(f"run folder: {run_dir}", flush=True)
+    if budget != args.total_timesteps:
+        print(
+            f"--total-timesteps {args.total_timesteps} rounded up to {budget}: PPO trains whole "
+            f"rollouts of {rollout} agent-steps (--n-steps {args.n_steps} x {sum(per_copy)} "
+            "slots)",
+            flush=True,
+        )
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
     torch.set_num_threads(args.torch_threads)
-    env_kwargs = env_kwargs_from_args(args)
-    run_name = args.run_name or f"{args.scenario}__ppo__{args.seed}__{int(time.time())}"
-    run_dir = Path(args.runs_dir) / run_name
-    run_dir.mkdir(parents=True, exist_ok=True)
+    make_run_dir(run_dir, args.overwrite)
 
     sizes = _mixed_sizes(args.mixed_n_agents)
     if sizes:
@@ -322,7 +359,7 @@ def train(args: Args) -> Path:
     tb_dir = None
     if args.tensorboard and importlib.util.find_spec("tensorboard") is not None:
         tb_dir = str(run_dir / "tb")
-    rollout = args.n_steps * venv.num_envs
+    assert venv.num_envs == sum(per_copy), (venv.num_envs, per_copy)
     batch_size = min(args.batch_size, rollout)
     model = PPO(
         "MlpPolicy",
@@ -349,8 +386,10 @@ def train(args: Args) -> Path:
         "algorithm": "PPO",
         "vec_env": type(venv).__name__,
         "n_slots": venv.num_envs,
-        "n_agents_per_copy": sizes or [args.n_agents] * args.n_copies,
+        "n_agents_per_copy": per_copy,
         "rollout_agent_steps": rollout,
+        "total_timesteps_requested": args.total_timesteps,
+        "total_timesteps": budget,
         "command": " ".join([os.path.basename(sys.executable), "-m", "training.train_ppo"]),
         "argv": sys.argv[1:],
         "versions": _versions(),
@@ -359,13 +398,13 @@ def train(args: Args) -> Path:
     callback = _episode_callback(
         run_dir / "episodes.csv",
         venv,
-        args.total_timesteps,
+        budget,
         args.progress,
         checkpoint_every=args.checkpoint_every,
         checkpoint_path=run_dir / "model.zip",
     )
     t0 = time.perf_counter()
-    model.learn(total_timesteps=args.total_timesteps, callback=callback, tb_log_name="ppo")
+    model.learn(total_timesteps=budget, callback=callback, tb_log_name="ppo")
     wall = time.perf_counter() - t0
     model.save(run_dir / "model.zip")
     config["wall_time_s"] = round(wall, 1)

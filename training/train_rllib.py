@@ -19,6 +19,10 @@ environment (``pip install 'ray[rllib]==2.60.*' torch==2.13.0 -e .``). Ray write
 token under the home folder unless ``RAY_AUTH_MODE=disabled``; this script sets that
 default for local runs.
 
+Every argument (the env's included: the env is built and reset once) and the run folder are
+checked before Ray starts; the run folder is printed first and an existing non-empty one is
+never overwritten unless ``--overwrite`` is given.
+
 Writes ``runs/{scenario}__rllib_ppo__{seed}__{unix time}/`` with ``config.json``,
 ``progress.csv`` (per iteration: env steps, agent steps, mean episode return per agent,
 mean final H_V, seconds) and, with ``--checkpoint``, an RLlib checkpoint.
@@ -36,7 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from training.cli import parse_args
+from training.cli import check_env_kwargs, check_run_dir, make_run_dir, parse_args
 
 __all__ = ["Args", "build_config", "make_rllib_env", "train", "main", "ENV_NAME"]
 
@@ -83,6 +87,10 @@ class Args:
     """seed of RLlib and the envs"""
     runs_dir: str = "runs"
     """parent folder of the run directory"""
+    run_name: str | None = None
+    """run directory name (none: {scenario}__rllib_ppo__{seed}__{unix time})"""
+    overwrite: bool = False
+    """replace an existing run folder of the same name (default: refuse)"""
     checkpoint: bool = False
     """save an RLlib checkpoint at the end"""
 
@@ -102,6 +110,29 @@ def env_kwargs_from_args(args: Args) -> dict[str, Any]:
     from training.train_ppo import env_kwargs_from_args as ppo_kwargs
 
     return ppo_kwargs(args)
+
+
+def _check(args: Args) -> dict[str, Any]:
+    """Validate every argument without Ray (the env's by building and resetting it)."""
+    for name in ("iterations", "train_batch_size", "minibatch_size", "num_epochs", "n_agents"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    for name in ("num_env_runners",):
+        if getattr(args, name) < 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
+    if args.num_envs_per_env_runner < 1 or args.num_cpus < 1:
+        raise ValueError(
+            "--num-envs-per-env-runner and --num-cpus must be >= 1, got "
+            f"{args.num_envs_per_env_runner} and {args.num_cpus}"
+        )
+    if not (0 < args.gamma <= 1):
+        raise ValueError(f"--gamma must be in (0, 1], got {args.gamma}")
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    _sizes(args.hidden)
+    kwargs = env_kwargs_from_args(args)
+    check_env_kwargs(kwargs)
+    return kwargs
 
 
 def make_rllib_env(config: dict[str, Any]) -> Any:
@@ -141,15 +172,11 @@ def build_config(args: Args) -> Any:
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
     from ray.tune.registry import register_env
 
-    for name in ("iterations", "train_batch_size", "minibatch_size", "num_epochs", "n_agents"):
-        if getattr(args, name) < 1:
-            raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
-    if args.num_env_runners < 0:
-        raise ValueError(f"--num-env-runners must be >= 0, got {args.num_env_runners}")
+    env_kwargs = _check(args)
     register_env(ENV_NAME, make_rllib_env)
     return (
         PPOConfig()
-        .environment(ENV_NAME, env_config=env_kwargs_from_args(args))
+        .environment(ENV_NAME, env_config=env_kwargs)
         .multi_agent(
             policies={"shared"},
             policy_mapping_fn=lambda agent_id, episode, **kwargs: "shared",
@@ -189,12 +216,16 @@ def _get(result: dict, *keys: str) -> float:
 
 def train(args: Args) -> Path:
     """Run ``args.iterations`` RLlib PPO iterations; return the run directory."""
+    env_kwargs = _check(args)
+    scenario = env_kwargs.get("scenario", args.scenario)
+    run_name = args.run_name or f"{scenario}__rllib_ppo__{args.seed}__{int(time.time())}"
+    run_dir = check_run_dir(args.runs_dir, run_name, args.overwrite)
+    print(f"run folder: {run_dir}", flush=True)
     os.environ.setdefault("RAY_AUTH_MODE", "disabled")
     import ray
 
     config = build_config(args)
-    run_dir = Path(args.runs_dir) / f"{args.scenario}__rllib_ppo__{args.seed}__{int(time.time())}"
-    run_dir.mkdir(parents=True, exist_ok=True)
+    make_run_dir(run_dir, args.overwrite)
     started = not ray.is_initialized()
     if started:
         if args.address is not None:
@@ -209,7 +240,7 @@ def train(args: Args) -> Path:
             )
     meta = {
         "args": dataclasses.asdict(args),
-        "env_kwargs": env_kwargs_from_args(args),
+        "env_kwargs": env_kwargs,
         "ray": ray.__version__,
     }
     (run_dir / "config.json").write_text(json.dumps(meta, indent=2, default=str))
