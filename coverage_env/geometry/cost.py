@@ -137,6 +137,7 @@ def _check_partition(cells: list[_F], domain: ConvexPolygon) -> None:
     q = shapely.Polygon(domain.vertices)
     tol = PARTITION_TOLERANCE * domain.diameter
     polys = []
+    kept = []
     for i, c in enumerate(cells):
         if c.shape[0] == 0:
             continue
@@ -146,16 +147,27 @@ def _check_partition(cells: list[_F], domain: ConvexPolygon) -> None:
         if not q.buffer(tol).covers(poly):
             raise ValueError(f"cells[{i}] is not inside the domain: {c.tolist()}")
         polys.append(poly)
-    total = sum(p.area for p in polys)
-    union = shapely.unary_union(polys).area if polys else 0.0
+        kept.append(i)
+    areas = np.array([p.area for p in polys])
+    total = float(areas.sum())
     rel = PARTITION_TOLERANCE * 10.0
-    if abs(total - union) > rel * domain.area:
+    if len(polys) > 1:
+        # pairwise overlaps (the union of many adjacent polygons is not robust in GEOS:
+        # it can drop a polygon that shares near-coincident edges with its neighbours)
+        arr = np.array(polys, dtype=object)
+        a, b = shapely.STRtree(arr).query(arr, predicate="intersects")
+        pair = a < b
+        overlap = shapely.area(shapely.intersection(arr[a[pair]], arr[b[pair]]))
+        if overlap.size and float(overlap.sum()) > rel * domain.area:
+            k = int(np.argmax(overlap))
+            raise ValueError(
+                f"cells overlap: cells {kept[a[pair][k]]} and {kept[b[pair][k]]} share an area "
+                f"of {float(overlap[k])!r} (total overlap {float(overlap.sum())!r})"
+            )
+    if abs(total - domain.area) > rel * domain.area:
         raise ValueError(
-            f"cells overlap: their areas sum to {total!r} but their union has area {union!r}"
-        )
-    if abs(union - domain.area) > rel * domain.area:
-        raise ValueError(
-            f"cells do not cover the domain: union area {union!r}, domain area {domain.area!r}"
+            f"cells do not cover the domain: their areas sum to {total!r}, the domain's area "
+            f"is {domain.area!r}"
         )
 
 
@@ -184,8 +196,9 @@ def cost_of_partition(
     performance : "d2", ("power", alpha) or a Performance: f(d) = d^alpha.
     subdivisions : quadrature subdivision s (default ``density.subdivisions``).
     per_agent : return the n terms H_i instead of their sum.
-    check : verify that W is a partition of Q (simple polygons inside Q whose union is Q
-        and whose areas add up to area(Q), to a relative 1e-8); costs one polygon union.
+    check : verify that W is a partition of Q: simple polygons inside Q, pairwise overlaps
+        and the gap between their total area and area(Q) below 1e-8 area(Q) (inside Q
+        without overlaps and of total area area(Q), they cover Q up to a null set).
 
     Returns
     -------
