@@ -471,3 +471,55 @@ def step_agents(
                     out_v[i, 0] = 0.0
                     out_v[i, 1] = 0.0
     return -1
+
+
+@njit(cache=True)
+def step_envs(
+    kind,
+    p,
+    v,
+    h,
+    a,
+    dt,
+    scale0,
+    scale1,
+    vmax,
+    normals,
+    offsets,
+    verts,
+    thr2,
+    out_p,
+    out_v,
+    out_h,
+    held,
+):
+    """:func:`step_agents` for each env of a batch (arrays (B, n, ...)): the one move of
+    every env front-end. Returns -1, or ``b * n + i`` for the first non-finite action (env
+    b, agent i; then the outputs are not to be used)."""
+    B = p.shape[0]
+    n = p.shape[1]
+    for b in range(B):
+        for i in range(n):
+            if not (np.isfinite(a[b, i, 0]) and np.isfinite(a[b, i, 1])):
+                return b * n + i
+    for b in range(B):
+        step_agents(
+            kind,
+            p[b],
+            v[b],
+            h[b],
+            a[b],
+            dt,
+            scale0,
+            scale1,
+            vmax,
+            normals,
+            offsets,
+            verts,
+            thr2,
+            out_p[b],
+            out_v[b],
+            out_h[b],
+            held[b],
+        )
+    return -1

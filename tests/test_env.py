@@ -173,8 +173,49 @@ def test_env__infos_hold_cell_integrals_and_neighbours():
         assert info["cost"] == part.cost
         assert info["cost_lower_bound"] <= info["cost"] + 1e-12
         assert info["covering_radius"] > 0
-        for j in info["neighbors"]:
-            assert i in infos[env.possible_agents[j]]["neighbors"]  # symmetric adjacency
+        nb = info["neighbors"][info["neighbors_mask"]]
+        assert info["neighbors"].shape == (8,) and info["num_neighbors"] == nb.size
+        np.testing.assert_array_equal(nb, part.neighbor_index[part.neighbor_offsets[i] :][: nb.size])
+        assert (info["neighbors"][nb.size :] == -1).all()
+        for j in nb:
+            other = infos[env.possible_agents[j]]
+            assert i in other["neighbors"][other["neighbors_mask"]]  # symmetric adjacency
+
+
+def test_env__infos_have_fixed_shapes_by_default_and_ragged_on_request():
+    """Every agent's info has the same keys and shapes (tensor MARL libraries stack them),
+    failed agents included; ``info_level="ragged"`` gives the variable-length lists."""
+    env = small(scenario="paper-fig1", n_agents=10, max_neighbors=3, failure_schedule={2: [4]})
+    _, infos = env.reset(seed=1)
+    _, _, _, _, infos2 = env.step(zero_actions(env))
+    _, _, _, _, infos3 = env.step(zero_actions(env))
+    assert infos3["agent_4"]["failed"] and not infos3["agent_0"]["failed"]
+    for inf in (infos, infos2, infos3):
+        keys = {tuple(sorted(v)) for v in inf.values()}
+        assert len(keys) == 1
+        shapes = {tuple(np.shape(v[k]) for k in sorted(v)) for v in inf.values()}
+        assert len(shapes) == 1
+    part = env.partition
+    counts = np.diff(part.neighbor_offsets)
+    assert counts.max() > 3  # some agent has more neighbours than the padded length
+    for i, a in enumerate(env.agents):
+        assert infos3[a]["num_neighbors"] == counts[i]
+    ragged = small(scenario="paper-fig1", n_agents=10, max_neighbors=3, info_level="ragged")
+    _, rinf = ragged.reset(seed=1)
+    for a in ragged.agents:
+        full = rinf[a]["neighbors"]
+        assert full.size == infos[a]["num_neighbors"]
+        np.testing.assert_array_equal(infos[a]["neighbors"][: min(3, full.size)], full[:3])
+
+
+def test_env__infos_never_alias_env_state():
+    env = small(scenario="paper-fig1", n_agents=5)
+    _, infos = env.reset(seed=0)
+    before = env.partition.centroid.copy()
+    infos["agent_0"]["centroid"] -= 1.0
+    infos["agent_1"]["neighbors"][:] = 0
+    np.testing.assert_array_equal(env.partition.centroid, before)
+    assert env.agent_views()["agent_0"].centroid.tolist() == before[0].tolist()
 
 
 def test_env__agent_views_exact_sensing_match_partition():

@@ -281,8 +281,17 @@ def test_env__info_level_minimal_failed_agent_info():
     act.pop("agent_3")
     act["agent_3"] = np.zeros(2, dtype=np.float32)
     _, _, term, _, infos = env.step(act)
-    assert infos["agent_3"] == {"failed": True} and term["agent_3"]
+    # the same keys as a live agent's minimal info, zeros, failed True
+    assert infos["agent_3"] == {
+        "cost_i": 0.0,
+        "cost": 0.0,
+        "cost_lower_bound": 0.0,
+        "covering_radius": 0.0,
+        "failed": True,
+    }
+    assert term["agent_3"]
     assert all(infos[a]["failed"] is False for a in env.agents)
+    assert all(sorted(infos[a]) == sorted(infos["agent_3"]) for a in env.agents)
     assert "agent_3" not in env.agents
 
 
@@ -336,5 +345,7 @@ def test_env__full_infos_neighbours_are_fresh_int64_arrays():
     for i, a in enumerate(env.agents):
         nb = infos[a]["neighbors"]
         assert nb.dtype == np.int64
-        np.testing.assert_array_equal(nb, part.neighbors[i])
+        k = infos[a]["num_neighbors"]
+        np.testing.assert_array_equal(nb[infos[a]["neighbors_mask"]], part.neighbors[i][:8])
+        assert k == len(part.neighbors[i])
         assert not np.shares_memory(nb, part.neighbor_index)

@@ -36,9 +36,15 @@ from coverage_env.observations import (
     ObservationConfig,
     _build_from_arrays,
     density_scale,
+    observation_size,
     patch_offsets,
 )
-from coverage_env.rewards import check_reward_kind, compute_reward_values, compute_rewards
+from coverage_env.rewards import (
+    REWARD_KINDS,
+    check_reward_kind,
+    compute_reward_values,
+    compute_rewards,
+)
 
 __all__ = [
     "CoverageConfig",
@@ -46,6 +52,11 @@ __all__ = [
     "check_actions",
     "advance",
     "advance_checked",
+    "advance_batch",
+    "batch_rewards",
+    "converged_batch",
+    "closest_pair",
+    "observation_size",
     "evaluate",
     "sense",
     "observe",
@@ -193,40 +204,61 @@ def advance(cfg: CoverageConfig, state: AgentState, actions: _F) -> AgentState:
 
 
 def advance_checked(cfg: CoverageConfig, state: AgentState, actions: _F) -> tuple[AgentState, int]:
-    """:func:`check_actions` and :func:`advance` in one pass for one env.
+    """:func:`check_actions` and :func:`advance` in one pass for one env (``state`` (m,),
+    ``actions`` (m, 2)): :func:`advance_batch` at B = 1.
 
     Returns ``(new_state, -1)``, or ``(state, i)`` with ``i`` the first row of ``actions``
-    (m, 2) that is not finite (nothing is computed then). For the built-in dynamics models
-    this is a single compiled call (the same arithmetic as
-    :meth:`Dynamics.step <coverage_env.dynamics.Dynamics.step>`); otherwise it calls the
-    two functions.
+    that is not finite (nothing is computed then).
     """
-    p = state.positions
-    kind = cfg._fused_kind  # type: ignore[attr-defined]
-    if (
-        kind < 0
-        or p.ndim != 2
-        or not isinstance(actions, np.ndarray)
-        or actions.dtype != np.float64
-        or actions.shape != p.shape
-    ):
-        bad = check_actions(actions)
+    a = np.asarray(actions, dtype=np.float64)
+    if a.shape != state.positions.shape:
+        bad = check_actions(a)
         if bad.size:
             return state, int(bad[0])
-        return advance(cfg, state, actions), -1
-    m = p.shape[0]
+        return advance(cfg, state, a), -1
+    one = AgentState(state.positions[None], state.velocities[None], state.headings[None])
+    new, bad = advance_batch(cfg, one, a[None])
+    if bad >= 0:
+        return state, bad
+    return AgentState(new.positions[0], new.velocities[0], new.headings[0]), -1
+
+
+def advance_batch(cfg: CoverageConfig, state: AgentState, actions: _F) -> tuple[AgentState, int]:
+    """The one move of every env front-end: :func:`check_actions` and :func:`advance` for
+    B envs at once (``state`` of batch shape (B, m), ``actions`` (B, m, 2)).
+
+    Returns ``(new_state, -1)``, or ``(state, b * m + i)`` for the first non-finite action
+    (env b, agent i; nothing is computed then). For the built-in dynamics models this is one
+    compiled call over all envs; otherwise :func:`advance` runs per env. The state passed in
+    is never modified.
+    """
+    p = state.positions
+    B, m = p.shape[0], p.shape[1]
+    kind = cfg._fused_kind  # type: ignore[attr-defined]
+    a = np.ascontiguousarray(actions, dtype=np.float64)
+    if kind < 0:
+        bad = check_actions(a.reshape(B * m, 2))
+        if bad.size:
+            return state, int(bad[0])
+        steps = [advance(cfg, AgentState(p[b], state.velocities[b], state.headings[b]), a[b])
+                 for b in range(B)]  # fmt: skip
+        return AgentState(
+            np.stack([s.positions for s in steps]),
+            np.stack([s.velocities for s in steps]),
+            np.stack([s.headings for s in steps]),
+        ), -1
     dyn = cfg.dynamics
     dom = cfg.domain
-    out_p = np.empty((m, 2))
-    out_v = np.empty((m, 2))
-    out_h = np.empty(m)
+    out_p = np.empty((B, m, 2))
+    out_v = np.empty((B, m, 2))
+    out_h = np.empty((B, m))
     sep = cfg.min_separation
-    bad = _kernels().step_agents(
+    bad = _kernels().step_envs(
         kind,
         p,
         state.velocities,
         state.headings,
-        actions,
+        a,
         cfg.dt,
         dyn._scale0,
         dyn._scale1,
@@ -238,7 +270,7 @@ def advance_checked(cfg: CoverageConfig, state: AgentState, actions: _F) -> tupl
         out_p,
         out_v,
         out_h,
-        np.empty(m, dtype=np.bool_),
+        np.empty((B, m), dtype=np.bool_),
     )
     if bad >= 0:
         return state, int(bad)
@@ -365,10 +397,87 @@ def reward_values(
     )
 
 
+def batch_rewards(
+    kind: str,
+    cost: _F,
+    cost_per_agent: _F,
+    total_mass: _F,
+    area: float,
+    previous_cost: _F | None,
+) -> _F:
+    """The one reward formula, for B envs: (B,) the common reward of each env (``"team"``,
+    ``"improvement"``) or (B, m) per agent (``"local"``), with the scale
+    ``s = m / (M_total * area(Q))`` (0 without mass; see :mod:`coverage_env.rewards`).
+    ``previous_cost`` (B,) is H_V before the step (None: an improvement of 0)."""
+    m = int(cost_per_agent.shape[1])
+    denom = total_mass * float(area)
+    ok = np.isfinite(denom) & (denom > 0)
+    s = np.where(ok, float(m) / np.where(ok, denom, 1.0), 0.0)
+    # "+ 0.0" turns the -0.0 of an empty density (s = 0) into 0.0
+    if kind == "team":
+        return -cost * s + 0.0
+    if kind == "local":
+        return -cost_per_agent * s[:, None] + 0.0
+    if kind == "improvement":
+        gain = np.zeros_like(cost) if previous_cost is None else previous_cost - cost
+        return gain * s
+    raise ValueError(f"unknown reward {kind!r}; expected one of {REWARD_KINDS}")
+
+
+def converged_batch(points: _F, centroid: _F, tol: float, diameter: float) -> NDArray[np.bool_]:
+    """The one convergence rule, for B envs (``points``, ``centroid`` (B, m, 2)): (B,) True
+    where every agent is within ``tol * diameter`` of its cell's centroid."""
+    d = points - centroid
+    return np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2).max(axis=-1) <= tol * diameter
+
+
 def converged(part: Partition, tol: float, diameter: float) -> bool:
-    """True when every agent is within ``tol * diameter`` of its cell's centroid."""
-    d = part.points - part.centroid
-    return bool(np.max(np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)) <= tol * diameter)
+    """True when every agent is within ``tol * diameter`` of its cell's centroid
+    (:func:`converged_batch` for one env)."""
+    return bool(converged_batch(part.points[None], part.centroid[None], tol, diameter)[0])
+
+
+def closest_pair(p: _F) -> tuple[int, int, float] | None:
+    """The closest pair ``(i, j, squared distance)`` of the points (n, 2) (None for n < 2), in
+    O(n log n) memory and time for large n (a k-d tree), by brute force for small n."""
+    n = p.shape[0]
+    if n < 2:
+        return None
+    if n <= 64:
+        d = p[:, None, :] - p[None, :, :]
+        d2 = np.einsum("ijk,ijk->ij", d, d)
+        np.fill_diagonal(d2, np.inf)
+        i, j = np.unravel_index(np.argmin(d2), d2.shape)
+        return int(i), int(j), float(d2[i, j])
+    from scipy.spatial import cKDTree
+
+    dist, idx = cKDTree(p).query(p, k=2)
+    i = int(np.argmin(dist[:, 1]))
+    j = int(idx[i, 1])
+    dx, dy = p[i] - p[j]
+    return min(i, j), max(i, j), float(dx * dx + dy * dy)
+
+
+_MAX_DRAWS = 100  # whole redraws when two starting positions come too close
+_MAX_REJECTION_ROUNDS = 64  # rounds of disk sampling before the direct construction
+
+
+def _cluster_region(domain: ConvexPolygon, center: _F, rad: float) -> ConvexPolygon:
+    """Q intersected with a 128-gon inscribed in the disk (center, rad): a convex polygon."""
+    import shapely
+
+    a = np.linspace(0.0, 2.0 * np.pi, 128, endpoint=False)
+    disk = shapely.Polygon(center + rad * np.stack([np.cos(a), np.sin(a)], axis=1))
+    region = shapely.Polygon(domain.vertices).intersection(disk)
+    if region.is_empty or region.area <= 0 or region.geom_type != "Polygon":
+        raise ValueError(
+            f"the cluster region (radius {rad:.6g} around {center.tolist()}) has no area in Q"
+        )
+    coords = np.asarray(region.exterior.coords)[:-1]
+    x, y = coords[:, 0] - coords[0, 0], coords[:, 1] - coords[0, 1]
+    if np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y) < 0:
+        coords = coords[::-1]  # counter-clockwise
+    return ConvexPolygon(coords)
 
 
 def initial_positions(
@@ -385,17 +494,19 @@ def initial_positions(
 
     ``"uniform"``: uniform in Q. ``"clustered"``: uniform in the part of Q within
     ``cluster_radius * D`` of a point 20 % of the way from a vertex of Q (``corner``; drawn
-    from ``rng`` when None) to Q's centroid. Draws are repeated until all pairwise distances
-    exceed ``min_separation``.
+    from ``rng`` when None) to Q's centroid (rejection sampling in the disk; where Q covers
+    too little of the disk, e.g. a sliver, the points are drawn directly in Q intersected
+    with the disk). Draws are repeated (at most 100 times, then ``ValueError``) until all
+    pairwise distances exceed ``min_separation``; the check takes O(n log n) time and memory.
     """
-    if mode not in ("uniform", "clustered"):
+    if not isinstance(mode, str) or mode not in ("uniform", "clustered"):
         raise ValueError(
             f"initial_positions must be 'uniform', 'clustered' or an array, got {mode!r}"
         )
     k = domain.n_vertices
     if corner is not None and not (0 <= corner < k):
         raise ValueError(f"cluster_corner must be in [0, {k}), got {corner!r}")
-    for _ in range(100):
+    for _ in range(_MAX_DRAWS):
         if mode == "uniform":
             p = domain.sample_uniform(rng, n)
         else:
@@ -404,19 +515,24 @@ def initial_positions(
             rad = cluster_radius * domain.diameter
             chunks: list[_F] = []
             got = 0
-            while got < n:
+            rounds = 0
+            while got < n and rounds < _MAX_REJECTION_ROUNDS:
                 r = rad * np.sqrt(rng.random(2 * n + 8))
                 a = 2.0 * np.pi * rng.random(2 * n + 8)
                 q = center + np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
                 q = q[domain.contains(q, tol=0.0)]
                 chunks.append(q)
                 got += q.shape[0]
+                rounds += 1
+            if got < n:
+                chunks.append(_cluster_region(domain, center, rad).sample_uniform(rng, n - got))
             p = np.concatenate(chunks)[:n]
         if n < 2 or min_separation <= 0:
             return p
-        d = p[:, None, :] - p[None, :, :]
-        d2 = np.einsum("ijk,ijk->ij", d, d)
-        np.fill_diagonal(d2, np.inf)
-        if d2.min() > min_separation**2:
+        pair = closest_pair(p)
+        if pair is None or pair[2] > min_separation**2:
             return p
-    raise ValueError(f"could not draw {n} separated starting positions")  # pragma: no cover
+    raise ValueError(
+        f"could not draw {n} starting positions at least {min_separation:.3g} apart in "
+        f"{_MAX_DRAWS} tries ({mode!r}); use fewer agents or a larger region"
+    )

@@ -176,43 +176,28 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from gymnasium.utils import EzPickle, seeding
+from gymnasium.utils import EzPickle
 from numpy.typing import ArrayLike, NDArray
 from pettingzoo import ParallelEnv
 
-from coverage_env.densities import Density, as_density
+from coverage_env.densities import Density
 from coverage_env.domain import ConvexPolygon
-from coverage_env.dynamics import AgentState, make_dynamics
+from coverage_env.dynamics import AgentState
 from coverage_env.envs import core
+from coverage_env.envs.batch import BatchCore
+from coverage_env.envs.spec import INFO_LEVELS, check_int, check_positions, check_seed, make_task
 from coverage_env.geometry.types import Partition
 from coverage_env.observations import (
-    ObservationConfig,
     dict_observation_space,
     flat_observation_space,
     observation_layout,
     split_observations,
 )
-from coverage_env.scenarios import get_scenario
 from coverage_env.views import AgentView
 
 __all__ = ["VoronoiCoverageEnv"]
 
 _F = NDArray[np.float64]
-
-
-def _check_int(name: str, value: object, lo: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
-        raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
-    return int(value)
-
-
-def _check_positive(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
-        raise ValueError(f"{name} must be a positive number, got {value!r}")
-    v = float(value)
-    if not (np.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be finite and positive, got {value!r}")
-    return v
 
 
 class VoronoiCoverageEnv(ParallelEnv, EzPickle):
@@ -290,87 +275,44 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             render_size=render_size,
             trail_length=trail_length,
         )
-        sc = get_scenario(scenario)
-        self.scenario = scenario
-        dflt = sc.defaults
-        pick = lambda value, key: dflt[key] if value is None else value  # noqa: E731
-
-        n = _check_int("n_agents", pick(n_agents, "n_agents"), 1)
-        if domain is None:
-            dom = sc.make_domain()
-        elif isinstance(domain, ConvexPolygon):
-            dom = domain
-        else:
-            dom = ConvexPolygon(domain)
-        dens = sc.make_density() if density is None else as_density(density)
-        self.max_cycles = _check_int("max_cycles", pick(max_cycles, "max_cycles"), 1)
-        step = _check_positive("dt", pick(dt, "dt"))
-        vmax = _check_positive("max_speed", pick(max_speed, "max_speed"))
-        dyn = make_dynamics(
-            dynamics, max_speed=vmax, max_accel=max_accel, max_turn_rate=max_turn_rate
-        )
-        if observation not in ("flat", "dict"):
-            raise ValueError(f"observation must be 'flat' or 'dict', got {observation!r}")
-        self.observation_mode = observation
-        ocfg = ObservationConfig(
+        cfg, task = make_task(
+            scenario=scenario,
+            n_agents=n_agents,
+            domain=domain,
+            density=density,
+            max_cycles=max_cycles,
+            dt=dt,
+            max_speed=max_speed,
+            dynamics=dynamics,
+            max_accel=max_accel,
+            max_turn_rate=max_turn_rate,
+            initial_positions=initial_positions,
+            cluster_corner=cluster_corner,
+            sensing_radius=sensing_radius,
+            observation=observation,
             max_vertices=max_vertices,
             max_neighbors=max_neighbors,
             patch_size=patch_size,
             patch_extent=patch_extent,
             include_mass_centroid=include_mass_centroid,
-            dynamics=dyn.name,
-        )
-        self.config = core.CoverageConfig(
-            domain=dom,
-            density=dens,
-            dynamics=dyn,
-            dt=step,
-            observation=ocfg,
             reward=reward,
-            sensing_radius=sensing_radius,
-            subdivisions=dflt.get("subdivisions") if subdivisions is None else subdivisions,
+            terminate_on_convergence=terminate_on_convergence,
+            failure_schedule=failure_schedule,
+            failure_prob=failure_prob,
+            subdivisions=subdivisions,
             geometry_method=geometry_method,
+            info_level=info_level,
         )
-
-        init = pick(initial_positions, "initial_positions")
-        if isinstance(init, str):
-            if init not in ("uniform", "clustered"):
-                raise ValueError(
-                    f"initial_positions must be 'uniform', 'clustered' or an (n, 2) array, "
-                    f"got {init!r}"
-                )
-            self._init_positions: str | _F = init
-        else:
-            self._init_positions = self._check_positions(init, n)
-        corner = dflt.get("cluster_corner") if cluster_corner is None else cluster_corner
-        if corner == "random":
-            corner = None
-        if corner is not None:
-            corner = _check_int("cluster_corner", corner, 0)
-            if corner >= dom.n_vertices:
-                raise ValueError(
-                    f"cluster_corner must be < {dom.n_vertices} (vertices of Q), got {corner}"
-                )
-        self._cluster_corner = corner
-
-        if terminate_on_convergence is not None:
-            terminate_on_convergence = _check_positive(
-                "terminate_on_convergence", terminate_on_convergence
-            )
-        self.terminate_on_convergence = terminate_on_convergence
-
-        if info_level not in ("full", "minimal"):
-            raise ValueError(f"info_level must be 'full' or 'minimal', got {info_level!r}")
-        self.info_level = info_level
-
-        self.possible_agents = [f"agent_{i}" for i in range(n)]
+        self.scenario = scenario
+        self.config = cfg
+        self.task = task
+        self.max_cycles = task.max_cycles
+        self.terminate_on_convergence = task.terminate_on_convergence
+        self.info_level = task.info_level
+        self.observation_mode = task.observation_mode
+        self.failure_prob = task.failure_prob
+        self.possible_agents = task.possible_agents
         self.agent_name_mapping = {a: i for i, a in enumerate(self.possible_agents)}
-        self._failure_schedule = self._check_schedule(failure_schedule)
-        if isinstance(failure_prob, bool) or not isinstance(failure_prob, (int, float)):
-            raise ValueError(f"failure_prob must be a number in [0, 1], got {failure_prob!r}")
-        if not (0.0 <= float(failure_prob) <= 1.0):
-            raise ValueError(f"failure_prob must be in [0, 1], got {failure_prob!r}")
-        self.failure_prob = float(failure_prob)
         # {name: False} over possible_agents, copied for the termination/truncation dicts
         self._all_false = dict.fromkeys(self.possible_agents, False)
 
@@ -381,10 +323,11 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
                 f"got {render_mode!r}"
             )
         self.render_mode = render_mode
-        self.render_size = _check_int("render_size", render_size, 64)
-        self.trail_length = _check_int("trail_length", trail_length, 0)
+        self.render_size = check_int("render_size", render_size, 64)
+        self.trail_length = check_int("trail_length", trail_length, 0)
         self._renderer: Any = None  # a coverage_env.rendering.Renderer, built on first render()
 
+        ocfg = cfg.observation
         flat = flat_observation_space(ocfg)
         self._obs_spaces = {
             a: (flat if i == 0 else flat_observation_space(ocfg))
@@ -396,58 +339,63 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             a: spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32) for a in self.possible_agents
         }
         self._layout = observation_layout(ocfg)
+        self._nmax = ocfg.max_neighbors
         self.state_space = self._make_state_space()
         self.agents: list[str] = []
-        self._state: AgentState | None = None
-        self._alive = np.zeros(0, dtype=np.int64)  # (m,) indices into possible_agents
-        self._part: Partition | None = None
-        self._obs = np.zeros((0, flat.shape[0]), dtype=np.float32)
-        self._steps = 0
+        self._core = BatchCore(cfg, task, 1)
         self._views: dict[str, AgentView] | None = None
         # once agent_views() has been used, steps also compute the MEC and rates it needs
-        # (cheap next to a second partition); _part_full says the partition has them
+        # (cheap next to a second partition)
         self._views_used = False
-        self._part_full = False
         self._trails: list[_F] = []
 
-    # ------------------------------------------------------------------ validation helpers
+    INFO_LEVELS = INFO_LEVELS
+
+    # ------------------------------------------------------------------ core state (env 0)
+    @property
+    def _state(self) -> AgentState | None:
+        c = self._core
+        if not c.ready:
+            return None
+        s = c.state
+        return AgentState(s.positions[0], s.velocities[0], s.headings[0])
+
+    @property
+    def _part(self) -> Partition | None:
+        return self._core.env_partition(0) if self._core.ready else None
+
+    @property
+    def _alive(self) -> NDArray[np.int64]:
+        return self._core.live[0] if self._core.ready else np.zeros(0, dtype=np.int64)
+
+    @property
+    def _obs(self) -> NDArray[np.float32]:
+        return self._core.obs[0]
+
+    @property
+    def _steps(self) -> int:
+        return int(self._core.steps[0])
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The env's generator (every random draw of the env comes from it)."""
+        rng = self._core.rngs[0]
+        if rng is None:
+            self._core.seed([None])
+            rng = self._core.rngs[0]
+        assert rng is not None
+        return rng
+
+    @np_random.setter
+    def np_random(self, value: np.random.Generator) -> None:
+        self._core.rngs[0] = value
+
+    @property
+    def _np_random_seed(self) -> int | None:
+        return self._core.seeds[0]
+
     def _check_positions(self, positions: ArrayLike, n: int) -> _F:
-        p = self.config.domain.validate_points(positions, "initial_positions")
-        if p.shape != (n, 2):
-            raise ValueError(f"initial_positions must have shape ({n}, 2), got {p.shape}")
-        if n > 1:
-            d = p[:, None, :] - p[None, :, :]
-            d2 = np.einsum("ijk,ijk->ij", d, d)
-            np.fill_diagonal(d2, np.inf)
-            i, j = np.unravel_index(np.argmin(d2), d2.shape)
-            if d2[i, j] <= self.config.min_separation**2:
-                raise ValueError(f"initial_positions[{i}] and [{j}] coincide: {p[i].tolist()}")
-        return p.copy()
-
-    def _agent_index(self, who: object) -> int:
-        if isinstance(who, str):
-            if who not in self.agent_name_mapping:
-                raise ValueError(f"unknown agent {who!r} in failure_schedule")
-            return self.agent_name_mapping[who]
-        if isinstance(who, (int, np.integer)) and not isinstance(who, bool):
-            if not 0 <= int(who) < len(self.possible_agents):
-                raise ValueError(f"agent index {who!r} in failure_schedule is out of range")
-            return int(who)
-        raise ValueError(f"failure_schedule entries must be agent names or indices, got {who!r}")
-
-    def _check_schedule(self, schedule: dict[int, Any] | None) -> dict[int, list[int]]:
-        if schedule is None:
-            return {}
-        if not isinstance(schedule, dict):
-            raise ValueError(
-                f"failure_schedule must be a dict {{step: [agents]}}, got {schedule!r}"
-            )
-        out: dict[int, list[int]] = {}
-        for k, who in schedule.items():
-            step = _check_int(f"failure_schedule key {k!r}", k, 1)
-            items = [who] if isinstance(who, (str, int, np.integer)) else list(who)
-            out[step] = [self._agent_index(w) for w in items]
-        return out
+        return check_positions(self.config.domain, positions, n, self.config.min_separation)
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: str) -> spaces.Space:
@@ -513,64 +461,36 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
-        """Start an episode. ``options={"initial_positions": (n, 2) array}`` places the
-        agents for this episode; other option keys are ignored."""
-        if seed is not None or not hasattr(self, "np_random"):
-            self.np_random, self._np_random_seed = seeding.np_random(seed)
-        cfg = self.config
-        n = len(self.possible_agents)
+        """Start an episode. ``seed``: None or a non-negative integer.
+        ``options={"initial_positions": (n, 2) array}`` places the agents for this episode;
+        other option keys are ignored."""
+        s = check_seed(seed)
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"options must be a dict or None, got {options!r}")
         given = (options or {}).get("initial_positions")
-        if given is not None:
-            p = self._check_positions(given, n)
-        elif isinstance(self._init_positions, str):
-            p = core.initial_positions(
-                cfg.domain,
-                n,
-                self.np_random,
-                self._init_positions,
-                corner=self._cluster_corner,
-                min_separation=cfg.min_separation,
+        if given is not None and isinstance(given, str):
+            raise ValueError(
+                "options['initial_positions'] must be an (n, 2) array; the modes 'uniform' "
+                f"and 'clustered' are constructor arguments, got {given!r}"
             )
-        else:
-            p = self._init_positions.copy()
-        heads = None
-        if cfg.dynamics.name == "unicycle":
-            heads = self.np_random.uniform(-np.pi, np.pi, n)
-        self._state = AgentState.at(p, headings=heads)
-        self._alive = np.arange(n, dtype=np.int64)
-        self._steps = 0
+        c = self._core
+        rng_state = None if c.rngs[0] is None else c.rngs[0].bit_generator.state
+        c.seed([s])
+        self._core.full_partition = self._views_used
+        try:
+            c.reset(None, None if given is None else [given])
+        except Exception:
+            if rng_state is not None and s is None:
+                c.rngs[0].bit_generator.state = rng_state  # type: ignore[union-attr]
+            raise
         self._views = None
-        self._part = self._evaluate(p, 0.0)
-        self._obs = self._observe(self._state, self._part, 0.0)
         self.agents = self.possible_agents[:]
         if self.render_mode is not None:
-            self._trails = [p.copy()]
-        infos = self._infos(self.agents, self._alive, self._part)
+            self._trails = [self.positions]
+        infos = self._infos(self.agents, self._alive, self._part)  # type: ignore[arg-type]
         if self.render_mode == "human":
             self.render()
         return self._obs_dict(self.agents, self._obs), infos
-
-    def _evaluate(self, positions: _F, t: float) -> Partition:
-        full = self._views_used and self.config.sensing_radius is None
-        self._part_full = full
-        return core.evaluate(
-            self.config,
-            positions,
-            t,
-            compute_mec=full,
-            compute_rates=full and not self.config.density.is_static,
-        )
-
-    def _observe(
-        self, state: AgentState, part: Partition, t: float, total_mass: float | None = None
-    ) -> NDArray[np.float32]:
-        cfg = self.config
-        sensed = None
-        if cfg.sensing_radius is not None:
-            sensed = core.sense(
-                cfg, state.positions, t, integrals=cfg.observation.include_mass_centroid
-            )
-        return core.observe(cfg, state, part, sensed, t, total_mass=total_mass)
 
     def _obs_dict(self, names: list[str], obs: NDArray[np.float32]) -> dict[str, Any]:
         if self.observation_mode == "flat":
@@ -579,9 +499,12 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         return {a: {k: v[i] for k, v in blocks.items()} for i, a in enumerate(names)}
 
     def _infos(self, names: list[str], alive: NDArray[np.int64], part: Partition) -> dict:
+        """Per-agent infos (see the module docstring); fresh objects, never views of the
+        env's state."""
         c, lb, cr = part.cost, part.cost_lower_bound, part.covering_radius
         cost = part.cost_per_agent.tolist()
-        if self.info_level == "minimal":
+        level = self.info_level
+        if level == "minimal":
             return {
                 a: {
                     "cost_i": ci,
@@ -594,27 +517,79 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             }
         nb = alive[part.neighbor_index]  # a fresh array: the infos' views never alias part
         no = part.neighbor_offsets.tolist()
-        # one literal per agent: measurably cheaper than merging a shared dict
+        cen = part.centroid.copy()
+        if level == "ragged":
+            # one literal per agent: measurably cheaper than merging a shared dict
+            return {
+                a: {
+                    "mass": mi,
+                    "centroid": ce,
+                    "cost_i": ci,
+                    "neighbors": nb[lo:hi],
+                    "cost": c,
+                    "cost_lower_bound": lb,
+                    "covering_radius": cr,
+                    "failed": False,
+                }
+                for a, mi, ce, ci, lo, hi in zip(names, part.mass.tolist(), cen, cost, no, no[1:])
+            }
+        # fixed shapes: neighbours nearest first, padded with -1 to max_neighbors
+        m = len(names)
+        k = self._nmax
+        counts = np.diff(part.neighbor_offsets)
+        padded = np.full((m, k), -1, dtype=np.int64)
+        col = np.arange(nb.size) - np.repeat(part.neighbor_offsets[:-1], counts)
+        sel = col < k
+        padded[np.repeat(np.arange(m), counts)[sel], col[sel]] = nb[sel]
+        mask = padded >= 0
         return {
             a: {
                 "mass": mi,
                 "centroid": ce,
                 "cost_i": ci,
-                "neighbors": nb[lo:hi],
+                "neighbors": pi,
+                "neighbors_mask": mk,
+                "num_neighbors": ni,
                 "cost": c,
                 "cost_lower_bound": lb,
                 "covering_radius": cr,
                 "failed": False,
             }
-            for a, mi, ce, ci, lo, hi in zip(
-                names, part.mass.tolist(), part.centroid, cost, no, no[1:]
+            for a, mi, ce, ci, pi, mk, ni in zip(
+                names, part.mass.tolist(), cen, cost, padded, mask, counts.tolist()
             )
         }
 
+    def _failed_infos(self, dead: list[str]) -> dict[str, dict[str, Any]]:
+        """Infos of the agents that failed in this step: the keys of the info level, zeros,
+        ``failed`` True (so that every agent's info has the same keys and shapes)."""
+        level = self.info_level
+        if level == "ragged":
+            return {a: {"failed": True} for a in dead}
+        out: dict[str, dict[str, Any]] = {}
+        k = self._nmax
+        for a in dead:
+            info: dict[str, Any] = {
+                "cost_i": 0.0,
+                "cost": 0.0,
+                "cost_lower_bound": 0.0,
+                "covering_radius": 0.0,
+                "failed": True,
+            }
+            if level == "full":
+                info.update(
+                    mass=0.0,
+                    centroid=np.zeros(2),
+                    neighbors=np.full(k, -1, dtype=np.int64),
+                    neighbors_mask=np.zeros(k, dtype=bool),
+                    num_neighbors=0,
+                )
+            out[a] = info
+        return out
+
     def _actions_to_array(self, actions: dict[str, Any]) -> _F:
         """The actions of ``self.agents`` stacked (m, 2) float64, shape and keys checked
-        (finiteness is checked by :func:`core.advance_checked` in the same pass as the move).
-        """
+        (finiteness is checked by the core in the same pass as the move)."""
         if not isinstance(actions, dict):
             raise ValueError(
                 f"actions must be a dict agent -> action, got {type(actions).__name__}"
@@ -632,67 +607,40 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
                     raise ValueError(f"action given for agent {a!r}, which is not alive")
             missing = [a for a in agents if a not in actions]
             raise ValueError(f"missing action for live agent {missing[0]!r}")
+        arr = None
         try:
-            arr = np.array(rows, dtype=np.float64)
+            arr = np.array(rows)
         except (ValueError, TypeError):
             arr = None
-        if arr is None or arr.shape != (len(agents), 2):
-            for a in agents:
-                try:
-                    x = np.asarray(actions[a], dtype=np.float64)
-                except (ValueError, TypeError):
-                    raise ValueError(
-                        f"action of {a!r} is not a numeric array: {actions[a]!r}"
-                    ) from None
-                if x.shape != (2,):
-                    raise ValueError(f"action of {a!r} must have shape (2,), got {x.shape}")
-            raise ValueError("actions could not be stacked")  # pragma: no cover
-        return arr
-
-    def _failures(self) -> NDArray[np.bool_] | None:
-        """Mask (m,) of the live agents that fail in this step; None when none can."""
-        if not self._failure_schedule and self.failure_prob <= 0:
-            return None
-        m = self._alive.size
-        fail = np.zeros(m, dtype=bool)
-        sched = self._failure_schedule.get(self._steps + 1)
-        if sched:
-            fail |= np.isin(self._alive, sched)
-        if self.failure_prob > 0:
-            fail |= self.np_random.random(m) < self.failure_prob
-        return fail
+        if arr is not None and arr.dtype.kind in "biuf" and arr.shape == (len(agents), 2):
+            return arr.astype(np.float64, copy=False)
+        for a in agents:
+            x = np.asarray(actions[a])
+            if x.dtype.kind not in "biuf":
+                raise ValueError(f"action of {a!r} is not a real numeric array: {actions[a]!r}")
+            if x.shape != (2,):
+                raise ValueError(f"action of {a!r} must have shape (2,), got {x.shape}")
+        raise ValueError("actions could not be stacked")  # pragma: no cover
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         """Advance all live agents one step (see the module docstring)."""
-        if self._state is None:
+        c = self._core
+        if not c.ready:
             raise ValueError("step() called before reset()")
         names = self.agents
         if not names:
             raise ValueError("step() called with no live agents; call reset()")
         arr = self._actions_to_array(actions)
-        cfg = self.config
-        # the move is pure: an error here leaves the env (and its RNG) as it was
-        new, bad = core.advance_checked(cfg, self._state, arr)
-        if bad >= 0:
-            raise ValueError(f"action of {names[bad]!r} is not finite: {arr[bad].tolist()}")
-        fail = self._failures()
-        self._steps += 1
-        t = self._steps * cfg.dt
-        prev_cost = self._part.cost if self._part is not None else None
+        c.full_partition = self._views_used
+        res = c.step(arr[None], names)  # raises before any state changes
         self._views = None
-
-        if fail is not None and fail.any():
-            return self._step_with_failures(new, fail, t, prev_cost)
-
-        part = self._evaluate(new.positions, t)
-        total_mass = float(part.mass.sum())
-        obs = self._observe(new, part, t, total_mass)
-        rew = core.reward_values(cfg, part, prev_cost, total_mass=total_mass)
-        self._state, self._part, self._obs = new, part, obs
-        truncated = self._steps >= self.max_cycles
-        terminated = self.terminate_on_convergence is not None and core.converged(
-            part, self.terminate_on_convergence, cfg.domain.diameter
-        )
+        truncated = bool(res.truncated[0])
+        terminated = bool(res.terminated[0])
+        if res.failed is not None:
+            return self._step_with_failures(names, res, terminated, truncated)
+        part = c.single
+        assert part is not None
+        rew = res.rewards[0]
         if len(names) == len(self._all_false) and not (terminated or truncated):
             term = self._all_false.copy()  # names are all agents, in order
             trunc = self._all_false.copy()
@@ -700,11 +648,11 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             term = dict.fromkeys(names, terminated)
             trunc = dict.fromkeys(names, truncated)
         out = (
-            self._obs_dict(names, obs),
-            dict.fromkeys(names, rew) if isinstance(rew, float) else dict(zip(names, rew.tolist())),
+            self._obs_dict(names, c.obs[0]),
+            dict.fromkeys(names, float(rew)) if rew.ndim == 0 else dict(zip(names, rew.tolist())),
             term,
             trunc,
-            self._infos(names, self._alive, part),
+            self._infos(names, c.live[0], part),
         )
         if truncated or terminated:
             self.agents = []
@@ -715,39 +663,24 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         return out
 
     def _step_with_failures(
-        self, new: AgentState, fail: NDArray[np.bool_], t: float, prev_cost: float | None
+        self, names: list[str], res: Any, terminated: bool, truncated: bool
     ) -> tuple[dict, dict, dict, dict, dict]:
-        cfg = self.config
-        names = self.agents
+        c = self._core
+        fail = res.failed
         dead = [names[i] for i in np.flatnonzero(fail)]
-        dead_obs = self._obs[fail]
-        keep = np.flatnonzero(~fail)
-        alive = self._alive[keep]
-        survivors = [names[i] for i in keep]
+        survivors = [names[i] for i in np.flatnonzero(~fail)]
         obs_d: dict[str, Any] = {}
         rew_d: dict[str, float] = {}
         infos: dict[str, dict[str, Any]] = {}
-        terminated = False
-        if keep.size:
-            state = new.take(keep)
-            part = self._evaluate(state.positions, t)
-            obs = self._observe(state, part, t)
-            rew = core.rewards(cfg, part, prev_cost)
-            obs_d = self._obs_dict(survivors, obs)
-            rew_d = dict(zip(survivors, rew.tolist()))
-            infos = self._infos(survivors, alive, part)
-            terminated = self.terminate_on_convergence is not None and core.converged(
-                part, self.terminate_on_convergence, cfg.domain.diameter
-            )
-            self._state, self._part, self._obs = state, part, obs
-        else:
-            self._state = new.take(keep)
-            self._obs = self._obs[:0]
-        self._alive = alive
-        truncated = self._steps >= self.max_cycles
-        obs_d.update(self._obs_dict(dead, dead_obs))
+        if survivors:
+            part = c.single
+            assert part is not None
+            obs_d = self._obs_dict(survivors, c.obs[0])
+            rew_d = dict(zip(survivors, res.rewards[0].tolist()))
+            infos = self._infos(survivors, c.live[0], part)
+        obs_d.update(self._obs_dict(dead, res.failed_obs))
         rew_d.update(dict.fromkeys(dead, 0.0))
-        infos.update({a: {"failed": True} for a in dead})
+        infos.update(self._failed_infos(dead))
         term = dict.fromkeys(survivors, terminated)
         term.update(dict.fromkeys(dead, True))
         trunc = dict.fromkeys(survivors, truncated)
@@ -815,7 +748,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             return self._views
         rates = not cfg.density.is_static
         if cfg.sensing_radius is None:
-            if self._part_full and self._part is not None and self._part.n == m:
+            if self._core.single_full and self._part is not None and self._part.n == m:
                 part = self._part
             else:
                 part = core.evaluate(cfg, s.positions, t, compute_mec=True, compute_rates=rates)

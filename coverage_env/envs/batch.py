@@ -1,0 +1,554 @@
+"""The simulation core: B coverage environments of n agents each, as arrays.
+
+Every env front-end is this core plus its own I/O: the PettingZoo parallel env
+(:class:`~coverage_env.envs.voronoi_coverage.VoronoiCoverageEnv`) is the core at B = 1 plus
+per-agent dicts, the vector env (:class:`~coverage_env.vector.VectorCoverageEnv`) is the
+core plus auto-reset, and the centralized Gymnasium twin and the SB3 bridges sit on those.
+One step of the core does, for all B envs at once::
+
+    actions (B, m, 2)  -> check + move        (core.advance_batch: one compiled call)
+                       -> failures            (alive mask; B = 1)
+                       -> partition           (geometry.batched.batched_partition, or the
+                                               engine itself at B = 1)
+                       -> sensing             (core.sense; limited-range cells)
+                       -> observations        (core.observe on the stacked agents)
+                       -> rewards             (core.batch_rewards: the one formula)
+                       -> convergence         (core.converged_batch: the one rule)
+
+and commits the new state only once everything has succeeded, so a step that raises (a
+non-finite action, a density that returns NaN) leaves every array, the step counters and the
+generators exactly as they were. Resets draw starting positions with
+:func:`coverage_env.envs.core.initial_positions` from each env's own generator (the one
+reset draw), seeded by the rule of :func:`coverage_env.envs.spec.check_seed`. Threads: the
+core alone decides (:meth:`BatchCore.threaded`) and tells the geometry.
+
+State
+-----
+``state`` is the :class:`~coverage_env.dynamics.AgentState` of the live agents, batch shape
+(B, m); ``live`` (B, m) int64 their indices into the n possible agents (with failures, B = 1,
+m shrinks as agents fail: failures are the mask ``alive``, ``alive[b, live[b]] = True``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, cast
+
+import numpy as np
+from gymnasium.utils import seeding
+from numpy.typing import NDArray
+
+from coverage_env.dynamics import AgentState
+from coverage_env.envs import core
+from coverage_env.envs.spec import TaskSpec
+from coverage_env.geometry.batched import (
+    PARALLEL_MIN_AGENTS,
+    BatchedPartition,
+    _from_partitions,
+    _wrap_one,
+    batched_partition,
+    concat_batches,
+    num_threads,
+    run_on_threads,
+)
+from coverage_env.geometry.types import Partition
+
+__all__ = ["BatchCore", "StepResult"]
+
+_F = NDArray[np.float64]
+_I = NDArray[np.int64]
+
+
+@dataclass(frozen=True, eq=False)
+class StepResult:
+    """What one core step produced (the new state is in the core).
+
+    Attributes
+    ----------
+    rewards : (B,) the common reward of each env (``"team"``, ``"improvement"``) or (B, m)
+        per agent (``"local"``), m the agents alive after the step.
+    terminated, truncated : (B,) bool.
+    failed : (m_before,) bool mask of the agents of env 0 that failed in this step, or None
+        (no failures possible or none happened).
+    failed_obs : (k, D) the last observations of those agents (None with ``failed``).
+    prev_live : (m_before,) live indices before the step.
+    """
+
+    rewards: _F
+    terminated: NDArray[np.bool_]
+    truncated: NDArray[np.bool_]
+    failed: NDArray[np.bool_] | None = None
+    failed_obs: NDArray[np.float32] | None = None
+    prev_live: _I | None = None
+
+
+class BatchCore:
+    """State and step of B coverage environments (see the module docstring).
+
+    Parameters
+    ----------
+    config : the step's constants. task : the episode rules.
+    num_envs : B >= 1 (failures need B = 1).
+    parallel : threads over envs: None (from :data:`PARALLEL_MIN_AGENTS` agents per
+        batch), True or False.
+    """
+
+    def __init__(
+        self,
+        config: core.CoverageConfig,
+        task: TaskSpec,
+        num_envs: int = 1,
+        *,
+        parallel: bool | None = None,
+    ) -> None:
+        if task.has_failures and num_envs != 1:
+            raise ValueError(
+                "agent failures (failure_schedule, failure_prob) need num_envs = 1: a fixed "
+                "(B, n) layout cannot lose agents"
+            )
+        self.config = config
+        self.task = task
+        self.num_envs = int(num_envs)
+        self.parallel = parallel
+        self.rngs: list[np.random.Generator | None] = [None] * self.num_envs
+        self.seeds: list[int | None] = [None] * self.num_envs
+        self.ready = False
+        n = task.n_agents
+        self.state: AgentState = AgentState.at(np.zeros((self.num_envs, n, 2)))
+        self.live: _I = np.broadcast_to(np.arange(n, dtype=np.int64), (self.num_envs, n))
+        self.part: BatchedPartition | None = None
+        self.single: Partition | None = None  # B = 1: env 0's partition itself
+        self.obs_dim = int(core.observation_size(config.observation))
+        self.obs = np.zeros((self.num_envs, n, self.obs_dim), dtype=np.float32)
+        self.steps = np.zeros(self.num_envs, dtype=np.int64)
+        # compute minimum enclosing circles and rates too (what agent views read; B = 1)
+        self.full_partition = False
+        self.single_full = False  # whether self.single has them
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def n_live(self) -> int:
+        return int(self.state.positions.shape[1])
+
+    @property
+    def alive(self) -> NDArray[np.bool_]:
+        """(B, n) bool: which possible agents are alive."""
+        out = np.zeros((self.num_envs, self.task.n_agents), dtype=bool)
+        for b in range(self.num_envs):
+            out[b, self.live[b]] = True
+        return out
+
+    def time(self) -> _F:
+        return np.multiply(self.steps, self.config.dt, dtype=np.float64)
+
+    def threaded(self, B: int) -> bool:
+        """The one threading rule: split work over B envs on threads?"""
+        if B <= 1 or num_threads() <= 1:
+            return False
+        if self.parallel is None:
+            return B * self.task.n_agents >= PARALLEL_MIN_AGENTS
+        return bool(self.parallel)
+
+    def where(self, b: int) -> str:
+        """How messages name env b ("" for a single env)."""
+        return "" if self.num_envs == 1 else f"env {b}: "
+
+    # ------------------------------------------------------------------ reset
+    def seed(self, seeds: list[int | None]) -> None:
+        """Seed env b's generator with ``seeds[b]`` (None: keep an existing generator,
+        else fresh entropy): Gymnasium's rule."""
+        for b, s in enumerate(seeds):
+            if s is not None or self.rngs[b] is None:
+                self.rngs[b], seed_used = seeding.np_random(s)
+                self.seeds[b] = seed_used
+
+    def draw(self, b: int, given: _F | None) -> tuple[_F, _F | None]:
+        """The one reset draw: starting positions (n, 2) and headings of env b."""
+        cfg, task = self.config, self.task
+        n = task.n_agents
+        rng = self.rngs[b]
+        if rng is None:  # pragma: no cover - seed() gives every env a generator
+            raise RuntimeError(f"env {b} has no generator")
+        if given is not None:
+            from coverage_env.envs.spec import check_positions
+
+            p = check_positions(cfg.domain, given, n, cfg.min_separation)
+        elif isinstance(task.initial_positions, str):
+            p = core.initial_positions(
+                cfg.domain,
+                n,
+                rng,
+                task.initial_positions,
+                corner=task.cluster_corner,
+                min_separation=cfg.min_separation,
+            )
+        else:
+            p = task.initial_positions.copy()
+        heads = rng.uniform(-np.pi, np.pi, n) if cfg.dynamics.name == "unicycle" else None
+        return p, heads
+
+    def reset(self, idx: NDArray[np.intp] | None = None, given: Any = None) -> None:
+        """Start new episodes in envs ``idx`` (all when None). ``given``: None or, per env
+        in the whole batch, (B, n, 2) starting positions (rows of other envs unused)."""
+        B, n = self.num_envs, self.task.n_agents
+        idx = np.arange(B) if idx is None else np.asarray(idx, dtype=np.intp)
+        if idx.size == 0:
+            return
+        if not self.ready and idx.size != B:
+            raise ValueError("the first reset must reset every env")
+        pos = np.empty((idx.size, n, 2))
+        heads = np.zeros((idx.size, n))
+        for k, b in enumerate(idx):
+            try:
+                p, h = self.draw(int(b), None if given is None else given[b])
+            except ValueError as err:
+                raise ValueError(f"{self.where(int(b))}{err}") from None
+            pos[k] = p
+            if h is not None:
+                heads[k] = h
+        fresh = AgentState.at(pos, headings=heads)
+        part, single, obs = self.evaluate(fresh, np.zeros(idx.size))
+        if not self.ready or idx.size == B:
+            self.state, self.part, self.single, self.obs = fresh, part, single, obs
+            self.live = np.broadcast_to(np.arange(n, dtype=np.int64), (B, n))
+            self.steps = np.zeros(B, dtype=np.int64)
+            self.ready = True
+            return
+        s = self.state
+        p2, v2, h2 = s.positions.copy(), s.velocities.copy(), s.headings.copy()
+        p2[idx], v2[idx], h2[idx] = fresh.positions, fresh.velocities, fresh.headings
+        self.state = AgentState(p2, v2, h2)
+        obs2 = self.obs.copy()
+        obs2[idx] = obs
+        self.obs = obs2
+        assert self.part is not None
+        self.part = _merge(self.part, part, idx)
+        steps = self.steps.copy()
+        steps[idx] = 0
+        self.steps = steps
+
+    # ------------------------------------------------------------------ step
+    def step(self, actions: _F, names: list[str] | None = None) -> StepResult:
+        """Advance every env one step under ``actions`` (B, m, 2) float64; the state is
+        replaced only when everything succeeded. ``names``: the live agents' names of env
+        0 (B = 1), for messages."""
+        if not self.ready:
+            raise ValueError("step() called before reset()")
+        cfg, task = self.config, self.task
+        B = self.num_envs
+        new, bad = core.advance_batch(cfg, self.state, actions)
+        if bad >= 0:
+            b, i = divmod(bad, self.n_live)
+            who = names[i] if names is not None else f"agent_{int(self.live[b][i])}"
+            raise ValueError(
+                f"action of {'' if B == 1 else f'env {b}, agent '}{who!r} is not finite: "
+                f"{actions[b, i].tolist()}"
+            )
+        steps = self.steps + 1
+        t = np.multiply(steps, cfg.dt, dtype=np.float64)
+        assert self.part is not None
+        prev_cost = self.part.cost
+        rng_state = None
+        fail = None
+        live = self.live
+        if task.has_failures:
+            rng = self.rngs[0]
+            assert rng is not None
+            rng_state = rng.bit_generator.state
+            fail = self._failures(int(steps[0]))
+        try:
+            if fail is not None and fail.any():
+                return self._step_with_failures(new, fail, steps, t, prev_cost)
+            part, single, obs = self.evaluate(new, t)
+        except Exception:
+            if rng_state is not None:
+                self.rngs[0].bit_generator.state = rng_state  # type: ignore[union-attr]
+            raise
+        rew = core.batch_rewards(
+            cfg.reward, part.cost, part.cost_per_agent, part.total_mass, cfg.domain.area, prev_cost
+        )
+        self.state, self.part, self.single, self.obs, self.steps = new, part, single, obs, steps
+        self.live = live
+        return StepResult(
+            rewards=rew,
+            terminated=self._terminated(part),
+            truncated=steps >= task.max_cycles,
+        )
+
+    def _terminated(self, part: BatchedPartition) -> NDArray[np.bool_]:
+        tol = self.task.terminate_on_convergence
+        if tol is None:
+            return np.zeros(part.num_envs, dtype=bool)
+        return core.converged_batch(part.points, part.centroid, tol, self.config.domain.diameter)
+
+    def _failures(self, step: int) -> NDArray[np.bool_]:
+        """Mask (m,) of env 0's live agents that fail in the step numbered ``step``."""
+        task = self.task
+        live = self.live[0]
+        fail = np.zeros(live.size, dtype=bool)
+        sched = task.failure_schedule.get(step)
+        if sched:
+            fail |= np.isin(live, sched)
+        if task.failure_prob > 0:
+            rng = self.rngs[0]
+            assert rng is not None
+            fail |= rng.random(live.size) < task.failure_prob
+        return fail
+
+    def _step_with_failures(
+        self, new: AgentState, fail: NDArray[np.bool_], steps: _I, t: _F, prev_cost: _F
+    ) -> StepResult:
+        cfg, task = self.config, self.task
+        keep = np.flatnonzero(~fail)
+        dead_obs = self.obs[0][fail]
+        prev_live = self.live[0]
+        live = prev_live[keep][None]
+        state = new.take(keep)
+        if keep.size:
+            part, single, obs = self.evaluate(state, t)
+            rew = core.batch_rewards(
+                cfg.reward,
+                part.cost,
+                part.cost_per_agent,
+                part.total_mass,
+                cfg.domain.area,
+                prev_cost,
+            )
+            terminated = self._terminated(part)
+            if cfg.reward != "local":  # survivors get the common value (an (1, m) array)
+                rew = np.repeat(rew[:, None], keep.size, axis=1)
+            self.part, self.single = part, single
+        else:  # the whole team is gone: nothing is partitioned any more
+            obs = self.obs[:, :0]
+            rew = np.zeros((1, 0))
+            terminated = np.zeros(1, dtype=bool)
+            self.part, self.single = None, None
+        self.state, self.obs, self.steps, self.live = state, obs, steps, live
+        return StepResult(
+            rewards=rew,
+            terminated=terminated,
+            truncated=steps >= task.max_cycles,
+            failed=fail,
+            failed_obs=dead_obs,
+            prev_live=prev_live,
+        )
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(
+        self, state: AgentState, t: _F
+    ) -> tuple[BatchedPartition, Partition | None, NDArray[np.float32]]:
+        """Partitions and observations of the envs of ``state`` (batch (Bs, m)) at times
+        ``t`` (Bs,): ``(batched partition, env 0's Partition when Bs = 1, observations)``."""
+        cfg = self.config
+        Bs, m = state.positions.shape[:2]
+        if Bs == 1:
+            return self._evaluate_one(state, float(t[0]), t)
+        static_t = cfg.density.is_static or bool(np.all(t == t[0]))
+        threads = self.threaded(Bs)
+        if (
+            threads
+            and cfg.geometry_method == "fast"
+            and not cfg.needs_sensed_cells
+            and not cfg.observation.include_mass_centroid
+            and static_t
+        ):
+            part, obs = self._evaluate_on_threads(state, t)
+            return part, None, obs
+        part = self._partition(state.positions, t, threads)
+        if static_t:
+            obs = self._observe(state, part, float(t[0]))
+        else:  # a time-varying density seen at different times: one call per time
+            obs = np.empty((Bs, m, self.obs_dim), dtype=np.float32)
+            for tv in np.unique(t):
+                sel = np.flatnonzero(t == tv)
+                sub = _from_partitions([part.env(int(b)) for b in sel], part.t[sel])
+                obs[sel] = self._observe(_take(state, sel), sub, float(tv))
+        return part, None, obs
+
+    def _evaluate_one(
+        self, state: AgentState, t: float, tt: _F
+    ) -> tuple[BatchedPartition, Partition, NDArray[np.float32]]:
+        cfg = self.config
+        full = self.full_partition and cfg.sensing_radius is None
+        p = state.positions[0]
+        part = core.evaluate(
+            cfg, p, t, compute_mec=full, compute_rates=full and not cfg.density.is_static
+        )
+        self.single_full = full
+        one = _take(state, 0)
+        total_mass = float(part.mass.sum())
+        sensed = None
+        if cfg.sensing_radius is not None:
+            sensed = core.sense(cfg, p, t, integrals=cfg.observation.include_mass_centroid)
+        obs = core.observe(cfg, one, part, sensed, t, total_mass=total_mass)
+        return _wrap_one(part, tt), part, obs[None]
+
+    def _partition(self, positions: _F, t: _F, threads: bool) -> BatchedPartition:
+        cfg = self.config
+        try:
+            return batched_partition(
+                positions,
+                cfg.domain,
+                cfg.density,
+                t,
+                subdivisions=cfg.subdivisions,
+                method=cfg.geometry_method,
+                parallel=threads,
+            )
+        except ValueError as err:
+            raise self._named(err, positions, 0) from None
+
+    def _named(self, err: ValueError, positions: _F, b0: int) -> ValueError:
+        """``err`` with the env of the bad point named by its index in the whole batch (the
+        one place that names envs in errors of the geometry)."""
+        msg = str(err)
+        if msg.startswith("env "):
+            head, _, rest = msg.partition(":")
+            try:
+                b = int(head[4:]) + b0
+            except ValueError:
+                return err
+            return ValueError(f"env {b}:{rest}")
+        for b in range(positions.shape[0]):
+            try:
+                self.config.domain.validate_points(positions[b])
+            except ValueError as inner:
+                return ValueError(f"env {b + b0}: {inner}")
+        return err
+
+    def _evaluate_on_threads(
+        self, state: AgentState, t: _F
+    ) -> tuple[BatchedPartition, NDArray[np.float32]]:
+        """Each thread takes a range of envs through the partition and the observations
+        (one hand-off per step); the ranges' partitions are then joined. Every env is
+        computed exactly as on one thread."""
+        cfg = self.config
+        Bs, m = state.positions.shape[:2]
+        obs = np.empty((Bs, m, self.obs_dim), dtype=np.float32)
+        parts: dict[int, BatchedPartition] = {}
+        tv = float(t[0])
+
+        def chunk(b0: int, b1: int) -> None:
+            try:
+                sub = batched_partition(
+                    state.positions[b0:b1],
+                    cfg.domain,
+                    cfg.density,
+                    t[b0:b1],
+                    subdivisions=cfg.subdivisions,
+                    parallel=False,
+                )
+            except ValueError as err:
+                raise self._named(err, state.positions[b0:b1], b0) from None
+            obs[b0:b1] = self._observe(_take(state, np.s_[b0:b1]), sub, tv)
+            parts[b0] = sub
+
+        run_on_threads(chunk, Bs)
+        return concat_batches([parts[b] for b in sorted(parts)]), obs
+
+    def _observe(self, state: AgentState, part: BatchedPartition, t: float) -> NDArray[np.float32]:
+        """Observations (Bs, m, D) of all agents of ``state``/``part`` at one time t:
+        :func:`core.observe` on the Bs m stacked agents in one call (per env when masses
+        are normalised by each env's total mass, ``include_mass_centroid``)."""
+        cfg = self.config
+        Bs, m = state.positions.shape[:2]
+        sensed: list[core.SensedCells] | None = None
+        if cfg.needs_sensed_cells:
+            sensed = []
+            for b in range(Bs):
+                sc = core.sense(
+                    cfg, state.positions[b], t, integrals=cfg.observation.include_mass_centroid
+                )
+                if sc is None:  # pragma: no cover - needs_sensed_cells guarantees cells
+                    raise RuntimeError("core.sense returned no cells under limited sensing")
+                sensed.append(sc)
+        if cfg.observation.include_mass_centroid:
+            out = np.empty((Bs, m, self.obs_dim), dtype=np.float32)
+            for b in range(Bs):
+                out[b] = core.observe(
+                    cfg, _take(state, b), part.env(b), None if sensed is None else sensed[b], t
+                )
+            return out
+        N = Bs * m
+        flat_state = AgentState(
+            state.positions.reshape(N, 2),
+            state.velocities.reshape(N, 2),
+            state.headings.reshape(N),
+        )
+        stacked = _stacked_range(part, 0, Bs)
+        stacked_sensed = None if sensed is None else _stack_sensed(sensed, m)
+        # core.observe reads only the fields _StackedPartition has
+        out = core.observe(cfg, flat_state, cast(Any, stacked), stacked_sensed, t)
+        return out.reshape(Bs, m, -1)
+
+    # ------------------------------------------------------------------ copies
+    def env_partition(self, b: int) -> Partition | None:
+        """Env b's true partition (the engine's own object at B = 1)."""
+        if self.part is None:
+            return None
+        if self.num_envs == 1:
+            return self.single
+        return self.part.env(b)
+
+
+# ---------------------------------------------------------------------- helpers
+def _take(state: AgentState, idx: int | slice | NDArray[np.intp]) -> AgentState:
+    """The envs ``idx`` of a batched state."""
+    return AgentState(state.positions[idx], state.velocities[idx], state.headings[idx])
+
+
+@dataclass(frozen=True)
+class _StackedPartition:
+    """The fields of a Partition that :func:`core.observe` reads, over B n stacked agents
+    (neighbour indices are stacked indices)."""
+
+    vertices: _F
+    offsets: _I
+    neighbor_index: _I
+    neighbor_offsets: _I
+    mass: _F
+    centroid: _F
+
+
+def _stacked_range(part: BatchedPartition, b0: int, b1: int) -> _StackedPartition:
+    """The cells of envs b0 .. b1 - 1 of ``part`` as one flat stack (offsets and neighbour
+    indices rebased to the range; views where possible)."""
+    n = part.n
+    lo, hi = b0 * n, b1 * n
+    off = part.offsets[lo : hi + 1]
+    noff = part.neighbor_offsets[lo : hi + 1]
+    return _StackedPartition(
+        vertices=part.vertices[off[0] : off[-1]],
+        offsets=off - off[0] if off[0] else off,
+        neighbor_index=part.neighbor_index[noff[0] : noff[-1]] - lo if lo else part.neighbor_index,
+        neighbor_offsets=noff - noff[0] if noff[0] else noff,
+        mass=part.mass[b0:b1].reshape(-1),
+        centroid=part.centroid[b0:b1].reshape(-1, 2),
+    )
+
+
+def _stack_sensed(sensed: list[core.SensedCells], n: int) -> core.SensedCells:
+    """Concatenate per-env sensed cells into one over the stacked agents."""
+    vc = np.cumsum([0] + [s.vertices.shape[0] for s in sensed])
+    ec = np.cumsum([0] + [s.neighbor_index.shape[0] for s in sensed])
+    offs = np.concatenate([[0]] + [s.offsets[1:] + vc[b] for b, s in enumerate(sensed)])
+    noffs = np.concatenate([[0]] + [s.neighbor_offsets[1:] + ec[b] for b, s in enumerate(sensed)])
+    return core.SensedCells(
+        vertices=np.concatenate([s.vertices for s in sensed]),
+        offsets=offs.astype(np.int64),
+        radii=np.concatenate([s.radii for s in sensed]),
+        neighbor_index=np.concatenate(
+            [s.neighbor_index + b * n for b, s in enumerate(sensed)]
+        ).astype(np.int64),
+        neighbor_offsets=noffs.astype(np.int64),
+    )
+
+
+def _merge(old: BatchedPartition, new: BatchedPartition, idx: NDArray[np.intp]) -> BatchedPartition:
+    """``old`` with envs ``idx`` replaced by the envs of ``new`` (in order)."""
+    B = old.num_envs
+    pos = {int(b): k for k, b in enumerate(idx)}
+    parts = [new.env(pos[b]) if b in pos else old.env(b) for b in range(B)]
+    t = old.t.copy()
+    t[idx] = new.t
+    return _from_partitions(parts, t)

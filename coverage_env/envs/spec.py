@@ -1,0 +1,293 @@
+"""One validation of the env's keyword arguments, shared by every front-end.
+
+:func:`make_task` turns the keyword arguments of ``voronoi_coverage_v0.parallel_env`` (a
+scenario name and explicit overrides) into the two constant objects the simulation core
+needs: the :class:`~coverage_env.envs.core.CoverageConfig` (what one step computes) and a
+:class:`TaskSpec` (the episode rules: team size, length, start, termination, failures,
+infos). The parallel env, the vector env and the centralized twin all call it, so an
+argument means the same thing and fails with the same message everywhere.
+
+The small ``check_*`` helpers are the one rule for numbers, seeds and agents: Python and
+numpy scalars are accepted alike, booleans never count as numbers, and every rejection is a
+``ValueError`` that quotes the bad value.
+"""
+
+from __future__ import annotations
+
+import numbers
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from coverage_env.densities import Density, as_density
+from coverage_env.domain import ConvexPolygon
+from coverage_env.dynamics import make_dynamics
+from coverage_env.envs import core
+from coverage_env.observations import ObservationConfig
+from coverage_env.scenarios import get_scenario
+
+__all__ = [
+    "TaskSpec",
+    "make_task",
+    "check_int",
+    "check_positive",
+    "check_probability",
+    "check_seed",
+    "check_positions",
+    "INFO_LEVELS",
+    "INITIAL_MODES",
+]
+
+_F = NDArray[np.float64]
+
+INFO_LEVELS = ("full", "minimal", "ragged")
+INITIAL_MODES = ("uniform", "clustered")
+
+
+def _is_real(value: object) -> bool:
+    """A real number that is not a bool (Python or numpy scalar)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def check_int(name: str, value: object, lo: int) -> int:
+    """An integer >= ``lo`` (Python or numpy integer, not a bool)."""
+    if (
+        isinstance(value, (bool, np.bool_))
+        or not isinstance(value, (int, np.integer))
+        or value < lo
+    ):
+        raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
+    return int(value)
+
+
+def check_positive(name: str, value: object) -> float:
+    """A finite number > 0 (Python or numpy scalar, not a bool)."""
+    if not _is_real(value):
+        raise ValueError(f"{name} must be a positive number, got {value!r}")
+    v = float(value)  # type: ignore[arg-type]
+    if not (np.isfinite(v) and v > 0):
+        raise ValueError(f"{name} must be finite and positive, got {value!r}")
+    return v
+
+
+def check_probability(name: str, value: object) -> float:
+    """A number in [0, 1] (Python or numpy scalar, not a bool)."""
+    if not _is_real(value):
+        raise ValueError(f"{name} must be a number in [0, 1], got {value!r}")
+    v = float(value)  # type: ignore[arg-type]
+    if not (0.0 <= v <= 1.0):
+        raise ValueError(f"{name} must be in [0, 1], got {value!r}")
+    return v
+
+
+def check_seed(value: object, name: str = "seed") -> int | None:
+    """None, or a non-negative integer (Python or numpy; bools, floats and strings are
+    rejected): the one seed rule of every env."""
+    if value is None:
+        return None
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} must be a non-negative integer or None, got {value!r}")
+    if value < 0:
+        raise ValueError(f"{name} must be non-negative, got {value!r}")
+    return int(value)
+
+
+def check_positions(domain: ConvexPolygon, positions: ArrayLike, n: int, min_sep: float) -> _F:
+    """Starting positions (n, 2) inside Q, no two within ``min_sep`` (a copy)."""
+    p = domain.validate_points(positions, "initial_positions")
+    if p.shape != (n, 2):
+        raise ValueError(f"initial_positions must have shape ({n}, 2), got {p.shape}")
+    pair = core.closest_pair(p)
+    if pair is not None and pair[2] <= min_sep**2:
+        i, j = pair[0], pair[1]
+        raise ValueError(f"initial_positions[{i}] and [{j}] coincide: {p[i].tolist()}")
+    return p.copy()
+
+
+@dataclass(frozen=True, eq=False)
+class TaskSpec:
+    """The episode rules of a coverage task (constant over episodes).
+
+    Attributes
+    ----------
+    scenario : its name. n_agents : n. max_cycles : truncation step.
+    initial_positions : ``"uniform"``, ``"clustered"`` or a fixed (n, 2) array.
+    cluster_corner : vertex index for ``"clustered"`` (None: drawn per episode).
+    terminate_on_convergence : tolerance as a fraction of D, or None.
+    failure_schedule : ``{step k >= 1: [agent indices]}``. failure_prob : per agent and step.
+    info_level : ``"full"`` (fixed shapes), ``"minimal"`` or ``"ragged"``.
+    observation_mode : ``"flat"`` or ``"dict"``.
+    """
+
+    scenario: str
+    n_agents: int
+    max_cycles: int
+    initial_positions: str | _F
+    cluster_corner: int | None
+    terminate_on_convergence: float | None
+    failure_schedule: dict[int, list[int]] = field(default_factory=dict)
+    failure_prob: float = 0.0
+    info_level: str = "full"
+    observation_mode: str = "flat"
+
+    @property
+    def possible_agents(self) -> list[str]:
+        return [f"agent_{i}" for i in range(self.n_agents)]
+
+    @property
+    def has_failures(self) -> bool:
+        return bool(self.failure_schedule) or self.failure_prob > 0
+
+
+def _agent_index(who: object, n: int) -> int:
+    if isinstance(who, str):
+        if not who.startswith("agent_") or not who[6:].isdigit() or int(who[6:]) >= n:
+            raise ValueError(f"unknown agent {who!r} in failure_schedule")
+        if who != f"agent_{int(who[6:])}":
+            raise ValueError(f"unknown agent {who!r} in failure_schedule")
+        return int(who[6:])
+    if isinstance(who, (int, np.integer)) and not isinstance(who, (bool, np.bool_)):
+        if not 0 <= int(who) < n:
+            raise ValueError(f"agent index {who!r} in failure_schedule is out of range [0, {n})")
+        return int(who)
+    raise ValueError(
+        f"failure_schedule entries must be agent names or integer indices, got {who!r}"
+    )
+
+
+def _check_schedule(schedule: object, n: int) -> dict[int, list[int]]:
+    if schedule is None:
+        return {}
+    if not isinstance(schedule, dict):
+        raise ValueError(f"failure_schedule must be a dict {{step: [agents]}}, got {schedule!r}")
+    out: dict[int, list[int]] = {}
+    for k, who in schedule.items():
+        step = check_int(f"failure_schedule key {k!r}", k, 1)
+        if isinstance(who, (str, int, np.integer)) and not isinstance(who, (bool, np.bool_)):
+            items: list[Any] = [who]
+        elif isinstance(who, (list, tuple, np.ndarray)):
+            items = list(who)
+        else:
+            raise ValueError(
+                f"failure_schedule[{k!r}] must be an agent, or a list of agent names or "
+                f"indices, got {who!r}"
+            )
+        out[step] = [_agent_index(w, n) for w in items]
+    return out
+
+
+def make_task(
+    *,
+    scenario: str = "paper-fig1",
+    n_agents: int | None = None,
+    domain: ConvexPolygon | ArrayLike | None = None,
+    density: Density | Any | None = None,
+    max_cycles: int | None = None,
+    dt: float | None = None,
+    max_speed: float | None = None,
+    dynamics: str = "single_integrator",
+    max_accel: float | None = None,
+    max_turn_rate: float | None = None,
+    initial_positions: str | ArrayLike | None = None,
+    cluster_corner: int | str | None = None,
+    sensing_radius: float | str | None = None,
+    observation: str = "flat",
+    max_vertices: int = 12,
+    max_neighbors: int = 8,
+    patch_size: int = 5,
+    patch_extent: float = 0.15,
+    include_mass_centroid: bool = False,
+    reward: str = "team",
+    terminate_on_convergence: float | None = None,
+    failure_schedule: dict[int, Any] | None = None,
+    failure_prob: float = 0.0,
+    subdivisions: int | None = None,
+    geometry_method: str = "fast",
+    info_level: str = "full",
+) -> tuple[core.CoverageConfig, TaskSpec]:
+    """Validate the env's keyword arguments (scenario defaults filled in) and build its
+    :class:`~coverage_env.envs.core.CoverageConfig` and :class:`TaskSpec`. Arguments as in
+    the module docstring of :mod:`coverage_env.envs.voronoi_coverage`."""
+    sc = get_scenario(scenario)
+    dflt = sc.defaults
+    pick = lambda value, key: dflt[key] if value is None else value  # noqa: E731
+
+    n = check_int("n_agents", pick(n_agents, "n_agents"), 1)
+    if domain is None:
+        dom = sc.make_domain()
+    elif isinstance(domain, ConvexPolygon):
+        dom = domain
+    else:
+        dom = ConvexPolygon(domain)
+    dens = sc.make_density() if density is None else as_density(density)
+    cycles = check_int("max_cycles", pick(max_cycles, "max_cycles"), 1)
+    step = check_positive("dt", pick(dt, "dt"))
+    vmax = check_positive("max_speed", pick(max_speed, "max_speed"))
+    reach = step * vmax * (2.0 if dynamics == "double_integrator" else 1.0)
+    if not np.isfinite(reach) or reach > 1e12 * dom.diameter:
+        raise ValueError(
+            f"dt * max_speed = {step!r} * {vmax!r} is far beyond the size of Q "
+            f"(diameter {dom.diameter:.6g}); one step could not be represented"
+        )
+    dyn = make_dynamics(dynamics, max_speed=vmax, max_accel=max_accel, max_turn_rate=max_turn_rate)
+    if observation not in ("flat", "dict"):
+        raise ValueError(f"observation must be 'flat' or 'dict', got {observation!r}")
+    ocfg = ObservationConfig(
+        max_vertices=max_vertices,
+        max_neighbors=max_neighbors,
+        patch_size=patch_size,
+        patch_extent=patch_extent,
+        include_mass_centroid=include_mass_centroid,
+        dynamics=dyn.name,
+    )
+    cfg = core.CoverageConfig(
+        domain=dom,
+        density=dens,
+        dynamics=dyn,
+        dt=step,
+        observation=ocfg,
+        reward=reward,
+        sensing_radius=sensing_radius,
+        subdivisions=dflt.get("subdivisions") if subdivisions is None else subdivisions,
+        geometry_method=geometry_method,
+    )
+
+    init = pick(initial_positions, "initial_positions")
+    init_mode: str | _F
+    if isinstance(init, str):
+        if init not in INITIAL_MODES:
+            raise ValueError(
+                f"initial_positions must be 'uniform', 'clustered' or an (n, 2) array, got {init!r}"
+            )
+        init_mode = init
+    else:
+        init_mode = check_positions(dom, init, n, cfg.min_separation)
+    corner = dflt.get("cluster_corner") if cluster_corner is None else cluster_corner
+    if corner == "random":
+        corner = None
+    if corner is not None:
+        corner = check_int("cluster_corner", corner, 0)
+        if corner >= dom.n_vertices:
+            raise ValueError(
+                f"cluster_corner must be < {dom.n_vertices} (vertices of Q), got {corner}"
+            )
+    tol = None
+    if terminate_on_convergence is not None:
+        tol = check_positive("terminate_on_convergence", terminate_on_convergence)
+    if info_level not in INFO_LEVELS:
+        raise ValueError(f"info_level must be one of {INFO_LEVELS}, got {info_level!r}")
+    spec = TaskSpec(
+        scenario=scenario,
+        n_agents=n,
+        max_cycles=cycles,
+        initial_positions=init_mode,
+        cluster_corner=corner,
+        terminate_on_convergence=tol,
+        failure_schedule=_check_schedule(failure_schedule, n),
+        failure_prob=check_probability("failure_prob", failure_prob),
+        info_level=info_level,
+        observation_mode=observation,
+    )
+    return cfg, spec
