@@ -175,7 +175,9 @@ def test_env__infos_hold_cell_integrals_and_neighbours():
         assert info["covering_radius"] > 0
         nb = info["neighbors"][info["neighbors_mask"]]
         assert info["neighbors"].shape == (8,) and info["num_neighbors"] == nb.size
-        np.testing.assert_array_equal(nb, part.neighbor_index[part.neighbor_offsets[i] :][: nb.size])
+        np.testing.assert_array_equal(
+            nb, part.neighbor_index[part.neighbor_offsets[i] :][: nb.size]
+        )
         assert (info["neighbors"][nb.size :] == -1).all()
         for j in nb:
             other = infos[env.possible_agents[j]]

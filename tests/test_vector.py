@@ -243,7 +243,8 @@ def test_vector__shapes_and_dtypes() -> None:
     D = venv.obs_dim
     assert obs.shape == (3, 5, D) and obs.dtype == np.float32
     assert venv.observation_space.shape == (3, 5, D)
-    assert venv.single_observation_space.shape == (D,)
+    assert venv.agent_observation_space.shape == (D,)
+    assert venv.single_observation_space.shape == (venv.num_agents, D)
     assert venv.action_space.shape == (3, 5, 2)
     assert venv.observation_space.contains(obs)
     obs, rew, term, trunc, infos = venv.step(venv.action_space.sample())
@@ -403,7 +404,7 @@ def test_vector__threaded_evaluation_names_the_bad_env(monkeypatch) -> None:
     pos[3, 1] = np.nan
     st = AgentState(pos, np.zeros_like(pos), np.zeros(pos.shape[:2]))
     with pytest.raises(ValueError, match=r"env 3: points\[1\]"):
-        venv._evaluate(st, np.zeros(4))
+        venv._core.evaluate(st, np.zeros(4))
 
 
 def test_vector__reference_geometry_matches_parallel_envs() -> None:

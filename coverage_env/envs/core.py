@@ -212,9 +212,9 @@ def advance_checked(cfg: CoverageConfig, state: AgentState, actions: _F) -> tupl
     """
     a = np.asarray(actions, dtype=np.float64)
     if a.shape != state.positions.shape:
-        bad = check_actions(a)
-        if bad.size:
-            return state, int(bad[0])
+        rows = check_actions(a)
+        if rows.size:
+            return state, int(rows[0])
         return advance(cfg, state, a), -1
     one = AgentState(state.positions[None], state.velocities[None], state.headings[None])
     new, bad = advance_batch(cfg, one, a[None])
@@ -447,15 +447,15 @@ def closest_pair(p: _F) -> tuple[int, int, float] | None:
         d = p[:, None, :] - p[None, :, :]
         d2 = np.einsum("ijk,ijk->ij", d, d)
         np.fill_diagonal(d2, np.inf)
-        i, j = np.unravel_index(np.argmin(d2), d2.shape)
-        return int(i), int(j), float(d2[i, j])
+        r, c = np.unravel_index(np.argmin(d2), d2.shape)
+        return int(r), int(c), float(d2[r, c])
     from scipy.spatial import cKDTree
 
     dist, idx = cKDTree(p).query(p, k=2)
-    i = int(np.argmin(dist[:, 1]))
-    j = int(idx[i, 1])
-    dx, dy = p[i] - p[j]
-    return min(i, j), max(i, j), float(dx * dx + dy * dy)
+    a = int(np.argmin(dist[:, 1]))
+    b = int(idx[a, 1])
+    dx, dy = p[a] - p[b]
+    return min(a, b), max(a, b), float(dx * dx + dy * dy)
 
 
 _MAX_DRAWS = 100  # whole redraws when two starting positions come too close

@@ -107,7 +107,7 @@ class BatchedSharedPolicyVecEnv(VecEnv):
         self.last_infos: dict[str, Any] = {}
         self.num_envs = num_envs  # get_attr (called by VecEnv.__init__) needs it
         super().__init__(
-            num_envs, vector_env.single_observation_space, vector_env.single_action_space
+            num_envs, vector_env.agent_observation_space, vector_env.agent_action_space
         )
 
     # ------------------------------------------------------------------ properties
