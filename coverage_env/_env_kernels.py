@@ -5,13 +5,13 @@
 - :func:`patch_points`: the density patch's sample points and their inside-Q mask;
 - :func:`fill_observations`: every observation block of every agent in one pass;
 - :func:`advance_points`: one step of a dynamics model, fused with the projection onto Q;
-- :func:`step_agents`: the env's whole move (finite check, :func:`advance_points`,
+- :func:`step_envs`: the whole move of B envs (finite check, :func:`advance_points`,
   :func:`separate`) in one call.
 
 :mod:`coverage_env.dynamics`, :mod:`coverage_env.observations` and
 :mod:`coverage_env.envs.core` import this module on first use only, so importing
 ``coverage_env`` stays cheap. Each kernel has a plain numpy twin in those modules' tests
-(:func:`step_agents`: :meth:`coverage_env.dynamics.Dynamics.step`).
+(:func:`step_envs`: :meth:`coverage_env.dynamics.Dynamics.step`).
 """
 
 from __future__ import annotations
@@ -430,50 +430,6 @@ def advance_points(
 
 
 @njit(cache=True)
-def step_agents(
-    kind,
-    p,
-    v,
-    h,
-    a,
-    dt,
-    scale0,
-    scale1,
-    vmax,
-    normals,
-    offsets,
-    verts,
-    thr2,
-    out_p,
-    out_v,
-    out_h,
-    held,
-):
-    """One env's whole move in one call: check that the actions (n, 2) are finite, then
-    :func:`advance_points`, then (``thr2 > 0``, n > 1) :func:`separate` against the old
-    positions ``p`` with the held agents' velocities zeroed.
-
-    Returns -1, or the first row of ``a`` with a non-finite entry (then nothing is written).
-    ``held`` (n,) bool marks the agents held back."""
-    n = p.shape[0]
-    for i in range(n):
-        if not (np.isfinite(a[i, 0]) and np.isfinite(a[i, 1])):
-            return i
-    advance_points(
-        kind, p, v, h, a, dt, scale0, scale1, vmax, normals, offsets, verts, out_p, out_v, out_h
-    )
-    for i in range(n):
-        held[i] = False
-    if thr2 > 0.0 and n > 1:
-        if separate(out_p, p, thr2, held) > 0:
-            for i in range(n):
-                if held[i]:
-                    out_v[i, 0] = 0.0
-                    out_v[i, 1] = 0.0
-    return -1
-
-
-@njit(cache=True)
 def step_envs(
     kind,
     p,
@@ -493,9 +449,13 @@ def step_envs(
     out_h,
     held,
 ):
-    """:func:`step_agents` for each env of a batch (arrays (B, n, ...)): the one move of
-    every env front-end. Returns -1, or ``b * n + i`` for the first non-finite action (env
-    b, agent i; then the outputs are not to be used)."""
+    """The whole move of B envs in one call (arrays (B, n, ...)): check that every action is
+    finite, then per env :func:`advance_points` and (``thr2 > 0``, n > 1) :func:`separate`
+    against the old positions ``p[b]``, with the held agents' velocities zeroed (``held``
+    (B, n) marks them). The one move of every env front-end.
+
+    Returns -1, or ``b * n + i`` for the first non-finite action (env b, agent i; then
+    nothing is written)."""
     B = p.shape[0]
     n = p.shape[1]
     for b in range(B):
@@ -503,7 +463,7 @@ def step_envs(
             if not (np.isfinite(a[b, i, 0]) and np.isfinite(a[b, i, 1])):
                 return b * n + i
     for b in range(B):
-        step_agents(
+        advance_points(
             kind,
             p[b],
             v[b],
@@ -516,10 +476,17 @@ def step_envs(
             normals,
             offsets,
             verts,
-            thr2,
             out_p[b],
             out_v[b],
             out_h[b],
-            held[b],
         )
+        hb = held[b]
+        for i in range(n):
+            hb[i] = False
+        if thr2 > 0.0 and n > 1:
+            if separate(out_p[b], p[b], thr2, hb) > 0:
+                for i in range(n):
+                    if hb[i]:
+                        out_v[b, i, 0] = 0.0
+                        out_v[b, i, 1] = 0.0
     return -1

@@ -209,6 +209,16 @@ class VectorCoverageEnv(gymnasium.vector.VectorEnv):
         self._core = BatchCore(cfg, task, B, parallel=parallel)
         self._renderer: Any = None
 
+    # ------------------------------------------------------------------ copies
+    def __getstate__(self) -> dict[str, Any]:
+        """The whole batch, mid-episode state and generators included (no renderer)."""
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+
     # ------------------------------------------------------------------ read-only views
     @property
     def np_randoms(self) -> list[np.random.Generator | None]:

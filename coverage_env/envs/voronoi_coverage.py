@@ -243,66 +243,11 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         render_size: int = 512,
         trail_length: int = 30,
     ) -> None:
-        EzPickle.__init__(
-            self,
-            scenario=scenario,
-            n_agents=n_agents,
-            domain=domain,
-            density=density,
-            max_cycles=max_cycles,
-            dt=dt,
-            max_speed=max_speed,
-            dynamics=dynamics,
-            max_accel=max_accel,
-            max_turn_rate=max_turn_rate,
-            initial_positions=initial_positions,
-            cluster_corner=cluster_corner,
-            sensing_radius=sensing_radius,
-            observation=observation,
-            max_vertices=max_vertices,
-            max_neighbors=max_neighbors,
-            patch_size=patch_size,
-            patch_extent=patch_extent,
-            include_mass_centroid=include_mass_centroid,
-            reward=reward,
-            terminate_on_convergence=terminate_on_convergence,
-            failure_schedule=failure_schedule,
-            failure_prob=failure_prob,
-            subdivisions=subdivisions,
-            geometry_method=geometry_method,
-            info_level=info_level,
-            render_mode=render_mode,
-            render_size=render_size,
-            trail_length=trail_length,
-        )
-        cfg, task = make_task(
-            scenario=scenario,
-            n_agents=n_agents,
-            domain=domain,
-            density=density,
-            max_cycles=max_cycles,
-            dt=dt,
-            max_speed=max_speed,
-            dynamics=dynamics,
-            max_accel=max_accel,
-            max_turn_rate=max_turn_rate,
-            initial_positions=initial_positions,
-            cluster_corner=cluster_corner,
-            sensing_radius=sensing_radius,
-            observation=observation,
-            max_vertices=max_vertices,
-            max_neighbors=max_neighbors,
-            patch_size=patch_size,
-            patch_extent=patch_extent,
-            include_mass_centroid=include_mass_centroid,
-            reward=reward,
-            terminate_on_convergence=terminate_on_convergence,
-            failure_schedule=failure_schedule,
-            failure_prob=failure_prob,
-            subdivisions=subdivisions,
-            geometry_method=geometry_method,
-            info_level=info_level,
-        )
+        args = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
+        EzPickle.__init__(self, **args)
+        for k in ("render_mode", "render_size", "trail_length"):
+            del args[k]
+        cfg, task = make_task(**args)
         self.scenario = scenario
         self.config = cfg
         self.task = task
@@ -350,6 +295,17 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         self._trails: list[_F] = []
 
     INFO_LEVELS = INFO_LEVELS
+
+    # ------------------------------------------------------------------ copies
+    def __getstate__(self) -> dict[str, Any]:
+        """The whole env, mid-episode state and generator included (a window is not
+        copied: a copy draws its own on its first ``render()``)."""
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
 
     # ------------------------------------------------------------------ core state (env 0)
     @property

@@ -59,25 +59,24 @@ term at the all-zero observation, which a living agent never produces in practic
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env.base_vec_env import (
-    VecEnv,
     VecEnvIndices,
     VecEnvObs,
     VecEnvStepReturn,
 )
 
+from coverage_env.wrappers._slots import SlotVecEnv
+
 __all__ = ["SharedPolicyVecEnv"]
 
 
-class SharedPolicyVecEnv(VecEnv):
+class SharedPolicyVecEnv(SlotVecEnv):
     """SB3 ``VecEnv`` over copies of a PettingZoo parallel env, one slot per (copy, agent).
 
     Parameters
@@ -146,17 +145,13 @@ class SharedPolicyVecEnv(VecEnv):
         self._act_shape: tuple[int, ...] = tuple(act_space.shape or ())
         self._act_dtype = act_space.dtype
         self._slot_copy = np.array([c for c, _ in self.slot_agents], dtype=np.int64)  # (S,)
+        self._init_slots(num_envs)
         self._obs = np.zeros((num_envs, *obs_space.shape), dtype=obs_space.dtype)  # (S, d)
         self._alive = np.zeros(num_envs, dtype=bool)  # (S,)
-        self._ep_return = np.zeros(num_envs, dtype=np.float64)  # (S,)
-        self._ep_len = np.zeros(num_envs, dtype=np.int64)  # (S,)
-        self._actions: NDArray[Any] | None = None
         self._copy_seeds: list[int | None] = [None] * self.n_copies
         self._copy_options: list[dict[str, Any]] = [{} for _ in range(self.n_copies)]
         self._dead_steps = 0
         self._slot_steps = 0
-        self._t_start = time.time()
-        self.num_envs = num_envs  # get_attr (called by VecEnv.__init__) needs it
         super().__init__(num_envs, obs_space, act_space)
 
     # ------------------------------------------------------------------ properties
@@ -177,12 +172,8 @@ class SharedPolicyVecEnv(VecEnv):
         Returns the seed used by each slot's copy (length ``num_envs``). ``seed=None`` leaves
         the copies to seed themselves (non-reproducible).
         """
-        if seed is None:
-            self._copy_seeds = [None] * self.n_copies
-        else:
-            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-                raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
-            self._copy_seeds = [int(seed) + c for c in range(self.n_copies)]
+        s = self._check_seed(seed)
+        self._copy_seeds = [None if s is None else s + c for c in range(self.n_copies)]
         for c, env in enumerate(self.envs):
             if self._copy_seeds[c] is not None:
                 for agent in env.possible_agents:
@@ -214,14 +205,7 @@ class SharedPolicyVecEnv(VecEnv):
         return self._obs.copy()
 
     def step_async(self, actions: np.ndarray) -> None:
-        actions = np.asarray(actions)
-        expected = (self.num_envs, *self._act_shape)
-        if actions.shape != expected:
-            if actions.size == int(np.prod(expected)):
-                actions = actions.reshape(expected)
-            else:
-                raise ValueError(f"actions has shape {actions.shape}, expected {expected}")
-        self._actions = actions
+        self._actions = self._take_actions(actions)
 
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
@@ -263,15 +247,9 @@ class SharedPolicyVecEnv(VecEnv):
                     last = zero_obs if agent_obs is None else np.asarray(agent_obs)
                     info["terminal_observation"] = last.astype(self._obs.dtype, copy=True)
                     info["TimeLimit.truncated"] = truncated and not terminated
-                    info["episode"] = {
-                        "r": float(self._ep_return[i]),
-                        "l": int(self._ep_len[i]),
-                        "t": round(time.time() - self._t_start, 6),
-                    }
+                    info["episode"] = self._episode(i)
                     self._alive[i] = False
                     self._obs[i] = 0
-                    self._ep_return[i] = 0.0
-                    self._ep_len[i] = 0
                 else:
                     self._obs[i] = agent_obs
                 infos[i] = info
@@ -305,18 +283,9 @@ class SharedPolicyVecEnv(VecEnv):
     def _copies(self, indices: VecEnvIndices) -> list[int]:
         """Distinct copy indices holding the given slots, in order of first appearance."""
         seen: dict[int, None] = {}
-        for i in self._get_indices(indices):
-            if not 0 <= int(i) < self.num_envs:
-                raise ValueError(f"slot index {i} out of range [0, {self.num_envs})")
+        for i in self._slots(indices):
             seen.setdefault(int(self._slot_copy[i]), None)
         return list(seen)
-
-    def _slots(self, indices: VecEnvIndices) -> list[int]:
-        out = [int(i) for i in self._get_indices(indices)]
-        for i in out:
-            if not 0 <= i < self.num_envs:
-                raise ValueError(f"slot index {i} out of range [0, {self.num_envs})")
-        return out
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         """Attribute of the copy holding each slot (one entry per slot)."""
@@ -340,21 +309,8 @@ class SharedPolicyVecEnv(VecEnv):
             results[c] = getattr(self.envs[c], method_name)(*method_args, **method_kwargs)
         return [results[int(self._slot_copy[i])] for i in slots]
 
-    def env_is_wrapped(
-        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
-    ) -> list[bool]:
-        """PettingZoo envs are not Gymnasium-wrapped: always False."""
-        return [False for _ in self._slots(indices)]
-
     def get_images(self) -> Sequence[np.ndarray | None]:
         """One rendered frame per copy (not per slot)."""
         if self.render_mode != "rgb_array":
             return [None for _ in self.envs]
         return [env.render() for env in self.envs]
-
-    def _get_indices(self, indices: VecEnvIndices) -> Iterable[int]:
-        if indices is None:
-            return range(self.num_envs)
-        if isinstance(indices, (int, np.integer)):
-            return [int(indices)]
-        return indices

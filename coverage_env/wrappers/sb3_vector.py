@@ -44,26 +44,24 @@ Agent failures are not supported by the vector env (see :mod:`coverage_env.vecto
 
 from __future__ import annotations
 
-import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env.base_vec_env import (
-    VecEnv,
     VecEnvIndices,
     VecEnvObs,
     VecEnvStepReturn,
 )
 
 from coverage_env.vector import VectorCoverageEnv
+from coverage_env.wrappers._slots import SlotVecEnv
 
 __all__ = ["BatchedSharedPolicyVecEnv", "make_vec_env"]
 
 
-class BatchedSharedPolicyVecEnv(VecEnv):
+class BatchedSharedPolicyVecEnv(SlotVecEnv):
     """SB3 ``VecEnv`` over a :class:`VectorCoverageEnv`, one slot per (env, agent).
 
     Parameters
@@ -99,13 +97,9 @@ class BatchedSharedPolicyVecEnv(VecEnv):
         self.n_copies = vector_env.num_envs
         self.n_agents = vector_env.num_agents
         num_envs = self.n_copies * self.n_agents
-        self._ep_return = np.zeros(num_envs, dtype=np.float64)  # (S,)
-        self._ep_len = np.zeros(num_envs, dtype=np.int64)  # (S,)
-        self._actions: NDArray[np.float64] | None = None
+        self._init_slots(num_envs)
         self._next_seed: int | None = None
-        self._t_start = time.time()
         self.last_infos: dict[str, Any] = {}
-        self.num_envs = num_envs  # get_attr (called by VecEnv.__init__) needs it
         super().__init__(
             num_envs, vector_env.agent_observation_space, vector_env.agent_action_space
         )
@@ -134,12 +128,10 @@ class BatchedSharedPolicyVecEnv(VecEnv):
         Returns the seed of each slot's env (length ``num_envs``). ``seed=None`` leaves the
         envs to continue (or draw) their own generators.
         """
-        if seed is None:
-            self._next_seed = None
+        self._next_seed = self._check_seed(seed)
+        if self._next_seed is None:
             return [None] * self.num_envs
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
-        self._next_seed = int(seed)
+        seed = self._next_seed
         self.action_space.seed(int(seed))
         return np.repeat(int(seed) + np.arange(self.n_copies), self.n_agents).tolist()
 
@@ -156,14 +148,7 @@ class BatchedSharedPolicyVecEnv(VecEnv):
         return obs.reshape(self.num_envs, -1)
 
     def step_async(self, actions: np.ndarray) -> None:
-        try:
-            a = np.asarray(actions, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"actions must be a numeric array, got {actions!r}") from None
-        expected = (self.num_envs, *(self.action_space.shape or ()))
-        if a.shape != expected and a.size != int(np.prod(expected)):
-            raise ValueError(f"actions has shape {a.shape}, expected {expected}")
-        a = a.reshape(self.n_copies, self.n_agents, 2)
+        a = self._take_actions(actions).astype(np.float64).reshape(self.n_copies, self.n_agents, 2)
         if not np.isfinite(a).all():
             s = int(np.flatnonzero(~np.isfinite(a.reshape(self.num_envs, 2)).all(axis=1))[0])
             b, i = divmod(s, self.n_agents)
@@ -189,37 +174,20 @@ class BatchedSharedPolicyVecEnv(VecEnv):
             finals = infos["final_obs"]
             final_cost = infos["final_info"]["cost"]
             trunc_s = (trunc & ~term).reshape(S)
-            now = round(time.time() - self._t_start, 6)
             for s in np.flatnonzero(dones).tolist():
                 b, i = divmod(s, self.n_agents)
                 slot_infos[s] = {
                     "terminal_observation": finals[b][i].copy(),
                     "TimeLimit.truncated": bool(trunc_s[s]),
                     "cost": float(final_cost[b]),
-                    "episode": {
-                        "r": float(self._ep_return[s]),
-                        "l": int(self._ep_len[s]),
-                        "t": now,
-                    },
+                    "episode": self._episode(s),
                 }
-            self._ep_return[dones] = 0.0
-            self._ep_len[dones] = 0
         return obs.reshape(S, -1), rewards, dones, slot_infos
 
     def close(self) -> None:
         self.vector_env.close()
 
     # ------------------------------------------------------------------ attribute access
-    def _slots(self, indices: VecEnvIndices) -> list[int]:
-        if indices is None:
-            return list(range(self.num_envs))
-        idx: Iterable[int] = [indices] if isinstance(indices, (int, np.integer)) else indices
-        out = [int(i) for i in idx]
-        for i in out:
-            if not 0 <= i < self.num_envs:
-                raise ValueError(f"slot index {i} out of range [0, {self.num_envs})")
-        return out
-
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         """The vector env's attribute, once per requested slot."""
         value = getattr(self.vector_env, attr_name)
@@ -237,12 +205,6 @@ class BatchedSharedPolicyVecEnv(VecEnv):
         slots = self._slots(indices)
         result = getattr(self.vector_env, method_name)(*method_args, **method_kwargs)
         return [result for _ in slots]
-
-    def env_is_wrapped(
-        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
-    ) -> list[bool]:
-        """The vector env is not Gymnasium-wrapped: always False."""
-        return [False for _ in self._slots(indices)]
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         """One frame (env 0)."""
