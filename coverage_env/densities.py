@@ -10,11 +10,13 @@ Flags:
 
 - ``is_uniform``: phi is a constant; integrals then use closed forms.
 - ``is_static``: phi does not depend on t (its time derivative is zero).
-- ``subdivisions``: the number s of the s x s subdivision of each quadrature
-  triangle the density needs for about 1e-3 relative accuracy on cells of
-  typical size (1 for smooth densities; more for sharp ones such as the
-  paper's rings with k = 500). The geometry engine uses it unless told
-  otherwise.
+- ``subdivisions``: the s x s subdivision of each quadrature triangle the
+  geometry engine starts from (1 .. ``MAX_SUBDIVISIONS`` = 16). It is a hint:
+  the engine estimates the error of its quadrature and refines the triangles
+  where it exceeds the tolerance (see :mod:`coverage_env.geometry.engine`), so
+  a density that declares too little is still integrated correctly, only with
+  more refinement rounds (sharp built-ins such as the paper's rings declare
+  more to start closer to the triangles they need).
 - ``compiled_form(t)``: the built-in analytic densities (Gaussian and mixtures,
   the paper's phi_1, phi_2, phi_3 and the moving target) also describe
   themselves as parameters of a few closed forms that the compiled geometry
@@ -70,6 +72,7 @@ KIND_GAUSSIANS = 1  # rows (mx, my, p00, p01, p11, amp, vx, vy): sum of
 KIND_RING = 2  # one row (k, a, b, xc, yc, r2, 0, 0): exp(-k e^2), e = a dx^2 + b dy^2 - r2
 KIND_DISK = 3  # one row as KIND_RING: exp(-k SR_k(e))
 FORM_WIDTH = 8
+MAX_SUBDIVISIONS = 16  # bound of ``Density.subdivisions`` (a starting hint, see above)
 
 
 def _points(q: ArrayLike) -> _F:
@@ -431,7 +434,17 @@ class Raster(Density):
             raise ValueError("raster values must be finite")
         if np.any(v < 0):
             raise ValueError(f"raster values must be non-negative, min is {v.min():g}")
-        xmin, ymin, xmax, ymax = map(float, bounds)
+        try:
+            xmin, ymin, xmax, ymax = map(float, bounds)
+        except (TypeError, ValueError):
+            raise ValueError(f"bounds must be (xmin, ymin, xmax, ymax), got {bounds!r}") from None
+        if (
+            not np.isfinite([xmin, ymin, xmax, ymax]).all()
+            or not np.isfinite([xmax - xmin, ymax - ymin]).all()
+        ):
+            raise ValueError(
+                f"bounds must be finite with a finite width and height, got {bounds!r}"
+            )
         if not (xmax > xmin and ymax > ymin):
             raise ValueError(f"bounds must have xmax > xmin and ymax > ymin, got {bounds!r}")
         self.values, self.bounds = v, (xmin, ymin, xmax, ymax)
@@ -469,7 +482,7 @@ class DensityFunction(Density):
     static : bool
         Whether phi does not depend on t.
     subdivisions : int
-        Quadrature subdivision the density needs (see module docstring).
+        Starting subdivision of the quadrature, 1 .. 16 (a hint, see the module docstring).
 
     Raises
     ------
@@ -489,8 +502,15 @@ class DensityFunction(Density):
     ) -> None:
         if not callable(fn):
             raise ValueError(f"fn must be callable, got {fn!r}")
-        if int(subdivisions) != subdivisions or subdivisions < 1:
-            raise ValueError(f"subdivisions must be a positive integer, got {subdivisions!r}")
+        if (
+            isinstance(subdivisions, bool)
+            or not isinstance(subdivisions, (int, np.integer))
+            or not 1 <= subdivisions <= MAX_SUBDIVISIONS
+        ):
+            raise ValueError(
+                f"subdivisions must be an integer in 1 .. {MAX_SUBDIVISIONS} (a starting hint of "
+                f"the error-controlled quadrature), got {subdivisions!r}"
+            )
         self.fn, self.derivative = fn, derivative
         self.is_static = bool(static)
         self.subdivisions = int(subdivisions)

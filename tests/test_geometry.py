@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import shapely
@@ -264,18 +266,32 @@ def test_partition__fast_matches_reference_random(seed, density):
     dom = [FIG1, SQ, ConvexPolygon.regular(5, 1.0), ConvexPolygon.box(-1, -1, 1, 1)][seed]
     n = [3, 17, 50, 90][seed]
     p = dom.sample_uniform(rng, n)
-    A = partition(p, dom, density, 0.4)
+    # the reference integrates with the fixed rule at the starting subdivision: the fast
+    # engine with error control off is the same computation
+    A = partition(p, dom, density, 0.4, tol=math.inf)
     B = partition(p, dom, density, 0.4, method="reference")
     _assert_close(A, B)
+    # with error control the fast engine refines where that rule misses 1e-6; it is the
+    # accurate one there, and agrees with the reference to the reference's own error
+    C = partition(p, dom, density, 0.4)
+    assert np.all(C.integration_error <= 1e-6)
+    scale = max(1e-300, float(B.mass.max()))
+    np.testing.assert_allclose(C.mass, B.mass, atol=1e-4 * scale, rtol=0)
 
 
 def test_partition__fast_matches_reference_power():
     p = FIG1.sample_uniform(_rng(12), 20)
     g = Gaussian((0.35, 0.25), 0.1)
     for perf in [("power", 1.0), ("power", 3.0), Performance(2.5)]:
-        A = partition(p, FIG1, g, performance=perf, subdivisions=2)
+        A = partition(p, FIG1, g, performance=perf, subdivisions=2, tol=math.inf)
         B = partition(p, FIG1, g, performance=perf, subdivisions=2, method="reference")
         _assert_close(A, B)
+        # d^alpha is not smooth at the generator: the fixed rule misses 1e-6 in the cost
+        # (2e-4 at alpha = 1), the error-controlled one refines the triangles at p_i
+        C = partition(p, FIG1, g, performance=perf, subdivisions=2)
+        assert np.all(C.integration_error <= 1e-6)
+        fine = partition(p, FIG1, g, performance=perf, subdivisions=2, tol=1e-9)
+        np.testing.assert_allclose(C.cost_per_agent, fine.cost_per_agent, rtol=2e-6)
 
 
 def _degenerate_cases():
@@ -305,7 +321,7 @@ def _degenerate_cases():
 @pytest.mark.parametrize("density", [None, Gaussian((0.35, 0.25), 0.1)])
 def test_partition__fast_matches_reference_degenerate(case, density):
     p = _degenerate_cases()[case]
-    A = partition(p, FIG1, density)
+    A = partition(p, FIG1, density, tol=math.inf)  # the reference's fixed rule
     B = partition(p, FIG1, density, method="reference")
     _assert_close(A, B)
     for P in (A, B):
@@ -410,6 +426,13 @@ def test_partition__invalid_points_large_n_name_the_index():
         {"performance": ("power", float("nan"))},
         {"subdivisions": 0},
         {"subdivisions": 1.5},
+        {"subdivisions": 17},
+        {"subdivisions": 10**6},
+        {"tol": 0.0},
+        {"tol": -1e-6},
+        {"tol": float("nan")},
+        {"tol": 1e-15},
+        {"tol": "1e-6"},
     ],
 )
 def test_partition__invalid_arguments_raise(kwargs):
@@ -439,7 +462,8 @@ def test_partition__density_returning_nan_raises():
 def test_partition__accepts_plain_callable_density():
     P = partition([[0.1, 0.1], [0.5, 0.3]], FIG1, lambda q: 1.0 + q[:, 0] ** 2)
     B = partition([[0.1, 0.1], [0.5, 0.3]], FIG1, lambda q: 1.0 + q[:, 0] ** 2, method="reference")
-    _assert_close(P, B)
+    _assert_close(P, B)  # a degree-2 polynomial: both rules are exact
+    assert np.all(P.integration_error < 1e-12)
 
 
 # ---------------------------------------------------------------- limited range (eq. (5))

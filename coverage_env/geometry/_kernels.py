@@ -35,6 +35,7 @@ OVERFLOW = 1  # the cell has more vertices than the buffer holds
 MODE_UNIFORM = 0  # closed-form uniform moments
 MODE_NODES = 1  # quadrature nodes out, the density is evaluated by the caller
 MODE_FORM = 2  # quadrature with the density's compiled form, evaluated here
+MODE_SKIP = 3  # no integrals (the caller integrates the leaves itself)
 # the compiled forms of coverage_env.densities (same values)
 KIND_GAUSSIANS = 1
 KIND_RING = 2
@@ -476,6 +477,8 @@ def cells_and_integrals(
     kind,
     form,
     rates,
+    tol,
+    rule,
 ):
     """A whole partition in one call (the density evaluated by the caller in mode 1): the
     cells of all agents (:func:`_clip_all`), then :func:`_assemble`. Returns bad (see
@@ -488,7 +491,7 @@ def cells_and_integrals(
         cnt[:] = 0
     verts, I, nb_idx, nodes, S, V, cover, total, lower = _assemble(
         points, cx, cy, cl, cnt, diam, want_mec, want_nbrs, mode, value, table, tab_off, s,
-        l_ref, kind, form, rates,
+        l_ref, kind, form, rates, tol, rule,
     )  # fmt: skip
     S[S_RADIUS, :] = used
     return bad, verts, I, nb_idx, nodes, S, V, cover, total, lower
@@ -568,8 +571,9 @@ def mec(points):  # (k, 2)
     return _mec_xy(xs, ys, k, 1e-12 * scale)
 
 
-# Rows of the packed per-agent outputs. S (7, n): scalars; V (4, n, 2): vectors.
-S_MASS, S_COST, S_POLAR, S_MRATE, S_MECR, S_JP, S_RADIUS = range(7)
+# Rows of the packed per-agent outputs. S (N_S, n): scalars; V (4, n, 2): vectors.
+S_MASS, S_COST, S_POLAR, S_MRATE, S_MECR, S_JP, S_RADIUS, S_ERR = range(8)
+N_S = 8
 V_CENTROID, V_GRAD, V_CRATE, V_MEC = range(4)
 
 
@@ -798,19 +802,491 @@ def _integrate_form(points, vertices, offsets, kind, form, rates, table, tab_off
             raw[i, 9] = ry
 
 
+# ---------------------------------------------------------------- error-controlled quadrature
+# A leaf is a triangle (A, B, C) of a cell, corners relative to the cell's generator, CCW.
+# It is integrated with the 16-point rule (the value Q) and with the same rule on its four
+# midpoint children (Q2, :func:`coverage_env.geometry.quadrature.leaf_rule`); |Q - Q2| is
+# the error estimate of Q. Leaves whose estimate is too large for their cell's tolerance are
+# split into those four children until every cell meets it or the budget is spent.
+LEAF_NODES = 80
+RULE_SIZE = 16
+N_RAW = 10  # raw sums per cell or leaf, see reduce_nodes
+N_EST = 5  # components with an error estimate: mass, first moments, J about p, cost
+MASS_FLOOR = 1e-12  # cells holding less than this share of the total mass: absolute error
+MAX_LEAVES_PER_CELL = 65536  # refinement budget per cell (leaves, starting ones included)
+MAX_LEAVES_TOTAL = 1 << 20  # and per call
+_TINY_AREA = 1e-15  # a leaf below this fraction of R_i^2 is not split further
+
+
 @njit(cache=True, error_model="numpy")
-def _integrate(points, vertices, offsets, mode, value, table, tab_off, s, l_ref, kind, form, rates):
+def initial_leaves(points, vertices, offsets, s, l_ref):
+    """The starting leaves: every fan triangle (p_i, v_a, v_a+1) subdivided as the fixed
+    rule does (:func:`_subdivision`), in cell order. Returns corners (T, 6) relative to the
+    generator and the cell of each leaf (T,)."""
+    n = points.shape[0]
+    total = 0
+    for i in range(n):
+        o = offsets[i]
+        k = offsets[i + 1] - o
+        if k < 3:
+            continue
+        px = points[i, 0]
+        py = points[i, 1]
+        for a in range(k):
+            b = a + 1 if a + 1 < k else 0
+            sub = _subdivision(vertices[o + a, 0] - px, vertices[o + a, 1] - py,
+                               vertices[o + b, 0] - px, vertices[o + b, 1] - py, s, l_ref)  # fmt: skip
+            total += sub * sub
+    LV = np.empty((total, 6))
+    LC = np.empty(total, dtype=np.int64)
+    c = 0
+    for i in range(n):
+        o = offsets[i]
+        k = offsets[i + 1] - o
+        if k < 3:
+            continue
+        px = points[i, 0]
+        py = points[i, 1]
+        for a in range(k):
+            b = a + 1 if a + 1 < k else 0
+            x0 = vertices[o + a, 0] - px
+            y0 = vertices[o + a, 1] - py
+            x1 = vertices[o + b, 0] - px
+            y1 = vertices[o + b, 1] - py
+            sub = _subdivision(x0, y0, x1, y1, s, l_ref)
+            h = 1.0 / sub
+            for ii in range(sub):
+                for jj in range(sub - ii):
+                    for up in range(2):
+                        if up == 0:
+                            la0, lb0 = ii * h, jj * h
+                            la1, lb1 = la0 + h, lb0
+                            la2, lb2 = la0, lb0 + h
+                        else:
+                            if jj >= sub - ii - 1:
+                                continue
+                            la0, lb0 = (ii + 1) * h, jj * h
+                            la1, lb1 = la0, lb0 + h
+                            la2, lb2 = ii * h, lb0 + h
+                        LV[c, 0] = la0 * x0 + lb0 * x1
+                        LV[c, 1] = la0 * y0 + lb0 * y1
+                        LV[c, 2] = la1 * x0 + lb1 * x1
+                        LV[c, 3] = la1 * y0 + lb1 * y1
+                        LV[c, 4] = la2 * x0 + lb2 * x1
+                        LV[c, 5] = la2 * y0 + lb2 * y1
+                        LC[c] = i
+                        c += 1
+    return LV, LC
+
+
+@njit(cache=True, error_model="numpy")
+def _leaf_xy(LV, li, rule, xs, ys, ws, c):
+    """The 80 nodes of leaf li (relative to its generator) and their weights, at xs[c:]."""
+    ax = LV[li, 0]
+    ay = LV[li, 1]
+    ux = LV[li, 2] - ax
+    uy = LV[li, 3] - ay
+    vx = LV[li, 4] - ax
+    vy = LV[li, 5] - ay
+    area = 0.5 * (ux * vy - uy * vx)
+    for r in range(LEAF_NODES):
+        la = rule[r, 0]
+        lb = rule[r, 1]
+        xs[c + r] = ax + la * ux + lb * vx
+        ys[c + r] = ay + la * uy + lb * vy
+        ws[c + r] = area * rule[r, 2]
+
+
+@njit(cache=True, error_model="numpy")
+def leaf_nodes(points, LV, LC, todo, rule):
+    """Absolute nodes (2, 80 m) of the leaves ``todo`` (m,), for a density called on arrays."""
+    m = todo.shape[0]
+    xs = np.empty(LEAF_NODES)
+    ys = np.empty(LEAF_NODES)
+    ws = np.empty(LEAF_NODES)
+    out = np.empty((2, m * LEAF_NODES))
+    for e in range(m):
+        li = todo[e]
+        _leaf_xy(LV, li, rule, xs, ys, ws, 0)
+        px = points[LC[li], 0]
+        py = points[LC[li], 1]
+        for r in range(LEAF_NODES):
+            out[0, e * LEAF_NODES + r] = px + xs[r]
+            out[1, e * LEAF_NODES + r] = py + ys[r]
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _leaf_sums(li, xs, ys, ws, phi, dphi, c, alpha, rates, LQ, LE):
+    """Q (the rule on the leaf: all N_RAW sums) and the estimates |Q - Q2| of its first N_EST
+    sums, from values at the leaf's 80 nodes at xs[c:]."""
+    d2_only = alpha == 2.0
+    half = 0.5 * alpha
+    for part in range(2):
+        s0 = 0.0
+        sx = 0.0
+        sy = 0.0
+        sj = 0.0
+        sc = 0.0
+        gx = 0.0
+        gy = 0.0
+        lo = c if part == 0 else c + RULE_SIZE
+        hi = c + RULE_SIZE if part == 0 else c + LEAF_NODES
+        for q in range(lo, hi):
+            w = ws[q] * phi[q]
+            x = xs[q]
+            y = ys[q]
+            d2 = x * x + y * y
+            s0 += w
+            sx += w * x
+            sy += w * y
+            sj += w * d2
+            if not d2_only and d2 > 0.0:
+                f = d2 ** (half - 1.0)
+                sc += w * f * d2
+                gx += w * f * x
+                gy += w * f * y
+        if d2_only:
+            sc = sj
+            gx = -2.0 * sx
+            gy = -2.0 * sy
+        else:
+            gx *= -alpha
+            gy *= -alpha
+        if part == 0:
+            LQ[li, 0] = s0
+            LQ[li, 1] = sx
+            LQ[li, 2] = sy
+            LQ[li, 3] = sj
+            LQ[li, 4] = sc
+            LQ[li, 5] = gx
+            LQ[li, 6] = gy
+            LQ[li, 7] = 0.0
+            LQ[li, 8] = 0.0
+            LQ[li, 9] = 0.0
+            if rates:
+                r0 = 0.0
+                rx = 0.0
+                ry = 0.0
+                for q in range(lo, hi):
+                    wd = ws[q] * dphi[q]
+                    r0 += wd
+                    rx += wd * xs[q]
+                    ry += wd * ys[q]
+                LQ[li, 7] = r0
+                LQ[li, 8] = rx
+                LQ[li, 9] = ry
+        else:
+            LE[li, 0] = abs(s0 - LQ[li, 0])
+            LE[li, 1] = abs(sx - LQ[li, 1])
+            LE[li, 2] = abs(sy - LQ[li, 2])
+            LE[li, 3] = abs(sj - LQ[li, 3])
+            LE[li, 4] = abs(sc - LQ[li, 4])
+
+
+@njit(cache=True, error_model="numpy")
+def leaf_sums(points, LV, LC, todo, rule, phi, dphi, alpha, LQ, LE):
+    """Sums and estimates of the leaves ``todo`` from density values at their nodes (as laid
+    out by :func:`leaf_nodes`). Returns -1 - q for the first node q whose value is
+    negative or not finite (or whose d(phi)/dt is not finite; nothing is then written), else 0."""
+    rates = dphi.shape[0] > 0
+    for q in range(phi.shape[0]):
+        if not (np.isfinite(phi[q]) and phi[q] >= 0.0):
+            return -1 - q
+        if rates and not np.isfinite(dphi[q]):
+            return -1 - q
+    xs = np.empty(LEAF_NODES)
+    ys = np.empty(LEAF_NODES)
+    ws = np.empty(LEAF_NODES)
+    for e in range(todo.shape[0]):
+        li = todo[e]
+        _leaf_xy(LV, li, rule, xs, ys, ws, 0)
+        c = e * LEAF_NODES
+        _leaf_sums(li, xs, ys, ws, phi[c : c + LEAF_NODES],
+                   dphi[c : c + LEAF_NODES] if rates else dphi, 0, alpha, rates, LQ, LE)  # fmt: skip
+    return 0
+
+
+@njit(cache=True, error_model="numpy")
+def finish(points, raw, err, rates, S, V):
+    """:func:`_finish` of raw sums computed from leaves, with the error estimates err (n,)."""
+    S[S_ERR, :] = err
+    return _finish(points, raw, rates, S, V)
+
+
+@njit(cache=True, error_model="numpy")
+def cell_radius(points, vertices, offsets):
+    """max over the vertices of cell i of ||v - p_i|| (n,)."""
+    return _cell_radius(points, vertices, offsets)
+
+
+@njit(cache=True, error_model="numpy")
+def _cell_radius(points, vertices, offsets):
+    n = points.shape[0]
+    R = np.zeros(n)
+    for i in range(n):
+        r2 = 0.0
+        for v in range(offsets[i], offsets[i + 1]):
+            r2 = max(r2, _sq(vertices[v, 0] - points[i, 0]) + _sq(vertices[v, 1] - points[i, 1]))
+        R[i] = np.sqrt(r2)
+    return R
+
+
+@njit(cache=True, error_model="numpy")
+def _scales(raw, R, i, floor, alpha, sc):
+    """Denominators of the relative error of cell i's estimated sums (mass, first moments
+    about p_i over M R, J about p_i, cost), written to sc (N_EST,)."""
+    m = max(raw[i, 0], floor)
+    sc[0] = m
+    sc[1] = m * R[i]
+    sc[2] = m * R[i]
+    sc[3] = max(raw[i, 3], floor * R[i] * R[i])
+    sc[4] = max(raw[i, 4], floor * R[i] ** alpha)
+
+
+@njit(cache=True, error_model="numpy")
+def refine(LV, LC, LQ, LE, n, R, tol, alpha, raw, err, max_cell, max_total):
+    """One round of refinement over all cells.
+
+    Sums the leaves of each cell into raw (n, N_RAW) and its relative error estimate into
+    err (n,) (the largest over mass, first moments, J and cost, each relative to its
+    scale: see :func:`_scales`). In every cell whose estimate exceeds ``tol`` the leaves
+    whose own estimate exceeds tol / (2 N) (N leaves in the cell) are split into their
+    four children, worst first, within the budgets. Returns the new leaf arrays (LV, LC,
+    LQ, LE), the indices of the leaves still to evaluate, and the number of cells that
+    exceed tol and could not be refined (their err stays > tol)."""
+    T = LV.shape[0]
+    for i in range(n):
+        for c in range(N_RAW):
+            raw[i, c] = 0.0
+        err[i] = 0.0
+    start = np.zeros(n + 1, dtype=np.int64)
+    for li in range(T):
+        i = LC[li]
+        start[i + 1] += 1
+        for c in range(N_RAW):
+            raw[i, c] += LQ[li, c]
+    for i in range(n):
+        start[i + 1] += start[i]
+    total_mass = 0.0
+    for i in range(n):
+        total_mass += max(raw[i, 0], 0.0)
+    floor = max(MASS_FLOOR * total_mass, 1e-300)
+    esum = np.zeros(N_EST)
+    sc = np.empty(N_EST)
+    split = np.zeros(T, dtype=np.bool_)
+    e_leaf = np.empty(T)
+    n_split = 0
+    stuck = 0
+    for i in range(n):
+        a0 = start[i]
+        a1 = start[i + 1]
+        if a1 == a0:
+            continue
+        _scales(raw, R, i, floor, alpha, sc)
+        for c in range(N_EST):
+            esum[c] = 0.0
+        for li in range(a0, a1):
+            worst = 0.0
+            for c in range(N_EST):
+                esum[c] += LE[li, c]
+                worst = max(worst, LE[li, c] / sc[c])
+            e_leaf[li] = worst
+        e = 0.0
+        for c in range(N_EST):
+            e = max(e, esum[c] / sc[c])
+        err[i] = e
+        if not e > tol:
+            continue
+        nl = a1 - a0
+        cap = min((max_cell - nl) // 3, (max_total - T - 3 * n_split) // 3)
+        thr = tol / (2.0 * nl)
+        order = np.argsort(-e_leaf[a0:a1])
+        done = 0
+        for r in range(nl):
+            li = a0 + order[r]
+            if done >= cap or not e_leaf[li] > thr:
+                break
+            ux = LV[li, 2] - LV[li, 0]
+            uy = LV[li, 3] - LV[li, 1]
+            vx = LV[li, 4] - LV[li, 0]
+            vy = LV[li, 5] - LV[li, 1]
+            if 0.5 * abs(ux * vy - uy * vx) <= _TINY_AREA * R[i] * R[i]:
+                continue
+            split[li] = True
+            done += 1
+        n_split += done
+        if done == 0:
+            stuck += 1
+    if n_split == 0:
+        return LV, LC, LQ, LE, np.empty(0, dtype=np.int64), stuck
+    T2 = T + 3 * n_split
+    LV2 = np.empty((T2, 6))
+    LC2 = np.empty(T2, dtype=np.int64)
+    LQ2 = np.empty((T2, N_RAW))
+    LE2 = np.empty((T2, N_EST))
+    todo = np.empty(4 * n_split, dtype=np.int64)
+    c = 0
+    t = 0
+    for li in range(T):
+        if not split[li]:
+            LV2[c] = LV[li]
+            LC2[c] = LC[li]
+            LQ2[c] = LQ[li]
+            LE2[c] = LE[li]
+            c += 1
+            continue
+        ax, ay, bx, by, cx, cy = LV[li, 0], LV[li, 1], LV[li, 2], LV[li, 3], LV[li, 4], LV[li, 5]
+        abx, aby = 0.5 * (ax + bx), 0.5 * (ay + by)
+        bcx, bcy = 0.5 * (bx + cx), 0.5 * (by + cy)
+        cax, cay = 0.5 * (cx + ax), 0.5 * (cy + ay)
+        for kid in range(4):
+            if kid == 0:
+                k0, k1, k2, k3, k4, k5 = ax, ay, abx, aby, cax, cay
+            elif kid == 1:
+                k0, k1, k2, k3, k4, k5 = abx, aby, bx, by, bcx, bcy
+            elif kid == 2:
+                k0, k1, k2, k3, k4, k5 = cax, cay, bcx, bcy, cx, cy
+            else:
+                k0, k1, k2, k3, k4, k5 = bcx, bcy, cax, cay, abx, aby
+            LV2[c, 0] = k0
+            LV2[c, 1] = k1
+            LV2[c, 2] = k2
+            LV2[c, 3] = k3
+            LV2[c, 4] = k4
+            LV2[c, 5] = k5
+            LC2[c] = LC[li]
+            todo[t] = c
+            t += 1
+            c += 1
+    return LV2, LC2, LQ2, LE2, todo, stuck
+
+
+@njit(cache=True, error_model="numpy")
+def _eval_leaves_form(points, LV, LC, todo, rule, kind, form, rates, LQ, LE):
+    """Sums and estimates of the leaves ``todo`` with the density's compiled form, in blocks
+    of leaves of one cell (one vectorised evaluation per block)."""
+    blk = 16
+    size = blk * LEAF_NODES
+    xs = np.empty(size)
+    ys = np.empty(size)
+    ws = np.empty(size)
+    phi = np.empty(size)
+    dphi = np.empty(size)
+    ex = np.empty(size)
+    bits = np.empty(size, dtype=np.int64)
+    m = todo.shape[0]
+    e0 = 0
+    while e0 < m:
+        i = LC[todo[e0]]
+        e1 = e0
+        while e1 < m and e1 - e0 < blk and LC[todo[e1]] == i:
+            _leaf_xy(LV, todo[e1], rule, xs, ys, ws, (e1 - e0) * LEAF_NODES)
+            e1 += 1
+        cnt = (e1 - e0) * LEAF_NODES
+        _form_values(kind, form, points[i, 0], points[i, 1], xs, ys, cnt, rates, phi, dphi, ex,
+                     bits)  # fmt: skip
+        for e in range(e0, e1):
+            _leaf_sums_d2(todo[e], xs, ys, ws, phi, dphi, (e - e0) * LEAF_NODES, rates, LQ, LE)
+        e0 = e1
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _sums4(xs, ys, ws, phi, lo, hi):
+    s0 = 0.0
+    sx = 0.0
+    sy = 0.0
+    sj = 0.0
+    for q in range(lo, hi):
+        w = ws[q] * phi[q]
+        x = xs[q]
+        y = ys[q]
+        s0 += w
+        sx += w * x
+        sy += w * y
+        sj += w * (x * x + y * y)
+    return s0, sx, sy, sj
+
+
+@njit(cache=True, error_model="numpy")
+def _leaf_sums_d2(li, xs, ys, ws, phi, dphi, c, rates, LQ, LE):
+    """:func:`_leaf_sums` for f = d^2 (the compiled-form path)."""
+    s0, sx, sy, sj = _sums4(xs, ys, ws, phi, c, c + RULE_SIZE)
+    t0, tx, ty, tj = _sums4(xs, ys, ws, phi, c + RULE_SIZE, c + LEAF_NODES)
+    LQ[li, 0] = s0
+    LQ[li, 1] = sx
+    LQ[li, 2] = sy
+    LQ[li, 3] = sj
+    LQ[li, 4] = sj
+    LQ[li, 5] = -2.0 * sx
+    LQ[li, 6] = -2.0 * sy
+    LE[li, 0] = abs(t0 - s0)
+    LE[li, 1] = abs(tx - sx)
+    LE[li, 2] = abs(ty - sy)
+    LE[li, 3] = abs(tj - sj)
+    LE[li, 4] = LE[li, 3]
+    r0 = 0.0
+    rx = 0.0
+    ry = 0.0
+    if rates:
+        r0, rx, ry, _ = _sums4(xs, ys, ws, dphi, c, c + RULE_SIZE)
+    LQ[li, 7] = r0
+    LQ[li, 8] = rx
+    LQ[li, 9] = ry
+
+
+@njit(cache=True, error_model="numpy")
+def _adaptive_form(points, vertices, offsets, kind, form, rates, s, l_ref, tol, rule, raw, err):
+    """The error-controlled quadrature with the density's compiled form (f = d^2): raw sums
+    (n, N_RAW) and relative error estimates err (n,). Returns the number of cells left above
+    tol when the budget ran out."""
+    n = points.shape[0]
+    R = _cell_radius(points, vertices, offsets)
+    LV, LC = initial_leaves(points, vertices, offsets, s, l_ref)
+    T = LV.shape[0]
+    LQ = np.empty((T, N_RAW))
+    LE = np.empty((T, N_EST))
+    todo = np.arange(T)
+    max_total = max(MAX_LEAVES_TOTAL, T)
+    while True:
+        _eval_leaves_form(points, LV, LC, todo, rule, kind, form, rates, LQ, LE)
+        LV, LC, LQ, LE, todo, stuck = refine(
+            LV, LC, LQ, LE, n, R, tol, 2.0, raw, err, MAX_LEAVES_PER_CELL, max_total
+        )
+        if todo.shape[0] == 0:
+            return stuck
+
+
+@njit(cache=True, error_model="numpy")
+def _integrate(
+    points, vertices, offsets, mode, value, table, tab_off, s, l_ref, kind, form, rates, tol, rule,
+    err,
+):  # fmt: skip
     """mode 0: raw sums (n, 10) of the closed-form uniform moments (density ``value``),
     f = d^2. mode 1: fan quadrature nodes (3, N) (rows x, y, weight), node offsets (n + 1,):
     the fan triangle (p_i, v_a, v_a+1) gets the node table of its subdivision
     (:func:`_subdivision`). mode 2: raw sums of that quadrature with the compiled form
-    (kind, form) of the density (:func:`_integrate_form`; rates too when ``rates``)."""
+    (kind, form) of the density (:func:`_integrate_form`; rates too when ``rates``), or with
+    a finite ``tol`` the error-controlled quadrature (:func:`_adaptive_form`). mode 3: nothing.
+
+    err (n,) receives the relative error estimate of each cell: 0 for the closed form, inf
+    for a fixed rule (not estimated)."""
     n = points.shape[0]
     raw = np.zeros((n, 10))
     node_off = np.zeros(n + 1, dtype=np.int64)
-    if mode == MODE_FORM:
-        _integrate_form(points, vertices, offsets, kind, form, rates, table, tab_off, s, l_ref, raw)
+    if mode == MODE_SKIP:
+        err[:] = 0.0
         return raw, np.empty((3, 0)), node_off
+    if mode == MODE_FORM:
+        if np.isfinite(tol):
+            _adaptive_form(points, vertices, offsets, kind, form, rates, s, l_ref, tol, rule, raw,
+                           err)  # fmt: skip
+        else:
+            err[:] = np.inf
+            _integrate_form(points, vertices, offsets, kind, form, rates, table, tab_off, s, l_ref,
+                            raw)  # fmt: skip
+        return raw, np.empty((3, 0)), node_off
+    err[:] = 0.0 if mode == 0 else np.inf
     if mode == 0:
         nodes = np.empty((3, 0))
         for i in range(n):
@@ -885,15 +1361,16 @@ def _integrate(points, vertices, offsets, mode, value, table, tab_off, s, l_ref,
 
 @njit(cache=True, error_model="numpy")
 def integrate_cells(
-    points, vertices, offsets, mode, value, table, tab_off, s, l_ref, kind, form, rates
+    points, vertices, offsets, mode, value, table, tab_off, s, l_ref, kind, form, rates, tol, rule
 ):
     """:func:`_integrate` for given flat cells (vertices (V, 2), offsets (n + 1,)).
     Returns (nodes (3, N), node offsets (n + 1,), S, V); S and V are final in modes 0, 2."""
     n = points.shape[0]
+    S = np.zeros((N_S, n))
     raw, nodes, node_off = _integrate(
-        points, vertices, offsets, mode, value, table, tab_off, s, l_ref, kind, form, rates
-    )
-    S = np.zeros((7, n))
+        points, vertices, offsets, mode, value, table, tab_off, s, l_ref, kind, form, rates, tol,
+        rule, S[S_ERR],
+    )  # fmt: skip
     V = np.zeros((4, n, 2))
     _finish(points, raw, rates, S, V)
     return nodes, node_off, S, V
@@ -918,6 +1395,8 @@ def _assemble(
     kind,  # compiled form of the density (mode 2)
     form,  # (m, 8) its parameters (mode 2)
     rates,  # also M_dot, C_dot (mode 2)
+    tol,  # relative tolerance of the error-controlled quadrature (mode 2; inf: fixed rule)
+    rule,  # (80, 3) the leaf rule pair (quadrature.leaf_rule)
 ):
     """Flatten the cells and compute what does not need the density (mode 2: everything).
 
@@ -985,7 +1464,7 @@ def _assemble(
     for i in range(n):
         for e in range(nb_cnt[i]):
             nb_idx[nb_off[i] + e] = nb_tmp[offsets[i] + e]
-    S = np.zeros((7, n))
+    S = np.zeros((N_S, n))
     V = np.zeros((4, n, 2))
     for i in range(n):
         k = cell_cnt[i]
@@ -1003,8 +1482,9 @@ def _assemble(
             V[V_MEC, i, 0] = points[i, 0]
             V[V_MEC, i, 1] = points[i, 1]
     raw, nodes, node_off = _integrate(
-        points, vertices, offsets, mode, value, table, tab_off, s, l_ref, kind, form, rates
-    )
+        points, vertices, offsets, mode, value, table, tab_off, s, l_ref, kind, form, rates, tol,
+        rule, S[S_ERR],
+    )  # fmt: skip
     I[2, :] = node_off
     total, lower = _finish(points, raw, rates and mode == MODE_FORM, S, V)
     return vertices, I, nb_idx, nodes, S, V, cover, total, lower
@@ -1100,7 +1580,7 @@ def reduce_nodes(
 @njit(cache=True, error_model="numpy")
 def _batch_env(
     b, points, qv, qn, qo, diam, cap, mode, value, table, tab_off, s, l_ref, kind, forms,
-    vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal,
+    vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal, tol, rule,
 ):  # fmt: skip
     """Env b of :func:`batched_cells`: its cells (:func:`_clip`, exact Voronoi cells) and
     :func:`_assemble` (modes 0 and 2), the same calls as :func:`cells_and_integrals` makes
@@ -1125,7 +1605,7 @@ def _batch_env(
     form = forms[b] if forms.shape[0] > 1 else forms[0]
     verts, I, nb_idx, _, S, V, cover, total, lower = _assemble(
         p, cx, cy, cl, cnt, diam, off, on, mode, value, table, tab_off, s, l_ref, kind, form,
-        off,
+        off, tol, rule,
     )  # fmt: skip
     nv = verts.shape[0]
     ne = nb_idx.shape[0]
@@ -1179,12 +1659,12 @@ def batch_stack(points, vbuf, lbuf, nbuf, ibuf):
 @njit(cache=True, error_model="numpy", nogil=True)
 def batched_cells(
     b0, b1, points, qv, qn, qo, diam, cap, mode, value, table, tab_off, s, l_ref, kind, forms,
-    vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal, codes,
+    vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal, codes, tol, rule,
 ):  # fmt: skip
     """Partitions of envs b0 .. b1 - 1 of points (B, n, 2) (exact Voronoi cells, f = d^2,
     modes 0 and 2 of :func:`_assemble`, no MEC), written into the per-env buffers
     (allocated by the caller: vbuf (B, V, 2), lbuf (B, 2) int, nbuf (B, V) int,
-    ibuf (B, 2, n + 1) int, S_all (B, 7, n), V_all (B, 4, n, 2), scal (B, 3) = covering
+    ibuf (B, 2, n + 1) int, S_all (B, N_S, n), V_all (B, 4, n, 2), scal (B, 3) = covering
     radius, cost, polar moment; codes (B,) int). Every env gets exactly the arithmetic of
     :func:`cells_and_integrals`. ``forms`` is (1, m, 8) (shared) or (B, m, 8).
 
@@ -1196,7 +1676,7 @@ def batched_cells(
     for b in range(b0, b1):
         codes[b] = _batch_env(
             b, points, qv, qn, qo, diam, cap, mode, value, table, tab_off, s, l_ref, kind,
-            forms, vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal,
+            forms, vbuf, lbuf, nbuf, ibuf, S_all, V_all, scal, tol, rule,
         )  # fmt: skip
 
 

@@ -75,6 +75,8 @@ class BatchedPartition:
     mass, cost_per_agent, polar_moment : (B, n); centroid, gradient : (B, n, 2).
     cost, cost_lower_bound, covering_radius, total_mass : (B,).
     neighbor_index : (E,) int64 stacked indices; neighbor_offsets : (B n + 1,) int64.
+    integration_error : (B, n) estimated relative error of each cell's integrals (see
+        :class:`~coverage_env.geometry.types.Partition`); None from the shapely reference.
     """
 
     points: _F
@@ -92,6 +94,7 @@ class BatchedPartition:
     total_mass: _F
     neighbor_index: _I
     neighbor_offsets: _I
+    integration_error: _F | None = None
 
     @property
     def num_envs(self) -> int:
@@ -130,6 +133,9 @@ class BatchedPartition:
             covering_radius=float(self.covering_radius[b]),
             neighbor_index=self.neighbor_index[no[0] : no[-1]] - lo,
             neighbor_offsets=no - no[0],
+            integration_error=None
+            if self.integration_error is None
+            else self.integration_error[b].copy(),
         )
         return obj
 
@@ -152,6 +158,7 @@ def _wrap_one(part: Partition, t: _F) -> BatchedPartition:
         total_mass=part.mass.sum(keepdims=True),
         neighbor_index=part.neighbor_index,
         neighbor_offsets=part.neighbor_offsets,
+        integration_error=None if part.integration_error is None else part.integration_error[None],
     )
 
 
@@ -192,6 +199,9 @@ def concat_batches(parts: list[BatchedPartition]) -> BatchedPartition:
     def cat(name: str) -> Any:
         return np.concatenate([getattr(p, name) for p in parts])
 
+    errs = [p.integration_error for p in parts]
+    err: _F | None = None if any(e is None for e in errs) else np.concatenate(errs)  # type: ignore[arg-type]
+
     return BatchedPartition(
         points=cat("points"),
         t=cat("t"),
@@ -208,6 +218,7 @@ def concat_batches(parts: list[BatchedPartition]) -> BatchedPartition:
         total_mass=cat("total_mass"),
         neighbor_index=np.concatenate(nbs),
         neighbor_offsets=np.concatenate(noffs),
+        integration_error=err,
     )
 
 
@@ -220,6 +231,8 @@ def batched_partition(
     subdivisions: int | None = None,
     method: str = "fast",
     parallel: bool | None = None,
+    tol: float | None = None,
+    strict: bool = False,
 ) -> BatchedPartition:
     """Partitions of Q by ``points[b]`` for every environment b.
 
@@ -229,7 +242,8 @@ def batched_partition(
     domain : Q (shared by all environments).
     density : phi(q, t) (shared); None means uniform 1.
     t : (B,) times (or one float for all).
-    subdivisions, method : as in :func:`coverage_env.geometry.partition`.
+    subdivisions, method, tol, strict : as in :func:`coverage_env.geometry.partition`
+        (a warning or error names the env of the cell that missed ``tol``).
     parallel : bool, optional
         Split the envs over :func:`num_threads` threads (the compiled kernel releases the
         GIL). Default: when the batch holds at least ``PARALLEL_MIN_AGENTS`` agents
@@ -242,7 +256,7 @@ def batched_partition(
     -------
     BatchedPartition
         ``result.env(b)`` equals ``partition(points[b], domain, density, t[b],
-        compute_mec=False, compute_rates=False)``.
+        compute_mec=False, compute_rates=False, tol=tol)``.
 
     Raises
     ------
@@ -263,17 +277,18 @@ def batched_partition(
     if not np.isfinite(tt).all():
         raise ValueError(f"t must be finite, got {tt.tolist()}")
     dens = density if isinstance(density, Density) else as_density(density)
+    tol_ = engine.check_tol(tol)
     if method == "reference":
-        return _per_env(p, domain, dens, tt, subdivisions, "reference")
+        return _per_env(p, domain, dens, tt, subdivisions, "reference", tol_, strict)
     if method != "fast":
         raise ValueError(f"method must be 'fast' or 'reference', got {method!r}")
     if B == 1:  # one env: the engine itself (less bookkeeping)
         one = engine.partition(
             p[0], domain, dens, tt[0], subdivisions=subdivisions, compute_mec=False,
-            compute_rates=False,
+            compute_rates=False, tol=tol_, strict=strict,
         )  # fmt: skip
         return _wrap_one(one, tt)
-    return _fast_partition(p, domain, dens, tt, subdivisions, parallel)
+    return _fast_partition(p, domain, dens, tt, subdivisions, parallel, tol_, strict)
 
 
 PARALLEL_MIN_AGENTS = 1024  # smaller batches run on the calling thread by default (measured
@@ -361,7 +376,7 @@ def _run_envs(kernel: Any, args: tuple[Any, ...], b0: int, b1: int) -> None:
 
 def _compiled_partition(
     p: _F, domain: ConvexPolygon, dens: Density, tt: _F, subdivisions: int | None,
-    parallel: bool | None,
+    parallel: bool | None, tol: float = engine.DEFAULT_TOL, strict: bool = False,
 ) -> BatchedPartition | None:  # fmt: skip
     """All B envs through ``_kernels.batched_cells`` (on several threads when ``parallel``)
     for densities the kernels integrate themselves: uniform, or with a compiled form. None
@@ -391,12 +406,12 @@ def _compiled_partition(
         lbuf = np.zeros((B, 2), dtype=np.int64)
         nbuf = np.empty((B, env_cap), dtype=np.int64)
         ibuf = np.zeros((B, 2, n + 1), dtype=np.int64)
-        S = np.empty((B, 7, n))
+        S = np.empty((B, K.N_S, n))
         V = np.empty((B, 4, n, 2))
         scal = np.empty((B, 3))
         codes = np.full(B, -1, dtype=np.int64)
         args = (p, qv, qn, qo, domain.diameter, cap, mode, value, table, tab_off, s, l_ref,
-                kind, forms, vbuf, lbuf, nbuf, ibuf, S, V, scal, codes)  # fmt: skip
+                kind, forms, vbuf, lbuf, nbuf, ibuf, S, V, scal, codes, tol, engine._RULE)  # fmt: skip
         run = partial(_run_envs, K.batched_cells, args)
         if k > 1:
             _run_ranges(run, B, k)
@@ -415,6 +430,9 @@ def _compiled_partition(
         cap = qv.shape[0] + n + 4  # each clip adds at most one vertex
         env_cap = n * cap
     verts, offs, nb_idx, nb_off = K.batch_stack(p, vbuf, lbuf, nbuf, ibuf)
+    est = S[:, K.S_ERR]
+    if tol < float("inf"):
+        _check_batch_errors(est, tol, dens, strict)
     mass = S[:, K.S_MASS]
     return BatchedPartition(
         points=p,
@@ -432,23 +450,33 @@ def _compiled_partition(
         total_mass=mass.sum(axis=1),
         neighbor_index=nb_idx,
         neighbor_offsets=nb_off,
+        integration_error=est,
     )
+
+
+def _check_batch_errors(err: _F, tol: float, dens: Density, strict: bool) -> None:
+    """The engine's warning (or error) for the first env with a cell above tol."""
+    over = np.flatnonzero((err > tol).any(axis=1))
+    if over.size:
+        b = int(over[0])
+        engine._check_errors(err[b], tol, dens, strict, where=f"env {b} ({over.size} envs): ")
 
 
 def _fast_partition(
     p: _F, domain: ConvexPolygon, dens: Density, tt: _F, subdivisions: int | None,
-    parallel: bool | None = None,
+    parallel: bool | None = None, tol: float = engine.DEFAULT_TOL, strict: bool = False,
 ) -> BatchedPartition:  # fmt: skip
     """The batched path (see the module docstring); p (B, n, 2) C-contiguous, tt (B,)."""
-    done = _compiled_partition(p, domain, dens, tt, subdivisions, parallel)
+    done = _compiled_partition(p, domain, dens, tt, subdivisions, parallel, tol, strict)
     if done is not None:
         return done
-    return _per_env(p, domain, dens, tt, subdivisions, "fast")  # called on nodes
+    return _per_env(p, domain, dens, tt, subdivisions, "fast", tol, strict)  # called on nodes
 
 
 def _per_env(
-    p: _F, domain: ConvexPolygon, dens: Density, tt: _F, subdivisions: int | None, method: str
-) -> BatchedPartition:
+    p: _F, domain: ConvexPolygon, dens: Density, tt: _F, subdivisions: int | None, method: str,
+    tol: float = engine.DEFAULT_TOL, strict: bool = False,
+) -> BatchedPartition:  # fmt: skip
     """The engine (or its shapely oracle), env by env; a bad point is named with its env."""
     parts = []
     for b in range(p.shape[0]):
@@ -463,6 +491,8 @@ def _per_env(
                     method=method,
                     compute_mec=False,
                     compute_rates=False,
+                    tol=tol,
+                    strict=strict,
                 )  # fmt: skip
             )
         except ValueError as err:

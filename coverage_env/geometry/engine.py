@@ -11,16 +11,45 @@ How a partition is computed (see also ``DESIGN.md``, "Geometry engine"):
    cells are exact for every configuration (no Delaunay triangulation is needed, and
    coincident or collinear generators need no special case).
 2. Integrals. A uniform density with f = d^2 uses closed-form polygon moments about
-   p_i. Otherwise each cell is fan-triangulated from its generator, each triangle
-   subdivided s x s and integrated with the symmetric 16-point degree-8 rule
-   (:mod:`coverage_env.geometry.quadrature`). A density with a compiled form
-   (:meth:`~coverage_env.densities.Density.compiled_form`: the built-in analytic ones) is
-   evaluated inside the kernel on each cell's nodes (a vectorised exp); any other density
-   is called once on all nodes and the reductions are compiled. s
-   (``density.subdivisions`` by default) is the subdivision of a triangle whose longest
-   edge is at most l = a quarter of the diagonal of Q's bounding box; a longer triangle
-   gets max(s, ceil(s * edge / l)) (at most 4 s), so the few large cells of a small team
-   are integrated as accurately as small ones.
+   p_i (``integration_error`` 0). Otherwise each cell is fan-triangulated from its
+   generator and integrated with the symmetric 16-point degree-8 rule
+   (:mod:`coverage_env.geometry.quadrature`) on leaf triangles, to a relative tolerance
+   ``tol`` (default ``DEFAULT_TOL`` = 1e-6, per call):
+
+   - the starting leaves are the s x s subdivision of each fan triangle, s =
+     ``density.subdivisions`` (or ``subdivisions=``, 1 .. 16), raised for a triangle
+     whose longest edge exceeds l = a quarter of the diagonal of Q's bounding box to
+     max(s, ceil(s * edge / l)) (at most 4 s);
+   - each leaf is integrated with the rule (value Q) and with the rule on its four
+     midpoint children (Q2); |Q - Q2| estimates the error of Q (for smooth densities
+     Q2 is about 500 times more accurate than Q, so the estimate is the error of Q to
+     about 1 %). The estimates of a cell's leaves add up to the cell's estimate;
+   - a cell meets the tolerance when, for its mass M_i, first moments F_i about p_i and
+     cost H_i, err(M_i) <= tol M_i, err(F_i) <= tol M_i R_i (R_i = max ||v - p_i|| over
+     its vertices: the centroid to tol R_i) and err(H_i) <= tol H_i. Cells holding less
+     than ``MASS_FLOOR`` = 1e-12 of the total mass are held to those bounds with
+     1e-12 of the total mass in place of M_i (an absolute error; their relative error
+     is meaningless next to rounding). ``Partition.integration_error`` is the largest
+     of the ratios estimate / bound times tol, per cell;
+   - while a cell misses the tolerance, its leaves whose estimate exceeds tol / (2 N)
+     of the bound (N leaves in the cell) are split into their four children, worst
+     first, in rounds, within a budget of 65536 leaves per cell and 2^20 per call. When
+     the budget runs out first (a discontinuous density, or features far below the
+     cell size) the result carries its estimate and an :class:`IntegrationWarning`
+     names the density, the cell and the estimated error (``strict=True``: a
+     ``ValueError``). Rates (M_dot, C_dot) are integrated on the same leaves, without a
+     separate estimate.
+
+   A density with a compiled form (:meth:`~coverage_env.densities.Density.compiled_form`:
+   the built-in analytic ones) is evaluated inside the kernel on the leaves' nodes (a
+   vectorised exp); any other density (a callable, a ``Raster``) is called on the nodes
+   of all new leaves of a round at once (at most ``NODE_CHUNK`` leaves per call), the
+   reductions compiled. ``tol=math.inf`` turns error control off: the fixed rule on the
+   starting leaves only, without an estimate (``integration_error`` inf), the engine's
+   computation before error control, and the shapely reference's
+   (:mod:`coverage_env.geometry.reference`, which therefore is the oracle of the cells
+   and of the fixed rule, not of the error-controlled integrals: where the fixed rule
+   misses the tolerance the fast engine is the accurate one).
 
 Conventions (shared with :mod:`coverage_env.geometry.reference`):
 
@@ -39,6 +68,7 @@ Numba compiles the kernels on first use and caches them on disk (set
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Any
 
 import numpy as np
@@ -47,7 +77,12 @@ from numpy.typing import ArrayLike, NDArray
 from coverage_env.densities import Density, Uniform, as_density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry.performance import PerformanceLike, as_performance
-from coverage_env.geometry.quadrature import fan_node_table, stacked_tables  # noqa: F401
+from coverage_env.geometry.quadrature import (  # noqa: F401
+    check_subdivisions,
+    fan_node_table,
+    leaf_rule,
+    stacked_tables,
+)
 from coverage_env.geometry.reference import reference_partition
 from coverage_env.geometry.types import Partition
 
@@ -60,7 +95,18 @@ __all__ = [
     "minimum_enclosing_circle",
     "density_values",
     "warmup",
+    "IntegrationWarning",
+    "DEFAULT_TOL",
 ]
+
+DEFAULT_TOL = 1e-6  # relative tolerance of the density integrals (see the module docstring)
+MIN_TOL = 1e-12  # smaller tolerances are below what double rounding of the sums allows
+
+
+class IntegrationWarning(UserWarning):
+    """The density integrals of some cell missed their tolerance: the refinement budget ran
+    out first (the message names the density, the cell and its estimated error)."""
+
 
 _F = NDArray[np.float64]
 _I = NDArray[np.int64]
@@ -69,6 +115,8 @@ _EMPTY_F = np.zeros(0)
 _TABLE0 = np.zeros((1, 3))
 _TAB_OFF0 = np.zeros(2, dtype=np.int64)
 _UNIFORM = Uniform()  # density=None
+_RULE = leaf_rule()
+NODE_CHUNK = 1 << 14  # leaves per density call of the error-controlled quadrature (80 nodes each)
 REFERENCE_EDGE_FRACTION = 0.25  # see _reference_edge
 _INF = float("inf")
 
@@ -155,6 +203,8 @@ def partition(
     method: str = "fast",
     compute_mec: bool = True,
     compute_rates: bool = True,
+    tol: float | None = None,
+    strict: bool = False,
 ) -> Partition:
     """Bounded Voronoi partition of ``domain`` by ``points`` and its integrals.
 
@@ -172,21 +222,31 @@ def partition(
     performance : "d2", ("power", alpha) or Performance
         f(d) of eq. (1): d^2 (default) or d^alpha with alpha >= 1.
     subdivisions : int, optional
-        s of the s x s subdivision of each quadrature triangle (raised for triangles longer
-        than a quarter of the diagonal of Q's bounding box, see the module docstring);
-        default ``density.subdivisions``. Unused for a uniform density with f = d^2
-        (closed form).
+        s of the s x s subdivision of each quadrature triangle to start from (raised for
+        triangles longer than a quarter of the diagonal of Q's bounding box, see the module
+        docstring), 1 .. 16; default ``density.subdivisions``. Unused for a uniform density
+        with f = d^2 (closed form).
     method : "fast" or "reference"
-        The compiled engine or the slow shapely oracle (same result to ~1e-10).
+        The compiled engine or the slow shapely oracle (the fixed rule at the starting
+        subdivision; equal to the fast engine to ~1e-10 where that rule meets ``tol``,
+        otherwise the fast engine is the accurate one, see the module docstring).
     compute_mec : bool
         Compute minimum enclosing circles (else mec_center = generator, radius 0).
     compute_rates : bool
         Compute M_dot and C_dot for time-varying densities (always zero for static ones).
+    tol : float, optional
+        Relative tolerance of each cell's mass, first moments and cost (see the module
+        docstring); default ``DEFAULT_TOL`` = 1e-6. ``math.inf`` turns error control off:
+        the fixed rule at the starting subdivision, as before, without an estimate.
+    strict : bool
+        Raise instead of warning when a cell misses ``tol`` because the refinement budget
+        ran out.
 
     Returns
     -------
     Partition
-        Everything in agent order; see :class:`Partition`. The conventions for
+        Everything in agent order; see :class:`Partition`; ``integration_error`` holds each
+        cell's estimated relative error. The conventions for
         coincident generators and zero-mass cells are in this module's docstring. The
         per-agent arrays are views into two packed arrays owned by the partition.
 
@@ -194,7 +254,12 @@ def partition(
     ------
     ValueError
         If a point is not finite or lies outside the domain (the message names its
-        index), or an argument is invalid.
+        index), or an argument is invalid; with ``strict``, if a cell misses ``tol``.
+
+    Warns
+    -----
+    IntegrationWarning
+        If a cell misses ``tol`` because the refinement budget ran out (not ``strict``).
 
     Examples
     --------
@@ -219,19 +284,29 @@ def partition(
     t = float(t)
     if not math.isfinite(t):
         raise ValueError(f"t must be finite, got {t!r}")
+    tol_ = check_tol(tol)
     p = _as_points(points, domain)
     K = _k()
     mode, value, table, tab_off, s, kind, form = _integration(dens, alpha, t, subdivisions, p)
     rates = bool(compute_rates) and not dens.is_static
     qv, qn, qo = _domain_arrays(domain)
+    leaves = mode == MODE_NODES and tol_ < _INF
+    l_ref = _reference_edge(domain.bounds)
     bad, verts, I, nb_idx, nodes, S, V, cover, total, lower = K.cells_and_integrals(
         p, qv, qn, qo, domain.diameter, _INF, False, bool(compute_mec), True,
-        mode, value, table, tab_off, s, _reference_edge(domain.bounds), kind, form, rates,
+        MODE_SKIP if leaves else mode, value, table, tab_off, s, l_ref, kind, form, rates, tol_,
+        _RULE,
     )  # fmt: skip
     if bad >= 0:
         _raise_bad_point(p, domain, bad)
-    if mode == MODE_NODES:
+    if leaves:
+        total, lower = _adaptive_nodes(
+            K, p, verts, I[0], dens, t, alpha, compute_rates, s, l_ref, tol_, S, V
+        )
+    elif mode == MODE_NODES:
         total, lower = _reduce(K, p, I[2], nodes, dens, t, alpha, compute_rates, S, V)
+    if tol_ < _INF:
+        _check_errors(S[K.S_ERR], tol_, dens, strict)
     return _new_partition(
         points=p,
         t=t,
@@ -251,10 +326,98 @@ def partition(
         covering_radius=cover,
         neighbor_index=nb_idx,
         neighbor_offsets=I[1],
+        integration_error=S[K.S_ERR],
     )
 
 
-MODE_UNIFORM, MODE_NODES, MODE_FORM = 0, 1, 2  # as in _kernels
+MODE_UNIFORM, MODE_NODES, MODE_FORM, MODE_SKIP = 0, 1, 2, 3  # as in _kernels
+
+
+def check_tol(tol: Any) -> float:
+    """``tol`` as a float: None gives ``DEFAULT_TOL``; ``inf`` turns error control off.
+
+    Raises
+    ------
+    ValueError
+        Unless tol is None, inf, or a number in [``MIN_TOL``, 1].
+    """
+    if tol is None:
+        return DEFAULT_TOL
+    if isinstance(tol, bool) or not isinstance(tol, (int, float, np.integer, np.floating)):
+        raise ValueError(f"tol must be a number in [{MIN_TOL:g}, 1] or inf, got {tol!r}")
+    v = float(tol)
+    if v == _INF:
+        return v
+    if not (MIN_TOL <= v <= 1.0):  # also rejects NaN
+        raise ValueError(f"tol must be a number in [{MIN_TOL:g}, 1] or inf, got {tol!r}")
+    return v
+
+
+def _check_errors(err: _F, tol: float, dens: Density, strict: bool, where: str = "") -> None:
+    """Warn (or raise, when ``strict``) when a cell's estimated error exceeds tol."""
+    over = np.flatnonzero(err > tol)
+    if over.size == 0:
+        return
+    i = int(over[np.argmax(err[over])])
+    msg = (
+        f"{where}density {dens!r}: cell {i} has an estimated relative integration error of "
+        f"{float(err[i]):.3g}, above tol = {tol:g} ({over.size} of {err.shape[0]} cells above "
+        f"tol); the refinement budget ({_k().MAX_LEAVES_PER_CELL} triangles per cell, "
+        f"{_k().MAX_LEAVES_TOTAL} per call) ran out. The density is probably discontinuous "
+        "or sharper than the cells can resolve; pass a larger tol, or smooth the density"
+    )
+    if strict:
+        raise ValueError(msg)
+    warnings.warn(msg, IntegrationWarning, stacklevel=3)
+
+
+def _adaptive_nodes(
+    K: Any, p: _F, verts: _F, offsets: _I, dens: Density, t: float, alpha: float,
+    rates: bool, s: int, l_ref: float, tol: float, S: _F, V: _F,
+) -> tuple[float, float]:  # fmt: skip
+    """The error-controlled quadrature for a density called on arrays of nodes: rounds of
+    (evaluate the new leaves, refine) as the compiled path does, the density called once per
+    round on the nodes of at most ``NODE_CHUNK`` leaves at a time. Writes S, V (and the
+    estimates into S[S_ERR]); returns the cost totals."""
+    n = p.shape[0]
+    want = rates and not dens.is_static
+    R = K.cell_radius(p, verts, offsets)
+    LV, LC = K.initial_leaves(p, verts, offsets, s, l_ref)
+    T = LV.shape[0]
+    LQ = np.empty((T, K.N_RAW))
+    LE = np.empty((T, K.N_EST))
+    todo = np.arange(T, dtype=np.int64)
+    raw = np.zeros((n, K.N_RAW))
+    err = np.zeros(n)
+    max_total = max(K.MAX_LEAVES_TOTAL, T)
+    while True:
+        for c0 in range(0, todo.shape[0], NODE_CHUNK):
+            idx = todo[c0 : c0 + NODE_CHUNK]
+            q = K.leaf_nodes(p, LV, LC, idx, _RULE).T  # (m, 2)
+            phi = np.asarray(dens(q, t), dtype=np.float64)
+            dphi = np.asarray(dens.time_derivative(q, t), dtype=np.float64) if want else _EMPTY_F
+            if phi.shape != (q.shape[0],) or (want and dphi.shape != phi.shape):
+                raise ValueError(
+                    f"density returned shape {phi.shape} (derivative {dphi.shape}) for "
+                    f"{q.shape[0]} points"
+                )
+            bad = K.leaf_sums(p, LV, LC, idx, _RULE, phi, dphi, alpha, LQ, LE)
+            if bad < 0:
+                b = -1 - bad
+                raise ValueError(
+                    f"density returned an invalid value phi={phi[b]!r}"
+                    + (f", dphi/dt={dphi[b]!r}" if want else "")
+                    + f" at q = {q[b].tolist()} (densities must be finite and non-negative)"
+                )
+        LV, LC, LQ, LE, todo, _ = K.refine(
+            LV, LC, LQ, LE, n, R, tol, alpha, raw, err, K.MAX_LEAVES_PER_CELL, max_total
+        )
+        if todo.shape[0] == 0:
+            break
+    total, lower = K.finish(p, raw, err, want, S, V)
+    return float(total), float(lower)
+
+
 _FORM0 = np.zeros((1, 8))  # placeholder compiled form (modes 0 and 1)
 
 
@@ -269,8 +432,8 @@ def _integration(
         value = float(dens.value) if isinstance(dens, Uniform) else float(dens(p[:1], t)[0])
         return MODE_UNIFORM, value, _TABLE0, _TAB_OFF0, 1, 0, _FORM0
     sub = dens.subdivisions if subdivisions is None else subdivisions
-    table, tab_off = stacked_tables(sub)  # validates it
-    s = int(sub)
+    s = check_subdivisions(sub)
+    table, tab_off = stacked_tables(s)
     spec = dens.compiled_form(t) if alpha == 2.0 else None
     if spec is None:
         return MODE_NODES, 1.0, table, tab_off, s, 0, _FORM0
@@ -410,7 +573,7 @@ def sensed_cells(
     qv, qn, qo = _domain_arrays(domain)
     bad, verts, I, nb_idx, _, S, _, _, _, _ = _k().cells_and_integrals(
         p, qv, qn, qo, domain.diameter, r, adaptive, False, bool(return_neighbors),
-        0, 1.0, _TABLE0, _TAB_OFF0, 1, 1.0, 0, _FORM0, False,
+        MODE_SKIP, 1.0, _TABLE0, _TAB_OFF0, 1, 1.0, 0, _FORM0, False, _INF, _RULE,
     )  # fmt: skip
     if bad >= 0:
         _raise_bad_point(p, domain, bad)
@@ -428,20 +591,26 @@ def cell_integrals(
     subdivisions: int | None = None,
     *,
     domain: ConvexPolygon | None = None,
-) -> tuple[_F, _F, _F, _F, _F]:
+    tol: float | None = None,
+    strict: bool = False,
+    return_error: bool = False,
+) -> tuple[_F, ...]:
     """Integrals of the density over given convex cells, with the engine's quadrature.
 
     Parameters
     ----------
-    vertices : (V, 2) CCW cells, flat; offsets : (n + 1,) int, cell i is
+    vertices : (V, 2) counter-clockwise convex cells, flat; offsets : (n + 1,) int, cell i is
         ``vertices[offsets[i]:offsets[i+1]]`` (as returned by :func:`sensed_cells`).
     generators : (n, 2) p_i, the root of each cell's fan (each p_i must lie in its cell,
         as generators do).
-    density, t, subdivisions : as in :func:`partition`.
+    density, t, subdivisions, tol, strict : as in :func:`partition`.
     domain : ConvexPolygon, optional
         The domain the cells live in; its bounding box sets the length above which fan
         triangles are split further (as in :func:`partition`, which this then matches
         exactly). Default: the bounding box of the given vertices.
+    return_error : bool
+        Also return the estimated relative error of each cell (as
+        ``Partition.integration_error``).
 
     Returns
     -------
@@ -450,6 +619,14 @@ def cell_integrals(
     second_moment : (n,) integral of ||q - p_i||^2 phi over the cell (H_i for f = d^2)
     mass_rate : (n,) dM_i/dt at the fixed cell (zero for static densities)
     centroid_rate : (n, 2) dC_i/dt at the fixed cell
+    integration_error : (n,), only with ``return_error``
+
+    Raises
+    ------
+    ValueError
+        For bad shapes or offsets, non-finite input, or a cell given clockwise (its signed
+        area is negative: the integrals would come out negated); with ``strict``, when a
+        cell misses ``tol``.
     """
     dens = as_density(density)
     v = np.ascontiguousarray(vertices, dtype=np.float64).reshape(-1, 2)
@@ -463,12 +640,14 @@ def cell_integrals(
         raise ValueError(f"offsets must rise from 0 to {v.shape[0]}, got {o.tolist()}")
     if not (np.isfinite(v).all() and np.isfinite(g).all()):
         raise ValueError("vertices and generators must be finite")
+    _check_orientation(v, o)
+    tol_ = check_tol(tol)
     K = _k()
     t = float(t)
     if dens.is_uniform:
         value = float(dens(g[:1], t)[0]) if g.shape[0] else 1.0
         _, _, S, V = K.integrate_cells(
-            g, v, o, 0, value, _TABLE0, _TAB_OFF0, 1, 1.0, 0, _FORM0, False
+            g, v, o, 0, value, _TABLE0, _TAB_OFF0, 1, 1.0, 0, _FORM0, False, _INF, _RULE
         )
     else:
         mode, _, table, tab_off, s, kind, form = _integration(dens, 2.0, t, subdivisions, g)
@@ -481,12 +660,44 @@ def cell_integrals(
             bounds = (0.0, 0.0, 1.0, 1.0)
         l_ref = max(_reference_edge(bounds), 1e-300)
         rates = not dens.is_static
+        leaves = mode == MODE_NODES and tol_ < _INF
         nodes, node_off, S, V = K.integrate_cells(
-            g, v, o, mode, 1.0, table, tab_off, s, l_ref, kind, form, rates
-        )
-        if mode == MODE_NODES:
+            g, v, o, MODE_SKIP if leaves else mode, 1.0, table, tab_off, s, l_ref, kind, form,
+            rates, tol_, _RULE,
+        )  # fmt: skip
+        if leaves:
+            _adaptive_nodes(K, g, v, o, dens, t, 2.0, True, s, l_ref, tol_, S, V)
+        elif mode == MODE_NODES:
             _reduce(K, g, node_off, nodes, dens, t, 2.0, True, S, V)
-    return S[0], V[0], S[5], S[3], V[2]
+        if tol_ < _INF:
+            _check_errors(S[K.S_ERR], tol_, dens, strict)
+    out = (S[0], V[0], S[5], S[3], V[2])
+    return (*out, S[K.S_ERR]) if return_error else out
+
+
+def _check_orientation(v: _F, o: _I) -> None:
+    """Raise ValueError naming the first cell (of >= 3 vertices) whose signed area is
+    negative beyond rounding (a clockwise cell)."""
+    if v.shape[0] == 0:
+        return
+    nxt = np.arange(1, v.shape[0] + 1)
+    ends = o[1:][np.diff(o) > 0]
+    nxt[ends - 1] = o[:-1][np.diff(o) > 0]  # the last vertex of each cell wraps to its first
+    cr = v[:, 0] * v[nxt, 1] - v[nxt, 0] * v[:, 1]
+    mag = np.abs(v[:, 0] * v[nxt, 1]) + np.abs(v[nxt, 0] * v[:, 1])
+    starts = o[:-1]
+    nonempty = np.diff(o) > 0
+    area2 = np.zeros(o.shape[0] - 1)
+    scale = np.zeros(o.shape[0] - 1)
+    area2[nonempty] = np.add.reduceat(cr, starts[nonempty])
+    scale[nonempty] = np.add.reduceat(mag, starts[nonempty])
+    bad = np.flatnonzero((np.diff(o) >= 3) & (area2 < -1e-12 * scale))
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(
+            f"cell {i} is clockwise (signed area {0.5 * float(area2[i]):.6g}); cells must be "
+            "given counter-clockwise, as sensed_cells and partition return them"
+        )
 
 
 def density_values(density: Density, q: ArrayLike, t: float = 0.0) -> _F:
@@ -541,8 +752,19 @@ def minimum_enclosing_circle(points: ArrayLike) -> tuple[_F, float]:
     bad = np.flatnonzero(~np.isfinite(q).all(axis=1))
     if bad.size:
         raise ValueError(f"points[{int(bad[0])}] is not finite: {q[bad[0]].tolist()}")
-    cx, cy, r = _k().mec(q)
-    return np.array([cx, cy]), float(r)
+    # on a centred copy scaled to [-1, 1]: coordinates near the overflow or underflow limits
+    # (1e200, 1e-200) keep their digits through the squares of the circumcircle formulas
+    big = float(np.max(np.abs(q)))
+    if big == 0.0:
+        return np.zeros(2), 0.0
+    z = q / big
+    mid = 0.5 * (z.max(axis=0) + z.min(axis=0))
+    z = z - mid
+    ext = float(np.max(np.abs(z)))
+    if ext == 0.0:
+        return q[0].copy(), 0.0
+    cx, cy, r = _k().mec(np.ascontiguousarray(z / ext))
+    return (np.array([cx, cy]) * ext + mid) * big, float(r) * ext * big
 
 
 def warmup() -> None:

@@ -37,6 +37,10 @@ class Partition:
     mec_center : (n, 2), mec_radius : (n,) minimum enclosing circle of each cell.
     covering_radius : max over q in Q of min_i ||q - p_i|| (the p-center cost).
     neighbor_index : (E,) int64, neighbor_offsets : (n + 1,) int64 Voronoi adjacency.
+    integration_error : (n,) estimated relative error of each cell's integrals (the largest
+        over mass, first moments and cost; see :mod:`coverage_env.geometry.engine`): 0 for
+        closed forms, ``inf`` where not estimated (``tol=inf``); None from the shapely
+        reference, which integrates with the fixed rule.
     """
 
     points: _F
@@ -57,6 +61,7 @@ class Partition:
     covering_radius: float
     neighbor_index: _I
     neighbor_offsets: _I
+    integration_error: _F | None = None
 
     @property
     def n(self) -> int:
