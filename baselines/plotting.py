@@ -10,8 +10,8 @@ matplotlib is imported lazily and always with the non-interactive Agg backend.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,7 +26,13 @@ __all__ = [
     "draw_trajectories",
     "three_panel_figure",
     "snapshot_figure",
+    "TRACKING_COMPARISON_CAPTION",
+    "tracking_comparison_runs",
+    "tracking_error_figure",
 ]
+
+if TYPE_CHECKING:
+    from baselines.rollout import Rollout
 
 _F = NDArray[np.float64]
 
@@ -252,4 +258,106 @@ def snapshot_figure(
     if caption:
         fig.text(0.5, 0.02, caption, ha="center", va="bottom", fontsize=8.5, wrap=True)
     fig.tight_layout(rect=(0, 0.07 if caption else 0, 1, 0.94 if title else 1))
+    return fig
+
+
+TRACKING_LAWS = ("tracking", "distributed_tracking", "exact_tracking")
+TRACKING_COMPARISON_CAPTION = (
+    "H_V,2 of law (6), the distributed law p_dot = (I + dC/dP)(C_dot - k (p - C)) and exact "
+    "tracking (I - dC/dP) p_dot = C_dot - k (p - C); k = 1, dt = 0.02, no saturation, "
+    "centroidal start. On the circle the tracked centroidal configuration nearly loses "
+    "stability near t = 1.8 (I - dC/dP close to singular), and exact tracking falls off it."
+)
+
+
+def tracking_comparison_runs(
+    *, k: float = 1.0, dt: float = 0.02, t_end: float = 5.0, seed: int = 0
+) -> list[tuple[str, dict[str, Rollout]]]:
+    """Law (6), the distributed law and exact tracking from a centroidal start, no
+    saturation, on two ``moving-target`` set-ups: a target translating at 0.1 on
+    [-2, 2] x [-1.5, 1.5] (6 agents) and the scenario's target on a circle (8 agents).
+
+    Parameters
+    ----------
+    k : feedback gain of every law; dt : step; t_end : duration.
+    seed : seed of the uniform start that Lloyd's algorithm makes centroidal.
+
+    Returns
+    -------
+    [(panel title, {controller name: Rollout})] for :func:`tracking_error_figure`.
+    """
+    from baselines.controllers import make_controller
+    from baselines.optimal import lloyd_fixed_point
+    from baselines.rollout import rollout
+    from coverage_env import voronoi_coverage_v0
+    from coverage_env.densities import MovingTarget
+    from coverage_env.scenarios import get_scenario
+
+    sc = get_scenario("moving-target")
+    setups = [
+        (
+            "target translating at 0.1 (6 agents)",
+            ConvexPolygon.box(-2.0, -1.5, 2.0, 1.5),
+            lambda: MovingTarget.linear((-0.5, 0.0), (0.1, 0.0), k=5.0),
+            6,
+        ),
+        ("the scenario's target on a circle (8 agents)", sc.make_domain(), sc.make_density, 8),
+    ]
+    steps = int(round(t_end / dt))
+    panels = []
+    for title, domain, density, n in setups:
+        start = domain.sample_uniform(np.random.default_rng(seed), n)
+        p0 = lloyd_fixed_point(start, domain, density(), tol=1e-12, max_iter=5000)
+        runs = {}
+        for name in TRACKING_LAWS:
+            env = voronoi_coverage_v0.parallel_env(
+                scenario="moving-target", n_agents=n, domain=domain, density=density(),
+                initial_positions=p0, dt=dt, max_speed=1e4, max_cycles=steps,
+            )  # fmt: skip
+            runs[name] = rollout(env, make_controller(name, k=k), seed=seed)
+            env.close()
+        panels.append((title, runs))
+    return panels
+
+
+def tracking_error_figure(
+    panels: Sequence[tuple[str, Mapping[str, Rollout]]],
+    *,
+    title: str = "Tracking a moving density from a centroidal start",
+    caption: str = "",
+) -> Any:
+    """H_V,2(t) = sum_i M_i ||p_i - C_i||^2 (log scale) of several controllers, one panel per
+    set-up (e.g. from :func:`tracking_comparison_runs`).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    plt = import_pyplot()
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.6 * len(panels), 4.2), squeeze=False)
+    styles = {
+        "tracking": "tab:red",
+        "distributed_tracking": "tab:orange",
+        "exact_tracking": "tab:blue",
+    }
+    labels = {
+        "tracking": "law (6)",
+        "distributed_tracking": "distributed, I + dC/dP",
+        "exact_tracking": "exact, (I - dC/dP)^-1",
+    }
+    for ax, (name, runs) in zip(axes[0], panels):
+        for ctrl, r in runs.items():
+            h2 = np.maximum(r.cost - r.cost_lower_bound, 1e-16)
+            ax.semilogy(r.times, h2, color=styles.get(ctrl), label=labels.get(ctrl, ctrl), lw=1.4)
+        ax.set_xlabel("t")
+        ax.set_ylabel("H_V,2 = sum M_i ||p_i - C_i||^2")
+        ax.set_ylim(1e-16, None)
+        ax.set_title(name, fontsize=10)
+        ax.grid(True, which="major", alpha=0.3)
+        ax.legend(fontsize=8, loc="lower right")
+    if title:
+        fig.suptitle(title, fontsize=12)
+    if caption:
+        fig.text(0.5, 0.02, caption, ha="center", va="bottom", fontsize=8.5, wrap=True)
+    fig.tight_layout(rect=(0, 0.08 if caption else 0, 1, 0.93 if title else 1))
     return fig

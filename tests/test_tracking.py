@@ -279,3 +279,15 @@ def test_tracking_laws__reject_misuse_with_clear_errors():
                 )
             }
         )
+
+
+def test_tracking_error_figure__draws_one_curve_per_law(tracking_runs):
+    pytest.importorskip("matplotlib")
+    from baselines.plotting import import_pyplot, tracking_error_figure
+
+    fig = tracking_error_figure([("translating target", tracking_runs)], caption="test")
+    (ax,) = fig.axes
+    assert len(ax.get_lines()) == len(tracking_runs)
+    y = ax.get_lines()[-1].get_ydata()  # exact tracking: clipped at 1e-16, never 0 on a log axis
+    assert y.min() >= 1e-16 and y.max() < 1e-6
+    import_pyplot().close(fig)
