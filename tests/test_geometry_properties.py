@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from coverage_env import ConvexPolygon
 from coverage_env.densities import EllipseRing, Gaussian, GaussianMixture, MovingTarget, Uniform
 from coverage_env.geometry import partition
+from coverage_env.geometry.reference import EDGE_TOL, SMALL_TEAM
 
 SETTINGS = settings(
     max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True
@@ -131,3 +132,57 @@ def test_partition__fast_matches_reference_on_random_inputs(sc):
     assert A.covering_radius == pytest.approx(B.covering_radius, rel=1e-10)
     for i in range(p.shape[0]):
         np.testing.assert_array_equal(A.neighbors[i], B.neighbors[i])
+
+
+@settings(max_examples=20, deadline=None, derandomize=True)
+@given(scenarios(), st.sampled_from([None, SMALL_TEAM + 1, 90]))
+def test_partition__reference_cells_start_where_the_fast_engine_starts(sc, n_big):
+    """Both engines list every cell's vertices in the same order (CCW from the same first
+    vertex): observations built from either agree, not only the integrals."""
+    dom, p, dens = sc
+    if n_big is not None:  # teams beyond SMALL_TEAM: the engine's bucket-ring order
+        p = dom.sample_uniform(np.random.default_rng(p.shape[0]), n_big)
+    A = partition(p, dom, compute_mec=False)
+    B = partition(p, dom, compute_mec=False, method="reference")
+    np.testing.assert_array_equal(A.offsets, B.offsets)
+    np.testing.assert_allclose(A.vertices, B.vertices, rtol=0, atol=1e-10 * dom.diameter)
+    for i in range(p.shape[0]):
+        np.testing.assert_array_equal(A.neighbors[i], B.neighbors[i])
+
+
+@pytest.mark.parametrize("shared", [1e-12, 3e-11, 6e-11, 2e-10, 1e-9, 1e-8, 1e-7, 1e-5])
+@pytest.mark.parametrize("angle", [0.0, 0.3, 1.1])
+def test_neighbors__one_documented_tolerance_for_both_engines(shared, angle):
+    """Four nearly cocircular generators: cells 0 and 1 share an edge of ``shared``
+    diameters; they are neighbours in both engines exactly when it exceeds EDGE_TOL."""
+    dom = ConvexPolygon.box(-1, -1, 1, 1)
+    length = shared * dom.diameter
+    x = 0.45
+    y = 0.5 * (length + np.sqrt(length * length + 4 * x * x))  # edge (y^2 - x^2) / y
+    rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    p = np.array([[-x, 0.0], [x, 0.0], [0.0, y], [0.0, -y]]) @ rot.T
+    expect = shared > EDGE_TOL
+    for method in ("fast", "reference"):
+        P = partition(p, dom, method=method, compute_mec=False)
+        assert (1 in P.neighbors[0]) == expect, method
+        assert (0 in P.neighbors[1]) == expect, method
+        assert 2 in P.neighbors[0] and 3 in P.neighbors[0]
+
+
+def test_reference_env__observations_equal_the_fast_env():
+    from coverage_env import voronoi_coverage_v0
+
+    kw = dict(scenario="paper-fig1", n_agents=6, max_cycles=4)
+    fast = voronoi_coverage_v0.parallel_env(**kw)
+    ref = voronoi_coverage_v0.parallel_env(**kw, geometry_method="reference")
+    a, _ = fast.reset(seed=3)
+    b, _ = ref.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        for name in a:
+            np.testing.assert_allclose(a[name], b[name], rtol=0, atol=1e-6)  # float32
+        act = {name: rng.uniform(-1, 1, 2).astype(np.float32) for name in fast.agents}
+        a, ra, *_ = fast.step(act)
+        b, rb, *_ = ref.step(act)
+        for name in ra:
+            assert ra[name] == pytest.approx(rb[name], rel=1e-9)

@@ -18,8 +18,19 @@ Conventions shared with the fast engine (:func:`coverage_env.geometry.partition`
   vertices, zero mass, centroid = generator, MEC = generator with radius 0) and are
   nobody's neighbour (they cut no cell: their bisectors are their owner's);
 - a zero-mass cell has centroid = generator and zero rates;
-- Voronoi neighbours share an edge of positive length (the fast engine: longer than
-  ``1e-10 * diameter(Q)``; here: boundaries within 1e-9 for longer than 1e-7 diameters).
+- j is a Voronoi neighbour of i when V_i and V_j share an edge longer than
+  ``EDGE_TOL * diameter(Q)`` (``EDGE_TOL = 1e-10``, the fast engine's threshold); here the
+  shared edge is measured directly: the overlap, along the bisector of p_i and p_j, of the
+  parts of both cells' boundaries that lie on it (within ``LINE_TOL * diameter(Q)``);
+- vertex order (the fast engine's, so that observations built from either agree): each
+  cell is counter-clockwise, starting where the fast engine's clipping leaves it. The
+  engine starts from Q's vertices in Q's order and clips by the bisectors of the other
+  generators in a fixed order (nearest first for teams of up to ``SMALL_TEAM`` agents;
+  larger teams by square rings of a bucket grid, nearest first within a ring); a cut that
+  removes the current first vertex makes the end of the new edge (the point where the
+  boundary re-enters the half-plane) the first vertex. The halfplanes algorithm below
+  intersects in that same order and follows the first vertex the same way (the
+  ``"voronoi"`` algorithm has no such order: its cells start at GEOS's first vertex).
 """
 
 from __future__ import annotations
@@ -44,6 +55,8 @@ __all__ = [
     "fan_integrals",
     "COINCIDENT_TOL",
     "EDGE_TOL",
+    "LINE_TOL",
+    "SMALL_TEAM",
 ]
 
 _F = NDArray[np.float64]
@@ -51,6 +64,9 @@ _F = NDArray[np.float64]
 COINCIDENT_TOL = 1e-9  # times diameter(Q): closer generators coincide (closer pairs than
 # this give cells thinner than rounding, whose neighbour relations are not resolvable)
 EDGE_TOL = 1e-10  # times diameter(Q): shorter shared boundaries do not make neighbours
+LINE_TOL = 1e-12  # times diameter(Q): a cell vertex this close to a bisector lies on it
+CLIP_EPS = 1e-14  # times diameter(Q): the fast engine's in/out margin of a clip
+SMALL_TEAM = 32  # up to this many agents the fast engine clips nearest first (no buckets)
 
 
 def _halfplane(pi: _F, pj: _F, size: float) -> shapely.Polygon:
@@ -63,7 +79,7 @@ def _halfplane(pi: _F, pj: _F, size: float) -> shapely.Polygon:
     )
 
 
-def _ccw_vertices(g: shapely.Geometry) -> _F:
+def _ccw_vertices(g: shapely.Geometry, dup_tol: float = 0.0) -> _F:
     if g.is_empty or g.area <= 0.0:
         return np.zeros((0, 2))
     if g.geom_type != "Polygon":  # a sliver collection: keep the largest polygon
@@ -72,8 +88,17 @@ def _ccw_vertices(g: shapely.Geometry) -> _F:
         )
     g = shapely.geometry.polygon.orient(g, 1.0)
     v = np.asarray(g.exterior.coords, dtype=np.float64)[:-1]
-    # drop repeated and collinear vertices (shapely keeps some), so that the fan
-    # triangulation from the generator matches the fast engine's
+    # drop vertices within dup_tol of the previous kept one (and a last one within dup_tol
+    # of the first), as the fast engine does, then collinear ones (shapely keeps some), so
+    # that the vertex lists and the fan triangulation from the generator match the engine's
+    if dup_tol > 0.0 and v.shape[0] > 3:
+        kept = [0]
+        for k in range(1, v.shape[0]):
+            if float(np.sum((v[k] - v[kept[-1]]) ** 2)) > dup_tol * dup_tol:
+                kept.append(k)
+        if len(kept) > 1 and float(np.sum((v[kept[-1]] - v[0]) ** 2)) <= dup_tol * dup_tol:
+            kept.pop()
+        v = v[kept]
     while v.shape[0] > 3:
         e_in = v - np.roll(v, 1, axis=0)
         e_out = np.roll(v, -1, axis=0) - v
@@ -98,14 +123,67 @@ def _owners(points: _F, domain: ConvexPolygon) -> NDArray[np.bool_]:
     return own
 
 
+def _clip_order(points: _F, domain: ConvexPolygon, i: int) -> NDArray[np.int64]:
+    """The other generators in the order in which the fast engine offers their bisectors to
+    cell i: by squared distance (ties by index) for teams of up to ``SMALL_TEAM``; else by
+    the Chebyshev ring of their bucket around p_i's bucket on the engine's grid (about two
+    agents per bucket over Q's bounding box), then squared distance, then bucket row,
+    column and index (the order in which the engine gathers and stably sorts a ring)."""
+    n = points.shape[0]
+    dx = points[:, 0] - points[i, 0]
+    dy = points[:, 1] - points[i, 1]
+    d2 = dx * dx + dy * dy  # the engine's rounding
+    idx = np.arange(n)
+    if n <= SMALL_TEAM:
+        order = np.lexsort((idx, d2))
+    else:
+        qv = domain.vertices
+        xmin, xmax = float(qv[:, 0].min()), float(qv[:, 0].max())
+        ymin, ymax = float(qv[:, 1].min()), float(qv[:, 1].max())
+        w = max(xmax - xmin, 1e-300)
+        hgt = max(ymax - ymin, 1e-300)
+        hb = np.sqrt(2.0 * w * hgt / n)
+        gx = max(1, min(int(w / hb) + 1, 4096))
+        gy = max(1, min(int(hgt / hb) + 1, 4096))
+        bx = np.clip(((points[:, 0] - xmin) / (w / gx)).astype(np.int64), 0, gx - 1)
+        by = np.clip(((points[:, 1] - ymin) / (hgt / gy)).astype(np.int64), 0, gy - 1)
+        ring = np.maximum(np.abs(bx - bx[i]), np.abs(by - by[i]))
+        order = np.lexsort((idx, bx, by, d2, ring))
+    return order[order != i]
+
+
+def _next_first(first: _F, cell: _F, pi: _F, pj: _F, d: float, eps: float, tol: float) -> _F:
+    """The fast engine's first vertex after clipping by the bisector of (p_i, p_j): the old
+    one if the half-plane keeps it (within ``eps``), else the end of the new edge, i.e. the
+    vertex of the new cell on the bisector farthest along its CCW direction."""
+    u = (pj - pi) / d
+    if float((first - pi) @ u) - 0.5 * d <= eps:
+        return first
+    s = (cell - pi) @ u - 0.5 * d
+    on = np.flatnonzero(np.abs(s) <= tol)
+    if on.size == 0:  # rounding beyond tol: the vertices nearest to the bisector
+        on = np.flatnonzero(np.abs(s) <= np.abs(s).min() * 2.0 + tol)
+    t = np.array([-u[1], u[0]])  # the direction of the new edge (the cell on its left)
+    return cell[on[int(np.argmax((cell[on] - pi) @ t))]].copy()
+
+
+def _starting_at(v: _F, first: _F) -> _F:
+    """The CCW vertex list v rotated to start at its vertex nearest to ``first``."""
+    if v.shape[0] == 0:
+        return v
+    k = int(np.argmin(np.sum((v - first) ** 2, axis=1)))
+    return np.roll(v, -k, axis=0)
+
+
 def reference_cells(
     points: _F, domain: ConvexPolygon, radius: float = np.inf, algorithm: str = "halfplanes"
 ) -> list[_F]:
     """Cells W(p_i, radius) of eq. (5) (the Voronoi cells for ``radius = inf``), CCW.
 
-    ``algorithm`` is ``"halfplanes"`` (intersect Q with every S_ij, j within radius; the
+    ``algorithm`` is ``"halfplanes"`` (intersect Q with every S_ij, j within radius, in the
+    fast engine's order, so each cell also starts at the fast engine's first vertex; the
     default) or ``"voronoi"`` (shapely's ordered Voronoi diagram clipped to Q; needs
-    distinct generators in general position and ``radius = inf``).
+    distinct generators in general position and ``radius = inf``; cells start anywhere).
     """
     p = domain.validate_points(points)
     n = p.shape[0]
@@ -117,11 +195,15 @@ def reference_cells(
         if n == 1:
             return [np.array(domain.vertices)]
         regions = shapely.voronoi_polygons(shapely.MultiPoint(p), extend_to=Q, ordered=True)
-        return [_ccw_vertices(g.intersection(Q)) for g in regions.geoms]
+        dup = 4.0 * CLIP_EPS * domain.diameter
+        return [_ccw_vertices(g.intersection(Q), dup) for g in regions.geoms]
     if algorithm != "halfplanes":
         raise ValueError(f"unknown algorithm {algorithm!r}")
     size = 4.0 * domain.diameter
     tol = COINCIDENT_TOL * domain.diameter
+    eps = CLIP_EPS * domain.diameter
+    line_tol = LINE_TOL * domain.diameter
+    dup = 4.0 * eps  # the fast engine's near-duplicate vertex distance
     cells = []
     for i in range(n):
         if not own[i]:
@@ -129,17 +211,23 @@ def reference_cells(
             continue
         cell = Q
         verts = np.array(domain.vertices)
+        first = verts[0].copy()
         dist = np.linalg.norm(p - p[i], axis=1)
-        for j in np.argsort(dist, kind="stable"):
-            if j == i or not own[j] or not tol < dist[j] <= radius:
+        for j in _clip_order(p, domain, i):
+            if not own[j] or not tol < dist[j] <= radius:
                 continue  # (a coincident non-owner's bisector is its owner's)
-            # skip half-planes that contain the whole (convex) cell: the intersection is a no-op
-            u = p[j] - p[i]
-            if np.all((verts - 0.5 * (p[i] + p[j])) @ u <= 0.0):
+            # skip half-planes that contain the whole (convex) cell: the intersection is a
+            # no-op (within the fast engine's margin, so that both keep the same vertices)
+            u = (p[j] - p[i]) / dist[j]
+            if np.all((verts - 0.5 * (p[i] + p[j])) @ u <= eps):
                 continue
             cell = cell.intersection(_halfplane(p[i], p[j], size))
-            verts = np.asarray(cell.exterior.coords) if not cell.is_empty else verts[:0]
-        cells.append(_ccw_vertices(cell))
+            if cell.is_empty:
+                verts = verts[:0]
+                break
+            verts = _ccw_vertices(cell, dup)
+            first = _next_first(first, verts, p[i], p[j], dist[j], eps, line_tol)
+        cells.append(_starting_at(_ccw_vertices(cell, dup), first))
     return cells
 
 
@@ -223,23 +311,39 @@ def reference_mec(vertices: _F) -> tuple[_F, float]:
     return origin + best_c, float(best_r)
 
 
+def _shared_edge(ci: _F, cj: _F, pi: _F, pj: _F, tol: float) -> float:
+    """Length of V_i ∩ V_j: the overlap, along the bisector of (p_i, p_j), of the parts of
+    both cells' boundaries within ``tol`` of it (0 when either touches it in a point)."""
+    d = pj - pi
+    u = d / np.linalg.norm(d)
+    t = np.array([-u[1], u[0]])
+    m = 0.5 * (pi + pj)
+    spans = []
+    for c in (ci, cj):
+        on = np.abs((c - m) @ u) <= tol
+        if np.count_nonzero(on) < 2:
+            return 0.0
+        along = (c[on] - m) @ t
+        spans.append((float(along.min()), float(along.max())))
+    return max(0.0, min(spans[0][1], spans[1][1]) - max(spans[0][0], spans[1][0]))
+
+
 def _neighbors(cells: list[_F], p: _F, domain: ConvexPolygon) -> list[NDArray[np.int64]]:
-    """j is a neighbour of i when the boundaries of their cells run together (within a
-    tolerance band of 1e-9 diameter) for longer than 1e-7 diameter."""
+    """j is a neighbour of i when V_i ∩ V_j is an edge longer than ``EDGE_TOL * diameter``
+    (see :func:`_shared_edge`); each list nearest first, ties by index."""
     n = len(cells)
-    band = 1e-9 * domain.diameter
+    diam = domain.diameter
+    line_tol = LINE_TOL * diam
     polys = np.array([shapely.Polygon(c) if c.shape[0] >= 3 else shapely.Polygon() for c in cells])
-    rings = shapely.boundary(polys)
     nbrs: list[list[int]] = [[] for _ in range(n)]
-    a, b = shapely.STRtree(polys).query(polys, predicate="dwithin", distance=band)
+    # candidate pairs: cells that touch (up to a band far wider than any rounding)
+    a, b = shapely.STRtree(polys).query(polys, predicate="dwithin", distance=1e-9 * diam)
     keep = a < b
-    a, b = a[keep], b[keep]
-    if a.size:
-        shared = shapely.length(shapely.intersection(rings[a], shapely.buffer(rings[b], band)))
-        for i, j, ell in zip(a, b, shared):
-            if ell > 100 * band:
-                nbrs[int(i)].append(int(j))
-                nbrs[int(j)].append(int(i))
+    for i, j in zip(a[keep], b[keep]):
+        i, j = int(i), int(j)
+        if _shared_edge(cells[i], cells[j], p[i], p[j], line_tol) > EDGE_TOL * diam:
+            nbrs[i].append(j)
+            nbrs[j].append(i)
     out = []
     for i in range(n):
         js = np.array(sorted(nbrs[i]), dtype=np.int64)
