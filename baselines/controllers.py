@@ -6,28 +6,29 @@ paper's *physical* command (a velocity, an acceleration or a unicycle input (v, 
 converts it with :meth:`AgentView.command_to_action` into the env's action space
 [-1, 1]^2 (physical command = action * action_scale, saturated).
 
-=====================  =========================================  =====================
-name                   law (paper)                                dynamics
-=====================  =========================================  =====================
-``lloyd``              u = -k (p - C), eq. (4)                    single integrator
-``distributed_lloyd``  u = (C - p) / (1 + ||C - p||), Section 4   single integrator
-``pcenter``            u = -k (p - c_MEC), Section 3              single integrator
-``tracking``           u = C_dot - (k + M_dot / M)(p - C), (6)    single integrator
-``exact_tracking``     (I - dC/dP) p_dot = C_dot - k (p - C)      single integrator
-``distributed_         p_dot = (I + dC/dP) (C_dot - k (p - C))    single integrator
-tracking``
-``pd``                 u = -2 k_prop M (p - C) - k_deriv p_dot    double integrator
-``unicycle``           omega = 2 k arctan(..), v = -k h . (p - C)  unicycle
-``random``             uniform actions from an owned Generator    any
-``zero``               zero action                                any
-=====================  =========================================  =====================
+========================  ==========================================  =====================
+name                      law (paper)                                 dynamics
+========================  ==========================================  =====================
+``lloyd``                 u = -k (p - C), eq. (4)                     single integrator
+``distributed_lloyd``     u = (C - p) / (1 + ||C - p||), Section 4    single integrator
+``pcenter``               u = -k (p - c_MEC), Section 3               single integrator
+``tracking``              u = C_dot - (k + M_dot / M)(p - C), (6)     single integrator
+``exact_tracking``        (I - dC/dP) p_dot = C_dot - k (p - C)       single integrator
+``distributed_tracking``  p_dot = (I + dC/dP)(C_dot - k (p - C))      single integrator
+``gradient``              p_dot = -(k / (alpha M)) dH/dp, eq. (2)     single integrator
+``pd``                    u = -2 k_prop M (p - C) - k_deriv p_dot     double integrator
+``unicycle``              omega = 2 k arctan(..), v = -k h . (p - C)  unicycle
+``random``                uniform actions from an owned Generator     any
+``zero``                  zero action                                 any
+========================  ==========================================  =====================
 
 ``exact_tracking`` and ``distributed_tracking`` (Lee, Diaz-Mercado and Egerstedt, IEEE T-RO
 2015) also account for how each centroid moves when the generators move (the Jacobian
 dC/dP of :mod:`coverage_env.geometry.jacobian`). They need every agent's position and the
 density, so they act on all views at once (:meth:`Controller.act`) and read the domain and
 the density from the env they are bound to (:meth:`Controller.bind`, which
-:func:`baselines.rollout` calls; or pass ``domain=`` and ``density=``).
+:func:`baselines.rollout` calls; or pass ``domain=`` and ``density=``). So does
+``gradient`` (f = d^alpha), which integrates eq. (2) over each agent's cell.
 
 Example
 -------
@@ -46,6 +47,7 @@ from numpy.typing import NDArray
 
 from coverage_env.densities import Density, as_density
 from coverage_env.domain import ConvexPolygon
+from coverage_env.geometry.performance import Performance, as_performance
 from coverage_env.views import DYNAMICS_KINDS, AgentView
 
 __all__ = [
@@ -56,6 +58,7 @@ __all__ = [
     "Tracking",
     "ExactTracking",
     "DistributedTracking",
+    "Gradient",
     "SecondOrderPD",
     "Unicycle",
     "RandomController",
@@ -231,9 +234,10 @@ class Tracking(Controller):
         return view.centroid_rate - (self.k + ratio) * (view.position - view.centroid)
 
 
-class _CentroidTracking(Controller):
-    """Shared part of the tracking laws that use dC/dP: the partition of all agents, the
-    Jacobian and the open-loop term u = C_dot - k (p - C); subclasses map u to p_dot."""
+class _WholeTeam(Controller):
+    """A law computed from the partition of all agents at once: it reads the positions of
+    every view and the domain, density and quadrature of the env it is bound to (or given
+    ones); subclasses implement :meth:`velocities`."""
 
     supported_dynamics = ("single_integrator",)
 
@@ -266,14 +270,12 @@ class _CentroidTracking(Controller):
 
     def __call__(self, view: AgentView) -> NDArray[np.float32]:
         raise ValueError(
-            f"controller {self.name!r} is centralized (it couples all agents through dC/dP): "
+            f"controller {self.name!r} needs the partition of the whole team: "
             "call act(env.agent_views()) with the views of all agents"
         )
 
-    def velocities(self, positions: _F, t: float) -> _F:
-        """The law's p_dot (n, 2) for all agents at ``positions`` (n, 2) and time t."""
+    def _partition(self, positions: _F, t: float, **kw: Any) -> Any:
         from coverage_env.geometry import partition
-        from coverage_env.geometry.jacobian import centroid_jacobian
 
         if self._world is None:
             raise ValueError(
@@ -281,20 +283,13 @@ class _CentroidTracking(Controller):
                 "baselines.rollout, call bind(env), or pass domain= and density="
             )
         domain, density, subdivisions, method = self._world
-        part = partition(
+        return partition(
             positions, domain, density, t, subdivisions=subdivisions, method=method,
-            compute_mec=False, compute_rates=True,
+            compute_mec=False, **kw,
         )  # fmt: skip
-        J = centroid_jacobian(part, density, t, subdivisions=subdivisions)
-        dead = part.mass <= 0.0
-        # a zero-mass cell has C := p, no feedback and no feedforward: the agent holds still
-        J[dead] = 0.0
-        u = part.centroid_rate - self.k * (part.points - part.centroid)
-        u[dead] = 0.0
-        n = part.n
-        return self._map(J.reshape(2 * n, 2 * n), u.reshape(2 * n)).reshape(n, 2)
 
-    def _map(self, J: _F, u: _F) -> _F:
+    def velocities(self, positions: _F, t: float) -> _F:
+        """The law's p_dot (n, 2) for all agents at ``positions`` (n, 2) and time t."""
         raise NotImplementedError
 
     def act(self, views: Mapping[str, AgentView]) -> dict[str, NDArray[np.float32]]:
@@ -315,6 +310,89 @@ class _CentroidTracking(Controller):
                 u = np.zeros(2)
             out[agent] = np.asarray(v.command_to_action(u), dtype=np.float32)
         return out
+
+
+class Gradient(_WholeTeam):
+    """Gradient descent on H_V for f(d) = d^alpha, eq. (2), each agent's step scaled by its
+    cell's mass:
+
+        p_dot_i = -(k / (alpha M_i)) dH_V/dp_i,
+        dH_V/dp_i = -alpha integral over V_i of ||q - p_i||^(alpha - 2) (q - p_i) phi(q) dq.
+
+    For alpha = 2 this is the Lloyd law (4), p_dot = -k (p - C); for any alpha the flow
+    descends H_V (dH_V/dt = -sum_i k / (alpha M_i) ||dH_V/dp_i||^2). The gradient is the
+    engine's (``Partition.gradient`` with ``performance=("power", alpha)``), an integral
+    over the agent's own Voronoi cell. An agent with a zero-mass cell holds still.
+
+    Parameters
+    ----------
+    k : float
+        Positive gain (1/s). Near a minimum the command is about k c l^(alpha - 2) times the
+        offset from it, l the cell's size (c = 4/3 for alpha = 4 on a square cell of side
+        2 l): for alpha > 2 and small cells a larger gain than Lloyd's is useful.
+    alpha : float, optional
+        Exponent of f = d^alpha, >= 1. Default: the bound env's ``config.performance`` when
+        the env has one, else 2.
+    domain, density, subdivisions : optional, as for :class:`ExactTracking`.
+    """
+
+    name = "gradient"
+
+    def __init__(
+        self,
+        k: float = 4.0,
+        *,
+        alpha: float | None = None,
+        domain: ConvexPolygon | None = None,
+        density: Density | None = None,
+        subdivisions: int | None = None,
+    ) -> None:
+        super().__init__(k, domain=domain, density=density, subdivisions=subdivisions)
+        self.alpha = None if alpha is None else Performance(alpha).alpha  # validates it
+        self._env_alpha: float | None = None
+
+    def bind(self, env: Any) -> None:
+        super().bind(env)
+        perf = getattr(env.config, "performance", None)
+        self._env_alpha = None if perf is None else as_performance(perf).alpha
+
+    @property
+    def exponent(self) -> float:
+        """The alpha in use: the constructor's, else the bound env's, else 2."""
+        if self.alpha is not None:
+            return self.alpha
+        return 2.0 if self._env_alpha is None else self._env_alpha
+
+    def velocities(self, positions: _F, t: float) -> _F:
+        alpha = self.exponent
+        part = self._partition(positions, t, performance=("power", alpha), compute_rates=False)
+        m = part.mass
+        scale = np.divide(-self.k / alpha, m, out=np.zeros_like(m), where=m > 0.0)
+        return np.asarray(scale[:, None] * part.gradient, dtype=np.float64)
+
+
+class _CentroidTracking(_WholeTeam):
+    """Shared part of the tracking laws that use dC/dP: the partition of all agents, the
+    Jacobian and the open-loop term u = C_dot - k (p - C); subclasses map u to p_dot."""
+
+    def velocities(self, positions: _F, t: float) -> _F:
+        """The law's p_dot (n, 2) for all agents at ``positions`` (n, 2) and time t."""
+        from coverage_env.geometry.jacobian import centroid_jacobian
+
+        part = self._partition(positions, t, compute_rates=True)
+        assert self._world is not None  # _partition checked it
+        _, density, subdivisions, _ = self._world
+        J = centroid_jacobian(part, density, t, subdivisions=subdivisions)
+        dead = part.mass <= 0.0
+        # a zero-mass cell has C := p, no feedback and no feedforward: the agent holds still
+        J[dead] = 0.0
+        u = part.centroid_rate - self.k * (part.points - part.centroid)
+        u[dead] = 0.0
+        n = part.n
+        return self._map(J.reshape(2 * n, 2 * n), u.reshape(2 * n)).reshape(n, 2)
+
+    def _map(self, J: _F, u: _F) -> _F:
+        raise NotImplementedError
 
 
 class ExactTracking(_CentroidTracking):
@@ -524,6 +602,7 @@ CONTROLLERS: dict[str, type[Controller]] = {
         Tracking,
         ExactTracking,
         DistributedTracking,
+        Gradient,
         SecondOrderPD,
         Unicycle,
         RandomController,

@@ -9,6 +9,7 @@ from baselines.controllers import (
     CONTROLLERS,
     Controller,
     DistributedLloyd,
+    Gradient,
     Lloyd,
     PCenter,
     RandomController,
@@ -18,6 +19,7 @@ from baselines.controllers import (
     ZeroController,
     make_controller,
 )
+from coverage_env import ConvexPolygon
 from coverage_env.views import AgentView
 
 
@@ -251,3 +253,96 @@ def test_make_controller__builds_every_registered_law_and_rejects_unknown():
     assert make_controller("lloyd", k=3.0).k == 3.0
     with pytest.raises(ValueError, match="lloid"):
         make_controller("lloid")
+
+
+# ----------------------------------------------------------------- gradient, eq. (2)
+def _square_views(points, t=0.0):
+    """Views of agents at ``points`` on the unit square (uniform density), unsaturated."""
+    from coverage_env.geometry import partition
+
+    part = partition(points, ConvexPolygon.unit_square())
+    return {
+        f"agent_{i}": make_view(
+            agent=f"agent_{i}",
+            position=np.array(p, dtype=float),
+            cell=part.cell(i),
+            mass=float(part.mass[i]),
+            centroid=part.centroid[i],
+            t=t,
+        )  # fmt: skip
+        for i, p in enumerate(points)
+    }
+
+
+def _grad_d4_unit_square(x: float, y: float) -> np.ndarray:
+    """dH/dp for H(p) = integral over [0, 1]^2 of ||q - p||^4 dq (one agent, closed form):
+    -4 integral of ||u||^2 u, u = q - p; with U_k = integral of u^k over [-x, 1 - x]."""
+
+    def mom(c: float, k: int) -> float:
+        return ((1 - c) ** (k + 1) - (-c) ** (k + 1)) / (k + 1)
+
+    gx = -4 * (mom(x, 3) * mom(y, 0) + mom(x, 1) * mom(y, 2))
+    gy = -4 * (mom(y, 3) * mom(x, 0) + mom(y, 1) * mom(x, 2))
+    return np.array([gx, gy])
+
+
+def test_gradient__alpha_4_matches_the_closed_form_on_the_unit_square():
+    sq = ConvexPolygon.unit_square()
+    ctrl = Gradient(k=2.0, alpha=4.0, domain=sq)
+    for p in ([0.2, 0.3], [0.5, 0.5], [0.9, 0.15]):
+        views = _square_views([p])
+        u = physical(views["agent_0"], ctrl.act(views)["agent_0"])
+        # p_dot = -(k / (alpha M)) dH/dp with M = 1 (float32 actions: rtol 1e-6)
+        np.testing.assert_allclose(u, -(2.0 / 4.0) * _grad_d4_unit_square(*p), rtol=1e-5, atol=1e-7)
+
+
+def test_gradient__alpha_2_is_the_lloyd_law():
+    views = _square_views([[0.2, 0.3], [0.7, 0.6], [0.4, 0.9]])
+    g = Gradient(k=1.5, alpha=2.0, domain=ConvexPolygon.unit_square()).act(views)
+    lloyd = Lloyd(k=1.5).act(views)
+    for a in views:
+        np.testing.assert_allclose(g[a], lloyd[a], rtol=1e-6, atol=1e-7)
+
+
+def test_gradient__alpha_4_descends_H_to_the_2x2_grid_from_a_symmetric_start():
+    # the quarter-turn symmetric start keeps its symmetry; the 2 x 2 grid is then the
+    # critical point, with H = 4 * integral over [-a, a]^2 of ||u||^4 = 4 * 8 a^6 * 14 / 45
+    from coverage_env import voronoi_coverage_v0
+    from coverage_env.geometry import partition
+
+    p = [(0.1, 0.2)]
+    for _ in range(3):
+        x, y = p[-1]
+        p.append((1 - y, x))
+    env = voronoi_coverage_v0.parallel_env(
+        scenario="uniform", n_agents=4, initial_positions=np.array(p), max_cycles=200
+    )
+    from baselines import rollout
+
+    # near the optimum the scaled gradient of d^4 is (4/3) a^2 = 1/12 of the offset (a = 1/4,
+    # against 1 for d^2), so the gain is 12 times Lloyd's default; the slowest mode (the
+    # rotation about the centre) decays ~3 % per step: measured H / H* - 1 = 4e-7 at 200
+    r = rollout(env, Gradient(k=12.0, alpha=4.0), seed=0)
+    sq = ConvexPolygon.unit_square()
+    h4 = [partition(x, sq, performance=("power", 4.0)).cost for x in r.positions[::10]]
+    assert np.all(np.diff(h4) <= 1e-12)
+    a = 0.25
+    assert h4[-1] == pytest.approx(4 * 8 * a**6 * 14 / 45, rel=2e-6)
+    grid = np.array([[0.25, 0.25], [0.75, 0.25], [0.75, 0.75], [0.25, 0.75]])
+    for q in grid:
+        assert np.min(np.linalg.norm(r.positions[-1] - q, axis=1)) < 5e-4
+
+
+def test_gradient__takes_alpha_from_the_bound_env_else_two():
+    from coverage_env import voronoi_coverage_v0
+
+    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=3)
+    c = Gradient()
+    c.bind(env)
+    expected = getattr(env.config, "performance", None)
+    assert c.exponent == (2.0 if expected is None else float(getattr(expected, "alpha", 2.0)))
+    assert Gradient(alpha=3).exponent == 3.0
+    with pytest.raises(ValueError, match="alpha"):
+        Gradient(alpha=0.5)
+    with pytest.raises(ValueError, match="not bound"):
+        Gradient().act(_square_views([[0.2, 0.3]]))

@@ -263,7 +263,7 @@ def test_tracking_laws__reject_misuse_with_clear_errors():
         ExactTracking().act(views)
     c = DistributedTracking()
     c.bind(env)
-    with pytest.raises(ValueError, match="centralized"):
+    with pytest.raises(ValueError, match="whole team"):
         c(next(iter(views.values())))
     with pytest.raises(ValueError, match="terms"):
         DistributedTracking(terms=0)
