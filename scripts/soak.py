@@ -6,13 +6,25 @@ reward, failure rate and speed; actions mix uniform values, huge values (clipped
 zeros. After every step it checks that observations lie in their spaces and are finite,
 rewards and infos are finite, the state lies in the state space, and agents are inside Q.
 It also fires a few invalid steps (NaN actions, wrong agents) that must raise ValueError
-and leave the env unchanged. Prints a summary; exit status 1 if any check failed.
+and leave the env unchanged.
+
+Hostile inputs beyond the scenarios: domains moved far from the origin and scaled by
+1e-5 .. 1e5 (offsets up to 1e5 diameters, lon/lat-sized fields, UTM-sized offsets),
+slivers (aspect 1e-6 .. 1e-2), polygons of up to 400 vertices, numpy scalars for every
+numeric argument (which must be accepted as the Python numbers they equal), and bad seeds
+(bools, floats, strings, negatives: ``ValueError``, env unchanged; numpy integers: the same
+episode as the Python int). Every construction, reset and step runs under an alarm: one
+that takes longer than ``--hang-seconds`` counts as a hang.
+
+Prints a summary (crashes, hangs, non-finite outputs, failed checks); exit status 1 if any
+check failed. ``--budget-seconds`` stops early (a bounded run for the test suite).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import time
 import traceback
@@ -23,10 +35,77 @@ import numpy as np
 os.environ.setdefault("NUMBA_CACHE_DIR", "/tmp/numba_cache")
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from coverage_env import voronoi_coverage_v0  # noqa: E402
+from coverage_env import ConvexPolygon, voronoi_coverage_v0  # noqa: E402
+from coverage_env.densities import Gaussian, Uniform  # noqa: E402
 
 SCENARIOS = ["paper-fig1", "paper-fig2", "paper-fig3", "line", "moving-target", "uniform"]
 DYNAMICS = ["single_integrator", "double_integrator", "unicycle"]
+
+
+LONLAT = np.array([-122.4194, 37.7749])
+BAD_SEEDS = [True, 1.5, "1", -1, np.float64(2.0), [3]]
+
+
+class Hang(Exception):
+    """A call ran past --hang-seconds."""
+
+
+def _alarm(signum, frame):  # noqa: ARG001 - signal handler signature
+    raise Hang()
+
+
+def _base_polygon(rng: np.random.Generator) -> ConvexPolygon:
+    """A random convex polygon of diameter about 2 near the origin."""
+    while True:
+        k = int(rng.integers(3, 13))
+        ang = np.sort(rng.uniform(0.0, 2.0 * np.pi, k))
+        if k >= 3 and np.min(np.diff(np.r_[ang, ang[0] + 2 * np.pi])) > 0.05:
+            radii = rng.uniform(0.7, 1.0)
+            try:
+                return ConvexPolygon(np.c_[np.cos(ang), radii * np.sin(ang)])
+            except ValueError:
+                continue
+
+
+def random_domain(rng: np.random.Generator) -> tuple[str, ConvexPolygon | None]:
+    """None (the scenario's own domain) or a hostile one: moved and scaled, a sliver, many
+    vertices, a small lon/lat field."""
+    kind = str(
+        rng.choice(["scenario", "moved", "sliver", "many", "lonlat"], p=[0.4, 0.3, 0.1, 0.1, 0.1])
+    )
+    if kind == "scenario":
+        return kind, None
+    if kind == "lonlat":
+        return kind, ConvexPolygon(
+            ConvexPolygon.paper_fig1().vertices * 10.0 ** rng.uniform(-5, -3) + LONLAT
+        )
+    s = 10.0 ** rng.uniform(-5.0, 5.0)
+    ang = rng.uniform(0.0, 2.0 * np.pi)
+    rel = float(rng.choice([0.0, 1.0, 10.0 ** rng.uniform(-1.0, 5.0)]))
+    t = rel * s * np.array([np.cos(ang), np.sin(ang)])
+    if kind == "moved":
+        return kind, ConvexPolygon(_base_polygon(rng).vertices * s + t)
+    if kind == "sliver":
+        aspect = 10.0 ** rng.uniform(-6.0, -2.0)
+        c, d = np.cos(ang), np.sin(ang)
+        box = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0 * aspect], [0.0, 2.0 * aspect]])
+        return kind, ConvexPolygon(box @ np.array([[c, d], [-d, c]]) * s + t)
+    return kind, ConvexPolygon.regular(int(rng.integers(50, 401)), s, center=tuple(t), phase=ang)
+
+
+def numpy_scalars(cfg: dict, rng: np.random.Generator) -> dict:
+    """The same configuration with numpy scalars for its numbers (and bools kept)."""
+    out = dict(cfg)
+    for key, value in cfg.items():
+        if isinstance(value, bool) or value is None:
+            continue
+        if isinstance(value, int):
+            out[key] = rng.choice([np.int64, np.int32, np.uint16])(value)
+        elif isinstance(value, float):
+            out[key] = (
+                rng.choice([np.float64, np.float32])(value) if value != 0 else np.float32(0.0)
+            )
+    return out
 
 
 def random_config(rng: np.random.Generator) -> dict:
@@ -49,6 +128,23 @@ def random_config(rng: np.random.Generator) -> dict:
         "initial_positions": str(rng.choice(["uniform", "clustered"])),
         "max_cycles": int(rng.choice([50, 200])),
     }
+
+
+def hostile_config(rng: np.random.Generator) -> tuple[str, dict]:
+    """A random configuration, on a hostile domain 60 % of the time (with a density and
+    speeds in the domain's own units)."""
+    cfg = random_config(rng)
+    kind, dom = random_domain(rng)
+    if dom is not None:
+        d = dom.diameter
+        cfg["domain"] = dom
+        cfg["density"] = Uniform() if rng.random() < 0.5 else Gaussian(dom.centroid, (0.3 * d) ** 2)
+        cfg["max_speed"] = cfg["max_speed"] * d / 2.5
+        if cfg["sensing_radius"] is not None and cfg["sensing_radius"] != "adaptive":
+            cfg["sensing_radius"] = cfg["sensing_radius"] * d / 2.5
+        if cfg["dynamics"] == "double_integrator":
+            cfg["max_accel"] = 2.0 * cfg["max_speed"]
+    return kind, cfg
 
 
 def random_actions(env, rng: np.random.Generator) -> dict:
@@ -105,30 +201,110 @@ def check_bad_input(env, rng: np.random.Generator, problems: Counter) -> None:
         problems["rejected step changed the state"] += 1
 
 
+def check_bad_seeds(env, rng: np.random.Generator, problems: Counter) -> None:
+    """Bad seeds raise ValueError and leave the env as it was; numpy integers seed as the
+    Python int they equal."""
+    before = env.positions
+    bad = BAD_SEEDS[int(rng.integers(len(BAD_SEEDS)))]
+    try:
+        env.reset(seed=bad)
+        problems[f"bad seed {bad!r} accepted"] += 1
+    except ValueError:
+        pass
+    except Exception as e:  # noqa: BLE001
+        problems[f"bad seed {bad!r} raised {type(e).__name__}"] += 1
+    if not np.array_equal(before, env.positions):
+        problems["rejected reset changed the state"] += 1
+    seed = int(rng.integers(2**31))
+    a, _ = env.reset(seed=seed)
+    pa = env.positions
+    try:
+        b, _ = env.reset(seed=rng.choice([np.int64, np.uint32])(seed))
+    except Exception as e:  # noqa: BLE001
+        problems[f"numpy integer seed raised {type(e).__name__}"] += 1
+        return
+    if not np.array_equal(pa, env.positions):
+        problems["numpy integer seed gave another episode"] += 1
+
+
+def _make_env(cfg: dict, rng: np.random.Generator, problems: Counter):
+    """The env of ``cfg``; 30 % of the time built from numpy scalars (which must work)."""
+    if rng.random() < 0.3:
+        try:
+            return voronoi_coverage_v0.parallel_env(**numpy_scalars(cfg, rng))
+        except ValueError as e:
+            problems["numpy scalar argument rejected"] += 1
+            if problems["numpy scalar argument rejected"] == 1:
+                print(f"  numpy scalar argument rejected: {e}", flush=True)
+    return voronoi_coverage_v0.parallel_env(**cfg)
+
+
+def _short(cfg: dict) -> str:
+    out = {}
+    for k, v in cfg.items():
+        if isinstance(v, ConvexPolygon):
+            out[k] = f"ConvexPolygon(k={v.n_vertices}, bounds={v.bounds}, area={v.area:.3g})"
+        else:
+            out[k] = v
+    return repr(out)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--agent-steps", type=int, default=1_000_000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--max-episode-steps", type=int, default=200)
+    ap.add_argument(
+        "--hang-seconds", type=float, default=60.0, help="a call taking longer is a hang"
+    )
+    ap.add_argument(
+        "--budget-seconds", type=float, default=0.0, help="stop after this long (0: no limit)"
+    )
     args = ap.parse_args(argv)
 
     rng = np.random.default_rng(args.seed)
     problems: Counter = Counter()
     crashes: list[str] = []
+    hangs: list[str] = []
     agent_steps = steps = episodes = 0
     per_dyn: Counter = Counter()
     per_scn: Counter = Counter()
+    per_dom: Counter = Counter()
+    # compile (or load) the kernels before any call is timed
+    warm = voronoi_coverage_v0.parallel_env(n_agents=3)
+    warm.reset(seed=0)
+    warm.step({a: np.zeros(2, np.float32) for a in warm.agents})
+    has_alarm = hasattr(signal, "setitimer")
+    if has_alarm:
+        signal.signal(signal.SIGALRM, _alarm)
+
+    def arm() -> None:
+        if has_alarm:
+            signal.setitimer(signal.ITIMER_REAL, args.hang_seconds)
+
     t0 = time.perf_counter()
     last = t0
     while agent_steps < args.agent_steps:
-        cfg = random_config(rng)
+        if args.budget_seconds and time.perf_counter() - t0 > args.budget_seconds:
+            break
+        kind, cfg = hostile_config(rng)
         episodes += 1
+        where = "construction"
         try:
-            env = voronoi_coverage_v0.parallel_env(**cfg)
+            arm()
+            env = _make_env(cfg, rng, problems)
+            where = "reset"
+            arm()
             env.reset(seed=int(rng.integers(2**31)))
+            if episodes % 7 == 0:
+                where = "reset with bad seeds"
+                arm()
+                check_bad_seeds(env, rng, problems)
             for k in range(args.max_episode_steps):
                 if not env.agents:
                     break
+                where = f"step {k}"
+                arm()
                 if k % 37 == 5:
                     check_bad_input(env, rng, problems)
                 m = len(env.agents)
@@ -145,13 +321,22 @@ def main(argv: list[str] | None = None) -> int:
                 steps += 1
                 per_dyn[cfg["dynamics"]] += m
                 per_scn[cfg["scenario"]] += m
+                per_dom[kind] += m
+        except Hang:
+            hangs.append(f"{where} took over {args.hang_seconds:g} s; domain {kind}, config "
+                         f"{_short(cfg)}")  # fmt: skip
         except Exception:  # noqa: BLE001 - a soak test counts every crash
-            crashes.append(f"config {cfg}\n{traceback.format_exc()}")
+            crashes.append(
+                f"{where}; domain {kind}, config {_short(cfg)}\n{traceback.format_exc()}"
+            )
+        finally:
+            if has_alarm:
+                signal.setitimer(signal.ITIMER_REAL, 0.0)
         now = time.perf_counter()
         if now - last > 30:
             print(
                 f"  {agent_steps:>9,} agent-steps, {episodes} episodes, {len(crashes)} crashes, "
-                f"{sum(problems.values())} problems, {now - t0:.0f} s",
+                f"{len(hangs)} hangs, {sum(problems.values())} problems, {now - t0:.0f} s",
                 flush=True,
             )
             last = now
@@ -161,13 +346,17 @@ def main(argv: list[str] | None = None) -> int:
     )
     print("  by dynamics: " + ", ".join(f"{k} {v:,}" for k, v in sorted(per_dyn.items())))
     print("  by scenario: " + ", ".join(f"{k} {v:,}" for k, v in sorted(per_scn.items())))
+    print("  by domain: " + ", ".join(f"{k} {v:,}" for k, v in sorted(per_dom.items())))
     print(f"  crashes: {len(crashes)}")
-    print(f"  non-finite outputs / failed checks: {sum(problems.values())}")
+    print(f"  hangs: {len(hangs)}")
+    nonfinite = sum(v for k, v in problems.items() if "non-finite" in k)
+    print(f"  non-finite outputs: {nonfinite}")
+    print(f"  failed checks (all, non-finite included): {sum(problems.values())}")
     for k, v in sorted(problems.items()):
         print(f"    {k}: {v}")
-    for c in crashes[:5]:
+    for c in hangs[:5] + crashes[:5]:
         print(c)
-    return 1 if crashes or problems else 0
+    return 1 if crashes or hangs or problems else 0
 
 
 if __name__ == "__main__":
