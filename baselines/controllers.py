@@ -382,16 +382,20 @@ class _CentroidTracking(_WholeTeam):
         part = self._partition(positions, t, compute_rates=True)
         assert self._world is not None  # _partition checked it
         _, density, subdivisions, _ = self._world
-        J = centroid_jacobian(part, density, t, subdivisions=subdivisions)
+        J = centroid_jacobian(part, density, t, subdivisions=subdivisions, sparse=True)
         dead = part.mass <= 0.0
-        # a zero-mass cell has C := p, no feedback and no feedforward: the agent holds still
-        J[dead] = 0.0
         u = part.centroid_rate - self.k * (part.points - part.centroid)
-        u[dead] = 0.0
-        n = part.n
-        return self._map(J.reshape(2 * n, 2 * n), u.reshape(2 * n)).reshape(n, 2)
+        if dead.any():
+            # a zero-mass cell has C := p, no feedback and no feedforward: it holds still
+            from scipy.sparse import diags_array
 
-    def _map(self, J: _F, u: _F) -> _F:
+            keep = diags_array(np.repeat(~dead, 2).astype(np.float64))
+            J = (keep @ J).tocsr()
+            u[dead] = 0.0
+        return self._map(J, u.reshape(-1)).reshape(part.n, 2)
+
+    def _map(self, J: Any, u: _F) -> _F:
+        """p_dot (2 n,) from the sparse (2 n, 2 n) dC/dP and u = C_dot - k (p - C)."""
         raise NotImplementedError
 
 
@@ -419,12 +423,18 @@ class ExactTracking(_CentroidTracking):
 
     name = "exact_tracking"
 
-    def _map(self, J: _F, u: _F) -> _F:
-        A = np.eye(J.shape[0]) - J
+    def _map(self, J: Any, u: _F) -> _F:
+        from scipy.sparse import identity
+        from scipy.sparse.linalg import splu
+
+        A = (identity(J.shape[0], format="csc") - J).tocsc()
         try:
-            return np.asarray(np.linalg.solve(A, u), dtype=np.float64)
-        except np.linalg.LinAlgError:
-            return np.asarray(np.linalg.lstsq(A, u, rcond=None)[0], dtype=np.float64)
+            x = splu(A).solve(u)
+        except RuntimeError:  # exactly singular
+            x = np.full_like(u, np.nan)
+        if not np.all(np.isfinite(x)):
+            x = np.linalg.lstsq(A.toarray(), u, rcond=None)[0]
+        return np.asarray(x, dtype=np.float64)
 
 
 class DistributedTracking(_CentroidTracking):
@@ -463,7 +473,7 @@ class DistributedTracking(_CentroidTracking):
             raise ValueError(f"terms must be an integer >= 1, got {terms!r}")
         self.terms = int(terms)
 
-    def _map(self, J: _F, u: _F) -> _F:
+    def _map(self, J: Any, u: _F) -> _F:
         out = u.copy()
         power = u
         for _ in range(self.terms):

@@ -291,3 +291,47 @@ def test_tracking_error_figure__draws_one_curve_per_law(tracking_runs):
     y = ax.get_lines()[-1].get_ydata()  # exact tracking: clipped at 1e-16, never 0 on a log axis
     assert y.min() >= 1e-16 and y.max() < 1e-6
     import_pyplot().close(fig)
+
+
+def test_centroid_jacobian__sparse_form_is_the_dense_matrix():
+    dom = ConvexPolygon.paper_fig1()
+    dens = Gaussian((0.35, 0.25), 0.1)
+    part = partition(dom.sample_uniform(np.random.default_rng(6), 40), dom, dens)
+    dense = centroid_jacobian(part, dens).reshape(80, 80)
+    sparse = centroid_jacobian(part, dens, sparse=True)
+    assert sparse.shape == (80, 80) and sparse.nnz <= 4 * (40 + sum(map(len, part.neighbors)))
+    np.testing.assert_allclose(sparse.toarray(), dense, rtol=0, atol=1e-13 * np.abs(dense).max())
+
+
+def test_exact_tracking__solves_the_linear_system_and_distributed_truncates_its_series():
+    # both laws at one configuration, against the dense formulas
+    dom = ConvexPolygon.box(-1, -1, 1, 1)
+    dens = MovingTarget.circle((0, 0), 0.5)
+    p = dom.sample_uniform(np.random.default_rng(8), 9)
+    part = partition(p, dom, dens, 0.4)
+    J = centroid_jacobian(part, dens).reshape(18, 18)
+    u = (part.centroid_rate - 2.0 * (p - part.centroid)).reshape(18)
+    exact = ExactTracking(k=2.0, domain=dom, density=dens).velocities(p, 0.4).reshape(18)
+    np.testing.assert_allclose((np.eye(18) - J) @ exact, u, atol=1e-12)
+    for terms in (1, 2, 3):
+        d = DistributedTracking(k=2.0, terms=terms, domain=dom, density=dens).velocities(p, 0.4)
+        want = sum(np.linalg.matrix_power(J, m) @ u for m in range(terms + 1))
+        np.testing.assert_allclose(d.reshape(18), want, atol=1e-12)
+
+
+def test_tracking_laws__an_agent_with_a_zero_mass_cell_holds_still():
+    # the cells are the strips split at x = 0.2 and 0.6; phi = max(0, 0.55 - x)^3 vanishes on
+    # the third
+    from coverage_env.densities import DensityFunction
+
+    dens = DensityFunction(lambda q, t=0.0: np.maximum(0.0, 0.55 - q[:, 0]) ** 3)
+    sq = ConvexPolygon.unit_square()
+    p = np.array([[0.1, 0.5], [0.3, 0.5], [0.9, 0.5]])
+    assert partition(p, sq, dens).mass[2] == 0.0
+    for ctrl in (
+        ExactTracking(domain=sq, density=dens),
+        DistributedTracking(domain=sq, density=dens),
+    ):
+        v = ctrl.velocities(p, 0.0)
+        assert np.all(np.isfinite(v)) and np.all(v[2] == 0.0)
+        assert np.abs(v[:2]).max() > 0  # the others still move

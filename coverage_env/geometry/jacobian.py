@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -56,8 +57,8 @@ def bisector_edges(partition: Partition) -> tuple[_I, _I, _F, _F]:
     """The bisector edges of every cell: which neighbour each is shared with.
 
     An edge of cell i lies on the bisector of (p_i, p_j) when both its ends are within
-    ``1e-8 * diameter`` of that line, for a Voronoi neighbour j; the other edges lie on the
-    boundary of Q.
+    ``1e-8 * diameter`` of that line, for a Voronoi neighbour j (the closest such line when
+    several are that close); the other edges lie on the boundary of Q.
 
     Returns
     -------
@@ -69,47 +70,51 @@ def bisector_edges(partition: Partition) -> tuple[_I, _I, _F, _F]:
         raise ValueError(f"partition must be a Partition, got {type(partition).__name__}")
     p = partition.points
     verts = partition.vertices
-    if verts.shape[0]:
-        lo, hi = verts.min(axis=0), verts.max(axis=0)
-        diam = float(np.hypot(*(hi - lo)))
-    else:
-        diam = 1.0
-    tol = EDGE_TOLERANCE * max(diam, 1e-300)
-    owners: list[_I] = []
-    others: list[_I] = []
-    starts: list[_F] = []
-    ends: list[_F] = []
-    off, nbo, nbi = partition.offsets, partition.neighbor_offsets, partition.neighbor_index
-    for i in range(partition.n):
-        cell = verts[off[i] : off[i + 1]]
-        nb = nbi[nbo[i] : nbo[i + 1]]
-        if cell.shape[0] < 3 or nb.size == 0:
-            continue
-        a, b = cell, np.roll(cell, -1, axis=0)  # edges a[k] -> b[k]
-        dp = p[nb] - p[i]  # (m, 2)
-        dn = np.linalg.norm(dp, axis=1)
-        unit = dp / dn[:, None]
-        mid = 0.5 * (p[nb] + p[i])
-        # signed distances of both ends of every edge to every bisector: (k, m)
-        da = np.abs(np.einsum("kmc,mc->km", a[:, None, :] - mid[None], unit))
-        db = np.abs(np.einsum("kmc,mc->km", b[:, None, :] - mid[None], unit))
-        res = np.maximum(da, db)
-        best = np.argmin(res, axis=1)
-        hit = res[np.arange(cell.shape[0]), best] <= tol
-        if not hit.any():
-            continue
-        owners.append(np.full(int(hit.sum()), i, dtype=np.int64))
-        others.append(nb[best[hit]].astype(np.int64))
-        starts.append(a[hit])
-        ends.append(b[hit])
-    if not owners:
-        z = np.zeros(0, dtype=np.int64)
-        return z, z.copy(), np.zeros((0, 2)), np.zeros((0, 2))
+    off = np.asarray(partition.offsets, dtype=np.int64)
+    nbo = np.asarray(partition.neighbor_offsets, dtype=np.int64)
+    nbi = np.asarray(partition.neighbor_index, dtype=np.int64)
+    empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, 2)))
+    if verts.shape[0] == 0 or nbi.size == 0:
+        return empty
+    lo, hi = verts.min(axis=0), verts.max(axis=0)
+    tol = EDGE_TOLERANCE * max(float(np.hypot(*(hi - lo))), 1e-300)
+    # every edge k -> k + 1 of every cell (cyclically), with its cell
+    count = np.diff(off)
+    cell_of = np.repeat(np.arange(partition.n), count)
+    nxt = np.arange(verts.shape[0]) + 1
+    last = off[1:] - 1
+    nxt[last[count > 0]] = off[:-1][count > 0]
+    a, b = verts, verts[nxt]
+    # (edge, candidate neighbour) pairs: each edge against every neighbour of its cell
+    deg = np.diff(nbo)[cell_of]
+    pair_edge = np.repeat(np.arange(verts.shape[0]), deg)
+    if pair_edge.size == 0:
+        return empty
+    first = np.cumsum(deg) - deg
+    rank = np.arange(pair_edge.size) - first[pair_edge]
+    i = cell_of[pair_edge]
+    j = nbi[nbo[i] + rank]
+    dp = p[j] - p[i]
+    unit = dp / np.linalg.norm(dp, axis=1)[:, None]
+    mid = 0.5 * (p[j] + p[i])
+    da = np.abs(np.einsum("mc,mc->m", a[pair_edge] - mid, unit))
+    db = np.abs(np.einsum("mc,mc->m", b[pair_edge] - mid, unit))
+    res = np.maximum(da, db)
+    # the best candidate of each edge (the pairs of one edge are contiguous)
+    has = deg > 0
+    best = np.minimum.reduceat(res, first[has])
+    full = np.full(verts.shape[0], np.inf)
+    full[has] = best
+    at_best = np.flatnonzero(res == full[pair_edge])
+    _, pick = np.unique(pair_edge[at_best], return_index=True)
+    head = at_best[pick]
+    hit = head[res[head] <= tol]
+    e = pair_edge[hit]
     return (
-        np.concatenate(owners),
-        np.concatenate(others),
-        np.concatenate(starts),
-        np.concatenate(ends),
+        cell_of[e].astype(np.int64),
+        j[hit].astype(np.int64),
+        np.ascontiguousarray(a[e]),
+        np.ascontiguousarray(b[e]),
     )
 
 
@@ -120,7 +125,8 @@ def centroid_jacobian(
     *,
     order: int = 8,
     subdivisions: int | None = None,
-) -> _F:
+    sparse: bool = False,
+) -> Any:
     """The Jacobian dC/dP of the Voronoi centroids with respect to all generators.
 
     Parameters
@@ -140,14 +146,18 @@ def centroid_jacobian(
         Each edge is cut into max(1, ceil(s * length / l)) pieces, l a quarter of the
         bounding box diagonal (the engine's reference length); default
         ``density.subdivisions``. Raise it for sharply peaked densities.
+    sparse : bool
+        Return the (2 n, 2 n) matrix as a ``scipy.sparse.csr_array`` (about 14 n 2 x 2
+        blocks are non-zero) instead of the dense (n, 2, n, 2) array.
 
     Returns
     -------
     (n, 2, n, 2) array J with ``J[i, :, j, :] = dC_i/dp_j`` (a 2 x 2 block: row = component
     of C_i, column = component of p_j); ``J.reshape(2 n, 2 n)`` is the matrix acting on the
-    stacked positions (x_0, y_0, x_1, ...). Block (i, j) is zero unless j = i or j is a
-    Voronoi neighbour of i. A cell of zero mass has C_i := p_i (the engine's convention),
-    whose derivative is ``J[i, :, i, :] = I`` and zero elsewhere.
+    stacked positions (x_0, y_0, x_1, ...), which ``sparse=True`` returns in CSR form.
+    Block (i, j) is zero unless j = i or j is a Voronoi neighbour of i. A cell of zero mass
+    has C_i := p_i (the engine's convention), whose derivative is ``J[i, :, i, :] = I`` and
+    zero elsewhere.
 
     Raises
     ------
@@ -164,41 +174,63 @@ def centroid_jacobian(
     order = _positive_int("order", order)
     s = _positive_int("subdivisions", dens.subdivisions if subdivisions is None else subdivisions)
     n = partition.n
+    rows, cols, blocks = _blocks(partition, dens, tt, order, s)
+    if sparse:
+        from scipy.sparse import coo_array
+
+        r = (2 * rows[:, None, None] + np.arange(2)[None, :, None]).repeat(2, axis=2)
+        c = (2 * cols[:, None, None] + np.arange(2)[None, None, :]).repeat(2, axis=1)
+        m = coo_array((blocks.ravel(), (r.ravel(), c.ravel())), shape=(2 * n, 2 * n))
+        return m.tocsr()  # duplicates summed
+    J = np.zeros((n, 2, n, 2))  # J[i, :, j, :] = dC_i/dp_j
+    flat = rows * n + cols
+    for u in range(2):
+        for v in range(2):
+            J[:, u, :, v] = np.bincount(flat, weights=blocks[:, u, v], minlength=n * n).reshape(
+                n, n
+            )
+    return J
+
+
+def _blocks(partition: Partition, dens: Density, t: float, order: int, s: int) -> tuple[_I, _I, _F]:
+    """The non-zero 2 x 2 blocks (rows i, columns j, values (m, 2, 2)); repeated (i, j)
+    pairs are to be summed."""
     p = partition.points
     mass = partition.mass
     cen = partition.centroid
-    J = np.zeros((n, 2, n, 2))
-    dead = mass <= 0.0
-    J[dead, :, dead, :] = np.eye(2)  # C_i := p_i for a zero-mass cell
+    dead = np.flatnonzero(mass <= 0.0)  # C_i := p_i for a zero-mass cell
+    rows, cols, vals = [dead], [dead], [np.broadcast_to(np.eye(2), (dead.size, 2, 2))]
     owner, other, a, b = bisector_edges(partition)
-    keep = ~dead[owner]
+    keep = mass[owner] > 0.0
     owner, other, a, b = owner[keep], other[keep], a[keep], b[keep]
-    if owner.size == 0:
-        return J
-    verts = partition.vertices
-    lo, hi = verts.min(axis=0), verts.max(axis=0)
-    l_ref = max(REFERENCE_EDGE_FRACTION * float(np.hypot(*(hi - lo))), 1e-300)
-    length = np.linalg.norm(b - a, axis=1)
-    pieces = np.maximum(1, np.ceil(s * length / l_ref)).astype(np.int64)
-    x, w = _gauss_legendre(order)
-    # nodes of every edge: piece k of edge e covers [k, k + 1] / pieces[e]
-    edge_of_piece = np.repeat(np.arange(owner.size), pieces)
-    first = np.cumsum(pieces) - pieces
-    k = np.arange(edge_of_piece.size) - first[edge_of_piece]
-    frac = (k[:, None] + x[None, :]) / pieces[edge_of_piece][:, None]  # (P, order)
-    e = np.repeat(edge_of_piece, order)  # edge of each node
-    frac = frac.ravel()
-    q = a[e] + frac[:, None] * (b[e] - a[e])  # (N, 2)
-    wt = np.tile(w, edge_of_piece.size) * (length[e] / pieces[e])
-    phi = density_values(dens, q, tt)
-    i, j = owner[e], other[e]
-    d_ij = np.linalg.norm(p[j] - p[i], axis=1)
-    scale = wt * phi / (d_ij * mass[i])
-    r = q - cen[i]  # (N, 2) q - C_i
-    blk_j = np.einsum("n,na,nb->nab", scale, r, p[j] - q)
-    blk_i = np.einsum("n,na,nb->nab", scale, r, q - p[i])
-    blocks = np.zeros((n, n, 2, 2))  # blocks[i, j] = dC_i/dp_j
-    np.add.at(blocks, (i, j), blk_j)
-    np.add.at(blocks, (i, i), blk_i)
-    J += blocks.transpose(0, 2, 1, 3)
-    return J
+    if owner.size:
+        verts = partition.vertices
+        lo, hi = verts.min(axis=0), verts.max(axis=0)
+        l_ref = max(REFERENCE_EDGE_FRACTION * float(np.hypot(*(hi - lo))), 1e-300)
+        length = np.linalg.norm(b - a, axis=1)
+        pieces = np.maximum(1, np.ceil(s * length / l_ref)).astype(np.int64)
+        x, w = _gauss_legendre(order)
+        # nodes of every edge: piece k of edge e covers [k, k + 1] / pieces[e]
+        edge_of_piece = np.repeat(np.arange(owner.size), pieces)
+        first = np.cumsum(pieces) - pieces
+        k = np.arange(edge_of_piece.size) - first[edge_of_piece]
+        frac = ((k[:, None] + x[None, :]) / pieces[edge_of_piece][:, None]).ravel()
+        e = np.repeat(edge_of_piece, order)  # edge of each node
+        q = a[e] + frac[:, None] * (b[e] - a[e])  # (N, 2)
+        wt = np.tile(w, edge_of_piece.size) * (length[e] / pieces[e])
+        phi = density_values(dens, q, t)
+        i, j = owner[e], other[e]
+        scale = wt * phi / (np.linalg.norm(p[j] - p[i], axis=1) * mass[i])
+        r = (q - cen[i]) * scale[:, None]  # (N, 2) weighted q - C_i
+        # sum the nodes of each edge (contiguous): one block per (edge, side)
+        starts = (first * order).astype(np.intp)
+        blk_j = np.add.reduceat(r[:, :, None] * (p[j] - q)[:, None, :], starts, axis=0)
+        blk_i = np.add.reduceat(r[:, :, None] * (q - p[i])[:, None, :], starts, axis=0)
+        rows += [owner, owner]
+        cols += [other, owner]
+        vals += [blk_j, blk_i]
+    return (
+        np.concatenate(rows).astype(np.int64),
+        np.concatenate(cols).astype(np.int64),
+        np.concatenate(vals),
+    )
