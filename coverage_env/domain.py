@@ -92,6 +92,20 @@ def _count(value: object, name: str) -> int:
     return int(x)
 
 
+def _alternate(flag: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Every other entry of each cyclic run of True in ``flag`` (the first of each run, the
+    third, ...), so that no two neighbours are chosen; about half of each run."""
+    k = flag.size
+    idx = np.arange(k)
+    if flag.all():
+        return (idx % 2 == 0) & (idx < k - (k % 2))
+    shift = int(np.flatnonzero(~flag)[0])  # rotate so that no run wraps around the end
+    f = np.roll(flag, -shift)
+    start = f & ~np.roll(f, 1)
+    pos = idx - np.maximum.accumulate(np.where(start, idx, -1))
+    return np.roll(f & (pos % 2 == 0), shift)
+
+
 def _calipers_diameter(r: _FloatArray) -> float:
     """Diameter of the strictly convex CCW polygon r (k, 2) by rotating calipers, O(k).
 
@@ -248,7 +262,8 @@ class ConvexPolygon:
             coll = np.abs(cross) <= _REL_TOL * l_in * l_out + 2.0 * ulp * (l_in + l_out)
             if not coll.any():
                 break
-            v, r = v[~coll], r[~coll]
+            drop = _alternate(coll)  # never two neighbours at once: a fine curve stays
+            v, r = v[~drop], r[~drop]
             if v.shape[0] < 3:
                 raise ValueError("the polygon has zero area (all vertices collinear)")
         if np.any(cross < 0):

@@ -227,3 +227,18 @@ def test_project__many_points_many_vertices_in_bounded_memory():
     r = np.linalg.norm(proj, axis=1)
     outside = np.linalg.norm(pts, axis=1) > 1.0
     assert np.all(r[outside] <= 1.0 + 1e-12) and np.all(r[outside] >= np.cos(np.pi / 2000) - 1e-12)
+
+
+def test_init__turns_below_the_rounding_are_thinned_not_all_dropped():
+    # at 1e7 the 20000 turns of a unit circle are below the rounding of the coordinates:
+    # every other vertex goes (the shape stays), instead of all of them ("zero area")
+    Q = ConvexPolygon.regular(20000, center=(1e7, 1e7))
+    assert 3 < Q.n_vertices < 20000
+    assert Q.area == pytest.approx(np.pi, rel=1e-6)
+    assert Q.diameter == pytest.approx(2.0, rel=1e-8)
+    # exactly collinear runs go in O(log) rounds
+    e = np.linspace(0.0, 1.0, 1001)[:-1]
+    zero, one = np.zeros_like(e), np.ones_like(e)
+    edges = [np.c_[e, zero], np.c_[one, e], np.c_[1 - e, one], np.c_[zero, 1 - e]]
+    B = ConvexPolygon(np.concatenate(edges))
+    assert B.vertices.tolist() == [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
