@@ -6,7 +6,7 @@ export NUMBA_CACHE_DIR ?= $(CURDIR)/.numba_cache
 export SDL_VIDEODRIVER ?= dummy
 export MPLBACKEND ?= Agg
 
-.PHONY: setup demo test test-all test-rllib lint format type bench figures clean
+.PHONY: setup demo test test-all test-rllib test-lowest test-marl test-benchmarl test-agilerl test-integrations warmup docs docs-check lint format type bench figures clean
 
 $(VENV)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -38,6 +38,67 @@ $(RLLIB_VENV)/.installed: pyproject.toml constraints.txt
 test-rllib: $(RLLIB_VENV)/.installed
 	RAY_AUTH_MODE=disabled $(RLLIB_VENV)/bin/python -m pytest -q -p no:cacheprovider -m rllib tests/test_rllib.py
 
+## The lowest declared dependency versions (constraints-lowest.txt) in their own venv: the quick start and the env tests
+LOWEST_VENV ?= .venv-lowest
+$(LOWEST_VENV)/.installed: pyproject.toml constraints-lowest.txt
+	$(PYTHON) -m venv $(LOWEST_VENV)
+	$(LOWEST_VENV)/bin/python -m pip install --quiet -c constraints-lowest.txt -e . pytest pytest-timeout hypothesis
+	touch $@
+
+test-lowest: $(LOWEST_VENV)/.installed
+	$(LOWEST_VENV)/bin/python -m pip list 2>/dev/null | grep -iE '^(numpy|scipy|shapely|numba|gymnasium|pettingzoo) '
+	$(LOWEST_VENV)/bin/python -m pytest -q -p no:cacheprovider tests/test_packaging.py -k quick_start
+
+## MARL libraries, each a short real run (tests/test_integration_*.py). TorchRL and Tianshou share a venv;
+## BenchMARL (torchrl < 0.12) and AgileRL (pettingzoo < 1.27, peft) get their own.
+MARL_VENV ?= .venv-marl
+$(MARL_VENV)/.installed: pyproject.toml constraints.txt
+	$(PYTHON) -m venv $(MARL_VENV)
+	$(MARL_VENV)/bin/python -m pip install --quiet -c constraints.txt -e '.[torchrl,tianshou]' pytest pytest-timeout
+	touch $@
+
+test-marl: $(MARL_VENV)/.installed
+	$(MARL_VENV)/bin/python -m pytest -q -p no:cacheprovider -m integration tests/test_integration_torchrl.py tests/test_integration_tianshou.py
+
+BENCHMARL_VENV ?= .venv-benchmarl
+$(BENCHMARL_VENV)/.installed: pyproject.toml constraints.txt
+	$(PYTHON) -m venv $(BENCHMARL_VENV)
+	$(BENCHMARL_VENV)/bin/python -m pip install --quiet -c constraints.txt -e '.[benchmarl]' pytest pytest-timeout
+	touch $@
+
+test-benchmarl: $(BENCHMARL_VENV)/.installed
+	$(BENCHMARL_VENV)/bin/python -m pytest -q -p no:cacheprovider -m integration tests/test_integration_benchmarl.py
+
+AGILERL_VENV ?= .venv-agilerl
+$(AGILERL_VENV)/.installed: pyproject.toml constraints.txt
+	$(PYTHON) -m venv $(AGILERL_VENV)
+	$(AGILERL_VENV)/bin/python -m pip install --quiet -c constraints.txt -e '.[agilerl]' pytest pytest-timeout
+	touch $@
+
+test-agilerl: $(AGILERL_VENV)/.installed
+	$(AGILERL_VENV)/bin/python -m pytest -q -p no:cacheprovider -m integration tests/test_integration_agilerl.py
+
+test-integrations: test-marl test-benchmarl test-agilerl
+
+## Compile every numba kernel ahead (python -m coverage_env.warmup)
+warmup: setup
+	$(PY) -m coverage_env.warmup
+
+## The documentation site (MkDocs): docs/ + docstrings -> site/, warnings are errors
+DOCS_VENV ?= .venv-docs
+$(DOCS_VENV)/.installed: pyproject.toml constraints.txt
+	$(PYTHON) -m venv $(DOCS_VENV)
+	$(DOCS_VENV)/bin/python -m pip install --quiet -c constraints.txt -e '.[docs,render]'
+	touch $@
+
+docs: $(DOCS_VENV)/.installed
+	$(DOCS_VENV)/bin/python docs/gen_gallery.py
+	$(DOCS_VENV)/bin/mkdocs build --strict --site-dir site
+
+## Build the docs, open the index and env pages in headless Chromium, check and keep screenshots
+docs-check: docs
+	$(DOCS_VENV)/bin/python docs/check_site.py site
+
 lint: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
@@ -56,4 +117,4 @@ figures: setup
 	$(PY) -m baselines.figures
 
 clean:
-	rm -rf $(VENV) $(RLLIB_VENV) .numba_cache .pytest_cache .mypy_cache
+	rm -rf $(VENV) $(RLLIB_VENV) $(LOWEST_VENV) $(MARL_VENV) $(BENCHMARL_VENV) $(AGILERL_VENV) $(DOCS_VENV) site .numba_cache .pytest_cache .mypy_cache
