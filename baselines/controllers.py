@@ -409,8 +409,14 @@ class ExactTracking(_CentroidTracking):
     moves (law (6) ignores dC_i/dp_j and drifts off). C_dot is the rate at fixed cells
     (``centroid_rate``); dC/dP comes from line integrals along the Voronoi edges
     (:func:`coverage_env.geometry.jacobian.centroid_jacobian`). The 2n x 2n system is solved
-    for all agents at once; where it is singular the least-squares (minimum-norm) velocity
-    is used. An agent with a zero-mass cell holds still.
+    for all agents at once (sparse LU); where it is singular the least-squares velocity is
+    used. An agent with a zero-mass cell holds still. The law uses the exact Voronoi
+    partition of the whole team whatever the env's ``sensing_radius``.
+
+    Exact tracking follows a centroidal configuration only while I - dC/dP stays
+    invertible (it is 1/2 M^-1 times the Hessian of H_V there): where a moving density
+    makes the tracked configuration lose stability the commanded speed grows and the
+    agents fall off it (see :func:`baselines.plotting.tracking_comparison_runs`).
 
     Parameters
     ----------
@@ -446,7 +452,10 @@ class DistributedTracking(_CentroidTracking):
     dC_i/dp_j is non-zero only for Voronoi neighbours, so with ``terms = 1`` agent i needs
     its own cell's edge integrals and the open-loop terms of its neighbours (one hop of
     communication; ``terms = m`` needs m hops). This is the TVD-D1 law of Lee,
-    Diaz-Mercado and Egerstedt (IEEE T-RO 2015) for ``terms = 1``.
+    Diaz-Mercado and Egerstedt (IEEE T-RO 2015) for ``terms = 1``. Here the products are
+    formed centrally from the whole team's Jacobian (the same numbers each agent would
+    compute from its own edges and its neighbours' messages). The series converges only
+    where the spectral radius of dC/dP is below 1.
 
     Parameters
     ----------

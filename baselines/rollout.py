@@ -12,7 +12,9 @@ zero from then on, so no array carries NaN.
 What is read from the env, all public: ``reset``/``step`` and their ``infos`` (global
 ``cost``, ``cost_lower_bound``, ``covering_radius``), ``agent_views()`` (what the controller
 acts on), ``positions``, ``velocities``, ``headings``, ``partition`` (true cells: centroids
-and masses), ``time`` and ``config`` (``dt`` and the dynamics' ``command``).
+and masses), ``time`` and ``config`` (``dt`` and the dynamics' ``command``). Controllers
+that need the whole team's partition (``exact_tracking``, ``distributed_tracking``,
+``gradient``) are handed the env through ``Controller.bind`` and read its ``config``.
 """
 
 from __future__ import annotations
