@@ -32,6 +32,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -127,7 +128,7 @@ class PolicyController(Controller):
     def name(self) -> str:  # type: ignore[override]
         return self.label
 
-    def act(self, views: dict[str, AgentView]) -> dict[str, NDArray[np.float32]]:
+    def act(self, views: Mapping[str, AgentView]) -> dict[str, NDArray[np.float32]]:
         agents = list(views)
         if not agents:
             return {}
@@ -235,7 +236,7 @@ def evaluate_policy(args: Args) -> dict[str, Any]:
     times = np.zeros(0)
     plan: list[tuple[str, Any]] = [("ppo", None)] + [(c.name, c) for c in controllers]
     for label, ctrl in plan:
-        env = voronoi_coverage_v0.parallel_env(**env_kwargs)
+        env: Any = voronoi_coverage_v0.parallel_env(**env_kwargs)
         if ctrl is None:
             tap = ObservationTap(env)
             ctrl, env = PolicyController(model, tap, name=label), tap
@@ -266,7 +267,7 @@ def evaluate_policy(args: Args) -> dict[str, Any]:
     if bar is not None:
         bar.close()
 
-    summary = []
+    summary: list[dict[str, Any]] = []
     h_mean = {
         p: float(np.mean([r["final_cost"] for r in runs if r["policy"] == p])) for p, _ in plan
     }

@@ -304,7 +304,8 @@ def _episode_callback(
                     self._file.flush()
                     self._returns[c] = []
                     self._last = (ret, h_v)
-            if checkpoint_every and self.num_timesteps >= self._next_checkpoint:
+            due = checkpoint_every and self.num_timesteps >= self._next_checkpoint
+            if due and checkpoint_path is not None:
                 self.model.save(checkpoint_path)
                 self._next_checkpoint += checkpoint_every
             if self._bar is not None:
