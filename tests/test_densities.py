@@ -102,3 +102,24 @@ def test_as_density__wraps_callables():
     assert isinstance(D.as_density(lambda q: np.ones(len(q))), D.DensityFunction)
     with pytest.raises(ValueError, match="not a density"):
         D.as_density(3)
+
+
+@pytest.mark.parametrize(
+    "bounds",
+    [
+        (-np.inf, -np.inf, np.inf, np.inf),
+        (0.0, 0.0, np.nan, 1.0),
+        (-1e308, 0.0, 1e308, 1.0),  # finite, but the width overflows
+        (0.0, 0.0, 1.0),
+    ],
+)
+def test_raster__non_finite_bounds_raise_at_construction(bounds):
+    with pytest.raises(ValueError, match="bounds"):
+        D.Raster(np.ones((3, 3)), bounds)
+
+
+def test_density_function__subdivisions_are_bounded():
+    assert D.DensityFunction(lambda q: q[:, 0] * 0 + 1, subdivisions=16).subdivisions == 16
+    for bad in (0, 17, 10**6, 2.5, True):
+        with pytest.raises(ValueError, match="subdivisions"):
+            D.DensityFunction(lambda q: q[:, 0] * 0 + 1, subdivisions=bad)

@@ -61,3 +61,27 @@ def test_minimum_enclosing_circle__many_points_is_exact_and_fast_path():
 def test_minimum_enclosing_circle__rejects_bad_input(bad):
     with pytest.raises(ValueError):
         minimum_enclosing_circle(bad)
+
+
+@pytest.mark.parametrize("scale", [1e200, 1e-200, 1e150, 1e-300])
+def test_minimum_enclosing_circle__extreme_scales_keep_their_digits(scale):
+    """Points near the overflow and underflow limits: the circle of the unit-scale set,
+    scaled (the squares of 1e200 overflow, of 1e-200 underflow, unless computed on a
+    centred, scaled copy)."""
+    pts = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 0.5], [0.3, -0.2]])
+    c1, r1 = minimum_enclosing_circle(pts)
+    c, r = minimum_enclosing_circle(pts * scale)
+    assert np.isfinite(r) and r > 0
+    assert r == pytest.approx(r1 * scale, rel=1e-12)
+    np.testing.assert_allclose(c, c1 * scale, atol=1e-12 * scale)
+    far = pts * scale + 3.0 * scale  # the same set, off the origin
+    cf, rf = minimum_enclosing_circle(far)
+    assert rf == pytest.approx(r1 * scale, rel=1e-12)
+    np.testing.assert_allclose(cf, (c1 + 3.0) * scale, rtol=1e-12)
+
+
+def test_minimum_enclosing_circle__single_and_coincident_points():
+    c, r = minimum_enclosing_circle([[1e200, -1e200]])
+    assert r == 0.0 and np.array_equal(c, [1e200, -1e200])
+    c, r = minimum_enclosing_circle(np.zeros((3, 2)))
+    assert r == 0.0 and np.array_equal(c, [0.0, 0.0])

@@ -2,12 +2,16 @@
 
 The main entry point is :func:`partition`, which returns a :class:`Partition` (cells,
 masses, centroids, H_V and its gradient, rates, minimum enclosing circles, neighbours)
-in agent order. :mod:`coverage_env.geometry.reference` holds the slow shapely oracle.
+in agent order; the density integrals are error-controlled to ``tol`` (default
+``DEFAULT_TOL`` = 1e-6, see :mod:`coverage_env.geometry.engine`).
+:mod:`coverage_env.geometry.reference` holds the slow shapely oracle.
 """
 
 from __future__ import annotations
 
 from coverage_env.geometry.engine import (
+    DEFAULT_TOL,
+    IntegrationWarning,
     adaptive_range_cell,
     cell_integrals,
     density_values,
@@ -23,6 +27,8 @@ from coverage_env.geometry.types import Partition
 
 __all__ = [
     "Partition",
+    "IntegrationWarning",
+    "DEFAULT_TOL",
     "Performance",
     "partition",
     "limited_range_cell",

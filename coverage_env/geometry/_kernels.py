@@ -816,6 +816,9 @@ MASS_FLOOR = 1e-12  # cells holding less than this share of the total mass: abso
 MAX_LEAVES_PER_CELL = 65536  # refinement budget per cell (leaves, starting ones included)
 MAX_LEAVES_TOTAL = 1 << 20  # and per call
 _TINY_AREA = 1e-15  # a leaf below this fraction of R_i^2 is not split further
+# the estimate is 1.25 |Q - Q2|: an upper bound of |Q - I| whenever Q2 is at least 5 times
+# more accurate than Q (|Q - I| <= |Q - Q2| + |Q2 - I|); for smooth integrands it is ~500 times
+EST_FACTOR = 1.25
 
 
 @njit(cache=True, error_model="numpy")
@@ -977,11 +980,11 @@ def _leaf_sums(li, xs, ys, ws, phi, dphi, c, alpha, rates, LQ, LE):
                 LQ[li, 8] = rx
                 LQ[li, 9] = ry
         else:
-            LE[li, 0] = abs(s0 - LQ[li, 0])
-            LE[li, 1] = abs(sx - LQ[li, 1])
-            LE[li, 2] = abs(sy - LQ[li, 2])
-            LE[li, 3] = abs(sj - LQ[li, 3])
-            LE[li, 4] = abs(sc - LQ[li, 4])
+            LE[li, 0] = EST_FACTOR * abs(s0 - LQ[li, 0])
+            LE[li, 1] = EST_FACTOR * abs(sx - LQ[li, 1])
+            LE[li, 2] = EST_FACTOR * abs(sy - LQ[li, 2])
+            LE[li, 3] = EST_FACTOR * abs(sj - LQ[li, 3])
+            LE[li, 4] = EST_FACTOR * abs(sc - LQ[li, 4])
 
 
 @njit(cache=True, error_model="numpy")
@@ -1220,10 +1223,10 @@ def _leaf_sums_d2(li, xs, ys, ws, phi, dphi, c, rates, LQ, LE):
     LQ[li, 4] = sj
     LQ[li, 5] = -2.0 * sx
     LQ[li, 6] = -2.0 * sy
-    LE[li, 0] = abs(t0 - s0)
-    LE[li, 1] = abs(tx - sx)
-    LE[li, 2] = abs(ty - sy)
-    LE[li, 3] = abs(tj - sj)
+    LE[li, 0] = EST_FACTOR * abs(t0 - s0)
+    LE[li, 1] = EST_FACTOR * abs(tx - sx)
+    LE[li, 2] = EST_FACTOR * abs(ty - sy)
+    LE[li, 3] = EST_FACTOR * abs(tj - sj)
     LE[li, 4] = LE[li, 3]
     r0 = 0.0
     rx = 0.0

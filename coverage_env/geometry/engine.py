@@ -20,10 +20,11 @@ How a partition is computed (see also ``DESIGN.md``, "Geometry engine"):
      ``density.subdivisions`` (or ``subdivisions=``, 1 .. 16), raised for a triangle
      whose longest edge exceeds l = a quarter of the diagonal of Q's bounding box to
      max(s, ceil(s * edge / l)) (at most 4 s);
-   - each leaf is integrated with the rule (value Q) and with the rule on its four
-     midpoint children (Q2); |Q - Q2| estimates the error of Q (for smooth densities
-     Q2 is about 500 times more accurate than Q, so the estimate is the error of Q to
-     about 1 %). The estimates of a cell's leaves add up to the cell's estimate;
+   - each leaf is integrated with the rule (value Q, the value returned) and with the
+     rule on its four midpoint children (Q2); 1.25 |Q - Q2| estimates the error of Q: an
+     upper bound whenever Q2 is at least 5 times more accurate than Q (for smooth
+     densities it is about 500 times). The estimates of a cell's leaves (absolute
+     values) add up to the cell's estimate;
    - a cell meets the tolerance when, for its mass M_i, first moments F_i about p_i and
      cost H_i, err(M_i) <= tol M_i, err(F_i) <= tol M_i R_i (R_i = max ||v - p_i|| over
      its vertices: the centroid to tol R_i) and err(H_i) <= tol H_i. Cells holding less
@@ -39,6 +40,13 @@ How a partition is computed (see also ``DESIGN.md``, "Geometry engine"):
      names the density, the cell and the estimated error (``strict=True``: a
      ``ValueError``). Rates (M_dot, C_dot) are integrated on the same leaves, without a
      separate estimate.
+
+     The estimate relies on the rule resolving the density on the leaves' nodes. For a
+     smooth density, however sharp (a narrow Gaussian, the paper's rings), it bounds
+     the error (``benchmarks/accuracy.py``). At a jump of a discontinuous density it is
+     only indicative: a sliver of a leaf that no node sees is invisible to it (a step
+     density measured 2e-5 true against 1e-5 estimated); such a density warns at
+     tight tolerances, but an error of a few times ``tol`` can pass unwarned.
 
    A density with a compiled form (:meth:`~coverage_env.densities.Density.compiled_form`:
    the built-in analytic ones) is evaluated inside the kernel on the leaves' nodes (a
