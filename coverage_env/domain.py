@@ -41,6 +41,10 @@ _ULP_FACTOR = 16.0
 # Relative tolerances (times Q's extent): vertices closer than this are one vertex, polygons
 # thinner than this have zero area, turns flatter than this are collinear.
 _REL_TOL = 1e-12
+# Supported half-sizes of Q: squares and fourth powers (area, polar moment, costs) stay
+# finite, normal floats.
+_MIN_EXTENT = 1e-60
+_MAX_EXTENT = 1e60
 # Q within this many extents of (0, 0) is computed about (0, 0) itself.
 _NEAR_ORIGIN = 4.0
 # project() works on blocks of at most this many (point, edge) pairs (bounded memory).
@@ -226,6 +230,12 @@ class ConvexPolygon:
             raise ValueError(
                 "a polygon needs at least 3 distinct vertices (all vertices coincide "
                 f"up to rounding: {v[0].tolist()})"
+            )
+        if not _MIN_EXTENT <= extent <= _MAX_EXTENT:
+            raise ValueError(
+                f"the polygon is {2 * extent:g} wide, outside the supported sizes "
+                f"{2 * _MIN_EXTENT:g} .. {2 * _MAX_EXTENT:g} (its moments, ~ size^4, must be "
+                "finite floats): rescale the coordinates"
             )
         tol = max(_REL_TOL * extent, ulp)
         # drop consecutive duplicates (including last == first)

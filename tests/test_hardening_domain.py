@@ -165,6 +165,8 @@ def test_sample_uniform__swapped_arguments_name_the_problem():
         ([[1e6, 1e6]] * 4, "at least 3 distinct vertices"),
         ([[0, 0], [1, 0], [1, 1e-14], [0, 1e-14]], "at least 3 distinct|zero area"),
         (None, "real numbers"),
+        ([[0, 0], [1e200, 0], [0, 1e200]], "outside the supported sizes"),
+        ([[0, 0], [1e-200, 0], [0, 1e-200]], "outside the supported sizes"),
     ],
 )
 def test_init__bad_vertices_give_a_clear_value_error(vertices, message):
