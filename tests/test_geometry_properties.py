@@ -186,3 +186,20 @@ def test_reference_env__observations_equal_the_fast_env():
         b, rb, *_ = ref.step(act)
         for name in ra:
             assert ra[name] == pytest.approx(rb[name], rel=1e-9)
+
+
+@pytest.mark.parametrize(
+    "scale, offset",
+    [(1.0, (1e6, -1e6)), (1e-4, (-122.4194, 37.7749)), (1e3, (5e5, 4e6)), (1e-6, (0.0, 0.0))],
+)
+def test_partition__reference_matches_fast_far_from_the_origin(scale, offset):
+    dom = ConvexPolygon(ConvexPolygon.paper_fig1().vertices * scale + np.asarray(offset))
+    for seed, n in enumerate([5, 20, 40]):
+        p = dom.sample_uniform(np.random.default_rng(seed), n)
+        A = partition(p, dom, compute_mec=False)
+        B = partition(p, dom, compute_mec=False, method="reference")
+        np.testing.assert_array_equal(A.offsets, B.offsets)
+        np.testing.assert_allclose(A.vertices, B.vertices, rtol=0, atol=1e-9 * dom.diameter)
+        np.testing.assert_allclose(A.mass, B.mass, rtol=1e-7)
+        for i in range(n):
+            np.testing.assert_array_equal(A.neighbors[i], B.neighbors[i])

@@ -21,7 +21,8 @@ Conventions shared with the fast engine (:func:`coverage_env.geometry.partition`
 - j is a Voronoi neighbour of i when V_i and V_j share an edge longer than
   ``EDGE_TOL * diameter(Q)`` (``EDGE_TOL = 1e-10``, the fast engine's threshold); here the
   shared edge is measured directly: the overlap, along the bisector of p_i and p_j, of the
-  parts of both cells' boundaries that lie on it (within ``LINE_TOL * diameter(Q)``);
+  parts of both cells' boundaries that lie on it (within ``LINE_TOL * diameter(Q)`` plus
+  the rounding of Q's coordinates);
 - vertex order (the fast engine's, so that observations built from either agree): each
   cell is counter-clockwise, starting where the fast engine's clipping leaves it. The
   engine starts from Q's vertices in Q's order and clips by the bisectors of the other
@@ -65,6 +66,9 @@ COINCIDENT_TOL = 1e-9  # times diameter(Q): closer generators coincide (closer p
 # this give cells thinner than rounding, whose neighbour relations are not resolvable)
 EDGE_TOL = 1e-10  # times diameter(Q): shorter shared boundaries do not make neighbours
 LINE_TOL = 1e-12  # times diameter(Q): a cell vertex this close to a bisector lies on it
+# (plus _ROUNDING units in the last place of Q's coordinates: far from the origin the
+# vertices themselves carry that much rounding)
+_ROUNDING = 64.0 * float(np.finfo(np.float64).eps)
 CLIP_EPS = 1e-14  # times diameter(Q): the fast engine's in/out margin of a clip
 SMALL_TEAM = 32  # up to this many agents the fast engine clips nearest first (no buckets)
 
@@ -109,6 +113,11 @@ def _ccw_vertices(g: shapely.Geometry, dup_tol: float = 0.0) -> _F:
             break
         v = np.delete(v, int(np.flatnonzero(flat)[0]), axis=0)
     return v
+
+
+def _line_tol(domain: ConvexPolygon) -> float:
+    """Distance within which a cell vertex lies on a bisector (see LINE_TOL)."""
+    return LINE_TOL * domain.diameter + _ROUNDING * float(np.max(np.abs(domain.vertices)))
 
 
 def _owners(points: _F, domain: ConvexPolygon) -> NDArray[np.bool_]:
@@ -202,7 +211,7 @@ def reference_cells(
     size = 4.0 * domain.diameter
     tol = COINCIDENT_TOL * domain.diameter
     eps = CLIP_EPS * domain.diameter
-    line_tol = LINE_TOL * domain.diameter
+    line_tol = _line_tol(domain)
     dup = 4.0 * eps  # the fast engine's near-duplicate vertex distance
     cells = []
     for i in range(n):
@@ -333,7 +342,7 @@ def _neighbors(cells: list[_F], p: _F, domain: ConvexPolygon) -> list[NDArray[np
     (see :func:`_shared_edge`); each list nearest first, ties by index."""
     n = len(cells)
     diam = domain.diameter
-    line_tol = LINE_TOL * diam
+    line_tol = _line_tol(domain)
     polys = np.array([shapely.Polygon(c) if c.shape[0] >= 3 else shapely.Polygon() for c in cells])
     nbrs: list[list[int]] = [[] for _ in range(n)]
     # candidate pairs: cells that touch (up to a band far wider than any rounding)
