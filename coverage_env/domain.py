@@ -166,7 +166,8 @@ class ConvexPolygon:
     ----------
     vertices : (k, 2) read-only array, counter-clockwise.
     edge_normals : (k, 2) outward unit normals; edge e runs from vertex e to e + 1.
-    edge_offsets : (k,) n_e . v_e, so that Q = {q : n_e . q <= edge_offsets[e]}.
+    edge_offsets : (k,) n_e . v_e, so that Q = {q : n_e . q <= edge_offsets[e]}; far from
+        (0, 0) use :attr:`local_origin` and :attr:`local_edge_offsets` instead.
     area, centroid (2,), polar_moment (about the centroid), diameter, bounds
     (xmin, ymin, xmax, ymax).
 
@@ -373,6 +374,24 @@ class ConvexPolygon:
     @property
     def n_vertices(self) -> int:
         return int(self.vertices.shape[0])
+
+    @property
+    def local_origin(self) -> _FloatArray:
+        """(2,) the point near Q about which its quantities are computed: (0, 0) for Q
+        within a few of its sizes of it, else the centre of its bounding box. Code that
+        tests points against the edges far from (0, 0) should subtract it first (see
+        :attr:`local_edge_offsets`)."""
+        out = self._origin.copy()
+        out.setflags(write=False)
+        return out
+
+    @property
+    def local_edge_offsets(self) -> _FloatArray:
+        """(k,) n_e . (v_e - local_origin): Q = {q : n_e . (q - local_origin) <= offset_e}
+        with no cancellation far from (0, 0) (``edge_offsets`` is the same about (0, 0))."""
+        out = self._local_offsets.copy()
+        out.setflags(write=False)
+        return out
 
     def _signed(self, q: _FloatArray) -> _FloatArray:
         """Signed distances (m, k) of points q (m, 2) to the edge lines, relative to the

@@ -244,3 +244,17 @@ def test_init__turns_below_the_rounding_are_thinned_not_all_dropped():
     edges = [np.c_[e, zero], np.c_[one, e], np.c_[1 - e, one], np.c_[zero, 1 - e]]
     B = ConvexPolygon(np.concatenate(edges))
     assert B.vertices.tolist() == [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
+
+
+def test_local_edge_offsets__describe_q_about_its_local_origin():
+    Q = _moved(FIG1, 1e-4, LONLAT)
+    o, off = Q.local_origin, Q.local_edge_offsets
+    assert np.linalg.norm(o - Q.centroid) < Q.diameter  # near Q, not (0, 0)
+    s = (Q.vertices - o) @ Q.edge_normals.T - off  # every vertex on or inside every edge
+    assert np.all(s <= 1e-15 * Q.diameter)
+    np.testing.assert_allclose(np.diag(s), 0.0, atol=1e-15 * Q.diameter)
+    # (0, 0) itself for Q near the origin: then they are edge_offsets exactly
+    np.testing.assert_array_equal(FIG1.local_origin, [0.0, 0.0])
+    np.testing.assert_array_equal(FIG1.local_edge_offsets, FIG1.edge_offsets)
+    with pytest.raises(ValueError):
+        Q.local_origin[0] = 1.0  # read-only
