@@ -17,6 +17,11 @@ kind              reward of agent i                      sums to
 
 with ``s = n / (M_total * area(Q))``. ``H_V(t-1)`` is the cost before the step over the
 agents alive before it, so a failure shows up as a negative improvement.
+
+Each kind is a :class:`Reward` object (``REWARDS[kind]``); the env's ``reward=`` takes a
+name or any :class:`Reward` (a user's own shaping). A reward is computed for B envs at once
+from the true partitions' costs; :func:`compute_reward_values` and :func:`compute_rewards`
+are the same formula for one env.
 """
 
 from __future__ import annotations
@@ -28,7 +33,14 @@ from numpy.typing import NDArray
 
 __all__ = [
     "REWARD_KINDS",
+    "REWARDS",
+    "Reward",
+    "TeamReward",
+    "LocalReward",
+    "ImprovementReward",
+    "make_reward",
     "reward_scale",
+    "batch_reward_scale",
     "compute_rewards",
     "compute_reward_values",
     "check_reward_kind",
@@ -39,13 +51,6 @@ REWARD_KINDS = ("team", "local", "improvement")
 _F = NDArray[np.float64]
 
 
-def check_reward_kind(kind: object) -> str:
-    """Validate a reward kind name."""
-    if kind not in REWARD_KINDS:
-        raise ValueError(f"unknown reward {kind!r}; expected one of {REWARD_KINDS}")
-    return str(kind)
-
-
 def reward_scale(n: int, total_mass: float, area: float) -> float:
     """``n / (M_total * area)``; 0 when the total mass is 0 (nothing to cover)."""
     denom = float(total_mass) * float(area)
@@ -54,19 +59,104 @@ def reward_scale(n: int, total_mass: float, area: float) -> float:
     return float(n) / denom
 
 
+def batch_reward_scale(n: int, total_mass: _F, area: float) -> _F:
+    """:func:`reward_scale` for B envs: (B,) from (B,) total masses."""
+    denom = total_mass * float(area)
+    ok = np.isfinite(denom) & (denom > 0)
+    return np.where(ok, float(n) / np.where(ok, denom, 1.0), 0.0)
+
+
+class Reward:
+    """A reward of B envs from their true partitions' costs.
+
+    ``per_agent`` False: :meth:`__call__` returns (B,) (every agent of env b gets the same
+    value); True: (B, m). Arguments: ``cost`` (B,) H_V now, ``cost_per_agent`` (B, m) H_i,
+    ``total_mass`` (B,), ``area`` area(Q), ``previous_cost`` (B,) H_V before the step (None
+    right after a reset)."""
+
+    name = "reward"
+    per_agent = False
+
+    def __call__(
+        self,
+        cost: _F,
+        cost_per_agent: _F,
+        total_mass: _F,
+        area: float,
+        previous_cost: _F | None,
+    ) -> _F:
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+
+class TeamReward(Reward):
+    """``-H_V * s`` for every agent."""
+
+    name = "team"
+
+    def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost):  # type: ignore[override]
+        s = batch_reward_scale(cost_per_agent.shape[1], total_mass, area)
+        return -cost * s + 0.0  # "+ 0.0" turns the -0.0 of an empty density into 0.0
+
+
+class LocalReward(Reward):
+    """``-H_i * s``: each agent its own cell's cost."""
+
+    name = "local"
+    per_agent = True
+
+    def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost):  # type: ignore[override]
+        s = batch_reward_scale(cost_per_agent.shape[1], total_mass, area)
+        return -cost_per_agent * s[:, None] + 0.0
+
+
+class ImprovementReward(Reward):
+    """``(H_V(t-1) - H_V(t)) * s`` for every agent (0 right after a reset)."""
+
+    name = "improvement"
+
+    def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost):  # type: ignore[override]
+        s = batch_reward_scale(cost_per_agent.shape[1], total_mass, area)
+        gain = np.zeros_like(cost) if previous_cost is None else previous_cost - cost
+        return gain * s
+
+
+REWARDS: dict[str, Reward] = {
+    "team": TeamReward(),
+    "local": LocalReward(),
+    "improvement": ImprovementReward(),
+}
+
+
+def check_reward_kind(kind: object) -> str:
+    """Validate a reward kind name."""
+    if kind not in REWARD_KINDS:
+        raise ValueError(f"unknown reward {kind!r}; expected one of {REWARD_KINDS}")
+    return str(kind)
+
+
+def make_reward(reward: str | Reward) -> Reward:
+    """A reward name (``REWARD_KINDS``) or a :class:`Reward` instance, as a Reward."""
+    if isinstance(reward, Reward):
+        return reward
+    return REWARDS[check_reward_kind(reward)]
+
+
 def compute_rewards(
-    kind: str,
+    kind: str | Reward,
     cost: float,
     cost_per_agent: _F,
     total_mass: float,
     area: float,
     previous_cost: float | None = None,
 ) -> _F:
-    """Per-agent rewards (n,) for the n live agents after a step.
+    """Per-agent rewards (n,) for the n live agents of one env after a step.
 
     Parameters
     ----------
-    kind : ``"team"``, ``"local"`` or ``"improvement"``.
+    kind : ``"team"``, ``"local"``, ``"improvement"`` or a :class:`Reward`.
     cost : H_V of the true partition now.
     cost_per_agent : (n,) H_i.
     total_mass, area : M_total and area(Q) for the scale.
@@ -79,7 +169,7 @@ def compute_rewards(
 
 
 def compute_reward_values(
-    kind: str,
+    kind: str | Reward,
     cost: float,
     cost_per_agent: _F,
     total_mass: float,
@@ -87,16 +177,14 @@ def compute_reward_values(
     previous_cost: float | None = None,
 ) -> float | _F:
     """:func:`compute_rewards` before the broadcast: the common reward as a float for the
-    kinds that give every agent the same (``"team"``, ``"improvement"``), the (n,) array for
-    ``"local"``. Same arguments; ``compute_rewards`` is ``np.full(n, value)`` of a float."""
-    n = int(cost_per_agent.shape[0])
-    s = reward_scale(n, total_mass, area)
-    # "+ 0.0" turns the -0.0 of an empty density (s = 0) into 0.0
-    if kind == "team":
-        return float(-cost * s + 0.0)
-    if kind == "local":
-        return -cost_per_agent * s + 0.0
-    if kind == "improvement":
-        gain = 0.0 if previous_cost is None else (previous_cost - cost)
-        return float(gain * s)
-    raise ValueError(f"unknown reward {kind!r}; expected one of {REWARD_KINDS}")
+    rewards that give every agent the same (``"team"``, ``"improvement"``), the (n,) array
+    for ``"local"``. The reward object's formula at B = 1."""
+    r = make_reward(kind)
+    out = r(
+        np.array([float(cost)]),
+        np.asarray(cost_per_agent, dtype=np.float64)[None],
+        np.array([float(total_mass)]),
+        area,
+        None if previous_cost is None else np.array([float(previous_cost)]),
+    )
+    return out[0] if r.per_agent else float(out[0])

@@ -9,6 +9,7 @@ import warnings
 import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test
+from twins.observations import build_observations_numpy
 
 from coverage_env import ConvexPolygon, voronoi_coverage_v0
 from coverage_env.dynamics import AgentState, SingleIntegrator
@@ -17,7 +18,6 @@ from coverage_env.observations import (
     ObservationInputs,
     _build_from_arrays,
     build_observations,
-    build_observations_numpy,
 )
 from coverage_env.rewards import REWARD_KINDS, compute_reward_values, compute_rewards
 

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from twins.observations import build_observations_numpy
 
 from coverage_env import ConvexPolygon, densities, geometry
 from coverage_env.observations import (
     ObservationConfig,
     ObservationInputs,
     build_observations,
-    build_observations_numpy,
     dict_observation_space,
     flat_observation_space,
     observation_layout,

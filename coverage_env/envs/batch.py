@@ -173,17 +173,14 @@ class BatchCore:
             from coverage_env.envs.spec import check_positions
 
             p = check_positions(cfg.domain, given, n, cfg.min_separation)
-        elif isinstance(task.initial_positions, str):
-            p = core.initial_positions(
-                cfg.domain,
-                n,
-                rng,
-                task.initial_positions,
-                corner=task.cluster_corner,
-                min_separation=cfg.min_separation,
-            )
         else:
-            p = task.initial_positions.copy()
+            p = task.start.sample(cfg.domain, n, rng, cfg.min_separation)
+            if not isinstance(
+                task.start, (core.UniformStart, core.ClusteredStart, core.FixedStart)
+            ):
+                from coverage_env.envs.spec import check_positions
+
+                p = check_positions(cfg.domain, p, n, cfg.min_separation)
         heads = rng.uniform(-np.pi, np.pi, n) if cfg.dynamics.name == "unicycle" else None
         return p, heads
 
@@ -265,7 +262,12 @@ class BatchCore:
                 self.rngs[0].bit_generator.state = rng_state  # type: ignore[union-attr]
             raise
         rew = core.batch_rewards(
-            cfg.reward, part.cost, part.cost_per_agent, part.total_mass, cfg.domain.area, prev_cost
+            cfg.reward_fn,
+            part.cost,
+            part.cost_per_agent,
+            part.total_mass,
+            cfg.domain.area,
+            prev_cost,
         )
         self.state, self.part, self.single, self.obs, self.steps = new, part, single, obs, steps
         self.live = live
@@ -307,7 +309,7 @@ class BatchCore:
         if keep.size:
             part, single, obs = self.evaluate(state, t)
             rew = core.batch_rewards(
-                cfg.reward,
+                cfg.reward_fn,  # type: ignore[attr-defined]
                 part.cost,
                 part.cost_per_agent,
                 part.total_mass,
@@ -315,7 +317,7 @@ class BatchCore:
                 prev_cost,
             )
             terminated = self._terminated(part)
-            if cfg.reward != "local":  # survivors get the common value (an (1, m) array)
+            if rew.ndim == 1:  # survivors get the common value (an (1, m) array)
                 rew = np.repeat(rew[:, None], keep.size, axis=1)
             self.part, self.single = part, single
         else:  # the whole team is gone: nothing is partitioned any more

@@ -40,10 +40,10 @@ from coverage_env.observations import (
     patch_offsets,
 )
 from coverage_env.rewards import (
-    REWARD_KINDS,
-    check_reward_kind,
+    Reward,
     compute_reward_values,
     compute_rewards,
+    make_reward,
 )
 
 __all__ = [
@@ -64,6 +64,10 @@ __all__ = [
     "reward_values",
     "converged",
     "initial_positions",
+    "Start",
+    "UniformStart",
+    "ClusteredStart",
+    "FixedStart",
     "check_sensing_radius",
 ]
 
@@ -109,7 +113,8 @@ class CoverageConfig:
     dynamics : the agents' model (declares its action scale).
     dt : step length.
     observation : the observation layout.
-    reward : ``"team"``, ``"local"`` or ``"improvement"``.
+    reward : ``"team"``, ``"local"``, ``"improvement"`` or a
+        :class:`~coverage_env.rewards.Reward` (its name is then ``reward.name``).
     sensing_radius : None (exact cell), R > 0, or ``"adaptive"``.
     subdivisions : quadrature subdivision (None: the density's own choice).
     geometry_method : ``"fast"`` or ``"reference"``.
@@ -122,18 +127,19 @@ class CoverageConfig:
     dynamics: Dynamics
     dt: float
     observation: ObservationConfig
-    reward: str = "team"
+    reward: str | Reward = "team"
     sensing_radius: float | str | None = None
     subdivisions: int | None = None
     geometry_method: str = "fast"
     min_separation: float = -1.0
     phi_scale: float = -1.0
     patch_grid: _F = field(default_factory=lambda: np.zeros((0, 2)))
+    reward_fn: Reward = field(default=None, init=False)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.dt) and self.dt > 0):
             raise ValueError(f"dt must be finite and positive, got {self.dt!r}")
-        check_reward_kind(self.reward)
+        object.__setattr__(self, "reward_fn", make_reward(self.reward))
         object.__setattr__(self, "sensing_radius", check_sensing_radius(self.sensing_radius))
         if self.geometry_method not in ("fast", "reference"):
             raise ValueError(
@@ -398,30 +404,17 @@ def reward_values(
 
 
 def batch_rewards(
-    kind: str,
+    kind: str | Reward,
     cost: _F,
     cost_per_agent: _F,
     total_mass: _F,
     area: float,
     previous_cost: _F | None,
 ) -> _F:
-    """The one reward formula, for B envs: (B,) the common reward of each env (``"team"``,
-    ``"improvement"``) or (B, m) per agent (``"local"``), with the scale
-    ``s = m / (M_total * area(Q))`` (0 without mass; see :mod:`coverage_env.rewards`).
-    ``previous_cost`` (B,) is H_V before the step (None: an improvement of 0)."""
-    m = int(cost_per_agent.shape[1])
-    denom = total_mass * float(area)
-    ok = np.isfinite(denom) & (denom > 0)
-    s = np.where(ok, float(m) / np.where(ok, denom, 1.0), 0.0)
-    # "+ 0.0" turns the -0.0 of an empty density (s = 0) into 0.0
-    if kind == "team":
-        return -cost * s + 0.0
-    if kind == "local":
-        return -cost_per_agent * s[:, None] + 0.0
-    if kind == "improvement":
-        gain = np.zeros_like(cost) if previous_cost is None else previous_cost - cost
-        return gain * s
-    raise ValueError(f"unknown reward {kind!r}; expected one of {REWARD_KINDS}")
+    """The rewards of B envs: (B,) the common reward of each env (``"team"``,
+    ``"improvement"``) or (B, m) per agent (``"local"``): the :class:`~coverage_env.rewards.
+    Reward` object of ``kind`` (see :mod:`coverage_env.rewards`)."""
+    return make_reward(kind)(cost, cost_per_agent, total_mass, area, previous_cost)
 
 
 def converged_batch(points: _F, centroid: _F, tol: float, diameter: float) -> NDArray[np.bool_]:
@@ -536,3 +529,56 @@ def initial_positions(
         f"could not draw {n} starting positions at least {min_separation:.3g} apart in "
         f"{_MAX_DRAWS} tries ({mode!r}); use fewer agents or a larger region"
     )
+
+
+class Start:
+    """How the agents of one episode start: :meth:`sample` draws (n, 2) positions in Q from
+    the env's generator, no two within ``min_separation``. The env's ``initial_positions=``
+    takes ``"uniform"``, ``"clustered"``, an (n, 2) array or any Start (a user's own)."""
+
+    def sample(
+        self, domain: ConvexPolygon, n: int, rng: np.random.Generator, min_separation: float
+    ) -> _F:
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class UniformStart(Start):
+    """Uniform in Q (:func:`initial_positions` ``"uniform"``)."""
+
+    def sample(self, domain, n, rng, min_separation):  # type: ignore[override]
+        return initial_positions(domain, n, rng, "uniform", min_separation=min_separation)
+
+
+@dataclass(frozen=True)
+class ClusteredStart(Start):
+    """All agents near one vertex of Q (:func:`initial_positions` ``"clustered"``; the
+    paper's Figure 1); ``corner`` None draws the vertex per episode."""
+
+    corner: int | None = None
+    radius: float = 0.1
+
+    def sample(self, domain, n, rng, min_separation):  # type: ignore[override]
+        return initial_positions(
+            domain,
+            n,
+            rng,
+            "clustered",
+            corner=self.corner,
+            cluster_radius=self.radius,
+            min_separation=min_separation,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class FixedStart(Start):
+    """The same (n, 2) positions every episode (validated by the env)."""
+
+    positions: _F
+
+    def sample(self, domain, n, rng, min_separation):  # type: ignore[override]
+        if self.positions.shape != (n, 2):
+            raise ValueError(
+                f"initial_positions must have shape ({n}, 2), got {self.positions.shape}"
+            )
+        return self.positions.copy()

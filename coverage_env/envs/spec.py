@@ -113,7 +113,10 @@ class TaskSpec:
     Attributes
     ----------
     scenario : its name. n_agents : n. max_cycles : truncation step.
-    initial_positions : ``"uniform"``, ``"clustered"`` or a fixed (n, 2) array.
+    start : how episodes start (a :class:`~coverage_env.envs.core.Start`: uniform,
+        clustered near ``cluster_corner``, fixed positions, or a user's own).
+    initial_positions : the mode name (``"uniform"``, ``"clustered"``, ``"fixed"`` or
+        ``"custom"``) or, for fixed positions, the (n, 2) array.
     cluster_corner : vertex index for ``"clustered"`` (None: drawn per episode).
     terminate_on_convergence : tolerance as a fraction of D, or None.
     failure_schedule : ``{step k >= 1: [agent indices]}``. failure_prob : per agent and step.
@@ -124,6 +127,7 @@ class TaskSpec:
     scenario: str
     n_agents: int
     max_cycles: int
+    start: core.Start
     initial_positions: str | _F
     cluster_corner: int | None
     terminate_on_convergence: float | None
@@ -190,7 +194,7 @@ def make_task(
     dynamics: str = "single_integrator",
     max_accel: float | None = None,
     max_turn_rate: float | None = None,
-    initial_positions: str | ArrayLike | None = None,
+    initial_positions: str | ArrayLike | core.Start | None = None,
     cluster_corner: int | str | None = None,
     sensing_radius: float | str | None = None,
     observation: str = "flat",
@@ -256,10 +260,13 @@ def make_task(
 
     init = pick(initial_positions, "initial_positions")
     init_mode: str | _F
-    if isinstance(init, str):
+    if isinstance(init, core.Start):
+        init_mode = "custom"
+    elif isinstance(init, str):
         if init not in INITIAL_MODES:
             raise ValueError(
-                f"initial_positions must be 'uniform', 'clustered' or an (n, 2) array, got {init!r}"
+                f"initial_positions must be 'uniform', 'clustered', an (n, 2) array or a "
+                f"Start, got {init!r}"
             )
         init_mode = init
     else:
@@ -278,10 +285,18 @@ def make_task(
         tol = check_positive("terminate_on_convergence", terminate_on_convergence)
     if info_level not in INFO_LEVELS:
         raise ValueError(f"info_level must be one of {INFO_LEVELS}, got {info_level!r}")
+    start: core.Start
+    if isinstance(init, core.Start):
+        start = init
+    elif isinstance(init_mode, str):
+        start = core.UniformStart() if init_mode == "uniform" else core.ClusteredStart(corner)
+    else:
+        start = core.FixedStart(init_mode)
     spec = TaskSpec(
         scenario=scenario,
         n_agents=n,
         max_cycles=cycles,
+        start=start,
         initial_positions=init_mode,
         cluster_corner=corner,
         terminate_on_convergence=tol,

@@ -223,7 +223,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         dynamics: str = "single_integrator",
         max_accel: float | None = None,
         max_turn_rate: float | None = None,
-        initial_positions: str | ArrayLike | None = None,
+        initial_positions: str | ArrayLike | core.Start | None = None,
         cluster_corner: int | str | None = None,
         sensing_radius: float | str | None = None,
         observation: str = "flat",

@@ -1,0 +1,1 @@
+"""Plain numpy twins of compiled library code: the tests' oracles."""
