@@ -27,19 +27,14 @@ def _register() -> None:
     # pettingzoo.make and its registry are new in pettingzoo 1.27; older releases (e.g. the
     # one AgileRL pins) still get the env through voronoi_coverage_v0.parallel_env().
     registry = getattr(pettingzoo, "parallel_registry", None)
-    if registry is not None and "coverage_env/voronoi_coverage-v0" not in registry:
-        pettingzoo.register(
-            "parallel",
-            "coverage_env/voronoi_coverage-v0",
-            entry_point="coverage_env.voronoi_coverage_v0:parallel_env",
-            max_cycles=200,
-        )
-        pettingzoo.register(
-            "aec",
-            "coverage_env/voronoi_coverage-v0",
-            entry_point="coverage_env.voronoi_coverage_v0:env",
-            max_cycles=200,
-        )
+    for version in ("v0", "v1"):
+        name = f"coverage_env/voronoi_coverage-{version}"
+        if registry is not None and name not in registry:
+            module = f"coverage_env.voronoi_coverage_{version}"
+            pettingzoo.register(
+                "parallel", name, entry_point=f"{module}:parallel_env", max_cycles=200
+            )
+            pettingzoo.register("aec", name, entry_point=f"{module}:env", max_cycles=200)
     if "coverage_env/CoverageCentralized-v0" not in gymnasium.registry:
         gymnasium.register(
             id="coverage_env/CoverageCentralized-v0",

@@ -264,6 +264,7 @@ def fill_observations(
     patch,
     inside,
     dom_c,
+    inv_pos,
     inv_d,
     inv_v,
     inv_phi,
@@ -288,8 +289,8 @@ def fill_observations(
         py = p[i, 1]
         c = cos[i] if rot else 1.0
         s = sin[i] if rot else 0.0
-        _put(out, i, lay[0], (px - dom_c[0]) * inv_d)
-        _put(out, i, lay[0] + 1, (py - dom_c[1]) * inv_d)
+        _put(out, i, lay[0], (px - dom_c[0]) * inv_pos)
+        _put(out, i, lay[0] + 1, (py - dom_c[1]) * inv_pos)
         if has_v:
             if rot:
                 _put(out, i, lay[1], c)

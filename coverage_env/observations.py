@@ -103,10 +103,16 @@ class ObservationConfig:
     max_vertices : cell vertices kept (padding/mask beyond the cell's own count), >= 3.
     max_neighbors : neighbours kept, nearest first, >= 0.
     patch_size : k of the k x k density patch (0 turns the patch off).
-    patch_extent : half-width of the patch as a fraction of the diameter, in (0, 1].
+    patch_extent : half-width of the patch as a fraction of the length scale (the diameter
+        by default), in (0, 1].
     include_mass_centroid : append M_i / M_total and the centroid offset (off by default).
     dynamics : ``"single_integrator"``, ``"double_integrator"`` or ``"unicycle"`` (decides
         the ``velocity`` block and the agent frame's rotation).
+    length_scale : the length that relative vectors (cell vertices, neighbours, centroid
+        offset) and the patch extent are measured in. None (v0): the diameter D of Q; a
+        number L > 0 (v1 uses ``3 sqrt(area(Q) / n)``, three typical cell widths): the
+        observation then does not change with the size of Q or the team size n. The own
+        position is always ``(p - centroid(Q)) / D``.
     """
 
     max_vertices: int = 12
@@ -115,6 +121,7 @@ class ObservationConfig:
     patch_extent: float = 0.15
     include_mass_centroid: bool = False
     dynamics: str = "single_integrator"
+    length_scale: float | None = None
 
     def __post_init__(self) -> None:
         _int_at_least("max_vertices", self.max_vertices, 3)
@@ -129,6 +136,15 @@ class ObservationConfig:
             )
         if self.dynamics not in ("single_integrator", "double_integrator", "unicycle"):
             raise ValueError(f"unknown dynamics {self.dynamics!r}")
+        ls = self.length_scale
+        if ls is not None and not (
+            isinstance(ls, (int, float, np.floating)) and np.isfinite(ls) and ls > 0
+        ):
+            raise ValueError(f"length_scale must be None or a positive number, got {ls!r}")
+
+    def scale(self, diameter: float) -> float:
+        """The length relative vectors are divided by (``length_scale`` or D)."""
+        return float(diameter if self.length_scale is None else self.length_scale)
 
     @property
     def has_velocity(self) -> bool:
@@ -217,7 +233,7 @@ def patch_offsets(cfg: ObservationConfig, diameter: float) -> _F:
     k = cfg.patch_size
     if k == 0:
         return np.zeros((0, 2))
-    h = cfg.patch_extent * diameter
+    h = cfg.patch_extent * cfg.scale(diameter)
     g = np.linspace(-h, h, k) if k > 1 else np.zeros(1)
     gx, gy = np.meshgrid(g, g)  # (k, k): row = y
     return np.stack([gx.ravel(), gy.ravel()], axis=1)
@@ -415,6 +431,7 @@ def _build_from_arrays(
         inside,
         domain.centroid,
         1.0 / domain.diameter,
+        1.0 / cfg.scale(domain.diameter),
         1.0 / max_speed,
         1.0 / phi_scale,
         total_mass,

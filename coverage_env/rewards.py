@@ -13,10 +13,19 @@ kind              reward of agent i                      sums to
 ``"team"``        ``-H_V * s``  (every agent the same)   n times the team value
 ``"local"``       ``-H_i * s``  (its own cell's cost)    ``-H_V * s``
 ``"improvement"`` ``(H_V(t-1) - H_V(t)) * s``            telescopes to the gain
+``"difference"``  ``-n s dH/dp_i . (p_i(t) - p_i(t-1))``  n times the improvement,
+                  (agent i's own share of the gain)      to first order
 ================= ====================================== =========================
 
 with ``s = n / (M_total * area(Q))``. ``H_V(t-1)`` is the cost before the step over the
 agents alive before it, so a failure shows up as a negative improvement.
+
+The difference reward is the first-order form of D_i = H_V(with agent i's last move undone)
+- H_V: by eq. (2) the change of H_V due to agent i's own move dp_i is ``dH/dp_i . dp_i =
+-2 M_i (C_i - p_i) . dp_i`` (the partition's ``gradient`` before the step). Each agent is
+credited with its own contribution only, and the factor n keeps the mean over agents equal
+to the improvement reward (same scale as the team reward, whatever the team size). It costs
+one dot product per agent (no extra partition).
 
 Each kind is a :class:`Reward` object (``REWARDS[kind]``); the env's ``reward=`` takes a
 name or any :class:`Reward` (a user's own shaping). A reward is computed for B envs at once
@@ -27,6 +36,7 @@ are the same formula for one env.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,6 +48,8 @@ __all__ = [
     "TeamReward",
     "LocalReward",
     "ImprovementReward",
+    "DifferenceReward",
+    "RewardContext",
     "make_reward",
     "reward_scale",
     "batch_reward_scale",
@@ -46,7 +58,7 @@ __all__ = [
     "check_reward_kind",
 ]
 
-REWARD_KINDS = ("team", "local", "improvement")
+REWARD_KINDS = ("team", "local", "improvement", "difference")
 
 _F = NDArray[np.float64]
 
@@ -66,16 +78,28 @@ def batch_reward_scale(n: int, total_mass: _F, area: float) -> _F:
     return np.where(ok, float(n) / np.where(ok, denom, 1.0), 0.0)
 
 
+@dataclass(frozen=True, eq=False)
+class RewardContext:
+    """What a reward may read besides the costs (B envs, m live agents): positions before
+    and after the step and the gradient dH_V/dp_i of eq. (2) before it, all (B, m, 2)."""
+
+    prev_points: _F
+    points: _F
+    prev_gradient: _F
+
+
 class Reward:
     """A reward of B envs from their true partitions' costs.
 
     ``per_agent`` False: :meth:`__call__` returns (B,) (every agent of env b gets the same
     value); True: (B, m). Arguments: ``cost`` (B,) H_V now, ``cost_per_agent`` (B, m) H_i,
     ``total_mass`` (B,), ``area`` area(Q), ``previous_cost`` (B,) H_V before the step (None
-    right after a reset)."""
+    right after a reset), and, for rewards with ``needs_context``, ``context`` (a
+    :class:`RewardContext`)."""
 
     name = "reward"
     per_agent = False
+    needs_context = False
 
     def __call__(
         self,
@@ -84,6 +108,7 @@ class Reward:
         total_mass: _F,
         area: float,
         previous_cost: _F | None,
+        context: RewardContext | None = None,
     ) -> _F:
         raise NotImplementedError
 
@@ -96,7 +121,7 @@ class TeamReward(Reward):
 
     name = "team"
 
-    def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost):  # type: ignore[override]
+    def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost, context=None):  # type: ignore[override]
         s = batch_reward_scale(cost_per_agent.shape[1], total_mass, area)
         return -cost * s + 0.0  # "+ 0.0" turns the -0.0 of an empty density into 0.0
 
@@ -107,7 +132,7 @@ class LocalReward(Reward):
     name = "local"
     per_agent = True
 
-    def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost):  # type: ignore[override]
+    def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost, context=None):  # type: ignore[override]
         s = batch_reward_scale(cost_per_agent.shape[1], total_mass, area)
         return -cost_per_agent * s[:, None] + 0.0
 
@@ -117,16 +142,35 @@ class ImprovementReward(Reward):
 
     name = "improvement"
 
-    def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost):  # type: ignore[override]
+    def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost, context=None):  # type: ignore[override]
         s = batch_reward_scale(cost_per_agent.shape[1], total_mass, area)
         gain = np.zeros_like(cost) if previous_cost is None else previous_cost - cost
         return gain * s
+
+
+class DifferenceReward(Reward):
+    """``-n s dH/dp_i . dp_i``: agent i's own first-order share of the team's gain (see the
+    module docstring); 0 right after a reset."""
+
+    name = "difference"
+    per_agent = True
+    needs_context = True
+
+    def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost, context=None):  # type: ignore[override]
+        m = cost_per_agent.shape[1]
+        if context is None:
+            return np.zeros_like(cost_per_agent)
+        s = batch_reward_scale(m, total_mass, area)
+        dp = context.points - context.prev_points
+        gain = -(context.prev_gradient * dp).sum(axis=-1)  # (B, m)
+        return gain * (m * s)[:, None]
 
 
 REWARDS: dict[str, Reward] = {
     "team": TeamReward(),
     "local": LocalReward(),
     "improvement": ImprovementReward(),
+    "difference": DifferenceReward(),
 }
 
 

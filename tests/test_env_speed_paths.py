@@ -19,7 +19,7 @@ from coverage_env.observations import (
     _build_from_arrays,
     build_observations,
 )
-from coverage_env.rewards import REWARD_KINDS, compute_reward_values, compute_rewards
+from coverage_env.rewards import REWARD_KINDS, REWARDS, compute_reward_values, compute_rewards
 
 KINDS = ["single_integrator", "double_integrator", "unicycle"]
 
@@ -164,7 +164,10 @@ def test_env__non_finite_action_leaves_state_and_rng_as_they_were():
 
 
 # ---------------------------------------------------------------- rewards
-@pytest.mark.parametrize("kind", REWARD_KINDS)
+COST_ONLY = [k for k in REWARD_KINDS if not REWARDS[k].needs_context]  # from costs alone
+
+
+@pytest.mark.parametrize("kind", COST_ONLY)
 @pytest.mark.parametrize("mass", [2.5, 0.0])
 def test_compute_reward_values__broadcast_is_compute_rewards(kind, mass):
     h = np.array([0.3, 0.1, 0.25, 0.05])
@@ -172,11 +175,11 @@ def test_compute_reward_values__broadcast_is_compute_rewards(kind, mass):
     r = compute_rewards(kind, float(h.sum()), h, mass, 1.7, 0.9)
     full = np.full(4, v) if isinstance(v, float) else v
     np.testing.assert_array_equal(full, r)
-    assert isinstance(v, float) == (kind != "local")
+    assert isinstance(v, float) == (not REWARDS[kind].per_agent)
     assert not np.signbit(r).any() or mass > 0  # no -0.0 without mass
 
 
-@pytest.mark.parametrize("kind", REWARD_KINDS)
+@pytest.mark.parametrize("kind", COST_ONLY)
 def test_reward_values__env_rewards_are_the_array_rewards(kind):
     env = _env(reward=kind)
     env.reset(seed=3)

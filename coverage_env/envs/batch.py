@@ -52,6 +52,7 @@ from coverage_env.geometry.batched import (
     run_on_threads,
 )
 from coverage_env.geometry.types import Partition
+from coverage_env.rewards import RewardContext
 
 __all__ = ["BatchCore", "StepResult"]
 
@@ -262,12 +263,13 @@ class BatchCore:
                 self.rngs[0].bit_generator.state = rng_state  # type: ignore[union-attr]
             raise
         rew = core.batch_rewards(
-            cfg.reward_fn,
+            cfg.reward_fn,  # type: ignore[attr-defined]
             part.cost,
             part.cost_per_agent,
             part.total_mass,
             cfg.domain.area,
             prev_cost,
+            self._context(new.positions, None),
         )
         self.state, self.part, self.single, self.obs, self.steps = new, part, single, obs, steps
         self.live = live
@@ -276,6 +278,17 @@ class BatchCore:
             terminated=self._terminated(part),
             truncated=steps >= task.max_cycles,
         )
+
+    def _context(self, points: _F, keep: NDArray[np.intp] | None) -> RewardContext | None:
+        """What a reward that needs it reads: positions before/after and the gradient of
+        H_V before the step (rows ``keep`` of the agents alive before it)."""
+        if not self.config.reward_fn.needs_context:  # type: ignore[attr-defined]
+            return None
+        assert self.part is not None
+        prev_p, grad = self.state.positions, self.part.gradient
+        if keep is not None:
+            prev_p, grad = prev_p[:, keep], grad[:, keep]
+        return RewardContext(prev_points=prev_p, points=points, prev_gradient=grad)
 
     def _terminated(self, part: BatchedPartition) -> NDArray[np.bool_]:
         tol = self.task.terminate_on_convergence
@@ -315,6 +328,7 @@ class BatchCore:
                 part.total_mass,
                 cfg.domain.area,
                 prev_cost,
+                self._context(state.positions, keep),
             )
             terminated = self._terminated(part)
             if rew.ndim == 1:  # survivors get the common value (an (1, m) array)

@@ -41,6 +41,7 @@ from coverage_env.observations import (
 )
 from coverage_env.rewards import (
     Reward,
+    RewardContext,
     compute_reward_values,
     compute_rewards,
     make_reward,
@@ -410,11 +411,13 @@ def batch_rewards(
     total_mass: _F,
     area: float,
     previous_cost: _F | None,
+    context: RewardContext | None = None,
 ) -> _F:
     """The rewards of B envs: (B,) the common reward of each env (``"team"``,
-    ``"improvement"``) or (B, m) per agent (``"local"``): the :class:`~coverage_env.rewards.
-    Reward` object of ``kind`` (see :mod:`coverage_env.rewards`)."""
-    return make_reward(kind)(cost, cost_per_agent, total_mass, area, previous_cost)
+    ``"improvement"``) or (B, m) per agent (``"local"``, ``"difference"``): the
+    :class:`~coverage_env.rewards.Reward` object of ``kind`` (see
+    :mod:`coverage_env.rewards`)."""
+    return make_reward(kind)(cost, cost_per_agent, total_mass, area, previous_cost, context)
 
 
 def converged_batch(points: _F, centroid: _F, tol: float, diameter: float) -> NDArray[np.bool_]:

@@ -26,6 +26,7 @@ from coverage_env.domain import ConvexPolygon
 from coverage_env.dynamics import make_dynamics
 from coverage_env.envs import core
 from coverage_env.observations import ObservationConfig
+from coverage_env.rewards import Reward
 from coverage_env.scenarios import get_scenario
 
 __all__ = [
@@ -38,11 +39,23 @@ __all__ = [
     "check_positions",
     "INFO_LEVELS",
     "INITIAL_MODES",
+    "OBSERVATION_SCALES",
+    "local_length_scale",
 ]
 
 _F = NDArray[np.float64]
 
 INFO_LEVELS = ("full", "minimal", "ragged")
+OBSERVATION_SCALES = ("diameter", "local")
+
+
+def local_length_scale(domain: ConvexPolygon, n: int) -> float:
+    """The length observations are measured in with ``observation_scale="local"``:
+    ``3 sqrt(area(Q) / n)``, about three cell widths of a centroidal configuration, so that
+    neighbours and cell vertices of a good configuration fill [-1, 1] whatever Q and n."""
+    return 3.0 * float(np.sqrt(domain.area / n))
+
+
 INITIAL_MODES = ("uniform", "clustered")
 
 
@@ -203,7 +216,8 @@ def make_task(
     patch_size: int = 5,
     patch_extent: float = 0.15,
     include_mass_centroid: bool = False,
-    reward: str = "team",
+    observation_scale: str = "diameter",
+    reward: str | Reward = "team",
     terminate_on_convergence: float | None = None,
     failure_schedule: dict[int, Any] | None = None,
     failure_prob: float = 0.0,
@@ -238,6 +252,10 @@ def make_task(
     dyn = make_dynamics(dynamics, max_speed=vmax, max_accel=max_accel, max_turn_rate=max_turn_rate)
     if observation not in ("flat", "dict"):
         raise ValueError(f"observation must be 'flat' or 'dict', got {observation!r}")
+    if observation_scale not in OBSERVATION_SCALES:
+        raise ValueError(
+            f"observation_scale must be one of {OBSERVATION_SCALES}, got {observation_scale!r}"
+        )
     ocfg = ObservationConfig(
         max_vertices=max_vertices,
         max_neighbors=max_neighbors,
@@ -245,6 +263,7 @@ def make_task(
         patch_extent=patch_extent,
         include_mass_centroid=include_mass_centroid,
         dynamics=dyn.name,
+        length_scale=None if observation_scale == "diameter" else local_length_scale(dom, n),
     )
     cfg = core.CoverageConfig(
         domain=dom,

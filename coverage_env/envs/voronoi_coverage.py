@@ -148,7 +148,10 @@ argument                      default             meaning
 ``patch_size``                5                   k of the k x k density patch (0: none)
 ``patch_extent``              0.15                patch half-width / D
 ``include_mass_centroid``     False               add M_i / M_total and (C_i - p_i) / D
-``reward``                    ``"team"``          or ``"local"``, ``"improvement"``
+``observation_scale``         ``"diameter"``      lengths in units of D, or ``"local"``: of
+                                                  ``3 sqrt(area(Q) / n)`` (v1's default)
+``reward``                    ``"team"``          or ``"local"``, ``"improvement"``,
+                                                  ``"difference"`` or a ``Reward`` object
 ``terminate_on_convergence``  None                tolerance (fraction of D) or None
 ``failure_schedule``          None                ``{k: [agent names or indices]}``, k >= 1
 ``failure_prob``              0.0                 per-agent, per-step failure probability
@@ -232,7 +235,8 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         patch_size: int = 5,
         patch_extent: float = 0.15,
         include_mass_centroid: bool = False,
-        reward: str = "team",
+        observation_scale: str = "diameter",
+        reward: str | Any = "team",
         terminate_on_convergence: float | None = None,
         failure_schedule: dict[int, Any] | None = None,
         failure_prob: float = 0.0,
@@ -802,7 +806,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             self._renderer = None
 
     def __repr__(self) -> str:
-        return "voronoi_coverage_v0"
+        return str(self.metadata["name"])
 
     def __str__(self) -> str:
-        return "voronoi_coverage_v0"
+        return str(self.metadata["name"])

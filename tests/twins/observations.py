@@ -56,7 +56,8 @@ def build_observations_numpy(
     """Plain numpy twin of :func:`build_observations` (same arguments and result)."""
     p = inp.positions
     m = p.shape[0]
-    inv_d = 1.0 / domain.diameter
+    inv_pos = 1.0 / domain.diameter
+    inv_d = 1.0 / cfg.scale(domain.diameter)
     lay = observation_layout(cfg)
     out = np.empty((m, observation_size(cfg)), dtype=np.float32)
     cos: _F | None = None
@@ -64,7 +65,7 @@ def build_observations_numpy(
     if cfg.rotates:
         cos, sin = np.cos(inp.headings), np.sin(inp.headings)
 
-    out[:, lay["position"]] = (p - domain.centroid) * inv_d
+    out[:, lay["position"]] = (p - domain.centroid) * inv_pos
     if cfg.has_velocity:
         if cos is not None and sin is not None:
             out[:, lay["velocity"]] = np.stack([cos, sin], axis=1)
