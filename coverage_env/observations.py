@@ -113,6 +113,9 @@ class ObservationConfig:
         number L > 0 (v1 uses ``3 sqrt(area(Q) / n)``, three typical cell widths): the
         observation then does not change with the size of Q or the team size n. The own
         position is always ``(p - centroid(Q)) / D``.
+    density_known : add the ``density_known`` block (k x k, 1 where the agent has sensed the
+        patch's sample point, else 0; the patch then holds 0 where it has not): the
+        partial-knowledge setting (``knowledge="sensed"``).
     """
 
     max_vertices: int = 12
@@ -122,6 +125,7 @@ class ObservationConfig:
     include_mass_centroid: bool = False
     dynamics: str = "single_integrator"
     length_scale: float | None = None
+    density_known: bool = False
 
     def __post_init__(self) -> None:
         _int_at_least("max_vertices", self.max_vertices, 3)
@@ -167,6 +171,8 @@ def _blocks(cfg: ObservationConfig) -> list[tuple[str, int]]:
     ]
     if cfg.patch_size > 0:
         b.append(("density_patch", cfg.patch_size * cfg.patch_size))
+        if cfg.density_known:
+            b.append(("density_known", cfg.patch_size * cfg.patch_size))
     if cfg.include_mass_centroid:
         b += [("mass", 1), ("centroid", 2)]
     return b
@@ -189,7 +195,7 @@ def observation_size(cfg: ObservationConfig) -> int:
 
 
 def _block_low(name: str) -> float:
-    if name in ("cell_mask", "neighbor_mask", "mass"):
+    if name in ("cell_mask", "neighbor_mask", "mass", "density_known"):
         return 0.0
     return -1.0
 
@@ -207,7 +213,7 @@ def dict_observation_space(cfg: ObservationConfig) -> spaces.Dict:
     d: dict[str, spaces.Space] = {}
     for name, size in _blocks(cfg):
         shape = (size // 2, 2) if name in ("cell", "neighbors") else (size,)
-        if name == "density_patch":
+        if name in ("density_patch", "density_known"):
             shape = (cfg.patch_size, cfg.patch_size)
         d[name] = spaces.Box(_block_low(name), 1.0, shape=shape, dtype=np.float32)
     return spaces.Dict(d)
@@ -221,7 +227,7 @@ def split_observations(flat: NDArray[np.float32], cfg: ObservationConfig) -> dic
         block = flat[..., sl]
         if name in ("cell", "neighbors"):
             block = block.reshape(*lead, -1, 2)
-        elif name == "density_patch":
+        elif name in ("density_patch", "density_known"):
             block = block.reshape(*lead, cfg.patch_size, cfg.patch_size)
         out[name] = block
     return out

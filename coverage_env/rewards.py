@@ -94,7 +94,7 @@ class Reward:
     ``per_agent`` False: :meth:`__call__` returns (B,) (every agent of env b gets the same
     value); True: (B, m). Arguments: ``cost`` (B,) H_V now, ``cost_per_agent`` (B, m) H_i,
     ``total_mass`` (B,), ``area`` area(Q), ``previous_cost`` (B,) H_V before the step (None
-    right after a reset), and, for rewards with ``needs_context``, ``context`` (a
+    right after a reset), and, only for rewards that set ``needs_context``, ``context`` (a
     :class:`RewardContext`)."""
 
     name = "reward"

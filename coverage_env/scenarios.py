@@ -16,7 +16,20 @@ name              domain Q                              density                 
 ``moving-target`` [-1, 1]^2                             ``MovingTarget.circle`` radius   8   uniform
                                                         0.5, omega 0.5, k 5
 ``uniform``       [0, 1]^2                              ``Uniform()``                    16  uniform
+``lpac``          [0, 1024]^2                           32 random Gaussians (new draw    32  uniform
+                                                        every reset), sensed locally
+``lpac-small``    [0, 512]^2                            8 random Gaussians, sensed       8   uniform
 ================= ===================================== ================================ === ===========
+
+``lpac`` is the partial-knowledge task with CoverageControl's default parameters (the LPAC
+papers): each of the 32 Gaussian features has sigma uniform in [40, 60] and peak uniform in
+[6, 10], means uniform in the square (the features are not truncated at 2 sigma as
+CoverageControl does, so their integrals stay exact); the density is unknown
+(``knowledge="sensed"``): every agent senses it in a square of side 64 around itself,
+communicates with the agents within 128 (its observed cell is then W(p_i, 128) of eq. (5)),
+moves at most 5 per unit time with dt = 0.2, for 600 steps. A new density is drawn from the
+env's generator at every reset unless ``density`` is given. ``lpac-small`` keeps the
+density per area and the sensing on a square of side 512 with 8 agents and 8 features.
 
 All scenarios: ``dt = 0.1``, ``max_speed = 1.0``, ``max_cycles = 200`` (the unit square uses
 ``max_speed = 0.5``); ``line`` integrates with ``subdivisions = 4`` (its ridge is sharp).
@@ -29,10 +42,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from coverage_env import densities
 from coverage_env.domain import ConvexPolygon
 
-__all__ = ["Scenario", "SCENARIOS", "get_scenario", "scenario_names"]
+__all__ = ["Scenario", "SCENARIOS", "GaussianFeatures", "get_scenario", "scenario_names"]
 
 
 def _box() -> ConvexPolygon:
@@ -50,6 +65,8 @@ class Scenario:
     make_domain, make_density : zero-argument factories (fresh objects per env).
     defaults : other constructor defaults (n_agents, dt, max_speed, max_cycles,
         initial_positions, cluster_corner, ...).
+    sample_density : None, or a callable ``rng -> Density`` drawing a new density for every
+        episode from the env's generator (used unless the env is given a ``density``).
     """
 
     name: str
@@ -57,6 +74,7 @@ class Scenario:
     make_domain: Any
     make_density: Any
     defaults: dict[str, Any] = field(default_factory=dict)
+    sample_density: Any = None
 
     def values(self) -> dict[str, Any]:
         """All default values, with a fresh domain and density."""
@@ -64,6 +82,37 @@ class Scenario:
 
 
 _COMMON = {"dt": 0.1, "max_speed": 1.0, "max_cycles": 200}
+
+
+@dataclass(frozen=True)
+class GaussianFeatures:
+    """Random Gaussian features on the square [0, side]^2 (the ``lpac`` density): ``n``
+    components, means uniform in the square, sigma uniform in ``sigma``, peak value uniform
+    in ``peak``; ``GaussianFeatures(...)(rng)`` draws one density."""
+
+    side: float = 1024.0
+    n: int = 32
+    sigma: tuple[float, float] = (40.0, 60.0)
+    peak: tuple[float, float] = (6.0, 10.0)
+
+    def __call__(self, rng: np.random.Generator) -> densities.Density:
+        means = rng.uniform(0.0, self.side, (self.n, 2))
+        sig = rng.uniform(*self.sigma, self.n)
+        peak = rng.uniform(*self.peak, self.n)
+        return densities.GaussianMixture(means, covs=list(sig**2), weights=peak)
+
+
+_LPAC = {
+    "dt": 0.2,
+    "max_speed": 5.0,
+    "max_cycles": 600,
+    "initial_positions": "uniform",
+    "knowledge": "sensed",
+    "sensor_size": 64.0,
+    "communication_range": 128.0,
+    "map_resolution": 256,
+    "patch_size": 9,  # a 9 x 9 patch reaching 64 from the agent: twice the sensor's half-side
+}
 
 
 def _fig1_density() -> densities.Density:
@@ -115,6 +164,23 @@ SCENARIOS: dict[str, Scenario] = {
             ConvexPolygon.unit_square,
             densities.Uniform,
             {**_COMMON, "max_speed": 0.5, "n_agents": 16, "initial_positions": "uniform"},
+        ),
+        Scenario(
+            "lpac",
+            "Partial knowledge (CoverageControl / LPAC defaults): 32 agents sense 32 random "
+            "Gaussians on a 1024 square, communication range 128",
+            lambda: ConvexPolygon.box(0.0, 0.0, 1024.0, 1024.0),
+            lambda: GaussianFeatures()(np.random.default_rng(0)),
+            {**_LPAC, "n_agents": 32, "patch_extent": 0.045},
+            sample_density=GaussianFeatures(),
+        ),
+        Scenario(
+            "lpac-small",
+            "Partial knowledge, small: 8 agents sense 8 random Gaussians on a 512 square",
+            lambda: ConvexPolygon.box(0.0, 0.0, 512.0, 512.0),
+            lambda: GaussianFeatures(side=512.0, n=8)(np.random.default_rng(0)),
+            {**_LPAC, "n_agents": 8, "map_resolution": 128, "patch_extent": 0.09},
+            sample_density=GaussianFeatures(side=512.0, n=8),
         ),
     ]
 }

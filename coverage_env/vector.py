@@ -398,7 +398,14 @@ class VectorCoverageEnv(gymnasium.vector.VectorEnv):
         part = self._core.part
         assert part is not None
         steps = self._core.steps
-        return {
+        extra: dict[str, Any] = {}
+        if self._core.known is not None:
+            c0 = self._core.cost0
+            extra = {
+                "exploration_ratio": self._core.exploration_ratio(),
+                "normalized_cost": np.where(c0 > 0, part.cost / np.where(c0 > 0, c0, 1.0), 0.0),
+            }
+        return extra | {
             "cost": part.cost.copy(),
             "cost_lower_bound": part.cost_lower_bound.copy(),
             "covering_radius": part.covering_radius.copy(),
@@ -408,6 +415,11 @@ class VectorCoverageEnv(gymnasium.vector.VectorEnv):
             "t": steps * self.config.dt,
             "step": steps.copy(),
         }
+
+    def env_config(self, b: int) -> core.CoverageConfig:
+        """Env b's constants for its current episode (its own density where the scenario
+        draws one per episode)."""
+        return self._core.env_configs[b]
 
     # ------------------------------------------------------------------ rendering
     def render(self, env_index: int = 0) -> NDArray[np.uint8] | None:  # type: ignore[override]

@@ -31,7 +31,7 @@ m shrinks as agents fail: failures are the mask ``alive``, ``alive[b, live[b]] =
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, cast
 
 import numpy as np
@@ -52,6 +52,13 @@ from coverage_env.geometry.batched import (
     run_on_threads,
 )
 from coverage_env.geometry.types import Partition
+from coverage_env.knowledge import (
+    Raster,
+    communication_graph,
+    merge_maps,
+    sense,
+)
+from coverage_env.observations import observation_layout
 from coverage_env.rewards import RewardContext
 
 __all__ = ["BatchCore", "StepResult"]
@@ -125,6 +132,22 @@ class BatchCore:
         # compute minimum enclosing circles and rates too (what agent views read; B = 1)
         self.full_partition = False
         self.single_full = False  # whether self.single has them
+        # each env's constants: the shared config, or with a density drawn for its episode
+        self.env_configs: list[core.CoverageConfig] = [config] * self.num_envs
+        self.cost0 = np.ones(self.num_envs)  # H_V at the start of each env's episode
+        # partial knowledge: each agent's map of where it has sensed the density
+        self.knowledge = task.knowledge
+        self.raster: Raster | None = None
+        self.known: NDArray[np.bool_] | None = None
+        self.phi_px = np.zeros((self.num_envs, 0, 0))
+        if self.knowledge.sensed:
+            self.raster = Raster.of(config.domain, self.knowledge.resolution)
+            H, W = self.raster.shape
+            self.known = np.zeros((self.num_envs, n, H, W), dtype=bool)
+            self.team_known = np.zeros((self.num_envs, H, W), dtype=bool)
+            self.phi_px = np.zeros((self.num_envs, H, W))
+            self.explored = np.zeros(self.num_envs)  # mass the team has sensed
+            self.total_px = np.ones(self.num_envs)  # mass on the raster
 
     # ------------------------------------------------------------------ properties
     @property
@@ -196,8 +219,15 @@ class BatchCore:
             raise ValueError("the first reset must reset every env")
         pos = np.empty((idx.size, n, 2))
         heads = np.zeros((idx.size, n))
+        configs = list(self.env_configs)
         for k, b in enumerate(idx):
             try:
+                if self.task.density_sampler is not None:
+                    rng = self.rngs[int(b)]
+                    assert rng is not None
+                    configs[b] = replace(
+                        self.config, density=self.task.density_sampler(rng), phi_scale=-1.0
+                    )
                 p, h = self.draw(int(b), None if given is None else given[b])
             except ValueError as err:
                 raise ValueError(f"{self.where(int(b))}{err}") from None
@@ -205,7 +235,22 @@ class BatchCore:
             if h is not None:
                 heads[k] = h
         fresh = AgentState.at(pos, headings=heads)
-        part, single, obs = self.evaluate(fresh, np.zeros(idx.size))
+        old_configs, self.env_configs = self.env_configs, configs
+        try:
+            part, single, obs = self.evaluate(fresh, np.zeros(idx.size), idx)
+        except Exception:
+            self.env_configs = old_configs
+            raise
+        self.cost0[idx] = part.cost
+        if self.known is not None:
+            self.known[idx] = False
+            self.team_known[idx] = False
+            self.explored[idx] = 0.0
+            for b in idx:
+                self.phi_px[b] = self._phi_pixels(configs[b])
+                self.total_px[b] = float(self.phi_px[b].sum())
+            self._sense(fresh.positions, idx)
+            self._mask_patch(obs, fresh, idx)
         if not self.ready or idx.size == B:
             self.state, self.part, self.single, self.obs = fresh, part, single, obs
             self.live = np.broadcast_to(np.arange(n, dtype=np.int64), (B, n))
@@ -262,6 +307,10 @@ class BatchCore:
             if rng_state is not None:
                 self.rngs[0].bit_generator.state = rng_state  # type: ignore[union-attr]
             raise
+        if self.known is not None:  # nothing below can fail: the maps change in place
+            all_envs = np.arange(B)
+            self._sense(new.positions, all_envs)
+            self._mask_patch(obs, new, all_envs)
         rew = core.batch_rewards(
             cfg.reward_fn,  # type: ignore[attr-defined]
             part.cost,
@@ -321,6 +370,10 @@ class BatchCore:
         state = new.take(keep)
         if keep.size:
             part, single, obs = self.evaluate(state, t)
+            if self.known is not None:
+                self.known = self.known[:, keep]
+                self._sense(state.positions, np.arange(1))
+                self._mask_patch(obs, state, np.arange(1))
             rew = core.batch_rewards(
                 cfg.reward_fn,  # type: ignore[attr-defined]
                 part.cost,
@@ -336,6 +389,8 @@ class BatchCore:
             self.part, self.single = part, single
         else:  # the whole team is gone: nothing is partitioned any more
             obs = self.obs[:, :0]
+            if self.known is not None:
+                self.known = self.known[:, :0]
             rew = np.zeros((1, 0))
             terminated = np.zeros(1, dtype=bool)
             self.part, self.single = None, None
@@ -351,14 +406,29 @@ class BatchCore:
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(
-        self, state: AgentState, t: _F
+        self, state: AgentState, t: _F, envs: NDArray[np.intp] | None = None
     ) -> tuple[BatchedPartition, Partition | None, NDArray[np.float32]]:
         """Partitions and observations of the envs of ``state`` (batch (Bs, m)) at times
-        ``t`` (Bs,): ``(batched partition, env 0's Partition when Bs = 1, observations)``."""
+        ``t`` (Bs,): ``(batched partition, env 0's Partition when Bs = 1, observations)``.
+        ``envs`` (Bs,): which envs the rows are (all, in order, when None)."""
         cfg = self.config
         Bs, m = state.positions.shape[:2]
+        envs = np.arange(Bs) if envs is None else envs
         if Bs == 1:
-            return self._evaluate_one(state, float(t[0]), t)
+            return self._evaluate_one(state, float(t[0]), t, self.env_configs[int(envs[0])])
+        if self.task.density_sampler is not None:  # a density per env: one env at a time
+            parts, obs = [], np.empty((Bs, m, self.obs_dim), dtype=np.float32)
+            for k, b in enumerate(envs):
+                try:
+                    one, p1, o1 = self._evaluate_one(
+                        _take(state, slice(k, k + 1)), float(t[k]), t[k : k + 1],
+                        self.env_configs[int(b)],
+                    )  # fmt: skip
+                except ValueError as err:
+                    raise ValueError(f"env {int(b)}: {err}") from None
+                parts.append(p1)
+                obs[k] = o1[0]
+            return _from_partitions(parts, t), None, obs
         static_t = cfg.density.is_static or bool(np.all(t == t[0]))
         threads = self.threaded(Bs)
         if (
@@ -382,9 +452,8 @@ class BatchCore:
         return part, None, obs
 
     def _evaluate_one(
-        self, state: AgentState, t: float, tt: _F
+        self, state: AgentState, t: float, tt: _F, cfg: core.CoverageConfig
     ) -> tuple[BatchedPartition, Partition, NDArray[np.float32]]:
-        cfg = self.config
         full = self.full_partition and cfg.sensing_radius is None
         p = state.positions[0]
         part = core.evaluate(
@@ -496,6 +565,59 @@ class BatchCore:
         # core.observe reads only the fields _StackedPartition has
         out = core.observe(cfg, flat_state, cast(Any, stacked), stacked_sensed, t)
         return out.reshape(Bs, m, -1)
+
+    # ------------------------------------------------------------------ knowledge
+    def _phi_pixels(self, cfg: core.CoverageConfig) -> _F:
+        """phi at the raster's pixel centres (0 outside Q)."""
+        assert self.raster is not None
+        r = self.raster
+        vals = np.asarray(cfg.density(r.centers.reshape(-1, 2), 0.0), dtype=np.float64)
+        return np.where(r.inside, vals.reshape(r.shape), 0.0)
+
+    def _sense(self, positions: _F, envs: NDArray[np.intp]) -> None:
+        """Every agent of the envs ``envs`` (rows of ``positions``) senses its footprint;
+        with ``share_maps`` the maps are then merged along the communication graph."""
+        assert self.known is not None and self.raster is not None
+        kn = self.knowledge
+        for k, b in enumerate(envs):
+            maps = self.known[b]
+            self.explored[b] += sense(
+                maps, positions[k], self.raster, kn, self.team_known[b], self.phi_px[b]
+            )
+            if kn.share_maps:
+                adj = communication_graph(positions[k], kn.communication_range)
+                self.known[b] = merge_maps(maps, adj)
+
+    def _mask_patch(self, obs: NDArray[np.float32], state: AgentState, envs: _I) -> None:
+        """Hide, in the density patch, the sample points the agent has not sensed (value 0,
+        ``density_known`` 0); points outside Q keep their -1."""
+        lay = observation_layout(self.config.observation)
+        if "density_known" not in lay or self.known is None or self.raster is None:
+            return
+        grid = self.config.patch_grid  # (k2, 2) in the agent frame
+        for k, b in enumerate(envs):
+            p = state.positions[k]
+            if self.config.observation.rotates:
+                c, s = np.cos(state.headings[k])[:, None], np.sin(state.headings[k])[:, None]
+                wx = c * grid[None, :, 0] - s * grid[None, :, 1]
+                wy = s * grid[None, :, 0] + c * grid[None, :, 1]
+                q = np.stack([p[:, None, 0] + wx, p[:, None, 1] + wy], axis=-1)
+            else:
+                q = p[:, None, :] + grid[None, :, :]
+            r, col = self.raster.index(q)  # (m, k2)
+            agent = np.arange(p.shape[0])[:, None]
+            seen = self.known[b][agent, r, col]
+            patch = obs[k][:, lay["density_patch"]]
+            outside = patch < 0
+            obs[k][:, lay["density_patch"]] = np.where(seen | outside, patch, 0.0)
+            obs[k][:, lay["density_known"]] = seen & ~outside
+
+    def exploration_ratio(self) -> _F:
+        """(B,) share of each env's mass that its team has sensed (1 with full knowledge)."""
+        if self.known is None:
+            return np.ones(self.num_envs)
+        ok = self.total_px > 0
+        return np.where(ok, self.explored / np.where(ok, self.total_px, 1.0), 0.0)
 
     # ------------------------------------------------------------------ copies
     def env_partition(self, b: int) -> Partition | None:

@@ -417,7 +417,10 @@ def batch_rewards(
     ``"improvement"``) or (B, m) per agent (``"local"``, ``"difference"``): the
     :class:`~coverage_env.rewards.Reward` object of ``kind`` (see
     :mod:`coverage_env.rewards`)."""
-    return make_reward(kind)(cost, cost_per_agent, total_mass, area, previous_cost, context)
+    r = make_reward(kind)
+    if r.needs_context:
+        return r(cost, cost_per_agent, total_mass, area, previous_cost, context)
+    return r(cost, cost_per_agent, total_mass, area, previous_cost)
 
 
 def converged_batch(points: _F, centroid: _F, tol: float, diameter: float) -> NDArray[np.bool_]:

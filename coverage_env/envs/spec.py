@@ -25,6 +25,7 @@ from coverage_env.densities import Density, as_density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.dynamics import make_dynamics
 from coverage_env.envs import core
+from coverage_env.knowledge import KnowledgeConfig
 from coverage_env.observations import ObservationConfig
 from coverage_env.rewards import Reward
 from coverage_env.scenarios import get_scenario
@@ -135,6 +136,9 @@ class TaskSpec:
     failure_schedule : ``{step k >= 1: [agent indices]}``. failure_prob : per agent and step.
     info_level : ``"full"`` (fixed shapes), ``"minimal"`` or ``"ragged"``.
     observation_mode : ``"flat"`` or ``"dict"``.
+    knowledge : what the agents know of the density (:class:`~coverage_env.knowledge.
+        KnowledgeConfig`).
+    density_sampler : None, or ``rng -> Density``: a new density every episode.
     """
 
     scenario: str
@@ -148,6 +152,8 @@ class TaskSpec:
     failure_prob: float = 0.0
     info_level: str = "full"
     observation_mode: str = "flat"
+    knowledge: KnowledgeConfig = field(default_factory=KnowledgeConfig)
+    density_sampler: Any = None
 
     @property
     def possible_agents(self) -> list[str]:
@@ -213,8 +219,8 @@ def make_task(
     observation: str = "flat",
     max_vertices: int = 12,
     max_neighbors: int = 8,
-    patch_size: int = 5,
-    patch_extent: float = 0.15,
+    patch_size: int | None = None,
+    patch_extent: float | None = None,
     include_mass_centroid: bool = False,
     observation_scale: str = "diameter",
     reward: str | Reward = "team",
@@ -224,6 +230,12 @@ def make_task(
     subdivisions: int | None = None,
     geometry_method: str = "fast",
     info_level: str = "full",
+    knowledge: str | None = None,
+    sensor_size: float | None = None,
+    sensor_shape: str = "square",
+    communication_range: float | None = None,
+    share_maps: bool = False,
+    map_resolution: int | None = None,
 ) -> tuple[core.CoverageConfig, TaskSpec]:
     """Validate the env's keyword arguments (scenario defaults filled in) and build its
     :class:`~coverage_env.envs.core.CoverageConfig` and :class:`TaskSpec`. Arguments as in
@@ -239,7 +251,37 @@ def make_task(
         dom = domain
     else:
         dom = ConvexPolygon(domain)
+    sampler = sc.sample_density if density is None else None
     dens = sc.make_density() if density is None else as_density(density)
+    kmode = pick(knowledge, "knowledge") if "knowledge" in dflt else (knowledge or "full")
+    kcfg = KnowledgeConfig(
+        mode=kmode,
+        sensor_size=(
+            pick(sensor_size, "sensor_size")
+            if "sensor_size" in dflt
+            else (0.2 * dom.diameter if sensor_size is None else sensor_size)
+        ),
+        sensor_shape=sensor_shape,
+        communication_range=(
+            pick(communication_range, "communication_range")
+            if "communication_range" in dflt
+            else communication_range
+        ),
+        share_maps=share_maps,
+        resolution=(
+            pick(map_resolution, "map_resolution")
+            if "map_resolution" in dflt
+            else (128 if map_resolution is None else map_resolution)
+        ),
+    )
+    if kcfg.sensed:
+        if not dens.is_static:
+            raise ValueError(
+                "knowledge='sensed' needs a static density (what an agent sensed stays true); "
+                f"got {type(dens).__name__}, which varies in time"
+            )
+        if sensing_radius is None:
+            sensing_radius = kcfg.communication_range
     cycles = check_int("max_cycles", pick(max_cycles, "max_cycles"), 1)
     step = check_positive("dt", pick(dt, "dt"))
     vmax = check_positive("max_speed", pick(max_speed, "max_speed"))
@@ -252,6 +294,8 @@ def make_task(
     dyn = make_dynamics(dynamics, max_speed=vmax, max_accel=max_accel, max_turn_rate=max_turn_rate)
     if observation not in ("flat", "dict"):
         raise ValueError(f"observation must be 'flat' or 'dict', got {observation!r}")
+    patch_size = dflt.get("patch_size", 5) if patch_size is None else patch_size
+    patch_extent = dflt.get("patch_extent", 0.15) if patch_extent is None else patch_extent
     if observation_scale not in OBSERVATION_SCALES:
         raise ValueError(
             f"observation_scale must be one of {OBSERVATION_SCALES}, got {observation_scale!r}"
@@ -264,6 +308,7 @@ def make_task(
         include_mass_centroid=include_mass_centroid,
         dynamics=dyn.name,
         length_scale=None if observation_scale == "diameter" else local_length_scale(dom, n),
+        density_known=kcfg.sensed and patch_size > 0,
     )
     cfg = core.CoverageConfig(
         domain=dom,
@@ -323,5 +368,9 @@ def make_task(
         failure_prob=check_probability("failure_prob", failure_prob),
         info_level=info_level,
         observation_mode=observation,
+        knowledge=kcfg,
+        density_sampler=sampler,
     )
+    if kcfg.sensed:
+        kcfg.check_memory(dom, n)
     return cfg, spec

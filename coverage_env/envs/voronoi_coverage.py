@@ -145,8 +145,8 @@ argument                      default             meaning
 ``observation``               ``"flat"``          or ``"dict"``
 ``max_vertices``              12                  cell vertices observed
 ``max_neighbors``             8                   neighbours observed
-``patch_size``                5                   k of the k x k density patch (0: none)
-``patch_extent``              0.15                patch half-width / D
+``patch_size``                None (5)            k of the k x k density patch (0: none)
+``patch_extent``              None (0.15)         patch half-width / D
 ``include_mass_centroid``     False               add M_i / M_total and (C_i - p_i) / D
 ``observation_scale``         ``"diameter"``      lengths in units of D, or ``"local"``: of
                                                   ``3 sqrt(area(Q) / n)`` (v1's default)
@@ -158,7 +158,14 @@ argument                      default             meaning
 ``subdivisions``              None                quadrature subdivision (density's own choice;
                                                   4 for ``line``)
 ``geometry_method``           ``"fast"``          or ``"reference"`` (shapely oracle, slow)
-``info_level``                ``"full"``          or ``"minimal"`` (see Infos)
+``info_level``                ``"full"``          or ``"minimal"``, ``"ragged"`` (see Infos)
+``knowledge``                 ``"full"``          or ``"sensed"`` (see Partial knowledge)
+``sensor_size``               None (0.2 D)        side of the square sensed around an agent
+``sensor_shape``              ``"square"``        or ``"disk"`` (diameter ``sensor_size``)
+``communication_range``       None                agents within it are neighbours; under
+                                                  ``sensed`` the observed cell is W(p_i, R)
+``share_maps``                False               merge neighbours' maps every step
+``map_resolution``            None (128)          pixels of the knowledge maps (longer side)
 ``render_mode``               None                ``"human"`` or ``"rgb_array"``
 ``render_size``               512                 frame width and height in pixels
 ``trail_length``              30                  steps of trajectory drawn
@@ -232,8 +239,8 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         observation: str = "flat",
         max_vertices: int = 12,
         max_neighbors: int = 8,
-        patch_size: int = 5,
-        patch_extent: float = 0.15,
+        patch_size: int | None = None,
+        patch_extent: float | None = None,
         include_mass_centroid: bool = False,
         observation_scale: str = "diameter",
         reward: str | Any = "team",
@@ -243,6 +250,12 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         subdivisions: int | None = None,
         geometry_method: str = "fast",
         info_level: str = "full",
+        knowledge: str | None = None,
+        sensor_size: float | None = None,
+        sensor_shape: str = "square",
+        communication_range: float | None = None,
+        share_maps: bool = False,
+        map_resolution: int | None = None,
         render_mode: str | None = None,
         render_size: int = 512,
         trail_length: int = 30,
@@ -253,8 +266,8 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             del args[k]
         cfg, task = make_task(**args)
         self.scenario = scenario
-        self.config = cfg
         self.task = task
+        self._core = BatchCore(cfg, task, 1)
         self.max_cycles = task.max_cycles
         self.terminate_on_convergence = task.terminate_on_convergence
         self.info_level = task.info_level
@@ -291,7 +304,6 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         self._nmax = ocfg.max_neighbors
         self.state_space = self._make_state_space()
         self.agents: list[str] = []
-        self._core = BatchCore(cfg, task, 1)
         self._views: dict[str, AgentView] | None = None
         # once agent_views() has been used, steps also compute the MEC and rates it needs
         # (cheap next to a second partition)
@@ -299,6 +311,30 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         self._trails: list[_F] = []
 
     INFO_LEVELS = INFO_LEVELS
+
+    @property
+    def config(self) -> core.CoverageConfig:
+        """The constants of the current episode (:class:`~coverage_env.envs.core.
+        CoverageConfig`; its density is the episode's own where the scenario draws one)."""
+        return self._core.env_configs[0]
+
+    @property
+    def knowledge_maps(self) -> NDArray[np.bool_] | None:
+        """(m, H, W) bool: where each live agent knows the density (``knowledge="sensed"``;
+        None otherwise); a copy. Pixels: :attr:`knowledge_raster`."""
+        k = self._core.known
+        return None if k is None else k[0].copy()
+
+    @property
+    def knowledge_raster(self) -> Any:
+        """The :class:`~coverage_env.knowledge.Raster` of the knowledge maps (or None)."""
+        return self._core.raster
+
+    @property
+    def density_pixels(self) -> NDArray[np.float64] | None:
+        """(H, W) the episode's phi at the raster's pixel centres (0 outside Q), or None:
+        what an agent reads where its map says it has sensed."""
+        return None if self._core.known is None else self._core.phi_px[0].copy()
 
     # ------------------------------------------------------------------ copies
     def __getstate__(self) -> dict[str, Any]:
@@ -459,6 +495,21 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         return {a: {k: v[i] for k, v in blocks.items()} for i, a in enumerate(names)}
 
     def _infos(self, names: list[str], alive: NDArray[np.int64], part: Partition) -> dict:
+        """Per-agent infos (see the module docstring) with, under partial knowledge,
+        ``exploration_ratio`` and ``normalized_cost``."""
+        infos = self._agent_infos(names, alive, part)
+        if self._core.known is not None:
+            extra = {
+                "exploration_ratio": float(self._core.exploration_ratio()[0]),
+                "normalized_cost": float(part.cost / self._core.cost0[0])
+                if self._core.cost0[0] > 0
+                else 0.0,
+            }
+            for v in infos.values():
+                v.update(extra)
+        return infos
+
+    def _agent_infos(self, names: list[str], alive: NDArray[np.int64], part: Partition) -> dict:
         """Per-agent infos (see the module docstring); fresh objects, never views of the
         env's state."""
         c, lb, cr = part.cost, part.cost_lower_bound, part.covering_radius
@@ -536,6 +587,8 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
                 "covering_radius": 0.0,
                 "failed": True,
             }
+            if self._core.known is not None:
+                info.update(exploration_ratio=0.0, normalized_cost=0.0)
             if level == "full":
                 info.update(
                     mass=0.0,

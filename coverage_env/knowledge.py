@@ -1,0 +1,242 @@
+"""Partial knowledge of the density: local sensing, knowledge maps and communication.
+
+In the ``knowledge="sensed"`` setting (the one CoverageControl and the LPAC papers study)
+the agents do not know phi. Each agent senses phi inside its footprint (a square of side
+``sensor_size`` centred on itself, or a disk of that diameter) every step and keeps what it
+has sensed in its own *knowledge map*; with ``share_maps`` it also merges, every step, the
+maps of the agents within ``communication_range`` (one hop per step, so knowledge spreads
+along the communication graph over time). Maps live on a raster of Q's bounding box with
+square pixels (``map_resolution`` pixels along its longer side); a pixel is sensed when its
+centre lies in the footprint.
+
+This module is pure: arrays in, arrays out. :class:`KnowledgeConfig` holds the constants,
+:class:`Raster` the pixel grid, and the functions update boolean maps of shape
+(m, H, W) (m agents) in place. The density is static in this setting (what was sensed stays
+true), so a map is a mask: the value an agent knows at a pixel is phi there.
+
+Memory: one bit-sized bool per pixel and agent, ``m * H * W`` bytes per env (reported by
+:meth:`KnowledgeConfig.bytes_per_env`); a resolution whose maps would exceed
+``MAX_MAP_BYTES`` per env is rejected.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coverage_env.domain import ConvexPolygon
+
+__all__ = [
+    "KnowledgeConfig",
+    "Raster",
+    "KNOWLEDGE_MODES",
+    "SENSOR_SHAPES",
+    "MAX_MAP_BYTES",
+    "sense",
+    "communication_graph",
+    "merge_maps",
+    "exploration_ratio",
+]
+
+_F = NDArray[np.float64]
+_B = NDArray[np.bool_]
+
+KNOWLEDGE_MODES = ("full", "sensed")
+SENSOR_SHAPES = ("square", "disk")
+MAX_MAP_BYTES = 512 * 2**20  # knowledge maps of one env
+
+
+@dataclass(frozen=True, eq=False)
+class Raster:
+    """Square pixels covering Q's bounding box.
+
+    Attributes
+    ----------
+    origin : (2,) lower-left corner. pixel : side h of a pixel. shape : (H, W).
+    centers : (H, W, 2) pixel centres. inside : (H, W) bool, centre in Q.
+    """
+
+    origin: _F
+    pixel: float
+    shape: tuple[int, int]
+    centers: _F = field(repr=False)
+    inside: _B = field(repr=False)
+
+    @staticmethod
+    def shape_of(domain: ConvexPolygon, resolution: int) -> tuple[float, int, int]:
+        """(pixel side, H, W) of the raster of ``domain`` (without building it)."""
+        xmin, ymin, xmax, ymax = domain.bounds
+        h = max(xmax - xmin, ymax - ymin) / resolution
+        W = max(1, math.ceil((xmax - xmin) / h - 1e-9))
+        H = max(1, math.ceil((ymax - ymin) / h - 1e-9))
+        return h, H, W
+
+    @classmethod
+    def of(cls, domain: ConvexPolygon, resolution: int) -> Raster:
+        xmin, ymin, _, _ = domain.bounds
+        h, H, W = cls.shape_of(domain, resolution)
+        xs = xmin + (np.arange(W) + 0.5) * h
+        ys = ymin + (np.arange(H) + 0.5) * h
+        gx, gy = np.meshgrid(xs, ys)
+        centers = np.stack([gx, gy], axis=-1)
+        inside = domain.contains(centers.reshape(-1, 2)).reshape(H, W)
+        return cls(np.array([xmin, ymin]), float(h), (H, W), centers, inside)
+
+    def index(self, q: _F) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """(row, col) of the pixels holding points q (..., 2), clipped to the raster."""
+        c = np.floor((q[..., 0] - self.origin[0]) / self.pixel).astype(np.intp)
+        r = np.floor((q[..., 1] - self.origin[1]) / self.pixel).astype(np.intp)
+        H, W = self.shape
+        return np.clip(r, 0, H - 1), np.clip(c, 0, W - 1)
+
+
+@dataclass(frozen=True, eq=False)
+class KnowledgeConfig:
+    """Constants of the partial-knowledge setting (see the module docstring).
+
+    Attributes
+    ----------
+    mode : ``"full"`` (phi known everywhere) or ``"sensed"``.
+    sensor_size : side of the square footprint (diameter of the disk), > 0.
+    sensor_shape : ``"square"`` or ``"disk"``.
+    communication_range : agents within this distance are neighbours, > 0 (None: none).
+    share_maps : merge the maps of neighbours every step.
+    resolution : pixels along the longer side of Q's bounding box.
+    """
+
+    mode: str = "full"
+    sensor_size: float = 0.1
+    sensor_shape: str = "square"
+    communication_range: float | None = None
+    share_maps: bool = False
+    resolution: int = 128
+
+    def __post_init__(self) -> None:
+        if self.mode not in KNOWLEDGE_MODES:
+            raise ValueError(f"knowledge must be one of {KNOWLEDGE_MODES}, got {self.mode!r}")
+        for name in ("sensor_size", "communication_range"):
+            v = getattr(self, name)
+            if v is None and name == "communication_range":
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)):
+                raise ValueError(f"{name} must be a positive number, got {v!r}")
+            if not (math.isfinite(float(v)) and float(v) > 0):
+                raise ValueError(f"{name} must be finite and positive, got {v!r}")
+        if self.sensor_shape not in SENSOR_SHAPES:
+            raise ValueError(
+                f"sensor_shape must be one of {SENSOR_SHAPES}, got {self.sensor_shape!r}"
+            )
+        if not isinstance(self.share_maps, (bool, np.bool_)):
+            raise ValueError(f"share_maps must be a bool, got {self.share_maps!r}")
+        r = self.resolution
+        if isinstance(r, bool) or not isinstance(r, (int, np.integer)) or not 2 <= r <= 8192:
+            raise ValueError(f"map_resolution must be an integer in [2, 8192], got {r!r}")
+        if self.share_maps and self.communication_range is None:
+            raise ValueError("share_maps needs a communication_range")
+
+    @property
+    def sensed(self) -> bool:
+        return self.mode == "sensed"
+
+    def bytes_per_env(self, raster: Raster, n: int) -> int:
+        """Memory of the knowledge maps of one env of n agents (one byte per pixel and
+        agent, plus the team's map and phi on the raster)."""
+        H, W = raster.shape
+        return int((n + 1) * H * W + 8 * H * W)
+
+    def check_memory(self, domain: ConvexPolygon, n: int) -> None:
+        """``ValueError`` when the maps of one env would exceed ``MAX_MAP_BYTES``."""
+        _, H, W = Raster.shape_of(domain, self.resolution)
+        b = (n + 9) * H * W
+        if b > MAX_MAP_BYTES:
+            raise ValueError(
+                f"map_resolution={self.resolution} gives knowledge maps of {b / 2**20:.0f} MiB "
+                f"per env for {n} agents (more than {MAX_MAP_BYTES / 2**20:.0f} MiB); use a "
+                "lower resolution"
+            )
+
+
+def sense(
+    known: _B,
+    positions: _F,
+    raster: Raster,
+    cfg: KnowledgeConfig,
+    team: _B | None = None,
+    phi: _F | None = None,
+) -> float:
+    """Mark, in each agent's map ``known`` (m, H, W), the pixels whose centres lie in its
+    footprint at ``positions`` (m, 2) (in place). Pixels outside Q are never marked.
+
+    With ``team`` (H, W), the union of the team's maps, it is updated too and the return
+    value is the sum of ``phi`` (H, W) over the pixels the team had not sensed before (0
+    without them): the exploration ratio then costs nothing per step."""
+    gained = 0.0
+    half = 0.5 * cfg.sensor_size
+    h = raster.pixel
+    H, W = raster.shape
+    ox, oy = raster.origin
+    for i in range(positions.shape[0]):
+        x, y = positions[i]
+        # pixel c has its centre at ox + (c + 0.5) h: inside [x - half, x + half]
+        c0 = max(0, math.ceil((x - half - ox) / h - 0.5))
+        c1 = min(W - 1, math.floor((x + half - ox) / h - 0.5))
+        r0 = max(0, math.ceil((y - half - oy) / h - 0.5))
+        r1 = min(H - 1, math.floor((y + half - oy) / h - 0.5))
+        if c0 > c1 or r0 > r1:
+            continue
+        window = raster.inside[r0 : r1 + 1, c0 : c1 + 1]
+        if cfg.sensor_shape == "disk":
+            cen = raster.centers[r0 : r1 + 1, c0 : c1 + 1]
+            d2 = (cen[..., 0] - x) ** 2 + (cen[..., 1] - y) ** 2
+            window = window & (d2 <= half * half)
+        known[i, r0 : r1 + 1, c0 : c1 + 1] |= window
+        if team is not None and phi is not None:
+            tw = team[r0 : r1 + 1, c0 : c1 + 1]
+            new = window & ~tw
+            if new.any():
+                gained += float(phi[r0 : r1 + 1, c0 : c1 + 1][new].sum())
+                tw |= window
+    return gained
+
+
+def communication_graph(positions: _F, radius: float | None) -> _B:
+    """(m, m) bool: agents within ``radius`` of each other (no self loops; all False when
+    ``radius`` is None)."""
+    m = positions.shape[0]
+    if radius is None or m < 2:
+        return np.zeros((m, m), dtype=bool)
+    if m <= 256:
+        d = positions[:, None, :] - positions[None, :, :]
+        adj = (d[..., 0] ** 2 + d[..., 1] ** 2) <= radius * radius
+    else:
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(positions).query_pairs(radius, output_type="ndarray")
+        adj = np.zeros((m, m), dtype=bool)
+        adj[pairs[:, 0], pairs[:, 1]] = True
+        adj[pairs[:, 1], pairs[:, 0]] = True
+    np.fill_diagonal(adj, False)
+    return adj
+
+
+def merge_maps(known: _B, adjacency: _B) -> _B:
+    """Each agent's map OR the maps of its neighbours (one hop; a new array)."""
+    out = known.copy()
+    for i in range(known.shape[0]):
+        nb = np.flatnonzero(adjacency[i])
+        if nb.size:
+            out[i] |= known[nb].any(axis=0)
+    return out
+
+
+def exploration_ratio(known: _B, phi: _F, raster: Raster) -> float:
+    """Share of the total mass (phi at the pixel centres inside Q) that some agent of the
+    team has sensed; ``known`` (m, H, W)."""
+    w = np.where(raster.inside, phi, 0.0)
+    total = float(w.sum())
+    if total <= 0:
+        return 0.0
+    return float(w[known.any(axis=0)].sum() / total)
