@@ -76,7 +76,6 @@ __all__ = [
     "flat_observation_space",
     "dict_observation_space",
     "build_observations",
-    "build_observations_numpy",
     "split_observations",
     "density_scale",
     "patch_offsets",
@@ -104,10 +103,19 @@ class ObservationConfig:
     max_vertices : cell vertices kept (padding/mask beyond the cell's own count), >= 3.
     max_neighbors : neighbours kept, nearest first, >= 0.
     patch_size : k of the k x k density patch (0 turns the patch off).
-    patch_extent : half-width of the patch as a fraction of the diameter, in (0, 1].
+    patch_extent : half-width of the patch as a fraction of the length scale (the diameter
+        by default), in (0, 1].
     include_mass_centroid : append M_i / M_total and the centroid offset (off by default).
     dynamics : ``"single_integrator"``, ``"double_integrator"`` or ``"unicycle"`` (decides
         the ``velocity`` block and the agent frame's rotation).
+    length_scale : the length that relative vectors (cell vertices, neighbours, centroid
+        offset) and the patch extent are measured in. None (v0): the diameter D of Q; a
+        number L > 0 (v1 uses ``3 sqrt(area(Q) / n)``, three typical cell widths): the
+        observation then does not change with the size of Q or the team size n. The own
+        position is always ``(p - centroid(Q)) / D``.
+    density_known : add the ``density_known`` block (k x k, 1 where the agent has sensed the
+        patch's sample point, else 0; the patch then holds 0 where it has not): the
+        partial-knowledge setting (``knowledge="sensed"``).
     """
 
     max_vertices: int = 12
@@ -116,6 +124,8 @@ class ObservationConfig:
     patch_extent: float = 0.15
     include_mass_centroid: bool = False
     dynamics: str = "single_integrator"
+    length_scale: float | None = None
+    density_known: bool = False
 
     def __post_init__(self) -> None:
         _int_at_least("max_vertices", self.max_vertices, 3)
@@ -130,6 +140,15 @@ class ObservationConfig:
             )
         if self.dynamics not in ("single_integrator", "double_integrator", "unicycle"):
             raise ValueError(f"unknown dynamics {self.dynamics!r}")
+        ls = self.length_scale
+        if ls is not None and not (
+            isinstance(ls, (int, float, np.floating)) and np.isfinite(ls) and ls > 0
+        ):
+            raise ValueError(f"length_scale must be None or a positive number, got {ls!r}")
+
+    def scale(self, diameter: float) -> float:
+        """The length relative vectors are divided by (``length_scale`` or D)."""
+        return float(diameter if self.length_scale is None else self.length_scale)
 
     @property
     def has_velocity(self) -> bool:
@@ -152,6 +171,8 @@ def _blocks(cfg: ObservationConfig) -> list[tuple[str, int]]:
     ]
     if cfg.patch_size > 0:
         b.append(("density_patch", cfg.patch_size * cfg.patch_size))
+        if cfg.density_known:
+            b.append(("density_known", cfg.patch_size * cfg.patch_size))
     if cfg.include_mass_centroid:
         b += [("mass", 1), ("centroid", 2)]
     return b
@@ -174,7 +195,7 @@ def observation_size(cfg: ObservationConfig) -> int:
 
 
 def _block_low(name: str) -> float:
-    if name in ("cell_mask", "neighbor_mask", "mass"):
+    if name in ("cell_mask", "neighbor_mask", "mass", "density_known"):
         return 0.0
     return -1.0
 
@@ -192,7 +213,7 @@ def dict_observation_space(cfg: ObservationConfig) -> spaces.Dict:
     d: dict[str, spaces.Space] = {}
     for name, size in _blocks(cfg):
         shape = (size // 2, 2) if name in ("cell", "neighbors") else (size,)
-        if name == "density_patch":
+        if name in ("density_patch", "density_known"):
             shape = (cfg.patch_size, cfg.patch_size)
         d[name] = spaces.Box(_block_low(name), 1.0, shape=shape, dtype=np.float32)
     return spaces.Dict(d)
@@ -206,7 +227,7 @@ def split_observations(flat: NDArray[np.float32], cfg: ObservationConfig) -> dic
         block = flat[..., sl]
         if name in ("cell", "neighbors"):
             block = block.reshape(*lead, -1, 2)
-        elif name == "density_patch":
+        elif name in ("density_patch", "density_known"):
             block = block.reshape(*lead, cfg.patch_size, cfg.patch_size)
         out[name] = block
     return out
@@ -218,7 +239,7 @@ def patch_offsets(cfg: ObservationConfig, diameter: float) -> _F:
     k = cfg.patch_size
     if k == 0:
         return np.zeros((0, 2))
-    h = cfg.patch_extent * diameter
+    h = cfg.patch_extent * cfg.scale(diameter)
     g = np.linspace(-h, h, k) if k > 1 else np.zeros(1)
     gx, gy = np.meshgrid(g, g)  # (k, k): row = y
     return np.stack([gx.ravel(), gy.ravel()], axis=1)
@@ -263,30 +284,6 @@ class ObservationInputs:
     centroid: _F | None = None
     total_mass: float = 1.0
     t: float = 0.0
-
-
-def _gather_segments(offsets: _I, width: int, subsample: bool) -> tuple[_I, NDArray[np.bool_]]:
-    """Index (m, width) into a flat array split by ``offsets``, and its validity mask.
-    Segments longer than ``width`` are evenly subsampled (``subsample``) or truncated."""
-    start = offsets[:-1, None]
-    count = (offsets[1:] - offsets[:-1])[:, None]
-    j = np.arange(width)[None, :]
-    if subsample:
-        local = np.where(count > width, (j * count) // width, j)
-    else:
-        local = j
-    valid = j < count
-    idx = np.where(valid, start + local, 0)
-    return idx, valid
-
-
-def _to_frame(vec: _F, cos: _F | None, sin: _F | None) -> _F:
-    """Rotate (m, w, 2) vectors by -theta_i (no-op when cos is None)."""
-    if cos is None or sin is None:
-        return vec
-    c, s = cos[:, None], sin[:, None]
-    x, y = vec[..., 0], vec[..., 1]
-    return np.stack([c * x + s * y, c * y - s * x], axis=-1)
 
 
 _KERNELS = None
@@ -440,88 +437,9 @@ def _build_from_arrays(
         inside,
         domain.centroid,
         1.0 / domain.diameter,
+        1.0 / cfg.scale(domain.diameter),
         1.0 / max_speed,
         1.0 / phi_scale,
         total_mass,
     )
-    return out
-
-
-def build_observations_numpy(
-    inp: ObservationInputs,
-    cfg: ObservationConfig,
-    domain: ConvexPolygon,
-    density,
-    *,
-    max_speed: float = 1.0,
-    phi_scale: float = 1.0,
-    offsets_grid: _F | None = None,
-) -> NDArray[np.float32]:
-    """Plain numpy twin of :func:`build_observations` (same arguments and result; slower,
-    kept as its test oracle)."""
-    p = inp.positions
-    m = p.shape[0]
-    inv_d = 1.0 / domain.diameter
-    lay = observation_layout(cfg)
-    out = np.empty((m, observation_size(cfg)), dtype=np.float32)
-    cos: _F | None = None
-    sin: _F | None = None
-    if cfg.rotates:
-        cos, sin = np.cos(inp.headings), np.sin(inp.headings)
-
-    out[:, lay["position"]] = (p - domain.centroid) * inv_d
-    if cfg.has_velocity:
-        if cos is not None and sin is not None:
-            out[:, lay["velocity"]] = np.stack([cos, sin], axis=1)
-        else:
-            out[:, lay["velocity"]] = inp.velocities * (1.0 / max_speed)
-
-    # own cell
-    vmax = cfg.max_vertices
-    idx, valid = _gather_segments(inp.cell_offsets, vmax, subsample=True)
-    rel = (inp.cell_vertices[idx] - p[:, None, :]) * inv_d  # (m, Vmax, 2)
-    rel = _to_frame(rel, cos, sin)
-    rel[~valid] = 0.0
-    out[:, lay["cell"]] = rel.reshape(m, 2 * vmax)
-    out[:, lay["cell_mask"]] = valid
-
-    # neighbours
-    nmax = cfg.max_neighbors
-    if nmax > 0:
-        idx, valid = _gather_segments(inp.neighbor_offsets, nmax, subsample=False)
-        if inp.neighbor_index.size:
-            rel = p[inp.neighbor_index[idx]] - p[:, None, :]  # (m, Nmax, 2)
-        else:
-            rel = np.zeros((m, nmax, 2))
-        if inp.sensing_radii is not None:
-            d2 = rel[..., 0] ** 2 + rel[..., 1] ** 2
-            valid = valid & (d2 <= (inp.sensing_radii * inp.sensing_radii)[:, None])
-        rel = _to_frame(rel * inv_d, cos, sin)
-        rel[~valid] = 0.0
-        out[:, lay["neighbors"]] = rel.reshape(m, 2 * nmax)
-        out[:, lay["neighbor_mask"]] = valid
-
-    # density patch
-    if cfg.patch_size > 0:
-        g = patch_offsets(cfg, domain.diameter) if offsets_grid is None else offsets_grid
-        if cos is not None and sin is not None:  # agent-frame grid -> world: rotate by +theta
-            c, s = cos[:, None], sin[:, None]
-            wx = c * g[None, :, 0] - s * g[None, :, 1]
-            wy = s * g[None, :, 0] + c * g[None, :, 1]
-            q = np.stack([p[:, None, 0] + wx, p[:, None, 1] + wy], axis=-1).reshape(-1, 2)
-        else:
-            q = (p[:, None, :] + g[None, :, :]).reshape(-1, 2)
-        inside = domain.contains(q)
-        vals = np.minimum(np.asarray(density(q, inp.t), dtype=np.float64) / phi_scale, 1.0)
-        vals = np.where(inside, np.maximum(vals, 0.0), -1.0)
-        out[:, lay["density_patch"]] = vals.reshape(m, -1)
-
-    if cfg.include_mass_centroid:
-        if inp.mass is None or inp.centroid is None:
-            raise ValueError("include_mass_centroid needs mass and centroid inputs")
-        tm = inp.total_mass if inp.total_mass > 0 else 1.0
-        out[:, lay["mass"]] = np.clip(inp.mass / tm, 0.0, 1.0)[:, None]
-        off = _to_frame(((inp.centroid - p) * inv_d)[:, None, :], cos, sin)[:, 0, :]
-        out[:, lay["centroid"]] = off
-    np.clip(out, -1.0, 1.0, out=out)  # float32 rounding can leave |x| a hair above 1
     return out

@@ -13,37 +13,54 @@ kind              reward of agent i                      sums to
 ``"team"``        ``-H_V * s``  (every agent the same)   n times the team value
 ``"local"``       ``-H_i * s``  (its own cell's cost)    ``-H_V * s``
 ``"improvement"`` ``(H_V(t-1) - H_V(t)) * s``            telescopes to the gain
+``"difference"``  ``-n s dH/dp_i . (p_i(t) - p_i(t-1))``  n times the improvement,
+                  (agent i's own share of the gain)      to first order
 ================= ====================================== =========================
 
 with ``s = n / (M_total * area(Q))``. ``H_V(t-1)`` is the cost before the step over the
 agents alive before it, so a failure shows up as a negative improvement.
+
+The difference reward is the first-order form of D_i = H_V(with agent i's last move undone)
+- H_V: by eq. (2) the change of H_V due to agent i's own move dp_i is ``dH/dp_i . dp_i =
+-2 M_i (C_i - p_i) . dp_i`` (the partition's ``gradient`` before the step). Each agent is
+credited with its own contribution only, and the factor n keeps the mean over agents equal
+to the improvement reward (same scale as the team reward, whatever the team size). It costs
+one dot product per agent (no extra partition).
+
+Each kind is a :class:`Reward` object (``REWARDS[kind]``); the env's ``reward=`` takes a
+name or any :class:`Reward` (a user's own shaping). A reward is computed for B envs at once
+from the true partitions' costs; :func:`compute_reward_values` and :func:`compute_rewards`
+are the same formula for one env.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
     "REWARD_KINDS",
+    "REWARDS",
+    "Reward",
+    "TeamReward",
+    "LocalReward",
+    "ImprovementReward",
+    "DifferenceReward",
+    "RewardContext",
+    "make_reward",
     "reward_scale",
+    "batch_reward_scale",
     "compute_rewards",
     "compute_reward_values",
     "check_reward_kind",
 ]
 
-REWARD_KINDS = ("team", "local", "improvement")
+REWARD_KINDS = ("team", "local", "improvement", "difference")
 
 _F = NDArray[np.float64]
-
-
-def check_reward_kind(kind: object) -> str:
-    """Validate a reward kind name."""
-    if kind not in REWARD_KINDS:
-        raise ValueError(f"unknown reward {kind!r}; expected one of {REWARD_KINDS}")
-    return str(kind)
 
 
 def reward_scale(n: int, total_mass: float, area: float) -> float:
@@ -54,19 +71,136 @@ def reward_scale(n: int, total_mass: float, area: float) -> float:
     return float(n) / denom
 
 
+def batch_reward_scale(n: int, total_mass: _F, area: float) -> _F:
+    """:func:`reward_scale` for B envs: (B,) from (B,) total masses."""
+    denom = total_mass * float(area)
+    ok = np.isfinite(denom) & (denom > 0)
+    return np.where(ok, float(n) / np.where(ok, denom, 1.0), 0.0)
+
+
+@dataclass(frozen=True, eq=False)
+class RewardContext:
+    """What a reward may read besides the costs (B envs, m live agents): positions before
+    and after the step and the gradient dH_V/dp_i of eq. (2) before it, all (B, m, 2)."""
+
+    prev_points: _F
+    points: _F
+    prev_gradient: _F
+
+
+class Reward:
+    """A reward of B envs from their true partitions' costs.
+
+    ``per_agent`` False: :meth:`__call__` returns (B,) (every agent of env b gets the same
+    value); True: (B, m). Arguments: ``cost`` (B,) H_V now, ``cost_per_agent`` (B, m) H_i,
+    ``total_mass`` (B,), ``area`` area(Q), ``previous_cost`` (B,) H_V before the step (None
+    right after a reset), and, only for rewards that set ``needs_context``, ``context`` (a
+    :class:`RewardContext`)."""
+
+    name = "reward"
+    per_agent = False
+    needs_context = False
+
+    def __call__(
+        self,
+        cost: _F,
+        cost_per_agent: _F,
+        total_mass: _F,
+        area: float,
+        previous_cost: _F | None,
+        context: RewardContext | None = None,
+    ) -> _F:
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+
+class TeamReward(Reward):
+    """``-H_V * s`` for every agent."""
+
+    name = "team"
+
+    def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost, context=None):  # type: ignore[override]
+        s = batch_reward_scale(cost_per_agent.shape[1], total_mass, area)
+        return -cost * s + 0.0  # "+ 0.0" turns the -0.0 of an empty density into 0.0
+
+
+class LocalReward(Reward):
+    """``-H_i * s``: each agent its own cell's cost."""
+
+    name = "local"
+    per_agent = True
+
+    def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost, context=None):  # type: ignore[override]
+        s = batch_reward_scale(cost_per_agent.shape[1], total_mass, area)
+        return -cost_per_agent * s[:, None] + 0.0
+
+
+class ImprovementReward(Reward):
+    """``(H_V(t-1) - H_V(t)) * s`` for every agent (0 right after a reset)."""
+
+    name = "improvement"
+
+    def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost, context=None):  # type: ignore[override]
+        s = batch_reward_scale(cost_per_agent.shape[1], total_mass, area)
+        gain = np.zeros_like(cost) if previous_cost is None else previous_cost - cost
+        return gain * s
+
+
+class DifferenceReward(Reward):
+    """``-n s dH/dp_i . dp_i``: agent i's own first-order share of the team's gain (see the
+    module docstring); 0 right after a reset."""
+
+    name = "difference"
+    per_agent = True
+    needs_context = True
+
+    def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost, context=None):  # type: ignore[override]
+        m = cost_per_agent.shape[1]
+        if context is None:
+            return np.zeros_like(cost_per_agent)
+        s = batch_reward_scale(m, total_mass, area)
+        dp = context.points - context.prev_points
+        gain = -(context.prev_gradient * dp).sum(axis=-1)  # (B, m)
+        return gain * (m * s)[:, None]
+
+
+REWARDS: dict[str, Reward] = {
+    "team": TeamReward(),
+    "local": LocalReward(),
+    "improvement": ImprovementReward(),
+    "difference": DifferenceReward(),
+}
+
+
+def check_reward_kind(kind: object) -> str:
+    """Validate a reward kind name."""
+    if kind not in REWARD_KINDS:
+        raise ValueError(f"unknown reward {kind!r}; expected one of {REWARD_KINDS}")
+    return str(kind)
+
+
+def make_reward(reward: str | Reward) -> Reward:
+    """A reward name (``REWARD_KINDS``) or a :class:`Reward` instance, as a Reward."""
+    if isinstance(reward, Reward):
+        return reward
+    return REWARDS[check_reward_kind(reward)]
+
+
 def compute_rewards(
-    kind: str,
+    kind: str | Reward,
     cost: float,
     cost_per_agent: _F,
     total_mass: float,
     area: float,
     previous_cost: float | None = None,
 ) -> _F:
-    """Per-agent rewards (n,) for the n live agents after a step.
+    """Per-agent rewards (n,) for the n live agents of one env after a step.
 
     Parameters
     ----------
-    kind : ``"team"``, ``"local"`` or ``"improvement"``.
+    kind : ``"team"``, ``"local"``, ``"improvement"`` or a :class:`Reward`.
     cost : H_V of the true partition now.
     cost_per_agent : (n,) H_i.
     total_mass, area : M_total and area(Q) for the scale.
@@ -79,7 +213,7 @@ def compute_rewards(
 
 
 def compute_reward_values(
-    kind: str,
+    kind: str | Reward,
     cost: float,
     cost_per_agent: _F,
     total_mass: float,
@@ -87,16 +221,14 @@ def compute_reward_values(
     previous_cost: float | None = None,
 ) -> float | _F:
     """:func:`compute_rewards` before the broadcast: the common reward as a float for the
-    kinds that give every agent the same (``"team"``, ``"improvement"``), the (n,) array for
-    ``"local"``. Same arguments; ``compute_rewards`` is ``np.full(n, value)`` of a float."""
-    n = int(cost_per_agent.shape[0])
-    s = reward_scale(n, total_mass, area)
-    # "+ 0.0" turns the -0.0 of an empty density (s = 0) into 0.0
-    if kind == "team":
-        return float(-cost * s + 0.0)
-    if kind == "local":
-        return -cost_per_agent * s + 0.0
-    if kind == "improvement":
-        gain = 0.0 if previous_cost is None else (previous_cost - cost)
-        return float(gain * s)
-    raise ValueError(f"unknown reward {kind!r}; expected one of {REWARD_KINDS}")
+    rewards that give every agent the same (``"team"``, ``"improvement"``), the (n,) array
+    for ``"local"``. The reward object's formula at B = 1."""
+    r = make_reward(kind)
+    out = r(
+        np.array([float(cost)]),
+        np.asarray(cost_per_agent, dtype=np.float64)[None],
+        np.array([float(total_mass)]),
+        area,
+        None if previous_cost is None else np.array([float(previous_cost)]),
+    )
+    return out[0] if r.per_agent else float(out[0])
