@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     args = ap.parse_args(argv)
     trees = {"old": args.old.resolve(), "new": args.new.resolve()}
-    for name, tree in trees.items():  # compile or load each tree's kernels once
+    for tree in trees.values():  # compile or load each tree's kernels once
         run(tree, "parallel n=16", 10)
     times: dict[tuple[str, str], list[float]] = {}
     for r in range(args.rounds):
