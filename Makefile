@@ -84,7 +84,7 @@ test-integrations: test-marl test-benchmarl test-agilerl
 warmup: setup
 	$(PY) -m coverage_env.warmup
 
-## The documentation site (MkDocs): docs/ + docstrings -> site/, warnings are errors
+## The documentation site (Sphinx + MyST): docs/ pages + docstrings -> site/, warnings are errors
 DOCS_VENV ?= .venv-docs
 $(DOCS_VENV)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(DOCS_VENV)
@@ -93,7 +93,7 @@ $(DOCS_VENV)/.installed: pyproject.toml constraints.txt
 
 docs: $(DOCS_VENV)/.installed
 	$(DOCS_VENV)/bin/python docs/gen_gallery.py
-	$(DOCS_VENV)/bin/mkdocs build --strict --site-dir site
+	$(DOCS_VENV)/bin/sphinx-build -W --keep-going -q -b html docs site
 
 ## Build the docs, open the index and env pages in headless Chromium, check and keep screenshots
 docs-check: docs
