@@ -14,7 +14,7 @@ from coverage_env.integrations import benchmarl as cb  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
-CONFIG = {"scenario": "uniform", "n_agents": 4, "max_cycles": 25, "info_level": "minimal"}
+CONFIG = {"scenario": "uniform", "n_agents": 4, "max_cycles": 25}
 
 
 def test_task_specs() -> None:

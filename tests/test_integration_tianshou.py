@@ -16,7 +16,7 @@ from coverage_env.integrations.tianshou import make_env, make_shared_ppo  # noqa
 pytestmark = pytest.mark.integration
 
 N = 3
-KW = dict(scenario="uniform", n_agents=N, max_cycles=20, info_level="minimal")
+KW = dict(scenario="uniform", n_agents=N, max_cycles=20)
 
 
 def test_wrapper_steps_agents_in_turn() -> None:

@@ -18,7 +18,7 @@ from coverage_env.integrations.torchrl import GROUP, make_env  # noqa: E402
 pytestmark = pytest.mark.integration
 
 N = 4
-KW = dict(scenario="uniform", n_agents=N, max_cycles=25, info_level="minimal")
+KW = dict(scenario="uniform", n_agents=N, max_cycles=25)
 
 
 def test_specs_and_rollout_match_the_env() -> None:

@@ -12,8 +12,8 @@ needs none of them:
 - :mod:`coverage_env.integrations.agilerl`: vectorised parallel envs for AgileRL's
   multi-agent algorithms.
 
-Every adapter passes ``info_level`` through; library code that stacks infos into tensors
-needs per-agent infos of fixed shapes.
+Every adapter passes the env's keyword arguments through. These libraries stack per-agent
+infos into tensors: the default infos have fixed shapes; ``info_level="ragged"`` does not fit.
 """
 
 from __future__ import annotations
