@@ -161,7 +161,7 @@ def test_scale_equivariance(obs64):
     f0, f1 = _feat(ex, obs), _feat(ex, scaled)
     e = ex.trunk[-2].out_features
     np.testing.assert_allclose(f1[:, -e:], f0[:, -e:], rtol=1e-4, atol=1e-5)
-    np.testing.assert_allclose(f1[:, -2 * e : -e], lam * f0[:, -2 * e : -e], rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(f1[:, -2 * e : -e], lam * f0[:, -2 * e : -e], rtol=1e-4, atol=1e-4)
 
 
 def test_wrong_layout_and_bad_options_raise():

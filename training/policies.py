@@ -25,9 +25,9 @@ vertices, in units of D) before the MLPs, so their inputs are of order one at ev
 on every domain. Commands, however, are absolute (Lloyd's is ``k (C - p) / v_max``,
 proportional to s for a given shape), so the features handed to the action head are
 
-    [raw own features, s * trunk(z), trunk(z)]
+    [g * raw own features, g * s * trunk(z), trunk(z)]
 
-(z: the concatenated embeddings): the linear action head of SB3 (``net_arch`` with no
+(z: the concatenated embeddings; g = ``output_gain``, 10 by default): the linear action head of SB3 (``net_arch`` with no
 policy layers, :func:`attention_policy_kwargs`) can reproduce a command proportional to
 the cell's size exactly, and the raw own features give it a linear path from the centroid
 offset to the action.
@@ -147,6 +147,9 @@ class CoverageSetExtractor(BaseFeaturesExtractor):
     hidden : hidden width of the MLPs.
     heads : attention heads (``embed_dim`` must be a multiple).
     pooling : ``"attention"`` or ``"mean"`` (:data:`POOLINGS`).
+    output_gain : g, the factor on the raw and the size-scaled features (see the module
+        docstring); it makes the action head's weights of a Lloyd-like command of order one
+        (Lloyd's action is about 10 times the observed centroid offset on the scenarios).
     """
 
     def __init__(
@@ -163,6 +166,7 @@ class CoverageSetExtractor(BaseFeaturesExtractor):
         hidden: int = 64,
         heads: int = 4,
         pooling: str = "attention",
+        output_gain: float = 10.0,
     ) -> None:
         cfg = ObservationConfig(
             max_vertices=max_vertices,
@@ -174,6 +178,11 @@ class CoverageSetExtractor(BaseFeaturesExtractor):
         )
         if pooling not in POOLINGS:
             raise ValueError(f"pooling must be one of {POOLINGS}, got {pooling!r}")
+        if not (isinstance(output_gain, (int, float)) and np.isfinite(output_gain)):
+            raise ValueError(f"output_gain must be a finite number, got {output_gain!r}")
+        if output_gain <= 0:
+            raise ValueError(f"output_gain must be positive, got {output_gain!r}")
+        self_gain = float(output_gain)
         for name, v in (("embed_dim", embed_dim), ("hidden", hidden), ("heads", heads)):
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name} must be a positive integer, got {v!r}")
@@ -188,6 +197,7 @@ class CoverageSetExtractor(BaseFeaturesExtractor):
         features_dim = n_raw + 2 * embed_dim
         super().__init__(observation_space, features_dim)
         self.cfg = cfg
+        self.output_gain = self_gain
         self.slices = {k: (s.start, s.stop) for k, s in lay.items()}
         self.n_vertices = max_vertices
         self.n_neighbors = max_neighbors
@@ -272,7 +282,8 @@ class CoverageSetExtractor(BaseFeaturesExtractor):
             dim=-1,
         )
         t = self.trunk(z)
-        return torch.cat([*raw, s * t, t], dim=-1)
+        g = self.output_gain
+        return torch.cat([g * torch.cat(raw, dim=-1), (g * s) * t, t], dim=-1)
 
 
 def attention_policy_kwargs(
@@ -282,14 +293,17 @@ def attention_policy_kwargs(
     hidden: int = 64,
     heads: int = 4,
     pooling: str = "attention",
+    output_gain: float = 10.0,
     value_arch: tuple[int, ...] = (64, 64),
     log_std_init: float = -0.5,
+    share_features_extractor: bool = False,
 ) -> dict[str, Any]:
     """``policy_kwargs`` for SB3 ``PPO("MlpPolicy", ...)`` with :class:`CoverageSetExtractor`.
 
     The action head is linear on the extractor's features (no policy layers: the trunk is
-    in the extractor); the value head has ``value_arch`` hidden layers. One extractor is
-    shared by the actor and the critic.
+    in the extractor); the value head has ``value_arch`` hidden layers. By default the
+    critic has its own extractor (``share_features_extractor=False``): fitting values
+    through shared features measurably degraded the cloned actor (training/RESULTS.md).
     """
     if pooling not in POOLINGS:
         raise ValueError(f"pooling must be one of {POOLINGS}, got {pooling!r}")
@@ -301,8 +315,10 @@ def attention_policy_kwargs(
             "hidden": int(hidden),
             "heads": int(heads),
             "pooling": pooling,
+            "output_gain": float(output_gain),
         },
         "net_arch": {"pi": [], "vf": [int(v) for v in value_arch]},
         "log_std_init": float(log_std_init),
         "activation_fn": nn.Tanh,
+        "share_features_extractor": bool(share_features_extractor),
     }
