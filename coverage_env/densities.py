@@ -423,7 +423,8 @@ class Raster(Density):
     in between, clamped to the edge values outside the box.
 
     ``values[i, j]`` is phi at (x_j, y_i): row index is y, as in an image with origin at the
-    lower left. Values must be finite and non-negative.
+    lower left. Values must be finite and non-negative. The geometry engine integrates a
+    raster exactly (each cell split along the grid lines, see :meth:`grid_lines`).
     """
 
     def __init__(self, values: ArrayLike, bounds: tuple[float, float, float, float]) -> None:
@@ -449,6 +450,16 @@ class Raster(Density):
             raise ValueError(f"bounds must have xmax > xmin and ymax > ymin, got {bounds!r}")
         self.values, self.bounds = v, (xmin, ymin, xmax, ymax)
         self.subdivisions = int(min(6, max(1, np.ceil(max(v.shape) / 64))))
+
+    def grid_lines(self) -> tuple[_F, _F] | None:
+        """The x and y coordinates of the grid (nx,), (ny,): between consecutive lines (and in
+        the clamped bands outside) the density is a polynomial of degree <= 2, which the
+        engine integrates exactly. None for a subclass that redefines the values."""
+        if self._overrides(Raster):
+            return None
+        xmin, ymin, xmax, ymax = self.bounds
+        ny, nx = self.values.shape
+        return np.linspace(xmin, xmax, nx), np.linspace(ymin, ymax, ny)
 
     def __call__(self, q: ArrayLike, t: float = 0.0) -> _F:
         q = _points(q)

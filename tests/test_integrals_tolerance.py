@@ -20,6 +20,7 @@ from coverage_env.densities import (
     Gaussian,
     Line,
     MovingTarget,
+    Raster,
     Uniform,
 )
 from coverage_env.geometry import (
@@ -210,3 +211,37 @@ def test_cell_integrals__clockwise_cell_raises():
         cell_integrals(np.r_[sq, sq[::-1]], [0, 4, 8], [[0.5, 0.5], [0.5, 0.5]])
     with pytest.raises(ValueError, match="clockwise"):
         cell_integrals(sq[::-1], [0, 4], [[0.5, 0.5]], Gaussian())
+
+
+@pytest.mark.parametrize("shape", [(2, 2), (9, 5), (64, 64)])
+def test_raster__integrated_exactly(shape):
+    """A raster is bilinear on each grid square: the engine splits the cells along the grid
+    lines and integrates exactly; the reference clips each cell to every square (shapely)."""
+    from benchmarks.accuracy import raster_integrals
+
+    rng = np.random.default_rng(shape[0])
+    values = rng.uniform(0.0, 1.0, shape)
+    if shape == (64, 64):
+        values = (np.indices(shape).sum(axis=0) % 2).astype(float)  # checkerboard
+    ras = Raster(values, BOX.bounds)
+    p = BOX.sample_uniform(rng, 16)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", IntegrationWarning)
+        P = partition(p, BOX, ras)
+    ref = np.array([raster_integrals(P.cell(i), p[i], ras) for i in range(16)])
+    np.testing.assert_allclose(P.mass, ref[:, 0], rtol=1e-12)
+    np.testing.assert_allclose(P.cost_per_agent, ref[:, 3], rtol=1e-12)
+    np.testing.assert_allclose(P.centroid, p + ref[:, 1:3] / ref[:, :1], rtol=0, atol=1e-12)
+    assert np.all(P.integration_error == 0.0)
+    m, *_ = cell_integrals(P.vertices, P.offsets, p, ras, domain=BOX)
+    np.testing.assert_allclose(m, P.mass, rtol=1e-13)
+
+
+def test_raster__clamped_outside_its_bounds_integrated_exactly():
+    """Outside its bounds a raster is clamped to its edge values (polynomial in the bands
+    beyond the grid): against a fine collapsed Gauss rule of the same function."""
+    ras = Raster(np.random.default_rng(1).uniform(0.0, 1.0, (5, 7)), (-0.5, -0.5, 0.5, 0.6))
+    p = BOX.sample_uniform(np.random.default_rng(2), 6)
+    P = partition(p, BOX, ras)
+    ref = _reference(P, DensityFunction(ras.__call__), 0.0, 256)  # error ~1e-7 (kinks)
+    np.testing.assert_allclose(P.mass, ref[:, 0], rtol=5e-7)

@@ -1260,6 +1260,131 @@ def _adaptive_form(points, vertices, offsets, kind, form, rates, s, l_ref, tol, 
             return stuck
 
 
+# ---------------------------------------------------------------- exact raster integrals
+@njit(cache=True, error_model="numpy")
+def _clip_axis(xs, ys, m, axis, c, keep_above, ox, oy):
+    """Sutherland-Hodgman: the convex polygon (xs, ys)[:m] clipped to coordinate ``axis``
+    >= c (``keep_above``) or <= c, written to (ox, oy); returns its vertex count."""
+    k = 0
+    for a in range(m):
+        b = a + 1 if a + 1 < m else 0
+        ua = xs[a] if axis == 0 else ys[a]
+        ub = xs[b] if axis == 0 else ys[b]
+        da = ua - c if keep_above else c - ua
+        db = ub - c if keep_above else c - ub
+        if da >= 0.0:
+            ox[k] = xs[a]
+            oy[k] = ys[a]
+            k += 1
+        if (da >= 0.0) != (db >= 0.0) and da != db:
+            tt = da / (da - db)
+            ox[k] = xs[a] + tt * (xs[b] - xs[a])
+            oy[k] = ys[a] + tt * (ys[b] - ys[a])
+            k += 1
+    return k
+
+
+@njit(cache=True, error_model="numpy")
+def raster_nodes(points, vertices, offsets, gx, gy, table):
+    """Nodes (3, N) (rows x, y, weight) and node offsets (n + 1,) of the cells split along the
+    grid lines gx (vertical) and gy (horizontal) of a raster: each piece lies in one grid
+    square (or in one clamped band outside the grid), where the raster's bilinear
+    interpolant is a polynomial of degree <= 2, so the 16-point degree-8 rule ``table`` on
+    a fan of each piece integrates phi, phi q and phi |q - p|^2 exactly (to rounding)."""
+    n = points.shape[0]
+    cap = 1024
+    nodes = np.empty((3, cap))
+    node_off = np.zeros(n + 1, dtype=np.int64)
+    c = 0
+    kmax = 1
+    for i in range(n):
+        kmax = max(kmax, offsets[i + 1] - offsets[i])
+    size = kmax + 8
+    ax = np.empty(size)
+    ay = np.empty(size)
+    bx = np.empty(size)
+    by = np.empty(size)
+    sx = np.empty(size)
+    sy = np.empty(size)
+    px_ = np.empty(size)
+    py_ = np.empty(size)
+    for i in range(n):
+        o = offsets[i]
+        k = offsets[i + 1] - o
+        if k >= 3:
+            x_lo = np.inf
+            x_hi = -np.inf
+            for a in range(k):
+                ax[a] = vertices[o + a, 0]
+                ay[a] = vertices[o + a, 1]
+                x_lo = min(x_lo, ax[a])
+                x_hi = max(x_hi, ax[a])
+            j0 = np.searchsorted(gx, x_lo, side="right")
+            j1 = np.searchsorted(gx, x_hi, side="left")
+            for js in range(j0, j1 + 1):  # strips between consecutive cuts
+                m = k
+                for a in range(m):
+                    bx[a] = ax[a]
+                    by[a] = ay[a]
+                if js > j0:
+                    m = _clip_axis(bx, by, m, 0, gx[js - 1], True, sx, sy)
+                    for a in range(m):
+                        bx[a] = sx[a]
+                        by[a] = sy[a]
+                if js < j1 and m >= 3:
+                    m = _clip_axis(bx, by, m, 0, gx[js], False, sx, sy)
+                    for a in range(m):
+                        bx[a] = sx[a]
+                        by[a] = sy[a]
+                if m < 3:
+                    continue
+                y_lo = np.inf
+                y_hi = -np.inf
+                for a in range(m):
+                    y_lo = min(y_lo, by[a])
+                    y_hi = max(y_hi, by[a])
+                r0 = np.searchsorted(gy, y_lo, side="right")
+                r1 = np.searchsorted(gy, y_hi, side="left")
+                for rs in range(r0, r1 + 1):
+                    q = m
+                    for a in range(q):
+                        px_[a] = bx[a]
+                        py_[a] = by[a]
+                    if rs > r0:
+                        q = _clip_axis(px_, py_, q, 1, gy[rs - 1], True, sx, sy)
+                        for a in range(q):
+                            px_[a] = sx[a]
+                            py_[a] = sy[a]
+                    if rs < r1 and q >= 3:
+                        q = _clip_axis(px_, py_, q, 1, gy[rs], False, sx, sy)
+                        for a in range(q):
+                            px_[a] = sx[a]
+                            py_[a] = sy[a]
+                    if q < 3:
+                        continue
+                    need = c + (q - 2) * table.shape[0]
+                    if need > cap:
+                        cap = max(2 * cap, need)
+                        grown = np.empty((3, cap))
+                        grown[:, :c] = nodes[:, :c]
+                        nodes = grown
+                    for a in range(1, q - 1):
+                        ux = px_[a] - px_[0]
+                        uy = py_[a] - py_[0]
+                        vx = px_[a + 1] - px_[0]
+                        vy = py_[a + 1] - py_[0]
+                        area = 0.5 * (ux * vy - uy * vx)
+                        if not area > 0.0:
+                            continue
+                        for r in range(table.shape[0]):
+                            nodes[0, c] = px_[0] + table[r, 0] * ux + table[r, 1] * vx
+                            nodes[1, c] = py_[0] + table[r, 0] * uy + table[r, 1] * vy
+                            nodes[2, c] = area * table[r, 2]
+                            c += 1
+        node_off[i + 1] = c
+    return nodes[:, :c].copy(), node_off
+
+
 @njit(cache=True, error_model="numpy")
 def _integrate(
     points, vertices, offsets, mode, value, table, tab_off, s, l_ref, kind, form, rates, tol, rule,

@@ -45,8 +45,14 @@ How a partition is computed (see also ``DESIGN.md``, "Geometry engine"):
      smooth density, however sharp (a narrow Gaussian, the paper's rings), it bounds
      the error (``benchmarks/accuracy.py``). At a jump of a discontinuous density it is
      only indicative: a sliver of a leaf that no node sees is invisible to it (a step
-     density measured 2e-5 true against 1e-5 estimated); such a density warns at
-     tight tolerances, but an error of a few times ``tol`` can pass unwarned.
+     density measured 2e-5 true against 1e-5 estimated; a callable with kinks, such as
+     a bilinear interpolant, 5e-7 against 2.4e-8); such a density warns at tight
+     tolerances, but an error of a few (up to ~20) times ``tol`` can pass unwarned.
+
+   A :class:`~coverage_env.densities.Raster` (f = d^2) is integrated exactly instead: each
+   cell is split along the raster's grid lines into pieces on which the bilinear
+   interpolant is a polynomial of degree <= 2, and the rule on a fan of each piece is
+   exact for the moments (``integration_error`` 0).
 
    A density with a compiled form (:meth:`~coverage_env.densities.Density.compiled_form`:
    the built-in analytic ones) is evaluated inside the kernel on the leaves' nodes (a
@@ -82,7 +88,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from coverage_env.densities import Density, Uniform, as_density
+from coverage_env.densities import Density, Raster, Uniform, as_density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry.performance import PerformanceLike, as_performance
 from coverage_env.geometry.quadrature import (  # noqa: F401
@@ -298,16 +304,20 @@ def partition(
     mode, value, table, tab_off, s, kind, form = _integration(dens, alpha, t, subdivisions, p)
     rates = bool(compute_rates) and not dens.is_static
     qv, qn, qo = _domain_arrays(domain)
-    leaves = mode == MODE_NODES and tol_ < _INF
+    grid = _raster_grid(dens, alpha, tol_, mode)
+    leaves = mode == MODE_NODES and tol_ < _INF and grid is None
     l_ref = _reference_edge(domain.bounds)
     bad, verts, I, nb_idx, nodes, S, V, cover, total, lower = K.cells_and_integrals(
         p, qv, qn, qo, domain.diameter, _INF, False, bool(compute_mec), True,
-        MODE_SKIP if leaves else mode, value, table, tab_off, s, l_ref, kind, form, rates, tol_,
-        _RULE,
+        MODE_SKIP if leaves or grid is not None else mode, value, table, tab_off, s, l_ref,
+        kind, form, rates, tol_, _RULE,
     )  # fmt: skip
     if bad >= 0:
         _raise_bad_point(p, domain, bad)
-    if leaves:
+    if grid is not None:
+        rnodes, roff = K.raster_nodes(p, verts, I[0], grid[0], grid[1], fan_node_table(1))
+        total, lower = _reduce(K, p, roff, rnodes, dens, t, alpha, compute_rates, S, V)
+    elif leaves:
         total, lower = _adaptive_nodes(
             K, p, verts, I[0], dens, t, alpha, compute_rates, s, l_ref, tol_, S, V
         )
@@ -339,6 +349,13 @@ def partition(
 
 
 MODE_UNIFORM, MODE_NODES, MODE_FORM, MODE_SKIP = 0, 1, 2, 3  # as in _kernels
+
+
+def _raster_grid(dens: Density, alpha: float, tol: float, mode: int) -> tuple[_F, _F] | None:
+    """The grid lines of a Raster integrated exactly (f = d^2, error control on), else None."""
+    if mode != MODE_NODES or alpha != 2.0 or tol == _INF or not isinstance(dens, Raster):
+        return None
+    return dens.grid_lines()
 
 
 def check_tol(tol: Any) -> float:
@@ -668,12 +685,16 @@ def cell_integrals(
             bounds = (0.0, 0.0, 1.0, 1.0)
         l_ref = max(_reference_edge(bounds), 1e-300)
         rates = not dens.is_static
-        leaves = mode == MODE_NODES and tol_ < _INF
+        grid = _raster_grid(dens, 2.0, tol_, mode)
+        leaves = mode == MODE_NODES and tol_ < _INF and grid is None
         nodes, node_off, S, V = K.integrate_cells(
-            g, v, o, MODE_SKIP if leaves else mode, 1.0, table, tab_off, s, l_ref, kind, form,
-            rates, tol_, _RULE,
+            g, v, o, MODE_SKIP if leaves or grid is not None else mode, 1.0, table, tab_off, s,
+            l_ref, kind, form, rates, tol_, _RULE,
         )  # fmt: skip
-        if leaves:
+        if grid is not None:
+            nodes, node_off = K.raster_nodes(g, v, o, grid[0], grid[1], fan_node_table(1))
+            _reduce(K, g, node_off, nodes, dens, t, 2.0, True, S, V)
+        elif leaves:
             _adaptive_nodes(K, g, v, o, dens, t, 2.0, True, s, l_ref, tol_, S, V)
         elif mode == MODE_NODES:
             _reduce(K, g, node_off, nodes, dens, t, 2.0, True, S, V)
