@@ -17,7 +17,7 @@ from coverage_env.integrations.agilerl import make_ippo, make_vec_env  # noqa: E
 pytestmark = pytest.mark.integration
 
 N = 3
-KW = dict(scenario="uniform", n_agents=N, max_cycles=20, info_level="minimal")
+KW = dict(scenario="uniform", n_agents=N, max_cycles=20)
 
 
 def test_vec_env_steps() -> None:
