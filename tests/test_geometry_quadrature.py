@@ -63,3 +63,16 @@ def test_triangle_rule__exact_on_an_arbitrary_triangle():
 def test_fan_node_table__rejects_bad_subdivisions(s):
     with pytest.raises(ValueError):
         fan_node_table(s)
+
+
+def test_degree4_rule__integrates_every_monomial_of_degree_4_exactly():
+    from coverage_env.geometry.quadrature import degree4_rule
+
+    t = degree4_rule()
+    assert t.shape == (6, 3) and np.all(t[:, 2] > 0) and np.all(t[:, :2] > 0)
+    la, lb, w = t[:, 0], t[:, 1], t[:, 2]
+    for i in range(5):
+        for j in range(5 - i):
+            got = 0.5 * np.sum(w * la**i * lb**j)
+            assert got == pytest.approx(_exact(i, j), rel=1e-13, abs=1e-17), (i, j)
+    assert abs(0.5 * np.sum(w * la**6) - _exact(6, 0)) > 1e-6  # degree 4, not more

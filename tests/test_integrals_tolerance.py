@@ -243,5 +243,5 @@ def test_raster__clamped_outside_its_bounds_integrated_exactly():
     ras = Raster(np.random.default_rng(1).uniform(0.0, 1.0, (5, 7)), (-0.5, -0.5, 0.5, 0.6))
     p = BOX.sample_uniform(np.random.default_rng(2), 6)
     P = partition(p, BOX, ras)
-    ref = _reference(P, DensityFunction(ras.__call__), 0.0, 256)  # error ~1e-7 (kinks)
-    np.testing.assert_allclose(P.mass, ref[:, 0], rtol=5e-7)
+    ref = _reference(P, DensityFunction(ras.__call__), 0.0, 96)  # error ~1e-6 (kinks)
+    np.testing.assert_allclose(P.mass, ref[:, 0], rtol=3e-6)

@@ -1289,8 +1289,8 @@ def raster_nodes(points, vertices, offsets, gx, gy, table):
     """Nodes (3, N) (rows x, y, weight) and node offsets (n + 1,) of the cells split along the
     grid lines gx (vertical) and gy (horizontal) of a raster: each piece lies in one grid
     square (or in one clamped band outside the grid), where the raster's bilinear
-    interpolant is a polynomial of degree <= 2, so the 16-point degree-8 rule ``table`` on
-    a fan of each piece integrates phi, phi q and phi |q - p|^2 exactly (to rounding)."""
+    interpolant is a polynomial of degree <= 2, so a rule ``table`` of degree >= 4 on a
+    fan of each piece integrates phi, phi q and phi |q - p|^2 exactly (to rounding)."""
     n = points.shape[0]
     cap = 1024
     nodes = np.empty((3, cap))

@@ -51,8 +51,8 @@ How a partition is computed (see also ``DESIGN.md``, "Geometry engine"):
 
    A :class:`~coverage_env.densities.Raster` (f = d^2) is integrated exactly instead: each
    cell is split along the raster's grid lines into pieces on which the bilinear
-   interpolant is a polynomial of degree <= 2, and the rule on a fan of each piece is
-   exact for the moments (``integration_error`` 0).
+   interpolant is a polynomial of degree <= 2, and a 6-point degree-4 rule on a fan of
+   each piece is exact for the moments (``integration_error`` 0).
 
    A density with a compiled form (:meth:`~coverage_env.densities.Density.compiled_form`:
    the built-in analytic ones) is evaluated inside the kernel on the leaves' nodes (a
@@ -93,6 +93,7 @@ from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry.performance import PerformanceLike, as_performance
 from coverage_env.geometry.quadrature import (  # noqa: F401
     check_subdivisions,
+    degree4_rule,
     fan_node_table,
     leaf_rule,
     stacked_tables,
@@ -315,7 +316,7 @@ def partition(
     if bad >= 0:
         _raise_bad_point(p, domain, bad)
     if grid is not None:
-        rnodes, roff = K.raster_nodes(p, verts, I[0], grid[0], grid[1], fan_node_table(1))
+        rnodes, roff = K.raster_nodes(p, verts, I[0], grid[0], grid[1], degree4_rule())
         total, lower = _reduce(K, p, roff, rnodes, dens, t, alpha, compute_rates, S, V)
     elif leaves:
         total, lower = _adaptive_nodes(
@@ -692,7 +693,7 @@ def cell_integrals(
             l_ref, kind, form, rates, tol_, _RULE,
         )  # fmt: skip
         if grid is not None:
-            nodes, node_off = K.raster_nodes(g, v, o, grid[0], grid[1], fan_node_table(1))
+            nodes, node_off = K.raster_nodes(g, v, o, grid[0], grid[1], degree4_rule())
             _reduce(K, g, node_off, nodes, dens, t, 2.0, True, S, V)
         elif leaves:
             _adaptive_nodes(K, g, v, o, dens, t, 2.0, True, s, l_ref, tol_, S, V)

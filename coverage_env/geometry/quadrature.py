@@ -30,6 +30,7 @@ __all__ = [
     "fan_node_table",
     "stacked_tables",
     "leaf_rule",
+    "degree4_rule",
     "check_subdivisions",
     "RULE_DEGREE",
     "RULE_SIZE",
@@ -149,6 +150,23 @@ def fan_node_table(s: int) -> NDArray[np.float64]:
     out = _rule_on(_sub_corners(s), 1.0 / (s * s))
     out.setflags(write=False)
     return out
+
+
+_P4 = ((0.223381589678011, 0.445948490915965), (0.109951743655322, 0.091576213509771))
+
+
+@lru_cache(maxsize=1)
+def degree4_rule() -> NDArray[np.float64]:
+    """Dunavant's 6-point degree-4 rule (Strang and Fix) as a fan table (6, 3) of
+    (la, lb, weight), weights summing to 1: exact for the polynomial pieces of a raster's
+    bilinear interpolant times |q - p|^2 (degree 4)."""
+    rows = []
+    for w, a in _P4:
+        c = 1.0 - 2.0 * a
+        rows += [(a, a, w), (a, c, w), (c, a, w)]
+    out = np.array(rows, dtype=np.float64)
+    out[:, 2] /= out[:, 2].sum()  # the published weights sum to 1 within 1e-15
+    return np.ascontiguousarray(out)
 
 
 @lru_cache(maxsize=1)
