@@ -17,7 +17,12 @@ episode as the Python int). Every construction, reset and step runs under an ala
 that takes longer than ``--hang-seconds`` counts as a hang.
 
 Prints a summary (crashes, hangs, non-finite outputs, failed checks); exit status 1 if any
-check failed. ``--budget-seconds`` stops early (a bounded run for the test suite).
+check failed. ``--budget-seconds`` stops early (a bounded run for the test suite:
+``pytest -m slow tests/test_soak.py``). The release check is 1e7 agent-steps::
+
+    python scripts/soak.py --agent-steps 10000000 --hang-seconds 120 --seed 2026
+
+(1e6 agent-steps took 19 minutes on a shared core, so about three hours).
 """
 
 from __future__ import annotations
