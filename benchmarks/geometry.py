@@ -3,7 +3,7 @@
 Prints the median time of :func:`coverage_env.geometry.partition` for n = 4 ... 1024
 agents with a uniform density, the paper's Figure-1-like Gaussian and the ellipse
 ring of Figure 2, beside the shapely reference and the qhull Delaunay floor, then the
-accuracy of the quadrature against a very fine subdivision, and compile times.
+accuracy of the fixed rule and of the error-controlled quadrature, and compile times.
 """
 
 from __future__ import annotations
@@ -99,31 +99,36 @@ def timing_table(repeats: int, sizes=SIZES, reference_max: int = 64) -> None:
             )
 
 
-def accuracy_table(fine: int = 40) -> None:
-    """Relative errors of mass, centroid (scaled by the cell's size) and cost at the
-    density's default subdivision (and s = 1..8) against s = ``fine``."""
+def accuracy_table() -> None:
+    """Relative errors of mass, centroid (over the cell radius) and cost of the fixed rule at
+    s = 1..8 (``tol=inf``) and of the default error-controlled quadrature (``tol`` = 1e-6),
+    against the engine at tol = 1e-10 (see ``benchmarks.accuracy`` for an independent
+    reference)."""
+    import math
+    import warnings
+
     rng = np.random.default_rng(1)
-    print(
-        f"\naccuracy vs s={fine} (max over cells with >= 1e-6 of the mass; centroid error / cell size)"
-    )
-    head = f"{'density':9s} {'n':>4s} {'s':>3s} {'mass':>9s} {'centroid':>9s} {'cost':>9s}"
+    print("\naccuracy vs tol=1e-10 (max over cells with >= 1e-6 of the mass)")
+    head = f"{'density':9s} {'n':>4s} {'rule':>9s} {'mass':>9s} {'centroid':>9s} {'cost':>9s}"
     print(head)
     print("-" * len(head))
     for name, dom, dens in scenarios()[1:]:
         for n in (4, 16, 64):
             p = dom.sample_uniform(rng, n)
-            ref = partition(p, dom, dens, subdivisions=fine, compute_mec=False)
-            size = np.array([np.ptp(c, axis=0).max() for c in ref.cells])
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                ref = partition(p, dom, dens, subdivisions=8, tol=1e-10, compute_mec=False)
+            size = np.array([np.max(np.linalg.norm(c - p[i], axis=1)) for i, c in enumerate(ref.cells)])  # fmt: skip
             big = ref.mass > 1e-6 * ref.mass.sum()  # cells holding a non-negligible share
-            for s in sorted({1, 2, 3, 4, 5, 6, 8, dens.subdivisions}):
-                P = partition(p, dom, dens, subdivisions=s, compute_mec=False)
+            rules = [(f"s={s}", {"subdivisions": s, "tol": math.inf}) for s in (1, 2, 4, 8)]
+            for label, kw in rules + [("tol=1e-6", {})]:
+                P = partition(p, dom, dens, compute_mec=False, **kw)  # type: ignore[arg-type]
                 em = np.max(np.abs(P.mass - ref.mass)[big] / ref.mass[big])
                 ec = np.max(np.linalg.norm(P.centroid - ref.centroid, axis=1)[big] / size[big])
                 eh = np.max(
                     np.abs(P.cost_per_agent - ref.cost_per_agent)[big] / ref.cost_per_agent[big]
                 )
-                mark = " (default)" if s == dens.subdivisions else ""
-                print(f"{name:9s} {n:4d} {s:3d} {em:9.2e} {ec:9.2e} {eh:9.2e}{mark}")
+                print(f"{name:9s} {n:4d} {label:>9s} {em:9.2e} {ec:9.2e} {eh:9.2e}")
 
 
 def compile_times() -> None:
