@@ -31,6 +31,7 @@ from baselines.controllers import (
     ZeroController,
     make_controller,
 )
+from baselines.knowledge import CentralizedCVT, Clairvoyant, DecentralizedCVT
 from baselines.optimal import (
     OptimalResult,
     clear_cache,
@@ -40,8 +41,14 @@ from baselines.optimal import (
 )
 from baselines.rollout import Rollout, rollout
 
+for _c in (Clairvoyant, CentralizedCVT, DecentralizedCVT):  # the partial-knowledge baselines
+    CONTROLLERS.setdefault(_c.name, _c)
+
 __all__ = [
     "CONTROLLERS",
+    "CentralizedCVT",
+    "Clairvoyant",
+    "DecentralizedCVT",
     "Controller",
     "DistributedLloyd",
     "DistributedTracking",

@@ -94,6 +94,8 @@ class Controller:
 
     name: ClassVar[str] = "controller"
     supported_dynamics: ClassVar[tuple[str, ...]] = DYNAMICS_KINDS
+    # True for laws that read what the team has sensed (envs with knowledge="sensed" only)
+    requires_knowledge: ClassVar[bool] = False
 
     def supports(self, dynamics: str) -> bool:
         """Whether the law is designed for ``dynamics`` (one of ``DYNAMICS_KINDS``)."""

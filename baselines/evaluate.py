@@ -19,7 +19,15 @@ Metrics per run:
 - ``steps_to_1pct``: first step after which H_V stays within 1 % of its final value;
 - ``covering_radius``: max over Q of the distance to the nearest agent (p-center cost);
 - ``control_effort``: sum over steps and agents of ||u||^2 dt for the applied physical
-  command u.
+  command u;
+- ``normalized_cost``: H_V at the end divided by H_V at the start (the partial-knowledge
+  task's score, as in CoverageControl);
+- ``exploration_ratio``: share of the total mass the team has sensed by the end
+  (``knowledge="sensed"`` scenarios such as ``lpac``; NaN otherwise).
+
+A controller may carry parameters: ``decentralized_cvt:unknown_importance=0.5`` (several
+separated by ``;``). Scenarios that draw a new density every episode (``lpac``) have no
+single H*: the gap column is then skipped (use the normalized cost).
 
 Each controller runs with the dynamics it is designed for (``lloyd``: single integrator,
 ``pd``: double integrator, ``unicycle``: unicycle, ...) unless ``--dynamics`` is given;
@@ -34,7 +42,7 @@ import csv
 import json
 import sys
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -48,7 +56,15 @@ from coverage_env.scenarios import get_scenario, scenario_names
 
 __all__ = ["RunMetrics", "Evaluation", "evaluate", "format_table", "main"]
 
-_METRICS = ("final_cost", "gap_pct", "steps_to_1pct", "covering_radius", "control_effort")
+_METRICS = (
+    "final_cost",
+    "gap_pct",
+    "steps_to_1pct",
+    "covering_radius",
+    "control_effort",
+    "normalized_cost",
+    "exploration_ratio",
+)
 
 
 @dataclass(frozen=True)
@@ -64,6 +80,8 @@ class RunMetrics:
     covering_radius: float
     control_effort: float
     steps: int
+    normalized_cost: float = float("nan")
+    exploration_ratio: float = float("nan")
 
 
 @dataclass
@@ -106,7 +124,22 @@ class Evaluation:
 
 
 def _default_dynamics(name: str) -> str:
-    return CONTROLLERS[name].supported_dynamics[0]
+    return CONTROLLERS[_split(name)[0]].supported_dynamics[0]
+
+
+def _split(spec: str) -> tuple[str, dict[str, Any]]:
+    """``"name:key=value;key=value"`` -> (name, parameters); values are numbers or strings."""
+    name, _, rest = spec.partition(":")
+    params: dict[str, Any] = {}
+    for item in filter(None, (x.strip() for x in rest.split(";"))):
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise ValueError(f"controller parameter {item!r} in {spec!r} is not key=value")
+        try:
+            params[key.strip()] = float(value) if "." in value or "e" in value else int(value)
+        except ValueError:
+            params[key.strip()] = value.strip()
+    return name.strip(), params
 
 
 def _parse_controllers(spec: str | Sequence[str]) -> list[str]:
@@ -115,8 +148,13 @@ def _parse_controllers(spec: str | Sequence[str]) -> list[str]:
     if not names:
         raise ValueError("no controllers given")
     for s in names:
-        if s not in CONTROLLERS:
-            raise ValueError(f"unknown controller {s!r}; choose from {', '.join(CONTROLLERS)}")
+        name, params = _split(s)
+        if name not in CONTROLLERS:
+            raise ValueError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
+        try:
+            make_controller(name, **params)
+        except TypeError as err:
+            raise ValueError(f"bad parameters for controller {name!r}: {err}") from None
     return names
 
 
@@ -136,8 +174,9 @@ def _parse_radius(value: str | float | None) -> float | str | None:
     return r
 
 
-def _run_metrics(r: Rollout, h_star: float) -> RunMetrics:
+def _run_metrics(r: Rollout, h_star: float, explored: float = float("nan")) -> RunMetrics:
     gap = 100.0 * (r.final_cost - h_star) / h_star if np.isfinite(h_star) and h_star > 0 else np.nan
+    c0 = float(r.cost[0])
     return RunMetrics(
         controller=r.controller,
         dynamics=r.dynamics,
@@ -148,6 +187,8 @@ def _run_metrics(r: Rollout, h_star: float) -> RunMetrics:
         covering_radius=float(r.covering_radius[-1]),
         control_effort=r.control_effort,
         steps=r.steps,
+        normalized_cost=r.final_cost / c0 if c0 > 0 else float("nan"),
+        exploration_ratio=explored,
     )
 
 
@@ -182,8 +223,10 @@ def evaluate(
     """
     from coverage_env import voronoi_coverage_v0
 
-    get_scenario(scenario)  # validates the name
+    sampled = get_scenario(scenario).sample_density is not None  # validates the name
     names = _parse_controllers(controllers)
+    if sampled:
+        optimal = False  # a new density every episode: no single H*
     if isinstance(seeds, bool) or int(seeds) != seeds or seeds < 1:
         raise ValueError(f"seeds must be an integer >= 1, got {seeds!r}")
     if int(seed_offset) != seed_offset or seed_offset < 0:
@@ -191,7 +234,7 @@ def evaluate(
     plan = []
     for name in names:
         dyn = dynamics or _default_dynamics(name)
-        if dyn not in CONTROLLERS[name].supported_dynamics:
+        if dyn not in CONTROLLERS[_split(name)[0]].supported_dynamics:
             raise ValueError(f"controller {name!r} does not support dynamics {dyn!r}")
         radius = sensing_radius
         if radius is None and name == "distributed_lloyd":
@@ -227,11 +270,14 @@ def evaluate(
         )
     for name, dyn, radius in plan:
         env = make_env(dyn, radius)
-        ctrl = make_controller(name)
+        base, params = _split(name)
+        ctrl = make_controller(base, **params)
+        sensed = env.task.knowledge.sensed
         curves = []
         for s in seed_list:
             r = rollout(env, ctrl, seed=s)
-            ev.runs.append(_run_metrics(r, h_star))
+            explored = env.exploration_ratio if sensed else float("nan")
+            ev.runs.append(replace(_run_metrics(r, h_star, explored), controller=name))
             curves.append(r.cost)
             if ev.times.size < r.times.size:
                 ev.times = r.times
@@ -264,19 +310,26 @@ def format_table(ev: Evaluation) -> str:
         "cov. radius",
         "effort",
     ]
+    sensed = any(np.isfinite(r.exploration_ratio) for r in ev.runs)
+    if sensed:
+        cols[3:3] = ["normalized cost", "explored"]
     rows = []
     for s in ev.summary():
-        rows.append(
-            [
-                s["controller"],
-                s["dynamics"],
-                f"{s['final_cost_mean']:.5f} +- {s['final_cost_std']:.5f}",
-                f"{s['gap_pct_mean']:.2f} +- {s['gap_pct_std']:.2f}",
-                f"{s['steps_to_1pct_mean']:.1f} +- {s['steps_to_1pct_std']:.1f}",
-                f"{s['covering_radius_mean']:.4f} +- {s['covering_radius_std']:.4f}",
-                f"{s['control_effort_mean']:.3f} +- {s['control_effort_std']:.3f}",
+        row = [
+            s["controller"],
+            s["dynamics"],
+            f"{s['final_cost_mean']:.5g} +- {s['final_cost_std']:.3g}",
+            f"{s['gap_pct_mean']:.2f} +- {s['gap_pct_std']:.2f}",
+            f"{s['steps_to_1pct_mean']:.1f} +- {s['steps_to_1pct_std']:.1f}",
+            f"{s['covering_radius_mean']:.4f} +- {s['covering_radius_std']:.4f}",
+            f"{s['control_effort_mean']:.3f} +- {s['control_effort_std']:.3f}",
+        ]
+        if sensed:
+            row[3:3] = [
+                f"{s['normalized_cost_mean']:.3f} +- {s['normalized_cost_std']:.3f}",
+                f"{s['exploration_ratio_mean']:.3f} +- {s['exploration_ratio_std']:.3f}",
             ]
-        )
+        rows.append(row)
     w = [max(len(c), *(len(r[i]) for r in rows)) for i, c in enumerate(cols)]
     line = lambda cells: "  ".join(c.ljust(w[i]) for i, c in enumerate(cells))  # noqa: E731
     return "\n".join([head, line(cols), line(["-" * x for x in w]), *map(line, rows)])

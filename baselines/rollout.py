@@ -132,8 +132,9 @@ def rollout(
     Parameters
     ----------
     env : a ``voronoi_coverage_v0`` parallel env.
-    controller : acts on ``env.agent_views()``; ``controller.bind(env)`` and
-        ``controller.reset(seed)`` are called first.
+    controller : acts on ``env.agent_views()``; ``controller.reset(seed)`` is called first
+        and ``controller.bind(env)`` right after ``env.reset`` (so that it reads the
+        episode's own density where the scenario draws one per episode).
     seed : seed for ``env.reset`` (and the controller's own Generator).
     max_steps : stop after this many steps (default: until the env ends the episode).
     options : passed to ``env.reset`` (e.g. ``{"initial_positions": array}``).
@@ -158,9 +159,9 @@ def rollout(
     n = len(agents)
     dyn = env.config.dynamics
     dt = float(env.config.dt)
-    controller.bind(env)
     controller.reset(seed)
     _, infos = env.reset(seed=seed, options=options)
+    controller.bind(env)
     live = list(env.agents)
 
     times: list[float] = []

@@ -39,6 +39,8 @@ __all__ = [
     "communication_graph",
     "merge_maps",
     "exploration_ratio",
+    "KnowledgeView",
+    "raster_integrals",
 ]
 
 _F = NDArray[np.float64]
@@ -240,3 +242,56 @@ def exploration_ratio(known: _B, phi: _F, raster: Raster) -> float:
     if total <= 0:
         return 0.0
     return float(w[known.any(axis=0)].sum() / total)
+
+
+@dataclass(frozen=True, eq=False)
+class KnowledgeView:
+    """What the team knows of the density, for controllers (read-only arrays).
+
+    Attributes
+    ----------
+    raster : the pixels. maps : (m, H, W) bool, each live agent's own map (agents in
+    ``env.agents`` order). team : (H, W) bool, the union over the team (all agents that ever
+    sensed, failed ones included). phi : (H, W) phi at the pixel centres: a controller may
+    read it only where a map it is entitled to says True.
+    """
+
+    raster: Raster
+    maps: _B
+    team: _B
+    phi: _F
+
+
+def raster_integrals(
+    cell: _F, known: _B, phi: _F, raster: Raster, unknown: float = 0.0
+) -> tuple[float, _F | None]:
+    """Mass and centroid over a convex ``cell`` (k, 2) (CCW) of the density an agent
+    believes in: phi on the pixels it knows, ``unknown`` on the others (inside Q), by the
+    midpoint rule on the raster (error O(h^2) for smooth phi, h the pixel side; pixels whose
+    centres lie in the cell). Returns ``(mass, centroid)``, centroid None when the mass is 0."""
+    if cell.shape[0] < 3:
+        return 0.0, None
+    h = raster.pixel
+    H, W = raster.shape
+    ox, oy = raster.origin
+    lo, hi = cell.min(axis=0), cell.max(axis=0)
+    c0 = max(0, math.ceil((lo[0] - ox) / h - 0.5))
+    c1 = min(W - 1, math.floor((hi[0] - ox) / h - 0.5))
+    r0 = max(0, math.ceil((lo[1] - oy) / h - 0.5))
+    r1 = min(H - 1, math.floor((hi[1] - oy) / h - 0.5))
+    if c0 > c1 or r0 > r1:
+        return 0.0, None
+    cen = raster.centers[r0 : r1 + 1, c0 : c1 + 1]
+    inside = raster.inside[r0 : r1 + 1, c0 : c1 + 1].copy()
+    a = cell
+    b = np.roll(cell, -1, axis=0)
+    for k in range(cell.shape[0]):  # left of every CCW edge
+        ex, ey = b[k] - a[k]
+        inside &= ex * (cen[..., 1] - a[k, 1]) - ey * (cen[..., 0] - a[k, 0]) >= 0.0
+    kn = known[r0 : r1 + 1, c0 : c1 + 1]
+    w = np.where(kn, phi[r0 : r1 + 1, c0 : c1 + 1], unknown) * inside
+    mass = float(w.sum()) * h * h
+    if mass <= 0:
+        return 0.0, None
+    centroid = (w[..., None] * cen).sum(axis=(0, 1)) / w.sum()
+    return mass, centroid

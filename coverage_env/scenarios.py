@@ -112,6 +112,9 @@ _LPAC = {
     "communication_range": 128.0,
     "map_resolution": 256,
     "patch_size": 9,  # a 9 x 9 patch reaching 64 from the agent: twice the sensor's half-side
+    # the features are smooth over a few pixels; 1e-4 relative is far below what the agents'
+    # raster knowledge resolves and keeps the integrals over 32 features cheap
+    "integration_tol": 1e-4,
 }
 
 

@@ -17,7 +17,7 @@ from baselines import (
 )
 from coverage_env import voronoi_coverage_v0
 from coverage_env.geometry import partition
-from coverage_env.scenarios import scenario_names
+from coverage_env.scenarios import get_scenario, scenario_names
 
 
 def make_env(**kw):
@@ -124,13 +124,25 @@ def _supported(name: str) -> list[str]:
     return list(CONTROLLERS[name].supported_dynamics)
 
 
+def _sensed(scenario: str) -> bool:
+    return get_scenario(scenario).defaults.get("knowledge") == "sensed"
+
+
 CASES = [
     (scenario, name, dyn)
     for scenario in scenario_names()
     for name in CONTROLLERS
     for dyn in _supported(name)
     if not (name in ("random", "zero") and dyn != "single_integrator")
+    and not (CONTROLLERS[name].requires_knowledge and not _sensed(scenario))
 ]
+
+
+@pytest.mark.parametrize("name", [n for n in CONTROLLERS if CONTROLLERS[n].requires_knowledge])
+def test_knowledge_controllers_refuse_an_env_that_knows_everything(name):
+    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=3, max_cycles=5)
+    with pytest.raises(ValueError, match="knowledge='sensed'"):
+        rollout(env, make_controller(name), seed=0)
 
 
 @pytest.mark.parametrize("scenario, name, dynamics", CASES)
@@ -147,11 +159,13 @@ def test_controller__runs_to_the_end_on_every_supported_scenario(scenario, name,
     assert np.all(np.abs(r.actions) <= 1.0)
     if isinstance(ctrl, ZeroController) and dynamics == "single_integrator":
         np.testing.assert_array_equal(r.positions[-1], r.positions[0])
-    elif name not in ("random", "zero"):
-        assert r.final_cost < r.cost[0]  # every coverage law lowers H_V
+    elif name not in ("random", "zero") and not _sensed(scenario):
+        # every coverage law lowers H_V (under partial knowledge with limited-range cells
+        # W(p_i, R) and a few agents it need not: that is what the lpac task is about)
+        assert r.final_cost < r.cost[0]
 
 
-@pytest.mark.parametrize("scenario", scenario_names())
+@pytest.mark.parametrize("scenario", [s for s in scenario_names() if not _sensed(s)])
 @pytest.mark.parametrize("radius", ["adaptive", 0.4])
 def test_distributed_lloyd__runs_to_the_end_under_limited_sensing(scenario, radius):
     env = voronoi_coverage_v0.parallel_env(

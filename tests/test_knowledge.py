@@ -193,3 +193,35 @@ def test_share_maps_spreads_knowledge_along_the_communication_graph():
     a, s = alone.knowledge_maps, shared.knowledge_maps
     assert (s | a).sum() == s.sum() and s.sum() > a.sum()  # superset, strictly larger
     np.testing.assert_array_equal(a.any(axis=0), s.any(axis=0))  # the team knows the same
+
+
+def test_cvt_baselines_are_ordered_clairvoyant_centralized_decentralized():
+    """On average over seeds, knowing more covers better: clairvoyant < centralized_cvt <
+    decentralized_cvt in normalized cost (lpac-small, a short horizon)."""
+    from baselines import make_controller, rollout
+
+    env = voronoi_coverage_v0.parallel_env(scenario="lpac-small", max_cycles=120)
+    score = {}
+    for name in ("clairvoyant", "centralized_cvt", "decentralized_cvt"):
+        vals = []
+        for seed in range(3):
+            r = rollout(env, make_controller(name), seed=seed)
+            vals.append(r.final_cost / r.cost[0])
+        score[name] = float(np.mean(vals))
+    assert score["clairvoyant"] < score["centralized_cvt"] < score["decentralized_cvt"], score
+
+
+def test_unknown_importance_makes_the_cvt_baselines_explore():
+    from baselines import make_controller, rollout
+
+    env = voronoi_coverage_v0.parallel_env(scenario="lpac-small", max_cycles=60)
+    ratios = []
+    for u in (0.0, 0.5):
+        got = []
+        for seed in range(3):
+            rollout(env, make_controller("centralized_cvt", unknown_importance=u), seed=seed)
+            got.append(env.exploration_ratio)
+        ratios.append(np.mean(got))
+    assert ratios[1] > ratios[0]
+    with pytest.raises(ValueError, match="unknown_importance"):
+        make_controller("decentralized_cvt", unknown_importance=2.0)

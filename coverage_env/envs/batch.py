@@ -479,6 +479,7 @@ class BatchCore:
                 subdivisions=cfg.subdivisions,
                 method=cfg.geometry_method,
                 parallel=threads,
+                **cfg.tol_kwargs,
             )
         except ValueError as err:
             raise self._named(err, positions, 0) from None
@@ -522,6 +523,7 @@ class BatchCore:
                     t[b0:b1],
                     subdivisions=cfg.subdivisions,
                     parallel=False,
+                    **cfg.tol_kwargs,
                 )
             except ValueError as err:
                 raise self._named(err, state.positions[b0:b1], b0) from None

@@ -23,6 +23,7 @@ state and draw no random numbers; the env owns the state and the RNG.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -118,6 +119,8 @@ class CoverageConfig:
         :class:`~coverage_env.rewards.Reward` (its name is then ``reward.name``).
     sensing_radius : None (exact cell), R > 0, or ``"adaptive"``.
     subdivisions : quadrature subdivision (None: the density's own choice).
+    integration_tol : relative tolerance of the density integrals (None: the geometry's
+        default, ``coverage_env.geometry.DEFAULT_TOL``).
     geometry_method : ``"fast"`` or ``"reference"``.
     min_separation : agents never end a step closer than this (default 1e-6 D).
     phi_scale : normaliser of the density patch (see :func:`density_scale`).
@@ -131,6 +134,7 @@ class CoverageConfig:
     reward: str | Reward = "team"
     sensing_radius: float | str | None = None
     subdivisions: int | None = None
+    integration_tol: float | None = None
     geometry_method: str = "fast"
     min_separation: float = -1.0
     phi_scale: float = -1.0
@@ -154,6 +158,11 @@ class CoverageConfig:
             raise ValueError(
                 f"subdivisions must be None or an integer >= 1, got {self.subdivisions!r}"
             )
+        tol = self.integration_tol
+        if tol is not None and (
+            isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating)) or not (tol > 0)
+        ):
+            raise ValueError(f"integration_tol must be None or a positive number, got {tol!r}")
         if self.observation.dynamics != self.dynamics.name:
             raise ValueError(
                 f"observation config is for {self.observation.dynamics!r}, dynamics is "
@@ -170,6 +179,11 @@ class CoverageConfig:
         dyn = self.dynamics
         fused = type(dyn).step is Dynamics.step and getattr(dyn, "_kind", -1) >= 0
         object.__setattr__(self, "_fused_kind", int(dyn._kind) if fused else -1)
+
+    @property
+    def tol_kwargs(self) -> dict[str, Any]:
+        """``{"tol": integration_tol}`` for the geometry calls, or nothing (its default)."""
+        return {} if self.integration_tol is None else {"tol": float(self.integration_tol)}
 
     @property
     def needs_sensed_cells(self) -> bool:
@@ -303,6 +317,7 @@ def evaluate(
         method=cfg.geometry_method,
         compute_mec=compute_mec,
         compute_rates=compute_rates,
+        **cfg.tol_kwargs,
     )
 
 
@@ -319,7 +334,7 @@ def sense(
     mass = cen = None
     if integrals:
         mass, cen, _, _, _ = geometry.cell_integrals(
-            v, o, positions, cfg.density, t, cfg.subdivisions
+            v, o, positions, cfg.density, t, cfg.subdivisions, **cfg.tol_kwargs
         )
     return SensedCells(v, o, np.asarray(r, dtype=np.float64), ni, no, mass, cen)
 

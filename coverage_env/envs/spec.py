@@ -228,6 +228,7 @@ def make_task(
     failure_schedule: dict[int, Any] | None = None,
     failure_prob: float = 0.0,
     subdivisions: int | None = None,
+    integration_tol: float | None = None,
     geometry_method: str = "fast",
     info_level: str = "full",
     knowledge: str | None = None,
@@ -319,6 +320,9 @@ def make_task(
         reward=reward,
         sensing_radius=sensing_radius,
         subdivisions=dflt.get("subdivisions") if subdivisions is None else subdivisions,
+        integration_tol=(
+            dflt.get("integration_tol") if integration_tol is None else integration_tol
+        ),
         geometry_method=geometry_method,
     )
 

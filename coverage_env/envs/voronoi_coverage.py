@@ -157,6 +157,7 @@ argument                      default             meaning
 ``failure_prob``              0.0                 per-agent, per-step failure probability
 ``subdivisions``              None                quadrature subdivision (density's own choice;
                                                   4 for ``line``)
+``integration_tol``           None (1e-6)         relative tolerance of the density integrals
 ``geometry_method``           ``"fast"``          or ``"reference"`` (shapely oracle, slow)
 ``info_level``                ``"full"``          or ``"minimal"``, ``"ragged"`` (see Infos)
 ``knowledge``                 ``"full"``          or ``"sensed"`` (see Partial knowledge)
@@ -248,6 +249,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         failure_schedule: dict[int, Any] | None = None,
         failure_prob: float = 0.0,
         subdivisions: int | None = None,
+        integration_tol: float | None = None,
         geometry_method: str = "fast",
         info_level: str = "full",
         knowledge: str | None = None,
@@ -324,6 +326,27 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         None otherwise); a copy. Pixels: :attr:`knowledge_raster`."""
         k = self._core.known
         return None if k is None else k[0].copy()
+
+    def knowledge(self) -> Any:
+        """What the team knows of the density (a :class:`~coverage_env.knowledge.
+        KnowledgeView` of read-only arrays, no copies), or None with full knowledge."""
+        from coverage_env.knowledge import KnowledgeView
+
+        c = self._core
+        if c.known is None or c.raster is None:
+            return None
+
+        def ro(a: Any) -> Any:
+            v = a.view()
+            v.flags.writeable = False
+            return v
+
+        return KnowledgeView(c.raster, ro(c.known[0]), ro(c.team_known[0]), ro(c.phi_px[0]))
+
+    @property
+    def exploration_ratio(self) -> float:
+        """Share of the total mass the team has sensed (1.0 with full knowledge)."""
+        return float(self._core.exploration_ratio()[0])
 
     @property
     def knowledge_raster(self) -> Any:
@@ -776,7 +799,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             verts, offs, radii = sensed.vertices, sensed.offsets, sensed.radii
             nbi, nbo = sensed.neighbor_index, sensed.neighbor_offsets
             mass, cen, _, mr, cr = geometry.cell_integrals(
-                verts, offs, s.positions, cfg.density, t, cfg.subdivisions
+                verts, offs, s.positions, cfg.density, t, cfg.subdivisions, **cfg.tol_kwargs
             )
             if not rates:
                 mr, cr = np.zeros(m), np.zeros((m, 2))
