@@ -5,6 +5,8 @@ the single-env engine's numbers, threaded or not."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -48,8 +50,16 @@ def test_compiled_form__partition_equals_the_node_path(name, domain, dens) -> No
     rng = np.random.default_rng(5)
     for n in (1, 5, 16):
         p = domain.sample_uniform(rng, n)
+        # with error control each path meets 1e-6 (the compiled one also splits the leaves
+        # that a narrow Gaussian term could hide in first, so their leaves may differ)
         fast = partition(p, domain, dens, 0.4)
         slow = partition(p, domain, _node_path(dens), 0.4)
+        scale = slow.mass.max()
+        assert np.all(fast.integration_error <= 1e-6) and np.all(slow.integration_error <= 1e-6)
+        np.testing.assert_allclose(fast.mass, slow.mass, rtol=2.5e-6, atol=1e-12 * scale)
+        # the same rule on the same leaves: the same numbers to rounding
+        fast = partition(p, domain, dens, 0.4, tol=math.inf)
+        slow = partition(p, domain, _node_path(dens), 0.4, tol=math.inf)
         np.testing.assert_array_equal(fast.vertices, slow.vertices)
         scale = slow.mass.max()
         np.testing.assert_allclose(fast.mass, slow.mass, rtol=1e-12, atol=1e-14 * scale)

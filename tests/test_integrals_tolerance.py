@@ -245,3 +245,19 @@ def test_raster__clamped_outside_its_bounds_integrated_exactly():
     P = partition(p, BOX, ras)
     ref = _reference(P, DensityFunction(ras.__call__), 0.0, 96)  # error ~1e-6 (kinks)
     np.testing.assert_allclose(P.mass, ref[:, 0], rtol=3e-6)
+
+
+@pytest.mark.parametrize("cov", [1e-6, 1e-8])
+def test_tolerance__gaussian_far_narrower_than_the_cells_is_not_missed(cov):
+    """A peak narrower than the spacing of the nodes is invisible to a sampled estimate
+    (this gave mass 0 with an estimate of 0 at cov = 1e-6); the compiled form splits the
+    leaves near each Gaussian term to its width first."""
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        mean = rng.uniform(-0.8, 0.8, 2)
+        p = BOX.sample_uniform(rng, 16)
+        P = partition(p, BOX, Gaussian(mean, cov))
+        assert P.mass.sum() == pytest.approx(2 * np.pi * cov, rel=1e-6)
+        assert np.all(P.integration_error <= 1e-6)
+        bp = batched_partition(np.stack([p, p]), BOX, Gaussian(mean, cov))
+        assert bp.total_mass[1] == pytest.approx(2 * np.pi * cov, rel=1e-6)

@@ -1123,6 +1123,15 @@ def refine(LV, LC, LQ, LE, n, R, tol, alpha, raw, err, max_cell, max_total):
             stuck += 1
     if n_split == 0:
         return LV, LC, LQ, LE, np.empty(0, dtype=np.int64), stuck
+    LV2, LC2, LQ2, LE2, todo = _split_leaves(LV, LC, LQ, LE, split, n_split)
+    return LV2, LC2, LQ2, LE2, todo, stuck
+
+
+@njit(cache=True, error_model="numpy")
+def _split_leaves(LV, LC, LQ, LE, split, n_split):
+    """The leaves with ``split`` replaced by their four midpoint children (in place, cell
+    order kept); returns the new arrays and the indices of the children (to evaluate)."""
+    T = LV.shape[0]
     T2 = T + 3 * n_split
     LV2 = np.empty((T2, 6))
     LC2 = np.empty(T2, dtype=np.int64)
@@ -1162,7 +1171,48 @@ def refine(LV, LC, LQ, LE, n, R, tol, alpha, raw, err, max_cell, max_total):
             todo[t] = c
             t += 1
             c += 1
-    return LV2, LC2, LQ2, LE2, todo, stuck
+    return LV2, LC2, LQ2, LE2, todo
+
+
+RESOLVE_SIGMAS = 4.0  # a leaf near a Gaussian term is split until it spans at most 4 sigma
+FAR_SIGMAS = 8.0  # ... unless all of it lies beyond 8 sigma of its centre
+
+
+@njit(cache=True, error_model="numpy")
+def _unresolved_gaussians(points, LV, LC, form, split):
+    """Mark the leaves that a Gaussian term of the compiled form (rows as KIND_GAUSSIANS)
+    could hide from the rule: wider than RESOLVE_SIGMAS of its narrowest direction and not
+    entirely beyond FAR_SIGMAS of its centre (Mahalanobis). A peak narrower than the spacing
+    of the nodes is invisible to any estimate from them; after these splits every term is
+    sampled at about a node per sigma where it matters. Returns how many were marked."""
+    cnt = 0
+    for li in range(LV.shape[0]):
+        split[li] = False
+        i = LC[li]
+        ax, ay, bx, by, cx, cy = LV[li, 0], LV[li, 1], LV[li, 2], LV[li, 3], LV[li, 4], LV[li, 5]
+        r = np.sqrt(max(_sq(bx - ax) + _sq(by - ay), _sq(cx - bx) + _sq(cy - by),
+                        _sq(ax - cx) + _sq(ay - cy)))  # fmt: skip
+        gx = points[i, 0] + (ax + bx + cx) / 3.0
+        gy = points[i, 1] + (ay + by + cy) / 3.0
+        for row in range(form.shape[0]):
+            p00 = form[row, 2]
+            p01 = form[row, 3]
+            p11 = form[row, 4]
+            lam = 0.5 * (p00 + p11) + np.sqrt(0.25 * _sq(p00 - p11) + p01 * p01)
+            if not lam > 0.0:
+                continue
+            rw = r * np.sqrt(lam)
+            if rw <= RESOLVE_SIGMAS:
+                continue
+            dx = gx - form[row, 0]
+            dy = gy - form[row, 1]
+            z = np.sqrt(max(dx * (p00 * dx + p01 * dy) + dy * (p01 * dx + p11 * dy), 0.0))
+            if z - rw > FAR_SIGMAS:
+                continue
+            split[li] = True
+            cnt += 1
+            break
+    return cnt
 
 
 @njit(cache=True, error_model="numpy")
@@ -1249,6 +1299,15 @@ def _adaptive_form(points, vertices, offsets, kind, form, rates, s, l_ref, tol, 
     T = LV.shape[0]
     LQ = np.empty((T, N_RAW))
     LE = np.empty((T, N_EST))
+    if kind == KIND_GAUSSIANS:  # make every term visible to the nodes first
+        split = np.zeros(T, dtype=np.bool_)
+        while True:
+            cnt = _unresolved_gaussians(points, LV, LC, form, split)
+            if cnt == 0 or LV.shape[0] + 3 * cnt > MAX_LEAVES_TOTAL // 4:
+                break
+            LV, LC, LQ, LE, _ = _split_leaves(LV, LC, LQ, LE, split, cnt)
+            split = np.zeros(LV.shape[0], dtype=np.bool_)
+        T = LV.shape[0]
     todo = np.arange(T)
     max_total = max(MAX_LEAVES_TOTAL, T)
     while True:

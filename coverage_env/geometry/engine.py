@@ -49,6 +49,13 @@ How a partition is computed (see also ``DESIGN.md``, "Geometry engine"):
      a bilinear interpolant, 5e-7 against 2.4e-8); such a density warns at tight
      tolerances, but an error of a few (up to ~20) times ``tol`` can pass unwarned.
 
+   For a compiled Gaussian form (Gaussians, mixtures, ``Line``, ``MovingTarget``) the
+   starting leaves near each term are first split until they span at most 4 standard
+   deviations of its narrowest direction (unless entirely beyond 8 of them): a peak
+   narrower than the spacing of the nodes is otherwise invisible to the estimate (a
+   Gaussian of covariance 1e-6 in a cell of size 0.5 came out with mass 0 and estimate
+   0). A user callable with such a feature should declare ``subdivisions`` to match.
+
    A :class:`~coverage_env.densities.Raster` (f = d^2) is integrated exactly instead: each
    cell is split along the raster's grid lines into pieces on which the bilinear
    interpolant is a polynomial of degree <= 2, and a 6-point degree-4 rule on a fan of
