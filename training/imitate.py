@@ -93,7 +93,7 @@ class Args:
     """minibatch size"""
     learning_rate: float = 1e-3
     """Adam learning rate at the start of each round (decays linearly to a tenth of it)"""
-    loss: str = "relative"
+    loss: str = "mse"
     """action loss: mse or relative (weighted by 1 / (|a_expert|^2 + delta^2))"""
     delta: float = 0.1
     """action scale of the relative loss"""

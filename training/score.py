@@ -68,6 +68,9 @@ class Args:
     """output folder (none: the model's folder)"""
     plot: bool = True
     """write the PNGs of H_V over time"""
+    torch_threads: int = 1
+    """torch CPU threads (1: a policy acting for a few dozen agents gains nothing from more,
+    and on a loaded machine a second thread made each step 25 times slower)"""
 
 
 def goal_met(gap_policy: float, gap_lloyd: float) -> bool:
@@ -327,6 +330,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             raise ValueError(f"--seeds must be >= 1 and --seed-offset >= 0, got {args}")
         if args.optimal_starts < 1:
             raise ValueError(f"--optimal-starts must be >= 1, got {args.optimal_starts}")
+        if args.torch_threads < 1:
+            raise ValueError(f"--torch-threads must be >= 1, got {args.torch_threads}")
+        import torch
+
+        torch.set_num_threads(args.torch_threads)
         scenarios = _csv(args.scenarios, "--scenarios", str)
         sizes = _csv(args.sizes, "--sizes", int)
         try:
