@@ -261,3 +261,5 @@ def test_tolerance__gaussian_far_narrower_than_the_cells_is_not_missed(cov):
         assert np.all(P.integration_error <= 1e-6)
         bp = batched_partition(np.stack([p, p]), BOX, Gaussian(mean, cov))
         assert bp.total_mass[1] == pytest.approx(2 * np.pi * cov, rel=1e-6)
+        cubic = partition(p, BOX, Gaussian(mean, cov), performance=("power", 3.0))
+        assert cubic.mass.sum() == pytest.approx(2 * np.pi * cov, rel=1e-6)

@@ -1174,6 +1174,21 @@ def _split_leaves(LV, LC, LQ, LE, split, n_split):
     return LV2, LC2, LQ2, LE2, todo
 
 
+@njit(cache=True, error_model="numpy")
+def presplit_gaussians(points, LV, LC, form):
+    """The starting leaves split by :func:`_unresolved_gaussians` rounds until every
+    Gaussian term of ``form`` is resolved (within a quarter of the total leaf budget)."""
+    split = np.zeros(LV.shape[0], dtype=np.bool_)
+    LQ = np.empty((LV.shape[0], N_RAW))
+    LE = np.empty((LV.shape[0], N_EST))
+    while True:
+        cnt = _unresolved_gaussians(points, LV, LC, form, split)
+        if cnt == 0 or LV.shape[0] + 3 * cnt > MAX_LEAVES_TOTAL // 4:
+            return LV, LC
+        LV, LC, LQ, LE, _ = _split_leaves(LV, LC, LQ, LE, split, cnt)
+        split = np.zeros(LV.shape[0], dtype=np.bool_)
+
+
 RESOLVE_SIGMAS = 4.0  # a leaf near a Gaussian term is split until it spans at most 4 sigma
 FAR_SIGMAS = 8.0  # ... unless all of it lies beyond 8 sigma of its centre
 
@@ -1300,14 +1315,10 @@ def _adaptive_form(points, vertices, offsets, kind, form, rates, s, l_ref, tol, 
     LQ = np.empty((T, N_RAW))
     LE = np.empty((T, N_EST))
     if kind == KIND_GAUSSIANS:  # make every term visible to the nodes first
-        split = np.zeros(T, dtype=np.bool_)
-        while True:
-            cnt = _unresolved_gaussians(points, LV, LC, form, split)
-            if cnt == 0 or LV.shape[0] + 3 * cnt > MAX_LEAVES_TOTAL // 4:
-                break
-            LV, LC, LQ, LE, _ = _split_leaves(LV, LC, LQ, LE, split, cnt)
-            split = np.zeros(LV.shape[0], dtype=np.bool_)
+        LV, LC = presplit_gaussians(points, LV, LC, form)
         T = LV.shape[0]
+        LQ = np.empty((T, N_RAW))
+        LE = np.empty((T, N_EST))
     todo = np.arange(T)
     max_total = max(MAX_LEAVES_TOTAL, T)
     while True:

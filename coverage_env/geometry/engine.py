@@ -416,6 +416,9 @@ def _adaptive_nodes(
     want = rates and not dens.is_static
     R = K.cell_radius(p, verts, offsets)
     LV, LC = K.initial_leaves(p, verts, offsets, s, l_ref)
+    spec = dens.compiled_form(t)  # a Gaussian form under f = d^alpha: resolve its terms too
+    if spec is not None and int(spec[0]) == K.KIND_GAUSSIANS:
+        LV, LC = K.presplit_gaussians(p, LV, LC, np.ascontiguousarray(spec[1], np.float64))
     T = LV.shape[0]
     LQ = np.empty((T, K.N_RAW))
     LE = np.empty((T, K.N_EST))
