@@ -61,11 +61,18 @@ for name in json.loads(os.environ["CHECK_READ_ONLY"]):
     out[name + "_writable"] = writable(name)
 """
 
-CLOSE_PAIRS = r"""
-from coverage_env.vector import _close_pairs
-p = np.array([[[0.0, 0.0], [1.0, 0.0], [0.0, 0.05]], [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]])
-out["close"] = _close_pairs()(p, 0.1 ** 2).tolist()
+# A small public kernel (compiles in about a second): the minimum enclosing circle.
+MEC = r"""
+from coverage_env.geometry import minimum_enclosing_circle
+c, r = minimum_enclosing_circle(np.array([[0.0, 0.0], [2.0, 0.0], [0.0, 2.0], [0.5, 0.5]]))
+out["mec"] = [float(c[0]), float(c[1]), float(r)]
 """
+MEC_OK = [1.0, 1.0, 2.0**0.5]
+
+
+def _mec_ok(res: dict) -> bool:
+    return all(abs(a - b) < 1e-12 for a, b in zip(res["mec"], MEC_OK))
+
 
 EPISODE = r"""
 from coverage_env import voronoi_coverage_v0
@@ -151,27 +158,27 @@ def test_user_cache_folder_by_default_not_the_package(sandbox: Path) -> None:
     home.mkdir()
     xdg = sandbox / "xdg"
     before = _in_tree_cache_files()
-    res, err = _run(CLOSE_PAIRS, home=home, xdg=xdg)
-    assert res["close"] == [True, False]
+    res, err = _run(MEC, home=home, xdg=xdg)
+    assert _mec_ok(res)
     assert res["status"]["mode"] == "read-write"
     assert res["status"]["source"] == "user cache"
     root = xdg / "coverage-env" / "numba"
     assert Path(res["status"]["root"]) == root
-    assert list(root.rglob("vector._close_pairs*.nbi")), "nothing cached in the user folder"
+    assert list(root.rglob("*.nbi")), "nothing cached in the user folder"
     assert _in_tree_cache_files() == before, "wrote a cache next to the package sources"
     # one line, once, saying what takes the time and how to do it ahead
     msgs = [x for x in err.splitlines() if x.startswith("coverage-env: compiling kernels")]
     assert len(msgs) == 1 and "coverage_env.warmup" in msgs[0], err
     # a second process loads it: nothing compiled, no message
-    res2, err2 = _run(CLOSE_PAIRS, home=home, xdg=xdg)
+    res2, err2 = _run(MEC, home=home, xdg=xdg)
     assert res2["compiled"] == [] and "compiling kernels" not in err2
-    assert res2["close"] == [True, False]
+    assert _mec_ok(res2)
 
 
 def test_home_fallback_without_xdg(sandbox: Path) -> None:
     home = sandbox / "home"
     home.mkdir()
-    res, _ = _run(CLOSE_PAIRS, home=home)
+    res, _ = _run(MEC, home=home)
     assert Path(res["status"]["root"]) == home / ".cache" / "coverage-env" / "numba"
     assert list((home / ".cache" / "coverage-env" / "numba").rglob("*.nbi"))
 
@@ -184,11 +191,11 @@ def test_nothing_writable_compiles_without_cache(sandbox: Path) -> None:
     home.mkdir()
     _read_only(home)
     before = _in_tree_cache_files()
-    res, err = _run(CLOSE_PAIRS, home=home, as_user=True)
+    res, err = _run(MEC, home=home, as_user=True)
     assert res["home_writable"] is False, "the test's HOME is writable: it proves nothing"
-    assert res["close"] == [True, False]
+    assert _mec_ok(res)
     assert res["status"]["mode"] == "none"
-    assert "_close_pairs.<locals>.close_pairs" in res["compiled"]
+    assert res["compiled"], "no kernel was compiled"
     assert "not cached" in err
     assert _in_tree_cache_files() == before
 
@@ -213,11 +220,11 @@ def test_read_only_prebuilt_cache_is_loaded(sandbox: Path) -> None:
     home.mkdir()
     cache = sandbox / "cache"
     _copy_project_cache(cache)
-    build, _ = _run(EPISODE + CLOSE_PAIRS, home=home, numba_cache_dir=cache)
+    build, _ = _run(EPISODE + MEC, home=home, numba_cache_dir=cache)
     assert build["status"]["mode"] == "read-write"
     _read_only(home, cache)
     res, err = _run(
-        EPISODE + CLOSE_PAIRS,
+        EPISODE + MEC,
         home=home,
         numba_cache_dir=cache,
         as_user=True,
@@ -228,7 +235,7 @@ def test_read_only_prebuilt_cache_is_loaded(sandbox: Path) -> None:
     assert res["compiled"] == [], f"recompiled {res['compiled']} despite a complete cache"
     assert "compiling kernels" not in err
     assert res["rewards"] == build["rewards"]
-    assert res["close"] == [True, False]
+    assert _mec_ok(res)
 
 
 @needs_unprivileged
@@ -240,9 +247,9 @@ def test_read_only_cache_missing_entries_compile_in_memory(sandbox: Path) -> Non
     cache = sandbox / "cache"
     cache.mkdir()
     _read_only(home, cache)
-    res, err = _run(CLOSE_PAIRS, home=home, numba_cache_dir=cache, as_user=True)
-    assert res["close"] == [True, False]
-    assert "_close_pairs.<locals>.close_pairs" in res["compiled"]
+    res, err = _run(MEC, home=home, numba_cache_dir=cache, as_user=True)
+    assert _mec_ok(res)
+    assert res["compiled"], "no kernel was compiled"
     assert "read-only" in err
     assert not [p for p in cache.rglob("*") if p.is_file()]
 
@@ -271,3 +278,30 @@ def test_locator_only_claims_package_files() -> None:
         return 1
 
     assert ours.from_function(f, __file__) is None
+
+
+VECTOR = r"""
+from coverage_env.vector import VectorCoverageEnv
+venv = VectorCoverageEnv(3, scenario="paper-fig1", n_agents=6)
+venv.reset(seed=0)
+venv.step(np.zeros((3, 6, 2), dtype=np.float32))
+"""
+
+
+@pytest.mark.slow
+def test_warmup_compiles_what_an_episode_needs(sandbox: Path) -> None:
+    """After ``python -m coverage_env.warmup`` in a fresh cache, a default episode and a
+    vector-env step compile nothing (cold: about 40 s)."""
+    home = sandbox / "home"
+    home.mkdir()
+    xdg = sandbox / "xdg"
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "XDG_"))}
+    env.update(HOME=str(home), XDG_CACHE_HOME=str(xdg))
+    proc = subprocess.run(
+        [sys.executable, "-m", "coverage_env.warmup"], env=env, capture_output=True, text=True
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "read-write" in proc.stdout and str(xdg) in proc.stdout
+    res, err = _run(EPISODE + VECTOR, home=home, xdg=xdg)
+    assert res["compiled"] == [], f"warmup missed {res['compiled']}"
+    assert "compiling kernels" not in err
