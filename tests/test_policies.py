@@ -146,9 +146,9 @@ def test_local_scale_is_sqrt_cell_area_over_d(obs64):
 
 
 def test_scale_equivariance(obs64):
-    """Scaling every relative length by lam (masses by lam^2) leaves the trunk unchanged
-    and multiplies its scaled copy by lam: the features of a team 4x denser are the same
-    up to the command scale."""
+    """Scaling every relative length by lam (masses by lam^2) scales every actor feature by
+    lam: the same configuration shape with cells half as large gets commands half as
+    large (before saturation)."""
     env, obs = obs64
     cfg = env.config.observation
     lay = observation_layout(cfg)
@@ -159,9 +159,16 @@ def test_scale_equivariance(obs64):
         scaled[:, lay[name]] *= lam
     scaled[:, lay["mass"]] *= lam**2
     f0, f1 = _feat(ex, obs), _feat(ex, scaled)
-    e = ex.trunk[-2].out_features
-    np.testing.assert_allclose(f1[:, -e:], f0[:, -e:], rtol=1e-4, atol=1e-5)
-    np.testing.assert_allclose(f1[:, -2 * e : -e], lam * f0[:, -2 * e : -e], rtol=1e-4, atol=1e-4)
+    assert np.abs(f0).max() > 0.1
+    np.testing.assert_allclose(f1, lam * f0, rtol=1e-4, atol=1e-4)
+
+
+def test_saturate_closed_form():
+    from training.policies import saturate
+
+    m = torch.tensor([[0.3, -0.4], [3.0, 4.0], [0.0, 0.0], [-2.0, 0.0]])
+    want = torch.tensor([[0.3, -0.4], [0.6, 0.8], [0.0, 0.0], [-1.0, 0.0]])
+    torch.testing.assert_close(saturate(m), want)
 
 
 def test_wrong_layout_and_bad_options_raise():
@@ -181,12 +188,13 @@ def test_ppo_save_load_and_act_at_other_team_size(tmp_path):
     from stable_baselines3 import PPO
 
     from coverage_env.wrappers.sb3_vector import make_vec_env
+    from training.policies import SetActorCriticPolicy
 
     kw = {"scenario": "uniform", "include_mass_centroid": True}
     venv = make_vec_env(1, n_agents=8, **kw)
     env, obs = _env_obs(64, **kw)
     model = PPO(
-        "MlpPolicy",
+        SetActorCriticPolicy,
         venv,
         policy_kwargs=attention_policy_kwargs(env.config.observation),
         n_steps=16,
@@ -201,5 +209,18 @@ def test_ppo_save_load_and_act_at_other_team_size(tmp_path):
     loaded = PPO.load(tmp_path / "m.zip", device="cpu")
     a1, _ = loaded.predict(obs, deterministic=True)
     assert a0.shape == (64, 2)
+    assert np.all(np.linalg.norm(a0, axis=1) <= 1 + 1e-6)  # the mean is saturated
     np.testing.assert_allclose(a1, a0, atol=1e-6)
     venv.close()
+
+
+def test_polygon_centroid_feature_is_the_uniform_density_centroid():
+    """On the uniform density the cell polygon's centroid is the cell's centroid: the raw
+    feature equals g times the observed centroid offset."""
+    env, obs = _env_obs(16, include_mass_centroid=True)
+    cfg = env.config.observation
+    lay = observation_layout(cfg)
+    ex = _extractor(cfg)
+    f = _feat(ex, obs)
+    g = ex.output_gain
+    np.testing.assert_allclose(f[:, 0:2] / g, obs[:, lay["centroid"]], atol=2e-6)

@@ -58,6 +58,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from training.cli import check_env_kwargs, check_run_dir, make_run_dir, parse_args
+from training.policies import SetActorCriticPolicy, saturate
 
 __all__ = ["Args", "Dataset", "collect_episode", "imitate", "action_agreement", "main"]
 
@@ -184,7 +185,10 @@ def _forward(policy: Any, obs: Any) -> tuple[Any, Any]:
     else:
         latent_pi = policy.mlp_extractor.forward_actor(features[0])
         latent_vf = policy.mlp_extractor.forward_critic(features[1])
-    return policy.action_net(latent_pi), policy.value_net(latent_vf).squeeze(-1)
+    mean = policy.action_net(latent_pi)
+    if isinstance(policy, SetActorCriticPolicy):
+        mean = saturate(mean)
+    return mean, policy.value_net(latent_vf).squeeze(-1)
 
 
 def collect_episode(
@@ -408,7 +412,7 @@ def make_model(args: Args, env_kwargs: dict[str, Any]) -> Any:
     probe.close()
     venv = make_vec_env(1, **env_kwargs)
     return PPO(
-        "MlpPolicy",
+        SetActorCriticPolicy,
         venv,
         learning_rate=3e-4,
         n_steps=256,

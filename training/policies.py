@@ -10,9 +10,10 @@ as sets:
   masked max and masked attention);
 - every **Voronoi neighbour** (p_j - p_i and its length) is embedded by another shared MLP
   and pooled the same way;
-- the agent's **own** features (position in Q, velocity or heading, density patch, cell
-  mass and centroid offset when the observation has them) go through an MLP whose output
-  is also the query of both attention pools.
+- the agent's **own** features (position in Q, velocity or heading, density patch, the
+  centroid of its cell polygon computed from the vertices, i.e. the cell's centroid under
+  a uniform density, and the cell's mass and centroid offset when the observation has
+  them) go through an MLP whose output is also the query of both attention pools.
 
 Padded entries (mask 0) never reach a pool, so the output does not depend on them, nor on
 the order of the neighbours, nor on a cyclic shift of the cell's vertices; a team of 64
@@ -21,26 +22,33 @@ agents is read exactly like a team of 8.
 Scale. The env's v0 observation divides lengths by the diameter D of Q, so at large n
 everything an agent sees is small. The extractor divides every relative length by the
 agent's own **local scale** ``s = sqrt(area(own cell))`` (computed from the observed
-vertices, in units of D) before the MLPs, so their inputs are of order one at every n and
-on every domain. Commands, however, are absolute (Lloyd's is ``k (C - p) / v_max``,
-proportional to s for a given shape), so the features handed to the action head are
+vertices, in the observation's length unit) before the MLPs, so their inputs are of order
+one at every n and on every domain. Commands, however, are absolute (Lloyd's is
+``k (C - p) / v_max``, proportional to the cell's size for a given shape), so the
+features handed to the action head are
 
-    [g * raw own features, g * s * trunk(z), trunk(z)]
+    [g * (polygon centroid, centroid offset, velocity), g * s * trunk(z)]
 
-(z: the concatenated embeddings; g = ``output_gain``, 10 by default): the linear action head of SB3 (``net_arch`` with no
-policy layers, :func:`attention_policy_kwargs`) can reproduce a command proportional to
-the cell's size exactly, and the raw own features give it a linear path from the centroid
-offset to the action.
+(z: the concatenated embeddings; g = ``output_gain``, 10 by default, which makes the head's
+weights for a Lloyd-like command of order one). Every feature of the actor is proportional
+to the cell's size (velocity aside): a team 4 times denser gets commands half as large for
+the same configuration shape, so an error the policy makes at a centroidal configuration
+shrinks with the cells instead of staying fixed (a fixed action error costs a share of
+H_V that grows like n). The linear action head of SB3 (``net_arch`` with no policy layers,
+:func:`attention_policy_kwargs`) can then reproduce Lloyd's command exactly in the
+unsaturated range, and :class:`SetActorCriticPolicy` saturates the mean action to the unit
+disk, as the env saturates commands, so large commands keep their direction.
 
 Usage
 -----
 >>> from stable_baselines3 import PPO
->>> from training.policies import attention_policy_kwargs
->>> kwargs = attention_policy_kwargs(env.config.observation)       # doctest: +SKIP
->>> model = PPO("MlpPolicy", venv, policy_kwargs=kwargs)           # doctest: +SKIP
+>>> from training.policies import SetActorCriticPolicy, attention_policy_kwargs
+>>> kwargs = attention_policy_kwargs(env.config.observation)          # doctest: +SKIP
+>>> model = PPO(SetActorCriticPolicy, venv, policy_kwargs=kwargs)     # doctest: +SKIP
 
-The policy is a stock ``ActorCriticPolicy`` with this extractor, so ``PPO.save`` /
-``PPO.load`` work unchanged (this module must be importable where the model is loaded).
+The policy is an SB3 ``ActorCriticPolicy`` (mean action saturated) with this extractor, so
+``PPO.save`` / ``PPO.load`` work unchanged (this module must be importable where the model
+is loaded).
 """
 
 from __future__ import annotations
@@ -51,6 +59,8 @@ from typing import Any
 import numpy as np
 import torch
 from gymnasium import spaces
+from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
@@ -58,6 +68,8 @@ from coverage_env.observations import ObservationConfig, observation_layout, obs
 
 __all__ = [
     "CoverageSetExtractor",
+    "SetActorCriticPolicy",
+    "saturate",
     "attention_policy_kwargs",
     "observation_config_kwargs",
     "POOLINGS",
@@ -193,15 +205,15 @@ class CoverageSetExtractor(BaseFeaturesExtractor):
                 f"has length {observation_size(cfg)} (pass the env's observation options)"
             )
         lay = observation_layout(cfg)
-        n_raw = 2 + (2 if cfg.has_velocity else 0) + (3 if include_mass_centroid else 0)
-        features_dim = n_raw + 2 * embed_dim
+        n_raw = 2 + (2 if cfg.has_velocity else 0) + (2 if include_mass_centroid else 0)
+        features_dim = n_raw + embed_dim
         super().__init__(observation_space, features_dim)
         self.cfg = cfg
         self.output_gain = self_gain
         self.slices = {k: (s.start, s.stop) for k, s in lay.items()}
         self.n_vertices = max_vertices
         self.n_neighbors = max_neighbors
-        own_in = 2 + (2 if cfg.has_velocity else 0) + patch_size * patch_size
+        own_in = 4 + (2 if cfg.has_velocity else 0) + patch_size * patch_size
         own_in += 3 if include_mass_centroid else 0
         self.own = _mlp([own_in, hidden, embed_dim])
         self.edge = _mlp([7, embed_dim, embed_dim])
@@ -262,8 +274,12 @@ class CoverageSetExtractor(BaseFeaturesExtractor):
         nb = nb * nmask.unsqueeze(-1)
         nb_in = torch.cat([nb, nb.norm(dim=-1, keepdim=True)], dim=-1)
 
-        raw = [self._block(obs, "position")]
-        own = [self._block(obs, "position")]
+        # the centroid of the cell polygon (the cell's centroid under a uniform density),
+        # relative to p_i: sum_j (v_j + v_j+1) cross_j / (3 sum_j cross_j)
+        area2 = cross.sum(dim=1, keepdim=True).clamp(min=2 * _MIN_SCALE**2)
+        poly = ((verts + nxt) * cross.unsqueeze(-1)).sum(dim=1) / (3.0 * area2)
+        raw = [poly]
+        own = [self._block(obs, "position"), poly / s]
         if self.cfg.has_velocity:
             raw.append(self._block(obs, "velocity"))
             own.append(self._block(obs, "velocity"))
@@ -271,7 +287,7 @@ class CoverageSetExtractor(BaseFeaturesExtractor):
             own.append(self._block(obs, "density_patch"))
         if self.cfg.include_mass_centroid:
             mass, cen = self._block(obs, "mass"), self._block(obs, "centroid")
-            raw += [mass, cen]
+            raw.append(cen)
             # mass share times n is O(1) for a fair partition; n ~ 1 / s^2 (area share)
             own += [mass / s**2, cen / s]
         h_own = self.own(torch.cat(own, dim=-1))
@@ -283,7 +299,28 @@ class CoverageSetExtractor(BaseFeaturesExtractor):
         )
         t = self.trunk(z)
         g = self.output_gain
-        return torch.cat([g * torch.cat(raw, dim=-1), (g * s) * t, t], dim=-1)
+        return torch.cat([g * torch.cat(raw, dim=-1), (g * s) * t], dim=-1)
+
+
+def saturate(mean: torch.Tensor) -> torch.Tensor:
+    """Scale rows of norm > 1 back to the unit disk (the env's saturation of commands)."""
+    return mean / mean.norm(dim=-1, keepdim=True).clamp(min=1.0)
+
+
+class SetActorCriticPolicy(ActorCriticPolicy):
+    """SB3 ``ActorCriticPolicy`` whose Gaussian mean is saturated to the unit disk.
+
+    The env saturates a command to ``||u|| <= u_max`` after clipping each action component
+    to [-1, 1]; a mean inside the disk is applied exactly as it is, and a larger one keeps
+    its direction (clipping the components first would turn it). Use it with
+    :func:`attention_policy_kwargs` (``PPO(SetActorCriticPolicy, venv, policy_kwargs=...)``).
+    """
+
+    def _get_action_dist_from_latent(self, latent_pi: torch.Tensor):  # type: ignore[override]
+        if not isinstance(self.action_dist, DiagGaussianDistribution):
+            raise ValueError("SetActorCriticPolicy needs a continuous (Box) action space")
+        mean = saturate(self.action_net(latent_pi))
+        return self.action_dist.proba_distribution(mean, self.log_std)
 
 
 def attention_policy_kwargs(
