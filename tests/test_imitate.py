@@ -144,3 +144,26 @@ def test_bad_arguments_are_named(tmp_path):
         with pytest.raises(ValueError, match=msg):
             imitate(Args(out=str(tmp_path / "x"), **kw))
         assert not (tmp_path / "x").exists()  # nothing created before the checks pass
+
+
+def test_value_head_fitted_only_when_asked(tmp_path):
+    from stable_baselines3 import PPO
+
+    def critic(model):
+        return np.concatenate(
+            [p.detach().numpy().ravel() for p in model.policy.vf_features_extractor.parameters()]
+            + [p.detach().numpy().ravel() for p in model.policy.value_net.parameters()]
+        )
+
+    fresh = make_model(Args(seed=5), {**KW, "reward": "team"})
+    common = [
+        "--scenarios", "uniform", "--sizes", "4", "--episodes", "1", "--dagger-rounds", "0",
+        "--epochs", "2", "--max-cycles", "10", "--validation-episodes", "0", "--seed", "5",
+    ]  # fmt: skip
+    frozen = main([*common, "--value-coef", "0", "--out", str(tmp_path / "a")])
+    fitted = main([*common, "--value-coef", "0.5", "--out", str(tmp_path / "b")])
+    m0 = PPO.load(frozen / "model.zip", device="cpu")
+    m1 = PPO.load(fitted / "model.zip", device="cpu")
+    # equal up to the rounding of the orthogonal initialisation on another thread count
+    np.testing.assert_allclose(critic(m0), critic(fresh), rtol=0, atol=1e-6)
+    assert np.abs(critic(m1) - critic(fresh)).max() > 1e-3

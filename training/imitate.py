@@ -173,22 +173,26 @@ def _policy_actions(policy: Any, obs: NDArray[np.float32]) -> NDArray[np.float32
     import torch
 
     with torch.no_grad():
-        mean = _forward(policy, torch.as_tensor(obs))[0]
+        mean = _forward(policy, torch.as_tensor(obs), value=False)[0]
     return np.clip(mean.numpy(), -1.0, 1.0).astype(np.float32)
 
 
-def _forward(policy: Any, obs: Any) -> tuple[Any, Any]:
-    """Mean action (B, 2) and value (B,) of an SB3 ActorCriticPolicy."""
-    features = policy.extract_features(obs)
+def _forward(policy: Any, obs: Any, value: bool = True) -> tuple[Any, Any]:
+    """Mean action (B, 2) and value (B,) of an SB3 ActorCriticPolicy (value None when not
+    asked for and the critic has its own extractor)."""
     if policy.share_features_extractor:
-        latent_pi, latent_vf = policy.mlp_extractor(features)
+        latent_pi, latent_vf = policy.mlp_extractor(policy.extract_features(obs))
     else:
-        latent_pi = policy.mlp_extractor.forward_actor(features[0])
-        latent_vf = policy.mlp_extractor.forward_critic(features[1])
+        latent_pi = policy.mlp_extractor.forward_actor(policy.pi_features_extractor(obs))
+        latent_vf = (
+            policy.mlp_extractor.forward_critic(policy.vf_features_extractor(obs))
+            if value
+            else None
+        )
     mean = policy.action_net(latent_pi)
     if isinstance(policy, SetActorCriticPolicy):
         mean = saturate(mean)
-    return mean, policy.value_net(latent_vf).squeeze(-1)
+    return mean, None if latent_vf is None else policy.value_net(latent_vf).squeeze(-1)
 
 
 def collect_episode(
@@ -305,10 +309,13 @@ def _fit(
         tot_a = tot_v = 0.0
         for start in range(0, n, args.batch_size):
             idx = perm[start : start + args.batch_size]
-            mean, value = _forward(policy, obs[idx])
+            mean, value = _forward(policy, obs[idx], value=args.value_coef > 0)
             loss_a = (weight[idx] * (mean - act[idx]).pow(2).sum(-1)).mean()
-            loss_v = ((value - ret[idx]).pow(2)).mean() / r_var
-            loss = loss_a + args.value_coef * loss_v
+            loss = loss_a
+            loss_v = torch.zeros(())
+            if value is not None:
+                loss_v = ((value - ret[idx]).pow(2)).mean() / r_var
+                loss = loss_a + args.value_coef * loss_v
             optimizer.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(policy.parameters(), 1.0)
