@@ -93,7 +93,8 @@ class Args:
     batch_size: int = 512
     """minibatch size"""
     learning_rate: float = 1e-3
-    """Adam learning rate at the start of each round (decays linearly to a tenth of it)"""
+    """Adam learning rate at the start of each round (decays linearly to a tenth of it, in
+    the last round to a hundredth)"""
     loss: str = "mse"
     """action loss: mse or relative (weighted by 1 / (|a_expert|^2 + delta^2))"""
     delta: float = 0.1
@@ -285,6 +286,7 @@ def _fit(
     optimizer: Any,
     log: list[dict[str, Any]],
     round_: int,
+    final_lr_fraction: float = 0.1,
 ) -> None:
     import torch
 
@@ -301,10 +303,10 @@ def _fit(
     n = len(data)
     policy.train()
     for epoch in range(args.epochs):
-        # learning rate decays linearly to a tenth over the round's epochs
+        # the learning rate decays linearly to final_lr_fraction of it over the round
         frac = epoch / max(args.epochs - 1, 1)
         for group in optimizer.param_groups:
-            group["lr"] = args.learning_rate * (1.0 - 0.9 * frac)
+            group["lr"] = args.learning_rate * (1.0 - (1.0 - final_lr_fraction) * frac)
         perm = torch.as_tensor(rng.permutation(n))
         tot_a = tot_v = 0.0
         for start in range(0, n, args.batch_size):
@@ -478,7 +480,8 @@ def imitate(args: Args, argv: list[str] | None = None) -> Path:
                     data = data.extend(d)
                     costs.append(st["final_cost"])
         t1 = time.perf_counter()
-        _fit(policy, data, args, rng, optimizer, log, r)
+        last = r == args.dagger_rounds
+        _fit(policy, data, args, rng, optimizer, log, r, 0.01 if last else 0.1)
         t2 = time.perf_counter()
         t_collect += t1 - t0
         t_fit += t2 - t1
