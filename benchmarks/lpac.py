@@ -1,0 +1,66 @@
+"""Time the partial-knowledge task: ``lpac`` (32 agents, 32 features, maps updated every
+step) with each of its three baselines acting, beside CoverageControl 1.3.1's own figures
+measured on this kind of machine (DESIGN.md: 14-22, 14-16 and 20-45 ms per step).
+
+``python -m benchmarks.lpac [--steps 200] [--scenario lpac]`` prints, per baseline, the
+wall milliseconds per step of the controller alone, of ``env.step`` alone and of both
+(median over 3 repeats of ``--steps`` steps, after a warm-up episode), and the target of
+the partial-knowledge issue (1/10 of CoverageControl: <= 1.5 ms for the centralized and
+<= 3.5 ms for the decentralized baseline).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+PEER = {  # CoverageControl 1.3.1, controller + step, ms (DESIGN.md)
+    "clairvoyant": "14-22",
+    "centralized_cvt": "14-16",
+    "decentralized_cvt": "20-45",
+}
+TARGET = {"centralized_cvt": 1.5, "decentralized_cvt": 3.5}
+
+
+def measure(name: str, scenario: str, steps: int) -> tuple[float, float]:
+    from baselines import make_controller
+    from coverage_env import voronoi_coverage_v0
+
+    env = voronoi_coverage_v0.parallel_env(scenario=scenario, max_cycles=steps + 1)
+    ctrl = make_controller(name)
+    env.reset(seed=0)
+    ctrl.bind(env)
+    t_ctrl = t_step = 0.0
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        act = ctrl.act(env.agent_views())
+        t1 = time.perf_counter()
+        env.step(act)
+        t2 = time.perf_counter()
+        t_ctrl += t1 - t0
+        t_step += t2 - t1
+    return t_ctrl / steps * 1e3, t_step / steps * 1e3
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--scenario", default="lpac")
+    ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--repeats", type=int, default=3)
+    a = ap.parse_args(argv)
+    for name in PEER:  # warm-up: compile or load every kernel
+        measure(name, a.scenario, 5)
+    print(f"{a.scenario}: ms per step (median of {a.repeats} x {a.steps} steps)")
+    print("| baseline | controller | env.step | both | CoverageControl | target |")
+    print("|---|---|---|---|---|---|")
+    for name in PEER:
+        runs = [measure(name, a.scenario, a.steps) for _ in range(a.repeats)]
+        c = statistics.median(r[0] for r in runs)
+        s = statistics.median(r[1] for r in runs)
+        tgt = f"<= {TARGET[name]}" if name in TARGET else "-"
+        print(f"| {name} | {c:.2f} | {s:.2f} | {c + s:.2f} | {PEER[name]} | {tgt} |")
+
+
+if __name__ == "__main__":
+    main()
