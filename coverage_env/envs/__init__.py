@@ -1,5 +1,16 @@
-"""Environments: the PettingZoo parallel coverage env and the per-step array functions it
-composes (:mod:`coverage_env.envs.core`)."""
+"""Environments: one simulation core and its front-ends.
+
+- :mod:`coverage_env.envs.spec`: :func:`~coverage_env.envs.spec.make_task`, the one
+  validation of the env's keyword arguments (a :class:`~coverage_env.envs.core.
+  CoverageConfig` of per-step constants and a :class:`~coverage_env.envs.spec.TaskSpec` of
+  episode rules);
+- :mod:`coverage_env.envs.core`: the pure per-step functions over arrays (the one move,
+  partition, sensing, observations, reward formula, convergence rule, reset draw);
+- :mod:`coverage_env.envs.batch`: :class:`~coverage_env.envs.batch.BatchCore`, B envs of n
+  agents as arrays (state, alive mask, generators, knowledge maps; reset and step);
+- :mod:`coverage_env.envs.voronoi_coverage`: the PettingZoo parallel env, the core at
+  B = 1 plus per-agent dicts (:mod:`coverage_env.vector` is the core plus auto-reset).
+"""
 
 from __future__ import annotations
 

@@ -1,23 +1,28 @@
 """The per-step computation of the coverage env over plain arrays.
 
-The PettingZoo env (:mod:`coverage_env.envs.voronoi_coverage`), the centralized Gymnasium
-env and any batched vector env compose the same functions, in this order::
+:class:`~coverage_env.envs.batch.BatchCore` (the simulation core behind the PettingZoo
+env, the vector env, the centralized twin and the SB3 bridges) composes these functions,
+in this order::
 
-    actions (m, 2)  --check_actions-->  finite (m, 2)
-                    --advance-------->  AgentState   (clip/saturate, dynamics, projection onto Q,
-                                                      coincident agents held back)
-                    --evaluate------->  Partition    (true bounded Voronoi partition at t)
-                    --sense---------->  SensedCells  (W(p_i, R) of eq. (5); only when sensing
-                                                      is limited)
-                    --observe-------->  (m, D) float32 observations
-                    --rewards-------->  (m,) rewards (:mod:`coverage_env.rewards`)
+    actions (B, m, 2)  --advance_batch--->  AgentState   (finite check, clip/saturate,
+                                                          dynamics, projection onto Q,
+                                                          coincident agents held back:
+                                                          one compiled call)
+                       --evaluate-------->  Partition    (true bounded Voronoi partition)
+                       --sense----------->  SensedCells  (W(p_i, R) of eq. (5); only under
+                                                          limited sensing)
+                       --observe--------->  (m, D) float32 observations
+                       --batch_rewards--->  rewards      (the Reward objects of
+                                                          :mod:`coverage_env.rewards`)
+                       --converged_batch->  (B,) done    (the one convergence rule)
 
-The env's step runs the first two as one compiled call (:func:`advance_checked`) and takes
-the common reward as a float (:func:`reward_values`); both equal the separate functions.
+and draws starting positions with :func:`initial_positions` through the :class:`Start`
+objects. :func:`advance_checked`, :func:`rewards`, :func:`reward_values` and
+:func:`converged` are the same functions for one env.
 
 :class:`CoverageConfig` holds every constant these functions need (domain, density,
-dynamics model, dt, observation layout, reward kind, sensing). The functions keep no
-state and draw no random numbers; the env owns the state and the RNG.
+dynamics model, dt, observation layout, reward, sensing, quadrature). The functions keep no
+state and draw no random numbers; the core owns the state and the generators.
 """
 
 from __future__ import annotations

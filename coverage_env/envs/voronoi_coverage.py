@@ -33,13 +33,13 @@ and act through :meth:`VoronoiCoverageEnv.agent_views`.
 
 Architecture
 ------------
-The env only composes pure functions over arrays (:mod:`coverage_env.envs.core`):
-``check_actions -> advance`` (clip/saturate, :mod:`coverage_env.dynamics`, projection onto
-Q) ``-> evaluate`` (true partition, :mod:`coverage_env.geometry`) ``-> sense`` (limited
-range cells) ``-> observe`` (:mod:`coverage_env.observations`) ``-> rewards``
-(:mod:`coverage_env.rewards`); ``step`` fuses the first two into one compiled call
-(``core.advance_checked``). A batched env reuses the same functions and
-:class:`~coverage_env.envs.core.CoverageConfig`.
+The env is the simulation core (:class:`coverage_env.envs.batch.BatchCore`) at B = 1 plus
+the PettingZoo dicts. Its arguments are validated once by
+:func:`coverage_env.envs.spec.make_task`, the same code the vector env and the centralized
+twin use; the core runs the pure functions of :mod:`coverage_env.envs.core` (one compiled
+move, the partition of :mod:`coverage_env.geometry`, sensing, observations of
+:mod:`coverage_env.observations`, the Reward objects of :mod:`coverage_env.rewards`, one
+convergence rule) and commits a step only once all of it has succeeded.
 
 Action Space
 ------------
@@ -83,7 +83,10 @@ Rewards
 agents, M_total the integral of phi over Q). For the uniform density the optimum is about
 -0.16 (Gersho's constant), so values compare across domains, densities and n.
 ``"local"``: ``-H_i`` with the same scale. ``"improvement"``: ``(H_V(t-1) - H_V(t))`` with the
-same scale. Rewards always use the true partition, whatever the sensing. Failed agents get 0.
+same scale. ``"difference"``: agent i's own first-order share of the improvement,
+``-n s dH_V/dp_i . (p_i(t) - p_i(t-1))`` (eq. (2); its mean over the agents is the
+improvement reward). Any :class:`~coverage_env.rewards.Reward` object may be passed too.
+Rewards always use the true partition, whatever the sensing. Failed agents get 0.
 For concentrated densities the optimum is closer to 0 (the mass sits in less than area(Q)).
 Team reward after 200 steps of Lloyd's rule (seed 0, scenario defaults): ``uniform`` -0.166,
 ``paper-fig1`` -0.085, ``paper-fig2`` -0.021, ``paper-fig3`` -0.044, ``line`` -0.029,
@@ -92,20 +95,27 @@ Team reward after 200 steps of Lloyd's rule (seed 0, scenario defaults): ``unifo
 
 Infos
 -----
-``infos[agent]``: ``mass`` M_i, ``centroid`` C_i (2,), ``cost_i`` H_i, ``neighbors``
-(int64 indices into ``possible_agents``, nearest first), and the global ``cost`` (raw
-H_V), ``cost_lower_bound`` (H_V,1), ``covering_radius``; ``failed`` is True for an agent
-removed in this step.
+``infos[agent]`` (``info_level="full"``, the default; every agent's info has the same keys
+and shapes, so that tensor MARL libraries can stack them): ``mass`` M_i, ``centroid`` C_i
+(2,), ``cost_i`` H_i, ``neighbors`` (``max_neighbors``,) int64 indices into
+``possible_agents``, nearest first, padded with -1, ``neighbors_mask`` (``max_neighbors``,)
+bool, ``num_neighbors`` (the full count, which may exceed ``max_neighbors``), the global
+``cost`` (raw H_V), ``cost_lower_bound`` (H_V,1), ``covering_radius``, and ``failed``. An
+agent removed in this step gets the same keys with zeros (``neighbors`` all -1) and
+``failed`` True. Under partial knowledge, ``exploration_ratio`` and ``normalized_cost`` too.
 
-``info_level="minimal"`` keeps ``cost_i``, the three global values and ``failed`` (False)
-per live agent and drops ``mass``, ``centroid`` and ``neighbors``: a learner that does not
-read those saves building the per-agent arrays each step (the partition still holds them:
-``env.partition``). A failed agent's info is ``{"failed": True}`` at both levels.
+``info_level="ragged"``: as before this option existed, ``neighbors`` is the full
+variable-length array and a failed agent's info is ``{"failed": True}``.
+``info_level="minimal"`` keeps ``cost_i``, the three global values and ``failed`` per agent
+and drops the others: a learner that does not read those saves building the per-agent
+arrays each step (the partition still holds them: ``env.partition``). Infos never share
+memory with the env's state.
 
 Starting State
 --------------
 ``initial_positions="uniform"`` (uniform in Q), ``"clustered"`` (all agents in a small
-region near a vertex of Q, as in the paper's Figure 1) or an (n, 2) array;
+region near a vertex of Q, as in the paper's Figure 1), an (n, 2) array, or any
+:class:`~coverage_env.envs.core.Start` object (a user's own distribution);
 ``reset(options={"initial_positions": array})`` overrides for one episode. Velocities start
 at zero, unicycle headings uniform in [-pi, pi). All randomness comes from
 ``self.np_random``, seeded by ``reset(seed=...)``.
@@ -176,9 +186,29 @@ Public attributes besides the PettingZoo API: ``config`` (the
 :class:`~coverage_env.envs.core.CoverageConfig`), ``partition`` (the true partition after the
 last step), ``positions``, ``time``, ``agent_views()``.
 
+Partial knowledge
+-----------------
+``knowledge="sensed"`` (the ``lpac`` scenarios): the agents do not know phi. Each senses it in
+its footprint (a square of side ``sensor_size``, or a disk) every step and keeps a knowledge
+map (:mod:`coverage_env.knowledge`; a raster of ``map_resolution`` pixels); with
+``communication_range`` R the agents within R are neighbours and an agent's observed cell is
+W(p_i, R) of eq. (5) built from them; ``share_maps`` merges the neighbours' maps every step.
+The density patch then shows only what the agent has sensed (0 elsewhere) and a
+``density_known`` block (k x k, 1 where sensed) follows it. Rewards stay the true team cost
+(true density, true partition). Infos add ``exploration_ratio`` (share of the mass the team
+has sensed) and ``normalized_cost`` (H_V(t) / H_V(0)). ``knowledge()`` gives controllers the
+maps (read-only); ``exploration_ratio`` the current share. The density must be static; a
+scenario may draw a new one per episode from the env's generator (``lpac``), unless
+``density`` is given.
+
 Version History
 ---------------
-* v0: initial release.
+* v1 (:mod:`coverage_env.voronoi_coverage_v1`): observations in units of the local length
+  scale ``3 sqrt(area(Q) / n)`` (``observation_scale="local"``), the same scale for any Q
+  and n.
+* v0: initial release; since then, without changing v0's observations or rewards: fixed-shape
+  infos by default (``info_level="ragged"`` for the variable-length neighbour lists), the
+  ``difference`` reward, partial knowledge, Start and Reward objects.
 """
 
 from __future__ import annotations
