@@ -5,7 +5,9 @@ processes that alternate between the two trees (old, new, new, old, ...), the ca
 change of the simulation core must not slow down:
 
 - ``parallel n=16``: ``voronoi_coverage_v0.parallel_env()`` (paper-fig1, 16 agents) step
-  with random actions;
+  with random actions, default infos of each tree (fixed-shape in the new one);
+- ``parallel n=16 ragged infos``: the same with the release's variable-length infos in
+  both trees (``info_level="ragged"`` where it exists);
 - ``vector B=256 n=16 1 thread`` / ``2 threads``: ``VectorCoverageEnv(256)`` on paper-fig1
   (its Gaussian) with ``parallel=False`` / ``True``;
 - ``parallel n=1024``: the parallel env with 1024 agents.
@@ -33,8 +35,12 @@ case, steps = sys.argv[1], int(sys.argv[2])
 rng = np.random.default_rng(0)
 if case.startswith("parallel"):
     from coverage_env import voronoi_coverage_v0
-    n = int(case.split("=")[1])
-    env = voronoi_coverage_v0.parallel_env(n_agents=n, max_cycles=10**6, info_level="full")
+    from coverage_env.envs.voronoi_coverage import VoronoiCoverageEnv
+    n = int(case.split("=")[1].split()[0])
+    # "ragged infos": the release's infos (variable-length neighbours) in both trees
+    level = "ragged" if case.endswith("ragged infos") and "ragged" in getattr(
+        VoronoiCoverageEnv, "INFO_LEVELS", ()) else "full"
+    env = voronoi_coverage_v0.parallel_env(n_agents=n, max_cycles=10**6, info_level=level)
     env.reset(seed=0)
     names = env.possible_agents
     acts = [dict(zip(names, a)) for a in rng.uniform(-1, 1, (steps + 20, n, 2)).astype(np.float32)]
@@ -61,6 +67,7 @@ print(json.dumps({"us": dt * 1e6}))
 
 CASES = {
     "parallel n=16": 3000,
+    "parallel n=16 ragged infos": 3000,
     "vector B=256 n=16 1 thread": 60,
     "vector B=256 n=16 2 threads": 60,
     "parallel n=1024": 60,

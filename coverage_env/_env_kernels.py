@@ -491,3 +491,15 @@ def step_envs(
                         out_v[b, i, 0] = 0.0
                         out_v[b, i, 1] = 0.0
     return -1
+
+
+@njit(cache=True)
+def pad_neighbors(nbi, off, alive, out):
+    """Fixed-shape neighbour lists: row i of ``out`` (m, k) holds ``alive[nbi[j]]`` for the
+    first k neighbours j of agent i (``nbi[off[i]:off[i + 1]]``, nearest first), then -1."""
+    m, k = out.shape
+    for i in range(m):
+        lo = off[i]
+        cnt = off[i + 1] - lo
+        for c in range(k):
+            out[i, c] = alive[nbi[lo + c]] if c < cnt else -1

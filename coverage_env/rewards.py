@@ -73,6 +73,8 @@ def reward_scale(n: int, total_mass: float, area: float) -> float:
 
 def batch_reward_scale(n: int, total_mass: _F, area: float) -> _F:
     """:func:`reward_scale` for B envs: (B,) from (B,) total masses."""
+    if total_mass.shape == (1,):  # one env: the scalar rule (same value, less overhead)
+        return np.array([reward_scale(n, float(total_mass[0]), area)])
     denom = total_mass * float(area)
     ok = np.isfinite(denom) & (denom > 0)
     return np.where(ok, float(n) / np.where(ok, denom, 1.0), 0.0)

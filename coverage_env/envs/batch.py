@@ -32,7 +32,7 @@ m shrinks as agents fail: failures are the mask ``alive``, ``alive[b, live[b]] =
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Any, cast
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 from gymnasium.utils import seeding
@@ -67,8 +67,7 @@ _F = NDArray[np.float64]
 _I = NDArray[np.int64]
 
 
-@dataclass(frozen=True, eq=False)
-class StepResult:
+class StepResult(NamedTuple):
     """What one core step produced (the new state is in the core).
 
     Attributes
@@ -124,8 +123,11 @@ class BatchCore:
         n = task.n_agents
         self.state: AgentState = AgentState.at(np.zeros((self.num_envs, n, 2)))
         self.live: _I = np.broadcast_to(np.arange(n, dtype=np.int64), (self.num_envs, n))
-        self.part: BatchedPartition | None = None
+        self._part: BatchedPartition | None = None
         self.single: Partition | None = None  # B = 1: env 0's partition itself
+        self._cost = np.zeros(self.num_envs)  # (B,) H_V after the last reset/step
+        self._no_termination = np.zeros(self.num_envs, dtype=bool)
+        self._no_termination.flags.writeable = False
         self.obs_dim = int(core.observation_size(config.observation))
         self.obs = np.zeros((self.num_envs, n, self.obs_dim), dtype=np.float32)
         self.steps = np.zeros(self.num_envs, dtype=np.int64)
@@ -150,6 +152,33 @@ class BatchCore:
             self.total_px = np.ones(self.num_envs)  # mass on the raster
 
     # ------------------------------------------------------------------ properties
+    @property
+    def part(self) -> BatchedPartition | None:
+        """The true partitions of all envs (at B = 1 a batch of one wrapped around
+        :attr:`single` on first access)."""
+        if self._part is None and self.single is not None:
+            s = self.single
+            self._part = _wrap_one(s, np.array([s.t]))
+        return self._part
+
+    @part.setter
+    def part(self, value: BatchedPartition | None) -> None:
+        self._part = value
+
+    def _costs(self, part: BatchedPartition | None, single: Partition | None) -> tuple:
+        """(cost (B,), cost_per_agent (B, m), total_mass (B,), points (B, m, 2), centroid
+        (B, m, 2)) of a step's partitions, without building the batch of one at B = 1."""
+        if part is None:
+            assert single is not None
+            return (
+                np.array([single.cost]),
+                single.cost_per_agent[None],
+                np.array([single.mass.sum()]),
+                single.points[None],
+                single.centroid[None],
+            )
+        return part.cost, part.cost_per_agent, part.total_mass, part.points, part.centroid
+
     @property
     def n_live(self) -> int:
         return int(self.state.positions.shape[1])
@@ -241,7 +270,11 @@ class BatchCore:
         except Exception:
             self.env_configs = old_configs
             raise
-        self.cost0[idx] = part.cost
+        cost0 = self._costs(part, single)[0]
+        self.cost0[idx] = cost0
+        if part is None and (self.ready and idx.size != B):
+            assert single is not None
+            part = _wrap_one(single, np.zeros(1))
         if self.known is not None:
             self.known[idx] = False
             self.team_known[idx] = False
@@ -252,6 +285,7 @@ class BatchCore:
             self._sense(fresh.positions, idx)
             self._mask_patch(obs, fresh, idx)
         if not self.ready or idx.size == B:
+            self._cost = cost0
             self.state, self.part, self.single, self.obs = fresh, part, single, obs
             self.live = np.broadcast_to(np.arange(n, dtype=np.int64), (B, n))
             self.steps = np.zeros(B, dtype=np.int64)
@@ -264,8 +298,9 @@ class BatchCore:
         obs2 = self.obs.copy()
         obs2[idx] = obs
         self.obs = obs2
-        assert self.part is not None
+        assert self.part is not None and part is not None
         self.part = _merge(self.part, part, idx)
+        self._cost = self.part.cost
         steps = self.steps.copy()
         steps[idx] = 0
         self.steps = steps
@@ -289,43 +324,58 @@ class BatchCore:
             )
         steps = self.steps + 1
         t = np.multiply(steps, cfg.dt, dtype=np.float64)
-        assert self.part is not None
-        prev_cost = self.part.cost
+        prev_cost = self._cost
         rng_state = None
-        fail = None
-        live = self.live
-        if task.has_failures:
+        fail = keep = None
+        if task.has_failures:  # B = 1
             rng = self.rngs[0]
             assert rng is not None
             rng_state = rng.bit_generator.state
             fail = self._failures(int(steps[0]))
+            if fail.any():
+                keep = np.flatnonzero(~fail)
+                new = new.take(keep)
         try:
-            if fail is not None and fail.any():
-                return self._step_with_failures(new, fail, steps, t, prev_cost)
+            if keep is not None and keep.size == 0:  # the whole team is gone
+                return self._all_failed(new, fail, steps)
             part, single, obs = self.evaluate(new, t)
         except Exception:
             if rng_state is not None:
                 self.rngs[0].bit_generator.state = rng_state  # type: ignore[union-attr]
             raise
-        if self.known is not None:  # nothing below can fail: the maps change in place
-            all_envs = np.arange(B)
-            self._sense(new.positions, all_envs)
-            self._mask_patch(obs, new, all_envs)
+        # nothing below can fail
+        cost, cost_i, mass, points, centroid = self._costs(part, single)
         rew = core.batch_rewards(
             cfg.reward_fn,  # type: ignore[attr-defined]
-            part.cost,
-            part.cost_per_agent,
-            part.total_mass,
+            cost,
+            cost_i,
+            mass,
             cfg.domain.area,
             prev_cost,
-            self._context(new.positions, None),
+            self._context(new.positions, keep),
         )
+        failed_obs = prev_live = None
+        if keep is not None:
+            assert fail is not None
+            failed_obs, prev_live = self.obs[0][fail], self.live[0]
+            self.live = prev_live[keep][None]
+            if self.known is not None:
+                self.known = self.known[:, keep]
+            if rew.ndim == 1:  # survivors get the common value (an (1, m) array)
+                rew = np.repeat(rew[:, None], keep.size, axis=1)
+        if self.known is not None:  # the maps change in place
+            envs = np.arange(B)
+            self._sense(new.positions, envs)
+            self._mask_patch(obs, new, envs)
         self.state, self.part, self.single, self.obs, self.steps = new, part, single, obs, steps
-        self.live = live
+        self._cost = cost
         return StepResult(
             rewards=rew,
-            terminated=self._terminated(part),
+            terminated=self._terminated(points, centroid),
             truncated=steps >= task.max_cycles,
+            failed=None if keep is None else fail,
+            failed_obs=failed_obs,
+            prev_live=prev_live,
         )
 
     def _context(self, points: _F, keep: NDArray[np.intp] | None) -> RewardContext | None:
@@ -333,17 +383,18 @@ class BatchCore:
         H_V before the step (rows ``keep`` of the agents alive before it)."""
         if not self.config.reward_fn.needs_context:  # type: ignore[attr-defined]
             return None
-        assert self.part is not None
-        prev_p, grad = self.state.positions, self.part.gradient
+        part = self.part
+        assert part is not None
+        prev_p, grad = self.state.positions, part.gradient
         if keep is not None:
             prev_p, grad = prev_p[:, keep], grad[:, keep]
         return RewardContext(prev_points=prev_p, points=points, prev_gradient=grad)
 
-    def _terminated(self, part: BatchedPartition) -> NDArray[np.bool_]:
+    def _terminated(self, points: _F, centroid: _F) -> NDArray[np.bool_]:
         tol = self.task.terminate_on_convergence
         if tol is None:
-            return np.zeros(part.num_envs, dtype=bool)
-        return core.converged_batch(part.points, part.centroid, tol, self.config.domain.diameter)
+            return self._no_termination
+        return core.converged_batch(points, centroid, tol, self.config.domain.diameter)
 
     def _failures(self, step: int) -> NDArray[np.bool_]:
         """Mask (m,) of env 0's live agents that fail in the step numbered ``step``."""
@@ -359,63 +410,38 @@ class BatchCore:
             fail |= rng.random(live.size) < task.failure_prob
         return fail
 
-    def _step_with_failures(
-        self, new: AgentState, fail: NDArray[np.bool_], steps: _I, t: _F, prev_cost: _F
-    ) -> StepResult:
-        cfg, task = self.config, self.task
-        keep = np.flatnonzero(~fail)
-        dead_obs = self.obs[0][fail]
-        prev_live = self.live[0]
-        live = prev_live[keep][None]
-        state = new.take(keep)
-        if keep.size:
-            part, single, obs = self.evaluate(state, t)
-            if self.known is not None:
-                self.known = self.known[:, keep]
-                self._sense(state.positions, np.arange(1))
-                self._mask_patch(obs, state, np.arange(1))
-            rew = core.batch_rewards(
-                cfg.reward_fn,  # type: ignore[attr-defined]
-                part.cost,
-                part.cost_per_agent,
-                part.total_mass,
-                cfg.domain.area,
-                prev_cost,
-                self._context(state.positions, keep),
-            )
-            terminated = self._terminated(part)
-            if rew.ndim == 1:  # survivors get the common value (an (1, m) array)
-                rew = np.repeat(rew[:, None], keep.size, axis=1)
-            self.part, self.single = part, single
-        else:  # the whole team is gone: nothing is partitioned any more
-            obs = self.obs[:, :0]
-            if self.known is not None:
-                self.known = self.known[:, :0]
-            rew = np.zeros((1, 0))
-            terminated = np.zeros(1, dtype=bool)
-            self.part, self.single = None, None
-        self.state, self.obs, self.steps, self.live = state, obs, steps, live
+    def _all_failed(self, new: AgentState, fail: Any, steps: _I) -> StepResult:
+        """The step in which the last agents of env 0 fail: nothing is partitioned any
+        more (``part`` None, no observations)."""
+        failed_obs, prev_live = self.obs[0][fail], self.live[0]
+        self.state, self.obs, self.steps = new, self.obs[:, :0], steps
+        self.live = prev_live[:0][None]
+        if self.known is not None:
+            self.known = self.known[:, :0]
+        self.part, self.single = None, None
         return StepResult(
-            rewards=rew,
-            terminated=terminated,
-            truncated=steps >= task.max_cycles,
+            rewards=np.zeros((1, 0)),
+            terminated=np.zeros(1, dtype=bool),
+            truncated=steps >= self.task.max_cycles,
             failed=fail,
-            failed_obs=dead_obs,
+            failed_obs=failed_obs,
             prev_live=prev_live,
         )
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(
         self, state: AgentState, t: _F, envs: NDArray[np.intp] | None = None
-    ) -> tuple[BatchedPartition, Partition | None, NDArray[np.float32]]:
+    ) -> tuple[BatchedPartition | None, Partition | None, NDArray[np.float32]]:
         """Partitions and observations of the envs of ``state`` (batch (Bs, m)) at times
-        ``t`` (Bs,): ``(batched partition, env 0's Partition when Bs = 1, observations)``.
-        ``envs`` (Bs,): which envs the rows are (all, in order, when None)."""
+        ``t`` (Bs,): ``(batched partition, None, observations)``, or, for Bs = 1,
+        ``(None, the Partition, observations)``. ``envs`` (Bs,): which envs the rows are
+        (all, in order, when None)."""
         cfg = self.config
         Bs, m = state.positions.shape[:2]
-        envs = np.arange(Bs) if envs is None else envs
         if Bs == 1:
-            return self._evaluate_one(state, float(t[0]), t, self.env_configs[int(envs[0])])
+            b0 = 0 if envs is None else int(envs[0])
+            return self._evaluate_one(state, float(t[0]), t, self.env_configs[b0])
+        envs = np.arange(Bs) if envs is None else envs
         if self.task.density_sampler is not None:  # a density per env: one env at a time
             parts, obs = [], np.empty((Bs, m, self.obs_dim), dtype=np.float32)
             for k, b in enumerate(envs):
@@ -426,6 +452,7 @@ class BatchCore:
                     )  # fmt: skip
                 except ValueError as err:
                     raise ValueError(f"env {int(b)}: {err}") from None
+                assert p1 is not None
                 parts.append(p1)
                 obs[k] = o1[0]
             return _from_partitions(parts, t), None, obs
@@ -453,7 +480,7 @@ class BatchCore:
 
     def _evaluate_one(
         self, state: AgentState, t: float, tt: _F, cfg: core.CoverageConfig
-    ) -> tuple[BatchedPartition, Partition, NDArray[np.float32]]:
+    ) -> tuple[None, Partition, NDArray[np.float32]]:
         full = self.full_partition and cfg.sensing_radius is None
         p = state.positions[0]
         part = core.evaluate(
@@ -466,7 +493,7 @@ class BatchCore:
         if cfg.sensing_radius is not None:
             sensed = core.sense(cfg, p, t, integrals=cfg.observation.include_mass_centroid)
         obs = core.observe(cfg, one, part, sensed, t, total_mass=total_mass)
-        return _wrap_one(part, tt), part, obs[None]
+        return None, part, obs[None]
 
     def _partition(self, positions: _F, t: _F, threads: bool) -> BatchedPartition:
         cfg = self.config

@@ -238,6 +238,14 @@ from coverage_env.views import AgentView
 
 __all__ = ["VoronoiCoverageEnv"]
 
+
+def _env_kernels() -> Any:
+    # compiled on first use, so that importing coverage_env does not import numba
+    from coverage_env import _env_kernels as k
+
+    return k
+
+
 _F = NDArray[np.float64]
 
 
@@ -579,10 +587,10 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
                 }
                 for a, ci in zip(names, cost)
             }
-        nb = alive[part.neighbor_index]  # a fresh array: the infos' views never alias part
-        no = part.neighbor_offsets.tolist()
         cen = part.centroid.copy()
         if level == "ragged":
+            nb = alive[part.neighbor_index]  # a fresh array: the infos' views never alias part
+            no = part.neighbor_offsets.tolist()
             # one literal per agent: measurably cheaper than merging a shared dict
             return {
                 a: {
@@ -598,14 +606,11 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
                 for a, mi, ce, ci, lo, hi in zip(names, part.mass.tolist(), cen, cost, no, no[1:])
             }
         # fixed shapes: neighbours nearest first, padded with -1 to max_neighbors
-        m = len(names)
-        k = self._nmax
-        counts = np.diff(part.neighbor_offsets)
-        padded = np.full((m, k), -1, dtype=np.int64)
-        col = np.arange(nb.size) - np.repeat(part.neighbor_offsets[:-1], counts)
-        sel = col < k
-        padded[np.repeat(np.arange(m), counts)[sel], col[sel]] = nb[sel]
+        off = part.neighbor_offsets
+        padded = np.empty((len(names), self._nmax), dtype=np.int64)
+        _env_kernels().pad_neighbors(part.neighbor_index, off, alive, padded)
         mask = padded >= 0
+        counts = (off[1:] - off[:-1]).tolist()
         return {
             a: {
                 "mass": mi,
@@ -620,7 +625,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
                 "failed": False,
             }
             for a, mi, ce, ci, pi, mk, ni in zip(
-                names, part.mass.tolist(), cen, cost, padded, mask, counts.tolist()
+                names, part.mass.tolist(), cen, cost, padded, mask, counts
             )
         }
 

@@ -6,8 +6,12 @@ and compares. Actions come from a generator of their own (seeded per case), so p
 depend only on the dynamics and are compared bit for bit, as are observations (the blocks
 that do not come from density integrals), neighbour sets and the step bookkeeping. Values
 that come from density integrals (rewards, masses, centroids, H_i, H_V and its bounds) are
-stored as arrays and compared to a tight relative tolerance, so that a more accurate
-quadrature is a visible, bounded change rather than a broken hash.
+hashed too and kept as float32 values, compared to a relative 1e-5 where the hash differs,
+so that a more accurate quadrature is a visible, bounded change rather than a broken hash
+(and, for the cases whose agents follow their centroids, the positions likewise).
+
+The recording must run on the release itself, e.g. from ``tests/``:
+``PYTHONPATH=<checkout of 58621ec> python -m golden.record``.
 """
 
 from __future__ import annotations

@@ -143,11 +143,36 @@ def run_vector(name: str, kw: dict[str, Any], seed: int, case_index: int) -> lis
     return out
 
 
-def digest(records: list[dict]) -> dict[str, np.ndarray]:
-    """One 32-bit hash per step and quantity (uint32 arrays), plus the team cost per step
-    (float64, for the message when a comparison fails)."""
+# quantities that come from density integrals (or, when agents follow their centroids,
+# depend on them): kept as float32 values too, compared to a relative tolerance
+FLOAT_KEYS = (
+    "rewards",
+    "obs_integral",
+    "final_cost",
+    *("info_" + k for k in INTEGRAL_KEYS if k != "covering_radius"),
+)
+
+
+def _flat(v: Any) -> np.ndarray:
+    if v is None:
+        return np.zeros(0, dtype=np.float32)
+    if isinstance(v, list):
+        parts = [_flat(x) for x in v]
+        return np.concatenate(parts) if parts else np.zeros(0, dtype=np.float32)
+    return np.asarray(v, dtype=np.float64).astype(np.float32).ravel()
+
+
+def digest(records: list[dict], lloyd: bool = False) -> dict[str, Any]:
+    """One 32-bit hash per step and quantity (uint32 arrays), the float32 values of the
+    quantities in ``FLOAT_KEYS`` (and of the positions when the agents follow their
+    centroids, ``lloyd``) under ``"values"``, and the team cost per step (float64, for the
+    message when a comparison fails)."""
     keys = sorted({k for r in records for k in r})
-    out = {k: np.array([h32(r.get(k)) for r in records], dtype=np.uint32) for k in keys}
+    out: dict[str, Any] = {
+        k: np.array([h32(r.get(k)) for r in records], dtype=np.uint32) for k in keys
+    }
+    floats = [k for k in keys if k in FLOAT_KEYS or (lloyd and k == "positions")]
+    out["values"] = {k: [_flat(r.get(k)) for r in records] for k in floats}
     out["cost_value"] = np.array(
         [
             np.nan
@@ -163,10 +188,12 @@ def record() -> dict[str, Any]:
     data: dict[str, Any] = {"parallel": {}, "vector": {}}
     for ci, (name, kw) in enumerate(CASES):
         for seed in SEEDS:
-            data["parallel"][(name, seed)] = digest(run_parallel(name, kw, seed, ci))
+            recs = run_parallel(name, kw, seed, ci)
+            data["parallel"][(name, seed)] = digest(recs, uses_lloyd(name))
     for ci, (name, kw) in enumerate(VECTOR_CASES):
         for seed in SEEDS:
-            data["vector"][(name, seed)] = digest(run_vector(name, kw, seed, ci))
+            recs = run_vector(name, kw, seed, ci)
+            data["vector"][(name, seed)] = digest(recs, uses_lloyd(name))
     return data
 
 
