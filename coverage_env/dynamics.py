@@ -79,9 +79,10 @@ def _positive(name: str, value: float) -> float:
     return v
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(eq=False, slots=True)
 class AgentState:
-    """Physical state of n agents (any leading batch shape ``...``).
+    """Physical state of n agents (any leading batch shape ``...``). Treat it as read-only:
+    every step makes a new one (a plain slotted class, cheap to build on the hot path).
 
     Attributes
     ----------

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -73,8 +74,6 @@ def reward_scale(n: int, total_mass: float, area: float) -> float:
 
 def batch_reward_scale(n: int, total_mass: _F, area: float) -> _F:
     """:func:`reward_scale` for B envs: (B,) from (B,) total masses."""
-    if total_mass.shape == (1,):  # one env: the scalar rule (same value, less overhead)
-        return np.array([reward_scale(n, float(total_mass[0]), area)])
     denom = total_mass * float(area)
     ok = np.isfinite(denom) & (denom > 0)
     return np.where(ok, float(n) / np.where(ok, denom, 1.0), 0.0)
@@ -91,13 +90,15 @@ class RewardContext:
 
 
 class Reward:
-    """A reward of B envs from their true partitions' costs.
+    """A reward from the true partitions' costs, for B envs at once or for one env.
 
-    ``per_agent`` False: :meth:`__call__` returns (B,) (every agent of env b gets the same
-    value); True: (B, m). Arguments: ``cost`` (B,) H_V now, ``cost_per_agent`` (B, m) H_i,
-    ``total_mass`` (B,), ``area`` area(Q), ``previous_cost`` (B,) H_V before the step (None
-    right after a reset), and, only for rewards that set ``needs_context``, ``context`` (a
-    :class:`RewardContext`)."""
+    For B envs: ``cost`` (B,) H_V now, ``cost_per_agent`` (B, m) H_i, ``total_mass`` (B,),
+    ``previous_cost`` (B,) H_V before the step (None right after a reset); the result is
+    (B,) (``per_agent`` False: every agent of env b gets the same value) or (B, m). For one
+    env the same with the B axis dropped: floats, an (m,) array, and a float or (m,)
+    result. ``area`` is area(Q); only rewards that set ``needs_context`` also receive
+    ``context`` (a :class:`RewardContext`, with or without the B axis alike). One formula
+    serves both: the subclasses write it with operations valid for either."""
 
     name = "reward"
     per_agent = False
@@ -105,17 +106,30 @@ class Reward:
 
     def __call__(
         self,
-        cost: _F,
+        cost: Any,
         cost_per_agent: _F,
-        total_mass: _F,
+        total_mass: Any,
         area: float,
-        previous_cost: _F | None,
+        previous_cost: Any,
         context: RewardContext | None = None,
-    ) -> _F:
+    ) -> Any:
         raise NotImplementedError
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
+
+
+def _scale(cost_per_agent: _F, total_mass: Any, area: float) -> Any:
+    """s = m / (M_total area(Q)): a float for one env, (B,) for B envs."""
+    m = cost_per_agent.shape[-1]
+    if not isinstance(total_mass, np.ndarray) or total_mass.ndim == 0:
+        return reward_scale(m, float(total_mass), area)
+    return batch_reward_scale(m, total_mass, area)
+
+
+def _per_agent(s: Any) -> Any:
+    """A per-env factor shaped to multiply per-agent values ((B, 1), or a float)."""
+    return s[:, None] if isinstance(s, np.ndarray) and s.ndim else s
 
 
 class TeamReward(Reward):
@@ -124,8 +138,8 @@ class TeamReward(Reward):
     name = "team"
 
     def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost, context=None):  # type: ignore[override]
-        s = batch_reward_scale(cost_per_agent.shape[1], total_mass, area)
-        return -cost * s + 0.0  # "+ 0.0" turns the -0.0 of an empty density into 0.0
+        # "+ 0.0" turns the -0.0 of an empty density into 0.0
+        return -cost * _scale(cost_per_agent, total_mass, area) + 0.0
 
 
 class LocalReward(Reward):
@@ -135,8 +149,7 @@ class LocalReward(Reward):
     per_agent = True
 
     def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost, context=None):  # type: ignore[override]
-        s = batch_reward_scale(cost_per_agent.shape[1], total_mass, area)
-        return -cost_per_agent * s[:, None] + 0.0
+        return -cost_per_agent * _per_agent(_scale(cost_per_agent, total_mass, area)) + 0.0
 
 
 class ImprovementReward(Reward):
@@ -145,9 +158,8 @@ class ImprovementReward(Reward):
     name = "improvement"
 
     def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost, context=None):  # type: ignore[override]
-        s = batch_reward_scale(cost_per_agent.shape[1], total_mass, area)
-        gain = np.zeros_like(cost) if previous_cost is None else previous_cost - cost
-        return gain * s
+        gain = cost * 0.0 if previous_cost is None else previous_cost - cost
+        return gain * _scale(cost_per_agent, total_mass, area)
 
 
 class DifferenceReward(Reward):
@@ -159,13 +171,12 @@ class DifferenceReward(Reward):
     needs_context = True
 
     def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost, context=None):  # type: ignore[override]
-        m = cost_per_agent.shape[1]
         if context is None:
             return np.zeros_like(cost_per_agent)
-        s = batch_reward_scale(m, total_mass, area)
+        m = cost_per_agent.shape[-1]
         dp = context.points - context.prev_points
-        gain = -(context.prev_gradient * dp).sum(axis=-1)  # (B, m)
-        return gain * (m * s)[:, None]
+        gain = -(context.prev_gradient * dp).sum(axis=-1)  # (B, m) or (m,)
+        return gain * (m * _per_agent(_scale(cost_per_agent, total_mass, area)))
 
 
 REWARDS: dict[str, Reward] = {
@@ -224,13 +235,13 @@ def compute_reward_values(
 ) -> float | _F:
     """:func:`compute_rewards` before the broadcast: the common reward as a float for the
     rewards that give every agent the same (``"team"``, ``"improvement"``), the (n,) array
-    for ``"local"``. The reward object's formula at B = 1."""
+    for ``"local"``: the reward object's formula for one env."""
     r = make_reward(kind)
     out = r(
-        np.array([float(cost)]),
-        np.asarray(cost_per_agent, dtype=np.float64)[None],
-        np.array([float(total_mass)]),
+        float(cost),
+        np.asarray(cost_per_agent, dtype=np.float64),
+        float(total_mass),
         area,
-        None if previous_cost is None else np.array([float(previous_cost)]),
+        None if previous_cost is None else float(previous_cost),
     )
-    return out[0] if r.per_agent else float(out[0])
+    return out if r.per_agent else float(out)

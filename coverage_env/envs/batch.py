@@ -125,9 +125,10 @@ class BatchCore:
         self.live: _I = np.broadcast_to(np.arange(n, dtype=np.int64), (self.num_envs, n))
         self._part: BatchedPartition | None = None
         self.single: Partition | None = None  # B = 1: env 0's partition itself
-        self._cost = np.zeros(self.num_envs)  # (B,) H_V after the last reset/step
+        self._cost: Any = np.zeros(self.num_envs)  # H_V after the last step (a float at B = 1)
         self._no_termination = np.zeros(self.num_envs, dtype=bool)
         self._no_termination.flags.writeable = False
+        self._failures_possible = task.has_failures
         self.obs_dim = int(core.observation_size(config.observation))
         self.obs = np.zeros((self.num_envs, n, self.obs_dim), dtype=np.float32)
         self.steps = np.zeros(self.num_envs, dtype=np.int64)
@@ -166,16 +167,18 @@ class BatchCore:
         self._part = value
 
     def _costs(self, part: BatchedPartition | None, single: Partition | None) -> tuple:
-        """(cost (B,), cost_per_agent (B, m), total_mass (B,), points (B, m, 2), centroid
-        (B, m, 2)) of a step's partitions, without building the batch of one at B = 1."""
+        """(cost, cost_per_agent, total_mass, points, centroid) of a step's partitions:
+        (B,), (B, m), (B,), (B, m, 2), (B, m, 2) arrays, or for one env (``part`` None) the
+        same without the B axis (floats for the scalars): the rewards and the convergence
+        rule take either, and no batch of one is built at B = 1."""
         if part is None:
             assert single is not None
             return (
-                np.array([single.cost]),
-                single.cost_per_agent[None],
-                np.array([single.mass.sum()]),
-                single.points[None],
-                single.centroid[None],
+                single.cost,
+                single.cost_per_agent,
+                float(single.mass.sum()),
+                single.points,
+                single.centroid,
             )
         return part.cost, part.cost_per_agent, part.total_mass, part.points, part.centroid
 
@@ -285,7 +288,7 @@ class BatchCore:
             self._sense(fresh.positions, idx)
             self._mask_patch(obs, fresh, idx)
         if not self.ready or idx.size == B:
-            self._cost = cost0
+            self._cost = cost0 if part is None else part.cost
             self.state, self.part, self.single, self.obs = fresh, part, single, obs
             self.live = np.broadcast_to(np.arange(n, dtype=np.int64), (B, n))
             self.steps = np.zeros(B, dtype=np.int64)
@@ -327,7 +330,7 @@ class BatchCore:
         prev_cost = self._cost
         rng_state = None
         fail = keep = None
-        if task.has_failures:  # B = 1
+        if self._failures_possible:  # B = 1
             rng = self.rngs[0]
             assert rng is not None
             rng_state = rng.bit_generator.state
@@ -352,8 +355,10 @@ class BatchCore:
             mass,
             cfg.domain.area,
             prev_cost,
-            self._context(new.positions, keep),
+            self._context(new.positions, keep, part is None),
         )
+        if part is None:  # one env: back to the batch shapes of StepResult
+            rew = rew[None] if isinstance(rew, np.ndarray) else np.array([rew])
         failed_obs = prev_live = None
         if keep is not None:
             assert fail is not None
@@ -378,11 +383,20 @@ class BatchCore:
             prev_live=prev_live,
         )
 
-    def _context(self, points: _F, keep: NDArray[np.intp] | None) -> RewardContext | None:
+    def _context(
+        self, points: _F, keep: NDArray[np.intp] | None, one: bool
+    ) -> RewardContext | None:
         """What a reward that needs it reads: positions before/after and the gradient of
-        H_V before the step (rows ``keep`` of the agents alive before it)."""
+        H_V before the step (rows ``keep`` of the agents alive before it); without the B
+        axis when ``one`` (the rewards then get one env's values)."""
         if not self.config.reward_fn.needs_context:  # type: ignore[attr-defined]
             return None
+        if one:
+            assert self.single is not None
+            prev_p, grad, pts = self.state.positions[0], self.single.gradient, points[0]
+            if keep is not None:
+                prev_p, grad = prev_p[keep], grad[keep]
+            return RewardContext(prev_points=prev_p, points=pts, prev_gradient=grad)
         part = self.part
         assert part is not None
         prev_p, grad = self.state.positions, part.gradient
@@ -394,7 +408,8 @@ class BatchCore:
         tol = self.task.terminate_on_convergence
         if tol is None:
             return self._no_termination
-        return core.converged_batch(points, centroid, tol, self.config.domain.diameter)
+        done = core.converged_batch(points, centroid, tol, self.config.domain.diameter)
+        return done if done.ndim else done[None]
 
     def _failures(self, step: int) -> NDArray[np.bool_]:
         """Mask (m,) of env 0's live agents that fail in the step numbered ``step``."""

@@ -168,6 +168,7 @@ class CoverageConfig:
             isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating)) or not (tol > 0)
         ):
             raise ValueError(f"integration_tol must be None or a positive number, got {tol!r}")
+        object.__setattr__(self, "_tol_kwargs", {} if tol is None else {"tol": float(tol)})
         if self.observation.dynamics != self.dynamics.name:
             raise ValueError(
                 f"observation config is for {self.observation.dynamics!r}, dynamics is "
@@ -175,6 +176,8 @@ class CoverageConfig:
             )
         if self.min_separation < 0:
             object.__setattr__(self, "min_separation", 1e-6 * self.domain.diameter)
+        sep = self.min_separation
+        object.__setattr__(self, "_sep2", sep * sep if sep > 0 else 0.0)
         if self.phi_scale <= 0:
             object.__setattr__(self, "phi_scale", density_scale(self.density, self.domain))
         object.__setattr__(
@@ -188,7 +191,7 @@ class CoverageConfig:
     @property
     def tol_kwargs(self) -> dict[str, Any]:
         """``{"tol": integration_tol}`` for the geometry calls, or nothing (its default)."""
-        return {} if self.integration_tol is None else {"tol": float(self.integration_tol)}
+        return self._tol_kwargs  # type: ignore[attr-defined,no-any-return]
 
     @property
     def needs_sensed_cells(self) -> bool:
@@ -278,7 +281,6 @@ def advance_batch(cfg: CoverageConfig, state: AgentState, actions: _F) -> tuple[
     out_p = np.empty((B, m, 2))
     out_v = np.empty((B, m, 2))
     out_h = np.empty((B, m))
-    sep = cfg.min_separation
     bad = _kernels().step_envs(
         kind,
         p,
@@ -292,7 +294,7 @@ def advance_batch(cfg: CoverageConfig, state: AgentState, actions: _F) -> tuple[
         dom.edge_normals,
         dom.edge_offsets,
         dom.vertices,
-        sep * sep if sep > 0 else 0.0,
+        cfg._sep2,  # type: ignore[attr-defined]
         out_p,
         out_v,
         out_h,
@@ -436,7 +438,7 @@ def batch_rewards(
     """The rewards of B envs: (B,) the common reward of each env (``"team"``,
     ``"improvement"``) or (B, m) per agent (``"local"``, ``"difference"``): the
     :class:`~coverage_env.rewards.Reward` object of ``kind`` (see
-    :mod:`coverage_env.rewards`)."""
+    :mod:`coverage_env.rewards`); for one env the same with the B axis dropped."""
     r = make_reward(kind)
     if r.needs_context:
         return r(cost, cost_per_agent, total_mass, area, previous_cost, context)
@@ -447,7 +449,7 @@ def converged_batch(points: _F, centroid: _F, tol: float, diameter: float) -> ND
     """The one convergence rule, for B envs (``points``, ``centroid`` (B, m, 2)): (B,) True
     where every agent is within ``tol * diameter`` of its cell's centroid."""
     d = points - centroid
-    return np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2).max(axis=-1) <= tol * diameter
+    return np.asarray(np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2).max(axis=-1) <= tol * diameter)
 
 
 def converged(part: Partition, tol: float, diameter: float) -> bool:
