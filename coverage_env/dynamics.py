@@ -51,6 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from coverage_env._compiled import env_kernels
 from coverage_env.domain import ConvexPolygon
 
 __all__ = [
@@ -128,17 +129,7 @@ def saturate_norm(u: _F, limit: float = 1.0) -> _F:
     return u * scale[..., None]
 
 
-_KERNELS = None
-
-
-def _kernels():
-    # compiled on first use, so that importing coverage_env does not import numba
-    global _KERNELS
-    if _KERNELS is None:
-        from coverage_env import _env_kernels
-
-        _KERNELS = _env_kernels
-    return _KERNELS
+_kernels = env_kernels  # compiled on first use
 
 
 def project_onto_domain(domain: ConvexPolygon, positions: _F) -> tuple[_F, NDArray[np.bool_]]:

@@ -65,6 +65,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from coverage_env._compiled import env_kernels
 from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry.engine import density_values
 
@@ -286,17 +287,7 @@ class ObservationInputs:
     t: float = 0.0
 
 
-_KERNELS = None
-
-
-def _kernels():
-    # compiled on first use, so that importing coverage_env does not import numba
-    global _KERNELS
-    if _KERNELS is None:
-        from coverage_env import _env_kernels
-
-        _KERNELS = _env_kernels
-    return _KERNELS
+_kernels = env_kernels  # compiled on first use
 
 
 @functools.lru_cache(maxsize=64)

@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coverage_env import geometry
+from coverage_env._compiled import env_kernels
 from coverage_env.densities import Density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.dynamics import AgentState, Dynamics
@@ -82,17 +83,7 @@ _F = NDArray[np.float64]
 _I = NDArray[np.int64]
 _NO_ROWS = np.zeros(0, dtype=np.intp)
 
-_KERNELS = None
-
-
-def _kernels():
-    # compiled on first use, so that importing coverage_env does not import numba
-    global _KERNELS
-    if _KERNELS is None:
-        from coverage_env import _env_kernels
-
-        _KERNELS = _env_kernels
-    return _KERNELS
+_kernels = env_kernels  # compiled on first use
 
 
 def check_sensing_radius(radius: object) -> float | str | None:

@@ -221,6 +221,7 @@ from gymnasium.utils import EzPickle
 from numpy.typing import ArrayLike, NDArray
 from pettingzoo import ParallelEnv
 
+from coverage_env._compiled import env_kernels
 from coverage_env.densities import Density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.dynamics import AgentState
@@ -237,13 +238,6 @@ from coverage_env.observations import (
 from coverage_env.views import AgentView
 
 __all__ = ["VoronoiCoverageEnv"]
-
-
-def _env_kernels() -> Any:
-    # compiled on first use, so that importing coverage_env does not import numba
-    from coverage_env import _env_kernels as k
-
-    return k
 
 
 _F = NDArray[np.float64]
@@ -608,7 +602,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         # fixed shapes: neighbours nearest first, padded with -1 to max_neighbors
         off = part.neighbor_offsets
         padded = np.empty((len(names), self._nmax), dtype=np.int64)
-        _env_kernels().pad_neighbors(part.neighbor_index, off, alive, padded)
+        env_kernels().pad_neighbors(part.neighbor_index, off, alive, padded)
         mask = padded >= 0
         counts = (off[1:] - off[:-1]).tolist()
         return {

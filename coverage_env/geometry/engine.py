@@ -116,7 +116,6 @@ __all__ = [
     "cell_integrals",
     "minimum_enclosing_circle",
     "density_values",
-    "warmup",
     "IntegrationWarning",
     "DEFAULT_TOL",
 ]
@@ -805,29 +804,3 @@ def minimum_enclosing_circle(points: ArrayLike) -> tuple[_F, float]:
         return q[0].copy(), 0.0
     cx, cy, r = _k().mec(np.ascontiguousarray(z / ext))
     return (np.array([cx, cy]) * ext + mid) * big, float(r) * ext * big
-
-
-def warmup() -> None:
-    """Compile (or load from numba's cache) every kernel by running tiny examples."""
-    from coverage_env.densities import Gaussian, MovingTarget
-
-    q = ConvexPolygon.unit_square()
-    for n in (3, 40):
-        pts = (np.arange(2 * n).reshape(n, 2) * 0.618034 % 1.0) * 0.9 + 0.05
-        partition(pts, q)
-        partition(pts, q, Gaussian((0.5, 0.5), 0.1))
-        partition(pts, q, MovingTarget.circle((0.5, 0.5), 0.2), performance=("power", 3.0))
-    v, o, r = sensed_cells(pts, q, 0.3, return_neighbors=True)[:3]
-    sensed_cells(pts, q, "adaptive")
-    limited_range_cell(0, pts, q, 0.3)
-    adaptive_range_cell(0, pts, q)
-    cell_integrals(v, o, pts)
-    cell_integrals(v, o, pts, Gaussian((0.5, 0.5), 0.1))
-    minimum_enclosing_circle(pts)
-    density_values(Gaussian((0.5, 0.5), 0.1), pts)
-    from coverage_env.geometry.batched import batched_partition
-
-    batch = np.stack([pts, pts[::-1].copy()])
-    for threaded in (False, True):
-        batched_partition(batch, q, parallel=threaded)
-        batched_partition(batch, q, Gaussian((0.5, 0.5), 0.1), parallel=threaded)
