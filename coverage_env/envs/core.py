@@ -1,23 +1,28 @@
 """The per-step computation of the coverage env over plain arrays.
 
-The PettingZoo env (:mod:`coverage_env.envs.voronoi_coverage`), the centralized Gymnasium
-env and any batched vector env compose the same functions, in this order::
+:class:`~coverage_env.envs.batch.BatchCore` (the simulation core behind the PettingZoo
+env, the vector env, the centralized twin and the SB3 bridges) composes these functions,
+in this order::
 
-    actions (m, 2)  --check_actions-->  finite (m, 2)
-                    --advance-------->  AgentState   (clip/saturate, dynamics, projection onto Q,
-                                                      coincident agents held back)
-                    --evaluate------->  Partition    (true bounded Voronoi partition at t)
-                    --sense---------->  SensedCells  (W(p_i, R) of eq. (5); only when sensing
-                                                      is limited)
-                    --observe-------->  (m, D) float32 observations
-                    --rewards-------->  (m,) rewards (:mod:`coverage_env.rewards`)
+    actions (B, m, 2)  --advance_batch--->  AgentState   (finite check, clip/saturate,
+                                                          dynamics, projection onto Q,
+                                                          coincident agents held back:
+                                                          one compiled call)
+                       --evaluate-------->  Partition    (true bounded Voronoi partition)
+                       --sense----------->  SensedCells  (W(p_i, R) of eq. (5); only under
+                                                          limited sensing)
+                       --observe--------->  (m, D) float32 observations
+                       --batch_rewards--->  rewards      (the Reward objects of
+                                                          :mod:`coverage_env.rewards`)
+                       --converged_batch->  (B,) done    (the one convergence rule)
 
-The env's step runs the first two as one compiled call (:func:`advance_checked`) and takes
-the common reward as a float (:func:`reward_values`); both equal the separate functions.
+and draws starting positions with :func:`initial_positions` through the :class:`Start`
+objects. :func:`advance_checked`, :func:`rewards`, :func:`reward_values` and
+:func:`converged` are the same functions for one env.
 
 :class:`CoverageConfig` holds every constant these functions need (domain, density,
-dynamics model, dt, observation layout, reward kind, sensing). The functions keep no
-state and draw no random numbers; the env owns the state and the RNG.
+dynamics model, dt, observation layout, reward, sensing, quadrature). The functions keep no
+state and draw no random numbers; the core owns the state and the generators.
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coverage_env import geometry
+from coverage_env._compiled import env_kernels
 from coverage_env.densities import Density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.dynamics import AgentState, Dynamics
@@ -77,17 +83,7 @@ _F = NDArray[np.float64]
 _I = NDArray[np.int64]
 _NO_ROWS = np.zeros(0, dtype=np.intp)
 
-_KERNELS = None
-
-
-def _kernels():
-    # compiled on first use, so that importing coverage_env does not import numba
-    global _KERNELS
-    if _KERNELS is None:
-        from coverage_env import _env_kernels
-
-        _KERNELS = _env_kernels
-    return _KERNELS
+_kernels = env_kernels  # compiled on first use
 
 
 def check_sensing_radius(radius: object) -> float | str | None:
@@ -163,6 +159,7 @@ class CoverageConfig:
             isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating)) or not (tol > 0)
         ):
             raise ValueError(f"integration_tol must be None or a positive number, got {tol!r}")
+        object.__setattr__(self, "_tol_kwargs", {} if tol is None else {"tol": float(tol)})
         if self.observation.dynamics != self.dynamics.name:
             raise ValueError(
                 f"observation config is for {self.observation.dynamics!r}, dynamics is "
@@ -170,6 +167,8 @@ class CoverageConfig:
             )
         if self.min_separation < 0:
             object.__setattr__(self, "min_separation", 1e-6 * self.domain.diameter)
+        sep = self.min_separation
+        object.__setattr__(self, "_sep2", sep * sep if sep > 0 else 0.0)
         if self.phi_scale <= 0:
             object.__setattr__(self, "phi_scale", density_scale(self.density, self.domain))
         object.__setattr__(
@@ -183,7 +182,7 @@ class CoverageConfig:
     @property
     def tol_kwargs(self) -> dict[str, Any]:
         """``{"tol": integration_tol}`` for the geometry calls, or nothing (its default)."""
-        return {} if self.integration_tol is None else {"tol": float(self.integration_tol)}
+        return self._tol_kwargs  # type: ignore[attr-defined,no-any-return]
 
     @property
     def needs_sensed_cells(self) -> bool:
@@ -273,7 +272,6 @@ def advance_batch(cfg: CoverageConfig, state: AgentState, actions: _F) -> tuple[
     out_p = np.empty((B, m, 2))
     out_v = np.empty((B, m, 2))
     out_h = np.empty((B, m))
-    sep = cfg.min_separation
     bad = _kernels().step_envs(
         kind,
         p,
@@ -287,7 +285,7 @@ def advance_batch(cfg: CoverageConfig, state: AgentState, actions: _F) -> tuple[
         dom.edge_normals,
         dom.edge_offsets,
         dom.vertices,
-        sep * sep if sep > 0 else 0.0,
+        cfg._sep2,  # type: ignore[attr-defined]
         out_p,
         out_v,
         out_h,
@@ -431,7 +429,7 @@ def batch_rewards(
     """The rewards of B envs: (B,) the common reward of each env (``"team"``,
     ``"improvement"``) or (B, m) per agent (``"local"``, ``"difference"``): the
     :class:`~coverage_env.rewards.Reward` object of ``kind`` (see
-    :mod:`coverage_env.rewards`)."""
+    :mod:`coverage_env.rewards`); for one env the same with the B axis dropped."""
     r = make_reward(kind)
     if r.needs_context:
         return r(cost, cost_per_agent, total_mass, area, previous_cost, context)
@@ -442,7 +440,7 @@ def converged_batch(points: _F, centroid: _F, tol: float, diameter: float) -> ND
     """The one convergence rule, for B envs (``points``, ``centroid`` (B, m, 2)): (B,) True
     where every agent is within ``tol * diameter`` of its cell's centroid."""
     d = points - centroid
-    return np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2).max(axis=-1) <= tol * diameter
+    return np.asarray(np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2).max(axis=-1) <= tol * diameter)
 
 
 def converged(part: Partition, tol: float, diameter: float) -> bool:
