@@ -28,11 +28,23 @@ CoverageControl does, so their integrals stay exact); the density is unknown
 (``knowledge="sensed"``): every agent senses it in a square of side 64 around itself,
 communicates with the agents within 128 (its observed cell is then W(p_i, 128) of eq. (5)),
 moves at most 5 per unit time with dt = 0.2, for 600 steps. A new density is drawn from the
-env's generator at every reset unless ``density`` is given. ``lpac-small`` keeps the
+env's generator at every reset unless ``density`` is given. Its integrals use the fixed
+quadrature rule (``integration_tol=inf``: H_V within 5e-4 relative of an exact reference;
+pass ``integration_tol=1e-6`` for error control, about 20 x slower on 32 features). ``lpac-small`` keeps the
 density per area and the sensing on a square of side 512 with 8 agents and 8 features.
 
 All scenarios: ``dt = 0.1``, ``max_speed = 1.0``, ``max_cycles = 200`` (the unit square uses
 ``max_speed = 0.5``); ``line`` integrates with ``subdivisions = 4`` (its ridge is sharp).
+
+Integrals. The smooth scenario densities integrate with the fixed degree-8 rule
+(``integration_tol=inf``), whose error was measured against a 1e-10 reference over random
+configurations of n = 4, 16 and 64 agents: ``paper-fig1`` cell masses within 1.1e-6, H_i
+5.2e-6; ``moving-target`` 1.7e-6 and 1.5e-5; ``line`` 2.2e-6 and 1.4e-6 (centroids 6e-5 D);
+``paper-fig2`` 9.4e-5 and 1.4e-4 (centroids 7.5e-4 D); ``lpac`` H_V 5e-4. Error control
+costs 3 to 20 times more on them (its estimate alone evaluates five times the nodes).
+``paper-fig3`` (a density with a jump, where the fixed rule is off by up to 37 % in a cell)
+and every user density keep the geometry's error control (``DEFAULT_TOL`` = 1e-6). Pass
+``integration_tol`` to choose otherwise.
 ``clustered`` places all agents in a small region near one corner of Q (corner 0, the lower
 left of the heptagon, as in the paper's Figure 1).
 """
@@ -82,6 +94,7 @@ class Scenario:
 
 
 _COMMON = {"dt": 0.1, "max_speed": 1.0, "max_cycles": 200}
+_FIXED_RULE = {"integration_tol": float("inf")}  # see the module docstring for its error
 
 
 @dataclass(frozen=True)
@@ -112,9 +125,11 @@ _LPAC = {
     "communication_range": 128.0,
     "map_resolution": 256,
     "patch_size": 9,  # a 9 x 9 patch reaching 64 from the agent: twice the sensor's half-side
-    # the features are smooth over a few pixels; 1e-4 relative is far below what the agents'
-    # raster knowledge resolves and keeps the integrals over 32 features cheap
-    "integration_tol": 1e-4,
+    # the fixed degree-8 rule, without error control: measured against a 1e-9 reference on 5
+    # instances, H_V within 5e-4, centroids within 6e-4 of the side and cell masses within
+    # 2.4e-4 of the total, far below what separates the baselines (tens of percent), at
+    # 0.2 ms per partition of 32 agents instead of 4-6 ms with error control
+    "integration_tol": float("inf"),
 }
 
 
@@ -130,14 +145,20 @@ SCENARIOS: dict[str, Scenario] = {
             "Figure 1: Gaussian density on an irregular convex polygon, clustered start",
             ConvexPolygon.paper_fig1,
             _fig1_density,
-            {**_COMMON, "n_agents": 16, "initial_positions": "clustered", "cluster_corner": 0},
+            {
+                **_COMMON,
+                **_FIXED_RULE,
+                "n_agents": 16,
+                "initial_positions": "clustered",
+                "cluster_corner": 0,
+            },
         ),
         Scenario(
             "paper-fig2",
             "Figure 2: ellipse ring phi_2 (k=500, a=1.4, b=0.6, r^2=0.3) on [-1, 1]^2",
             _box,
             densities.EllipseRing,
-            {**_COMMON, "n_agents": 16, "initial_positions": "uniform"},
+            {**_COMMON, **_FIXED_RULE, "n_agents": 16, "initial_positions": "uniform"},
         ),
         Scenario(
             "paper-fig3",
@@ -152,14 +173,20 @@ SCENARIOS: dict[str, Scenario] = {
             _box,
             lambda: densities.Line(1.0, -1.0, 0.0, k=50.0),
             # phi_1 with k = 50 is a sharp ridge: s = 4 keeps masses within ~1e-3 even for n = 1
-            {**_COMMON, "n_agents": 8, "initial_positions": "uniform", "subdivisions": 4},
+            {
+                **_COMMON,
+                **_FIXED_RULE,
+                "n_agents": 8,
+                "initial_positions": "uniform",
+                "subdivisions": 4,
+            },
         ),
         Scenario(
             "moving-target",
             "Section 5: a target moving on a circle (time-varying density) on [-1, 1]^2",
             _box,
             lambda: densities.MovingTarget.circle(center=(0.0, 0.0), radius=0.5, omega=0.5, k=5.0),
-            {**_COMMON, "n_agents": 8, "initial_positions": "uniform"},
+            {**_COMMON, **_FIXED_RULE, "n_agents": 8, "initial_positions": "uniform"},
         ),
         Scenario(
             "uniform",

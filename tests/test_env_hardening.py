@@ -196,3 +196,31 @@ def test_reset_of_a_large_team_needs_no_pairwise_matrix():
     assert len(obs) == 20_000
     p = env.positions
     assert core.closest_pair(p)[2] > env.config.min_separation**2
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"subdivisions": 10**6}, "subdivisions"),
+        ({"subdivisions": 0}, "subdivisions"),
+        ({"integration_tol": 0.0}, "integration_tol"),
+        ({"integration_tol": 5.0}, "integration_tol"),
+        ({"integration_tol": "tight"}, "integration_tol"),
+    ],
+)
+def test_env_quadrature_options_follow_the_geometry_rules(kw, match):
+    with pytest.raises(ValueError, match=match):
+        small(scenario="paper-fig1", **kw)
+
+
+def test_env_integration_tol_reaches_the_partition():
+    loose = small(scenario="paper-fig1")  # the scenario's fixed rule
+    tight = small(scenario="paper-fig1", integration_tol=1e-6)
+    loose.reset(seed=0)
+    tight.reset(seed=0)
+    assert np.all(np.isinf(loose.partition.integration_error))
+    assert np.all(np.isfinite(tight.partition.integration_error))
+    np.testing.assert_allclose(loose.partition.mass, tight.partition.mass, rtol=1e-5)
+    fig3 = small(scenario="paper-fig3")  # a density with a jump keeps error control
+    fig3.reset(seed=0)
+    assert np.all(np.isfinite(fig3.partition.integration_error))

@@ -179,13 +179,6 @@ def test_env__observations_relative_to_q_do_not_move_with_q(Q0, move, seed):
         np.testing.assert_allclose(y, x, rtol=0, atol=1e-5, err_msg=f"step {step}")
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="the compiled engine tests points against absolute edge offsets (n . q - n . v "
-    "loses about eps |q| to cancellation, 1e-8 diameters 5e7 diameters from (0, 0), against "
-    "a 1e-9 tolerance); fixed when it tests n . (q - Q.local_origin) against "
-    "Q.local_edge_offsets, or allows the rounding slack of Q's coordinates",
-)
 def test_partition__accepts_every_point_the_domain_accepts_far_from_the_origin():
     # a 0.26 m field in lon/lat; points on its boundary (as the motion step leaves agents
     # pushed against it). scripts/soak.py met a 2.6 m field's agent the engine refused.

@@ -146,19 +146,18 @@ class CoverageConfig:
             raise ValueError(
                 f"geometry_method must be 'fast' or 'reference', got {self.geometry_method!r}"
             )
-        if self.subdivisions is not None and (
-            isinstance(self.subdivisions, bool)
-            or not isinstance(self.subdivisions, (int, np.integer))
-            or self.subdivisions < 1
-        ):
-            raise ValueError(
-                f"subdivisions must be None or an integer >= 1, got {self.subdivisions!r}"
-            )
+        # the geometry's own rules: subdivisions in 1 .. 16, tol in [1e-12, 1] or inf
+        from coverage_env.geometry.engine import check_tol
+        from coverage_env.geometry.quadrature import check_subdivisions
+
+        if self.subdivisions is not None:
+            check_subdivisions(self.subdivisions)
         tol = self.integration_tol
-        if tol is not None and (
-            isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating)) or not (tol > 0)
-        ):
-            raise ValueError(f"integration_tol must be None or a positive number, got {tol!r}")
+        if tol is not None:
+            try:
+                check_tol(tol)
+            except ValueError as err:
+                raise ValueError(f"integration_tol: {err}") from None
         object.__setattr__(self, "_tol_kwargs", {} if tol is None else {"tol": float(tol)})
         if self.observation.dynamics != self.dynamics.name:
             raise ValueError(

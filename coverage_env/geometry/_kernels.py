@@ -167,7 +167,12 @@ def _clip(
     n = points.shape[0]
     kq = qv.shape[0]
     cap = cell_x.shape[1]
-    vtol = 1e-9 * diam
+    # the domain's tolerance (ConvexPolygon.validate_points) plus the rounding of absolute
+    # edge offsets: n . q - o loses a few eps |q| to cancellation far from the origin
+    big = 0.0
+    for e in range(kq):
+        big = max(big, abs(qv[e, 0]), abs(qv[e, 1]))
+    vtol = 1e-9 * diam + 32.0 * 2.220446049250313e-16 * big
     for i in range(n):
         x = points[i, 0]
         y = points[i, 1]
