@@ -17,9 +17,10 @@ learner sees only the agent's flat observation. Data come from episodes over eve
   2011), so the learner also sees the states its own mistakes lead to.
 
 After each round the policy is fitted on all data so far: the action head's mean to the
-expert's action (``--loss mse``, or ``relative``: squared error weighted by
+expert's action (``--loss relative``, the default: squared error weighted by
 ``1 / (|a_expert|^2 + delta^2)``, which weights the small actions near a centroidal
-configuration, where the final cost is decided, as much as the saturated ones), and the
+configuration, where the final cost is decided, as much as the saturated ones; or plain
+``mse``), and the
 value head to the discounted return of the episode's rewards (``--reward``; its loss is
 divided by the return's variance so it does not dominate the shared features). The value
 head is a warm start for PPO only.
@@ -84,7 +85,7 @@ class Args:
     """episode length (none: the scenario's)"""
     episodes: int = 2
     """episodes per (scenario, size) in each round"""
-    dagger_rounds: int = 2
+    dagger_rounds: int = 3
     """DAgger rounds after the expert round (0: plain behaviour cloning)"""
     beta: float = 0.5
     """in DAgger round r the expert's action is executed with probability beta**r"""
@@ -95,8 +96,8 @@ class Args:
     learning_rate: float = 1e-3
     """Adam learning rate at the start of each round (decays linearly to a tenth of it, in
     the last round to a hundredth)"""
-    loss: str = "mse"
-    """action loss: mse or relative (weighted by 1 / (|a_expert|^2 + delta^2))"""
+    loss: str = "relative"
+    """action loss: relative (squared error weighted by 1 / (|a_expert|^2 + delta^2)) or mse"""
     delta: float = 0.1
     """action scale of the relative loss"""
     value_coef: float = 0.5
