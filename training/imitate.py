@@ -22,8 +22,8 @@ expert's action (``--loss relative``, the default: squared error weighted by
 configuration, where the final cost is decided, as much as the saturated ones; or plain
 ``mse``), and the
 value head to the discounted return of the episode's rewards (``--reward``; its loss is
-divided by the return's variance so it does not dominate the shared features). The value
-head is a warm start for PPO only.
+divided by the return's variance; the critic has its own extractor, so this fit leaves the
+actor untouched). The value head is a warm start for PPO only.
 
 Episode seeds are ``10**6 * (seed + 1) + k`` (k counts episodes), never the evaluation
 seeds 0..9 of ``training.evaluate`` and ``baselines.evaluate``.
