@@ -129,6 +129,7 @@ class BatchCore:
         self._no_termination = np.zeros(self.num_envs, dtype=bool)
         self._no_termination.flags.writeable = False
         self._failures_possible = task.has_failures
+        self._single_mass: tuple[Any, float] = (None, 0.0)
         self.obs_dim = int(core.observation_size(config.observation))
         self.obs = np.zeros((self.num_envs, n, self.obs_dim), dtype=np.float32)
         self.steps = np.zeros(self.num_envs, dtype=np.int64)
@@ -173,10 +174,11 @@ class BatchCore:
         rule take either, and no batch of one is built at B = 1."""
         if part is None:
             assert single is not None
+            summed, mass = self._single_mass
             return (
                 single.cost,
                 single.cost_per_agent,
-                float(single.mass.sum()),
+                mass if summed is single else float(single.mass.sum()),
                 single.points,
                 single.centroid,
             )
@@ -502,8 +504,9 @@ class BatchCore:
             cfg, p, t, compute_mec=full, compute_rates=full and not cfg.density.is_static
         )
         self.single_full = full
-        one = _take(state, 0)
+        one = AgentState(p, state.velocities[0], state.headings[0])
         total_mass = float(part.mass.sum())
+        self._single_mass = (part, total_mass)  # read by _costs: summed once per step
         sensed = None
         if cfg.sensing_radius is not None:
             sensed = core.sense(cfg, p, t, integrals=cfg.observation.include_mass_centroid)
