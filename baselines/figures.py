@@ -34,8 +34,13 @@ from typing import Any
 import numpy as np
 
 from baselines._cli import check_output_dir
-from baselines.controllers import Controller, Lloyd, Tracking, Unicycle
-from baselines.plotting import import_pyplot, snapshot_figure, three_panel_figure
+from baselines.controllers import Controller, Lloyd, Tracking, Unicycle, make_controller
+from baselines.plotting import (
+    import_pyplot,
+    knowledge_figure,
+    snapshot_figure,
+    three_panel_figure,
+)
 from baselines.rollout import Rollout, rollout
 
 __all__ = ["FIGURES", "make_figure", "main"]
@@ -101,6 +106,22 @@ FIGURES: dict[str, FigureSpec] = {
         {"scenario": "moving-target", "max_cycles": 150},
         Tracking,
     ),
+    "lpac": FigureSpec(
+        "lpac_decentralized_cvt.png",
+        "Partial knowledge (lpac-small): decentralized CVT after 300 steps",
+        "Grey: the true density (unknown to the agents); blue: where the team has sensed it "
+        "(squares of side 64 around each agent, every step); cells W(p_i, R) from the agents "
+        "within the communication range R = 128 (orange links).",
+        {"scenario": "lpac-small", "max_cycles": 300},
+        lambda: make_controller("decentralized_cvt"),
+    ),
+    "tracking-exact": FigureSpec(
+        "tracking_comparison.png",
+        "Tracking laws: H_V,2 from a centroidal start (law (6), distributed, exact)",
+        "",
+        {},
+        Tracking,
+    ),
 }
 
 
@@ -119,6 +140,22 @@ def make_figure(key: str, out_dir: str | Path, seed: int = 0) -> tuple[Path, Rol
     if key not in FIGURES:
         raise ValueError(f"unknown figure {key!r}; choose from {', '.join(FIGURES)}")
     spec = FIGURES[key]
+    out = Path(out_dir)
+    if key == "tracking-exact":  # not one rollout: the three laws side by side
+        from baselines.plotting import (
+            TRACKING_COMPARISON_CAPTION,
+            tracking_comparison_runs,
+            tracking_error_figure,
+        )
+
+        runs = tracking_comparison_runs(seed=seed)
+        fig = tracking_error_figure(runs, caption=TRACKING_COMPARISON_CAPTION)
+        out.mkdir(parents=True, exist_ok=True)
+        path = out / spec.filename
+        fig.savefig(path, dpi=120)
+        import_pyplot().close(fig)
+        env = voronoi_coverage_v0.parallel_env(scenario="moving-target", max_cycles=1)
+        return path, rollout(env, Tracking(), seed=seed)
     env = voronoi_coverage_v0.parallel_env(**spec.env_kwargs)
     r = rollout(env, spec.controller(), seed=seed)
     cfg = env.config
@@ -131,7 +168,13 @@ def make_figure(key: str, out_dir: str | Path, seed: int = 0) -> tuple[Path, Rol
         f"{spec.caption}\nn = {len(env.possible_agents)}, {r.steps} steps of dt = {cfg.dt}; "
         f"H_V: {r.cost[0]:.4g} -> {r.final_cost:.4g}."
     )
-    if not dens.is_static and hasattr(dens, "target"):
+    if env.task.knowledge.sensed:
+        caption = (
+            f"{spec.caption}\nn = {len(env.possible_agents)}, {r.steps} steps of dt = {cfg.dt}; "
+            f"normalized cost {r.final_cost / r.cost[0]:.3f}, explored {env.exploration_ratio:.2f}."
+        )
+        fig = knowledge_figure(env, title=spec.title, caption=caption)
+    elif not dens.is_static and hasattr(dens, "target"):
         snaps = np.linspace(0, r.steps, 4).round().astype(int)
         fig = snapshot_figure(
             cfg.domain,
@@ -147,7 +190,6 @@ def make_figure(key: str, out_dir: str | Path, seed: int = 0) -> tuple[Path, Rol
         )
     else:
         fig = _three(spec, cfg, r, caption, path_marks)
-    out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     path = out / spec.filename
     fig.savefig(path, dpi=120)

@@ -361,3 +361,65 @@ def tracking_error_figure(
         fig.text(0.5, 0.02, caption, ha="center", va="bottom", fontsize=8.5, wrap=True)
     fig.tight_layout(rect=(0, 0.08 if caption else 0, 1, 0.93 if title else 1))
     return fig
+
+
+def knowledge_figure(
+    env: Any,
+    *,
+    title: str | None = None,
+    caption: str | None = None,
+) -> Any:
+    """The partial-knowledge task at the env's current step: the true density (grey), the
+    part of Q the team has sensed (shaded blue), the agents' observed cells W(p_i, R), the
+    communication links (agents within range) and the agents."""
+    from coverage_env.knowledge import communication_graph
+
+    plt = import_pyplot()
+    cfg = env.config
+    kv = env.knowledge()
+    if kv is None:
+        raise ValueError("knowledge_figure needs an env with knowledge='sensed'")
+    fig, ax = plt.subplots(figsize=(6.2, 6.6))
+    draw_density(ax, cfg.domain, cfg.density)
+    xmin, ymin, xmax, ymax = cfg.domain.bounds
+    h = kv.raster.pixel
+    H, W = kv.raster.shape
+    extent = (
+        kv.raster.origin[0],
+        kv.raster.origin[0] + W * h,
+        kv.raster.origin[1],
+        kv.raster.origin[1] + H * h,
+    )
+    ax.imshow(
+        np.where(kv.team, 1.0, np.nan),
+        origin="lower",
+        extent=extent,
+        cmap="Blues",
+        vmin=0.0,
+        vmax=2.5,
+        alpha=0.55,
+        interpolation="nearest",
+        zorder=1,
+    )
+    from coverage_env.geometry import sensed_cells
+
+    p = env.positions
+    radius = cfg.sensing_radius if isinstance(cfg.sensing_radius, float) else None
+    if radius is not None and p.shape[0]:
+        verts, offs = sensed_cells(p, cfg.domain, radius)[:2]
+        for i in range(p.shape[0]):
+            cell = verts[offs[i] : offs[i + 1]]
+            if cell.shape[0] >= 3:
+                _outline(ax, cell, color="0.3", lw=0.6, zorder=2)
+    adj = communication_graph(p, radius)
+    for i, j in zip(*np.nonzero(np.triu(adj))):
+        ax.plot(p[[i, j], 0], p[[i, j], 1], "-", color="tab:orange", lw=0.8, zorder=4)
+    _outline(ax, cfg.domain.vertices, color="black", lw=1.6, zorder=3)
+    ax.plot(p[:, 0], p[:, 1], "o", color="black", ms=4, zorder=5, ls="none")
+    _frame(ax, cfg.domain)
+    if title:
+        ax.set_title(title, fontsize=10)
+    if caption:
+        fig.text(0.5, 0.01, caption, ha="center", va="bottom", fontsize=7, wrap=True)
+    fig.tight_layout(rect=(0, 0.08 if caption else 0, 1, 1))
+    return fig

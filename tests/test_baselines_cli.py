@@ -105,6 +105,12 @@ def test_figures__line_formation_and_tracking_pictures(tmp_path):
         figures.make_figure("fig9", tmp_path)
 
 
+def test_figures__partial_knowledge_episode(tmp_path):
+    path, r = figures.make_figure("lpac", tmp_path)
+    assert path.name == "lpac_decentralized_cvt.png" and path.stat().st_size > 20_000
+    assert r.steps == 300
+
+
 @pytest.mark.parametrize("command", ["evaluate", "demo", "figures"])
 def test_cli__unwritable_out_is_reported_before_any_work(tmp_path, capsys, command):
     blocker = tmp_path / "a_file"
