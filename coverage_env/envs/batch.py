@@ -130,6 +130,9 @@ class BatchCore:
         self._no_termination.flags.writeable = False
         self._failures_possible = task.has_failures
         self._single_mass: tuple[Any, float] = (None, 0.0)
+        self._reward = config.reward_fn  # type: ignore[attr-defined]
+        self._area = float(config.domain.area)
+        self._tol_converged = task.terminate_on_convergence
         self.obs_dim = int(core.observation_size(config.observation))
         self.obs = np.zeros((self.num_envs, n, self.obs_dim), dtype=np.float32)
         self.steps = np.zeros(self.num_envs, dtype=np.int64)
@@ -350,15 +353,12 @@ class BatchCore:
             raise
         # nothing below can fail
         cost, cost_i, mass, points, centroid = self._costs(part, single)
-        rew = core.batch_rewards(
-            cfg.reward_fn,  # type: ignore[attr-defined]
-            cost,
-            cost_i,
-            mass,
-            cfg.domain.area,
-            prev_cost,
-            self._context(new.positions, keep, part is None),
-        )
+        reward = self._reward  # the one formula (core.batch_rewards, inlined)
+        if reward.needs_context:
+            ctx = self._context(new.positions, keep, part is None)
+            rew = reward(cost, cost_i, mass, self._area, prev_cost, ctx)
+        else:
+            rew = reward(cost, cost_i, mass, self._area, prev_cost)
         if part is None:  # one env: back to the batch shapes of StepResult
             rew = rew[None] if isinstance(rew, np.ndarray) else np.array([rew])
         failed_obs = prev_live = None
@@ -378,7 +378,9 @@ class BatchCore:
         self._cost = cost
         return StepResult(
             rewards=rew,
-            terminated=self._terminated(points, centroid),
+            terminated=self._no_termination
+            if self._tol_converged is None
+            else self._terminated(points, centroid),
             truncated=steps >= task.max_cycles,
             failed=None if keep is None else fail,
             failed_obs=failed_obs,
