@@ -20,7 +20,8 @@ makes them exploring baselines.
 
 Integrals: ``clairvoyant`` reads the env's exact partition (the engine's quadrature, about
 1e-6 relative or better); the CVT variants integrate the believed density over the cell by
-the midpoint rule on the knowledge raster (:func:`coverage_env.knowledge.raster_integrals`;
+the midpoint rule on the knowledge raster (:func:`coverage_env.knowledge.raster_centroids`,
+one compiled pass for all cells;
 error O(h^2) in the pixel side h, a few 1e-3 relative for the ``lpac`` features at 256
 pixels), which is also how CoverageControl integrates (on its 1024 x 1024 map).
 """
@@ -34,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from baselines.controllers import Controller, _positive
-from coverage_env.knowledge import raster_integrals
+from coverage_env.knowledge import raster_centroids
 from coverage_env.views import AgentView
 
 __all__ = ["Clairvoyant", "CentralizedCVT", "DecentralizedCVT"]
@@ -83,10 +84,11 @@ class _KnowledgeController(Controller):
             return 0.0
         return self.unknown_importance * float(phi[known].max())
 
-    def _toward(self, views: list[AgentView], centroids: list[_F | None]) -> dict[str, Any]:
+    def _toward(self, views: list[AgentView], centroids: Any) -> dict[str, Any]:
         out = {}
         for v, c in zip(views, centroids):
-            u = np.zeros(2) if c is None else -self.k * (v.position - c)
+            bad = c is None or not np.all(np.isfinite(c))  # nothing believed in the cell
+            u = np.zeros(2) if bad else -self.k * (v.position - c)
             out[v.agent] = np.asarray(v.command_to_action(u), dtype=np.float32)
         return out
 
@@ -126,12 +128,12 @@ class CentralizedCVT(_KnowledgeController):
             return {}
         index = {a: i for i, a in enumerate(self._env.agents)}
         unknown = self._unknown_value(kv.team, kv.phi)
-        cents = []
-        for v in vs:
-            i = index[v.agent]
-            cell = part.vertices[part.offsets[i] : part.offsets[i + 1]]
-            cents.append(raster_integrals(cell, kv.team, kv.phi, kv.raster, unknown)[1])
-        return self._toward(vs, cents)
+        rows = np.array([index[v.agent] for v in vs])
+        _, cen = raster_centroids(
+            part.vertices, part.offsets, kv.team[None], np.zeros(part.n, dtype=np.intp),
+            kv.phi, kv.raster, unknown,
+        )  # fmt: skip
+        return self._toward(vs, cen[rows])
 
 
 class DecentralizedCVT(_KnowledgeController):
@@ -143,10 +145,13 @@ class DecentralizedCVT(_KnowledgeController):
     def act(self, views: Mapping[str, AgentView]) -> dict[str, NDArray[np.float32]]:
         kv = self._knowledge()
         vs = list(views.values())
+        if not vs:
+            return {}
         index = {a: i for i, a in enumerate(self._env.agents)}
-        cents = []
-        for v in vs:
-            own = kv.maps[index[v.agent]]
-            unknown = self._unknown_value(own, kv.phi)
-            cents.append(raster_integrals(v.cell, own, kv.phi, kv.raster, unknown)[1])
-        return self._toward(vs, cents)
+        maps = np.array([index[v.agent] for v in vs])
+        unknown = np.array([self._unknown_value(kv.maps[i], kv.phi) for i in maps])
+        sizes = np.array([v.cell.shape[0] for v in vs])
+        offsets = np.concatenate([[0], np.cumsum(sizes)])
+        verts = np.concatenate([v.cell for v in vs]) if sizes.sum() else np.zeros((0, 2))
+        _, cen = raster_centroids(verts, offsets, kv.maps, maps, kv.phi, kv.raster, unknown)
+        return self._toward(vs, cen)

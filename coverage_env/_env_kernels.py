@@ -503,3 +503,59 @@ def pad_neighbors(nbi, off, alive, out):
         cnt = off[i + 1] - lo
         for c in range(k):
             out[i, c] = alive[nbi[lo + c]] if c < cnt else -1
+
+
+@njit(cache=True)
+def raster_moments(verts, offs, known, phi, inside, ox, oy, h, unknown, maps, out):
+    """Mass and first moments of the believed density over convex CCW cells, by the
+    midpoint rule on a raster (pixel centres ``(ox + (c + 0.5) h, oy + (r + 0.5) h)``).
+
+    Cell i is ``verts[offs[i]:offs[i + 1]]``; it reads the map ``known[maps[i]]`` (maps
+    (m,) indices into ``known`` (k, H, W)): phi where the map is True, ``unknown`` elsewhere
+    inside Q. ``out`` (m, 3) receives (w, w x, w y) sums (times h^2 for the mass)."""
+    H = phi.shape[0]
+    W = phi.shape[1]
+    m = offs.shape[0] - 1
+    for i in range(m):
+        a = offs[i]
+        b = offs[i + 1]
+        out[i, 0] = 0.0
+        out[i, 1] = 0.0
+        out[i, 2] = 0.0
+        if b - a < 3:
+            continue
+        x0 = verts[a, 0]
+        x1 = verts[a, 0]
+        y0 = verts[a, 1]
+        y1 = verts[a, 1]
+        for k in range(a, b):
+            x0 = min(x0, verts[k, 0])
+            x1 = max(x1, verts[k, 0])
+            y0 = min(y0, verts[k, 1])
+            y1 = max(y1, verts[k, 1])
+        c0 = max(0, int(np.ceil((x0 - ox) / h - 0.5)))
+        c1 = min(W - 1, int(np.floor((x1 - ox) / h - 0.5)))
+        r0 = max(0, int(np.ceil((y0 - oy) / h - 0.5)))
+        r1 = min(H - 1, int(np.floor((y1 - oy) / h - 0.5)))
+        mp = maps[i]
+        for r in range(r0, r1 + 1):
+            y = oy + (r + 0.5) * h
+            for c in range(c0, c1 + 1):
+                if not inside[r, c]:
+                    continue
+                w = phi[r, c] if known[mp, r, c] else unknown
+                if w == 0.0:
+                    continue
+                x = ox + (c + 0.5) * h
+                ok = True
+                for k in range(a, b):
+                    k2 = k + 1 if k + 1 < b else a
+                    ex = verts[k2, 0] - verts[k, 0]
+                    ey = verts[k2, 1] - verts[k, 1]
+                    if ex * (y - verts[k, 1]) - ey * (x - verts[k, 0]) < 0.0:
+                        ok = False
+                        break
+                if ok:
+                    out[i, 0] += w
+                    out[i, 1] += w * x
+                    out[i, 2] += w * y

@@ -41,6 +41,7 @@ __all__ = [
     "exploration_ratio",
     "KnowledgeView",
     "raster_integrals",
+    "raster_centroids",
 ]
 
 _F = NDArray[np.float64]
@@ -295,3 +296,44 @@ def raster_integrals(
         return 0.0, None
     centroid = (w[..., None] * cen).sum(axis=(0, 1)) / w.sum()
     return mass, centroid
+
+
+def raster_centroids(
+    verts: _F,
+    offsets: NDArray[np.int64],
+    known: _B,
+    maps: NDArray[np.intp],
+    phi: _F,
+    raster: Raster,
+    unknown: float | _F = 0.0,
+) -> tuple[_F, _F]:
+    """:func:`raster_integrals` for m cells at once, in one compiled pass: cell i is
+    ``verts[offsets[i]:offsets[i + 1]]`` and reads the map ``known[maps[i]]`` (``known``
+    (k, H, W)); ``unknown`` is the value assumed where that map is False (one number, or
+    (m,) per cell). Returns masses (m,) and centroids (m, 2) (NaN where the mass is 0)."""
+    from coverage_env._compiled import env_kernels
+
+    m = offsets.shape[0] - 1
+    u = np.broadcast_to(np.asarray(unknown, dtype=np.float64), (m,))
+    out = np.zeros((m, 3))
+    k = env_kernels()
+    if np.all(u == u[0]):
+        k.raster_moments(
+            np.ascontiguousarray(verts, dtype=np.float64), np.asarray(offsets, dtype=np.int64),
+            known, phi, raster.inside, float(raster.origin[0]), float(raster.origin[1]),
+            raster.pixel, float(u[0]), np.asarray(maps, dtype=np.int64), out,
+        )  # fmt: skip
+    else:
+        for i in range(m):
+            k.raster_moments(
+                np.ascontiguousarray(verts, dtype=np.float64),
+                np.asarray(offsets[i : i + 2], dtype=np.int64), known, phi, raster.inside,
+                float(raster.origin[0]), float(raster.origin[1]), raster.pixel, float(u[i]),
+                np.asarray(maps[i : i + 1], dtype=np.int64), out[i : i + 1],
+            )  # fmt: skip
+    h2 = raster.pixel * raster.pixel
+    mass = out[:, 0] * h2
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cen = out[:, 1:] / out[:, :1]
+    cen[out[:, 0] <= 0] = np.nan
+    return mass, cen

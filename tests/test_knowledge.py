@@ -225,3 +225,24 @@ def test_unknown_importance_makes_the_cvt_baselines_explore():
     assert ratios[1] > ratios[0]
     with pytest.raises(ValueError, match="unknown_importance"):
         make_controller("decentralized_cvt", unknown_importance=2.0)
+
+
+def test_compiled_raster_centroids_equal_the_numpy_integrals():
+    from coverage_env.knowledge import raster_centroids, raster_integrals
+
+    r = Raster.of(Q, 80)
+    rng = np.random.default_rng(4)
+    phi = np.where(r.inside, rng.random(r.shape), 0.0)
+    known = rng.random((3, *r.shape)) < 0.4
+    from coverage_env import geometry
+
+    p = Q.sample_uniform(rng, 6)
+    part = geometry.partition(p, Q)
+    maps = np.array([0, 1, 2, 0, 1, 2])
+    for unknown in (0.0, 0.3):
+        mass, cen = raster_centroids(part.vertices, part.offsets, known, maps, phi, r, unknown)
+        for i in range(6):
+            cell = part.vertices[part.offsets[i] : part.offsets[i + 1]]
+            m_ref, c_ref = raster_integrals(cell, known[maps[i]], phi, r, unknown)
+            assert mass[i] == pytest.approx(m_ref, rel=1e-12)
+            np.testing.assert_allclose(cen[i], c_ref, rtol=1e-12)
