@@ -374,17 +374,20 @@ class BatchCore:
             envs = np.arange(B)
             self._sense(new.positions, envs)
             self._mask_patch(obs, new, envs)
-        self.state, self.part, self.single, self.obs, self.steps = new, part, single, obs, steps
+        self.state, self._part, self.single, self.obs, self.steps = new, part, single, obs, steps
         self._cost = cost
-        return StepResult(
-            rewards=rew,
-            terminated=self._no_termination
+        done = (
+            self._no_termination
             if self._tol_converged is None
-            else self._terminated(points, centroid),
-            truncated=steps >= task.max_cycles,
-            failed=None if keep is None else fail,
-            failed_obs=failed_obs,
-            prev_live=prev_live,
+            else self._terminated(points, centroid)
+        )
+        return StepResult(
+            rew,
+            done,
+            steps >= task.max_cycles,
+            None if keep is None else fail,
+            failed_obs,
+            prev_live,
         )
 
     def _context(
