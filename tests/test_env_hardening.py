@@ -224,3 +224,16 @@ def test_env_integration_tol_reaches_the_partition():
     fig3 = small(scenario="paper-fig3")  # a density with a jump keeps error control
     fig3.reset(seed=0)
     assert np.all(np.isfinite(fig3.partition.integration_error))
+
+
+def test_agent_views_minimum_enclosing_circles_under_limited_sensing():
+    """The views' circles (one compiled pass over the sensed cells) are the geometry's."""
+    from coverage_env import geometry
+
+    env = small(scenario="paper-fig1", n_agents=7, sensing_radius=0.5)
+    env.reset(seed=2)
+    for v in env.agent_views().values():
+        c, r = geometry.minimum_enclosing_circle(v.cell)
+        np.testing.assert_allclose(v.mec_center, c, atol=1e-12)
+        assert v.mec_radius == pytest.approx(r, rel=1e-12)
+        assert np.all(np.linalg.norm(v.cell - v.mec_center, axis=1) <= v.mec_radius * (1 + 1e-9))

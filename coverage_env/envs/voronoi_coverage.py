@@ -832,12 +832,16 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             )
             if not rates:
                 mr, cr = np.zeros(m), np.zeros((m, 2))
-            mec_c, mec_r = s.positions.copy(), np.zeros(m)
-            for i in range(m):
-                cell = verts[offs[i] : offs[i + 1]]
-                if cell.shape[0]:
-                    c, r = geometry.minimum_enclosing_circle(cell)
-                    mec_c[i], mec_r[i] = c, r
+            mec_c, mec_r = np.empty((m, 2)), np.empty(m)
+            from coverage_env.geometry import _kernels as gk
+
+            gk.mec_cells(
+                np.ascontiguousarray(verts, dtype=np.float64),
+                np.asarray(offs, dtype=np.int64),
+                s.positions,
+                mec_c,
+                mec_r,
+            )
         views = {}
         scale = cfg.dynamics.action_scale
         for i, a in enumerate(self.agents):

@@ -576,6 +576,47 @@ def mec(points):  # (k, 2)
     return _mec_xy(xs, ys, k, 1e-12 * scale)
 
 
+@njit(cache=True, error_model="numpy")
+def mec_cells(verts, offs, fallback, out_c, out_r):
+    """Minimum enclosing circles of the flat cells ``verts[offs[i]:offs[i + 1]]``, each on a
+    centred copy scaled to [-1, 1] (as :func:`coverage_env.geometry.minimum_enclosing_circle`
+    does); an empty cell gets ``fallback[i]`` and radius 0."""
+    n = offs.shape[0] - 1
+    for i in range(n):
+        a = offs[i]
+        b = offs[i + 1]
+        if b <= a:
+            out_c[i, 0] = fallback[i, 0]
+            out_c[i, 1] = fallback[i, 1]
+            out_r[i] = 0.0
+            continue
+        x0 = verts[a, 0]
+        x1 = x0
+        y0 = verts[a, 1]
+        y1 = y0
+        for k in range(a, b):
+            x0 = min(x0, verts[k, 0])
+            x1 = max(x1, verts[k, 0])
+            y0 = min(y0, verts[k, 1])
+            y1 = max(y1, verts[k, 1])
+        mx = 0.5 * (x0 + x1)
+        my = 0.5 * (y0 + y1)
+        ext = max(x1 - mx, y1 - my)
+        if ext <= 0.0:
+            out_c[i, 0] = verts[a, 0]
+            out_c[i, 1] = verts[a, 1]
+            out_r[i] = 0.0
+            continue
+        z = np.empty((b - a, 2))
+        for k in range(a, b):
+            z[k - a, 0] = (verts[k, 0] - mx) / ext
+            z[k - a, 1] = (verts[k, 1] - my) / ext
+        cx, cy, r = mec(z)
+        out_c[i, 0] = cx * ext + mx
+        out_c[i, 1] = cy * ext + my
+        out_r[i] = r * ext
+
+
 # Rows of the packed per-agent outputs. S (N_S, n): scalars; V (4, n, 2): vectors.
 S_MASS, S_COST, S_POLAR, S_MRATE, S_MECR, S_JP, S_RADIUS, S_ERR = range(8)
 N_S = 8
