@@ -131,6 +131,8 @@ class BatchCore:
         self._failures_possible = task.has_failures
         self._single_mass: tuple[Any, float] = (None, 0.0)
         self._reward = config.reward_fn  # type: ignore[attr-defined]
+        # the batched partition serves f = d^2 and one density for all envs
+        self._one_at_a_time = task.density_sampler is not None or not config.performance.is_d2
         self._area = float(config.domain.area)
         self._tol_converged = task.terminate_on_convergence
         self.obs_dim = int(core.observation_size(config.observation))
@@ -464,7 +466,7 @@ class BatchCore:
             b0 = 0 if envs is None else int(envs[0])
             return self._evaluate_one(state, float(t[0]), t, self.env_configs[b0])
         envs = np.arange(Bs) if envs is None else envs
-        if self.task.density_sampler is not None:  # a density per env: one env at a time
+        if self._one_at_a_time:  # a density per env, or f != d^2: one env at a time
             parts, obs = [], np.empty((Bs, m, self.obs_dim), dtype=np.float32)
             for k, b in enumerate(envs):
                 try:

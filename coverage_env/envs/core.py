@@ -117,6 +117,9 @@ class CoverageConfig:
     subdivisions : quadrature subdivision (None: the density's own choice).
     integration_tol : relative tolerance of the density integrals (None: the geometry's
         default, ``coverage_env.geometry.DEFAULT_TOL``).
+    performance : f(d) of eq. (1): ``"d2"`` (the paper's default) or ``("power", alpha)``,
+        alpha >= 1 (a :class:`~coverage_env.geometry.performance.Performance` after
+        validation); the cost, the rewards and the gradient follow it.
     geometry_method : ``"fast"`` or ``"reference"``.
     min_separation : agents never end a step closer than this (default 1e-6 D).
     phi_scale : normaliser of the density patch (see :func:`density_scale`).
@@ -131,6 +134,7 @@ class CoverageConfig:
     sensing_radius: float | str | None = None
     subdivisions: int | None = None
     integration_tol: float | None = None
+    performance: Any = "d2"
     geometry_method: str = "fast"
     min_separation: float = -1.0
     phi_scale: float = -1.0
@@ -146,6 +150,12 @@ class CoverageConfig:
             raise ValueError(
                 f"geometry_method must be 'fast' or 'reference', got {self.geometry_method!r}"
             )
+        from coverage_env.geometry.performance import as_performance
+
+        try:
+            object.__setattr__(self, "performance", as_performance(self.performance))
+        except (ValueError, TypeError) as err:
+            raise ValueError(f"performance: {err}") from None
         # the geometry's own rules: subdivisions in 1 .. 16, tol in [1e-12, 1] or inf
         from coverage_env.geometry.engine import check_tol
         from coverage_env.geometry.quadrature import check_subdivisions
@@ -314,6 +324,7 @@ def evaluate(
         method=cfg.geometry_method,
         compute_mec=compute_mec,
         compute_rates=compute_rates,
+        performance=cfg.performance,
         **cfg.tol_kwargs,
     )
 

@@ -229,6 +229,7 @@ def make_task(
     failure_prob: float = 0.0,
     subdivisions: int | None = None,
     integration_tol: float | None = None,
+    performance: Any = "d2",
     geometry_method: str = "fast",
     info_level: str = "full",
     knowledge: str | None = None,
@@ -323,6 +324,7 @@ def make_task(
         integration_tol=(
             dflt.get("integration_tol") if integration_tol is None else integration_tol
         ),
+        performance=performance,
         geometry_method=geometry_method,
     )
 

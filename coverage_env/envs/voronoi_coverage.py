@@ -168,6 +168,8 @@ argument                      default             meaning
 ``subdivisions``              None                quadrature subdivision (density's own choice;
                                                   4 for ``line``)
 ``integration_tol``           None (1e-6)         relative tolerance of the density integrals
+``performance``               ``"d2"``            f(d) of eq. (1), or ``("power", alpha)``,
+                                                  alpha >= 1: cost, rewards and infos follow
 ``geometry_method``           ``"fast"``          or ``"reference"`` (shapely oracle, slow)
 ``info_level``                ``"full"``          or ``"minimal"``, ``"ragged"`` (see Infos)
 ``knowledge``                 ``"full"``          or ``"sensed"`` (see Partial knowledge)
@@ -282,6 +284,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         failure_prob: float = 0.0,
         subdivisions: int | None = None,
         integration_tol: float | None = None,
+        performance: Any = "d2",
         geometry_method: str = "fast",
         info_level: str = "full",
         knowledge: str | None = None,
