@@ -7,22 +7,22 @@ uniform density the optimum of ``H_V n / A^2`` tends to Gersho's constant
 so the scaled team reward of a good configuration is about -0.16 on every domain, density
 and team size; a bad one (all agents in one corner) is of order -1 or below.
 
-================= ====================================== =========================
-kind              reward of agent i                      sums to
-================= ====================================== =========================
-``"team"``        ``-H_V * s``  (every agent the same)   n times the team value
-``"local"``       ``-H_i * s``  (its own cell's cost)    ``-H_V * s``
-``"improvement"`` ``(H_V(t-1) - H_V(t)) * s``            telescopes to the gain
-``"difference"``  ``-n s dH/dp_i . (p_i(t) - p_i(t-1))``  n times the improvement,
-                  (agent i's own share of the gain)      to first order
-================= ====================================== =========================
+================= ========================================= =========================
+kind              reward of agent i                         sums to
+================= ========================================= =========================
+``"team"``        ``-H_V * s``  (every agent the same)      n times the team value
+``"local"``       ``-H_i * s``  (its own cell's cost)       ``-H_V * s``
+``"improvement"`` ``(H_V(t-1) - H_V(t)) * s``               telescopes to the gain
+``"difference"``  ``-n s dH/dp_i . (p_i(t) - p_i(t-1))``:   n times the improvement,
+                  agent i's own share of the gain           to first order
+================= ========================================= =========================
 
 with ``s = n / (M_total * area(Q))``. ``H_V(t-1)`` is the cost before the step over the
 agents alive before it, so a failure shows up as a negative improvement.
 
-The difference reward is the first-order form of D_i = H_V(with agent i's last move undone)
-- H_V: by eq. (2) the change of H_V due to agent i's own move dp_i is ``dH/dp_i . dp_i =
--2 M_i (C_i - p_i) . dp_i`` (the partition's ``gradient`` before the step). Each agent is
+The difference reward is the first-order form of D_i, the team cost with agent i's last move
+undone minus the team cost: by eq. (2) the change of H_V due to agent i's own move dp_i is
+``dH/dp_i . dp_i = -2 M_i (C_i - p_i) . dp_i`` (the partition's ``gradient`` before the step). Each agent is
 credited with its own contribution only, and the factor n keeps the mean over agents equal
 to the improvement reward (same scale as the team reward, whatever the team size). It costs
 one dot product per agent (no extra partition).

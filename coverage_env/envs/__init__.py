@@ -1,9 +1,9 @@
 """Environments: one simulation core and its front-ends.
 
 - :mod:`coverage_env.envs.spec`: :func:`~coverage_env.envs.spec.make_task`, the one
-  validation of the env's keyword arguments (a :class:`~coverage_env.envs.core.
-  CoverageConfig` of per-step constants and a :class:`~coverage_env.envs.spec.TaskSpec` of
-  episode rules);
+  validation of the env's keyword arguments (a
+  :class:`~coverage_env.envs.core.CoverageConfig` of per-step constants and a
+  :class:`~coverage_env.envs.spec.TaskSpec` of episode rules);
 - :mod:`coverage_env.envs.core`: the pure per-step functions over arrays (the one move,
   partition, sensing, observations, reward formula, convergence rule, reset draw);
 - :mod:`coverage_env.envs.batch`: :class:`~coverage_env.envs.batch.BatchCore`, B envs of n

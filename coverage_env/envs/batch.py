@@ -68,18 +68,12 @@ _I = NDArray[np.int64]
 
 
 class StepResult(NamedTuple):
-    """What one core step produced (the new state is in the core).
-
-    Attributes
-    ----------
-    rewards : (B,) the common reward of each env (``"team"``, ``"improvement"``) or (B, m)
-        per agent (``"local"``), m the agents alive after the step.
-    terminated, truncated : (B,) bool.
-    failed : (m_before,) bool mask of the agents of env 0 that failed in this step, or None
-        (no failures possible or none happened).
-    failed_obs : (k, D) the last observations of those agents (None with ``failed``).
-    prev_live : (m_before,) live indices before the step.
-    """
+    """What one core step produced (the new state is in the core): ``rewards`` (B,), the
+    common reward of each env (``"team"``, ``"improvement"``), or (B, m) per agent
+    (``"local"``, ``"difference"``), m the agents alive after the step; ``terminated`` and
+    ``truncated`` (B,) bool; ``failed``, the (m_before,) bool mask of the agents of env 0
+    that failed in this step (None when none did); ``failed_obs``, their last
+    observations; ``prev_live``, the live indices before the step."""
 
     rewards: _F
     terminated: NDArray[np.bool_]

@@ -136,8 +136,8 @@ class TaskSpec:
     failure_schedule : ``{step k >= 1: [agent indices]}``. failure_prob : per agent and step.
     info_level : ``"full"`` (fixed shapes), ``"minimal"`` or ``"ragged"``.
     observation_mode : ``"flat"`` or ``"dict"``.
-    knowledge : what the agents know of the density (:class:`~coverage_env.knowledge.
-        KnowledgeConfig`).
+    knowledge : what the agents know of the density, a
+        :class:`~coverage_env.knowledge.KnowledgeConfig`.
     density_sampler : None, or ``rng -> Density``: a new density every episode.
     """
 

@@ -351,8 +351,9 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
 
     @property
     def config(self) -> core.CoverageConfig:
-        """The constants of the current episode (:class:`~coverage_env.envs.core.
-        CoverageConfig`; its density is the episode's own where the scenario draws one)."""
+        """The constants of the current episode, a
+        :class:`~coverage_env.envs.core.CoverageConfig` (its density is the episode's own
+        where the scenario draws one)."""
         return self._core.env_configs[0]
 
     @property
@@ -363,8 +364,9 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         return None if k is None else k[0].copy()
 
     def knowledge(self) -> Any:
-        """What the team knows of the density (a :class:`~coverage_env.knowledge.
-        KnowledgeView` of read-only arrays, no copies), or None with full knowledge."""
+        """What the team knows of the density, a
+        :class:`~coverage_env.knowledge.KnowledgeView` of read-only arrays (no copies), or None
+        with full knowledge."""
         from coverage_env.knowledge import KnowledgeView
 
         c = self._core
