@@ -410,3 +410,98 @@ def test_train_rllib__arguments_checked_before_ray_and_the_run_folder(tmp_path):
         with pytest.raises(ValueError, match=match):
             train_rllib.train(train_rllib.Args(runs_dir=str(tmp_path / "runs"), **kw))
     assert not (tmp_path / "runs").exists()
+
+
+def _tiny_clone(tmp_path):
+    from training.imitate import main as imitate_main
+
+    return imitate_main(
+        [
+            "--scenarios", "uniform", "--sizes", "4", "--episodes", "1", "--dagger-rounds", "0",
+            "--epochs", "2", "--max-cycles", "16", "--validation-episodes", "0",
+            "--out", str(tmp_path / "clone"),
+        ]
+    )  # fmt: skip
+
+
+def test_train_ppo__attention_policy_trains_and_loads(tmp_path):
+    from stable_baselines3 import PPO
+
+    from training.policies import CoverageSetExtractor, SetActorCriticPolicy
+
+    args = Args(
+        **SMALL,
+        total_timesteps=512,
+        policy="attention",
+        env_kwargs='{"include_mass_centroid": true}',
+        runs_dir=str(tmp_path),
+        run_name="att",
+        progress=False,
+        tensorboard=False,
+    )
+    run_dir = train(args)
+    cfg = json.loads((run_dir / "config.json").read_text())
+    assert cfg["args"]["policy"] == "attention"
+    model = PPO.load(run_dir / "model.zip", device="cpu")
+    assert isinstance(model.policy, SetActorCriticPolicy)
+    assert isinstance(model.policy.features_extractor, CoverageSetExtractor)
+    # the same policy acts for a team of another size
+    env = voronoi_coverage_v0.parallel_env(n_agents=12, include_mass_centroid=True)
+    obs, _ = env.reset(seed=0)
+    actions, _ = model.predict(np.stack([obs[a] for a in env.agents]), deterministic=True)
+    assert actions.shape == (12, 2) and np.all(np.linalg.norm(actions, axis=1) <= 1 + 1e-6)
+
+
+def test_train_ppo__init_from_an_imitation_model(tmp_path):
+    from stable_baselines3 import PPO
+
+    clone = _tiny_clone(tmp_path)
+    start = PPO.load(clone / "model.zip", device="cpu")
+    args = Args(
+        n_agents=4, max_cycles=16, n_copies=2, n_steps=32, batch_size=64, n_epochs=1,
+        scenario="uniform", total_timesteps=256, init_from=str(clone / "model.zip"),
+        env_kwargs='{"include_mass_centroid": true}', learning_rate=0.0,
+        runs_dir=str(tmp_path), run_name="ft", progress=False, tensorboard=False,
+    )  # fmt: skip
+    run_dir = train(args)
+    cfg = json.loads((run_dir / "config.json").read_text())
+    assert cfg["args"]["init_from"] == str(clone / "model.zip")
+    tuned = PPO.load(run_dir / "model.zip", device="cpu")
+    assert tuned.num_timesteps == 256
+    # learning rate 0: PPO ran from the clone's weights and left them as they were
+    np.testing.assert_array_equal(_params(tuned), _params(start))
+    # a model whose observation length does not match is refused before training
+    bad = Args(
+        n_agents=4, scenario="uniform", init_from=str(clone / "model.zip"),
+        runs_dir=str(tmp_path), run_name="bad", progress=False, tensorboard=False,
+    )  # fmt: skip
+    with pytest.raises(ValueError, match="observation"):
+        train(bad)
+    assert not (tmp_path / "bad").exists()
+    with pytest.raises(ValueError, match="init-from"):
+        train(Args(init_from=str(tmp_path / "nope.zip"), runs_dir=str(tmp_path), run_name="x"))
+    with pytest.raises(ValueError, match="--policy"):
+        train(Args(policy="gnn", runs_dir=str(tmp_path), run_name="y"))
+
+
+def test_evaluate__scores_an_imitation_model_at_another_team_size(tmp_path):
+    from training.evaluate import Args as EvalArgs
+    from training.evaluate import evaluate_policy
+
+    clone = _tiny_clone(tmp_path)
+    res = evaluate_policy(
+        EvalArgs(
+            model=str(clone / "model.zip"), seeds=2, n_agents=9, scenario="paper-fig1",
+            env_kwargs='{"max_cycles": 8}', optimal_starts=2, progress=False, plot=False,
+            out=str(tmp_path / "ev"),
+        )
+    )  # fmt: skip
+    assert res["n_agents"] == 9 and res["trained_n_agents"] == 4
+    assert res["env_kwargs"]["scenario"] == "paper-fig1" and res["env_kwargs"]["max_cycles"] == 8
+    assert len(res["curves_mean"]["lloyd"]) == 9  # 8 steps after the reset
+    rows = {r["policy"]: r for r in res["summary"]}
+    assert rows["random"]["S"] == pytest.approx(0.0)
+    assert np.isfinite(rows["ppo"]["final_H_V_mean"])
+    for bad, msg in (("[1]", "JSON object"), ("{", "not valid JSON")):
+        with pytest.raises(ValueError, match=msg):
+            evaluate_policy(EvalArgs(model=str(clone / "model.zip"), env_kwargs=bad))

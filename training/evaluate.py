@@ -4,13 +4,15 @@ Usage
 -----
     python -m training.evaluate --model runs/paper-fig1__ppo__0__1700000000/model.zip
     python -m training.evaluate --model runs/.../model.zip --n-agents 32   # transfer
+    python -m training.evaluate --model training/models/lloyd_clone/model.zip \
+        --scenario uniform --n-agents 64 --env-kwargs '{"max_cycles": 300}'
 
 The learned policy (deterministic actions) and the controllers ``lloyd``, ``pcenter`` and
 ``random`` run through the same harness, :func:`baselines.rollout`, on seeds
 ``seed_offset .. seed_offset + seeds - 1`` (by default 0..9, the seeds of
 ``python -m baselines.evaluate``). The env is the policy's training env (its
-``config.json`` beside the model: scenario, observation options, ...) with ``--n-agents`` /
-``--max-cycles`` overriding, and always ``reward="team"`` so that every policy's episode
+``config.json`` beside the model: scenario, observation options, ...) with ``--env-kwargs``,
+``--scenario``, ``--n-agents`` and ``--max-cycles`` overriding, and always ``reward="team"`` so that every policy's episode
 return is the same quantity (the scaled ``-H_V`` summed over the episode; the cost
 metrics do not depend on the reward).
 
@@ -65,6 +67,12 @@ class Args:
     """agents in the evaluation env (none: as in training); use it to test transfer"""
     max_cycles: int | None = None
     """episode length (none: as in training)"""
+    scenario: str | None = None
+    """scenario of the evaluation env (none: as in training)"""
+    env_kwargs: str = "{}"
+    """env keyword arguments overriding the training env's, as a JSON object"""
+    torch_threads: int = 1
+    """torch CPU threads (more made each policy step far slower on a loaded machine)"""
     seeds: int = 10
     """number of seeds (the same for every policy)"""
     seed_offset: int = 0
@@ -193,6 +201,15 @@ def evaluate_policy(args: Args) -> dict[str, Any]:
         env_kwargs["failure_schedule"] = {
             int(k): v for k, v in env_kwargs["failure_schedule"].items()
         }
+    try:
+        overrides = json.loads(args.env_kwargs)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"--env-kwargs is not valid JSON ({e}): {args.env_kwargs!r}") from None
+    if not isinstance(overrides, dict):
+        raise ValueError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
+    env_kwargs.update(overrides)
+    if args.scenario is not None:
+        env_kwargs["scenario"] = args.scenario
     env_kwargs["reward"] = "team"
     if args.n_agents is not None:
         if args.n_agents < 1:
@@ -362,6 +379,11 @@ def format_table(result: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_args(Args, argv)
     try:
+        if args.torch_threads < 1:
+            raise ValueError(f"--torch-threads must be >= 1, got {args.torch_threads}")
+        import torch
+
+        torch.set_num_threads(args.torch_threads)
         result = evaluate_policy(args)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None

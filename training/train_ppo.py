@@ -6,7 +6,14 @@ so one MLP policy acts for the whole team from each agent's local observation.
 Usage
 -----
     python -m training.train_ppo --scenario paper-fig1 --n-agents 8 --total-timesteps 2000000
+    python -m training.train_ppo --policy attention --env-kwargs '{"include_mass_centroid": true}'
+    python -m training.train_ppo --init-from training/models/lloyd_clone/model.zip \
+        --env-kwargs '{"include_mass_centroid": true}' --reward difference
     python -m training.train_ppo --help
+
+``--policy attention`` uses the set policy of :mod:`training.policies` (any team size);
+``--init-from`` warm-starts PPO from a saved model, e.g. one cloned from Lloyd by
+``python -m training.imitate``.
 
 Every argument (the env's included: the env is built and reset once) is checked before the
 run folder is created, and the run folder is printed first. ``--total-timesteps`` is rounded
@@ -96,7 +103,16 @@ class Args:
     log_std_init: float = -0.5
     """initial log standard deviation of the Gaussian policy"""
     net_arch: str = "64,64"
-    """hidden layer sizes of policy and value MLPs, comma separated"""
+    """hidden layer sizes of policy and value MLPs, comma separated (--policy attention: of
+    the value MLP only)"""
+    policy: str = "mlp"
+    """policy network: mlp (SB3 MlpPolicy on the flat observation) or attention
+    (training.policies: a set policy over the cell's edges and the Voronoi neighbours,
+    invariant to their order and number, for any team size)"""
+    init_from: str | None = None
+    """start from this SB3 PPO model.zip (e.g. written by training.imitate) instead of a
+    fresh policy: its network (and its log-std) is kept, the PPO settings come from these
+    arguments; its observation length must match the env's"""
     normalize_reward: bool = True
     """scale rewards by a running estimate of the return's std (VecNormalize, obs untouched)"""
     seed: int = 0
@@ -144,6 +160,10 @@ def _check(args: Args) -> tuple[dict[str, Any], list[int]]:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
     if args.vec_env not in ("auto", "batched", "dict"):
         raise ValueError(f"--vec-env must be auto, batched or dict, got {args.vec_env!r}")
+    if args.policy not in POLICIES:
+        raise ValueError(f"--policy must be one of {', '.join(POLICIES)}, got {args.policy!r}")
+    if args.init_from is not None and not Path(args.init_from).is_file():
+        raise ValueError(f"--init-from {args.init_from!r} is not a file")
     _net_arch(args.net_arch)
     kwargs = env_kwargs_from_args(args)
     sizes = _mixed_sizes(args.mixed_n_agents)
@@ -155,7 +175,52 @@ def _check(args: Args) -> tuple[dict[str, Any], list[int]]:
         per_copy = [check_env_kwargs({**kwargs, "n_agents": k}) for k in sizes]
     else:
         per_copy = [check_env_kwargs(kwargs)] * args.n_copies
+    if args.init_from is not None:
+        _check_init_from(args.init_from, kwargs)
     return kwargs, per_copy
+
+
+POLICIES = ("mlp", "attention")
+
+
+def _obs_config(env_kwargs: dict[str, Any]) -> Any:
+    from coverage_env import voronoi_coverage_v0
+
+    env = voronoi_coverage_v0.parallel_env(**env_kwargs)
+    cfg = env.config.observation
+    shape = env.observation_space(env.possible_agents[0]).shape
+    env.close()
+    return cfg, shape
+
+
+def _check_init_from(path: str, env_kwargs: dict[str, Any]) -> None:
+    """The model at ``path`` loads and takes the env's observations."""
+    from stable_baselines3 import PPO
+
+    try:
+        model = PPO.load(path, device="cpu")
+    except Exception as e:  # a damaged or foreign zip: say which file
+        raise ValueError(f"--init-from: cannot load the SB3 PPO model {path!r}: {e}") from None
+    _, shape = _obs_config(env_kwargs)
+    if model.observation_space.shape != shape:
+        raise ValueError(
+            f"--init-from {path!r} takes observations of shape {model.observation_space.shape}, "
+            f"the env gives {shape} (pass the observation options it was trained with in "
+            "--env-kwargs)"
+        )
+
+
+def _policy(args: Args, env_kwargs: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
+    """SB3 policy class (or name) and policy_kwargs for ``--policy``."""
+    if args.policy == "attention":
+        from training.policies import SetActorCriticPolicy, attention_policy_kwargs
+
+        cfg, _ = _obs_config(env_kwargs)
+        kwargs = attention_policy_kwargs(
+            cfg, value_arch=tuple(_net_arch(args.net_arch)), log_std_init=args.log_std_init
+        )
+        return SetActorCriticPolicy, kwargs
+    return "MlpPolicy", {"net_arch": _net_arch(args.net_arch), "log_std_init": args.log_std_init}
 
 
 def _net_arch(text: str) -> list[int]:
@@ -362,25 +427,29 @@ def train(args: Args) -> Path:
         tb_dir = str(run_dir / "tb")
     assert venv.num_envs == sum(per_copy), (venv.num_envs, per_copy)
     batch_size = min(args.batch_size, rollout)
-    model = PPO(
-        "MlpPolicy",
-        train_env,
-        learning_rate=args.learning_rate,
-        n_steps=args.n_steps,
-        batch_size=batch_size,
-        n_epochs=args.n_epochs,
-        gamma=args.gamma,
-        gae_lambda=args.gae_lambda,
-        clip_range=args.clip_range,
-        ent_coef=args.ent_coef,
-        vf_coef=args.vf_coef,
-        max_grad_norm=args.max_grad_norm,
-        policy_kwargs={"net_arch": _net_arch(args.net_arch), "log_std_init": args.log_std_init},
-        tensorboard_log=tb_dir,
-        seed=args.seed,
-        device="cpu",
-        verbose=args.verbose,
-    )
+    ppo_kwargs: dict[str, Any] = {
+        "learning_rate": args.learning_rate,
+        "n_steps": args.n_steps,
+        "batch_size": batch_size,
+        "n_epochs": args.n_epochs,
+        "gamma": args.gamma,
+        "gae_lambda": args.gae_lambda,
+        "clip_range": args.clip_range,
+        "ent_coef": args.ent_coef,
+        "vf_coef": args.vf_coef,
+        "max_grad_norm": args.max_grad_norm,
+        "tensorboard_log": tb_dir,
+        "seed": args.seed,
+        "device": "cpu",
+        "verbose": args.verbose,
+    }
+    if args.init_from is not None:
+        # the saved network (and log-std) is kept; PPO's settings are these arguments
+        model = PPO.load(args.init_from, env=train_env, **ppo_kwargs)
+        model.set_random_seed(args.seed)
+    else:
+        policy, policy_kwargs = _policy(args, env_kwargs)
+        model = PPO(policy, train_env, policy_kwargs=policy_kwargs, **ppo_kwargs)
     config = {
         "args": dataclasses.asdict(args),
         "env_kwargs": env_kwargs,
