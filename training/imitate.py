@@ -148,7 +148,8 @@ class Dataset:
 
     @classmethod
     def empty(cls, dim: int) -> Dataset:
-        return cls(np.zeros((0, dim), np.float32), np.zeros((0, 2), np.float32), np.zeros(0))
+        z = np.zeros
+        return cls(z((0, dim), np.float32), z((0, 2), np.float32), z(0, np.float32))
 
     def extend(self, other: Dataset) -> Dataset:
         return Dataset(
@@ -396,7 +397,9 @@ def _obs_dim(env_kwargs: dict[str, Any]) -> int:
     from coverage_env import voronoi_coverage_v0
 
     env = voronoi_coverage_v0.parallel_env(**env_kwargs)
-    d = int(env.observation_space(env.possible_agents[0]).shape[0])
+    shape = env.observation_space(env.possible_agents[0]).shape
+    assert shape is not None
+    d = int(shape[0])
     env.close()
     return d
 

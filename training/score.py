@@ -223,13 +223,13 @@ def score_policy(
                 }
             )
         h_rand = float(finals["random"].mean())
-        block = [r for r in rows if r["scenario"] == sc and r["n_agents"] == n]
-        gap_lloyd = next((r["gap_pct"] for r in block if r["policy"] == "lloyd"), math.nan)
-        for r in block:
-            r["S"] = improvement_share(r["final_H_V_mean"], h_rand, hs)
-            r["H_star_s"] = round(t_h, 1)
-            if r["policy"] == label and math.isfinite(gap_lloyd):
-                r["goal_met"] = goal_met(r["gap_pct"], gap_lloyd)
+        block = [row for row in rows if row["scenario"] == sc and row["n_agents"] == n]
+        gap_lloyd = next((b["gap_pct"] for b in block if b["policy"] == "lloyd"), math.nan)
+        for row in block:
+            row["S"] = improvement_share(row["final_H_V_mean"], h_rand, hs)
+            row["H_star_s"] = round(t_h, 1)
+            if row["policy"] == label and math.isfinite(gap_lloyd):
+                row["goal_met"] = goal_met(row["gap_pct"], gap_lloyd)
     return {
         "seeds": seeds,
         "label": label,
