@@ -23,7 +23,10 @@ def test_centralized__gymnasium_check_env():
 
 
 def test_centralized__sb3_check_env():
-    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    sb3_checker = pytest.importorskip(
+        "stable_baselines3.common.env_checker",
+        reason="stable-baselines3 not installed: its env checker comes with the train extra",
+    )
     env = CoverageCentralizedEnv(scenario="paper-fig1", n_agents=5, max_cycles=20)
     with warnings.catch_warnings(record=True) as log:
         warnings.simplefilter("always")

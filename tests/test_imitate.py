@@ -7,8 +7,14 @@ import json
 import numpy as np
 import pytest
 
-pytest.importorskip("torch")
-pytest.importorskip("stable_baselines3")
+pytest.importorskip(
+    "torch",
+    reason="torch not installed: the learning tests need the train extra (make setup installs it)",
+)
+pytest.importorskip(
+    "stable_baselines3",
+    reason="stable-baselines3 not installed: the learning tests need the train extra (make setup installs it)",
+)
 
 from baselines.controllers import Lloyd  # noqa: E402
 from coverage_env import voronoi_coverage_v0  # noqa: E402

@@ -107,7 +107,7 @@ def test_pettingzoo_without_registry() -> None:
 
 @pytest.fixture(scope="module")
 def sdist(tmp_path_factory: pytest.TempPathFactory) -> list[str]:
-    setuptools = pytest.importorskip("setuptools")
+    setuptools = pytest.importorskip("setuptools", reason="building the sdist needs setuptools")
     if int(setuptools.__version__.split(".")[0]) < 77:
         pytest.skip(f"building needs setuptools >= 77, found {setuptools.__version__}")
     out = tmp_path_factory.mktemp("sdist")

@@ -5,8 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-torch = pytest.importorskip("torch")
-pytest.importorskip("stable_baselines3")
+torch = pytest.importorskip(
+    "torch",
+    reason="torch not installed: the learning tests need the train extra (make setup installs it)",
+)
+pytest.importorskip(
+    "stable_baselines3",
+    reason="stable-baselines3 not installed: the learning tests need the train extra (make setup installs it)",
+)
 
 from coverage_env import voronoi_coverage_v0  # noqa: E402
 from coverage_env.observations import (  # noqa: E402

@@ -13,7 +13,7 @@ from pettingzoo.test import render_test  # noqa: E402
 
 from coverage_env import ConvexPolygon, densities, voronoi_coverage_v0  # noqa: E402
 
-pytest.importorskip("pygame")
+pytest.importorskip("pygame", reason="rendering needs the optional render extra (pygame-ce)")
 
 
 def test_rendering__pettingzoo_render_test():

@@ -5,7 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytest.importorskip("stable_baselines3")
+pytest.importorskip(
+    "stable_baselines3",
+    reason="stable-baselines3 not installed: the learning tests need the train extra (make setup installs it)",
+)
 
 from coverage_env import voronoi_coverage_v0  # noqa: E402
 from coverage_env.observations import observation_layout  # noqa: E402
