@@ -349,12 +349,8 @@ class BatchCore:
             raise
         # nothing below can fail
         cost, cost_i, mass, points, centroid = self._costs(part, single)
-        reward = self._reward  # the one formula (core.batch_rewards, inlined)
-        if reward.needs_context:
-            ctx = self._context(new.positions, keep, part is None)
-            rew = reward(cost, cost_i, mass, self._area, prev_cost, ctx)
-        else:
-            rew = reward(cost, cost_i, mass, self._area, prev_cost)
+        ctx = self._context(new.positions, keep, part is None)
+        rew = core.batch_rewards(self._reward, cost, cost_i, mass, self._area, prev_cost, ctx)
         if part is None:  # one env: back to the batch shapes of StepResult
             rew = rew[None] if isinstance(rew, np.ndarray) else np.array([rew])
         failed_obs = prev_live = None

@@ -229,7 +229,7 @@ from coverage_env.domain import ConvexPolygon
 from coverage_env.dynamics import AgentState
 from coverage_env.envs import core
 from coverage_env.envs.batch import BatchCore
-from coverage_env.envs.spec import INFO_LEVELS, check_int, check_positions, check_seed, make_task
+from coverage_env.envs.spec import INFO_LEVELS, check_int, check_seed, make_task
 from coverage_env.geometry.types import Partition
 from coverage_env.observations import (
     dict_observation_space,
@@ -449,9 +449,6 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
     @property
     def _np_random_seed(self) -> int | None:
         return self._core.seeds[0]
-
-    def _check_positions(self, positions: ArrayLike, n: int) -> _F:
-        return check_positions(self.config.domain, positions, n, self.config.min_separation)
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: str) -> spaces.Space:
