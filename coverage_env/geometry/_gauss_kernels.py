@@ -2,42 +2,45 @@
 
 A term ``amp * exp(-(q - m)' P (q - m) / 2)`` of a compiled Gaussian form
 (``coverage_env.densities.KIND_GAUSSIANS``: Gaussians, mixtures, ``Line``, ``MovingTarget``)
-is whitened: with P = lambda_1 e_1 e_1' + lambda_2 e_2 e_2' (lambda_1 > 0, e_2 = e_1 turned
-by +90 degrees, so orientations are kept),
+is whitened: with P = l_1 e_1 e_1' + l_2 e_2 e_2' (l_1 > 0, e_2 = e_1 turned by +90 degrees,
+so orientations are kept), xi = sqrt(l_1) e_1 . (q - m), eta = sqrt(l_2) e_2 . (q - m), the
+term is amp E(z) with E = exp(-|z|^2 / 2) and dq = dz / sqrt(l_1 l_2). By Green's theorem
+its moments over a polygon are integrals along the edges of closed forms:
 
-    xi = sqrt(lambda_1) e_1 . (q - m),   eta = sqrt(lambda_2) e_2 . (q - m)
+- first and second moments need only E: the integrals of xi E, eta E, xi eta E are the
+  closed line integrals of -E d(eta), E d(xi), -eta E d(eta), and those of xi^2 E and
+  eta^2 E are -xi E d(eta) and eta E d(xi) plus the mass;
+- the mass, in polar coordinates about the mean, is the sum over the edges (A, B) of
+  cross(A, B - A) times the integral along the edge of (1 - E) / |z|^2, for edges that come
+  within ``NEAR`` (whitened units) of the mean. For the others the edge's angle
+  atan2(cross(A, B), A . B) minus the integral of E / |z|^2, and when no edge comes that
+  near, 2 pi (mean inside) or 0 (outside) minus the sum of the integrals of E / |z|^2 over
+  the edges: a cell far from the mean sums small terms of its own size, without the
+  cancellation of values near 2 pi.
 
-(for a rank-1 P, ``Line``, eta = e_2 . (q - m) unscaled and the density does not depend on
-it), phi = amp exp(-(xi^2 + g eta^2) / 2) (g = 1, or 0 for rank 1) and
-dq = d(xi) d(eta) / (sqrt(lambda_1) sqrt(lambda_2)). The moments xi^a eta^b (a + b <= 2)
-of the whitened polygon are, by Green's theorem, integrals along its edges,
+A rank-1 term (``Line``: exp(-xi^2 / 2) with eta = e_2 . (q - m) unscaled, the density
+constant along e_2) uses the antiderivative in xi instead: the moment xi^a eta^b is the
+closed line integral of -t^(a+1) eta^b T_a(t xi) d(eta), with the tails
+T_0(x) = sqrt(pi / 2) erfc(x / sqrt 2), T_1(x) = exp(-x^2 / 2), T_2(x) = x T_1(x) + T_0(x),
+taken from the side away from the line (t = +1 when the cell's vertices lie on average at
+xi >= 0, else -1), and its mean is first moved along the line to the projection of p_i.
 
-    integral over P of xi^a eta^b phi = closed line integral of F_ab d(eta),
-    F_ab = -t^(a+1) eta^b exp(-g eta^2 / 2) T_a(t xi),
+Each edge is cut into pieces at most ``PIECE_LENGTH`` whitened units long (pieces where
+the integrand underflows are dropped), each integrated with the 15-point Gauss-Kronrod
+rule; |K15 - G7| of each integral estimates its error (it bounds the error of the 7-point
+Gauss rule; K15, the value used, is far more accurate). A cell's estimates are propagated to
+its mass M_i, first moments about p_i and H_i = integral of |q - p_i|^2 phi and held to the
+engine's criteria (see ``coverage_env.geometry.engine``); while the cell misses ``tol``
+its pieces whose estimate exceeds tol / (2 N) of the bounds are bisected, within
+``MAX_PIECES_PER_CELL``. A mixture's terms are taken in decreasing order of an upper bound of
+their mass in the cell (amp * area * exp(-d^2 / 2), d the whitened distance of the cell
+from the term's mean); the remaining terms are dropped once their bounds add up to less
+than ``SKIP_FRACTION`` * tol of the cell's mass (and of its H_i over R_i^2), and their bounds
+are added to the estimate. Moments about p_i follow from the whitened ones,
+q - p_i = (m - p_i) + a_1 xi + a_2 eta with a_k = e_k / sqrt(l_k).
 
-with the tails T_0(x) = sqrt(pi / 2) erfc(x / sqrt 2), T_1(x) = exp(-x^2 / 2),
-T_2(x) = x exp(-x^2 / 2) + T_0(x) (the integrals of s^a exp(-s^2 / 2) from x to infinity).
-The antiderivative is taken from the side of the cell away from the mean (t = +1 when the
-cell's vertices lie on average at xi >= 0, else -1), so a cell far from the mean sums small
-edge terms of its own size (no cancellation of two values near sqrt(2 pi)). Edges parallel
-to the xi axis contribute nothing.
-
-Each edge is cut into pieces at most ``PIECE_LENGTH`` whitened units long (pieces where the
-integrand underflows are dropped) and each piece integrated with the 15-point
-Gauss-Kronrod rule; |K15 - G7| of each moment estimates its error (it bounds the error of
-the 7-point Gauss rule, and K15, the value used, is far more accurate). A cell's estimates
-are propagated to its mass M_i, first moments about p_i and H_i = integral of
-|q - p_i|^2 phi with the engine's criteria (see ``coverage_env.geometry.engine``); while
-the cell misses ``tol`` the pieces whose estimate exceeds tol / (2 N) of the bounds are
-bisected, within ``MAX_PIECES_PER_CELL``. A mixture's terms are taken in decreasing order
-of an upper bound of their mass in the cell (amp * area * exp(-d^2 / 2), d the whitened
-distance of the cell from the term's mean); the remaining terms are dropped once their
-bounds add up to less than ``SKIP_FRACTION`` * tol of the cell's mass (and of its H_i over
-R_i^2), and their bounds are added to the estimate.
-
-Moments about p_i come from the whitened ones: q - p_i = (m - p_i) + a_1 xi + a_2 eta with
-a_k = e_k / sqrt(lambda_k); for a rank-1 term m is first moved along its line to the
-projection of p_i (the density is constant along e_2), so the shift stays small.
+``_kernels._integrate`` calls :func:`gauss_cells` (mode 4); numba's cache of those kernels
+does not see edits of this file: clear the cache folder after changing it.
 """
 
 from __future__ import annotations
@@ -47,12 +50,15 @@ import math
 import numpy as np
 from numba import njit
 
+from coverage_env.geometry import _kernels as _K  # its vectorised exp (resolved on compile)
+
 PIECE_LENGTH = 3.0  # longest piece of an edge, in whitened units (standard deviations)
+NEAR = 1.0  # edges closer than this to a term's mean integrate (1 - E) / |z|^2 for the mass
 MAX_PIECES_PER_CELL = 8192  # refinement budget per cell (pieces of all terms)
 SKIP_FRACTION = 0.01  # terms of a mixture dropped while their bounds stay below this * tol
 _TINY = 1e-290  # masses below this are at the underflow limit: met absolutely
 _XI_MAX = 38.6  # erfc(x / sqrt 2) and exp(-x^2 / 2) underflow beyond this
-_ETA2_MAX = 1490.0  # exp(-eta^2 / 2) underflows beyond this eta^2
+_R2_MAX = 1490.0  # exp(-r^2 / 2) underflows beyond this r^2
 _SQRT_HALF_PI = math.sqrt(0.5 * math.pi)
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
 N_W = 15  # columns of a whitened term, see whiten
@@ -183,59 +189,10 @@ def supported(form):
 
 
 @njit(cache=True, error_model="numpy")
-def _piece(W, j, t, x0, y0, x1, y1, dx, dy, rates, out, eo):
-    """Contributions of the edge piece (x0, y0) -> (x1, y1) (whitened coordinates of term
-    j, tail t) to the cell's sums about p: out (7,) += mass, first moments (2), J, and the
-    rates (mass, first moments); eo (4,) += the error estimates of the first four. (dx, dy)
-    = m - p (the term's mean, moved along its line for rank 1)."""
-    hy = 0.5 * (y1 - y0)
-    if hy == 0.0:
-        return
-    hx = 0.5 * (x1 - x0)
-    cx = 0.5 * (x0 + x1)
-    cy = 0.5 * (y0 + y1)
-    g = W[j, 6]
-    k00 = k01 = k02 = k10 = k11 = k20 = 0.0
-    g00 = g01 = g02 = g10 = g20 = 0.0
-    for q in range(15):
-        u = _X15[q]
-        xi = cx + u * hx
-        eta = cy + u * hy
-        X = t * xi
-        G = np.exp(-0.5 * g * eta * eta)
-        E = np.exp(-0.5 * X * X)
-        C = _SQRT_HALF_PI * math.erfc(X * _INV_SQRT2)
-        GC = G * C
-        GE = G * E
-        f20 = G * (X * E + C)
-        wk = _K15[q]
-        k00 += wk * GC
-        k01 += wk * (eta * GC)
-        k02 += wk * (eta * eta * GC)
-        k10 += wk * GE
-        k11 += wk * (eta * GE)
-        k20 += wk * f20
-        wg = _G15[q]
-        if wg != 0.0:
-            g00 += wg * GC
-            g01 += wg * (eta * GC)
-            g02 += wg * (eta * eta * GC)
-            g10 += wg * GE
-            g20 += wg * f20
-    # F_ab = -t^(a+1) eta^b G T_a(t xi), times d(eta) = hy du
-    s0 = -t * hy
-    s1 = -hy
-    z00 = s0 * k00
-    z01 = s0 * k01
-    z02 = s0 * k02
-    z10 = s1 * k10
-    z20 = s0 * k20
-    ahy = abs(hy)
-    e00 = ahy * abs(k00 - g00)
-    e01 = ahy * abs(k01 - g01)
-    e02 = ahy * abs(k02 - g02)
-    e10 = ahy * abs(k10 - g10)
-    e20 = ahy * abs(k20 - g20)
+def _accumulate(W, j, dx, dy, rates, z, e, out, eo):
+    """Add whitened moments z (6,) = (mass, xi, eta, xi^2, eta^2, xi eta) of term j, with
+    estimates e (5,) of the first five, as sums about p to out (7,) (mass, first moments,
+    J, rates) and eo (4,) (estimates of the first four). (dx, dy) = m - p."""
     aj = W[j, 7]
     a1x = W[j, 10]
     a1y = W[j, 11]
@@ -246,67 +203,195 @@ def _piece(W, j, t, x0, y0, x1, y1, dx, dy, rates, out, eo):
     da1 = dx * a1x + dy * a1y
     da2 = dx * a2x + dy * a2y
     dd = dx * dx + dy * dy
-    out[0] += aj * z00
-    out[1] += aj * (dx * z00 + a1x * z10 + a2x * z01)
-    out[2] += aj * (dy * z00 + a1y * z10 + a2y * z01)
-    out[3] += aj * (dd * z00 + 2.0 * (da1 * z10 + da2 * z01) + n1 * z20 + n2 * z02)
-    eo[0] += aj * e00
-    eo[1] += aj * (abs(dx) * e00 + abs(a1x) * e10 + abs(a2x) * e01)
-    eo[2] += aj * (abs(dy) * e00 + abs(a1y) * e10 + abs(a2y) * e01)
-    eo[3] += aj * (dd * e00 + 2.0 * (abs(da1) * e10 + abs(da2) * e01) + n1 * e20 + n2 * e02)
-    if rates:
-        z11 = s1 * k11
+    out[0] += aj * z[0]
+    out[1] += aj * (dx * z[0] + a1x * z[1] + a2x * z[2])
+    out[2] += aj * (dy * z[0] + a1y * z[1] + a2y * z[2])
+    out[3] += aj * (dd * z[0] + 2.0 * (da1 * z[1] + da2 * z[2]) + n1 * z[3] + n2 * z[4])
+    eo[0] += aj * e[0]
+    eo[1] += aj * (abs(dx) * e[0] + abs(a1x) * e[1] + abs(a2x) * e[2])
+    eo[2] += aj * (abs(dy) * e[0] + abs(a1y) * e[1] + abs(a2y) * e[2])
+    eo[3] += aj * (dd * e[0] + 2.0 * (abs(da1) * e[1] + abs(da2) * e[2]) + n1 * e[3] + n2 * e[4])
+    if rates:  # d(phi)/dt = phi (w_1 xi + w_2 eta)
         w1 = W[j, 8]
         w2 = W[j, 9]
-        r0 = w1 * z10 + w2 * z01
-        rxx = w1 * z20 + w2 * z11  # integral of xi (w . z) phi
-        ryy = w1 * z11 + w2 * z02  # integral of eta (w . z) phi
+        r0 = w1 * z[1] + w2 * z[2]
+        rx = w1 * z[3] + w2 * z[5]
+        ry = w1 * z[5] + w2 * z[4]
         out[4] += aj * r0
-        out[5] += aj * (dx * r0 + a1x * rxx + a2x * ryy)
-        out[6] += aj * (dy * r0 + a1y * rxx + a2y * ryy)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _negligible(g, t, x0, y0, x1, y1):
-    """True when the integrand underflows on the whole piece."""
-    xmin = min(t * x0, t * x1)
-    if xmin > _XI_MAX:
-        return True
-    if g == 0.0 or (y0 <= 0.0 <= y1) or (y1 <= 0.0 <= y0):
-        return False
-    ymin = min(abs(y0), abs(y1))
-    return ymin * ymin > _ETA2_MAX
+        out[5] += aj * (dx * r0 + a1x * rx + a2x * ry)
+        out[6] += aj * (dy * r0 + a1y * rx + a2y * ry)
 
 
 @njit(cache=True, error_model="numpy")
-def _distance2(zx, zy, k, g):
-    """Squared whitened distance from the term's mean (the origin) to the convex CCW polygon
-    (zx, zy)[:k] (g = 0: only the xi distance counts)."""
+def _piece(W, j, flag, x0, y0, x1, y1, dx, dy, rates, out, eo, ea, rr, bits, z, e):
+    """Contributions of the edge piece (x0, y0) -> (x1, y1) (whitened coordinates of term
+    j) to the cell's sums about p (see :func:`_accumulate`). flag: for a full-rank term 1
+    (a near edge: the mass from (1 - E) / |z|^2) or 0 (E / |z|^2, negated); for a rank-1
+    term the tail t = +1 or -1. ea, rr (15,), bits (15,) int64, z (6,), e (5,): scratch."""
+    hx = 0.5 * (x1 - x0)
+    hy = 0.5 * (y1 - y0)
+    cx = 0.5 * (x0 + x1)
+    cy = 0.5 * (y0 + y1)
+    if W[j, 6] == 0.0:
+        _piece_rank1(flag, hx, hy, cx, cy, z, e)
+    else:
+        for q in range(15):
+            u = _X15[q]
+            xi = cx + u * hx
+            eta = cy + u * hy
+            r2 = xi * xi + eta * eta
+            rr[q] = r2
+            ea[q] = -0.5 * r2
+        _K._exp_inplace(ea, bits, 15)
+        kE = kX = kY = kM = 0.0
+        gE = gX = gY = gM = 0.0
+        near = flag != 0.0
+        for q in range(15):
+            u = _X15[q]
+            xi = cx + u * hx
+            eta = cy + u * hy
+            E = ea[q]
+            r2 = rr[q]
+            if near:
+                x = 0.5 * r2
+                ser = 1.0 / 87178291200.0  # (1 - exp(-x)) / x = sum of (-x)^k / (k + 1)!
+                ser = 1.0 / 6227020800.0 - x * ser
+                ser = 1.0 / 479001600.0 - x * ser
+                ser = 1.0 / 39916800.0 - x * ser
+                ser = 1.0 / 3628800.0 - x * ser
+                ser = 1.0 / 362880.0 - x * ser
+                ser = 1.0 / 40320.0 - x * ser
+                ser = 1.0 / 5040.0 - x * ser
+                ser = 1.0 / 720.0 - x * ser
+                ser = 1.0 / 120.0 - x * ser
+                ser = 1.0 / 24.0 - x * ser
+                ser = 1.0 / 6.0 - x * ser
+                ser = 0.5 - x * ser
+                ser = 1.0 - x * ser
+                f = 0.5 * ser if x < 0.5 else (1.0 - E) / r2
+            else:
+                f = E / r2
+            wk = _K15[q]
+            wg = _G15[q]
+            kE += wk * E
+            kX += wk * (xi * E)
+            kY += wk * (eta * E)
+            kM += wk * f
+            gE += wg * E
+            gX += wg * (xi * E)
+            gY += wg * (eta * E)
+            gM += wg * f
+        cr = cx * hy - cy * hx  # cross(z, dz / du), constant along the piece
+        sm = cr if near else -cr
+        z[0] = sm * kM
+        z[1] = -hy * kE
+        z[2] = hx * kE
+        z[3] = z[0] - hy * kX
+        z[4] = z[0] + hx * kY
+        z[5] = -hy * kY
+        e[0] = abs(cr) * abs(kM - gM)
+        e[1] = abs(hy) * abs(kE - gE)
+        e[2] = abs(hx) * abs(kE - gE)
+        e[3] = e[0] + abs(hy) * abs(kX - gX)
+        e[4] = e[0] + abs(hx) * abs(kY - gY)
+    _accumulate(W, j, dx, dy, rates, z, e, out, eo)
+
+
+@njit(cache=True, error_model="numpy")
+def _piece_rank1(t, hx, hy, cx, cy, z, e):
+    """Whitened moments z (6,) and estimates e (5,) of a piece of a rank-1 term (tail t)."""
+    for c in range(6):
+        z[c] = 0.0
+    for c in range(5):
+        e[c] = 0.0
+    if hy == 0.0:
+        return
+    k00 = k01 = k02 = k10 = k11 = k20 = 0.0
+    g00 = g01 = g02 = g10 = g20 = 0.0
+    for q in range(15):
+        u = _X15[q]
+        X = t * (cx + u * hx)
+        eta = cy + u * hy
+        E = np.exp(-0.5 * X * X)
+        C = _SQRT_HALF_PI * math.erfc(X * _INV_SQRT2)
+        f20 = X * E + C
+        wk = _K15[q]
+        wg = _G15[q]
+        k00 += wk * C
+        k01 += wk * (eta * C)
+        k02 += wk * (eta * eta * C)
+        k10 += wk * E
+        k11 += wk * (eta * E)
+        k20 += wk * f20
+        g00 += wg * C
+        g01 += wg * (eta * C)
+        g02 += wg * (eta * eta * C)
+        g10 += wg * E
+        g20 += wg * f20
+    # F_ab = -t^(a+1) eta^b T_a(t xi), times d(eta) = hy du
+    s0 = -t * hy
+    z[0] = s0 * k00
+    z[1] = -hy * k10
+    z[2] = s0 * k01
+    z[3] = s0 * k20
+    z[4] = s0 * k02
+    z[5] = -hy * k11
+    ahy = abs(hy)
+    e[0] = ahy * abs(k00 - g00)
+    e[1] = ahy * abs(k10 - g10)
+    e[2] = ahy * abs(k01 - g01)
+    e[3] = ahy * abs(k20 - g20)
+    e[4] = ahy * abs(k02 - g02)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _seg_dist2(x0, y0, x1, y1):
+    """Squared distance from the origin to the segment (x0, y0) - (x1, y1)."""
+    ex = x1 - x0
+    ey = y1 - y0
+    ll = ex * ex + ey * ey
+    s = 0.0
+    if ll > 0.0:
+        s = min(1.0, max(0.0, -(x0 * ex + y0 * ey) / ll))
+    px = x0 + s * ex
+    py = y0 + s * ey
+    return px * px + py * py
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _negligible(g, flag, x0, y0, x1, y1):
+    """True when the integrand underflows on the whole piece (far pieces only)."""
     if g == 0.0:
-        lo = zx[0]
-        hi = zx[0]
-        for a in range(1, k):
-            lo = min(lo, zx[a])
-            hi = max(hi, zx[a])
-        if lo <= 0.0 <= hi:
-            return 0.0
-        return min(lo * lo, hi * hi)
-    inside = True
-    best = np.inf
+        return min(flag * x0, flag * x1) > _XI_MAX
+    if flag != 0.0:
+        return False
+    return _seg_dist2(x0, y0, x1, y1) > _R2_MAX
+
+
+@njit(cache=True, error_model="numpy")
+def _grow(PJ, PT, PZ, PC, PE, npc, cap):
+    """The piece arrays with room for ``cap`` pieces (the first npc kept)."""
+    PJ2 = np.empty(cap, dtype=np.int64)
+    PT2 = np.empty(cap)
+    PZ2 = np.empty((cap, 4))
+    PC2 = np.zeros((cap, 7))
+    PE2 = np.zeros((cap, 4))
+    PJ2[:npc] = PJ[:npc]
+    PT2[:npc] = PT[:npc]
+    PZ2[:npc] = PZ[:npc]
+    PC2[:npc] = PC[:npc]
+    PE2[:npc] = PE[:npc]
+    return PJ2, PT2, PZ2, PC2, PE2
+
+
+@njit(cache=True, error_model="numpy")
+def _to_whitened(W, j, vertices, o, k, px, py, dx, dy, zx, zy):
+    """The cell's vertices in the whitened coordinates of term j (mean at p + (dx, dy))."""
     for a in range(k):
-        b = a + 1 if a + 1 < k else 0
-        ex = zx[b] - zx[a]
-        ey = zy[b] - zy[a]
-        if ex * (-zy[a]) - ey * (-zx[a]) < 0.0:
-            inside = False
-        ll = ex * ex + ey * ey
-        s = 0.0
-        if ll > 0.0:
-            s = min(1.0, max(0.0, -(zx[a] * ex + zy[a] * ey) / ll))
-        px = zx[a] + s * ex
-        py = zy[a] + s * ey
-        best = min(best, px * px + py * py)
-    return 0.0 if inside else best
+        qx = vertices[o + a, 0] - px - dx
+        qy = vertices[o + a, 1] - py - dy
+        zx[a] = W[j, 2] * qx + W[j, 3] * qy
+        zy[a] = W[j, 4] * qx + W[j, 5] * qy
 
 
 @njit(cache=True, error_model="numpy")
@@ -315,12 +400,12 @@ def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
     -2 first moments, mass rate, first-moment rates) of the Gaussian form (m, 8) over the
     convex CCW cells, and their relative error estimates err (n,) (the engine's measure:
     the largest of the mass, first-moment and J estimates over their scales, the mass
-    floored at ``MASS_FLOOR`` of the total). Returns the number of cells above tol."""
+    floored at 1e-12 of the total). Returns the number of cells above tol."""
     n = points.shape[0]
     W, _ = whiten(form)
     m = W.shape[0]
     cap = 256
-    PJ = np.empty(cap, dtype=np.int64)  # piece: term, its tail, ends (whitened)
+    PJ = np.empty(cap, dtype=np.int64)  # piece: term, flag (see _piece), ends (whitened)
     PT = np.empty(cap)
     PZ = np.empty((cap, 4))
     PC = np.zeros((cap, 7))
@@ -331,12 +416,19 @@ def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
     zx = np.empty(kmax)
     zy = np.empty(kmax)
     ub = np.empty(m)
-    td = np.empty((m, 3))  # per term: tail, dx, dy
+    td = np.empty((m, 5))  # per term: tail t (rank 1), dx, dy, inside, boundary distance^2
     cell_err = np.zeros((n, 4))
     R = np.zeros(n)
     tot = np.zeros(7)
     etot = np.zeros(4)
+    fix = np.zeros(7)
+    efix = np.zeros(4)
     sc = np.empty(4)
+    ea = np.empty(15)
+    rr = np.empty(15)
+    bits = np.empty(15, dtype=np.int64)
+    zb = np.zeros(6)
+    eb = np.zeros(5)
     for i in range(n):
         for c in range(10):
             raw[i, c] = 0.0
@@ -357,119 +449,129 @@ def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
         Ri = np.sqrt(r2)
         R[i] = Ri
         area = 0.5 * abs(area2)
-        for j in range(m):
+        for j in range(m):  # per term: where the cell lies, and a bound of its mass
             dx = W[j, 0] - px
             dy = W[j, 1] - py
-            if W[j, 6] == 0.0:  # rank 1: move the mean along the line next to p
-                ex = W[j, 12] * (W[j, 4] * W[j, 4] + W[j, 5] * W[j, 5])  # e_2 (|u_2| = 1)
+            g = W[j, 6]
+            if g == 0.0:  # rank 1: move the mean along the line next to p
+                ex = W[j, 12] * (W[j, 4] * W[j, 4] + W[j, 5] * W[j, 5])
                 ey = W[j, 13] * (W[j, 4] * W[j, 4] + W[j, 5] * W[j, 5])
                 s = dx * ex + dy * ey
                 dx -= s * ex
                 dy -= s * ey
+            _to_whitened(W, j, vertices, o, k, px, py, dx, dy, zx, zy)
             sx = 0.0
+            lo = np.inf
+            hi = -np.inf
+            inside = True
+            bd2 = np.inf
             for a in range(k):
-                qx = vertices[o + a, 0] - px - dx
-                qy = vertices[o + a, 1] - py - dy
-                zx[a] = W[j, 2] * qx + W[j, 3] * qy
-                zy[a] = W[j, 4] * qx + W[j, 5] * qy
+                b = a + 1 if a + 1 < k else 0
                 sx += zx[a]
+                lo = min(lo, zx[a])
+                hi = max(hi, zx[a])
+                if (zx[b] - zx[a]) * zy[a] - (zy[b] - zy[a]) * zx[a] > 0.0:  # mean right of it
+                    inside = False
+                bd2 = min(bd2, _seg_dist2(zx[a], zy[a], zx[b], zy[b]))
             td[j, 0] = 1.0 if sx >= 0.0 else -1.0
             td[j, 1] = dx
             td[j, 2] = dy
-            d2 = _distance2(zx, zy, k, W[j, 6])
-            bound = W[j, 14] * area * np.exp(-0.5 * d2)
-            if W[j, 6] != 0.0:
-                bound = min(bound, 2.0 * np.pi * W[j, 7])
-            ub[j] = bound
+            td[j, 3] = 1.0 if inside else 0.0
+            td[j, 4] = bd2
+            if g == 0.0:
+                d2 = 0.0 if lo <= 0.0 <= hi else min(lo * lo, hi * hi)
+                ub[j] = W[j, 14] * area * np.exp(-0.5 * d2)
+            else:
+                d2 = 0.0 if inside else bd2
+                ub[j] = min(W[j, 14] * area * np.exp(-0.5 * d2), 2.0 * np.pi * W[j, 7])
         order = np.argsort(-ub)
         rest = 0.0
         for j in range(m):
             rest += ub[j]
         for c in range(7):
             tot[c] = 0.0
+            fix[c] = 0.0
         for c in range(4):
-            etot[c] = 0.0
+            efix[c] = 0.0
         npc = 0
         for r in range(m):
             j = order[r]
             msum = max(tot[0], _TINY)
             jsum = max(tot[3], _TINY)
             if rest <= SKIP_FRACTION * tol * msum and rest * r2 <= SKIP_FRACTION * tol * jsum:
-                etot[0] += rest
-                etot[1] += rest * Ri
-                etot[2] += rest * Ri
-                etot[3] += rest * r2
+                efix[0] += rest
+                efix[1] += rest * Ri
+                efix[2] += rest * Ri
+                efix[3] += rest * r2
                 break
             rest -= ub[j]
-            t = td[j, 0]
             dx = td[j, 1]
             dy = td[j, 2]
             g = W[j, 6]
-            for a in range(k):
-                qx = vertices[o + a, 0] - px - dx
-                qy = vertices[o + a, 1] - py - dy
-                zx[a] = W[j, 2] * qx + W[j, 3] * qy
-                zy[a] = W[j, 4] * qx + W[j, 5] * qy
+            _to_whitened(W, j, vertices, o, k, px, py, dx, dy, zx, zy)
+            tail = g != 0.0 and td[j, 4] >= NEAR * NEAR  # no edge near the mean
+            const = 0.0
+            if tail:
+                const = 2.0 * np.pi * td[j, 3]
             for a in range(k):
                 b = a + 1 if a + 1 < k else 0
                 x0 = zx[a]
                 y0 = zy[a]
                 x1 = zx[b]
                 y1 = zy[b]
-                if y1 == y0:
-                    continue
                 lx = x1 - x0
                 ly = y1 - y0
-                length = abs(lx) if g == 0.0 else np.sqrt(lx * lx + ly * ly)
+                if g == 0.0:
+                    flag = td[j, 0]
+                    if ly == 0.0:
+                        continue
+                    length = abs(lx)
+                else:
+                    flag = 0.0
+                    if not tail:
+                        if _seg_dist2(x0, y0, x1, y1) < NEAR * NEAR:
+                            flag = 1.0
+                        else:
+                            const += np.arctan2(x0 * y1 - x1 * y0, x0 * x1 + y0 * y1)
+                    length = np.sqrt(lx * lx + ly * ly)
                 npieces = max(1, int(np.ceil(length / PIECE_LENGTH)))
                 npieces = min(npieces, MAX_PIECES_PER_CELL // 4)
                 for h in range(npieces):
-                    u0 = h / npieces
-                    u1 = (h + 1) / npieces
-                    a0x = x0 + u0 * lx
-                    a0y = y0 + u0 * ly
-                    a1x = x0 + u1 * lx if h + 1 < npieces else x1
-                    a1y = y0 + u1 * ly if h + 1 < npieces else y1
-                    if _negligible(g, t, a0x, a0y, a1x, a1y):
+                    a0x = x0 + (h / npieces) * lx
+                    a0y = y0 + (h / npieces) * ly
+                    a1x = x0 + ((h + 1) / npieces) * lx if h + 1 < npieces else x1
+                    a1y = y0 + ((h + 1) / npieces) * ly if h + 1 < npieces else y1
+                    if _negligible(g, flag, a0x, a0y, a1x, a1y):
                         continue
                     if npc == cap:
                         cap *= 2
-                        PJ2 = np.empty(cap, dtype=np.int64)
-                        PT2 = np.empty(cap)
-                        PZ2 = np.empty((cap, 4))
-                        PC2 = np.zeros((cap, 7))
-                        PE2 = np.zeros((cap, 4))
-                        PJ2[:npc] = PJ[:npc]
-                        PT2[:npc] = PT[:npc]
-                        PZ2[:npc] = PZ[:npc]
-                        PC2[:npc] = PC[:npc]
-                        PE2[:npc] = PE[:npc]
-                        PJ, PT, PZ, PC, PE = PJ2, PT2, PZ2, PC2, PE2
+                        PJ, PT, PZ, PC, PE = _grow(PJ, PT, PZ, PC, PE, npc, cap)
                     PJ[npc] = j
-                    PT[npc] = t
+                    PT[npc] = flag
                     PZ[npc, 0] = a0x
                     PZ[npc, 1] = a0y
                     PZ[npc, 2] = a1x
                     PZ[npc, 3] = a1y
-                    for c in range(7):
-                        PC[npc, c] = 0.0
-                    for c in range(4):
-                        PE[npc, c] = 0.0
-                    _piece(W, j, t, a0x, a0y, a1x, a1y, dx, dy, rates, PC[npc], PE[npc])
+                    PC[npc, :] = 0.0
+                    PE[npc, :] = 0.0
+                    _piece(W, j, flag, a0x, a0y, a1x, a1y, dx, dy, rates, PC[npc], PE[npc],
+                           ea, rr, bits, zb, eb)  # fmt: skip
                     for c in range(7):
                         tot[c] += PC[npc, c]
                     npc += 1
-        fixed0 = etot[0]
-        fixed1 = etot[1]
-        fixed2 = etot[2]
-        fixed3 = etot[3]
+            if const != 0.0:  # the angles: mass, and its share of xi^2 and eta^2
+                zb[:] = 0.0
+                eb[:] = 0.0
+                zb[0] = const
+                zb[3] = const
+                zb[4] = const
+                _accumulate(W, j, dx, dy, rates, zb, eb, fix, efix)
+                _accumulate(W, j, dx, dy, rates, zb, eb, tot, etot)
         while True:
             for c in range(7):
-                tot[c] = 0.0
-            etot[0] = fixed0
-            etot[1] = fixed1
-            etot[2] = fixed2
-            etot[3] = fixed3
+                tot[c] = fix[c]
+            for c in range(4):
+                etot[c] = efix[c]
             for e in range(npc):
                 for c in range(7):
                     tot[c] += PC[e, c]
@@ -495,19 +597,9 @@ def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
                     continue
                 if npc == cap:
                     cap *= 2
-                    PJ2 = np.empty(cap, dtype=np.int64)
-                    PT2 = np.empty(cap)
-                    PZ2 = np.empty((cap, 4))
-                    PC2 = np.zeros((cap, 7))
-                    PE2 = np.zeros((cap, 4))
-                    PJ2[:npc] = PJ[:npc]
-                    PT2[:npc] = PT[:npc]
-                    PZ2[:npc] = PZ[:npc]
-                    PC2[:npc] = PC[:npc]
-                    PE2[:npc] = PE[:npc]
-                    PJ, PT, PZ, PC, PE = PJ2, PT2, PZ2, PC2, PE2
+                    PJ, PT, PZ, PC, PE = _grow(PJ, PT, PZ, PC, PE, npc, cap)
                 j = PJ[e]
-                t = PT[e]
+                flag = PT[e]
                 x0 = PZ[e, 0]
                 y0 = PZ[e, 1]
                 x1 = PZ[e, 2]
@@ -517,21 +609,21 @@ def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
                 dx = td[j, 1]
                 dy = td[j, 2]
                 PJ[npc] = j
-                PT[npc] = t
+                PT[npc] = flag
                 PZ[npc, 0] = xm
                 PZ[npc, 1] = ym
                 PZ[npc, 2] = x1
                 PZ[npc, 3] = y1
                 PZ[e, 2] = xm
                 PZ[e, 3] = ym
-                for c in range(7):
-                    PC[e, c] = 0.0
-                    PC[npc, c] = 0.0
-                for c in range(4):
-                    PE[e, c] = 0.0
-                    PE[npc, c] = 0.0
-                _piece(W, j, t, x0, y0, xm, ym, dx, dy, rates, PC[e], PE[e])
-                _piece(W, j, t, xm, ym, x1, y1, dx, dy, rates, PC[npc], PE[npc])
+                PC[e, :] = 0.0
+                PC[npc, :] = 0.0
+                PE[e, :] = 0.0
+                PE[npc, :] = 0.0
+                _piece(W, j, flag, x0, y0, xm, ym, dx, dy, rates, PC[e], PE[e], ea, rr, bits,
+                       zb, eb)  # fmt: skip
+                _piece(W, j, flag, xm, ym, x1, y1, dx, dy, rates, PC[npc], PE[npc], ea, rr,
+                       bits, zb, eb)  # fmt: skip
                 npc += 1
         raw[i, 0] = tot[0]
         raw[i, 1] = tot[1]
@@ -552,12 +644,12 @@ def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
     floor = max(1e-12 * total, 1e-300)
     over = 0
     for i in range(n):
+        err[i] = 0.0
+        if offsets[i + 1] - offsets[i] < 3:
+            continue
         msc = max(raw[i, 0], floor)
         e = max(cell_err[i, 0] / msc, cell_err[i, 1] / (msc * R[i]), cell_err[i, 2] / (msc * R[i]))
-        e = max(e, cell_err[i, 3] / max(raw[i, 3], floor * R[i] * R[i]))
-        if offsets[i + 1] - offsets[i] < 3:
-            e = 0.0
-        err[i] = e
-        if e > tol:
+        err[i] = max(e, cell_err[i, 3] / max(raw[i, 3], floor * R[i] * R[i]))
+        if err[i] > tol:
             over += 1
     return over

@@ -27,6 +27,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from coverage_env.geometry import _gauss_kernels as _gk  # resolved when compiled
+
 # status codes of clip_cells
 OK = 0
 OVERFLOW = 1  # the cell has more vertices than the buffer holds
@@ -36,6 +38,7 @@ MODE_UNIFORM = 0  # closed-form uniform moments
 MODE_NODES = 1  # quadrature nodes out, the density is evaluated by the caller
 MODE_FORM = 2  # quadrature with the density's compiled form, evaluated here
 MODE_SKIP = 3  # no integrals (the caller integrates the leaves itself)
+MODE_GAUSS = 4  # Gaussian forms by Green's theorem (_gauss_kernels), to a finite tol
 # the compiled forms of coverage_env.densities (same values)
 KIND_GAUSSIANS = 1
 KIND_RING = 2
@@ -1512,6 +1515,7 @@ def _integrate(
     (:func:`_subdivision`). mode 2: raw sums of that quadrature with the compiled form
     (kind, form) of the density (:func:`_integrate_form`; rates too when ``rates``), or with
     a finite ``tol`` the error-controlled quadrature (:func:`_adaptive_form`). mode 3: nothing.
+    mode 4: raw sums of a Gaussian form by Green's theorem to ``tol`` (:mod:`._gauss_kernels`).
 
     err (n,) receives the relative error estimate of each cell: 0 for the closed form, inf
     for a fixed rule (not estimated)."""
@@ -1520,6 +1524,9 @@ def _integrate(
     node_off = np.zeros(n + 1, dtype=np.int64)
     if mode == MODE_SKIP:
         err[:] = 0.0
+        return raw, np.empty((3, 0)), node_off
+    if mode == MODE_GAUSS:
+        _gk.gauss_cells(points, vertices, offsets, form, rates, tol, raw, err)
         return raw, np.empty((3, 0)), node_off
     if mode == MODE_FORM:
         if np.isfinite(tol):
@@ -1730,7 +1737,7 @@ def _assemble(
         rule, S[S_ERR],
     )  # fmt: skip
     I[2, :] = node_off
-    total, lower = _finish(points, raw, rates and mode == MODE_FORM, S, V)
+    total, lower = _finish(points, raw, rates and (mode == MODE_FORM or mode == MODE_GAUSS), S, V)
     return vertices, I, nb_idx, nodes, S, V, cover, total, lower
 
 

@@ -387,6 +387,7 @@ def _compiled_partition(
     )
     if mode == engine.MODE_NODES:
         return None
+    mode = engine._prefer_gauss(mode, kind, form, tol)
     forms: NDArray[np.float64] | None = form[None]  # the form at tt[0] serves every env
     if not (mode == engine.MODE_UNIFORM or dens.is_static or np.all(tt == tt[0])):
         forms = _forms(dens, tt)

@@ -95,7 +95,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from coverage_env.densities import Density, Raster, Uniform, as_density
+from coverage_env.densities import KIND_GAUSSIANS, Density, Raster, Uniform, as_density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry.performance import PerformanceLike, as_performance
 from coverage_env.geometry.quadrature import (  # noqa: F401
@@ -309,6 +309,7 @@ def partition(
     p = _as_points(points, domain)
     K = _k()
     mode, value, table, tab_off, s, kind, form = _integration(dens, alpha, t, subdivisions, p)
+    mode = _prefer_gauss(mode, kind, form, tol_)
     rates = bool(compute_rates) and not dens.is_static
     qv, qn, qo = _domain_arrays(domain)
     grid = _raster_grid(dens, alpha, tol_, mode)
@@ -355,7 +356,18 @@ def partition(
     )
 
 
-MODE_UNIFORM, MODE_NODES, MODE_FORM, MODE_SKIP = 0, 1, 2, 3  # as in _kernels
+MODE_UNIFORM, MODE_NODES, MODE_FORM, MODE_SKIP, MODE_GAUSS = 0, 1, 2, 3, 4  # as in _kernels
+
+
+def _prefer_gauss(mode: int, kind: int, form: _F, tol: float) -> int:
+    """MODE_GAUSS for a Gaussian compiled form (f = d^2) under error control: its moments by
+    Green's theorem along the cell edges (:mod:`._gauss_kernels`), faster than the 2-D
+    quadrature at the same tolerance; otherwise ``mode`` unchanged."""
+    if mode != MODE_FORM or kind != KIND_GAUSSIANS or tol == _INF:
+        return mode
+    from coverage_env.geometry import _gauss_kernels
+
+    return MODE_GAUSS if _gauss_kernels.supported(form) else mode
 
 
 def _raster_grid(dens: Density, alpha: float, tol: float, mode: int) -> tuple[_F, _F] | None:
@@ -686,6 +698,7 @@ def cell_integrals(
         )
     else:
         mode, _, table, tab_off, s, kind, form = _integration(dens, 2.0, t, subdivisions, g)
+        mode = _prefer_gauss(mode, kind, form, tol_)
         if domain is not None:
             bounds = domain.bounds
         elif v.shape[0]:
