@@ -27,8 +27,9 @@ xi >= 0, else -1), and its mean is first moved along the line to the projection 
 
 Each edge is cut into pieces at most ``PIECE_LENGTH`` whitened units long (pieces where
 the integrand underflows are dropped), each integrated with the 15-point Gauss-Kronrod
-rule; |K15 - G7| of each integral estimates its error (it bounds the error of the 7-point
-Gauss rule; K15, the value used, is far more accurate). A cell's estimates are propagated to
+rule: the 7-point Gauss value is used, |K15 - G7| is its error estimate (the Kronrod value is
+far more accurate, so the estimate is close to the true error and bounds it), as the 2-D
+rule returns its coarse value with the estimate from the finer one. A cell's estimates are propagated to
 its mass M_i, first moments about p_i and H_i = integral of |q - p_i|^2 phi and held to the
 engine's criteria (see ``coverage_env.geometry.engine``); while the cell misses ``tol``
 its pieces whose estimate exceeds tol / (2 N) of the bounds are bisected, within
@@ -222,126 +223,161 @@ def _accumulate(W, j, dx, dy, rates, z, e, out, eo):
         out[6] += aj * (dy * r0 + a1y * rx + a2y * ry)
 
 
-@njit(cache=True, error_model="numpy")
-def _piece(W, j, flag, x0, y0, x1, y1, dx, dy, rates, out, eo, ea, rr, bits, z, e):
-    """Contributions of the edge piece (x0, y0) -> (x1, y1) (whitened coordinates of term
-    j) to the cell's sums about p (see :func:`_accumulate`). flag: for a full-rank term 1
-    (a near edge: the mass from (1 - E) / |z|^2) or 0 (E / |z|^2, negated); for a rank-1
-    term the tail t = +1 or -1. ea, rr (15,), bits (15,) int64, z (6,), e (5,): scratch."""
-    hx = 0.5 * (x1 - x0)
-    hy = 0.5 * (y1 - y0)
-    cx = 0.5 * (x0 + x1)
-    cy = 0.5 * (y0 + y1)
-    if W[j, 6] == 0.0:
-        _piece_rank1(flag, hx, hy, cx, cy, z, e)
-    else:
-        for q in range(15):
-            u = _X15[q]
-            xi = cx + u * hx
-            eta = cy + u * hy
-            r2 = xi * xi + eta * eta
-            rr[q] = r2
-            ea[q] = -0.5 * r2
-        _K._exp_inplace(ea, bits, 15)
-        kE = kX = kY = kM = 0.0
-        gE = gX = gY = gM = 0.0
-        near = flag != 0.0
-        for q in range(15):
-            u = _X15[q]
-            xi = cx + u * hx
-            eta = cy + u * hy
-            E = ea[q]
-            r2 = rr[q]
-            if near:
-                x = 0.5 * r2
-                ser = 1.0 / 87178291200.0  # (1 - exp(-x)) / x = sum of (-x)^k / (k + 1)!
-                ser = 1.0 / 6227020800.0 - x * ser
-                ser = 1.0 / 479001600.0 - x * ser
-                ser = 1.0 / 39916800.0 - x * ser
-                ser = 1.0 / 3628800.0 - x * ser
-                ser = 1.0 / 362880.0 - x * ser
-                ser = 1.0 / 40320.0 - x * ser
-                ser = 1.0 / 5040.0 - x * ser
-                ser = 1.0 / 720.0 - x * ser
-                ser = 1.0 / 120.0 - x * ser
-                ser = 1.0 / 24.0 - x * ser
-                ser = 1.0 / 6.0 - x * ser
-                ser = 0.5 - x * ser
-                ser = 1.0 - x * ser
-                f = 0.5 * ser if x < 0.5 else (1.0 - E) / r2
-            else:
-                f = E / r2
-            wk = _K15[q]
-            wg = _G15[q]
-            kE += wk * E
-            kX += wk * (xi * E)
-            kY += wk * (eta * E)
-            kM += wk * f
-            gE += wg * E
-            gX += wg * (xi * E)
-            gY += wg * (eta * E)
-            gM += wg * f
-        cr = cx * hy - cy * hx  # cross(z, dz / du), constant along the piece
-        sm = cr if near else -cr
-        z[0] = sm * kM
-        z[1] = -hy * kE
-        z[2] = hx * kE
-        z[3] = z[0] - hy * kX
-        z[4] = z[0] + hx * kY
-        z[5] = -hy * kY
-        e[0] = abs(cr) * abs(kM - gM)
-        e[1] = abs(hy) * abs(kE - gE)
-        e[2] = abs(hx) * abs(kE - gE)
-        e[3] = e[0] + abs(hy) * abs(kX - gX)
-        e[4] = e[0] + abs(hx) * abs(kY - gY)
-    _accumulate(W, j, dx, dy, rates, z, e, out, eo)
+@njit(cache=True, error_model="numpy", inline="always")
+def _gk_error(k, g, ab):
+    """The error estimate of a Gauss value g: |k - g| against the Kronrod value k (far more
+    accurate), at least 50 eps times the Kronrod sum of |f| ab (rounding)."""
+    return max(abs(k - g), 50.0 * 2.220446049250313e-16 * ab)
 
 
 @njit(cache=True, error_model="numpy")
-def _piece_rank1(t, hx, hy, cx, cy, z, e):
-    """Whitened moments z (6,) and estimates e (5,) of a piece of a rank-1 term (tail t)."""
+def _sums_full(xs, ys, ea, rr, m0, near, hx, hy, cx, cy, z, e):
+    """Whitened moments z (6,) and estimates e (5,) of a full-rank piece from its 15 nodes
+    xs, ys, E = ea, |z|^2 = rr at m0 .. m0 + 15 (see the module docstring)."""
+    kE = kX = kY = kM = 0.0
+    gE = gX = gY = gM = 0.0
+    for q in range(15):
+        E = ea[m0 + q]
+        r2 = rr[m0 + q]
+        if near:
+            x = 0.5 * r2
+            ser = 1.0 / 87178291200.0  # (1 - exp(-x)) / x = sum of (-x)^k / (k + 1)!
+            ser = 1.0 / 6227020800.0 - x * ser
+            ser = 1.0 / 479001600.0 - x * ser
+            ser = 1.0 / 39916800.0 - x * ser
+            ser = 1.0 / 3628800.0 - x * ser
+            ser = 1.0 / 362880.0 - x * ser
+            ser = 1.0 / 40320.0 - x * ser
+            ser = 1.0 / 5040.0 - x * ser
+            ser = 1.0 / 720.0 - x * ser
+            ser = 1.0 / 120.0 - x * ser
+            ser = 1.0 / 24.0 - x * ser
+            ser = 1.0 / 6.0 - x * ser
+            ser = 0.5 - x * ser
+            ser = 1.0 - x * ser
+            f = 0.5 * ser if x < 0.5 else (1.0 - E) / r2
+        else:
+            f = E / r2
+        rr[m0 + q] = abs(f)  # for the rounding bound
+        wk = _K15[q]
+        wg = _G15[q]
+        kE += wk * E
+        kX += wk * (xs[m0 + q] * E)
+        kY += wk * (ys[m0 + q] * E)
+        kM += wk * f
+        gE += wg * E
+        gX += wg * (xs[m0 + q] * E)
+        gY += wg * (ys[m0 + q] * E)
+        gM += wg * f
+    bE = bX = bY = bM = 0.0
+    for q in range(15):
+        wk = _K15[q]
+        E = ea[m0 + q]
+        bE += wk * E
+        bX += wk * abs(xs[m0 + q] * E)
+        bY += wk * abs(ys[m0 + q] * E)
+        bM += wk * rr[m0 + q]
+    cr = cx * hy - cy * hx  # cross(z, dz / du), constant along the piece
+    sm = cr if near else -cr
+    z[0] = sm * gM
+    z[1] = -hy * gE
+    z[2] = hx * gE
+    z[3] = z[0] - hy * gX
+    z[4] = z[0] + hx * gY
+    z[5] = -hy * gY
+    eE = _gk_error(kE, gE, bE)
+    e[0] = abs(cr) * _gk_error(kM, gM, bM)
+    e[1] = abs(hy) * eE
+    e[2] = abs(hx) * eE
+    e[3] = e[0] + abs(hy) * _gk_error(kX, gX, bX)
+    e[4] = e[0] + abs(hx) * _gk_error(kY, gY, bY)
+
+
+@njit(cache=True, error_model="numpy")
+def _piece_rank1(t, hx, hy, cx, cy, z, e, fv):
+    """Whitened moments z (6,) and estimates e (5,) of a piece of a rank-1 term (tail t);
+    fv (15, 6): scratch."""
     for c in range(6):
         z[c] = 0.0
     for c in range(5):
         e[c] = 0.0
     if hy == 0.0:
         return
-    k00 = k01 = k02 = k10 = k11 = k20 = 0.0
-    g00 = g01 = g02 = g10 = g20 = 0.0
     for q in range(15):
         u = _X15[q]
         X = t * (cx + u * hx)
         eta = cy + u * hy
         E = np.exp(-0.5 * X * X)
         C = _SQRT_HALF_PI * math.erfc(X * _INV_SQRT2)
-        f20 = X * E + C
-        wk = _K15[q]
-        wg = _G15[q]
-        k00 += wk * C
-        k01 += wk * (eta * C)
-        k02 += wk * (eta * eta * C)
-        k10 += wk * E
-        k11 += wk * (eta * E)
-        k20 += wk * f20
-        g00 += wg * C
-        g01 += wg * (eta * C)
-        g02 += wg * (eta * eta * C)
-        g10 += wg * E
-        g20 += wg * f20
-    # F_ab = -t^(a+1) eta^b T_a(t xi), times d(eta) = hy du
-    s0 = -t * hy
-    z[0] = s0 * k00
-    z[1] = -hy * k10
-    z[2] = s0 * k01
-    z[3] = s0 * k20
-    z[4] = s0 * k02
-    z[5] = -hy * k11
-    ahy = abs(hy)
-    e[0] = ahy * abs(k00 - g00)
-    e[1] = ahy * abs(k10 - g10)
-    e[2] = ahy * abs(k01 - g01)
-    e[3] = ahy * abs(k20 - g20)
-    e[4] = ahy * abs(k02 - g02)
+        fv[q, 0] = C
+        fv[q, 1] = E
+        fv[q, 2] = eta * C
+        fv[q, 3] = X * E + C
+        fv[q, 4] = eta * eta * C
+        fv[q, 5] = eta * E
+    s0 = -t * hy  # F_ab = -t^(a+1) eta^b T_a(t xi), times d(eta) = hy du
+    sign = (s0, -hy, s0, s0, s0, -hy)
+    for c in range(6):
+        kk = 0.0
+        gg = 0.0
+        for q in range(15):
+            kk += _K15[q] * fv[q, c]
+            gg += _G15[q] * fv[q, c]
+        z[c] = sign[c] * gg
+        if c < 5:
+            bb = 0.0
+            for q in range(15):
+                bb += _K15[q] * abs(fv[q, c])
+            e[c] = abs(hy) * _gk_error(kk, gg, bb)
+
+
+_CHUNK = 64  # pieces evaluated per vectorised pass
+
+
+@njit(cache=True, error_model="numpy")
+def _eval_pieces(W, PJ, PT, PZ, todo, nt, td, rates, PC, PE, xs, ys, ea, rr, bits, z, e, fv):
+    """PC, PE of the pieces todo[:nt]: the nodes of up to ``_CHUNK`` full-rank pieces at a
+    time, their exponentials in one vectorised pass, then the sums piece by piece."""
+    c0 = 0
+    while c0 < nt:
+        c1 = min(nt, c0 + _CHUNK)
+        m = 0
+        for r in range(c0, c1):
+            p = todo[r]
+            if W[PJ[p], 6] == 0.0:
+                continue
+            hx = 0.5 * (PZ[p, 2] - PZ[p, 0])
+            hy = 0.5 * (PZ[p, 3] - PZ[p, 1])
+            cx = 0.5 * (PZ[p, 0] + PZ[p, 2])
+            cy = 0.5 * (PZ[p, 1] + PZ[p, 3])
+            for q in range(15):
+                u = _X15[q]
+                xi = cx + u * hx
+                eta = cy + u * hy
+                r2 = xi * xi + eta * eta
+                xs[m] = xi
+                ys[m] = eta
+                rr[m] = r2
+                ea[m] = -0.5 * r2
+                m += 1
+        _K._exp_inplace(ea, bits, m)
+        m = 0
+        for r in range(c0, c1):
+            p = todo[r]
+            j = PJ[p]
+            hx = 0.5 * (PZ[p, 2] - PZ[p, 0])
+            hy = 0.5 * (PZ[p, 3] - PZ[p, 1])
+            cx = 0.5 * (PZ[p, 0] + PZ[p, 2])
+            cy = 0.5 * (PZ[p, 1] + PZ[p, 3])
+            if W[j, 6] == 0.0:
+                _piece_rank1(PT[p], hx, hy, cx, cy, z, e, fv)
+            else:
+                _sums_full(xs, ys, ea, rr, m, PT[p] != 0.0, hx, hy, cx, cy, z, e)
+                m += 15
+            PC[p, :] = 0.0
+            PE[p, :] = 0.0
+            _accumulate(W, j, td[j, 1], td[j, 2], rates, z, e, PC[p], PE[p])
+        c0 = c1
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -424,9 +460,13 @@ def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
     fix = np.zeros(7)
     efix = np.zeros(4)
     sc = np.empty(4)
-    ea = np.empty(15)
-    rr = np.empty(15)
-    bits = np.empty(15, dtype=np.int64)
+    xs = np.empty(15 * _CHUNK)
+    ys = np.empty(15 * _CHUNK)
+    ea = np.empty(15 * _CHUNK)
+    rr = np.empty(15 * _CHUNK)
+    bits = np.empty(15 * _CHUNK, dtype=np.int64)
+    fv = np.empty((15, 6))
+    todo = np.empty(cap, dtype=np.int64)
     zb = np.zeros(6)
     eb = np.zeros(5)
     for i in range(n):
@@ -509,6 +549,7 @@ def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
             dy = td[j, 2]
             g = W[j, 6]
             _to_whitened(W, j, vertices, o, k, px, py, dx, dy, zx, zy)
+            first = npc
             tail = g != 0.0 and td[j, 4] >= NEAR * NEAR  # no edge near the mean
             const = 0.0
             if tail:
@@ -552,13 +593,17 @@ def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
                     PZ[npc, 1] = a0y
                     PZ[npc, 2] = a1x
                     PZ[npc, 3] = a1y
-                    PC[npc, :] = 0.0
-                    PE[npc, :] = 0.0
-                    _piece(W, j, flag, a0x, a0y, a1x, a1y, dx, dy, rates, PC[npc], PE[npc],
-                           ea, rr, bits, zb, eb)  # fmt: skip
-                    for c in range(7):
-                        tot[c] += PC[npc, c]
                     npc += 1
+            if todo.shape[0] < npc:
+                todo = np.empty(cap, dtype=np.int64)
+            nt = npc - first
+            for r in range(nt):
+                todo[r] = first + r
+            _eval_pieces(W, PJ, PT, PZ, todo, nt, td, rates, PC, PE, xs, ys, ea, rr, bits, zb,
+                         eb, fv)  # fmt: skip
+            for e in range(first, npc):
+                for c in range(7):
+                    tot[c] += PC[e, c]
             if const != 0.0:  # the angles: mass, and its share of xi^2 and eta^2
                 zb[:] = 0.0
                 eb[:] = 0.0
@@ -589,6 +634,9 @@ def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
                 break
             thr = tol / (2.0 * npc)
             n0 = npc
+            nt = 0
+            if todo.shape[0] < 2 * n0:
+                todo = np.empty(2 * n0, dtype=np.int64)
             for e in range(n0):
                 pe = 0.0
                 for c in range(4):
@@ -606,8 +654,6 @@ def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
                 y1 = PZ[e, 3]
                 xm = 0.5 * (x0 + x1)
                 ym = 0.5 * (y0 + y1)
-                dx = td[j, 1]
-                dy = td[j, 2]
                 PJ[npc] = j
                 PT[npc] = flag
                 PZ[npc, 0] = xm
@@ -616,15 +662,12 @@ def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
                 PZ[npc, 3] = y1
                 PZ[e, 2] = xm
                 PZ[e, 3] = ym
-                PC[e, :] = 0.0
-                PC[npc, :] = 0.0
-                PE[e, :] = 0.0
-                PE[npc, :] = 0.0
-                _piece(W, j, flag, x0, y0, xm, ym, dx, dy, rates, PC[e], PE[e], ea, rr, bits,
-                       zb, eb)  # fmt: skip
-                _piece(W, j, flag, xm, ym, x1, y1, dx, dy, rates, PC[npc], PE[npc], ea, rr,
-                       bits, zb, eb)  # fmt: skip
+                todo[nt] = e
+                todo[nt + 1] = npc
+                nt += 2
                 npc += 1
+            _eval_pieces(W, PJ, PT, PZ, todo, nt, td, rates, PC, PE, xs, ys, ea, rr, bits, zb,
+                         eb, fv)  # fmt: skip
         raw[i, 0] = tot[0]
         raw[i, 1] = tot[1]
         raw[i, 2] = tot[2]
