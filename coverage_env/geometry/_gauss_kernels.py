@@ -53,7 +53,7 @@ from numba import njit
 
 from coverage_env.geometry import _kernels as _K  # its vectorised exp (resolved on compile)
 
-PIECE_LENGTH = 3.0  # longest piece of an edge, in whitened units (standard deviations)
+PIECE_LENGTH = 5.0  # longest piece of an edge, in whitened units (standard deviations)
 NEAR = 1.0  # edges closer than this to a term's mean integrate (1 - E) / |z|^2 for the mass
 MAX_PIECES_PER_CELL = 8192  # refinement budget per cell (pieces of all terms)
 SKIP_FRACTION = 0.01  # terms of a mixture dropped while their bounds stay below this * tol

@@ -359,11 +359,14 @@ def partition(
 MODE_UNIFORM, MODE_NODES, MODE_FORM, MODE_SKIP, MODE_GAUSS = 0, 1, 2, 3, 4  # as in _kernels
 
 
+GAUSS_MOMENTS = True  # False: Gaussian forms through the 2-D quadrature too (comparisons)
+
+
 def _prefer_gauss(mode: int, kind: int, form: _F, tol: float) -> int:
     """MODE_GAUSS for a Gaussian compiled form (f = d^2) under error control: its moments by
     Green's theorem along the cell edges (:mod:`._gauss_kernels`), faster than the 2-D
     quadrature at the same tolerance; otherwise ``mode`` unchanged."""
-    if mode != MODE_FORM or kind != KIND_GAUSSIANS or tol == _INF:
+    if not GAUSS_MOMENTS or mode != MODE_FORM or kind != KIND_GAUSSIANS or tol == _INF:
         return mode
     from coverage_env.geometry import _gauss_kernels
 
