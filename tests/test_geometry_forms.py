@@ -80,7 +80,12 @@ def test_compiled_form__cell_integrals_use_it_too() -> None:
     np.testing.assert_array_equal(m, P.mass)
     np.testing.assert_array_equal(c, P.centroid)
     m2, *_ = cell_integrals(P.vertices, P.offsets, P.points, _node_path(dens), domain=FIG1)
-    np.testing.assert_allclose(m, m2, rtol=1e-12)
+    np.testing.assert_allclose(m, m2, rtol=2e-6)  # edge integrals against the 2-D rule, to tol
+    # the fixed rule evaluates the form on the node path's nodes: equal to rounding
+    args = (P.vertices, P.offsets, P.points)
+    m3, *_ = cell_integrals(*args, dens, domain=FIG1, tol=float("inf"))
+    m4, *_ = cell_integrals(*args, _node_path(dens), domain=FIG1, tol=float("inf"))
+    np.testing.assert_allclose(m3, m4, rtol=1e-12)
 
 
 def test_compiled_form__subclass_with_own_values_is_called() -> None:
@@ -93,8 +98,8 @@ def test_compiled_form__subclass_with_own_values_is_called() -> None:
     assert base.compiled_form() is not None and sub.compiled_form() is None
     p = [[0.2, 0.3], [0.7, 0.6], [0.4, 0.8]]
     assert partition(p, SQUARE, sub).mass.sum() == pytest.approx(
-        2.0 * partition(p, SQUARE, base).mass.sum(), rel=1e-12
-    )
+        2.0 * partition(p, SQUARE, base).mass.sum(), rel=2e-6
+    )  # the 2-D rule (called) against the edge integrals (compiled form), both to tol
 
 
 def test_compiled_form__zero_mass_cells_stay_exact() -> None:

@@ -226,8 +226,8 @@ def _accumulate(W, j, dx, dy, rates, z, e, out, eo):
 @njit(cache=True, error_model="numpy", inline="always")
 def _gk_error(k, g, ab):
     """The error estimate of a Gauss value g: |k - g| against the Kronrod value k (far more
-    accurate), at least 50 eps times the Kronrod sum of |f| ab (rounding)."""
-    return max(abs(k - g), 50.0 * 2.220446049250313e-16 * ab)
+    accurate), at least 4 eps times the Kronrod sum of |f| ab (rounding)."""
+    return max(abs(k - g), 4.0 * 2.220446049250313e-16 * ab)
 
 
 @njit(cache=True, error_model="numpy")

@@ -56,6 +56,17 @@ How a partition is computed (see also ``DESIGN.md``, "Geometry engine"):
    Gaussian of covariance 1e-6 in a cell of size 0.5 came out with mass 0 and estimate
    0). A user callable with such a feature should declare ``subdivisions`` to match.
 
+   A Gaussian compiled form (f = d^2: Gaussians, mixtures, ``Line``, ``MovingTarget``) is
+   integrated along the cell edges instead (``GAUSS_MOMENTS``; :mod:`._gauss_kernels`): by
+   Green's theorem, after whitening each term, the mass, first moments and H_i are line
+   integrals of closed forms in exp (erfc for the rank-1 ``Line``), each edge cut into
+   pieces of at most 5 standard deviations and integrated with the 7-point Gauss rule,
+   the 15-point Kronrod extension giving its error estimate; pieces are bisected until each
+   cell meets the same criteria as above (budget: 8192 pieces per cell). It is faster than
+   the 2-D rule at the same tolerance (``benchmarks/gauss_moments.py``: 2x for
+   ``paper-fig1``, 4.5x for 32 ``lpac`` features at 1e-6) but not than the fixed rule, which
+   ``tol=math.inf`` keeps.
+
    A :class:`~coverage_env.densities.Raster` (f = d^2) is integrated exactly instead: each
    cell is split along the raster's grid lines into pieces on which the bilinear
    interpolant is a polynomial of degree <= 2, and a 6-point degree-4 rule on a fan of
