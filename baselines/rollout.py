@@ -228,7 +228,8 @@ def rollout(
         acts.append(a_arr)
         cmds.append(u)
         rews.append(r_arr)
-        survivors = [a for a in live if not infos.get(a, {}).get("failed", False)]
+        # the agents after the step, in the env's order (survivors and arrivals)
+        survivors = [a for a, info in infos.items() if not info.get("failed", False)]
         views = env.agent_views() if env.agents else None
         record(survivors)
         live = list(env.agents)

@@ -58,8 +58,9 @@ parallel env) plus auto-reset and array infos; arguments are validated by
 
 Not supported here
 ------------------
-Agent failures (``failure_schedule``, ``failure_prob``) change the number of agents per env,
-which a fixed ``(B, n)`` layout cannot hold: they raise ``ValueError`` (use
+Agent failures (``failure_schedule``, ``failure_prob``) and arrivals (``arrival_schedule``)
+change the number of agents per env, which a fixed ``(B, n)`` layout cannot hold: they raise
+``ValueError`` (use
 :class:`coverage_env.wrappers.sb3.SharedPolicyVecEnv` over parallel envs for them).
 ``render_mode="human"`` is not supported; ``"rgb_array"`` draws one env
 (:meth:`render`).
@@ -161,11 +162,12 @@ class VectorCoverageEnv(gymnasium.vector.VectorEnv):
         B = check_int("num_envs", num_envs, 1)
         if parallel is not None and not isinstance(parallel, bool):
             raise ValueError(f"parallel must be True, False or None, got {parallel!r}")
-        if kwargs.get("failure_schedule"):
-            raise ValueError(
-                "failure_schedule is not supported by VectorCoverageEnv (a fixed (B, n) "
-                "layout cannot lose agents); use SharedPolicyVecEnv over parallel envs"
-            )
+        for key in ("failure_schedule", "arrival_schedule"):
+            if kwargs.get(key):
+                raise ValueError(
+                    f"{key} is not supported by VectorCoverageEnv (a fixed (B, n) layout "
+                    "cannot lose or gain agents); use SharedPolicyVecEnv over parallel envs"
+                )
         fp = kwargs.get("failure_prob", 0.0)
         if isinstance(fp, (int, float, np.number)) and not isinstance(fp, bool) and fp == 0:
             kwargs.pop("failure_prob", None)

@@ -73,7 +73,8 @@ class StepResult(NamedTuple):
     (``"local"``, ``"difference"``), m the agents alive after the step; ``terminated`` and
     ``truncated`` (B,) bool; ``failed``, the (m_before,) bool mask of the agents of env 0
     that failed in this step (None when none did); ``failed_obs``, their last
-    observations; ``prev_live``, the live indices before the step."""
+    observations; ``prev_live``, the live indices before the step (None when the team did
+    not change); ``arrived``, the indices of the agents that joined in it (None: none)."""
 
     rewards: _F
     terminated: NDArray[np.bool_]
@@ -81,6 +82,7 @@ class StepResult(NamedTuple):
     failed: NDArray[np.bool_] | None = None
     failed_obs: NDArray[np.float32] | None = None
     prev_live: _I | None = None
+    arrived: _I | None = None
 
 
 class BatchCore:
@@ -102,10 +104,11 @@ class BatchCore:
         *,
         parallel: bool | None = None,
     ) -> None:
-        if task.has_failures and num_envs != 1:
+        if (task.has_failures or task.has_arrivals) and num_envs != 1:
             raise ValueError(
-                "agent failures (failure_schedule, failure_prob) need num_envs = 1: a fixed "
-                "(B, n) layout cannot lose agents"
+                "agent failures and arrivals (failure_schedule, failure_prob, "
+                "arrival_schedule) need num_envs = 1: a fixed (B, n) layout cannot lose or "
+                "gain agents"
             )
         self.config = config
         self.task = task
@@ -116,13 +119,15 @@ class BatchCore:
         self.ready = False
         n = task.n_agents
         self.state: AgentState = AgentState.at(np.zeros((self.num_envs, n, 2)))
-        self.live: _I = np.broadcast_to(np.arange(n, dtype=np.int64), (self.num_envs, n))
+        self._initial = task.initial_agents  # present at reset (all but the arrivals)
+        self.live: _I = np.broadcast_to(self._initial, (self.num_envs, self._initial.size))
         self._part: BatchedPartition | None = None
         self.single: Partition | None = None  # B = 1: env 0's partition itself
         self._cost: Any = np.zeros(self.num_envs)  # H_V after the last step (a float at B = 1)
         self._no_termination = np.zeros(self.num_envs, dtype=bool)
         self._no_termination.flags.writeable = False
         self._failures_possible = task.has_failures
+        self._team_changes = task.has_failures or task.has_arrivals  # B = 1
         self._single_mass: tuple[Any, float] = (None, 0.0)
         self._reward = config.reward_fn  # type: ignore[attr-defined]
         # the batched partition serves f = d^2 and one density for all envs
@@ -146,7 +151,7 @@ class BatchCore:
         if self.knowledge.sensed:
             self.raster = Raster.of(config.domain, self.knowledge.resolution)
             H, W = self.raster.shape
-            self.known = np.zeros((self.num_envs, n, H, W), dtype=bool)
+            self.known = np.zeros((self.num_envs, self._initial.size, H, W), dtype=bool)
             self.team_known = np.zeros((self.num_envs, H, W), dtype=bool)
             self.phi_px = np.zeros((self.num_envs, H, W))
             self.explored = np.zeros(self.num_envs)  # mass the team has sensed
@@ -220,9 +225,10 @@ class BatchCore:
                 self.seeds[b] = seed_used
 
     def draw(self, b: int, given: _F | None) -> tuple[_F, _F | None]:
-        """The one reset draw: starting positions (n, 2) and headings of env b."""
+        """The one reset draw: starting positions (m, 2) and headings of env b (m agents
+        present at reset: n without the scheduled arrivals)."""
         cfg, task = self.config, self.task
-        n = task.n_agents
+        n = self._initial.size
         rng = self.rngs[b]
         if rng is None:  # pragma: no cover - seed() gives every env a generator
             raise RuntimeError(f"env {b} has no generator")
@@ -244,7 +250,7 @@ class BatchCore:
     def reset(self, idx: NDArray[np.intp] | None = None, given: Any = None) -> None:
         """Start new episodes in envs ``idx`` (all when None). ``given``: None or, per env
         in the whole batch, (B, n, 2) starting positions (rows of other envs unused)."""
-        B, n = self.num_envs, self.task.n_agents
+        B, n = self.num_envs, self._initial.size
         idx = np.arange(B) if idx is None else np.asarray(idx, dtype=np.intp)
         if idx.size == 0:
             return
@@ -280,6 +286,8 @@ class BatchCore:
             assert single is not None
             part = _wrap_one(single, np.zeros(1))
         if self.known is not None:
+            if self.known.shape[1] != n:  # the team changed size in the last episode (B = 1)
+                self.known = np.zeros((B, n, *self.known.shape[2:]), dtype=bool)
             self.known[idx] = False
             self.team_known[idx] = False
             self.explored[idx] = 0.0
@@ -291,7 +299,7 @@ class BatchCore:
         if not self.ready or idx.size == B:
             self._cost = cost0 if part is None else part.cost
             self.state, self.part, self.single, self.obs = fresh, part, single, obs
-            self.live = np.broadcast_to(np.arange(n, dtype=np.int64), (B, n))
+            self.live = np.broadcast_to(self._initial, (B, n))
             self.steps = np.zeros(B, dtype=np.int64)
             self.ready = True
             return
@@ -331,16 +339,24 @@ class BatchCore:
         prev_cost = self._cost
         rng_state = None
         fail = keep = None
-        if self._failures_possible:  # B = 1
+        src: _I | None = None  # row of each agent after the step in the state before it
+        live = self.live
+        if self._team_changes:  # B = 1
             rng = self.rngs[0]
             assert rng is not None
             rng_state = rng.bit_generator.state
-            fail = self._failures(int(steps[0]))
-            if fail.any():
-                keep = np.flatnonzero(~fail)
-                new = new.take(keep)
         try:
-            if keep is not None and keep.size == 0:  # the whole team is gone
+            if self._failures_possible:
+                fail = self._failures(int(steps[0]))
+                if fail.any():
+                    keep = np.flatnonzero(~fail)
+                    new, src, live = new.take(keep), keep, live[:, keep]
+            if self.task.has_arrivals:
+                joined = self._arrivals(int(steps[0]), live[0], new)
+                if joined is not None:
+                    new, rows, live = joined
+                    src = rows if src is None else np.where(rows >= 0, src[rows], -1)
+            if live.shape[1] == 0:  # the whole team is gone
                 return self._all_failed(new, fail, steps)
             part, single, obs = self.evaluate(new, t)
         except Exception:
@@ -349,19 +365,24 @@ class BatchCore:
             raise
         # nothing below can fail
         cost, cost_i, mass, points, centroid = self._costs(part, single)
-        ctx = self._context(new.positions, keep, part is None)
+        ctx = self._context(new.positions, src, part is None)
         rew = core.batch_rewards(self._reward, cost, cost_i, mass, self._area, prev_cost, ctx)
         if part is None:  # one env: back to the batch shapes of StepResult
             rew = rew[None] if isinstance(rew, np.ndarray) else np.array([rew])
-        failed_obs = prev_live = None
-        if keep is not None:
-            assert fail is not None
-            failed_obs, prev_live = self.obs[0][fail], self.live[0]
-            self.live = prev_live[keep][None]
+        failed_obs = prev_live = arrived = None
+        if src is not None:  # the team changed (B = 1)
+            prev_live = self.live[0]
+            if fail is not None and fail.any():
+                failed_obs = self.obs[0][fail]
+            arrived = np.setdiff1d(live[0], prev_live)
+            self.live = live
             if self.known is not None:
-                self.known = self.known[:, keep]
-            if rew.ndim == 1:  # survivors get the common value (an (1, m) array)
-                rew = np.repeat(rew[:, None], keep.size, axis=1)
+                known = np.zeros((1, src.size, *self.known.shape[2:]), dtype=bool)
+                old = src >= 0
+                known[:, old] = self.known[:, src[old]]
+                self.known = known
+            if rew.ndim == 1:  # every agent gets the common value (an (1, m) array)
+                rew = np.repeat(rew[:, None], src.size, axis=1)
         if self.known is not None:  # the maps change in place
             envs = np.arange(B)
             self._sense(new.positions, envs)
@@ -380,27 +401,25 @@ class BatchCore:
             None if keep is None else fail,
             failed_obs,
             prev_live,
+            None if arrived is None or arrived.size == 0 else arrived,
         )
 
-    def _context(
-        self, points: _F, keep: NDArray[np.intp] | None, one: bool
-    ) -> RewardContext | None:
+    def _context(self, points: _F, src: _I | None, one: bool) -> RewardContext | None:
         """What a reward that needs it reads: positions before/after and the gradient of
-        H_V before the step (rows ``keep`` of the agents alive before it); without the B
-        axis when ``one`` (the rewards then get one env's values)."""
+        H_V before the step (``src``: the row before the step of each agent after it, -1
+        for an arrival, which counts as not having moved, gradient 0); without the B axis
+        when ``one`` (the rewards then get one env's values)."""
         if not self.config.reward_fn.needs_context:  # type: ignore[attr-defined]
             return None
         if one:
             assert self.single is not None
             prev_p, grad, pts = self.state.positions[0], self.single.gradient, points[0]
-            if keep is not None:
-                prev_p, grad = prev_p[keep], grad[keep]
+            if src is not None:
+                prev_p, grad = _rows(prev_p, src, pts), _rows(grad, src, np.zeros_like(pts))
             return RewardContext(prev_points=prev_p, points=pts, prev_gradient=grad)
         part = self.part
-        assert part is not None
+        assert part is not None  # B > 1: the team never changes
         prev_p, grad = self.state.positions, part.gradient
-        if keep is not None:
-            prev_p, grad = prev_p[:, keep], grad[:, keep]
         return RewardContext(prev_points=prev_p, points=points, prev_gradient=grad)
 
     def _terminated(self, points: _F, centroid: _F) -> NDArray[np.bool_]:
@@ -423,6 +442,38 @@ class BatchCore:
             assert rng is not None
             fail |= rng.random(live.size) < task.failure_prob
         return fail
+
+    def _arrivals(self, step: int, live: _I, state: AgentState) -> tuple[AgentState, _I, _I] | None:
+        """The agents of env 0 that join in the step numbered ``step``: None if none, else
+        the new state (B = 1, rows in ascending agent index), ``src`` (each row's row in
+        ``state``, -1 for a newcomer) and the new live indices (1, m). Newcomers start at
+        their scheduled position (None: uniform in Q, from env 0's generator) at rest, a
+        unicycle with a uniform heading."""
+        group = self.task.arrival_schedule.get(step)
+        if not group:
+            return None
+        cfg = self.config
+        rng = self.rngs[0]
+        assert rng is not None
+        idx = np.array(sorted(group), dtype=np.int64)
+        pos = np.empty((idx.size, 2))
+        for k, i in enumerate(idx):
+            p = group[int(i)]
+            pos[k] = core.UniformStart().sample(cfg.domain, 1, rng, 0.0)[0] if p is None else p
+        heads = (
+            rng.uniform(-np.pi, np.pi, idx.size)
+            if cfg.dynamics.name == "unicycle"
+            else np.zeros(idx.size)
+        )
+        all_live = np.concatenate([live, idx])
+        order = np.argsort(all_live, kind="stable")
+        src = np.concatenate([np.arange(live.size), np.full(idx.size, -1)])[order]
+        cat = AgentState(
+            np.concatenate([state.positions[0], pos])[order][None],
+            np.concatenate([state.velocities[0], np.zeros((idx.size, 2))])[order][None],
+            np.concatenate([state.headings[0], heads])[order][None],
+        )
+        return cat, src, all_live[order][None]
 
     def _all_failed(self, new: AgentState, fail: Any, steps: _I) -> StepResult:
         """The step in which the last agents of env 0 fail: nothing is partitioned any
@@ -674,6 +725,14 @@ class BatchCore:
 
 
 # ---------------------------------------------------------------------- helpers
+def _rows(a: _F, src: _I, fill: _F) -> _F:
+    """Rows ``src`` of ``a``, with the rows of ``fill`` where ``src`` is -1."""
+    out = fill.copy()
+    old = src >= 0
+    out[old] = a[src[old]]
+    return out
+
+
 def _take(state: AgentState, idx: int | slice | NDArray[np.intp]) -> AgentState:
     """The envs ``idx`` of a batched state."""
     return AgentState(state.positions[idx], state.velocities[idx], state.headings[idx])

@@ -134,6 +134,9 @@ class TaskSpec:
     cluster_corner : vertex index for ``"clustered"`` (None: drawn per episode).
     terminate_on_convergence : tolerance as a fraction of D, or None.
     failure_schedule : ``{step k >= 1: [agent indices]}``. failure_prob : per agent and step.
+    arrival_schedule : ``{step k >= 1: {agent index: position (2,) or None}}``: the agents
+        that join in the k-th step (absent until then; None: a uniform draw in Q from the
+        env's generator). ``initial_agents``: the indices present at reset, ascending.
     info_level : ``"full"`` (fixed shapes), ``"minimal"`` or ``"ragged"``.
     observation_mode : ``"flat"`` or ``"dict"``.
     knowledge : what the agents know of the density, a
@@ -154,6 +157,7 @@ class TaskSpec:
     observation_mode: str = "flat"
     knowledge: KnowledgeConfig = field(default_factory=KnowledgeConfig)
     density_sampler: Any = None
+    arrival_schedule: dict[int, dict[int, _F | None]] = field(default_factory=dict)
 
     @property
     def possible_agents(self) -> list[str]:
@@ -163,21 +167,29 @@ class TaskSpec:
     def has_failures(self) -> bool:
         return bool(self.failure_schedule) or self.failure_prob > 0
 
+    @property
+    def has_arrivals(self) -> bool:
+        return bool(self.arrival_schedule)
 
-def _agent_index(who: object, n: int) -> int:
+    @property
+    def initial_agents(self) -> NDArray[np.int64]:
+        """Indices of the agents present at reset (all but the scheduled arrivals)."""
+        late = {i for group in self.arrival_schedule.values() for i in group}
+        return np.array([i for i in range(self.n_agents) if i not in late], dtype=np.int64)
+
+
+def _agent_index(who: object, n: int, where: str = "failure_schedule") -> int:
     if isinstance(who, str):
         if not who.startswith("agent_") or not who[6:].isdigit() or int(who[6:]) >= n:
-            raise ValueError(f"unknown agent {who!r} in failure_schedule")
+            raise ValueError(f"unknown agent {who!r} in {where}")
         if who != f"agent_{int(who[6:])}":
-            raise ValueError(f"unknown agent {who!r} in failure_schedule")
+            raise ValueError(f"unknown agent {who!r} in {where}")
         return int(who[6:])
     if isinstance(who, (int, np.integer)) and not isinstance(who, (bool, np.bool_)):
         if not 0 <= int(who) < n:
-            raise ValueError(f"agent index {who!r} in failure_schedule is out of range [0, {n})")
+            raise ValueError(f"agent index {who!r} in {where} is out of range [0, {n})")
         return int(who)
-    raise ValueError(
-        f"failure_schedule entries must be agent names or integer indices, got {who!r}"
-    )
+    raise ValueError(f"{where} entries must be agent names or integer indices, got {who!r}")
 
 
 def _check_schedule(schedule: object, n: int) -> dict[int, list[int]]:
@@ -198,6 +210,68 @@ def _check_schedule(schedule: object, n: int) -> dict[int, list[int]]:
                 f"indices, got {who!r}"
             )
         out[step] = [_agent_index(w, n) for w in items]
+    return out
+
+
+def _check_arrivals(
+    schedule: object, n: int, domain: ConvexPolygon, failures: dict[int, list[int]]
+) -> dict[int, dict[int, _F | None]]:
+    """``{step: {agent index: position or None}}`` from ``{step: {agent: position or None}}``
+    or ``{step: [agents]}`` (positions drawn); every agent arrives at most once, at least
+    one agent is present at reset, and no agent is scheduled to fail before it arrives."""
+    if schedule is None:
+        return {}
+    if not isinstance(schedule, dict):
+        raise ValueError(
+            f"arrival_schedule must be a dict {{step: {{agent: position}}}}, got {schedule!r}"
+        )
+    out: dict[int, dict[int, _F | None]] = {}
+    when: dict[int, int] = {}
+    for k, group in schedule.items():
+        step = check_int(f"arrival_schedule key {k!r}", k, 1)
+        if isinstance(group, dict):
+            items = list(group.items())
+        elif isinstance(group, (list, tuple)) or (
+            isinstance(group, (str, int, np.integer)) and not isinstance(group, (bool, np.bool_))
+        ):
+            items = [
+                (w, None) for w in ([group] if not isinstance(group, (list, tuple)) else group)
+            ]
+        else:
+            raise ValueError(
+                f"arrival_schedule[{k!r}] must be a dict {{agent: position or None}} or a list "
+                f"of agents, got {group!r}"
+            )
+        entry: dict[int, _F | None] = {}
+        for who, pos in items:
+            i = _agent_index(who, n, "arrival_schedule")
+            if i in when:
+                raise ValueError(
+                    f"agent {who!r} arrives twice in arrival_schedule (steps {when[i]} and {step})"
+                )
+            when[i] = step
+            if pos is not None:
+                arr = np.asarray(pos) if isinstance(pos, (list, tuple, np.ndarray)) else None
+                if arr is None or arr.shape != (2,) or arr.dtype.kind not in "biuf":
+                    raise ValueError(
+                        f"arrival_schedule[{k!r}][{who!r}] must be a position (x, y) or None, "
+                        f"got {pos!r}"
+                    )
+                pos = domain.validate_points(arr[None].astype(np.float64), f"agent_{i}'s arrival")
+                pos = pos[0]
+            entry[i] = pos
+        out[step] = {**out.get(step, {}), **entry}
+    if len(when) >= n:
+        raise ValueError(
+            f"arrival_schedule makes all {n} agents arrive later; at least one must start"
+        )
+    for k, group in failures.items():
+        for i in group:
+            if i in when and k <= when[i]:
+                raise ValueError(
+                    f"agent_{i} is scheduled to fail in step {k}, before or when it arrives "
+                    f"(step {when[i]})"
+                )
     return out
 
 
@@ -227,6 +301,7 @@ def make_task(
     terminate_on_convergence: float | None = None,
     failure_schedule: dict[int, Any] | None = None,
     failure_prob: float = 0.0,
+    arrival_schedule: dict[int, Any] | None = None,
     subdivisions: int | None = None,
     integration_tol: float | None = None,
     performance: Any = "d2",
@@ -328,6 +403,9 @@ def make_task(
         geometry_method=geometry_method,
     )
 
+    failures = _check_schedule(failure_schedule, n)
+    arrivals = _check_arrivals(arrival_schedule, n, dom, failures)
+    n_start = n - sum(len(g) for g in arrivals.values())  # the team at reset
     init = pick(initial_positions, "initial_positions")
     init_mode: str | _F
     if isinstance(init, core.Start):
@@ -340,7 +418,7 @@ def make_task(
             )
         init_mode = init
     else:
-        init_mode = check_positions(dom, init, n, cfg.min_separation)
+        init_mode = check_positions(dom, init, n_start, cfg.min_separation)
     corner = dflt.get("cluster_corner") if cluster_corner is None else cluster_corner
     if corner == "random":
         corner = None
@@ -370,12 +448,13 @@ def make_task(
         initial_positions=init_mode,
         cluster_corner=corner,
         terminate_on_convergence=tol,
-        failure_schedule=_check_schedule(failure_schedule, n),
+        failure_schedule=failures,
         failure_prob=check_probability("failure_prob", failure_prob),
         info_level=info_level,
         observation_mode=observation,
         knowledge=kcfg,
         density_sampler=sampler,
+        arrival_schedule=arrivals,
     )
     if kcfg.sensed:
         kcfg.check_memory(dom, n)

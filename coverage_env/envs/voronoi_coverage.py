@@ -127,7 +127,14 @@ Truncation after ``max_cycles`` steps (every agent at once). No termination by d
 ``tol * D`` of its centroid. Agent failures (``failure_schedule={k: [agents]}`` removes those
 agents in the k-th step, k >= 1; ``failure_prob`` removes each live agent with that
 probability per step) terminate the failed agents, which leave ``env.agents``; the survivors'
-cells grow to cover Q.
+cells grow to cover Q. Agent arrivals (``arrival_schedule={k: {agent: position}}``, k >= 1)
+are the converse: the scheduled agents are absent from ``env.agents`` until the k-th step,
+in which they enter it (``env.agents`` stays in index order) at the given position (None:
+uniform in Q from ``self.np_random``), at rest (a unicycle with a uniform heading), with an
+empty knowledge map; their cells are carved out of their neighbours' and the step's
+observations, rewards and infos include them. ``possible_agents`` never changes; with
+arrivals, ``initial_positions`` lists the agents present at reset only (in index order).
+An episode whose team has all failed ends, whatever arrivals are still to come.
 
 Arguments
 ---------
@@ -165,6 +172,8 @@ argument                      default             meaning
 ``terminate_on_convergence``  None                tolerance (fraction of D) or None
 ``failure_schedule``          None                ``{k: [agent names or indices]}``, k >= 1
 ``failure_prob``              0.0                 per-agent, per-step failure probability
+``arrival_schedule``          None                ``{k: {agent: (x, y) or None}}`` or
+                                                  ``{k: [agents]}``: agents joining in step k
 ``subdivisions``              None                quadrature subdivision (density's own choice;
                                                   4 for ``line``)
 ``integration_tol``           None (1e-6)         relative tolerance of the density integrals
@@ -282,6 +291,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         terminate_on_convergence: float | None = None,
         failure_schedule: dict[int, Any] | None = None,
         failure_prob: float = 0.0,
+        arrival_schedule: dict[int, Any] | None = None,
         subdivisions: int | None = None,
         integration_tol: float | None = None,
         performance: Any = "d2",
@@ -537,7 +547,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
                 c.rngs[0].bit_generator.state = rng_state  # type: ignore[union-attr]
             raise
         self._views = None
-        self.agents = self.possible_agents[:]
+        self.agents = self._live_names()
         if self.render_mode is not None:
             self._trails = [self.positions]
         infos = self._infos(self.agents, self._alive, self._part)  # type: ignore[arg-type]
@@ -703,8 +713,8 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         self._views = None
         truncated = bool(res.truncated[0])
         terminated = bool(res.terminated[0])
-        if res.failed is not None:
-            return self._step_with_failures(names, res, terminated, truncated)
+        if res.prev_live is not None:
+            return self._step_with_team_change(names, res, terminated, truncated)
         part = c.single
         assert part is not None
         rew = res.rewards[0]
@@ -729,13 +739,18 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
                 self.render()
         return out
 
-    def _step_with_failures(
+    def _live_names(self) -> list[str]:
+        return [self.possible_agents[i] for i in self._alive]
+
+    def _step_with_team_change(
         self, names: list[str], res: Any, terminated: bool, truncated: bool
     ) -> tuple[dict, dict, dict, dict, dict]:
+        """A step in which agents failed (they leave with their last observation, reward 0,
+        terminated) or arrived (they enter with the survivors, in index order)."""
         c = self._core
         fail = res.failed
-        dead = [names[i] for i in np.flatnonzero(fail)]
-        survivors = [names[i] for i in np.flatnonzero(~fail)]
+        dead = [] if fail is None else [names[i] for i in np.flatnonzero(fail)]
+        survivors = self._live_names()
         obs_d: dict[str, Any] = {}
         rew_d: dict[str, float] = {}
         infos: dict[str, dict[str, Any]] = {}
@@ -745,9 +760,10 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             obs_d = self._obs_dict(survivors, c.obs[0])
             rew_d = dict(zip(survivors, res.rewards[0].tolist()))
             infos = self._infos(survivors, c.live[0], part)
-        obs_d.update(self._obs_dict(dead, res.failed_obs))
-        rew_d.update(dict.fromkeys(dead, 0.0))
-        infos.update(self._failed_infos(dead))
+        if dead:
+            obs_d.update(self._obs_dict(dead, res.failed_obs))
+            rew_d.update(dict.fromkeys(dead, 0.0))
+            infos.update(self._failed_infos(dead))
         term = dict.fromkeys(survivors, terminated)
         term.update(dict.fromkeys(dead, True))
         trunc = dict.fromkeys(survivors, truncated)

@@ -47,6 +47,11 @@ fails) while its team goes on. Its slot cannot disappear from a ``VecEnv``, so:
 3. When the copy's episode ends, the dead slot reports ``done=True`` once more (terminal,
    zero ``terminal_observation``, no ``episode`` entry) and starts the new episode alive.
 
+An agent that joins later (``arrival_schedule``) has a dead slot until it arrives; in the
+step it enters ``env.agents`` its slot reports ``done=True`` (zero ``terminal_observation``,
+no ``episode`` entry, ``alive`` False for that transition) and returns the agent's first
+observation: its own episode starts there.
+
 :attr:`SharedPolicyVecEnv.alive_mask` (``(num_envs,)`` bool) tells, for the current
 observations, which slots belong to living agents; ``infos[i]["alive"]`` tells it for the
 transition just made. An algorithm that supports sample masks should weight samples by it.
@@ -230,7 +235,21 @@ class SharedPolicyVecEnv(SlotVecEnv):
                 self._slot_steps += 1
                 if not self._alive[i]:
                     self._dead_steps += 1
-                    infos[i] = {"alive": False}
+                    if agent in env.agents and agent in obs:
+                        # an arrival: the slot's dead time ends (done, zero terminal
+                        # observation, like a copy's end) and its episode starts here
+                        dones[i] = True
+                        infos[i] = {
+                            "alive": False,
+                            "terminal_observation": zero_obs.copy(),
+                            "TimeLimit.truncated": False,
+                        }
+                        self._alive[i] = True
+                        self._obs[i] = obs[agent]
+                        self._ep_return[i] = 0.0
+                        self._ep_len[i] = 0
+                    else:
+                        infos[i] = {"alive": False}
                     continue
                 info = dict(env_infos.get(agent, {}))
                 info["alive"] = True
