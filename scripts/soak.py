@@ -2,7 +2,7 @@
 
 Run ``python scripts/soak.py`` (about 1e6 agent-steps by default; ``--agent-steps`` to
 change). Every episode draws a scenario, team size, dynamics, sensing, observation options,
-reward, failure rate and speed; actions mix uniform values, huge values (clipped) and
+reward, failure rate, arrivals and speed; actions mix uniform values, huge values (clipped) and
 zeros. After every step it checks that observations lie in their spaces and are finite,
 rewards and infos are finite, the state lies in the state space, and agents are inside Q.
 It also fires a few invalid steps (NaN actions, wrong agents) that must raise ValueError
@@ -113,11 +113,26 @@ def numpy_scalars(cfg: dict, rng: np.random.Generator) -> dict:
     return out
 
 
+def arrivals(rng: np.random.Generator, n: int) -> dict | None:
+    """A quarter of the teams of two or more start short: up to half of the agents join at
+    random steps, at positions drawn by the env."""
+    if n < 2 or rng.random() >= 0.25:
+        return None
+    late = rng.choice(n, size=int(rng.integers(1, n // 2 + 1)), replace=False)
+    steps = rng.integers(1, 60, size=late.size)
+    out: dict[int, list[int]] = {}
+    for i, k in zip(late.tolist(), steps.tolist()):
+        out.setdefault(int(k), []).append(int(i))
+    return out
+
+
 def random_config(rng: np.random.Generator) -> dict:
     sensing = rng.choice(["none", "radius", "adaptive"], p=[0.6, 0.25, 0.15])
+    n = int(rng.integers(1, 33))
     return {
         "scenario": str(rng.choice(SCENARIOS)),
-        "n_agents": int(rng.integers(1, 33)),
+        "n_agents": n,
+        "arrival_schedule": arrivals(rng, n),
         "dynamics": str(rng.choice(DYNAMICS)),
         "sensing_radius": None
         if sensing == "none"
@@ -127,7 +142,7 @@ def random_config(rng: np.random.Generator) -> dict:
         "patch_size": int(rng.choice([0, 3, 5])),
         "max_vertices": int(rng.integers(3, 16)),
         "max_neighbors": int(rng.integers(0, 12)),
-        "reward": str(rng.choice(["team", "local", "improvement"])),
+        "reward": str(rng.choice(["team", "local", "improvement", "difference"])),
         "failure_prob": float(rng.choice([0.0, 0.0, 0.002, 0.02])),
         "max_speed": float(rng.choice([0.1, 1.0, 5.0, 50.0])),
         "initial_positions": str(rng.choice(["uniform", "clustered"])),

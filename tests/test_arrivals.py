@@ -199,3 +199,17 @@ def test_arrivals__sb3_slot_comes_alive_when_its_agent_arrives():
     assert dones.tolist() == [False, True, False]
     assert infos[1]["alive"] is False and not infos[1]["terminal_observation"].any()
     assert obs[1].any() and rew[1] == 0.0
+
+
+@pytest.mark.parametrize(
+    "change", [{"failure_schedule": {1: [0, 3]}}, {"arrival_schedule": {1: [7]}}]
+)
+def test_arrivals__reset_after_the_team_changed_size_under_sensed_knowledge(change):
+    """The knowledge maps follow the team's size across episodes."""
+    env = voronoi_coverage_v0.parallel_env(scenario="lpac-small", max_cycles=3, **change)
+    for seed in (0, 1):
+        env.reset(seed=seed)
+        m0 = len(env.agents)
+        assert env.knowledge_maps.shape[0] == m0
+        env.step(zero_actions(env))
+        assert env.knowledge_maps.shape[0] == len(env.agents) != m0
