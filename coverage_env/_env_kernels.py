@@ -540,7 +540,24 @@ def raster_moments(verts, offs, known, phi, inside, ox, oy, h, unknown, maps, ou
         mp = maps[i]
         for r in range(r0, r1 + 1):
             y = oy + (r + 0.5) * h
-            for c in range(c0, c1 + 1):
+            # the row's chord [xl, xr] of the convex cell (scanline): pixels more than one
+            # pixel inside it need no test; those near its ends get the exact edge test
+            xl = np.inf
+            xr = -np.inf
+            for k in range(a, b):
+                k2 = k + 1 if k + 1 < b else a
+                ya = verts[k, 1]
+                yb = verts[k2, 1]
+                if ya == yb or y < min(ya, yb) or y > max(ya, yb):
+                    continue
+                x = verts[k, 0] + (y - ya) * (verts[k2, 0] - verts[k, 0]) / (yb - ya)
+                xl = min(xl, x)
+                xr = max(xr, x)
+            if xl > xr:
+                continue
+            lo = max(c0, int(np.ceil((xl - ox) / h - 0.5)) - 1)
+            hi = min(c1, int(np.floor((xr - ox) / h - 0.5)) + 1)
+            for c in range(lo, hi + 1):
                 if not inside[r, c]:
                     continue
                 w = phi[r, c] if known[mp, r, c] else unknown
@@ -548,13 +565,14 @@ def raster_moments(verts, offs, known, phi, inside, ox, oy, h, unknown, maps, ou
                     continue
                 x = ox + (c + 0.5) * h
                 ok = True
-                for k in range(a, b):
-                    k2 = k + 1 if k + 1 < b else a
-                    ex = verts[k2, 0] - verts[k, 0]
-                    ey = verts[k2, 1] - verts[k, 1]
-                    if ex * (y - verts[k, 1]) - ey * (x - verts[k, 0]) < 0.0:
-                        ok = False
-                        break
+                if c <= lo + 1 or c >= hi - 1:
+                    for k in range(a, b):
+                        k2 = k + 1 if k + 1 < b else a
+                        ex = verts[k2, 0] - verts[k, 0]
+                        ey = verts[k2, 1] - verts[k, 1]
+                        if ex * (y - verts[k, 1]) - ey * (x - verts[k, 0]) < 0.0:
+                            ok = False
+                            break
                 if ok:
                     out[i, 0] += w
                     out[i, 1] += w * x

@@ -4,16 +4,24 @@ The environment builds one :class:`AgentView` per live agent
 (``env.agent_views()``). It holds only what a robot could compute from its own
 state and local sensing: its state, its own (sensed) cell and the integrals of
 the density over it. Scripted controllers (``baselines``) read nothing else.
+
+Under limited sensing the integrals over the sensed cells (mass, centroid, rates) and
+the minimum enclosing circles are the expensive part of a view, and many controllers
+never read them (the partial-knowledge baselines read cells and positions only). The
+env's views then defer them (:func:`deferred_views`): each group is computed for all
+agents at once, with the same values, the first time any view reads one of its fields.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["AgentView", "DYNAMICS_KINDS"]
+__all__ = ["AgentView", "DYNAMICS_KINDS", "deferred_views"]
 
 _F = NDArray[np.float64]
 
@@ -71,3 +79,62 @@ class AgentView:
             return np.clip(a, -1.0, 1.0)
         norm = float(np.hypot(a[0], a[1]))
         return a / norm if norm > 1.0 else a
+
+
+# the fields a deferred view computes on first use, by group
+_INTEGRALS = ("mass", "centroid", "mass_rate", "centroid_rate")
+_MEC = ("mec_center", "mec_radius")
+
+
+class _Deferred:
+    """The deferred fields of one step's views: ``integrals()`` -> (M (m,), C (m, 2),
+    M_dot (m,), C_dot (m, 2)) and ``mec()`` -> (centres (m, 2), radii (m,)), each called
+    at most once."""
+
+    def __init__(self, integrals: Callable[[], tuple], mec: Callable[[], tuple]) -> None:
+        self._fns = {_INTEGRALS: integrals, _MEC: mec}
+        self._done: dict[tuple[str, ...], tuple] = {}
+
+    def fill(self, view: AgentView, i: int, group: tuple[str, ...]) -> None:
+        if group not in self._done:
+            self._done[group] = tuple(np.asarray(a) for a in self._fns[group]())
+        for name, arr in zip(group, self._done[group]):
+            v = arr[i]
+            object.__setattr__(view, name, float(v) if arr.ndim == 1 else np.array(v))
+
+
+class _DeferredView(AgentView):
+    """An :class:`AgentView` whose integral and enclosing-circle fields are computed on
+    first use (for all views of the step at once); otherwise the same."""
+
+    def __getattr__(self, name: str) -> Any:  # only called for fields not yet set
+        group = _INTEGRALS if name in _INTEGRALS else _MEC if name in _MEC else None
+        d = self.__dict__.get("_deferred")
+        if group is None or d is None:
+            raise AttributeError(name)
+        d.fill(self, self.__dict__["_row"], group)
+        return self.__dict__[name]
+
+    def __reduce__(self) -> tuple:
+        """Copies and pickles are plain, complete :class:`AgentView` objects."""
+        return (AgentView, tuple(getattr(self, f.name) for f in fields(AgentView)))
+
+
+def deferred_views(
+    rows: Sequence[dict[str, Any]],
+    integrals: Callable[[], tuple],
+    mec: Callable[[], tuple],
+) -> list[AgentView]:
+    """Views from ``rows`` (each an :class:`AgentView`'s fields except the integrals and
+    the enclosing circle); ``integrals()`` and ``mec()`` give those for every row (see
+    :class:`_Deferred`) and run only when some view reads one of their fields."""
+    d = _Deferred(integrals, mec)
+    out: list[AgentView] = []
+    for i, row in enumerate(rows):
+        v = object.__new__(_DeferredView)
+        for k, val in row.items():
+            object.__setattr__(v, k, val)
+        object.__setattr__(v, "_deferred", d)
+        object.__setattr__(v, "_row", i)
+        out.append(v)
+    return out

@@ -140,6 +140,8 @@ class BatchCore:
         # compute minimum enclosing circles and rates too (what agent views read; B = 1)
         self.full_partition = False
         self.single_full = False  # whether self.single has them
+        # B = 1: (positions array, t, SensedCells) of the last evaluation
+        self.last_sensed: tuple[Any, float, Any] | None = None
         # each env's constants: the shared config, or with a density drawn for its episode
         self.env_configs: list[core.CoverageConfig] = [config] * self.num_envs
         self.cost0 = np.ones(self.num_envs)  # H_V at the start of each env's episode
@@ -559,6 +561,8 @@ class BatchCore:
         if cfg.sensing_radius is not None:
             sensed = core.sense(cfg, p, t, integrals=cfg.observation.include_mass_centroid)
         obs = core.observe(cfg, one, part, sensed, t, total_mass=total_mass)
+        # the sensed cells of these positions, for agent views (matched by identity)
+        self.last_sensed = (state.positions, t, sensed)
         return None, part, obs[None]
 
     def _partition(self, positions: _F, t: _F, threads: bool) -> BatchedPartition:

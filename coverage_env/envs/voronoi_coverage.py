@@ -246,7 +246,7 @@ from coverage_env.observations import (
     observation_layout,
     split_observations,
 )
-from coverage_env.views import AgentView
+from coverage_env.views import AgentView, deferred_views
 
 __all__ = ["VoronoiCoverageEnv"]
 
@@ -820,7 +820,6 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             return self._views
         if self._state is None:
             raise ValueError("agent_views() called before reset()")
-        from coverage_env import geometry
 
         cfg = self.config
         s = self._state
@@ -841,25 +840,14 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             mec_c, mec_r = part.mec_center, part.mec_radius
             radii = np.full(m, np.inf)
         else:
-            sensed = core.sense(cfg, s.positions, t)
+            last = self._core.last_sensed  # the step's own sensed cells, if of this state
+            if last is not None and last[0] is self._core.state.positions and last[1] == t:
+                sensed = last[2]
+            else:  # pragma: no cover - every committed state was evaluated
+                sensed = core.sense(cfg, s.positions, t)
             assert sensed is not None  # limited sensing always senses
-            verts, offs, radii = sensed.vertices, sensed.offsets, sensed.radii
-            nbi, nbo = sensed.neighbor_index, sensed.neighbor_offsets
-            mass, cen, _, mr, cr = geometry.cell_integrals(
-                verts, offs, s.positions, cfg.density, t, cfg.subdivisions, **cfg.tol_kwargs
-            )
-            if not rates:
-                mr, cr = np.zeros(m), np.zeros((m, 2))
-            mec_c, mec_r = np.empty((m, 2)), np.empty(m)
-            from coverage_env.geometry import _kernels as gk
-
-            gk.mec_cells(
-                np.ascontiguousarray(verts, dtype=np.float64),
-                np.asarray(offs, dtype=np.int64),
-                s.positions,
-                mec_c,
-                mec_r,
-            )
+            self._views = self._deferred_views(sensed, s, t, rates)
+            return self._views
         views = {}
         scale = cfg.dynamics.action_scale
         for i, a in enumerate(self.agents):
@@ -885,6 +873,58 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             )
         self._views = views
         return views
+
+    def _deferred_views(
+        self, sensed: Any, s: AgentState, t: float, rates: bool
+    ) -> dict[str, AgentView]:
+        """Views of the sensed cells W(p_i, R_i) whose integrals and enclosing circles are
+        computed on first use (:func:`coverage_env.views.deferred_views`)."""
+        from coverage_env import geometry
+        from coverage_env.geometry import _kernels as gk
+
+        cfg = self.config
+        m = s.positions.shape[0]
+        verts, offs, radii = sensed.vertices, sensed.offsets, sensed.radii
+        nbi, nbo = sensed.neighbor_index, sensed.neighbor_offsets
+        pos = s.positions.copy()
+
+        def integrals() -> tuple:
+            mass, cen, _, mr, cr = geometry.cell_integrals(
+                verts, offs, pos, cfg.density, t, cfg.subdivisions, **cfg.tol_kwargs
+            )
+            if not rates:
+                mr, cr = np.zeros(m), np.zeros((m, 2))
+            return mass, cen, mr, cr
+
+        def mec() -> tuple:
+            mec_c, mec_r = np.empty((m, 2)), np.empty(m)
+            gk.mec_cells(
+                np.ascontiguousarray(verts, dtype=np.float64),
+                np.asarray(offs, dtype=np.int64),
+                pos,
+                mec_c,
+                mec_r,
+            )
+            return mec_c, mec_r
+
+        scale = cfg.dynamics.action_scale
+        rows = [
+            dict(
+                agent=a,
+                position=pos[i].copy(),
+                velocity=s.velocities[i].copy(),
+                heading=float(s.headings[i]),
+                cell=np.array(verts[offs[i] : offs[i + 1]]),
+                sensing_radius=float(radii[i]),
+                neighbors=pos[nbi[nbo[i] : nbo[i + 1]]] - pos[i],
+                t=t,
+                dt=cfg.dt,
+                dynamics=cfg.dynamics.name,
+                action_scale=scale.copy(),
+            )
+            for i, a in enumerate(self.agents)
+        ]
+        return dict(zip(self.agents, deferred_views(rows, integrals, mec)))
 
     # ------------------------------------------------------------------ rendering
     def _record_trail(self) -> None:
