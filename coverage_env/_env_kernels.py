@@ -4,6 +4,7 @@
 - :func:`separate`: hold back agents that would coincide;
 - :func:`patch_points`: the density patch's sample points and their inside-Q mask;
 - :func:`fill_observations`: every observation block of every agent in one pass;
+- :func:`egocentric_maps`: the egocentric local maps (partial knowledge) of every agent;
 - :func:`advance_points`: one step of a dynamics model, fused with the projection onto Q;
 - :func:`step_envs`: the whole move of B envs (finite check, :func:`advance_points`,
   :func:`separate`) in one call.
@@ -559,3 +560,96 @@ def raster_moments(verts, offs, known, phi, inside, ox, oy, h, unknown, maps, ou
                     out[i, 0] += w
                     out[i, 1] += w * x
                     out[i, 2] += w * y
+
+
+@njit(cache=True, nogil=True)
+def egocentric_maps(
+    pos, cos, sin, rotates, envs, known, phi, inside, ox, oy, h, inv_scale, S, K, q, R, out
+):
+    """The egocentric maps of every agent (see :func:`coverage_env.observations.build_maps`):
+    ``out[b, i, c K K + r K + k]`` for channel c, row r (agent-frame y, upwards), column k
+    (agent-frame x). Cell (r, k) averages q x q points; a point off the raster counts as
+    outside Q. Neighbour channels: the mean offset / R (agent frame) of the agents within R
+    whose offsets fall in the cell (R < 0: none)."""
+    Bs, m = pos.shape[0], pos.shape[1]
+    H, W = inside.shape
+    KK = K * K
+    s = S / K
+    half = 0.5 * S
+    w = 1.0 / (q * q)
+    cnt = np.zeros(KK, dtype=np.int64)
+    for b in range(Bs):
+        e = envs[b]
+        sc = inv_scale[e]
+        for i in range(m):
+            px = pos[b, i, 0]
+            py = pos[b, i, 1]
+            c = cos[b, i] if rotates else 1.0
+            sn = sin[b, i] if rotates else 0.0
+            for r in range(K):
+                for k in range(K):
+                    a_phi = 0.0
+                    a_kn = 0.0
+                    a_out = 0.0
+                    for a in range(q):
+                        v = -half + (r + (a + 0.5) / q) * s
+                        for bb in range(q):
+                            u = -half + (k + (bb + 0.5) / q) * s
+                            if rotates:
+                                x = px + c * u - sn * v
+                                y = py + sn * u + c * v
+                            else:
+                                x = px + u
+                                y = py + v
+                            col = int(np.floor((x - ox) / h))
+                            row = int(np.floor((y - oy) / h))
+                            if 0 <= row < H and 0 <= col < W and inside[row, col]:
+                                if known[e, i, row, col]:
+                                    a_kn += 1.0
+                                    a_phi += phi[e, row, col]
+                            else:
+                                a_out += 1.0
+                    j0 = r * K + k
+                    out[b, i, j0] = a_phi * w * sc
+                    out[b, i, KK + j0] = a_kn * w
+                    out[b, i, 2 * KK + j0] = a_out * w
+                    out[b, i, 3 * KK + j0] = 0.0
+                    out[b, i, 4 * KK + j0] = 0.0
+            if R <= 0.0:
+                continue
+            R2 = R * R
+            for j in range(m):
+                if j == i:
+                    continue
+                dx = pos[b, j, 0] - px
+                dy = pos[b, j, 1] - py
+                if dx * dx + dy * dy > R2:
+                    continue
+                u = c * dx + sn * dy
+                v = -sn * dx + c * dy
+                k = int(np.floor((u + half) / s))
+                r = int(np.floor((v + half) / s))
+                if 0 <= r < K and 0 <= k < K:
+                    j0 = r * K + k
+                    cnt[j0] += 1
+                    out[b, i, 3 * KK + j0] += u / R
+                    out[b, i, 4 * KK + j0] += v / R
+            for j in range(m):
+                if j == i:
+                    continue
+                dx = pos[b, j, 0] - px
+                dy = pos[b, j, 1] - py
+                if dx * dx + dy * dy > R2:
+                    continue
+                u = c * dx + sn * dy
+                v = -sn * dx + c * dy
+                k = int(np.floor((u + half) / s))
+                r = int(np.floor((v + half) / s))
+                if 0 <= r < K and 0 <= k < K:
+                    j0 = r * K + k
+                    n = cnt[j0]
+                    if n > 1:
+                        out[b, i, 3 * KK + j0] /= n
+                        out[b, i, 4 * KK + j0] /= n
+                    cnt[j0] = 0
+    return out

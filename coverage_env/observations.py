@@ -80,6 +80,15 @@ __all__ = [
     "split_observations",
     "density_scale",
     "patch_offsets",
+    "MAP_CHANNELS",
+    "MapConfig",
+    "map_observation_layout",
+    "map_observation_size",
+    "map_observation_space",
+    "map_flat_observation_space",
+    "split_map_observations",
+    "agent_observation_space",
+    "build_maps",
 ]
 
 _F = NDArray[np.float64]
@@ -434,3 +443,202 @@ def _build_from_arrays(
         total_mass,
     )
     return out
+
+
+# ---------------------------------------------------------------------- egocentric maps
+MAP_CHANNELS = ("density", "known", "boundary", "neighbors_x", "neighbors_y")
+"""Channel names of the egocentric maps, in order (see :class:`MapConfig`)."""
+
+MAX_MAP_SIZE = 256
+
+
+@dataclass(frozen=True)
+class MapConfig:
+    """The egocentric local maps of the partial-knowledge setting (``observation="maps"``
+    or ``"maps_flat"``; layout in the module docstring).
+
+    Parameters
+    ----------
+    size : K, the maps' side in cells (an integer in [2, ``MAX_MAP_SIZE``]).
+    window : S, the side of the square window in world units, centred on the agent.
+    communication_range : R, neighbours within it are drawn in the neighbour channels
+        (None: none are); their offsets are divided by R.
+    rotates : the window turns with the agent's heading (the unicycle), else it keeps the
+        world's axes.
+    """
+
+    size: int = 32
+    window: float = 256.0
+    communication_range: float | None = None
+    rotates: bool = False
+
+    def __post_init__(self) -> None:
+        k = self.size
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
+            raise ValueError(f"map_size must be an integer in [2, {MAX_MAP_SIZE}], got {k!r}")
+        if not 2 <= k <= MAX_MAP_SIZE:
+            raise ValueError(f"map_size must be an integer in [2, {MAX_MAP_SIZE}], got {k!r}")
+        w = self.window
+        if (
+            isinstance(w, bool)
+            or not isinstance(w, (int, float, np.number))
+            or not (np.isfinite(w) and w > 0)
+        ):
+            raise ValueError(f"map_window must be a finite positive number, got {w!r}")
+        r = self.communication_range
+        if r is not None and not (np.isfinite(r) and r > 0):
+            raise ValueError(f"communication_range must be positive, got {r!r}")
+
+    @property
+    def channels(self) -> int:
+        return len(MAP_CHANNELS)
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """(C, K, K) of one agent's maps."""
+        return (self.channels, int(self.size), int(self.size))
+
+    @property
+    def flat_size(self) -> int:
+        """C K K, the length of the maps in the flat form."""
+        return self.channels * int(self.size) ** 2
+
+    @property
+    def cell(self) -> float:
+        """Side S / K of one map cell in world units."""
+        return float(self.window) / int(self.size)
+
+    def subsamples(self, pixel: float) -> int:
+        """q: each map cell averages q x q points, q = ceil(cell / pixel) (one point per
+        raster pixel or more)."""
+        return max(1, int(np.ceil(self.cell / pixel - 1e-9)))
+
+
+def map_observation_layout(cfg: ObservationConfig, maps: MapConfig) -> dict[str, slice]:
+    """Block name -> slice of the flat form of ``observation="maps_flat"``: ``maps``
+    (C K K, channels first, then rows, then columns) followed by every block of
+    :func:`observation_layout`, shifted by C K K."""
+    off = maps.flat_size
+    out = {"maps": slice(0, off)}
+    for name, sl in observation_layout(cfg).items():
+        out[name] = slice(sl.start + off, sl.stop + off)
+    return out
+
+
+def map_observation_size(cfg: ObservationConfig, maps: MapConfig) -> int:
+    """Length of the flat form of ``observation="maps_flat"``."""
+    return maps.flat_size + observation_size(cfg)
+
+
+def _map_bounds(maps: MapConfig) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    C, K, _ = maps.shape
+    low = np.zeros((C, K, K), dtype=np.float32)
+    low[MAP_CHANNELS.index("neighbors_x") :] = -1.0
+    return low, np.ones_like(low)
+
+
+def map_observation_space(cfg: ObservationConfig, maps: MapConfig) -> spaces.Dict:
+    """``Dict({"maps": Box(C, K, K), "vector": Box(D,)})`` float32 of ``observation="maps"``
+    (``vector`` is :func:`flat_observation_space`)."""
+    low, high = _map_bounds(maps)
+    return spaces.Dict(
+        {
+            "maps": spaces.Box(low, high, dtype=np.float32),
+            "vector": flat_observation_space(cfg),
+        }
+    )
+
+
+def map_flat_observation_space(cfg: ObservationConfig, maps: MapConfig) -> spaces.Box:
+    """``Box(C K K + D,)`` float32 of ``observation="maps_flat"`` (maps, then vector)."""
+    low, high = _map_bounds(maps)
+    vec = flat_observation_space(cfg)
+    return spaces.Box(
+        np.concatenate([low.ravel(), vec.low]),
+        np.concatenate([high.ravel(), vec.high]),
+        dtype=np.float32,
+    )
+
+
+def agent_observation_space(
+    mode: str, cfg: ObservationConfig, maps: MapConfig | None = None
+) -> spaces.Space:
+    """One agent's observation space (a new object) for the env's ``observation`` mode:
+    ``"flat"``, ``"dict"``, ``"maps"`` or ``"maps_flat"`` (the last two need ``maps``)."""
+    if mode == "flat":
+        return flat_observation_space(cfg)
+    if mode == "dict":
+        return dict_observation_space(cfg)
+    if maps is None or mode not in ("maps", "maps_flat"):
+        raise ValueError(f"observation mode {mode!r} needs a MapConfig (maps) or is unknown")
+    if mode == "maps":
+        return map_observation_space(cfg, maps)
+    return map_flat_observation_space(cfg, maps)
+
+
+def split_map_observations(
+    flat: NDArray[np.float32], cfg: ObservationConfig, maps: MapConfig
+) -> dict[str, NDArray[np.float32]]:
+    """Cut flat ``maps_flat`` observations (..., C K K + D) into the blocks of
+    :func:`map_observation_space`: ``maps`` (..., C, K, K) and ``vector`` (..., D)
+    (views; :func:`split_observations` cuts ``vector`` further)."""
+    n = maps.flat_size
+    lead = flat.shape[:-1]
+    return {"maps": flat[..., :n].reshape(*lead, *maps.shape), "vector": flat[..., n:]}
+
+
+def build_maps(
+    out: NDArray[np.float32],
+    maps: MapConfig,
+    positions: _F,
+    headings: _F,
+    known: NDArray[np.bool_],
+    phi: _F,
+    inside: NDArray[np.bool_],
+    origin: _F,
+    pixel: float,
+    inv_scale: _F,
+    envs: _I,
+) -> None:
+    """Write the egocentric maps of all agents of Bs envs into ``out[..., :C K K]``.
+
+    Parameters
+    ----------
+    out : (Bs, m, >= C K K) float32, written in place (the maps block of the flat form).
+    positions : (Bs, m, 2); headings : (Bs, m) (read when ``maps.rotates``).
+    known : (B, m, H, W) bool knowledge maps; phi : (B, H, W) phi at the pixel centres;
+    inside : (H, W) pixel centre in Q; origin, pixel : the raster
+    (:class:`~coverage_env.knowledge.Raster`).
+    inv_scale : (B,) 1 / the largest value of phi on the raster (the density normaliser).
+    envs : (Bs,) which of the B envs each row of ``positions`` is.
+
+    All agents are done in one compiled pass; each map cell averages q x q points of the
+    window (:meth:`MapConfig.subsamples`), so a window whose cells are raster pixels
+    reproduces the raster exactly.
+    """
+    if out.shape[0] == 0 or out.shape[1] == 0:
+        return
+    if maps.rotates:
+        cos, sin = np.cos(headings), np.sin(headings)
+    else:
+        cos = sin = np.zeros(positions.shape[:2])
+    r = maps.communication_range
+    _kernels().egocentric_maps(
+        np.ascontiguousarray(positions, dtype=np.float64),
+        cos,
+        sin,
+        bool(maps.rotates),
+        np.asarray(envs, dtype=np.int64),
+        known,
+        phi,
+        inside,
+        float(origin[0]),
+        float(origin[1]),
+        float(pixel),
+        np.asarray(inv_scale, dtype=np.float64),
+        float(maps.window),
+        int(maps.size),
+        maps.subsamples(pixel),
+        -1.0 if r is None else float(r),
+        out,
+    )

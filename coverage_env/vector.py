@@ -93,8 +93,10 @@ from coverage_env.envs.batch import BatchCore
 from coverage_env.envs.spec import check_int, check_seed, make_task
 from coverage_env.geometry.batched import BatchedPartition
 from coverage_env.observations import (
-    dict_observation_space,
-    flat_observation_space,
+    agent_observation_space,
+    map_observation_size,
+    observation_size,
+    split_map_observations,
     split_observations,
 )
 
@@ -196,10 +198,14 @@ class VectorCoverageEnv(gymnasium.vector.VectorEnv):
         self.render_mode = render_mode
         self.render_size = render_size
         ocfg = cfg.observation
-        flat = flat_observation_space(ocfg)
-        self.obs_dim = int(flat.shape[0])
-        self.agent_observation_space: spaces.Space = (
-            flat if task.observation_mode == "flat" else dict_observation_space(ocfg)
+        self.agent_observation_space: spaces.Space = agent_observation_space(
+            task.observation_mode, ocfg, task.maps
+        )
+        # the length of one agent's flat form (maps first with "maps"/"maps_flat")
+        self.obs_dim = int(
+            observation_size(ocfg)
+            if task.maps is None
+            else map_observation_size(ocfg, task.maps)
         )
         self.agent_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.single_observation_space = _batched(self.agent_observation_space, (n,))
@@ -390,9 +396,15 @@ class VectorCoverageEnv(gymnasium.vector.VectorEnv):
         return self._out_obs(c.obs), rew, term, trunc, infos
 
     def _out_obs(self, obs: NDArray[np.float32]) -> Any:
-        if self.observation_mode == "flat":
+        mode = self.observation_mode
+        if mode == "flat" or mode == "maps_flat":
             return obs.copy()
-        return {k: v.copy() for k, v in split_observations(obs, self.config.observation).items()}
+        if mode == "maps":
+            assert self.task.maps is not None
+            blocks = split_map_observations(obs, self.config.observation, self.task.maps)
+        else:
+            blocks = split_observations(obs, self.config.observation)
+        return {k: v.copy() for k, v in blocks.items()}
 
     def _infos(self) -> dict[str, Any]:
         part = self._core.part

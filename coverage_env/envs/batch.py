@@ -58,7 +58,7 @@ from coverage_env.knowledge import (
     merge_maps,
     sense,
 )
-from coverage_env.observations import observation_layout
+from coverage_env.observations import build_maps, observation_layout
 from coverage_env.rewards import RewardContext
 
 __all__ = ["BatchCore", "StepResult"]
@@ -130,7 +130,10 @@ class BatchCore:
         self._area = float(config.domain.area)
         self._tol_converged = task.terminate_on_convergence
         self.obs_dim = int(core.observation_size(config.observation))
-        self.obs = np.zeros((self.num_envs, n, self.obs_dim), dtype=np.float32)
+        # egocentric maps (observation="maps"/"maps_flat"): the first map_dim entries of obs
+        self.maps = task.maps
+        self.map_dim = 0 if task.maps is None else task.maps.flat_size
+        self.obs = np.zeros((self.num_envs, n, self.map_dim + self.obs_dim), dtype=np.float32)
         self.steps = np.zeros(self.num_envs, dtype=np.int64)
         # compute minimum enclosing circles and rates too (what agent views read; B = 1)
         self.full_partition = False
@@ -151,6 +154,7 @@ class BatchCore:
             self.phi_px = np.zeros((self.num_envs, H, W))
             self.explored = np.zeros(self.num_envs)  # mass the team has sensed
             self.total_px = np.ones(self.num_envs)  # mass on the raster
+            self.phi_max = np.ones(self.num_envs)  # largest phi on the raster (maps' scale)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -286,8 +290,10 @@ class BatchCore:
             for b in idx:
                 self.phi_px[b] = self._phi_pixels(configs[b])
                 self.total_px[b] = float(self.phi_px[b].sum())
+                self.phi_max[b] = float(self.phi_px[b].max())
             self._sense(fresh.positions, idx)
             self._mask_patch(obs, fresh, idx)
+            obs = self._with_maps(obs, fresh, idx)
         if not self.ready or idx.size == B:
             self._cost = cost0 if part is None else part.cost
             self.state, self.part, self.single, self.obs = fresh, part, single, obs
@@ -366,6 +372,7 @@ class BatchCore:
             envs = np.arange(B)
             self._sense(new.positions, envs)
             self._mask_patch(obs, new, envs)
+            obs = self._with_maps(obs, new, envs)
         self.state, self._part, self.single, self.obs, self.steps = new, part, single, obs, steps
         self._cost = cost
         done = (
@@ -655,6 +662,25 @@ class BatchCore:
             outside = patch < 0
             obs[k][:, lay["density_patch"]] = np.where(seen | outside, patch, 0.0)
             obs[k][:, lay["density_known"]] = seen & ~outside
+
+    def _with_maps(
+        self, obs: NDArray[np.float32], state: AgentState, envs: NDArray[np.intp]
+    ) -> NDArray[np.float32]:
+        """``obs`` (Bs, m, D) with the egocentric maps of the agents of ``state`` (rows:
+        the envs ``envs``) in front, (Bs, m, C K K + D), from the maps as sensed after this
+        step (``observation="maps"``/``"maps_flat"``; ``obs`` itself otherwise)."""
+        if self.maps is None or self.known is None or self.raster is None:
+            return obs
+        Bs, m = obs.shape[:2]
+        full = np.empty((Bs, m, self.map_dim + obs.shape[2]), dtype=np.float32)
+        full[..., self.map_dim :] = obs
+        r = self.raster
+        scale = np.where(self.phi_max > 0, self.phi_max, 1.0)
+        build_maps(
+            full, self.maps, state.positions, state.headings, self.known, self.phi_px,
+            r.inside, r.origin, r.pixel, 1.0 / scale, np.asarray(envs, dtype=np.int64),
+        )  # fmt: skip
+        return full
 
     def exploration_ratio(self) -> _F:
         """(B,) share of each env's mass that its team has sensed (1 with full knowledge)."""

@@ -26,7 +26,7 @@ from coverage_env.domain import ConvexPolygon
 from coverage_env.dynamics import make_dynamics
 from coverage_env.envs import core
 from coverage_env.knowledge import KnowledgeConfig
-from coverage_env.observations import ObservationConfig
+from coverage_env.observations import MapConfig, ObservationConfig
 from coverage_env.rewards import Reward
 from coverage_env.scenarios import get_scenario
 
@@ -41,6 +41,7 @@ __all__ = [
     "INFO_LEVELS",
     "INITIAL_MODES",
     "OBSERVATION_SCALES",
+    "OBSERVATION_MODES",
     "local_length_scale",
 ]
 
@@ -48,6 +49,8 @@ _F = NDArray[np.float64]
 
 INFO_LEVELS = ("full", "minimal", "ragged")
 OBSERVATION_SCALES = ("diameter", "local")
+OBSERVATION_MODES = ("flat", "dict", "maps", "maps_flat")
+MAP_MODES = ("maps", "maps_flat")
 
 
 def local_length_scale(domain: ConvexPolygon, n: int) -> float:
@@ -135,7 +138,9 @@ class TaskSpec:
     terminate_on_convergence : tolerance as a fraction of D, or None.
     failure_schedule : ``{step k >= 1: [agent indices]}``. failure_prob : per agent and step.
     info_level : ``"full"`` (fixed shapes), ``"minimal"`` or ``"ragged"``.
-    observation_mode : ``"flat"`` or ``"dict"``.
+    observation_mode : ``"flat"``, ``"dict"``, ``"maps"`` or ``"maps_flat"``.
+    maps : the egocentric maps of ``"maps"`` / ``"maps_flat"``, a
+        :class:`~coverage_env.observations.MapConfig` (None otherwise).
     knowledge : what the agents know of the density, a
         :class:`~coverage_env.knowledge.KnowledgeConfig`.
     density_sampler : None, or ``rng -> Density``: a new density every episode.
@@ -154,6 +159,7 @@ class TaskSpec:
     observation_mode: str = "flat"
     knowledge: KnowledgeConfig = field(default_factory=KnowledgeConfig)
     density_sampler: Any = None
+    maps: MapConfig | None = None
 
     @property
     def possible_agents(self) -> list[str]:
@@ -201,6 +207,44 @@ def _check_schedule(schedule: object, n: int) -> dict[int, list[int]]:
     return out
 
 
+def _map_config(
+    observation: object,
+    kcfg: KnowledgeConfig,
+    dynamics: str,
+    map_size: int | None,
+    map_window: float | None,
+) -> MapConfig | None:
+    """The egocentric maps of ``observation="maps"`` / ``"maps_flat"`` (None for the other
+    modes). Window side: ``map_window``, else twice the communication range (the LPAC
+    setting: 256 for R = 128), else four sensor sides."""
+    if not isinstance(observation, str) or observation not in OBSERVATION_MODES:
+        raise ValueError(f"observation must be one of {OBSERVATION_MODES}, got {observation!r}")
+    if observation not in MAP_MODES:
+        for name, v in (("map_size", map_size), ("map_window", map_window)):
+            if v is not None:
+                raise ValueError(
+                    f"{name}={v!r} applies only to observation='maps' or 'maps_flat', got "
+                    f"observation={observation!r}"
+                )
+        return None
+    if not kcfg.sensed:
+        raise ValueError(
+            f"observation={observation!r} (egocentric knowledge maps) needs "
+            f"knowledge='sensed', got knowledge={kcfg.mode!r}"
+        )
+    r = kcfg.communication_range
+    if map_window is None:
+        window = 2.0 * float(r) if r is not None else 4.0 * float(kcfg.sensor_size)
+    else:
+        window = check_positive("map_window", map_window)
+    return MapConfig(
+        size=32 if map_size is None else map_size,  # type: ignore[arg-type]
+        window=window,
+        communication_range=None if r is None else float(r),
+        rotates=dynamics == "unicycle",
+    )
+
+
 def make_task(
     *,
     scenario: str = "paper-fig1",
@@ -238,6 +282,8 @@ def make_task(
     communication_range: float | None = None,
     share_maps: bool = False,
     map_resolution: int | None = None,
+    map_size: int | None = None,
+    map_window: float | None = None,
 ) -> tuple[core.CoverageConfig, TaskSpec]:
     """Validate the env's keyword arguments (scenario defaults filled in) and build its
     :class:`~coverage_env.envs.core.CoverageConfig` and :class:`TaskSpec`. Arguments as in
@@ -294,8 +340,7 @@ def make_task(
             f"(diameter {dom.diameter:.6g}); one step could not be represented"
         )
     dyn = make_dynamics(dynamics, max_speed=vmax, max_accel=max_accel, max_turn_rate=max_turn_rate)
-    if observation not in ("flat", "dict"):
-        raise ValueError(f"observation must be 'flat' or 'dict', got {observation!r}")
+    maps = _map_config(observation, kcfg, dyn.name, map_size, map_window)
     patch_size = dflt.get("patch_size", 5) if patch_size is None else patch_size
     patch_extent = dflt.get("patch_extent", 0.15) if patch_extent is None else patch_extent
     if observation_scale not in OBSERVATION_SCALES:
@@ -376,6 +421,7 @@ def make_task(
         observation_mode=observation,
         knowledge=kcfg,
         density_sampler=sampler,
+        maps=maps,
     )
     if kcfg.sensed:
         kcfg.check_memory(dom, n)

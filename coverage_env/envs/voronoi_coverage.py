@@ -152,7 +152,8 @@ argument                      default             meaning
 ``cluster_corner``            None                vertex index for ``"clustered"``, or
                                                   ``"random"`` (scenario default, else random)
 ``sensing_radius``            None                None (exact cell), R > 0, or ``"adaptive"``
-``observation``               ``"flat"``          or ``"dict"``
+``observation``               ``"flat"``          or ``"dict"``; under ``sensed`` also
+                                                  ``"maps"`` / ``"maps_flat"`` (egocentric maps)
 ``max_vertices``              12                  cell vertices observed
 ``max_neighbors``             8                   neighbours observed
 ``patch_size``                None (5)            k of the k x k density patch (0: none)
@@ -179,6 +180,9 @@ argument                      default             meaning
                                                   ``sensed`` the observed cell is W(p_i, R)
 ``share_maps``                False               merge neighbours' maps every step
 ``map_resolution``            None (128)          pixels of the knowledge maps (longer side)
+``map_size``                  None (32)           K of the K x K egocentric maps
+``map_window``                None (2 R)          side of their window (world units; 2 R, or
+                                                  4 ``sensor_size`` without a range R)
 ``render_mode``               None                ``"human"`` or ``"rgb_array"``
 ``render_size``               512                 frame width and height in pixels
 ``trail_length``              30                  steps of trajectory drawn
@@ -199,7 +203,11 @@ The density patch then shows only what the agent has sensed (0 elsewhere) and a
 ``density_known`` block (k x k, 1 where sensed) follows it. Rewards stay the true team cost
 (true density, true partition). Infos add ``exploration_ratio`` (share of the mass the team
 has sensed) and ``normalized_cost`` (H_V(t) / H_V(0)). ``knowledge()`` gives controllers the
-maps (read-only); ``exploration_ratio`` the current share. The density must be static; a
+maps (read-only); ``exploration_ratio`` the current share.
+``observation="maps"`` gives each agent ``{"maps": (5, K, K), "vector": (D,)}``: egocentric
+maps of its sensed density, where it has sensed, the outside of Q and its neighbours within
+R (CoverageControl's LPAC inputs), and the flat vector above; ``"maps_flat"`` the same as
+one vector (layout in :mod:`coverage_env.observations`). The density must be static; a
 scenario may draw a new one per episode from the env's generator (``lpac``), unless
 ``density`` is given.
 
@@ -232,9 +240,9 @@ from coverage_env.envs.batch import BatchCore
 from coverage_env.envs.spec import INFO_LEVELS, check_int, check_seed, make_task
 from coverage_env.geometry.types import Partition
 from coverage_env.observations import (
-    dict_observation_space,
-    flat_observation_space,
+    agent_observation_space,
     observation_layout,
+    split_map_observations,
     split_observations,
 )
 from coverage_env.views import AgentView
@@ -293,6 +301,8 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         communication_range: float | None = None,
         share_maps: bool = False,
         map_resolution: int | None = None,
+        map_size: int | None = None,
+        map_window: float | None = None,
         render_mode: str | None = None,
         render_size: int = 512,
         trail_length: int = 30,
@@ -327,12 +337,9 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         self._renderer: Any = None  # a coverage_env.rendering.Renderer, built on first render()
 
         ocfg = cfg.observation
-        flat = flat_observation_space(ocfg)
         self._obs_spaces = {
-            a: (flat if i == 0 else flat_observation_space(ocfg))
-            if observation == "flat"
-            else dict_observation_space(ocfg)
-            for i, a in enumerate(self.possible_agents)
+            a: agent_observation_space(task.observation_mode, ocfg, task.maps)
+            for a in self.possible_agents
         }
         self._act_spaces = {
             a: spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32) for a in self.possible_agents
@@ -546,9 +553,14 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         return self._obs_dict(self.agents, self._obs), infos
 
     def _obs_dict(self, names: list[str], obs: NDArray[np.float32]) -> dict[str, Any]:
-        if self.observation_mode == "flat":
+        mode = self.observation_mode
+        if mode == "flat" or mode == "maps_flat":
             return dict(zip(names, obs))
-        blocks = split_observations(obs, self.config.observation)
+        if mode == "maps":
+            assert self.task.maps is not None
+            blocks = split_map_observations(obs, self.config.observation, self.task.maps)
+        else:
+            blocks = split_observations(obs, self.config.observation)
         return {a: {k: v[i] for k, v in blocks.items()} for i, a in enumerate(names)}
 
     def _infos(self, names: list[str], alive: NDArray[np.int64], part: Partition) -> dict:
