@@ -203,9 +203,7 @@ class VectorCoverageEnv(gymnasium.vector.VectorEnv):
         )
         # the length of one agent's flat form (maps first with "maps"/"maps_flat")
         self.obs_dim = int(
-            observation_size(ocfg)
-            if task.maps is None
-            else map_observation_size(ocfg, task.maps)
+            observation_size(ocfg) if task.maps is None else map_observation_size(ocfg, task.maps)
         )
         self.agent_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.single_observation_space = _batched(self.agent_observation_space, (n,))

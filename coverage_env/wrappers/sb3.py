@@ -117,7 +117,8 @@ class SharedPolicyVecEnv(SlotVecEnv):
         if not isinstance(obs_space, spaces.Box):
             raise ValueError(
                 f"observation space of {agent0!r} is {obs_space}; SharedPolicyVecEnv needs a "
-                "flat Box observation space"
+                "flat Box observation space (observation='flat', or 'maps_flat' for the "
+                "egocentric maps)"
             )
         self.slot_agents: list[tuple[int, str]] = []
         self._copy_slots: list[list[tuple[int, str]]] = []

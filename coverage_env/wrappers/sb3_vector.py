@@ -77,7 +77,8 @@ class BatchedSharedPolicyVecEnv(SlotVecEnv):
     Raises
     ------
     ValueError
-        If ``vector_env`` is not a VectorCoverageEnv or uses dict observations.
+        If ``vector_env`` is not a VectorCoverageEnv or uses dict observations
+        (``"dict"``, ``"maps"``).
 
     Notes
     -----
@@ -88,9 +89,10 @@ class BatchedSharedPolicyVecEnv(SlotVecEnv):
     def __init__(self, vector_env: VectorCoverageEnv) -> None:
         if not isinstance(vector_env, VectorCoverageEnv):
             raise ValueError(f"vector_env must be a VectorCoverageEnv, got {vector_env!r}")
-        if vector_env.observation_mode != "flat":
+        if vector_env.observation_mode not in ("flat", "maps_flat"):
             raise ValueError(
-                "BatchedSharedPolicyVecEnv needs flat observations; got "
+                "BatchedSharedPolicyVecEnv needs flat observations (observation='flat', or "
+                f"'maps_flat' for the egocentric maps); got "
                 f"observation={vector_env.observation_mode!r}"
             )
         self.vector_env = vector_env
