@@ -568,16 +568,22 @@ def egocentric_maps(
 ):
     """The egocentric maps of every agent (see :func:`coverage_env.observations.build_maps`):
     ``out[b, i, c K K + r K + k]`` for channel c, row r (agent-frame y, upwards), column k
-    (agent-frame x). Cell (r, k) averages q x q points; a point off the raster counts as
-    outside Q. Neighbour channels: the mean offset / R (agent frame) of the agents within R
-    whose offsets fall in the cell (R < 0: none)."""
+    (agent-frame x). Cell (r, k) averages the q x q points at agent-frame offsets
+    ``-S / 2 + (r q + a + 1/2) S / (K q)`` (a < q; the same along x); a point off the raster
+    counts as outside Q. Neighbour channels: the mean offset / R (agent frame) of the agents
+    within R whose offsets fall in the cell (R < 0: none). A window that keeps the world's
+    axes looks its rows and columns up once per agent (the points form a grid)."""
     Bs, m = pos.shape[0], pos.shape[1]
     H, W = inside.shape
     KK = K * K
+    Kq = K * q
     s = S / K
+    d = s / q
     half = 0.5 * S
     w = 1.0 / (q * q)
     cnt = np.zeros(KK, dtype=np.int64)
+    rows = np.empty(Kq, dtype=np.int64)
+    cols = np.empty(Kq, dtype=np.int64)
     for b in range(Bs):
         e = envs[b]
         sc = inv_scale[e]
@@ -586,27 +592,45 @@ def egocentric_maps(
             py = pos[b, i, 1]
             c = cos[b, i] if rotates else 1.0
             sn = sin[b, i] if rotates else 0.0
+            kn_i = known[e, i]
+            phi_e = phi[e]
+            if not rotates:
+                for t in range(Kq):
+                    g = -half + (t + 0.5) * d
+                    row = int(np.floor((py + g - oy) / h))
+                    col = int(np.floor((px + g - ox) / h))
+                    rows[t] = row if 0 <= row < H else -1
+                    cols[t] = col if 0 <= col < W else -1
             for r in range(K):
                 for k in range(K):
                     a_phi = 0.0
                     a_kn = 0.0
                     a_out = 0.0
                     for a in range(q):
-                        v = -half + (r + (a + 0.5) / q) * s
+                        if not rotates:
+                            row = rows[r * q + a]
+                            if row < 0:
+                                a_out += q
+                                continue
+                            for bb in range(q):
+                                col = cols[k * q + bb]
+                                if col < 0 or not inside[row, col]:
+                                    a_out += 1.0
+                                elif kn_i[row, col]:
+                                    a_kn += 1.0
+                                    a_phi += phi_e[row, col]
+                            continue
+                        v = -half + (r * q + a + 0.5) * d
                         for bb in range(q):
-                            u = -half + (k + (bb + 0.5) / q) * s
-                            if rotates:
-                                x = px + c * u - sn * v
-                                y = py + sn * u + c * v
-                            else:
-                                x = px + u
-                                y = py + v
+                            u = -half + (k * q + bb + 0.5) * d
+                            x = px + c * u - sn * v
+                            y = py + sn * u + c * v
                             col = int(np.floor((x - ox) / h))
                             row = int(np.floor((y - oy) / h))
                             if 0 <= row < H and 0 <= col < W and inside[row, col]:
-                                if known[e, i, row, col]:
+                                if kn_i[row, col]:
                                     a_kn += 1.0
-                                    a_phi += phi[e, row, col]
+                                    a_phi += phi_e[row, col]
                             else:
                                 a_out += 1.0
                     j0 = r * K + k

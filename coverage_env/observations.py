@@ -54,6 +54,59 @@ A cell with more than ``Vmax`` vertices keeps ``Vmax`` of them, evenly spaced al
 boundary (a coarser outline; all mask entries 1). More than ``Nmax`` neighbours: the nearest
 ``Nmax`` are kept. Under limited sensing (radius R_i) the cell is W(p_i, R_i) of eq. (5) and
 the neighbours are the sensed ones: agents within R_i whose bisector bounds W(p_i, R_i).
+
+Egocentric maps (``observation="maps"`` or ``"maps_flat"``, ``knowledge="sensed"`` only)
+-------------------------------------------------------------------------------------------
+Each agent also gets C = 5 maps of K x K cells (``map_size``, 32 by default) over a square
+window of side S (``map_window`` in world units; by default 2 R for a communication range R,
+CoverageControl's LPAC setting: 256 for R = 128, else four sensor sides) centred on p_i,
+channels first (:class:`MapConfig`, names in :data:`MAP_CHANNELS`):
+
+=== =============== ========================================================================
+c   channel         value in cell (r, k), in [0, 1] (channels 3 and 4: [-1, 1])
+=== =============== ========================================================================
+0   ``density``     mean over the cell of phi / phi_max where the agent's knowledge map says
+                    it has sensed phi, 0 elsewhere (phi_max: the largest value of the
+                    episode's phi on the raster)
+1   ``known``       share of the cell the agent has sensed
+2   ``boundary``    share of the cell outside Q (off the raster counts as outside)
+3   ``neighbors_x`` mean x offset / R, in the agent frame, of the agents within R (the
+                    communication range) whose offset falls in the cell; 0 if none (and
+                    always 0 without a range)
+4   ``neighbors_y`` the same for y
+=== =============== ========================================================================
+
+Cell (r, k) covers the agent-frame offsets ``[-S/2 + k S/K, -S/2 + (k+1) S/K)`` in x and the
+same with r in y: row 0 is the lowest y (the raster's orientation; flip the row axis for a
+north-up image), column 0 the lowest x. The window turns with the unicycle's heading (x axis =
+heading); for the integrators it keeps the world's axes. Channels 0-2 are the means of q x q
+points per cell, q = ceil((S/K) / h) for raster pixels of side h (``map_resolution``), each
+reading the pixel that holds it: a window whose cells are whole raster pixels (S/K a multiple
+of h, window corner on a pixel corner) gives the exact pixel averages, and for S/K = h the
+knowledge map itself. Neighbours within R but outside the window (S < 2 R) are not drawn.
+
+Forms. ``"maps"``: ``Dict({"maps": Box(5, K, K), "vector": Box(D,)})`` float32, ``vector``
+being the flat vector above (``observation="flat"``'s, position first).
+``"maps_flat"``: one ``Box(5 K K + D,)``, the maps in (channel, row, column) order, then the
+vector; :func:`map_observation_layout` gives the slices (``maps``, then every block of the
+table above, shifted by 5 K K), :func:`split_map_observations` cuts it into the ``Dict``'s
+arrays. With the defaults on ``lpac`` (K = 32, single integrator, ``patch_size=9``) the flat
+form has 5120 + 224 entries.
+
+Where this differs from CoverageControl (``CoverageEnvUtils.get_maps``, the LPAC papers' CNN
+inputs: a 256 x 256 local map of the robot's map, resized to 32 x 32 bilinearly with
+antialiasing, communication maps x and y, and the obstacle map, 4 channels):
+
+- the ``known`` channel is added: CoverageControl's robot map holds 0 where unsensed, which a
+  sensed zero cannot be told from (its four channels in its order are
+  ``maps[[0, 3, 4, 2]]``);
+- channels 0-2 are box means of q x q samples on this raster (``lpac``: 4-unit pixels, q = 2)
+  centred exactly on p_i, not a bilinear resize of a unit-pixel map centred on the rounded
+  position;
+- ``boundary`` marks the outside of any convex Q (CoverageControl: of its world square);
+- agents sharing a cell give the mean of their offsets (CoverageControl sums them, so a cell
+  may leave [-1, 1]); the cell index is the same, ``floor(offset K / S + K / 2)``;
+- arrays are (row = y, column = x); CoverageControl's first map index is x.
 """
 
 from __future__ import annotations
@@ -602,19 +655,24 @@ def build_maps(
 ) -> None:
     """Write the egocentric maps of all agents of Bs envs into ``out[..., :C K K]``.
 
-    Parameters
-    ----------
-    out : (Bs, m, >= C K K) float32, written in place (the maps block of the flat form).
-    positions : (Bs, m, 2); headings : (Bs, m) (read when ``maps.rotates``).
-    known : (B, m, H, W) bool knowledge maps; phi : (B, H, W) phi at the pixel centres;
-    inside : (H, W) pixel centre in Q; origin, pixel : the raster
-    (:class:`~coverage_env.knowledge.Raster`).
-    inv_scale : (B,) 1 / the largest value of phi on the raster (the density normaliser).
-    envs : (Bs,) which of the B envs each row of ``positions`` is.
-
     All agents are done in one compiled pass; each map cell averages q x q points of the
     window (:meth:`MapConfig.subsamples`), so a window whose cells are raster pixels
     reproduces the raster exactly.
+
+    Parameters
+    ----------
+    out : (Bs, m, >= C K K) float32, written in place (the maps block of the flat form).
+    maps : the maps' constants.
+    positions : (Bs, m, 2) the agents' positions.
+    headings : (Bs, m) their headings (read when ``maps.rotates``).
+    known : (B, m, H, W) bool knowledge maps.
+    phi : (B, H, W) phi at the pixel centres.
+    inside : (H, W) whether a pixel centre lies in Q.
+    origin : (2,) the raster's lower-left corner
+        (:class:`~coverage_env.knowledge.Raster`).
+    pixel : the side of a raster pixel.
+    inv_scale : (B,) 1 / the largest value of phi on the raster (the density normaliser).
+    envs : (Bs,) which of the B envs each row of ``positions`` is.
     """
     if out.shape[0] == 0 or out.shape[1] == 0:
         return

@@ -675,11 +675,20 @@ class BatchCore:
         full = np.empty((Bs, m, self.map_dim + obs.shape[2]), dtype=np.float32)
         full[..., self.map_dim :] = obs
         r = self.raster
-        scale = np.where(self.phi_max > 0, self.phi_max, 1.0)
-        build_maps(
-            full, self.maps, state.positions, state.headings, self.known, self.phi_px,
-            r.inside, r.origin, r.pixel, 1.0 / scale, np.asarray(envs, dtype=np.int64),
-        )  # fmt: skip
+        inv = 1.0 / np.where(self.phi_max > 0, self.phi_max, 1.0)
+        rows = np.asarray(envs, dtype=np.int64)
+        known, phi, maps = self.known, self.phi_px, self.maps
+
+        def chunk(b0: int, b1: int) -> None:
+            build_maps(
+                full[b0:b1], maps, state.positions[b0:b1], state.headings[b0:b1], known, phi,
+                r.inside, r.origin, r.pixel, inv, rows[b0:b1],
+            )  # fmt: skip
+
+        if self.threaded(Bs):  # the kernel releases the GIL
+            run_on_threads(chunk, Bs)
+        else:
+            chunk(0, Bs)
         return full
 
     def exploration_ratio(self) -> _F:
