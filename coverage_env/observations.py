@@ -91,7 +91,8 @@ being the flat vector above (``observation="flat"``'s, position first).
 vector; :func:`map_observation_layout` gives the slices (``maps``, then every block of the
 table above, shifted by 5 K K), :func:`split_map_observations` cuts it into the ``Dict``'s
 arrays. With the defaults on ``lpac`` (K = 32, single integrator, ``patch_size=9``) the flat
-form has 5120 + 224 entries.
+form has 5120 + 224 entries. Memory: 5 K^2 float32 per agent (20 KiB at K = 32), so a
+vector env of B ``lpac`` envs holds B x 32 x 21 KiB of observations (42 MiB at B = 64).
 
 Where this differs from CoverageControl (``CoverageEnvUtils.get_maps``, the LPAC papers' CNN
 inputs: a 256 x 256 local map of the robot's map, resized to 32 x 32 bilinearly with

@@ -29,6 +29,7 @@ def _episode_kernels() -> None:
         {"observation": "dict", "dynamics": "unicycle"},
         {"dynamics": "double_integrator", "sensing_radius": 0.3},
         {"scenario": "moving-target", "n_agents": 40},
+        {"scenario": "lpac-small", "observation": "maps"},
     ]
     for kwargs in configs:
         env = voronoi_coverage_v0.parallel_env(max_cycles=3, **kwargs)  # type: ignore[arg-type]

@@ -253,7 +253,7 @@ def test_parallel_and_vector_env_give_identical_maps_and_are_deterministic():
 
 
 def test_maps_pass_the_pettingzoo_parallel_api_test():
-    from pettingzoo.test import parallel_api_test
+    from pettingzoo.test import api_test, parallel_api_test
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -264,6 +264,10 @@ def test_maps_pass_the_pettingzoo_parallel_api_test():
                 ),
                 num_cycles=12,
             )
+        api_test(
+            voronoi_coverage_v0.env(scenario="lpac-small", observation="maps", max_cycles=8),
+            num_cycles=8,
+        )
 
 
 def test_failed_agents_keep_fixed_shape_maps():
