@@ -46,7 +46,8 @@ Spaces
 ------
 A :class:`gymnasium.vector.VectorEnv`: ``single_observation_space`` is one env's team
 observation, ``Box`` of shape (n, D) (a ``Dict`` of (n, ...) blocks with
-``observation="dict"``), ``single_action_space`` is ``Box(-1, 1, (n, 2), float32)``;
+``observation="dict"``; ``{"maps": (n, 5, K, K), "vector": (n, D)}`` with ``"maps"``, and
+``(n, 5 K K + D)`` with ``"maps_flat"``), ``single_action_space`` is ``Box(-1, 1, (n, 2), float32)``;
 ``observation_space`` and ``action_space`` add the leading B. ``agent_observation_space``
 and ``agent_action_space`` are one agent's spaces (the parallel env's).
 
@@ -293,7 +294,8 @@ class VectorCoverageEnv(gymnasium.vector.VectorEnv):
 
         Returns
         -------
-        obs : (B, n, D) float32 (dict of blocks with ``observation="dict"``); infos : dict.
+        obs : (B, n, D) float32 (dict of blocks with ``observation="dict"`` or ``"maps"``);
+        infos : dict.
         """
         B, n = self.num_envs, self.num_agents
         c = self._core
