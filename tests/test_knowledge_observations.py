@@ -343,3 +343,16 @@ def test_a_step_that_fails_leaves_maps_and_state_unchanged():
     np.testing.assert_array_equal(env._core.obs, before[0])
     np.testing.assert_array_equal(env._core.known, before[1])
     np.testing.assert_array_equal(env.positions, before[2])
+
+
+def test_an_arriving_agent_gets_maps_of_what_it_has_sensed_itself():
+    env = voronoi_coverage_v0.parallel_env(
+        scenario="lpac-small", observation="maps", arrival_schedule={2: {"agent_7": (60.0, 60.0)}}
+    )
+    obs, _ = env.reset(seed=0)
+    assert "agent_7" not in obs
+    for _ in range(2):
+        obs, *_ = env.step({a: np.zeros(2) for a in env.agents})
+    assert "agent_7" in obs and env.observation_space("agent_7").contains(obs["agent_7"])
+    # one footprint of side 64 sensed, inside a window of side 256: 1/16 of the cells
+    assert obs["agent_7"]["maps"][KNOWN].sum() == pytest.approx(32 * 32 / 16)
