@@ -1,12 +1,13 @@
 """Compiled kernels of the geometry engine (numba, cached on disk, compiled on first use).
 
-Five entry points, kept few because each costs a cold compile of a few seconds:
+The main entry points, kept few because each costs a cold compile of a few seconds:
 
 - :func:`cells_and_integrals`: a whole partition short of the density: the cells
   W(p_i, R) of eq. (5) (Q clipped by bisector half-planes of candidate neighbours in
   order of distance), Voronoi neighbours, minimum enclosing circles, the covering
   radius, and either the closed-form uniform integrals or the quadrature nodes;
 - :func:`clip_cells`: the cells of a chosen subset of agents (single-cell queries);
+- :func:`power_cells`: power (weighted) cells, neighbours, MEC and fan roots, no integrals;
 - :func:`integrate_cells`: closed-form moments or quadrature nodes of given cells;
 - :func:`reduce_nodes`: the integrals from density values on the nodes;
 - :func:`mec`: the minimum enclosing circle of a point set (Welzl).
@@ -48,14 +49,15 @@ def _sq(x: float) -> float:
 
 
 @njit(cache=True, error_model="numpy")
-def _clip_by(px, py, qx, qy, d, j, X, Y, L, S, cur, k, eps):
-    """Clip the convex polygon in buffer ``cur`` of (X, Y, L) by the half-plane of points at
-    least as close to p = (px, py) as to q = (qx, qy) (at distance d). Edge a runs from vertex
+def _clip_by(px, py, qx, qy, d, h, j, X, Y, L, S, cur, k, eps):
+    """Clip the convex polygon in buffer ``cur`` of (X, Y, L) by the half-plane
+    {x : (x - p) . u <= h}, u the unit vector from p = (px, py) to q = (qx, qy) (at distance
+    d): h = d / 2 gives the points at least as close to p as to q, h = d / 2 + (w_p - w_q) /
+    (2 d) those of smaller power distance (see :func:`_power_offset`). Edge a runs from vertex
     a to a + 1 and carries label L[cur, a]; the new edge gets label j. Returns the new vertex
     count and buffer (count -1: the buffer is too small)."""
     ux = (qx - px) / d
     uy = (qy - py) / d
-    h = 0.5 * d
     smax = -np.inf
     for a in range(k):
         s = (X[cur, a] - px) * ux + (Y[cur, a] - py) * uy - h
@@ -112,6 +114,39 @@ def _farthest(X, Y, cur, k, px, py) -> float:
     return np.sqrt(r2)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _cut_limit(rho, big_r, weighted, gap):
+    """Distance beyond which no agent can cut the current cell (rho = max_v ||v - p_i||).
+
+    Voronoi cells: min(R, 2 rho). Power cells (``weighted``; gap = max_j w_j - w_i, the
+    max over all agents): q in the cell has ||q - p_i||^2 - w_i <= rho^2 - w_i, while an
+    agent j at distance d >= rho has ||q - p_j||^2 - w_j >= (d - rho)^2 - w_j there; so j
+    cannot cut the cell when (d - rho)^2 >= rho^2 + w_j - w_i, which holds for every j once
+    d >= rho + sqrt(max(0, rho^2 + gap)) (equal weights: 2 rho). Returns that bound, capped
+    by R."""
+    if not weighted:
+        return min(big_r, 2.0 * rho)
+    return min(big_r, rho + np.sqrt(max(0.0, rho * rho + gap)))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _power_offset(d, wi, wj):
+    """h of the power bisector {x : (x - p_i) . u <= h} of p_i and p_j (distance d, weights
+    w_i, w_j): ||q - p_i||^2 - w_i <= ||q - p_j||^2 - w_j  <=>  (q - p_i) . u <= d / 2 +
+    (w_i - w_j) / (2 d)."""
+    return 0.5 * d + 0.5 * (wi - wj) / d
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _beats(k, j, weighted, weights):
+    """Of two coincident generators, whether k owns the cell rather than j: the lower index
+    for Voronoi cells; for power cells the larger weight (its power distance is smaller
+    everywhere), ties to the lower index."""
+    if not weighted:
+        return k < j
+    return weights[k] > weights[j] or (weights[k] == weights[j] and k < j)
+
+
 @njit(cache=True, error_model="numpy")
 def _sort_pairs(idx, dist, c):
     """Insertion sort of the first c (dist, idx) pairs by distance (short lists)."""
@@ -154,6 +189,7 @@ def _clip(
     cell_cnt,  # (n,) out: vertex counts
     radius_used,  # (n,) out
     status,  # (n,) out: OK / OVERFLOW
+    weights,  # (n,) power weights w_i, or (0,): Voronoi cells
 ):
     """Cells W(p_i, R_i) of eq. (5) for the agents in ``todo``.
 
@@ -161,6 +197,11 @@ def _clip(
     bucket (each ring sorted by distance). A candidate at distance d cuts the cell only if
     d <= 2 rho (rho = current max_v ||v - p_i||) and d <= R_i; the sweep stops once every
     unvisited agent is farther than min(R_i, 2 rho), so the cell is exact.
+
+    With ``weights`` (n,) the cells are power cells: clipped by the power bisectors
+    (:func:`_power_offset`), the bound 2 rho replaced by :func:`_cut_limit`'s; a cell
+    clipped away entirely is empty (no vertices). Coincident generators: the largest
+    weight owns the cell (:func:`_beats`).
 
     Returns -1 when every point is finite and inside Q, else the first bad index.
     """
@@ -183,9 +224,13 @@ def _clip(
                 return i
     ctol = 1e-9 * diam  # COINCIDENT_TOL of the reference
     eps = 1e-14 * diam
+    weighted = weights.shape[0] > 0
+    wmax = -np.inf
+    for j in range(weights.shape[0]):
+        wmax = max(wmax, weights[j])
     if n <= SMALL_TEAM:
         _clip_small(points, qv, diam, todo, radius, adaptive, cell_x, cell_y, cell_lab,
-                    cell_cnt, radius_used, status, ctol, eps)  # fmt: skip
+                    cell_cnt, radius_used, status, ctol, eps, weights)  # fmt: skip
         return -1
     # bucket grid over the bounding box of Q, about two agents per bucket
     xmin = qv[0, 0]
@@ -231,7 +276,8 @@ def _clip(
                 for e in range(start[b], start[b + 1]):
                     k = items[e]
                     if (
-                        k < j
+                        k != j
+                        and _beats(k, j, weighted, weights)
                         and _sq(points[k, 0] - points[j, 0]) + _sq(points[k, 1] - points[j, 1])
                         <= ctol2
                     ):
@@ -258,6 +304,8 @@ def _clip(
         empty = not owner[i]
         if empty:
             rho = 0.0
+        wi = weights[i] if weighted else 0.0
+        gap = wmax - wi
         bx0 = bucket[i] % gx
         by0 = bucket[i] // gx
         r = 0
@@ -278,7 +326,7 @@ def _clip(
                             by * gx + bx0 + r, start, items, points, px, py, ring_idx, ring_d, c
                         )
             # keep only candidates that can cut the cell now, then sort those by distance
-            lim = min(big_r, 2.0 * rho)
+            lim = _cut_limit(rho, big_r, weighted, gap)
             lim2 = lim * lim
             kept = np.int64(0)
             for e in range(c):
@@ -289,15 +337,16 @@ def _clip(
             _sort_pairs(ring_idx, ring_d, kept)
             for e in range(kept):
                 d = np.sqrt(ring_d[e])
-                if d > big_r or d > 2.0 * rho:
+                if d > _cut_limit(rho, big_r, weighted, gap):
                     break
                 j = ring_idx[e]
                 if j == i:
                     continue
                 if d <= ctol or not owner[j]:  # a coincident generator adds no bisector
                     continue
+                h = _power_offset(d, wi, weights[j]) if weighted else 0.5 * d
                 m, cur2 = _clip_by(
-                    px, py, points[j, 0], points[j, 1], d, j, X, Y, L, S, cur, k, eps
+                    px, py, points[j, 0], points[j, 1], d, h, j, X, Y, L, S, cur, k, eps
                 )
                 if m < 0:
                     st = OVERFLOW
@@ -306,6 +355,9 @@ def _clip(
                     cur = cur2
                     k = m
                     rho = _farthest(X, Y, cur, k, px, py)
+                    if k == 0:  # a power cell clipped away: empty
+                        empty = True
+                        break
             if empty or st != OK:
                 break
             # every agent outside the visited block is at least `reach` away
@@ -318,7 +370,7 @@ def _clip(
                 reach = min(reach, py - (ymin + (by0 - r) * hy))
             if by0 + r < gy - 1:
                 reach = min(reach, ymin + (by0 + r + 1) * hy - py)
-            if reach >= min(big_r, 2.0 * rho):
+            if reach >= _cut_limit(rho, big_r, weighted, gap):
                 break
             r += 1
         _store_cell(i, st, empty, adaptive, radius, rho, X, Y, L, cur, k, eps,
@@ -368,19 +420,27 @@ SMALL_TEAM = 32  # up to this many agents _clip orders all candidates by distanc
 @njit(cache=True, error_model="numpy")
 def _clip_small(
     points, qv, diam, todo, radius, adaptive, cell_x, cell_y, cell_lab, cell_cnt,
-    radius_used, status, ctol, eps,
+    radius_used, status, ctol, eps, weights,
 ):  # fmt: skip
     """:func:`_clip` for small teams: every other agent is a candidate, all sorted by
-    distance (no bucket grid); the same stopping rule (d > min(R_i, 2 rho)), so the same
-    exact cells."""
+    distance (no bucket grid); the same stopping rule (d > min(R_i, 2 rho), or
+    :func:`_cut_limit`'s for power cells), so the same exact cells."""
     n = points.shape[0]
     kq = qv.shape[0]
     cap = cell_x.shape[1]
     ctol2 = ctol * ctol
+    weighted = weights.shape[0] > 0
+    wmax = -np.inf
+    for j in range(weights.shape[0]):
+        wmax = max(wmax, weights[j])
     owner = np.ones(n, dtype=np.bool_)
     for j in range(n):
-        for k in range(j):
-            if _sq(points[k, 0] - points[j, 0]) + _sq(points[k, 1] - points[j, 1]) <= ctol2:
+        for k in range(n if weighted else j):
+            if (
+                k != j
+                and _beats(k, j, weighted, weights)
+                and _sq(points[k, 0] - points[j, 0]) + _sq(points[k, 1] - points[j, 1]) <= ctol2
+            ):
                 owner[j] = False
                 break
     X = np.empty((2, cap))
@@ -403,6 +463,8 @@ def _clip_small(
         rho = _farthest(X, Y, cur, k, px, py)
         st = OK
         empty = not owner[i]
+        wi = weights[i] if weighted else 0.0
+        gap = wmax - wi
         if empty:
             rho = 0.0
         else:
@@ -415,13 +477,14 @@ def _clip_small(
             _sort_pairs(idx, dist, c)
             for e in range(c):
                 d = np.sqrt(dist[e])
-                if d > big_r or d > 2.0 * rho:
+                if d > _cut_limit(rho, big_r, weighted, gap):
                     break
                 if d <= ctol:  # a coincident generator adds no bisector
                     continue
                 j = idx[e]
+                h = _power_offset(d, wi, weights[j]) if weighted else 0.5 * d
                 m, cur2 = _clip_by(
-                    px, py, points[j, 0], points[j, 1], d, j, X, Y, L, S, cur, k, eps
+                    px, py, points[j, 0], points[j, 1], d, h, j, X, Y, L, S, cur, k, eps
                 )
                 if m < 0:
                     st = OVERFLOW
@@ -430,13 +493,17 @@ def _clip_small(
                     cur = cur2
                     k = m
                     rho = _farthest(X, Y, cur, k, px, py)
+                    if k == 0:  # a power cell clipped away: empty
+                        empty = True
+                        break
         _store_cell(i, st, empty, adaptive, radius, rho, X, Y, L, cur, k, eps,
                     cell_x, cell_y, cell_lab, cell_cnt, radius_used, status)  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")
-def _clip_all(points, qv, qn, qo, diam, todo, radius, adaptive):
-    """Allocate the cell buffers and run :func:`_clip`, growing the buffers on overflow.
+def _clip_all(points, qv, qn, qo, diam, todo, radius, adaptive, weights):
+    """Allocate the cell buffers and run :func:`_clip` (``weights`` (n,): power cells; (0,):
+    Voronoi cells), growing the buffers on overflow.
 
     Returns (bad, cell_x, cell_y, cell_lab, cell_cnt, radius_used); bad >= 0 is the index of
     the first point that is not finite or lies outside Q (then nothing else is computed)."""
@@ -450,7 +517,7 @@ def _clip_all(points, qv, qn, qo, diam, todo, radius, adaptive):
         used = np.empty(n)
         status = np.zeros(n, dtype=np.int64)
         bad = _clip(points, qv, qn, qo, diam, todo, radius, adaptive,
-                    cell_x, cell_y, cell_lab, cell_cnt, used, status)  # fmt: skip
+                    cell_x, cell_y, cell_lab, cell_cnt, used, status, weights)  # fmt: skip
         if bad >= 0 or status.max() == OK or cap >= qv.shape[0] + n + 4:
             return bad, cell_x, cell_y, cell_lab, cell_cnt, used
         cap = qv.shape[0] + n + 4  # each clip adds at most one vertex
@@ -459,7 +526,7 @@ def _clip_all(points, qv, qn, qo, diam, todo, radius, adaptive):
 @njit(cache=True, error_model="numpy")
 def clip_cells(points, qv, qn, qo, diam, todo, radius, adaptive):
     """Cells of the agents in ``todo`` (see :func:`_clip`); entry point for single cells."""
-    return _clip_all(points, qv, qn, qo, diam, todo, radius, adaptive)
+    return _clip_all(points, qv, qn, qo, diam, todo, radius, adaptive, np.zeros(0))
 
 
 @njit(cache=True, error_model="numpy")
@@ -491,7 +558,9 @@ def cells_and_integrals(
     S[S_RADIUS]."""
     n = points.shape[0]
     todo = np.arange(n)
-    bad, cx, cy, cl, cnt, used = _clip_all(points, qv, qn, qo, diam, todo, radius, adaptive)
+    bad, cx, cy, cl, cnt, used = _clip_all(
+        points, qv, qn, qo, diam, todo, radius, adaptive, np.zeros(0)
+    )
     if bad >= 0:
         cnt[:] = 0
     verts, I, nb_idx, nodes, S, V, cover, total, lower = _assemble(
@@ -500,6 +569,74 @@ def cells_and_integrals(
     )  # fmt: skip
     S[S_RADIUS, :] = used
     return bad, verts, I, nb_idx, nodes, S, V, cover, total, lower
+
+
+@njit(cache=True, error_model="numpy")
+def power_cells(
+    points, weights, qv, qn, qo, diam, want_mec, mode, value, table, tab_off, s, l_ref, kind,
+    form, rates, tol, rule,
+):  # fmt: skip
+    """The power cells of all agents (:func:`_clip_all` with ``weights`` (n,)) and what
+    :func:`_assemble` computes without the density (call with ``mode`` = MODE_SKIP and the
+    placeholder arguments of :func:`cells_and_integrals`): returns bad, vertices, I,
+    neighbour index, S, V, covering radius (as cells_and_integrals), and the fan roots
+    (n, 2) of :func:`_fan_roots`."""
+    n = points.shape[0]
+    todo = np.arange(n)
+    bad, cx, cy, cl, cnt, used = _clip_all(
+        points, qv, qn, qo, diam, todo, np.inf, np.bool_(False), weights
+    )
+    if bad >= 0:
+        cnt[:] = 0
+    verts, I, nb_idx, _, S, V, cover, _, _ = _assemble(
+        points, cx, cy, cl, cnt, diam, want_mec, np.bool_(True), mode, value, table, tab_off,
+        s, l_ref, kind, form, rates, tol, rule,
+    )  # fmt: skip
+    return bad, verts, I, nb_idx, S, V, cover, _fan_roots(points, verts, I[0])
+
+
+@njit(cache=True, error_model="numpy")
+def _fan_roots(points, vertices, offsets):
+    """The point of each convex CCW cell nearest to its generator: p_i itself when the cell
+    holds it, else its projection on the cell's boundary (a power cell need not hold its
+    generator); p_i for an empty cell. The fan quadrature of a power cell is rooted there,
+    so its triangles never overlap (continuous in the cell and p_i)."""
+    n = points.shape[0]
+    roots = points.copy()
+    for i in range(n):
+        o = offsets[i]
+        k = offsets[i + 1] - o
+        if k < 3:
+            continue
+        px = points[i, 0]
+        py = points[i, 1]
+        inside = True
+        for a in range(k):
+            b = o + (a + 1 if a + 1 < k else 0)
+            ex = vertices[b, 0] - vertices[o + a, 0]
+            ey = vertices[b, 1] - vertices[o + a, 1]
+            if ex * (py - vertices[o + a, 1]) - ey * (px - vertices[o + a, 0]) < 0.0:
+                inside = False
+                break
+        if inside:
+            continue
+        best = np.inf
+        for a in range(k):
+            b = o + (a + 1 if a + 1 < k else 0)
+            ax = vertices[o + a, 0]
+            ay = vertices[o + a, 1]
+            ex = vertices[b, 0] - ax
+            ey = vertices[b, 1] - ay
+            ee = ex * ex + ey * ey
+            tt = 0.0 if ee <= 0.0 else min(1.0, max(0.0, ((px - ax) * ex + (py - ay) * ey) / ee))
+            qx = ax + tt * ex
+            qy = ay + tt * ey
+            d2 = _sq(qx - px) + _sq(qy - py)
+            if d2 < best:
+                best = d2
+                roots[i, 0] = qx
+                roots[i, 1] = qy
+    return roots
 
 
 @njit(cache=True, error_model="numpy")
@@ -1841,7 +1978,7 @@ def _batch_env(
     status = np.zeros(n, dtype=np.int64)
     off = np.bool_(False)  # flags as variables (see the module docstring on literals)
     on = np.bool_(True)
-    bad = _clip(p, qv, qn, qo, diam, todo, np.inf, off, cx, cy, cl, cnt, used, status)
+    bad = _clip(p, qv, qn, qo, diam, todo, np.inf, off, cx, cy, cl, cnt, used, status, np.zeros(0))
     if bad >= 0:
         return bad
     if status.max() != OK:

@@ -81,6 +81,10 @@ Conventions (shared with :mod:`coverage_env.geometry.reference`):
   and zero rates; no output is ever NaN.
 - Voronoi neighbours share an edge longer than ``1e-10 * diameter(Q)``; each list is
   sorted nearest first (ties by index).
+- Power partitions (``weights=``): the cells are clipped by power bisectors, with the
+  stopping bound of step 1 raised to rho + sqrt(rho^2 + max_j w_j - w_i) (2 rho for equal
+  weights); empty cells follow the zero-mass convention; see
+  :mod:`coverage_env.geometry.power`.
 
 Numba compiles the kernels on first use and caches them on disk (set
 ``NUMBA_CACHE_DIR`` to a writable folder); :func:`warmup` forces that up front.
@@ -98,6 +102,7 @@ from numpy.typing import ArrayLike, NDArray
 from coverage_env.densities import Density, Raster, Uniform, as_density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry.performance import PerformanceLike, as_performance
+from coverage_env.geometry.power import check_weights
 from coverage_env.geometry.quadrature import (  # noqa: F401
     check_subdivisions,
     degree4_rule,
@@ -219,6 +224,7 @@ def partition(
     density: Density | None = None,
     t: float = 0.0,
     *,
+    weights: ArrayLike | None = None,
     performance: PerformanceLike = "d2",
     subdivisions: int | None = None,
     method: str = "fast",
@@ -227,7 +233,8 @@ def partition(
     tol: float | None = None,
     strict: bool = False,
 ) -> Partition:
-    """Bounded Voronoi partition of ``domain`` by ``points`` and its integrals.
+    """Bounded Voronoi (or, with ``weights``, power) partition of ``domain`` by ``points``
+    and its integrals.
 
     Parameters
     ----------
@@ -240,6 +247,14 @@ def partition(
         phi(q, t); None means uniform 1.
     t : float
         Time at which the density is integrated.
+    weights : array_like, shape (n,), optional
+        Power weights w_i (finite reals): the cells become the power cells
+        {q : ||q - p_i||^2 - w_i <= ||q - p_j||^2 - w_j} clipped to Q (convex, possibly
+        empty, not always holding their generator) and H_i the integral of the power
+        distance ||q - p_i||^2 - w_i (f = d^2 only); see :mod:`coverage_env.geometry.power`
+        for what each field means then. None (the default) and all-zero weights give the
+        Voronoi partition bit for bit; equal weights c give its cells and integrals with
+        every H_i lowered by c M_i.
     performance : "d2", ("power", alpha) or Performance
         f(d) of eq. (1): d^2 (default) or d^alpha with alpha >= 1.
     subdivisions : int, optional
@@ -275,7 +290,8 @@ def partition(
     ------
     ValueError
         If a point is not finite or lies outside the domain (the message names its
-        index), or an argument is invalid; with ``strict``, if a cell misses ``tol``.
+        index), or an argument is invalid (weights not (n,) finite reals, or weights with a
+        performance other than d^2); with ``strict``, if a cell misses ``tol``.
 
     Warns
     -----
@@ -292,7 +308,7 @@ def partition(
     if method == "reference":
         return reference_partition(
             np.asarray(points, dtype=np.float64), domain, density, t, performance=performance, subdivisions=subdivisions,
-            compute_mec=compute_mec, compute_rates=compute_rates,
+            compute_mec=compute_mec, compute_rates=compute_rates, weights=weights,
         )  # fmt: skip
     if method != "fast":
         raise ValueError(f"method must be 'fast' or 'reference', got {method!r}")
@@ -307,6 +323,12 @@ def partition(
         raise ValueError(f"t must be finite, got {t!r}")
     tol_ = check_tol(tol)
     p = _as_points(points, domain)
+    if weights is not None:
+        w = check_weights(weights, p.shape[0], alpha)
+        return _power_partition(
+            p, w, domain, dens, t, subdivisions, bool(compute_mec), bool(compute_rates), tol_,
+            strict,
+        )  # fmt: skip
     K = _k()
     mode, value, table, tab_off, s, kind, form = _integration(dens, alpha, t, subdivisions, p)
     rates = bool(compute_rates) and not dens.is_static
@@ -356,6 +378,70 @@ def partition(
 
 
 MODE_UNIFORM, MODE_NODES, MODE_FORM, MODE_SKIP = 0, 1, 2, 3  # as in _kernels
+
+
+def _power_partition(
+    p: _F, w: _F, domain: ConvexPolygon, dens: Density, t: float, subdivisions: int | None,
+    compute_mec: bool, compute_rates: bool, tol: float, strict: bool,
+) -> Partition:  # fmt: skip
+    """:func:`partition` with weights (f = d^2; see :mod:`coverage_env.geometry.power`):
+    the power cells from the clipper, their integrals by :func:`cell_integrals` with the
+    fan rooted at each cell's point nearest its generator, the moments carried to p_i."""
+    if np.all(w == w[0]):  # the Voronoi partition; the cost lowered by w_0 per unit mass
+        P = partition(
+            p, domain, dens, t, subdivisions=subdivisions, compute_mec=compute_mec,
+            compute_rates=compute_rates, tol=tol, strict=strict,
+        )  # fmt: skip
+        if w[0] == 0.0:
+            return P
+        fields = dict(P.__dict__)
+        cpa = P.cost_per_agent - w * P.mass
+        fields["cost_per_agent"] = cpa
+        fields["cost"] = float(np.sum(cpa))
+        fields["cost_lower_bound"] = P.cost_lower_bound - float(np.sum(w * P.mass))
+        return _new_partition(**fields)
+    K = _k()
+    qv, qn, qo = _domain_arrays(domain)
+    bad, verts, I, nb_idx, S, V, cover, roots = K.power_cells(
+        p, w, qv, qn, qo, domain.diameter, compute_mec, MODE_SKIP, 1.0, _TABLE0, _TAB_OFF0, 1,
+        1.0, 0, _FORM0, False, _INF, _RULE,
+    )  # fmt: skip
+    if bad >= 0:
+        _raise_bad_point(p, domain, bad)
+    mass, cen, J, mrate, crate, err = cell_integrals(
+        verts, I[0], roots, dens, t, subdivisions, domain=domain, tol=tol, strict=strict,
+        return_error=True,
+    )  # fmt: skip
+    full = mass > 0.0
+    off = np.where(full[:, None], cen - roots, 0.0)  # C - r (F_r / M)
+    d = roots - p
+    # J about p from J about the root r: J_p = J_r + 2 (r - p) . F_r + M ||r - p||^2
+    Jp = J + 2.0 * mass * np.sum(d * off, axis=1) + mass * np.sum(d * d, axis=1)
+    centroid = np.where(full[:, None], cen, p)
+    polar = np.where(full, np.maximum(0.0, J - mass * np.sum(off * off, axis=1)), 0.0)
+    cpa = Jp - w * mass
+    rates = compute_rates and not dens.is_static
+    return _new_partition(
+        points=p,
+        t=t,
+        vertices=verts,
+        offsets=I[0],
+        mass=mass,
+        centroid=centroid,
+        cost_per_agent=cpa,
+        cost=float(np.sum(cpa)),
+        polar_moment=polar,
+        cost_lower_bound=float(np.sum(polar - w * mass)),
+        gradient=2.0 * mass[:, None] * (p - centroid),
+        mass_rate=np.where(full, mrate, 0.0) if rates else np.zeros_like(mass),
+        centroid_rate=np.where(full[:, None], crate, 0.0) if rates else np.zeros_like(cen),
+        mec_center=V[K.V_MEC],
+        mec_radius=S[K.S_MECR],
+        covering_radius=cover,
+        neighbor_index=nb_idx,
+        neighbor_offsets=I[1],
+        integration_error=err,
+    )
 
 
 def _raster_grid(dens: Density, alpha: float, tol: float, mode: int) -> tuple[_F, _F] | None:

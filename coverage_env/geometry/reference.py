@@ -36,6 +36,7 @@ Conventions shared with the fast engine (:func:`coverage_env.geometry.partition`
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -45,6 +46,7 @@ from numpy.typing import NDArray
 from coverage_env.densities import Density, as_density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry.performance import PerformanceLike, as_performance
+from coverage_env.geometry.power import check_weights
 from coverage_env.geometry.quadrature import fan_node_table
 from coverage_env.geometry.types import Partition
 
@@ -73,10 +75,12 @@ CLIP_EPS = 1e-14  # times diameter(Q): the fast engine's in/out margin of a clip
 SMALL_TEAM = 32  # up to this many agents the fast engine clips nearest first (no buckets)
 
 
-def _halfplane(pi: _F, pj: _F, size: float) -> shapely.Polygon:
-    """The half-plane {q : ||q - p_i|| <= ||q - p_j||} cut to a square of side ~ 2 size."""
-    m = 0.5 * (pi + pj)
+def _halfplane(pi: _F, pj: _F, size: float, h: float | None = None) -> shapely.Polygon:
+    """The half-plane {q : ||q - p_i|| <= ||q - p_j||} cut to a square of side ~ 2 size;
+    with ``h``, {q : (q - p_i) . u <= h} (u from p_i to p_j; the power bisector for
+    h = :func:`_power_offset`)."""
     u = (pj - pi) / np.linalg.norm(pj - pi)  # towards p_j
+    m = 0.5 * (pi + pj) if h is None else pi + h * u
     t = np.array([-u[1], u[0]])
     return shapely.Polygon(
         [m + size * t, m - size * t, m - size * t - size * u, m + size * t - size * u]
@@ -120,16 +124,31 @@ def _line_tol(domain: ConvexPolygon) -> float:
     return LINE_TOL * domain.diameter + _ROUNDING * float(np.max(np.abs(domain.vertices)))
 
 
-def _owners(points: _F, domain: ConvexPolygon) -> NDArray[np.bool_]:
-    """True for generators that own their cell (lowest index among coincident ones)."""
+def _owners(points: _F, domain: ConvexPolygon, weights: _F | None = None) -> NDArray[np.bool_]:
+    """True for generators that own their cell (lowest index among coincident ones; with
+    weights, the largest weight, ties to the lowest index)."""
     tol = COINCIDENT_TOL * domain.diameter
     n = points.shape[0]
     own = np.ones(n, dtype=bool)
     for i in range(n):
-        d = np.linalg.norm(points[:i] - points[i], axis=1)
-        if np.any(d <= tol):
+        if weights is None:
+            d = np.linalg.norm(points[:i] - points[i], axis=1)
+            if np.any(d <= tol):
+                own[i] = False
+            continue
+        close = np.linalg.norm(points - points[i], axis=1) <= tol
+        close[i] = False
+        k = np.flatnonzero(close)
+        if np.any((weights[k] > weights[i]) | ((weights[k] == weights[i]) & (k < i))):
             own[i] = False
     return own
+
+
+def _power_offset(pi: _F, pj: _F, wi: float, wj: float) -> float:
+    """h with {q : ||q - p_i||^2 - w_i <= ||q - p_j||^2 - w_j} = {q : (q - p_i) . u <= h},
+    u the unit vector from p_i to p_j: h = d / 2 + (w_i - w_j) / (2 d)."""
+    d = float(np.linalg.norm(pj - pi))
+    return 0.5 * d + 0.5 * (wi - wj) / d
 
 
 def _clip_order(points: _F, domain: ConvexPolygon, i: int) -> NDArray[np.int64]:
@@ -161,14 +180,18 @@ def _clip_order(points: _F, domain: ConvexPolygon, i: int) -> NDArray[np.int64]:
     return order[order != i]
 
 
-def _next_first(first: _F, cell: _F, pi: _F, pj: _F, d: float, eps: float, tol: float) -> _F:
-    """The fast engine's first vertex after clipping by the bisector of (p_i, p_j): the old
-    one if the half-plane keeps it (within ``eps``), else the end of the new edge, i.e. the
-    vertex of the new cell on the bisector farthest along its CCW direction."""
+def _next_first(
+    first: _F, cell: _F, pi: _F, pj: _F, d: float, eps: float, tol: float, h: float | None = None
+) -> _F:
+    """The fast engine's first vertex after clipping by the bisector of (p_i, p_j) (at
+    offset ``h`` from p_i, default d / 2): the old one if the half-plane keeps it (within
+    ``eps``), else the end of the new edge, i.e. the vertex of the new cell on the bisector
+    farthest along its CCW direction."""
     u = (pj - pi) / d
-    if float((first - pi) @ u) - 0.5 * d <= eps:
+    h = 0.5 * d if h is None else h
+    if float((first - pi) @ u) - h <= eps:
         return first
-    s = (cell - pi) @ u - 0.5 * d
+    s = (cell - pi) @ u - h
     on = np.flatnonzero(np.abs(s) <= tol)
     if on.size == 0:  # rounding beyond tol: the vertices nearest to the bisector
         on = np.flatnonzero(np.abs(s) <= np.abs(s).min() * 2.0 + tol)
@@ -185,7 +208,11 @@ def _starting_at(v: _F, first: _F) -> _F:
 
 
 def reference_cells(
-    points: _F, domain: ConvexPolygon, radius: float = np.inf, algorithm: str = "halfplanes"
+    points: _F,
+    domain: ConvexPolygon,
+    radius: float = np.inf,
+    algorithm: str = "halfplanes",
+    weights: _F | None = None,
 ) -> list[_F]:
     """Cells W(p_i, radius) of eq. (5) (the Voronoi cells for ``radius = inf``), CCW.
 
@@ -193,12 +220,16 @@ def reference_cells(
     fast engine's order, so each cell also starts at the fast engine's first vertex; the
     default) or ``"voronoi"`` (shapely's ordered Voronoi diagram clipped to Q; needs
     distinct generators in general position and ``radius = inf``; cells start anywhere).
+    ``weights`` (n,) (halfplanes only): the power cells, S_ij the power half-planes
+    {q : ||q - p_i||^2 - w_i <= ||q - p_j||^2 - w_j} (a cell may come out empty).
     """
     p = domain.validate_points(points)
     n = p.shape[0]
     Q = shapely.Polygon(domain.vertices)
-    own = _owners(p, domain)
+    own = _owners(p, domain, weights)
     if algorithm == "voronoi":
+        if weights is not None:
+            raise ValueError("the voronoi algorithm has no weights; use algorithm='halfplanes'")
         if not own.all() or not np.isinf(radius):
             raise ValueError("the voronoi algorithm needs distinct generators and radius = inf")
         if n == 1:
@@ -228,14 +259,21 @@ def reference_cells(
             # skip half-planes that contain the whole (convex) cell: the intersection is a
             # no-op (within the fast engine's margin, so that both keep the same vertices)
             u = (p[j] - p[i]) / dist[j]
-            if np.all((verts - 0.5 * (p[i] + p[j])) @ u <= eps):
+            h = None if weights is None else _power_offset(p[i], p[j], weights[i], weights[j])
+            if h is None:
+                if np.all((verts - 0.5 * (p[i] + p[j])) @ u <= eps):
+                    continue
+            elif np.all((verts - p[i]) @ u - h <= eps):
                 continue
-            cell = cell.intersection(_halfplane(p[i], p[j], size))
-            if cell.is_empty:
+            # (a power line that misses the cell with the cell outside: the square lies on
+            # the line's inner side, so the intersection is empty, as it should be)
+            cell = cell.intersection(_halfplane(p[i], p[j], size, h))
+            if cell.is_empty or cell.area <= 0.0:
+                cell = shapely.Polygon()
                 verts = verts[:0]
                 break
             verts = _ccw_vertices(cell, dup)
-            first = _next_first(first, verts, p[i], p[j], dist[j], eps, line_tol)
+            first = _next_first(first, verts, p[i], p[j], dist[j], eps, line_tol, h)
         cells.append(_starting_at(_ccw_vertices(cell, dup), first))
     return cells
 
@@ -320,13 +358,14 @@ def reference_mec(vertices: _F) -> tuple[_F, float]:
     return origin + best_c, float(best_r)
 
 
-def _shared_edge(ci: _F, cj: _F, pi: _F, pj: _F, tol: float) -> float:
-    """Length of V_i ∩ V_j: the overlap, along the bisector of (p_i, p_j), of the parts of
-    both cells' boundaries within ``tol`` of it (0 when either touches it in a point)."""
+def _shared_edge(ci: _F, cj: _F, pi: _F, pj: _F, tol: float, h: float | None = None) -> float:
+    """Length of V_i ∩ V_j: the overlap, along the bisector of (p_i, p_j) (the power
+    bisector at offset ``h`` from p_i when given), of the parts of both cells' boundaries
+    within ``tol`` of it (0 when either touches it in a point)."""
     d = pj - pi
     u = d / np.linalg.norm(d)
     t = np.array([-u[1], u[0]])
-    m = 0.5 * (pi + pj)
+    m = 0.5 * (pi + pj) if h is None else pi + h * u
     spans = []
     for c in (ci, cj):
         on = np.abs((c - m) @ u) <= tol
@@ -337,9 +376,12 @@ def _shared_edge(ci: _F, cj: _F, pi: _F, pj: _F, tol: float) -> float:
     return max(0.0, min(spans[0][1], spans[1][1]) - max(spans[0][0], spans[1][0]))
 
 
-def _neighbors(cells: list[_F], p: _F, domain: ConvexPolygon) -> list[NDArray[np.int64]]:
+def _neighbors(
+    cells: list[_F], p: _F, domain: ConvexPolygon, weights: _F | None = None
+) -> list[NDArray[np.int64]]:
     """j is a neighbour of i when V_i ∩ V_j is an edge longer than ``EDGE_TOL * diameter``
-    (see :func:`_shared_edge`); each list nearest first, ties by index."""
+    (see :func:`_shared_edge`; on the power bisector with weights); each list nearest
+    first, ties by index."""
     n = len(cells)
     diam = domain.diameter
     line_tol = _line_tol(domain)
@@ -350,7 +392,8 @@ def _neighbors(cells: list[_F], p: _F, domain: ConvexPolygon) -> list[NDArray[np
     keep = a < b
     for i, j in zip(a[keep], b[keep]):
         i, j = int(i), int(j)
-        if _shared_edge(cells[i], cells[j], p[i], p[j], line_tol) > EDGE_TOL * diam:
+        h = None if weights is None else _power_offset(p[i], p[j], weights[i], weights[j])
+        if _shared_edge(cells[i], cells[j], p[i], p[j], line_tol, h) > EDGE_TOL * diam:
             nbrs[i].append(j)
             nbrs[j].append(i)
     out = []
@@ -373,11 +416,16 @@ def reference_partition(
     compute_mec: bool = True,
     compute_rates: bool = True,
     algorithm: str = "halfplanes",
+    weights: _F | None = None,
 ) -> Partition:
     """The partition and its integrals computed the slow, obvious way (the test oracle).
 
     Same arguments and result as :func:`coverage_env.geometry.partition`; ``algorithm`` as
-    in :func:`reference_cells`.
+    in :func:`reference_cells`. With ``weights``: the power cells of
+    :func:`reference_cells`, and H_i the integral of ||q - p_i||^2 - w_i (see
+    :mod:`coverage_env.geometry.power`): closed-form moments about p_i for a uniform
+    density, else the fan quadrature rooted at the cell's point nearest p_i (shapely's
+    ``nearest_points``), J carried to p_i as J_C + M ||C - p_i||^2.
     """
     dens = as_density(density)
     perf = as_performance(performance)
@@ -388,6 +436,21 @@ def reference_partition(
     n = p.shape[0]
     if n == 0:
         raise ValueError("points must hold at least one generator, got shape (0, 2)")
+    if weights is not None:
+        w = check_weights(weights, n, perf.alpha)
+        if np.all(w == w[0]):  # the Voronoi cells; H_i lowered by w_0 M_i
+            P = reference_partition(
+                p, domain, dens, t, performance=perf, subdivisions=subdivisions,
+                compute_mec=compute_mec, compute_rates=compute_rates, algorithm=algorithm,
+            )  # fmt: skip
+            if w[0] == 0.0:
+                return P
+            cpa = P.cost_per_agent - w * P.mass
+            return dataclasses.replace(
+                P, cost_per_agent=cpa, cost=float(np.sum(cpa)),
+                cost_lower_bound=P.cost_lower_bound - float(np.sum(w * P.mass)),
+            )  # fmt: skip
+        return _power_reference(p, w, domain, dens, t, s, compute_mec, compute_rates)
     cells = reference_cells(p, domain, algorithm=algorithm)
     xmin, ymin, xmax, ymax = domain.bounds
     l_ref = 0.25 * float(np.hypot(xmax - xmin, ymax - ymin))  # as the engine
@@ -446,5 +509,83 @@ def reference_partition(
         mec_radius=mec_r,
         covering_radius=cover,
         neighbor_index=np.concatenate(nbrs).astype(np.int64) if n else np.zeros(0, np.int64),
+        neighbor_offsets=noff,
+    )
+
+
+def _power_reference(
+    p: _F, w: _F, domain: ConvexPolygon, dens: Density, t: float, s: int, compute_mec: bool,
+    compute_rates: bool,
+) -> Partition:  # fmt: skip
+    """:func:`reference_partition` with unequal weights (f = d^2)."""
+    n = p.shape[0]
+    cells = reference_cells(p, domain, weights=w)
+    xmin, ymin, xmax, ymax = domain.bounds
+    l_ref = 0.25 * float(np.hypot(xmax - xmin, ymax - ymin))  # as the engine
+    mass = np.zeros(n)
+    centroid = p.copy()
+    cost = np.zeros(n)
+    polar_c = np.zeros(n)
+    mrate = np.zeros(n)
+    crate = np.zeros((n, 2))
+    for i, c in enumerate(cells):
+        if c.shape[0] < 3:
+            continue  # an empty cell: zero mass, centroid = generator
+        if dens.is_uniform:
+            value = float(dens(p[i : i + 1], t)[0])
+            area, first, polar = polygon_moments(c, p[i])
+            m = value * area
+            if m > 0.0:
+                off = value * first / m
+                centroid[i] = p[i] + off
+                polar_c[i] = max(0.0, value * polar - m * float(off @ off))
+            cost[i] = value * polar - w[i] * m
+        else:
+            root = np.array(
+                shapely.ops.nearest_points(shapely.Polygon(c), shapely.Point(p[i]))[0].coords[0]
+            )
+            m, first, polar, _, _, md, fd = fan_integrals(c, root, dens, t, s, 2.0, l_ref)
+            if m > 0.0:
+                off = first / m  # C - root
+                centroid[i] = root + off
+                polar_c[i] = max(0.0, polar - m * float(off @ off))
+                g = centroid[i] - p[i]
+                cost[i] = polar_c[i] + m * float(g @ g) - w[i] * m
+                if compute_rates and not dens.is_static:
+                    mrate[i] = md
+                    crate[i] = (fd - md * off) / m
+        mass[i] = m
+    mec_c = p.copy()
+    mec_r = np.zeros(n)
+    if compute_mec:
+        for i, c in enumerate(cells):
+            if c.shape[0]:
+                mec_c[i], mec_r[i] = reference_mec(c)
+    cover = max(
+        float(np.max(np.linalg.norm(c - p[i], axis=1))) for i, c in enumerate(cells) if c.shape[0]
+    )
+    nbrs = _neighbors(cells, p, domain, w)
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    offsets[1:] = np.cumsum([c.shape[0] for c in cells])
+    noff = np.zeros(n + 1, dtype=np.int64)
+    noff[1:] = np.cumsum([x.size for x in nbrs])
+    return Partition(
+        points=p,
+        t=float(t),
+        vertices=np.concatenate(cells, axis=0),
+        offsets=offsets,
+        mass=mass,
+        centroid=centroid,
+        cost_per_agent=cost,
+        cost=float(np.sum(cost)),
+        polar_moment=polar_c,
+        cost_lower_bound=float(np.sum(polar_c - w * mass)),
+        gradient=2.0 * mass[:, None] * (p - centroid),
+        mass_rate=mrate,
+        centroid_rate=crate,
+        mec_center=mec_c,
+        mec_radius=mec_r,
+        covering_radius=cover,
+        neighbor_index=np.concatenate(nbrs).astype(np.int64),
         neighbor_offsets=noff,
     )
