@@ -86,5 +86,5 @@ def check_weights(weights: Any, n: int, alpha: float = 2.0) -> NDArray[np.float6
     bad = np.flatnonzero(~np.isfinite(w))
     if bad.size:
         i = int(bad[0])
-        raise ValueError(f"weights must be finite, got weights[{i}] = {w[i]!r}")
+        raise ValueError(f"weights must be finite, got weights[{i}] = {float(w[i])!r}")
     return w

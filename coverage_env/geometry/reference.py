@@ -425,7 +425,7 @@ def reference_partition(
     :func:`reference_cells`, and H_i the integral of ||q - p_i||^2 - w_i (see
     :mod:`coverage_env.geometry.power`): closed-form moments about p_i for a uniform
     density, else the fan quadrature rooted at the cell's point nearest p_i (shapely's
-    ``nearest_points``), J carried to p_i as J_C + M ||C - p_i||^2.
+    ``shortest_line``), J carried to p_i as J_C + M ||C - p_i||^2.
     """
     dens = as_density(density)
     perf = as_performance(performance)
@@ -541,9 +541,8 @@ def _power_reference(
                 polar_c[i] = max(0.0, value * polar - m * float(off @ off))
             cost[i] = value * polar - w[i] * m
         else:
-            root = np.array(
-                shapely.ops.nearest_points(shapely.Polygon(c), shapely.Point(p[i]))[0].coords[0]
-            )
+            line = shapely.shortest_line(shapely.Polygon(c), shapely.Point(p[i]))
+            root = np.array(line.coords[0])  # the cell's point nearest p_i
             m, first, polar, _, _, md, fd = fan_integrals(c, root, dens, t, s, 2.0, l_ref)
             if m > 0.0:
                 off = first / m  # C - root

@@ -29,6 +29,7 @@ def warmup() -> None:
         partition(pts, q)
         partition(pts, q, Gaussian((0.5, 0.5), 0.1))
         partition(pts, q, MovingTarget.circle((0.5, 0.5), 0.2), performance=("power", 3.0))
+        partition(pts, q, weights=np.linspace(0.0, 0.01, n))
     v, o, r = sensed_cells(pts, q, 0.3, return_neighbors=True)[:3]
     sensed_cells(pts, q, "adaptive")
     limited_range_cell(0, pts, q, 0.3)
