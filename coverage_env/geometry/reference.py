@@ -41,7 +41,7 @@ import itertools
 
 import numpy as np
 import shapely
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from coverage_env.densities import Density, as_density
 from coverage_env.domain import ConvexPolygon
@@ -416,7 +416,7 @@ def reference_partition(
     compute_mec: bool = True,
     compute_rates: bool = True,
     algorithm: str = "halfplanes",
-    weights: _F | None = None,
+    weights: ArrayLike | None = None,
 ) -> Partition:
     """The partition and its integrals computed the slow, obvious way (the test oracle).
 
