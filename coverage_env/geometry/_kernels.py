@@ -7,7 +7,8 @@ The main entry points, kept few because each costs a cold compile of a few secon
   order of distance), Voronoi neighbours, minimum enclosing circles, the covering
   radius, and either the closed-form uniform integrals or the quadrature nodes;
 - :func:`clip_cells`: the cells of a chosen subset of agents (single-cell queries);
-- :func:`power_cells`: power (weighted) cells, neighbours, MEC and fan roots, no integrals;
+- :func:`power_cells`: power (weighted) cells, neighbours, MEC and fan roots, no integrals
+  (:func:`power_moments` carries the integrals about the roots to the generators);
 - :func:`integrate_cells`: closed-form moments or quadrature nodes of given cells;
 - :func:`reduce_nodes`: the integrals from density values on the nodes;
 - :func:`mec`: the minimum enclosing circle of a point set (Welzl).
@@ -637,6 +638,39 @@ def _fan_roots(points, vertices, offsets):
                 roots[i, 0] = qx
                 roots[i, 1] = qy
     return roots
+
+
+@njit(cache=True, error_model="numpy")
+def power_moments(points, roots, weights, mass, cen, J):
+    """The integrals of power cells about their generators from those about the fan roots
+    r_i (mass M, centroid C (= r for M = 0), J_r the second moment about r): centroid
+    (p_i where M_i = 0), H_i = J_p - w_i M_i with J_p = J_r + 2 M (r - p) . (C - r) +
+    M ||r - p||^2, the polar moment J_C = J_r - M ||C - r||^2 (clamped at 0), the gradient
+    2 M (p - C); returns those and the totals sum H_i, sum (J_C - w_i M_i)."""
+    n = points.shape[0]
+    centroid = points.copy()
+    cost = np.zeros(n)
+    polar = np.zeros(n)
+    grad = np.zeros((n, 2))
+    total = 0.0
+    lower = 0.0
+    for i in range(n):
+        m = mass[i]
+        if m > 0.0:
+            ox = cen[i, 0] - roots[i, 0]
+            oy = cen[i, 1] - roots[i, 1]
+            dx = roots[i, 0] - points[i, 0]
+            dy = roots[i, 1] - points[i, 1]
+            centroid[i, 0] = cen[i, 0]
+            centroid[i, 1] = cen[i, 1]
+            cost[i] = J[i] + 2.0 * m * (dx * ox + dy * oy) + m * (dx * dx + dy * dy)
+            polar[i] = max(0.0, J[i] - m * (ox * ox + oy * oy))
+            grad[i, 0] = 2.0 * m * (points[i, 0] - cen[i, 0])
+            grad[i, 1] = 2.0 * m * (points[i, 1] - cen[i, 1])
+        cost[i] -= weights[i] * m
+        total += cost[i]
+        lower += polar[i] - weights[i] * m
+    return centroid, cost, polar, grad, total, lower
 
 
 @njit(cache=True, error_model="numpy")

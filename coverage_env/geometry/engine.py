@@ -385,7 +385,7 @@ def _power_partition(
     compute_mec: bool, compute_rates: bool, tol: float, strict: bool,
 ) -> Partition:  # fmt: skip
     """:func:`partition` with weights (f = d^2; see :mod:`coverage_env.geometry.power`):
-    the power cells from the clipper, their integrals by :func:`cell_integrals` with the
+    the power cells from the clipper, their integrals (as :func:`cell_integrals`) with the
     fan rooted at each cell's point nearest its generator, the moments carried to p_i."""
     if np.all(w == w[0]):  # the Voronoi partition; the cost lowered by w_0 per unit mass
         P = partition(
@@ -408,19 +408,20 @@ def _power_partition(
     )  # fmt: skip
     if bad >= 0:
         _raise_bad_point(p, domain, bad)
-    mass, cen, J, mrate, crate, err = cell_integrals(
-        verts, I[0], roots, dens, t, subdivisions, domain=domain, tol=tol, strict=strict,
-        return_error=True,
-    )  # fmt: skip
-    full = mass > 0.0
-    off = np.where(full[:, None], cen - roots, 0.0)  # C - r (F_r / M)
-    d = roots - p
-    # J about p from J about the root r: J_p = J_r + 2 (r - p) . F_r + M ||r - p||^2
-    Jp = J + 2.0 * mass * np.sum(d * off, axis=1) + mass * np.sum(d * d, axis=1)
-    centroid = np.where(full[:, None], cen, p)
-    polar = np.where(full, np.maximum(0.0, J - mass * np.sum(off * off, axis=1)), 0.0)
-    cpa = Jp - w * mass
+    if dens.is_uniform:  # closed-form moments about the roots (cell_integrals, unchecked)
+        value = float(dens(p[:1], t)[0])
+        _, _, Si, Vi = K.integrate_cells(
+            roots, verts, I[0], MODE_UNIFORM, value, _TABLE0, _TAB_OFF0, 1, 1.0, 0, _FORM0,
+            False, _INF, _RULE,
+        )  # fmt: skip
+        mass, cen, J, mrate, crate, err = Si[0], Vi[0], Si[K.S_JP], Si[3], Vi[2], Si[K.S_ERR]
+    else:
+        mass, cen, J, mrate, crate, err = cell_integrals(
+            verts, I[0], roots, dens, t, subdivisions, domain=domain, tol=tol, strict=strict,
+            return_error=True,
+        )  # fmt: skip
     rates = compute_rates and not dens.is_static
+    centroid, cpa, polar, grad, total, lower = K.power_moments(p, roots, w, mass, cen, J)
     return _new_partition(
         points=p,
         t=t,
@@ -429,12 +430,12 @@ def _power_partition(
         mass=mass,
         centroid=centroid,
         cost_per_agent=cpa,
-        cost=float(np.sum(cpa)),
+        cost=total,
         polar_moment=polar,
-        cost_lower_bound=float(np.sum(polar - w * mass)),
-        gradient=2.0 * mass[:, None] * (p - centroid),
-        mass_rate=np.where(full, mrate, 0.0) if rates else np.zeros_like(mass),
-        centroid_rate=np.where(full[:, None], crate, 0.0) if rates else np.zeros_like(cen),
+        cost_lower_bound=lower,
+        gradient=grad,
+        mass_rate=mrate if rates else np.zeros_like(mass),
+        centroid_rate=crate if rates else np.zeros_like(centroid),
         mec_center=V[K.V_MEC],
         mec_radius=S[K.S_MECR],
         covering_radius=cover,
