@@ -17,6 +17,11 @@ _I = NDArray[np.int64]
 class Partition:
     """A bounded Voronoi partition of a convex domain and its integrals, in agent order.
 
+    From ``partition(..., weights=w)`` the cells are power cells (possibly empty, not always
+    holding their generator) and H_i integrates the power distance ||q - p_i||^2 - w_i; what
+    each field then means (cost_lower_bound, covering_radius, empty cells) is listed in
+    :mod:`coverage_env.geometry.power`.
+
     Cells are stored flat for speed: cell i is ``vertices[offsets[i]:offsets[i+1]]``,
     counter-clockwise; :attr:`cells` gives the list view. Neighbours likewise:
     ``neighbor_index[neighbor_offsets[i]:neighbor_offsets[i+1]]``, nearest first.
