@@ -19,7 +19,8 @@ def _env(**kw):
         scenario="paper-fig1", n_agents=9, sensing_radius=0.8, max_cycles=10, **kw
     )
     env.reset(seed=4)
-    env.step({a: env.action_space(a).sample() for a in env.agents})
+    u = np.random.default_rng(4).uniform(-1, 1, (len(env.agents), 2)).astype(np.float32)
+    env.step(dict(zip(env.agents, u)))
     return env
 
 
@@ -27,7 +28,9 @@ def _direct(env):
     cfg = env.config
     p = env.positions
     v, o, r = geometry.sensed_cells(p, cfg.domain, cfg.sensing_radius)
-    mass, cen, _, _, _ = geometry.cell_integrals(v, o, p, cfg.density, env.time, cfg.subdivisions)
+    mass, cen, _, _, _ = geometry.cell_integrals(
+        v, o, p, cfg.density, env.time, cfg.subdivisions, **cfg.tol_kwargs
+    )
     return v, o, r, mass, cen
 
 
@@ -40,8 +43,8 @@ def test_views__deferred_fields_equal_a_direct_computation():
         assert isinstance(view, AgentView)
         np.testing.assert_array_equal(view.cell, v[o[i] : o[i + 1]])
         assert view.sensing_radius == r[i]
-        assert view.mass == pytest.approx(mass[i], rel=1e-6)
-        np.testing.assert_allclose(view.centroid, cen[i], rtol=1e-6, atol=1e-9)
+        assert view.mass == pytest.approx(mass[i], rel=1e-12)  # the same computation
+        np.testing.assert_allclose(view.centroid, cen[i], rtol=1e-12, atol=1e-15)
         c, rad = geometry.minimum_enclosing_circle(view.cell)
         np.testing.assert_allclose(view.mec_center, c, atol=1e-12)
         assert view.mec_radius == pytest.approx(rad, rel=1e-12)
@@ -75,6 +78,6 @@ def test_views__deferred_views_copy_pickle_replace_and_never_alias():
     fresh = _direct(env)[4][2]
     assert env.agent_views()["agent_2"].centroid[0] == view.centroid[0]  # cached per step
     env.step({a: np.zeros(2, dtype=np.float32) for a in env.agents})
-    np.testing.assert_allclose(env.agent_views()["agent_2"].centroid, fresh, rtol=1e-6)
+    np.testing.assert_allclose(env.agent_views()["agent_2"].centroid, fresh, rtol=1e-12)
     with pytest.raises(AttributeError):
         _ = view.not_a_field
