@@ -157,6 +157,25 @@ class Lloyd(Controller):
         return -self.k * (view.position - view.centroid)
 
 
+class PowerLloyd(Lloyd):
+    """Lloyd descent on the power (weighted Voronoi) cells of an env with ``weights``:
+    p_dot = -k (p - C_i), C_i the centroid of the agent's power cell
+    {q : ||q - p_i||^2 - w_i <= ||q - p_j||^2 - w_j} (the view's cell and centroid). It
+    descends H with the power distance, whose gradient is still 2 M_i (p_i - C_i); an agent
+    whose power cell is empty (mass 0) stays. :meth:`bind` refuses an env without weights
+    (there the law is ``lloyd``).
+    """
+
+    name = "power_lloyd"
+
+    def bind(self, env: Any) -> None:
+        if getattr(env.config, "weights", None) is None:
+            raise ValueError(
+                "controller 'power_lloyd' needs an env with power-partition weights "
+                "(weights=[...]); without weights use 'lloyd'"
+            )
+
+
 class DistributedLloyd(Controller):
     """The "coverage behavior" of Section 4: u = (C - p) / (1 + ||C - p||).
 
@@ -618,6 +637,7 @@ CONTROLLERS: dict[str, type[Controller]] = {
     c.name: c
     for c in (
         Lloyd,
+        PowerLloyd,
         DistributedLloyd,
         PCenter,
         Tracking,

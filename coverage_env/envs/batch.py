@@ -131,7 +131,12 @@ class BatchCore:
         self._single_mass: tuple[Any, float] = (None, 0.0)
         self._reward = config.reward_fn  # type: ignore[attr-defined]
         # the batched partition serves f = d^2 and one density for all envs
-        self._one_at_a_time = task.density_sampler is not None or not config.performance.is_d2
+        # ... and no weights (a power partition is computed per env)
+        self._one_at_a_time = (
+            task.density_sampler is not None
+            or not config.performance.is_d2
+            or config.weights is not None
+        )
         self._area = float(config.domain.area)
         self._tol_converged = task.terminate_on_convergence
         self.obs_dim = int(core.observation_size(config.observation))
@@ -366,7 +371,7 @@ class BatchCore:
                     src = rows if src is None else np.where(rows >= 0, src[rows], -1)
             if live.shape[1] == 0:  # the whole team is gone
                 return self._all_failed(new, fail, steps)
-            part, single, obs = self.evaluate(new, t)
+            part, single, obs = self.evaluate(new, t, live=live)
         except Exception:
             if rng_state is not None:
                 self.rngs[0].bit_generator.state = rng_state  # type: ignore[union-attr]
@@ -504,17 +509,23 @@ class BatchCore:
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(
-        self, state: AgentState, t: _F, envs: NDArray[np.intp] | None = None
+        self,
+        state: AgentState,
+        t: _F,
+        envs: NDArray[np.intp] | None = None,
+        live: _I | None = None,
     ) -> tuple[BatchedPartition | None, Partition | None, NDArray[np.float32]]:
         """Partitions and observations of the envs of ``state`` (batch (Bs, m)) at times
         ``t`` (Bs,): ``(batched partition, None, observations)``, or, for Bs = 1,
         ``(None, the Partition, observations)``. ``envs`` (Bs,): which envs the rows are
-        (all, in order, when None)."""
+        (all, in order, when None); ``live`` (Bs, m): which agents (None: the team at
+        reset)."""
         cfg = self.config
         Bs, m = state.positions.shape[:2]
         if Bs == 1:
             b0 = 0 if envs is None else int(envs[0])
-            return self._evaluate_one(state, float(t[0]), t, self.env_configs[b0])
+            agents = self._initial if live is None else live[0]
+            return self._evaluate_one(state, float(t[0]), t, self.env_configs[b0], agents)
         envs = np.arange(Bs) if envs is None else envs
         if self._one_at_a_time:  # a density per env, or f != d^2: one env at a time
             parts, obs = [], np.empty((Bs, m, self.obs_dim), dtype=np.float32)
@@ -522,7 +533,7 @@ class BatchCore:
                 try:
                     one, p1, o1 = self._evaluate_one(
                         _take(state, slice(k, k + 1)), float(t[k]), t[k : k + 1],
-                        self.env_configs[int(b)],
+                        self.env_configs[int(b)], self._initial,
                     )  # fmt: skip
                 except ValueError as err:
                     raise ValueError(f"env {int(b)}: {err}") from None
@@ -553,13 +564,14 @@ class BatchCore:
         return part, None, obs
 
     def _evaluate_one(
-        self, state: AgentState, t: float, tt: _F, cfg: core.CoverageConfig
+        self, state: AgentState, t: float, tt: _F, cfg: core.CoverageConfig, agents: _I
     ) -> tuple[None, Partition, NDArray[np.float32]]:
         full = self.full_partition and cfg.sensing_radius is None
         p = state.positions[0]
         part = core.evaluate(
-            cfg, p, t, compute_mec=full, compute_rates=full and not cfg.density.is_static
-        )
+            cfg, p, t, compute_mec=full, compute_rates=full and not cfg.density.is_static,
+            agents=agents,
+        )  # fmt: skip
         self.single_full = full
         one = AgentState(p, state.velocities[0], state.headings[0])
         total_mass = float(part.mass.sum())

@@ -121,6 +121,9 @@ class CoverageConfig:
         alpha >= 1 (a :class:`~coverage_env.geometry.performance.Performance` after
         validation); the cost, the rewards and the gradient follow it.
     geometry_method : ``"fast"`` or ``"reference"``.
+    weights : None, or (n,) power-partition weights w_i of the n possible agents: the cells
+        are {q : ||q - p_i||^2 - w_i <= ||q - p_j||^2 - w_j} (f = d^2, exact cells only) and
+        H_V uses the power distance (:mod:`coverage_env.geometry.power`).
     min_separation : agents never end a step closer than this (default 1e-6 D).
     phi_scale : normaliser of the density patch (see :func:`density_scale`).
     """
@@ -136,6 +139,7 @@ class CoverageConfig:
     integration_tol: float | None = None
     performance: Any = "d2"
     geometry_method: str = "fast"
+    weights: _F | None = None
     min_separation: float = -1.0
     phi_scale: float = -1.0
     patch_grid: _F = field(default_factory=lambda: np.zeros((0, 2)))
@@ -312,9 +316,12 @@ def evaluate(
     *,
     compute_mec: bool = False,
     compute_rates: bool = False,
+    agents: NDArray[np.int64] | None = None,
 ) -> Partition:
     """The true partition of Q by ``positions`` (m, 2) at time t (MEC and rates only on
-    request, they cost extra)."""
+    request, they cost extra); ``agents`` (m,): which of the n possible agents the rows are
+    (for their weights; None: all n, in order)."""
+    w = cfg.weights
     return geometry.partition(
         positions,
         cfg.domain,
@@ -325,6 +332,7 @@ def evaluate(
         compute_mec=compute_mec,
         compute_rates=compute_rates,
         performance=cfg.performance,
+        weights=None if w is None else (w if agents is None else w[agents]),
         **cfg.tol_kwargs,
     )
 

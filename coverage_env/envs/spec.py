@@ -257,6 +257,30 @@ def _map_config(
     )
 
 
+def _check_env_weights(
+    weights: object, n: int, sensing_radius: object, performance: Any
+) -> _F | None:
+    """The power-partition weights of the n possible agents (None: an ordinary Voronoi
+    partition); they need exact cells and f = d^2."""
+    if weights is None:
+        return None
+    from coverage_env.geometry.performance import as_performance
+    from coverage_env.geometry.power import check_weights
+
+    if sensing_radius is not None:
+        raise ValueError(
+            f"weights need the exact cells (sensing_radius=None), got sensing_radius="
+            f"{sensing_radius!r} (limited-range cells are ordinary Voronoi cells)"
+        )
+    try:
+        alpha = 2.0 if performance == "d2" else as_performance(performance).alpha
+    except (ValueError, TypeError) as err:
+        raise ValueError(f"performance: {err}") from None
+    w = check_weights(weights, n, alpha)
+    w.flags.writeable = False
+    return w
+
+
 def _check_arrivals(
     schedule: object, n: int, domain: ConvexPolygon, failures: dict[int, list[int]]
 ) -> dict[int, dict[int, _F | None]]:
@@ -346,6 +370,7 @@ def make_task(
     failure_schedule: dict[int, Any] | None = None,
     failure_prob: float = 0.0,
     arrival_schedule: dict[int, Any] | None = None,
+    weights: ArrayLike | None = None,
     subdivisions: int | None = None,
     integration_tol: float | None = None,
     performance: Any = "d2",
@@ -446,6 +471,7 @@ def make_task(
         ),
         performance=performance,
         geometry_method=geometry_method,
+        weights=_check_env_weights(weights, n, sensing_radius, performance),
     )
 
     failures = _check_schedule(failure_schedule, n)

@@ -175,6 +175,7 @@ argument                      default             meaning
 ``failure_prob``              0.0                 per-agent, per-step failure probability
 ``arrival_schedule``          None                ``{k: {agent: (x, y) or None}}`` or
                                                   ``{k: [agents]}``: agents joining in step k
+``weights``                   None                (n,) power-partition weights (see below)
 ``subdivisions``              None                quadrature subdivision (density's own choice;
                                                   4 for ``line``)
 ``integration_tol``           None (1e-6)         relative tolerance of the density integrals
@@ -300,6 +301,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         failure_schedule: dict[int, Any] | None = None,
         failure_prob: float = 0.0,
         arrival_schedule: dict[int, Any] | None = None,
+        weights: ArrayLike | None = None,
         subdivisions: int | None = None,
         integration_tol: float | None = None,
         performance: Any = "d2",
@@ -845,7 +847,9 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             if self._core.single_full and self._part is not None and self._part.n == m:
                 part = self._part
             else:
-                part = core.evaluate(cfg, s.positions, t, compute_mec=True, compute_rates=rates)
+                part = core.evaluate(
+                    cfg, s.positions, t, compute_mec=True, compute_rates=rates, agents=self._alive
+                )
             verts, offs = part.vertices, part.offsets
             nbi, nbo = part.neighbor_index, part.neighbor_offsets
             mass, cen, mr, cr = part.mass, part.centroid, part.mass_rate, part.centroid_rate
