@@ -202,6 +202,16 @@ Public attributes besides the PettingZoo API: ``config`` (the
 :class:`~coverage_env.envs.core.CoverageConfig`), ``partition`` (the true partition after the
 last step), ``positions``, ``time``, ``agent_views()``.
 
+Power partitions
+----------------
+``weights=w`` ((n,) finite numbers, one per possible agent) replaces the Voronoi cells by
+power cells {q : ||q - p_i||^2 - w_i <= ||q - p_j||^2 - w_j}: a larger weight claims more of
+Q (heterogeneous sensors). Cells stay convex, may be empty, and an agent may lie outside its
+own cell; H_V, H_i, the rewards and the infos use the power distance
+sum_i int_{W_i} (||q - p_i||^2 - w_i) phi (which may be negative), whose gradient is still
+2 M_i (p_i - C_i), so ``power_lloyd`` (Lloyd on these cells) descends it. Needs the exact
+cells (``sensing_radius=None``) and f = d^2; details in :mod:`coverage_env.geometry.power`.
+
 Partial knowledge
 -----------------
 ``knowledge="sensed"`` (the ``lpac`` scenarios): the agents do not know phi. Each senses it in
