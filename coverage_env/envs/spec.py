@@ -26,7 +26,7 @@ from coverage_env.domain import ConvexPolygon
 from coverage_env.dynamics import make_dynamics
 from coverage_env.envs import core
 from coverage_env.knowledge import KnowledgeConfig
-from coverage_env.observations import ObservationConfig
+from coverage_env.observations import MapConfig, ObservationConfig
 from coverage_env.rewards import Reward
 from coverage_env.scenarios import get_scenario
 
@@ -41,6 +41,7 @@ __all__ = [
     "INFO_LEVELS",
     "INITIAL_MODES",
     "OBSERVATION_SCALES",
+    "OBSERVATION_MODES",
     "local_length_scale",
 ]
 
@@ -48,6 +49,8 @@ _F = NDArray[np.float64]
 
 INFO_LEVELS = ("full", "minimal", "ragged")
 OBSERVATION_SCALES = ("diameter", "local")
+OBSERVATION_MODES = ("flat", "dict", "maps", "maps_flat")
+MAP_MODES = ("maps", "maps_flat")
 
 
 def local_length_scale(domain: ConvexPolygon, n: int) -> float:
@@ -134,8 +137,13 @@ class TaskSpec:
     cluster_corner : vertex index for ``"clustered"`` (None: drawn per episode).
     terminate_on_convergence : tolerance as a fraction of D, or None.
     failure_schedule : ``{step k >= 1: [agent indices]}``. failure_prob : per agent and step.
+    arrival_schedule : ``{step k >= 1: {agent index: position (2,) or None}}``: the agents
+        that join in the k-th step (absent until then; None: a uniform draw in Q from the
+        env's generator). ``initial_agents``: the indices present at reset, ascending.
     info_level : ``"full"`` (fixed shapes), ``"minimal"`` or ``"ragged"``.
-    observation_mode : ``"flat"`` or ``"dict"``.
+    observation_mode : ``"flat"``, ``"dict"``, ``"maps"`` or ``"maps_flat"``.
+    maps : the egocentric maps of ``"maps"`` / ``"maps_flat"``, a
+        :class:`~coverage_env.observations.MapConfig` (None otherwise).
     knowledge : what the agents know of the density, a
         :class:`~coverage_env.knowledge.KnowledgeConfig`.
     density_sampler : None, or ``rng -> Density``: a new density every episode.
@@ -154,6 +162,8 @@ class TaskSpec:
     observation_mode: str = "flat"
     knowledge: KnowledgeConfig = field(default_factory=KnowledgeConfig)
     density_sampler: Any = None
+    maps: MapConfig | None = None
+    arrival_schedule: dict[int, dict[int, _F | None]] = field(default_factory=dict)
 
     @property
     def possible_agents(self) -> list[str]:
@@ -163,21 +173,29 @@ class TaskSpec:
     def has_failures(self) -> bool:
         return bool(self.failure_schedule) or self.failure_prob > 0
 
+    @property
+    def has_arrivals(self) -> bool:
+        return bool(self.arrival_schedule)
 
-def _agent_index(who: object, n: int) -> int:
+    @property
+    def initial_agents(self) -> NDArray[np.int64]:
+        """Indices of the agents present at reset (all but the scheduled arrivals)."""
+        late = {i for group in self.arrival_schedule.values() for i in group}
+        return np.array([i for i in range(self.n_agents) if i not in late], dtype=np.int64)
+
+
+def _agent_index(who: object, n: int, where: str = "failure_schedule") -> int:
     if isinstance(who, str):
         if not who.startswith("agent_") or not who[6:].isdigit() or int(who[6:]) >= n:
-            raise ValueError(f"unknown agent {who!r} in failure_schedule")
+            raise ValueError(f"unknown agent {who!r} in {where}")
         if who != f"agent_{int(who[6:])}":
-            raise ValueError(f"unknown agent {who!r} in failure_schedule")
+            raise ValueError(f"unknown agent {who!r} in {where}")
         return int(who[6:])
     if isinstance(who, (int, np.integer)) and not isinstance(who, (bool, np.bool_)):
         if not 0 <= int(who) < n:
-            raise ValueError(f"agent index {who!r} in failure_schedule is out of range [0, {n})")
+            raise ValueError(f"agent index {who!r} in {where} is out of range [0, {n})")
         return int(who)
-    raise ValueError(
-        f"failure_schedule entries must be agent names or integer indices, got {who!r}"
-    )
+    raise ValueError(f"{where} entries must be agent names or integer indices, got {who!r}")
 
 
 def _check_schedule(schedule: object, n: int) -> dict[int, list[int]]:
@@ -198,6 +216,130 @@ def _check_schedule(schedule: object, n: int) -> dict[int, list[int]]:
                 f"indices, got {who!r}"
             )
         out[step] = [_agent_index(w, n) for w in items]
+    return out
+
+
+def _map_config(
+    observation: object,
+    kcfg: KnowledgeConfig,
+    dynamics: str,
+    map_size: int | None,
+    map_window: float | None,
+) -> MapConfig | None:
+    """The egocentric maps of ``observation="maps"`` / ``"maps_flat"`` (None for the other
+    modes). Window side: ``map_window``, else twice the communication range (the LPAC
+    setting: 256 for R = 128), else four sensor sides."""
+    if not isinstance(observation, str) or observation not in OBSERVATION_MODES:
+        raise ValueError(f"observation must be one of {OBSERVATION_MODES}, got {observation!r}")
+    if observation not in MAP_MODES:
+        for name, v in (("map_size", map_size), ("map_window", map_window)):
+            if v is not None:
+                raise ValueError(
+                    f"{name}={v!r} applies only to observation='maps' or 'maps_flat', got "
+                    f"observation={observation!r}"
+                )
+        return None
+    if not kcfg.sensed:
+        raise ValueError(
+            f"observation={observation!r} (egocentric knowledge maps) needs "
+            f"knowledge='sensed', got knowledge={kcfg.mode!r}"
+        )
+    r = kcfg.communication_range
+    if map_window is None:
+        window = 2.0 * float(r) if r is not None else 4.0 * float(kcfg.sensor_size)
+    else:
+        window = check_positive("map_window", map_window)
+    return MapConfig(
+        size=32 if map_size is None else map_size,  # type: ignore[arg-type]
+        window=window,
+        communication_range=None if r is None else float(r),
+        rotates=dynamics == "unicycle",
+    )
+
+
+def _check_env_weights(
+    weights: object, n: int, sensing_radius: object, performance: Any
+) -> _F | None:
+    """The power-partition weights of the n possible agents (None: an ordinary Voronoi
+    partition); they need exact cells and f = d^2."""
+    if weights is None:
+        return None
+    from coverage_env.geometry.performance import as_performance
+    from coverage_env.geometry.power import check_weights
+
+    if sensing_radius is not None:
+        raise ValueError(
+            f"weights need the exact cells (sensing_radius=None), got sensing_radius="
+            f"{sensing_radius!r} (limited-range cells are ordinary Voronoi cells)"
+        )
+    try:
+        alpha = 2.0 if performance == "d2" else as_performance(performance).alpha
+    except (ValueError, TypeError) as err:
+        raise ValueError(f"performance: {err}") from None
+    w = check_weights(weights, n, alpha)
+    w.flags.writeable = False
+    return w
+
+
+def _check_arrivals(
+    schedule: object, n: int, domain: ConvexPolygon, failures: dict[int, list[int]]
+) -> dict[int, dict[int, _F | None]]:
+    """``{step: {agent index: position or None}}`` from ``{step: {agent: position or None}}``
+    or ``{step: [agents]}`` (positions drawn); every agent arrives at most once, at least
+    one agent is present at reset, and no agent is scheduled to fail before it arrives."""
+    if schedule is None:
+        return {}
+    if not isinstance(schedule, dict):
+        raise ValueError(
+            f"arrival_schedule must be a dict {{step: {{agent: position}}}}, got {schedule!r}"
+        )
+    out: dict[int, dict[int, _F | None]] = {}
+    when: dict[int, int] = {}
+    for k, group in schedule.items():
+        step = check_int(f"arrival_schedule key {k!r}", k, 1)
+        if isinstance(group, dict):
+            items = list(group.items())
+        elif isinstance(group, (list, tuple)) or (
+            isinstance(group, (str, int, np.integer)) and not isinstance(group, (bool, np.bool_))
+        ):
+            items = [
+                (w, None) for w in ([group] if not isinstance(group, (list, tuple)) else group)
+            ]
+        else:
+            raise ValueError(
+                f"arrival_schedule[{k!r}] must be a dict {{agent: position or None}} or a list "
+                f"of agents, got {group!r}"
+            )
+        entry: dict[int, _F | None] = {}
+        for who, pos in items:
+            i = _agent_index(who, n, "arrival_schedule")
+            if i in when:
+                raise ValueError(
+                    f"agent {who!r} arrives twice in arrival_schedule (steps {when[i]} and {step})"
+                )
+            when[i] = step
+            if pos is not None:
+                arr = np.asarray(pos) if isinstance(pos, (list, tuple, np.ndarray)) else None
+                if arr is None or arr.shape != (2,) or arr.dtype.kind not in "biuf":
+                    raise ValueError(
+                        f"arrival_schedule[{k!r}][{who!r}] must be a position (x, y) or None, "
+                        f"got {pos!r}"
+                    )
+                pos = domain.validate_points(arr[None].astype(np.float64), f"agent_{i}'s arrival")
+                pos = pos[0]
+            entry[i] = pos
+        out[step] = {**out.get(step, {}), **entry}
+    if len(when) >= n:
+        raise ValueError(
+            f"arrival_schedule makes all {n} agents arrive later; at least one must start"
+        )
+    for k, group in failures.items():
+        for i in group:
+            if i in when and k <= when[i]:
+                raise ValueError(
+                    f"agent_{i} is scheduled to fail in step {k}, before or when it arrives "
+                    f"(step {when[i]})"
+                )
     return out
 
 
@@ -227,6 +369,8 @@ def make_task(
     terminate_on_convergence: float | None = None,
     failure_schedule: dict[int, Any] | None = None,
     failure_prob: float = 0.0,
+    arrival_schedule: dict[int, Any] | None = None,
+    weights: ArrayLike | None = None,
     subdivisions: int | None = None,
     integration_tol: float | None = None,
     performance: Any = "d2",
@@ -238,6 +382,8 @@ def make_task(
     communication_range: float | None = None,
     share_maps: bool = False,
     map_resolution: int | None = None,
+    map_size: int | None = None,
+    map_window: float | None = None,
 ) -> tuple[core.CoverageConfig, TaskSpec]:
     """Validate the env's keyword arguments (scenario defaults filled in) and build its
     :class:`~coverage_env.envs.core.CoverageConfig` and :class:`TaskSpec`. Arguments as in
@@ -294,8 +440,7 @@ def make_task(
             f"(diameter {dom.diameter:.6g}); one step could not be represented"
         )
     dyn = make_dynamics(dynamics, max_speed=vmax, max_accel=max_accel, max_turn_rate=max_turn_rate)
-    if observation not in ("flat", "dict"):
-        raise ValueError(f"observation must be 'flat' or 'dict', got {observation!r}")
+    maps = _map_config(observation, kcfg, dyn.name, map_size, map_window)
     patch_size = dflt.get("patch_size", 5) if patch_size is None else patch_size
     patch_extent = dflt.get("patch_extent", 0.15) if patch_extent is None else patch_extent
     if observation_scale not in OBSERVATION_SCALES:
@@ -326,8 +471,12 @@ def make_task(
         ),
         performance=performance,
         geometry_method=geometry_method,
+        weights=_check_env_weights(weights, n, sensing_radius, performance),
     )
 
+    failures = _check_schedule(failure_schedule, n)
+    arrivals = _check_arrivals(arrival_schedule, n, dom, failures)
+    n_start = n - sum(len(g) for g in arrivals.values())  # the team at reset
     init = pick(initial_positions, "initial_positions")
     init_mode: str | _F
     if isinstance(init, core.Start):
@@ -340,7 +489,7 @@ def make_task(
             )
         init_mode = init
     else:
-        init_mode = check_positions(dom, init, n, cfg.min_separation)
+        init_mode = check_positions(dom, init, n_start, cfg.min_separation)
     corner = dflt.get("cluster_corner") if cluster_corner is None else cluster_corner
     if corner == "random":
         corner = None
@@ -370,12 +519,14 @@ def make_task(
         initial_positions=init_mode,
         cluster_corner=corner,
         terminate_on_convergence=tol,
-        failure_schedule=_check_schedule(failure_schedule, n),
+        failure_schedule=failures,
         failure_prob=check_probability("failure_prob", failure_prob),
         info_level=info_level,
         observation_mode=observation,
         knowledge=kcfg,
         density_sampler=sampler,
+        maps=maps,
+        arrival_schedule=arrivals,
     )
     if kcfg.sensed:
         kcfg.check_memory(dom, n)
