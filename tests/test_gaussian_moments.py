@@ -39,7 +39,9 @@ def _axis_moments(lo: float, hi: float, m: float, s: float) -> np.ndarray:
 
         a, b = lo - m, hi - m
         pts = [0.0] if a < 0.0 < b else None
-        v, _ = integrate.quad(f, a, b, points=pts, epsabs=0.0, epsrel=1e-12, limit=200)
+        with warnings.catch_warnings():  # its roundoff notice at 1e-12: the value is fine
+            warnings.simplefilter("ignore", integrate.IntegrationWarning)
+            v, _ = integrate.quad(f, a, b, points=pts, epsabs=0.0, epsrel=1e-12, limit=200)
         out.append(v)
     return np.array(out)
 
@@ -276,3 +278,27 @@ def test_gauss_moments__whitening_of_rank_one_and_rotated_forms():
     assert W[1, 6] == 0.0  # rank 1 (a Line)
     u1 = W[1, 2:4]
     np.testing.assert_allclose(np.outer(u1, u1), [[2.0, -2.0], [-2.0, 2.0]], atol=1e-12)
+
+
+def test_gauss_moments__tiny_cell_far_from_the_mean_falls_back_to_the_2d_rule():
+    """Moments about the mean cancel in a cell 1e-4 sigma wide at 3 sigma (relative rounding
+    ~(3 / 1e-4)^2 eps): the edge integrals say so, and the cell is integrated with the 2-D
+    rule instead, within tol and without a warning."""
+    g = Gaussian((0.0, 0.0), 1e-2)
+    tri = np.array([[0.3, 0.0], [0.30001, 0.0], [0.3, 0.00001]])
+    v, o, root = tri, np.array([0, 3]), tri.mean(axis=0)[None]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", IntegrationWarning)
+        m, c, j, _, _, err = cell_integrals(v, o, root, g, tol=1e-6, return_error=True)
+    raw = np.zeros((1, 10))
+    est = np.zeros(1)
+    gk.gauss_cells(root, v, o, np.ascontiguousarray(g.compiled_form()[1]), False, 1e-6, raw, est)
+    assert est[0] > 1e-6  # the edge integrals alone miss tol here
+    engine.GAUSS_MOMENTS = False
+    try:
+        m2, c2, j2, *_ = cell_integrals(v, o, root, g, tol=1e-11)
+    finally:
+        engine.GAUSS_MOMENTS = True
+    assert err[0] <= 1e-6
+    assert m[0] == pytest.approx(m2[0], rel=1e-6)
+    assert j[0] == pytest.approx(j2[0], rel=1e-6)

@@ -1676,6 +1676,35 @@ def raster_nodes(points, vertices, offsets, gx, gy, table):
 
 
 @njit(cache=True, error_model="numpy")
+def _gauss_fallback(points, vertices, offsets, form, rates, s, l_ref, tol, rule, raw, err):
+    """The cells that the edge integrals left above tol (tiny cells far from a Gaussian's
+    mean, where moments about the mean cancel) again with the 2-D quadrature
+    (:func:`_adaptive_form`), which is accurate there; raw and err rewritten for them.
+    Returns the number of cells redone."""
+    idx = np.flatnonzero(err > tol)
+    m = idx.shape[0]
+    sub_p = np.empty((m, 2))
+    sub_off = np.zeros(m + 1, dtype=np.int64)
+    for r in range(m):
+        i = idx[r]
+        sub_p[r] = points[i]
+        sub_off[r + 1] = sub_off[r] + offsets[i + 1] - offsets[i]
+    sub_v = np.empty((sub_off[m], 2))
+    for r in range(m):
+        i = idx[r]
+        sub_v[sub_off[r] : sub_off[r + 1]] = vertices[offsets[i] : offsets[i + 1]]
+    sub_raw = np.zeros((m, raw.shape[1]))
+    sub_err = np.zeros(m)
+    _adaptive_form(sub_p, sub_v, sub_off, KIND_GAUSSIANS, form, rates, s, l_ref, tol, rule,
+                   sub_raw, sub_err)  # fmt: skip
+    for r in range(m):
+        if sub_err[r] < err[idx[r]]:
+            raw[idx[r]] = sub_raw[r]
+            err[idx[r]] = sub_err[r]
+    return m
+
+
+@njit(cache=True, error_model="numpy")
 def _integrate(
     points, vertices, offsets, mode, value, table, tab_off, s, l_ref, kind, form, rates, tol, rule,
     err,
@@ -1697,7 +1726,8 @@ def _integrate(
         err[:] = 0.0
         return raw, np.empty((3, 0)), node_off
     if mode == MODE_GAUSS:
-        _gk.gauss_cells(points, vertices, offsets, form, rates, tol, raw, err)
+        if _gk.gauss_cells(points, vertices, offsets, form, rates, tol, raw, err) > 0:
+            _gauss_fallback(points, vertices, offsets, form, rates, s, l_ref, tol, rule, raw, err)
         return raw, np.empty((3, 0)), node_off
     if mode == MODE_FORM:
         if np.isfinite(tol):

@@ -62,7 +62,9 @@ How a partition is computed (see also ``DESIGN.md``, "Geometry engine"):
    integrals of closed forms in exp (erfc for the rank-1 ``Line``), each edge cut into
    pieces of at most 5 standard deviations and integrated with the 7-point Gauss rule,
    the 15-point Kronrod extension giving its error estimate; pieces are bisected until each
-   cell meets the same criteria as above (budget: 8192 pieces per cell). It is faster than
+   cell meets the same criteria as above (budget: 8192 pieces per cell); a cell still above
+   ``tol`` (a cell tiny next to its distance from the mean, where moments about the mean
+   cancel) is integrated again with the 2-D rule. It is faster than
    the 2-D rule at the same tolerance (``benchmarks/gauss_moments.py``: 2x for
    ``paper-fig1``, 4.5x for 32 ``lpac`` features at 1e-6) but not than the fixed rule, which
    ``tol=math.inf`` keeps.
