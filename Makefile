@@ -36,7 +36,7 @@ $(RLLIB_VENV)/.installed: pyproject.toml constraints.txt
 	touch $@
 
 test-rllib: $(RLLIB_VENV)/.installed
-	RAY_AUTH_MODE=disabled $(RLLIB_VENV)/bin/python -m pytest -q -p no:cacheprovider -m rllib tests/test_rllib.py
+	RAY_AUTH_MODE=disabled $(RLLIB_VENV)/bin/python -m pytest -q -p no:cacheprovider -m rllib tests/learning/test_rllib.py
 
 ## The lowest declared dependency versions (constraints-lowest.txt) in their own venv: the quick start and the env tests
 LOWEST_VENV ?= .venv-lowest
@@ -49,7 +49,7 @@ test-lowest: $(LOWEST_VENV)/.installed
 	$(LOWEST_VENV)/bin/python -m pip list 2>/dev/null | grep -iE '^(numpy|scipy|shapely|numba|gymnasium|pettingzoo) '
 	$(LOWEST_VENV)/bin/python -m pytest -q -p no:cacheprovider tests/test_packaging.py -k quick_start
 
-## MARL libraries, each a short real run (tests/test_integration_*.py). TorchRL and Tianshou share a venv;
+## MARL libraries, each a short real run (tests/integrations/test_integration_*.py). TorchRL and Tianshou share a venv;
 ## BenchMARL (torchrl < 0.12) and AgileRL (pettingzoo < 1.27, peft) get their own.
 MARL_VENV ?= .venv-marl
 $(MARL_VENV)/.installed: pyproject.toml constraints.txt
@@ -58,7 +58,7 @@ $(MARL_VENV)/.installed: pyproject.toml constraints.txt
 	touch $@
 
 test-marl: $(MARL_VENV)/.installed
-	$(MARL_VENV)/bin/python -m pytest -q -p no:cacheprovider -m integration tests/test_integration_torchrl.py tests/test_integration_tianshou.py
+	$(MARL_VENV)/bin/python -m pytest -q -p no:cacheprovider -m integration tests/integrations/test_integration_torchrl.py tests/integrations/test_integration_tianshou.py
 
 BENCHMARL_VENV ?= .venv-benchmarl
 $(BENCHMARL_VENV)/.installed: pyproject.toml constraints.txt
@@ -67,7 +67,7 @@ $(BENCHMARL_VENV)/.installed: pyproject.toml constraints.txt
 	touch $@
 
 test-benchmarl: $(BENCHMARL_VENV)/.installed
-	$(BENCHMARL_VENV)/bin/python -m pytest -q -p no:cacheprovider -m integration tests/test_integration_benchmarl.py
+	$(BENCHMARL_VENV)/bin/python -m pytest -q -p no:cacheprovider -m integration tests/integrations/test_integration_benchmarl.py
 
 AGILERL_VENV ?= .venv-agilerl
 $(AGILERL_VENV)/.installed: pyproject.toml constraints.txt
@@ -76,7 +76,7 @@ $(AGILERL_VENV)/.installed: pyproject.toml constraints.txt
 	touch $@
 
 test-agilerl: $(AGILERL_VENV)/.installed
-	$(AGILERL_VENV)/bin/python -m pytest -q -p no:cacheprovider -m integration tests/test_integration_agilerl.py
+	$(AGILERL_VENV)/bin/python -m pytest -q -p no:cacheprovider -m integration tests/integrations/test_integration_agilerl.py
 
 test-integrations: test-marl test-benchmarl test-agilerl
 

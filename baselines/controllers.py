@@ -96,6 +96,8 @@ class Controller:
     supported_dynamics: ClassVar[tuple[str, ...]] = DYNAMICS_KINDS
     # True for laws that read what the team has sensed (envs with knowledge="sensed" only)
     requires_knowledge: ClassVar[bool] = False
+    # True for laws of power partitions (envs with weights only)
+    requires_weights: ClassVar[bool] = False
 
     def supports(self, dynamics: str) -> bool:
         """Whether the law is designed for ``dynamics`` (one of ``DYNAMICS_KINDS``)."""
@@ -167,6 +169,7 @@ class PowerLloyd(Lloyd):
     """
 
     name = "power_lloyd"
+    requires_weights = True
 
     def bind(self, env: Any) -> None:
         if getattr(env.config, "weights", None) is None:

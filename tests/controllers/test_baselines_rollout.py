@@ -19,14 +19,10 @@ from coverage_env import voronoi_coverage_v0
 from coverage_env.geometry import partition
 from coverage_env.scenarios import get_scenario, scenario_names
 
-
-def make_env(**kw):
-    base = dict(scenario="paper-fig1", n_agents=6, max_cycles=40)
-    base.update(kw)
-    return voronoi_coverage_v0.parallel_env(**base)
+ENV_DEFAULTS = dict(scenario="paper-fig1", n_agents=6, max_cycles=40)
 
 
-def test_rollout__shapes_and_initial_state_match_the_env():
+def test_rollout__shapes_and_initial_state_match_the_env(make_env):
     env = make_env()
     r = rollout(env, Lloyd(), seed=3)
     T, n = 40, 6
@@ -44,7 +40,7 @@ def test_rollout__shapes_and_initial_state_match_the_env():
         assert np.all(np.isfinite(arr))
 
 
-def test_rollout__same_seed_gives_identical_series():
+def test_rollout__same_seed_gives_identical_series(make_env):
     a = rollout(make_env(), RandomController(seed=0), seed=5)
     b = rollout(make_env(), RandomController(seed=99), seed=5)  # reseeded from the rollout seed
     np.testing.assert_array_equal(a.positions, b.positions)
@@ -53,7 +49,7 @@ def test_rollout__same_seed_gives_identical_series():
     assert not np.array_equal(a.positions, c.positions)
 
 
-def test_rollout__max_steps_stops_early_and_records_velocities():
+def test_rollout__max_steps_stops_early_and_records_velocities(make_env):
     env = make_env(dynamics="double_integrator")
     r = rollout(env, SecondOrderPD(), seed=0, max_steps=7)
     assert r.steps == 7 and r.cost.shape == (8,)
@@ -62,13 +58,13 @@ def test_rollout__max_steps_stops_early_and_records_velocities():
     np.testing.assert_allclose(dp, r.velocities[1:], atol=1e-9)
 
 
-def test_rollout__final_velocities_after_truncation_come_from_the_state():
+def test_rollout__final_velocities_after_truncation_come_from_the_state(make_env):
     r = rollout(make_env(dynamics="double_integrator", max_cycles=10), SecondOrderPD(), seed=0)
     dp = (r.positions[-1] - r.positions[-2]) / r.dt
     np.testing.assert_allclose(r.velocities[-1], dp, atol=1e-5)  # float32 state
 
 
-def test_rollout__final_headings_after_truncation_come_from_the_state():
+def test_rollout__final_headings_after_truncation_come_from_the_state(make_env):
     env = make_env(dynamics="unicycle", max_cycles=10)
     r = rollout(env, Unicycle(), seed=0)
     r2 = rollout(make_env(dynamics="unicycle", max_cycles=20), Unicycle(), seed=0, max_steps=10)
@@ -76,7 +72,7 @@ def test_rollout__final_headings_after_truncation_come_from_the_state():
     assert np.max(np.abs(d)) < 1e-5
 
 
-def test_rollout__commands_are_the_saturated_physical_commands():
+def test_rollout__commands_are_the_saturated_physical_commands(make_env):
     env = make_env(max_speed=0.5)
     r = rollout(env, Lloyd(k=50.0), seed=1, max_steps=3)
     speed = np.linalg.norm(r.commands, axis=-1)
@@ -84,7 +80,7 @@ def test_rollout__commands_are_the_saturated_physical_commands():
     assert r.control_effort == pytest.approx(float(np.sum(speed**2) * r.dt))
 
 
-def test_rollout__failed_agents_are_masked_and_nan_free():
+def test_rollout__failed_agents_are_masked_and_nan_free(make_env):
     env = make_env(failure_schedule={5: ["agent_1", "agent_4"]})
     r = rollout(env, Lloyd(), seed=2)
     assert r.alive[:5].all() and r.alive[5:, [1, 4]].sum() == 0 and r.alive[5:, [0, 2, 3, 5]].all()
@@ -98,7 +94,7 @@ def test_rollout__failed_agents_are_masked_and_nan_free():
     assert r.masses[-1].sum() == pytest.approx(total, rel=1e-4)
 
 
-def test_rollout__steps_to_within_is_the_first_step_staying_close():
+def test_rollout__steps_to_within_is_the_first_step_staying_close(make_env):
     r = rollout(make_env(), Lloyd(), seed=4)
     k = r.steps_to_within(0.01)
     f = r.final_cost
@@ -108,12 +104,12 @@ def test_rollout__steps_to_within_is_the_first_step_staying_close():
         r.steps_to_within(-1.0)
 
 
-def test_rollout__rejects_a_controller_for_other_dynamics():
+def test_rollout__rejects_a_controller_for_other_dynamics(make_env):
     with pytest.raises(ValueError, match="double_integrator"):
         rollout(make_env(dynamics="double_integrator"), Lloyd(), seed=0)
 
 
-def test_rollout__rejects_bad_arguments():
+def test_rollout__rejects_bad_arguments(make_env):
     with pytest.raises(ValueError, match="max_steps"):
         rollout(make_env(), Lloyd(), seed=0, max_steps=-2)
     with pytest.raises(ValueError, match="Controller"):
@@ -135,6 +131,7 @@ CASES = [
     for dyn in _supported(name)
     if not (name in ("random", "zero") and dyn != "single_integrator")
     and not (CONTROLLERS[name].requires_knowledge and not _sensed(scenario))
+    and not (CONTROLLERS[name].requires_weights and _sensed(scenario))  # exact cells only
 ]
 
 
@@ -148,8 +145,12 @@ def test_knowledge_controllers_refuse_an_env_that_knows_everything(name):
 @pytest.mark.parametrize("scenario, name, dynamics", CASES)
 def test_controller__runs_to_the_end_on_every_supported_scenario(scenario, name, dynamics):
     # VMAS-style: each baseline is run to the end of an episode and its outcome checked
+    extra = {}
+    if CONTROLLERS[name].requires_weights:  # heterogeneous cells: weights up to 0.2 area / n
+        area = get_scenario(scenario).make_domain().area
+        extra["weights"] = np.linspace(0.0, 0.2 * area / 5, 5)
     env = voronoi_coverage_v0.parallel_env(
-        scenario=scenario, n_agents=5, max_cycles=25, dynamics=dynamics
+        scenario=scenario, n_agents=5, max_cycles=25, dynamics=dynamics, **extra
     )
     ctrl = make_controller(name)
     r = rollout(env, ctrl, seed=0)

@@ -25,10 +25,7 @@ from coverage_env.observations import observation_layout
 GRID4 = np.array([[0.25, 0.25], [0.75, 0.25], [0.25, 0.75], [0.75, 0.75]])
 
 
-def small(**kw):
-    base = {"scenario": "uniform", "n_agents": 4, "max_cycles": 25}
-    base.update(kw)
-    return voronoi_coverage_v0.parallel_env(**base)
+ENV_DEFAULTS = {"scenario": "uniform", "n_agents": 4, "max_cycles": 25}
 
 
 def zero_actions(env):
@@ -40,10 +37,10 @@ def random_actions(env, rng):
 
 
 # ---------------------------------------------------------------- PettingZoo conformance
-def test_env__parallel_api_test():
+def test_env__parallel_api_test(make_env):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the API test warns about any irregularity
-        parallel_api_test(small(), num_cycles=40)
+        parallel_api_test(make_env(), num_cycles=40)
 
 
 def test_env__parallel_api_test_paper_fig1_defaults():
@@ -58,17 +55,17 @@ def test_env__max_cycles_test():
     max_cycles_test(voronoi_coverage_v0)
 
 
-def test_env__state_test():
+def test_env__state_test(make_env):
     state_test(
         voronoi_coverage_v0.env(scenario="uniform", n_agents=5, max_cycles=15),
-        small(n_agents=5),
+        make_env(n_agents=5),
         num_cycles=10,
     )
 
 
-def test_env__seed_tests():
+def test_env__seed_tests(make_env):
     seed_test(lambda: voronoi_coverage_v0.env(scenario="uniform", n_agents=4, max_cycles=10), 10)
-    parallel_seed_test(lambda: small(max_cycles=10), 10)
+    parallel_seed_test(lambda: make_env(max_cycles=10), 10)
 
 
 def test_env__pettingzoo_make_passes_max_cycles():
@@ -84,8 +81,8 @@ def test_env__pettingzoo_make_passes_max_cycles():
     assert aec.num_agents == 3
 
 
-def test_env__spaces_are_the_same_object_every_call():
-    env = small()
+def test_env__spaces_are_the_same_object_every_call(make_env):
+    env = make_env()
     for a in env.possible_agents:
         assert env.observation_space(a) is env.observation_space(a)
         assert env.action_space(a) is env.action_space(a)
@@ -95,9 +92,9 @@ def test_env__spaces_are_the_same_object_every_call():
 
 
 # ---------------------------------------------------------------- rewards, closed forms
-def test_env__team_reward_of_2x2_grid_is_minus_one_sixth():
+def test_env__team_reward_of_2x2_grid_is_minus_one_sixth(make_env):
     # unit square, uniform density, 2x2 grid: H_V = 1/24 (DESIGN), scale n / (M A) = 4
-    env = small(initial_positions=GRID4)
+    env = make_env(initial_positions=GRID4)
     _, infos = env.reset(seed=0)
     assert infos["agent_0"]["cost"] == pytest.approx(1 / 24, rel=1e-9)
     _, rew, *_ = env.step(zero_actions(env))
@@ -105,9 +102,9 @@ def test_env__team_reward_of_2x2_grid_is_minus_one_sixth():
         assert r == pytest.approx(-1 / 6, rel=1e-9)
 
 
-def test_env__local_rewards_sum_to_team_reward():
+def test_env__local_rewards_sum_to_team_reward(make_env):
     rng = np.random.default_rng(0)
-    env_t, env_l = small(reward="team"), small(reward="local")
+    env_t, env_l = make_env(reward="team"), make_env(reward="local")
     env_t.reset(seed=4)
     env_l.reset(seed=4)
     for _ in range(5):
@@ -120,9 +117,9 @@ def test_env__local_rewards_sum_to_team_reward():
         assert rl[a] == pytest.approx(-infos[a]["cost_i"] * 4, rel=1e-9)
 
 
-def test_env__improvement_reward_telescopes():
+def test_env__improvement_reward_telescopes(make_env):
     rng = np.random.default_rng(1)
-    env = small(reward="improvement")
+    env = make_env(reward="improvement")
     _, infos = env.reset(seed=2)
     h0 = infos["agent_0"]["cost"]
     total = 0.0
@@ -133,8 +130,8 @@ def test_env__improvement_reward_telescopes():
     assert total == pytest.approx((h0 - infos["agent_0"]["cost"]) * 4, rel=1e-9)
 
 
-def test_env__single_agent_at_centre_has_cost_one_sixth():
-    env = small(n_agents=1, initial_positions=[[0.5, 0.5]])
+def test_env__single_agent_at_centre_has_cost_one_sixth(make_env):
+    env = make_env(n_agents=1, initial_positions=[[0.5, 0.5]])
     _, infos = env.reset()
     assert infos["agent_0"]["cost"] == pytest.approx(1 / 6, rel=1e-9)
     _, rew, *_ = env.step(zero_actions(env))
@@ -159,8 +156,8 @@ def test_env__lloyd_reaches_gersho_scale_reward():
 
 
 # ---------------------------------------------------------------- infos and views
-def test_env__infos_hold_cell_integrals_and_neighbours():
-    env = small(scenario="paper-fig1", n_agents=6)
+def test_env__infos_hold_cell_integrals_and_neighbours(make_env):
+    env = make_env(scenario="paper-fig1", n_agents=6)
     env.reset(seed=3)
     _, _, _, _, infos = env.step(random_actions(env, np.random.default_rng(0)))
     part = env.partition
@@ -184,10 +181,10 @@ def test_env__infos_hold_cell_integrals_and_neighbours():
             assert i in other["neighbors"][other["neighbors_mask"]]  # symmetric adjacency
 
 
-def test_env__infos_have_fixed_shapes_by_default_and_ragged_on_request():
+def test_env__infos_have_fixed_shapes_by_default_and_ragged_on_request(make_env):
     """Every agent's info has the same keys and shapes (tensor MARL libraries stack them),
     failed agents included; ``info_level="ragged"`` gives the variable-length lists."""
-    env = small(scenario="paper-fig1", n_agents=10, max_neighbors=3, failure_schedule={2: [4]})
+    env = make_env(scenario="paper-fig1", n_agents=10, max_neighbors=3, failure_schedule={2: [4]})
     _, infos = env.reset(seed=1)
     _, _, _, _, infos2 = env.step(zero_actions(env))
     _, _, _, _, infos3 = env.step(zero_actions(env))
@@ -202,7 +199,7 @@ def test_env__infos_have_fixed_shapes_by_default_and_ragged_on_request():
     assert counts.max() > 3  # some agent has more neighbours than the padded length
     for i, a in enumerate(env.agents):
         assert infos3[a]["num_neighbors"] == counts[i]
-    ragged = small(scenario="paper-fig1", n_agents=10, max_neighbors=3, info_level="ragged")
+    ragged = make_env(scenario="paper-fig1", n_agents=10, max_neighbors=3, info_level="ragged")
     _, rinf = ragged.reset(seed=1)
     for a in ragged.agents:
         full = rinf[a]["neighbors"]
@@ -210,8 +207,8 @@ def test_env__infos_have_fixed_shapes_by_default_and_ragged_on_request():
         np.testing.assert_array_equal(infos[a]["neighbors"][: min(3, full.size)], full[:3])
 
 
-def test_env__infos_never_alias_env_state():
-    env = small(scenario="paper-fig1", n_agents=5)
+def test_env__infos_never_alias_env_state(make_env):
+    env = make_env(scenario="paper-fig1", n_agents=5)
     _, infos = env.reset(seed=0)
     before = env.partition.centroid.copy()
     infos["agent_0"]["centroid"] -= 1.0
@@ -220,8 +217,8 @@ def test_env__infos_never_alias_env_state():
     assert env.agent_views()["agent_0"].centroid.tolist() == before[0].tolist()
 
 
-def test_env__agent_views_exact_sensing_match_partition():
-    env = small(scenario="moving-target", n_agents=5)
+def test_env__agent_views_exact_sensing_match_partition(make_env):
+    env = make_env(scenario="moving-target", n_agents=5)
     env.reset(seed=1)
     env.step(zero_actions(env))
     views = env.agent_views()
@@ -237,8 +234,8 @@ def test_env__agent_views_exact_sensing_match_partition():
     assert any(abs(v.mass_rate) > 0 for v in views.values())  # time-varying density
 
 
-def test_env__agent_views_limited_sensing_cover_the_true_cell():
-    env = small(scenario="paper-fig1", n_agents=8, sensing_radius=0.4)
+def test_env__agent_views_limited_sensing_cover_the_true_cell(make_env):
+    env = make_env(scenario="paper-fig1", n_agents=8, sensing_radius=0.4)
     env.reset(seed=5)
     views = env.agent_views()
     part = env.partition
@@ -249,8 +246,8 @@ def test_env__agent_views_limited_sensing_cover_the_true_cell():
         assert (np.linalg.norm(views[a].neighbors, axis=1) <= 0.4 + 1e-12).all()
 
 
-def test_env__adaptive_sensing_gives_the_exact_cells():
-    env_a, env_e = small(sensing_radius="adaptive", n_agents=6), small(n_agents=6)
+def test_env__adaptive_sensing_gives_the_exact_cells(make_env):
+    env_a, env_e = make_env(sensing_radius="adaptive", n_agents=6), make_env(n_agents=6)
     oa, _ = env_a.reset(seed=9)
     oe, _ = env_e.reset(seed=9)
     lay = observation_layout(env_a.config.observation)
@@ -289,8 +286,8 @@ def test_env__observation_shape_equals_declared_shape(dynamics, sensing, scenari
     assert env.state_space.contains(state)
 
 
-def test_env__observation_position_and_cell_are_in_the_agent_frame():
-    env = small(initial_positions=GRID4, patch_size=0)
+def test_env__observation_position_and_cell_are_in_the_agent_frame(make_env):
+    env = make_env(initial_positions=GRID4, patch_size=0)
     obs, _ = env.reset()
     lay = observation_layout(env.config.observation)
     d = np.sqrt(2.0)
@@ -304,8 +301,8 @@ def test_env__observation_position_and_cell_are_in_the_agent_frame():
 
 
 # ---------------------------------------------------------------- state
-def test_env__state_layout():
-    env = small(initial_positions=GRID4)
+def test_env__state_layout(make_env):
+    env = make_env(initial_positions=GRID4)
     env.reset()
     s = env.state()
     n = 4
@@ -348,13 +345,13 @@ def test_env__full_rollout_is_deterministic_under_a_seed(dynamics):
     assert not _same(r1[0], r3[0])
 
 
-def test_env__reset_with_the_same_seed_repeats_the_episode():
-    env = small(scenario="paper-fig1", failure_prob=0.02)
+def test_env__reset_with_the_same_seed_repeats_the_episode(make_env):
+    env = make_env(scenario="paper-fig1", failure_prob=0.02)
     assert _same(_rollout(env, 3, 30), _rollout(env, 3, 30))
 
 
-def test_env__pickle_round_trip():
-    env = small(scenario="moving-target", dynamics="double_integrator", sensing_radius=0.6)
+def test_env__pickle_round_trip(make_env):
+    env = make_env(scenario="moving-target", dynamics="double_integrator", sensing_radius=0.6)
     clone = pickle.loads(pickle.dumps(env))
     assert clone.possible_agents == env.possible_agents
     assert clone.observation_space("agent_0") == env.observation_space("agent_0")
@@ -362,8 +359,8 @@ def test_env__pickle_round_trip():
 
 
 # ---------------------------------------------------------------- failures
-def test_env__failure_schedule_removes_agents_and_cells_grow():
-    env = small(n_agents=5, failure_schedule={2: ["agent_1"], 3: [0, 4]})
+def test_env__failure_schedule_removes_agents_and_cells_grow(make_env):
+    env = make_env(n_agents=5, failure_schedule={2: ["agent_1"], 3: [0, 4]})
     env.reset(seed=0)
     obs, rew, term, trunc, infos = env.step(zero_actions(env))
     assert env.agents == [f"agent_{i}" for i in range(5)]
@@ -383,16 +380,16 @@ def test_env__failure_schedule_removes_agents_and_cells_grow():
         env.step({"agent_1": [0, 0], "agent_2": [0, 0], "agent_3": [0, 0]})
 
 
-def test_env__random_failures_pass_the_api_tests():
-    parallel_api_test(small(n_agents=6, failure_prob=0.05, max_cycles=60), num_cycles=60)
+def test_env__random_failures_pass_the_api_tests(make_env):
+    parallel_api_test(make_env(n_agents=6, failure_prob=0.05, max_cycles=60), num_cycles=60)
     api_test(
         voronoi_coverage_v0.env(scenario="uniform", n_agents=6, failure_prob=0.05, max_cycles=40),
         num_cycles=40,
     )
 
 
-def test_env__all_agents_failing_ends_the_episode():
-    env = small(n_agents=3, failure_schedule={1: [0, 1, 2]})
+def test_env__all_agents_failing_ends_the_episode(make_env):
+    env = make_env(n_agents=3, failure_schedule={1: [0, 1, 2]})
     env.reset(seed=0)
     obs, rew, term, trunc, infos = env.step(zero_actions(env))
     assert env.agents == [] and all(term.values()) and set(obs) == set(env.possible_agents)
@@ -402,15 +399,15 @@ def test_env__all_agents_failing_ends_the_episode():
 
 
 # ---------------------------------------------------------------- episode end
-def test_env__terminates_once_converged():
-    env = small(initial_positions=GRID4, terminate_on_convergence=1e-6)
+def test_env__terminates_once_converged(make_env):
+    env = make_env(initial_positions=GRID4, terminate_on_convergence=1e-6)
     env.reset()
     _, _, term, trunc, _ = env.step(zero_actions(env))
     assert all(term.values()) and not any(trunc.values()) and env.agents == []
 
 
-def test_env__truncates_at_max_cycles():
-    env = small(max_cycles=3)
+def test_env__truncates_at_max_cycles(make_env):
+    env = make_env(max_cycles=3)
     env.reset(seed=0)
     for k in range(3):
         _, _, term, trunc, _ = env.step(zero_actions(env))
@@ -445,8 +442,8 @@ def test_env__clustered_start_lies_in_one_corner():
     assert q.contains(env.positions).all()
 
 
-def test_env__reset_options_place_agents():
-    env = small()
+def test_env__reset_options_place_agents(make_env):
+    env = make_env()
     env.reset(options={"initial_positions": GRID4[::-1]})
     np.testing.assert_array_equal(env.positions, GRID4[::-1])
     with pytest.raises(ValueError, match="initial_positions"):
@@ -466,8 +463,8 @@ def test_env__reset_options_place_agents():
         ({"bob": [0.0, 0.0]}, "bob"),
     ],
 )
-def test_env__bad_actions_raise_and_leave_state_unchanged(bad, match):
-    env, ref = small(), small()
+def test_env__bad_actions_raise_and_leave_state_unchanged(bad, match, make_env):
+    env, ref = make_env(), make_env()
     env.reset(seed=1)
     ref.reset(seed=1)
     acts = zero_actions(env)
@@ -483,8 +480,8 @@ def test_env__bad_actions_raise_and_leave_state_unchanged(bad, match):
     assert _same(a, b)
 
 
-def test_env__missing_action_raises_naming_the_agent():
-    env = small()
+def test_env__missing_action_raises_naming_the_agent(make_env):
+    env = make_env()
     env.reset(seed=0)
     acts = zero_actions(env)
     del acts["agent_2"]
@@ -492,8 +489,8 @@ def test_env__missing_action_raises_naming_the_agent():
         env.step(acts)
 
 
-def test_env__out_of_range_actions_are_clipped():
-    env = small(initial_positions=GRID4)
+def test_env__out_of_range_actions_are_clipped(make_env):
+    env = make_env(initial_positions=GRID4)
     env.reset()
     acts = zero_actions(env)
     acts["agent_0"] = np.array([1e6, 0.0])
@@ -502,9 +499,9 @@ def test_env__out_of_range_actions_are_clipped():
     np.testing.assert_allclose(env.positions[0], [0.3, 0.25], atol=1e-12)
 
 
-def test_env__step_before_reset_raises():
+def test_env__step_before_reset_raises(make_env):
     with pytest.raises(ValueError, match="reset"):
-        small().step({})
+        make_env().step({})
 
 
 @pytest.mark.parametrize(
@@ -535,9 +532,9 @@ def test_env__step_before_reset_raises():
         {"max_vertices": 2},
     ],
 )
-def test_env__bad_configuration_raises(kwargs):
+def test_env__bad_configuration_raises(kwargs, make_env):
     with pytest.raises(ValueError):
-        small(**kwargs)
+        make_env(**kwargs)
 
 
 # ---------------------------------------------------------------- the array core
@@ -565,11 +562,11 @@ def test_env__step_equals_composition_of_core_functions(sensing):
 
 
 @pytest.mark.parametrize("scenario", ["paper-fig1", "moving-target"])
-def test_env__using_agent_views_does_not_change_the_episode(scenario):
+def test_env__using_agent_views_does_not_change_the_episode(scenario, make_env):
     from coverage_env.envs import core
 
     rng1, rng2 = np.random.default_rng(0), np.random.default_rng(0)
-    env_v, env_p = small(scenario=scenario, n_agents=6), small(scenario=scenario, n_agents=6)
+    env_v, env_p = make_env(scenario=scenario, n_agents=6), make_env(scenario=scenario, n_agents=6)
     env_v.reset(seed=1)
     env_p.reset(seed=1)
     for _ in range(6):
@@ -587,10 +584,10 @@ def test_env__using_agent_views_does_not_change_the_episode(scenario):
         assert _same(a, b)
 
 
-def test_env__zero_density_gives_zero_rewards_not_nan():
+def test_env__zero_density_gives_zero_rewards_not_nan(make_env):
     far = densities.Gaussian(mean=(100.0, 100.0), cov=0.01)  # underflows to 0 on Q
     for reward in ("team", "local", "improvement"):
-        env = small(density=far, reward=reward, include_mass_centroid=True)
+        env = make_env(density=far, reward=reward, include_mass_centroid=True)
         env.reset(seed=0)
         obs, rew, _, _, infos = env.step({a: np.ones(2) for a in env.agents})
         assert all(r == 0.0 and not np.signbit(r) for r in rew.values())

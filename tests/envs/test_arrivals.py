@@ -13,19 +13,15 @@ from coverage_env import voronoi_coverage_v0
 from coverage_env.vector import VectorCoverageEnv
 from coverage_env.wrappers.sb3 import SharedPolicyVecEnv
 
-
-def make(**kw):
-    base = dict(scenario="uniform", n_agents=6, max_cycles=20)
-    base.update(kw)
-    return voronoi_coverage_v0.parallel_env(**base)
+ENV_DEFAULTS = dict(scenario="uniform", n_agents=6, max_cycles=20)
 
 
 def zero_actions(env):
     return {a: np.zeros(2, dtype=np.float32) for a in env.agents}
 
 
-def test_arrivals__enter_env_agents_at_their_step_and_position():
-    env = make(arrival_schedule={3: {"agent_2": (0.5, 0.5)}, 5: [4, 5]})
+def test_arrivals__enter_env_agents_at_their_step_and_position(make_env):
+    env = make_env(arrival_schedule={3: {"agent_2": (0.5, 0.5)}, 5: [4, 5]})
     obs, infos = env.reset(seed=0)
     assert env.agents == ["agent_0", "agent_1", "agent_3"]
     assert sorted(obs) == sorted(infos) == env.agents
@@ -53,14 +49,16 @@ def test_arrivals__enter_env_agents_at_their_step_and_position():
     assert env.state_space.contains(st)
 
 
-def test_arrivals__parallel_api_test():
-    env = make(arrival_schedule={2: {"agent_1": None}, 4: {"agent_3": (0.2, 0.7)}}, max_cycles=8)
+def test_arrivals__parallel_api_test(make_env):
+    env = make_env(
+        arrival_schedule={2: {"agent_1": None}, 4: {"agent_3": (0.2, 0.7)}}, max_cycles=8
+    )
     parallel_api_test(env, num_cycles=10)
 
 
-def test_arrivals__drawn_positions_come_from_the_env_generator():
+def test_arrivals__drawn_positions_come_from_the_env_generator(make_env):
     def run(seed):
-        env = make(arrival_schedule={2: [0, 5]}, dynamics="unicycle")
+        env = make_env(arrival_schedule={2: [0, 5]}, dynamics="unicycle")
         env.reset(seed=seed)
         for _ in range(3):
             env.step(zero_actions(env))
@@ -75,11 +73,11 @@ def test_arrivals__drawn_positions_come_from_the_env_generator():
     assert p1.shape == (6, 2)
 
 
-def test_arrivals__lloyd_reconverges_to_the_new_teams_optimum():
+def test_arrivals__lloyd_reconverges_to_the_new_teams_optimum(make_env):
     """4 agents converge, 4 more join at step 60 at drawn positions: Lloyd ends within
     0.5 % of H* of 8 agents (and, before the arrival, within 1 % of H* of 4). (The 8-agent
     team passes a saddle on the way: 1.3 % above H* 140 steps after the arrival.)"""
-    env = make(n_agents=8, arrival_schedule={60: [4, 5, 6, 7]}, max_cycles=300)
+    env = make_env(n_agents=8, arrival_schedule={60: [4, 5, 6, 7]}, max_cycles=300)
     run = rollout(env, make_controller("lloyd"), seed=3)
     h4 = optimal_cost(env.config.domain, env.config.density, 4).cost
     h8 = optimal_cost(env.config.domain, env.config.density, 8).cost
@@ -89,8 +87,8 @@ def test_arrivals__lloyd_reconverges_to_the_new_teams_optimum():
     assert run.cost[-1] / h8 - 1 < 0.005
 
 
-def test_arrivals__with_failures_in_the_same_step():
-    env = make(arrival_schedule={2: [5]}, failure_schedule={2: [0]})
+def test_arrivals__with_failures_in_the_same_step(make_env):
+    env = make_env(arrival_schedule={2: [5]}, failure_schedule={2: [0]})
     env.reset(seed=1)
     env.step(zero_actions(env))
     obs, rew, term, trunc, infos = env.step(zero_actions(env))
@@ -101,8 +99,8 @@ def test_arrivals__with_failures_in_the_same_step():
 
 
 @pytest.mark.parametrize("reward", ["team", "local", "improvement", "difference"])
-def test_arrivals__every_reward_is_finite_and_per_live_agent(reward):
-    env = make(arrival_schedule={2: {"agent_5": (0.9, 0.1)}}, reward=reward)
+def test_arrivals__every_reward_is_finite_and_per_live_agent(reward, make_env):
+    env = make_env(arrival_schedule={2: {"agent_5": (0.9, 0.1)}}, reward=reward)
     env.reset(seed=0)
     for _ in range(3):
         _, rew, *_ = env.step({a: env.action_space(a).sample() for a in env.agents})
@@ -110,16 +108,16 @@ def test_arrivals__every_reward_is_finite_and_per_live_agent(reward):
         assert all(np.isfinite(v) for v in rew.values())
 
 
-def test_arrivals__difference_reward_of_a_newcomer_is_zero():
+def test_arrivals__difference_reward_of_a_newcomer_is_zero(make_env):
     """The newcomer did not move, so undoing its move changes nothing."""
-    env = make(arrival_schedule={1: {"agent_5": (0.9, 0.1)}}, reward="difference")
+    env = make_env(arrival_schedule={1: {"agent_5": (0.9, 0.1)}}, reward="difference")
     env.reset(seed=0)
     _, rew, *_ = env.step({a: env.action_space(a).sample() for a in env.agents})
     assert rew["agent_5"] == pytest.approx(0.0, abs=1e-12)
 
 
-def test_arrivals__a_failed_step_leaves_the_team_unchanged():
-    env = make(arrival_schedule={1: [5]})
+def test_arrivals__a_failed_step_leaves_the_team_unchanged(make_env):
+    env = make_env(arrival_schedule={1: [5]})
     env.reset(seed=0)
     acts = zero_actions(env)
     acts["agent_0"] = np.array([np.nan, 0.0], dtype=np.float32)
@@ -147,8 +145,8 @@ def test_arrivals__newcomers_start_with_an_empty_knowledge_map():
     np.testing.assert_array_equal(maps[:7] | known_before, maps[:7])
 
 
-def test_arrivals__initial_positions_list_the_starting_team():
-    env = make(n_agents=3, arrival_schedule={2: [1]})
+def test_arrivals__initial_positions_list_the_starting_team(make_env):
+    env = make_env(n_agents=3, arrival_schedule={2: [1]})
     env.reset(options={"initial_positions": np.array([[0.2, 0.2], [0.8, 0.8]])})
     np.testing.assert_array_equal(env.positions, [[0.2, 0.2], [0.8, 0.8]])
     with pytest.raises(ValueError, match=r"shape \(2, 2\)"):
@@ -170,14 +168,14 @@ def test_arrivals__initial_positions_list_the_starting_team():
         ([1, 2], r"arrival_schedule must be a dict"),
     ],
 )
-def test_arrivals__bad_schedule_is_a_value_error(schedule, match):
+def test_arrivals__bad_schedule_is_a_value_error(schedule, match, make_env):
     with pytest.raises(ValueError, match=match):
-        make(arrival_schedule=schedule)
+        make_env(arrival_schedule=schedule)
 
 
-def test_arrivals__failing_before_arriving_is_rejected():
+def test_arrivals__failing_before_arriving_is_rejected(make_env):
     with pytest.raises(ValueError, match="before or when it arrives"):
-        make(arrival_schedule={5: [2]}, failure_schedule={3: [2]})
+        make_env(arrival_schedule={5: [2]}, failure_schedule={3: [2]})
 
 
 def test_arrivals__vector_env_rejects_them_with_the_alternative():
@@ -185,8 +183,8 @@ def test_arrivals__vector_env_rejects_them_with_the_alternative():
         VectorCoverageEnv(2, scenario="uniform", n_agents=4, arrival_schedule={2: [1]})
 
 
-def test_arrivals__sb3_slot_comes_alive_when_its_agent_arrives():
-    venv = SharedPolicyVecEnv([lambda: make(n_agents=3, arrival_schedule={2: [1]})])
+def test_arrivals__sb3_slot_comes_alive_when_its_agent_arrives(make_env):
+    venv = SharedPolicyVecEnv([lambda: make_env(n_agents=3, arrival_schedule={2: [1]})])
     venv.seed(0)
     obs = venv.reset()
     assert venv.alive_mask.tolist() == [True, False, True]

@@ -18,7 +18,7 @@ from coverage_env import voronoi_coverage_v0  # noqa: E402
 from training.cli import field_docs, parse_args  # noqa: E402
 from training.train_ppo import Args, train  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SMALL = dict(n_agents=4, max_cycles=32, n_copies=2, n_steps=64, batch_size=128, n_epochs=2)
 
 

@@ -7,20 +7,17 @@ import numpy as np
 import pytest
 
 from baselines import make_controller, rollout
-from coverage_env import geometry, voronoi_coverage_v0
+from coverage_env import geometry
 from coverage_env.vector import VectorCoverageEnv
 
 W6 = np.array([0.0, 0.05, -0.02, 0.1, 0.0, 0.03])
 
 
-def make(**kw):
-    base = dict(scenario="uniform", n_agents=6, weights=W6, max_cycles=30)
-    base.update(kw)
-    return voronoi_coverage_v0.parallel_env(**base)
+ENV_DEFAULTS = dict(scenario="uniform", n_agents=6, weights=W6, max_cycles=30)
 
 
-def test_weights__env_partition_is_the_power_partition():
-    env = make(scenario="paper-fig1")
+def test_weights__env_partition_is_the_power_partition(make_env):
+    env = make_env(scenario="paper-fig1")
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     for _ in range(3):
@@ -39,9 +36,9 @@ def test_weights__env_partition_is_the_power_partition():
             assert env.observation_space(a).contains(obs[a])
 
 
-def test_weights__zero_weights_reproduce_the_voronoi_env_bit_for_bit():
+def test_weights__zero_weights_reproduce_the_voronoi_env_bit_for_bit(make_env):
     def run(**kw):
-        env = make(scenario="paper-fig1", **kw)
+        env = make_env(scenario="paper-fig1", **kw)
         env.reset(seed=3)
         rng = np.random.default_rng(1)
         out = []
@@ -56,8 +53,8 @@ def test_weights__zero_weights_reproduce_the_voronoi_env_bit_for_bit():
         assert r1 == r2
 
 
-def test_weights__failed_agents_take_their_weights_with_them():
-    env = make(failure_schedule={2: ["agent_3"]})
+def test_weights__failed_agents_take_their_weights_with_them(make_env):
+    env = make_env(failure_schedule={2: ["agent_3"]})
     env.reset(seed=1)
     for _ in range(2):
         env.step({a: np.zeros(2, dtype=np.float32) for a in env.agents})
@@ -67,11 +64,11 @@ def test_weights__failed_agents_take_their_weights_with_them():
     np.testing.assert_allclose(env.partition.mass, ref.mass, rtol=1e-12)
 
 
-def test_weights__power_lloyd_reaches_a_centroidal_power_configuration():
+def test_weights__power_lloyd_reaches_a_centroidal_power_configuration(make_env):
     """On a uniform square the cost (power distance) decreases every step and the agents
     end at the centroids of their power cells; larger weights own larger cells."""
     w = np.array([0.0, 0.0, 0.02, 0.02, 0.04, 0.04])
-    env = make(weights=w, max_cycles=300)
+    env = make_env(weights=w, max_cycles=300)
     run = rollout(env, make_controller("power_lloyd"), seed=2)
     assert np.all(np.diff(run.cost) <= 1e-12)
     gap = np.linalg.norm(run.positions[-1] - run.centroids[-1], axis=1)
@@ -80,19 +77,19 @@ def test_weights__power_lloyd_reaches_a_centroidal_power_configuration():
     assert m[[0, 1]].max() < m[[2, 3]].min() and m[[2, 3]].max() < m[[4, 5]].min()
 
 
-def test_weights__power_lloyd_needs_weights():
-    env = make(weights=None)
+def test_weights__power_lloyd_needs_weights(make_env):
+    env = make_env(weights=None)
     with pytest.raises(ValueError, match="power_lloyd.*weights"):
         rollout(env, make_controller("power_lloyd"), seed=0)
 
 
-def test_weights__vector_env_equals_parallel_envs():
+def test_weights__vector_env_equals_parallel_envs(make_env):
     venv = VectorCoverageEnv(3, scenario="uniform", n_agents=6, weights=W6, max_cycles=30)
     obs, _ = venv.reset(seed=[0, 1, 2])
     acts = np.random.default_rng(0).uniform(-1, 1, (3, 6, 2))
     vobs, vrew, *_ = venv.step(acts)
     for b in range(3):
-        env = make()
+        env = make_env()
         o0, _ = env.reset(seed=b)
         np.testing.assert_array_equal(np.stack(list(o0.values())), obs[b])
         o, r, *_ = env.step(dict(zip(env.agents, acts[b])))
@@ -110,6 +107,6 @@ def test_weights__vector_env_equals_parallel_envs():
         ({"weights": W6, "performance": ("power", 4)}, r"d\^2 only"),
     ],
 )
-def test_weights__bad_weights_are_value_errors(kw, match):
+def test_weights__bad_weights_are_value_errors(kw, match, make_env):
     with pytest.raises(ValueError, match=match):
-        make(**kw)
+        make_env(**kw)

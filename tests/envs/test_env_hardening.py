@@ -10,15 +10,11 @@ import pickle
 import numpy as np
 import pytest
 
-from coverage_env import ConvexPolygon, densities, voronoi_coverage_v0
+from coverage_env import ConvexPolygon, densities
 from coverage_env.envs import core
 from coverage_env.vector import VectorCoverageEnv
 
-
-def small(**kw):
-    base = {"scenario": "uniform", "n_agents": 5, "max_cycles": 30}
-    base.update(kw)
-    return voronoi_coverage_v0.parallel_env(**base)
+ENV_DEFAULTS = {"scenario": "uniform", "n_agents": 5, "max_cycles": 30}
 
 
 def actions(env, rng):
@@ -37,8 +33,8 @@ def _trajectory(env, steps, seed):
 
 
 @pytest.mark.parametrize("how", ["deepcopy", "pickle"])
-def test_env_copies_keep_their_episode_and_step_on_identically(how):
-    env = small(scenario="paper-fig1", dynamics="unicycle", failure_prob=0.05)
+def test_env_copies_keep_their_episode_and_step_on_identically(how, make_env):
+    env = make_env(scenario="paper-fig1", dynamics="unicycle", failure_prob=0.05)
     env.reset(seed=4)
     _trajectory(env, 7, 0)  # mid-episode, some agents may have failed
     clone = copy.deepcopy(env) if how == "deepcopy" else pickle.loads(pickle.dumps(env))
@@ -65,14 +61,14 @@ def test_vector_env_copies_keep_their_episode():
         np.testing.assert_array_equal(r1, r2)
 
 
-def test_env_failed_step_leaves_time_rng_and_state_unchanged():
+def test_env_failed_step_leaves_time_rng_and_state_unchanged(make_env):
     """A density that turns NaN at t = 0.2 raises ValueError in step() and the env's
     time, generator, positions and partition are exactly as before."""
 
     def phi(q, t):
         return np.full(q.shape[0], np.nan if t > 0.15 else 1.0)
 
-    env = small(density=densities.DensityFunction(phi, static=False), failure_prob=0.1)
+    env = make_env(density=densities.DensityFunction(phi, static=False), failure_prob=0.1)
     env.reset(seed=0)
     env.step({a: np.zeros(2) for a in env.agents})
     t, pos = env.time, env.positions
@@ -87,8 +83,8 @@ def test_env_failed_step_leaves_time_rng_and_state_unchanged():
     assert env.partition is part
 
 
-def test_env_partition_is_none_once_every_agent_has_failed():
-    env = small(n_agents=3, failure_schedule={2: [0, 1, 2]})
+def test_env_partition_is_none_once_every_agent_has_failed(make_env):
+    env = make_env(n_agents=3, failure_schedule={2: [0, 1, 2]})
     env.reset(seed=0)
     env.step({a: np.zeros(2) for a in env.agents})
     assert env.partition is not None
@@ -111,13 +107,13 @@ def test_env_partition_is_none_once_every_agent_has_failed():
         ({1: [True]}, "agent names or integer indices"),
     ],
 )
-def test_env_bad_failure_schedules_are_named(schedule, match):
+def test_env_bad_failure_schedules_are_named(schedule, match, make_env):
     with pytest.raises(ValueError, match=match):
-        small(failure_schedule=schedule)
+        make_env(failure_schedule=schedule)
 
 
-def test_env_numpy_scalars_are_numbers():
-    env = small(failure_prob=np.float32(0.5), dt=np.float32(0.1), max_speed=np.float64(0.5),
+def test_env_numpy_scalars_are_numbers(make_env):
+    env = make_env(failure_prob=np.float32(0.5), dt=np.float32(0.1), max_speed=np.float64(0.5),
                 n_agents=np.int64(4), terminate_on_convergence=np.float32(0.01))  # fmt: skip
     env.reset(seed=np.int64(5))
     assert env.failure_prob == 0.5
@@ -126,8 +122,8 @@ def test_env_numpy_scalars_are_numbers():
 
 
 @pytest.mark.parametrize("seed", [True, 1.5, "1", -1, [1]])
-def test_env_one_seed_rule(seed):
-    env = small()
+def test_env_one_seed_rule(seed, make_env):
+    env = make_env()
     with pytest.raises(ValueError, match="seed"):
         env.reset(seed=seed)
     venv = VectorCoverageEnv(num_envs=2, scenario="uniform", n_agents=3)
@@ -146,8 +142,8 @@ def test_vector_all_false_reset_mask_resets_nothing():
     assert obs.shape == (3, 3, venv.obs_dim) and infos["step"].tolist() == [0, 0, 0]
 
 
-def test_env_clear_errors_for_bad_options_and_actions():
-    env = small()
+def test_env_clear_errors_for_bad_options_and_actions(make_env):
+    env = make_env()
     with pytest.raises(ValueError, match="constructor arguments"):
         env.reset(options={"initial_positions": "clustered"})
     env.reset(seed=0)
@@ -162,9 +158,9 @@ def test_env_clear_errors_for_bad_options_and_actions():
 
 
 @pytest.mark.parametrize("kw", [{"dt": 1e300}, {"max_speed": 1e308}])
-def test_env_overflowing_steps_are_rejected_up_front(kw):
+def test_env_overflowing_steps_are_rejected_up_front(kw, make_env):
     with pytest.raises(ValueError, match="beyond the size of Q"):
-        small(**kw)
+        make_env(**kw)
 
 
 def test_clustered_start_on_a_sliver_is_drawn_directly_not_forever():
@@ -189,9 +185,9 @@ def test_closest_pair_matches_brute_force():
         assert d2 == pytest.approx(d.min(), rel=1e-12) and d[i, j] == pytest.approx(d2)
 
 
-def test_reset_of_a_large_team_needs_no_pairwise_matrix():
+def test_reset_of_a_large_team_needs_no_pairwise_matrix(make_env):
     """n = 20,000 would need a 6 GB (n, n, 2) array with the pairwise check."""
-    env = small(n_agents=20_000, patch_size=0, info_level="minimal")
+    env = make_env(n_agents=20_000, patch_size=0, info_level="minimal")
     obs, _ = env.reset(seed=0)
     assert len(obs) == 20_000
     p = env.positions
@@ -208,29 +204,29 @@ def test_reset_of_a_large_team_needs_no_pairwise_matrix():
         ({"integration_tol": "tight"}, "integration_tol"),
     ],
 )
-def test_env_quadrature_options_follow_the_geometry_rules(kw, match):
+def test_env_quadrature_options_follow_the_geometry_rules(kw, match, make_env):
     with pytest.raises(ValueError, match=match):
-        small(scenario="paper-fig1", **kw)
+        make_env(scenario="paper-fig1", **kw)
 
 
-def test_env_integration_tol_reaches_the_partition():
-    loose = small(scenario="paper-fig1")  # the scenario's fixed rule
-    tight = small(scenario="paper-fig1", integration_tol=1e-6)
+def test_env_integration_tol_reaches_the_partition(make_env):
+    loose = make_env(scenario="paper-fig1")  # the scenario's fixed rule
+    tight = make_env(scenario="paper-fig1", integration_tol=1e-6)
     loose.reset(seed=0)
     tight.reset(seed=0)
     assert np.all(np.isinf(loose.partition.integration_error))
     assert np.all(np.isfinite(tight.partition.integration_error))
     np.testing.assert_allclose(loose.partition.mass, tight.partition.mass, rtol=1e-5)
-    fig3 = small(scenario="paper-fig3")  # a density with a jump keeps error control
+    fig3 = make_env(scenario="paper-fig3")  # a density with a jump keeps error control
     fig3.reset(seed=0)
     assert np.all(np.isfinite(fig3.partition.integration_error))
 
 
-def test_agent_views_minimum_enclosing_circles_under_limited_sensing():
+def test_agent_views_minimum_enclosing_circles_under_limited_sensing(make_env):
     """The views' circles (one compiled pass over the sensed cells) are the geometry's."""
     from coverage_env import geometry
 
-    env = small(scenario="paper-fig1", n_agents=7, sensing_radius=0.5)
+    env = make_env(scenario="paper-fig1", n_agents=7, sensing_radius=0.5)
     env.reset(seed=2)
     for v in env.agent_views().values():
         c, r = geometry.minimum_enclosing_circle(v.cell)
