@@ -203,7 +203,9 @@ def cost_of_partition(
     Returns
     -------
     float H(P, W), or (n,) per-agent terms if ``per_agent``. With W the Voronoi partition
-    of P this is ``partition(P, Q, phi, t).cost`` (H_V of eq. (3)).
+    of P this is ``partition(P, Q, phi, t).cost`` (H_V of eq. (3)): to rounding with
+    ``tol=math.inf`` and the same ``subdivisions`` (the same fixed rule), else to the
+    accuracy of that rule.
 
     Raises
     ------

@@ -394,7 +394,8 @@ def test_voronoi__minimises_H_over_partitions_at_fixed_positions(density):
     p = dom.sample_uniform(rng, 10)
     s = 2  # the same quadrature for every partition (see test_cost_of_partition)
     h_v = cost_of_partition(p, partition(p, dom, density).cells, dom, density, subdivisions=s)
-    assert h_v == pytest.approx(partition(p, dom, density, subdivisions=s).cost, rel=1e-12)
+    fixed = partition(p, dom, density, subdivisions=s, tol=float("inf"))  # that rule, unrefined
+    assert h_v == pytest.approx(fixed.cost, rel=1e-12)
     scale = dom.diameter
     for trial in range(8):
         # W = V(P') for moved generators P', and power partitions of P with random weights

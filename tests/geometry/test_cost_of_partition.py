@@ -53,9 +53,12 @@ def test_cost_of_partition__of_the_voronoi_partition_is_the_engines_H_V(seed):
     dens = Gaussian((0.35, 0.25), 0.1)
     p = dom.sample_uniform(np.random.default_rng(seed), 12)
     for density, s in ((None, None), (dens, 2)):
-        part = partition(p, dom, density, subdivisions=s)
+        part = partition(p, dom, density, subdivisions=s, tol=float("inf"))  # the same rule
         h = cost_of_partition(p, part.cells, dom, density, subdivisions=s, per_agent=True)
         np.testing.assert_allclose(h, part.cost_per_agent, rtol=1e-12)
+        # and the error-controlled partition within its tolerance
+        tight = partition(p, dom, density).cost_per_agent
+        np.testing.assert_allclose(h, tight, rtol=1e-5)
 
 
 def test_triangulate_polygon__covers_the_polygon_in_either_orientation():
