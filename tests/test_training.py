@@ -204,7 +204,8 @@ def test_evaluate__policy_scored_beside_baselines_on_the_same_seeds(tmp_path):
     )
     assert res["n_agents"] == 5 and res["trained_n_agents"] == 4 and res["seeds"] == [0, 1]
     rows = {r["policy"]: r for r in res["summary"]}
-    assert set(rows) == {"ppo", "lloyd", "pcenter", "random"}
+    assert set(rows) == {"m", "lloyd", "pcenter", "random"}  # labelled by the run folder
+    assert res["label"] == "m" and {r["policy"] for r in res["runs"]} == set(rows)
     assert rows["random"]["S"] == pytest.approx(0.0)
     h_star = res["H_star"]
     for r in res["runs"]:
@@ -215,7 +216,7 @@ def test_evaluate__policy_scored_beside_baselines_on_the_same_seeds(tmp_path):
         assert row["S"] == pytest.approx(expect), name
     # Same seeds: every policy starts from the same clustered positions.
     assert len({round(float(c[0]), 12) for c in res["curves_mean"].values()}) == 1
-    assert "| ppo |" in format_table(res)
+    assert "| m |" in format_table(res)
     assert (run_dir / "eval__paper-fig1__n5.json").exists()
     # --no-plot: no PNG written, and none reported
     assert not (run_dir / "eval__paper-fig1__n5.png").exists()
@@ -501,7 +502,7 @@ def test_evaluate__scores_an_imitation_model_at_another_team_size(tmp_path):
     assert len(res["curves_mean"]["lloyd"]) == 9  # 8 steps after the reset
     rows = {r["policy"]: r for r in res["summary"]}
     assert rows["random"]["S"] == pytest.approx(0.0)
-    assert np.isfinite(rows["ppo"]["final_H_V_mean"])
+    assert np.isfinite(rows["clone"]["final_H_V_mean"])  # labelled by the model's folder
     for bad, msg in (("[1]", "JSON object"), ("{", "not valid JSON")):
         with pytest.raises(ValueError, match=msg):
             evaluate_policy(EvalArgs(model=str(clone / "model.zip"), env_kwargs=bad))

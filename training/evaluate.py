@@ -267,7 +267,14 @@ def load_policy(
         the model cannot be loaded, or ``ray[rllib]`` (for a checkpoint) or
         ``stable-baselines3`` (for a zip) is not installed (saying what to install).
     """
-    from training.rllib_policy import RLlibPolicy, find_rllib_checkpoint
+    pol = _locate(path, label, rllib)
+    pol.model = _load_model(pol.path, pol.kind)
+    return pol
+
+
+def _locate(path: str | Path, label: str | None, rllib: bool | None) -> LoadedPolicy:
+    """The policy's kind, path, label and training env, without loading the model."""
+    from training.rllib_policy import find_rllib_checkpoint
 
     p = Path(path)
     if not p.exists():
@@ -277,23 +284,29 @@ def load_policy(
     if rllib:
         ckpt = find_rllib_checkpoint(p)
         env_kwargs = _load_config(ckpt.parent / "config.json", f"RLlib checkpoint {str(ckpt)!r}")
-        model: Any = RLlibPolicy(ckpt)
-        return LoadedPolicy(model, env_kwargs, label or f"rllib:{ckpt.parent.name}", ckpt, "rllib")
+        return LoadedPolicy(None, env_kwargs, label or f"rllib:{ckpt.parent.name}", ckpt, "rllib")
     if p.is_dir():
         raise ValueError(f"{str(p)!r} is a folder, not an SB3 model.zip")
     env_kwargs = _load_config(p.parent / "config.json", f"model {str(p)!r}")
+    return LoadedPolicy(None, env_kwargs, label or p.parent.name, p, "sb3")
+
+
+def _load_model(path: Path, kind: str) -> Any:
+    if kind == "rllib":
+        from training.rllib_policy import RLlibPolicy
+
+        return RLlibPolicy(path)
     try:
         from stable_baselines3 import PPO
     except ImportError as e:
         raise ValueError(
-            f"scoring the SB3 model {str(p)!r} needs stable-baselines3 ({e}); install with "
+            f"scoring the SB3 model {str(path)!r} needs stable-baselines3 ({e}); install with "
             "pip install -e '.[train]'"
         ) from None
     try:
-        model = PPO.load(p, device="cpu")
+        return PPO.load(path, device="cpu")
     except Exception as e:  # a damaged or foreign zip: say which file
-        raise ValueError(f"cannot load the SB3 model {str(p)!r}: {e}") from None
-    return LoadedPolicy(model, env_kwargs, label or p.parent.name, p, "sb3")
+        raise ValueError(f"cannot load the SB3 model {str(path)!r}: {e}") from None
 
 
 def _split(text: str) -> list[str]:
@@ -391,14 +404,9 @@ def evaluate_policy(args: Args, env_overrides: dict[str, Any] | None = None) -> 
     overrides = _parse_overrides(args.env_kwargs)
     objects = dict(env_overrides or {})
     controllers = [make_controller(c) for c in names]
-    for p, _ in paths:
-        if not Path(p).exists():
-            raise ValueError(f"model {p!r} does not exist")
     first = Path(paths[0][0])
     out = check_output_dir(args.out if args.out else (first if first.is_dir() else first.parent))
-    policies = [
-        load_policy(p, lab, rllib=True if rl else None) for (p, rl), lab in zip(paths, labels)
-    ]
+    policies = [_locate(p, lab, True if rl else None) for (p, rl), lab in zip(paths, labels)]
     taken = [pol.label for pol in policies]
     dup = sorted({x for x in taken if taken.count(x) > 1} | (set(taken) & set(names)))
     if dup:
@@ -416,6 +424,8 @@ def evaluate_policy(args: Args, env_overrides: dict[str, Any] | None = None) -> 
                 "not only in observation options: score them separately or set them with "
                 "--env-kwargs / --n-agents"
             )
+    for pol in policies:
+        pol.model = _load_model(pol.path, pol.kind)
 
     probes = []
     for pol, kw in zip(policies, kwargs):

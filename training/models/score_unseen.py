@@ -37,7 +37,8 @@ cases = {
     },
 }
 t0 = time.perf_counter()
-out, tables = {}, []
+out: dict[str, object] = {}
+tables: list[str] = []
 for label, kw in cases.items():
     res = score_policy(
         model, base, ["uniform"], sizes, seeds=list(range(nseeds)), label=name, env_overrides=kw
