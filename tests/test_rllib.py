@@ -89,3 +89,93 @@ def test_train_rllib__one_iteration_of_shared_ppo(tmp_path):
     assert int(row["agent_steps"]) == 4 * int(row["env_steps"])  # every agent is sampled
     assert float(row["agent_return_mean"]) < 0  # team reward is a negative cost
     assert float(row["final_H_V"]) > 0
+
+
+def _tiny_checkpoint(tmp_path, name="tiny"):
+    from training.train_rllib import Args, train
+
+    args = Args(
+        n_agents=3,
+        max_cycles=10,
+        iterations=1,
+        train_batch_size=60,
+        minibatch_size=30,
+        num_epochs=1,
+        hidden="16,16",
+        runs_dir=str(tmp_path),
+        run_name=name,
+        num_cpus=2,
+        checkpoint=True,
+    )
+    return train(args)
+
+
+def test_evaluate__scores_an_rllib_checkpoint_beside_the_controllers(tmp_path):
+    import torch
+
+    from training.evaluate import Args as EvalArgs
+    from training.evaluate import evaluate_policy, format_table
+    from training.rllib_policy import RLlibPolicy
+
+    run_dir = _tiny_checkpoint(tmp_path)
+    fast = dict(seeds=2, max_cycles=6, optimal_starts=2, progress=False, plot=False)
+    res = evaluate_policy(EvalArgs(model=str(run_dir / "checkpoint"), **fast))
+    assert res["models"][0]["kind"] == "rllib" and res["label"] == "rllib:tiny"
+    rows = {r["policy"]: r for r in res["summary"]}
+    assert list(rows) == ["rllib:tiny", "lloyd", "pcenter", "random"]
+    assert res["n_agents"] == 3 and res["trained_n_agents"] == 3
+    h_star, h_random = res["H_star"], rows["random"]["final_H_V_mean"]
+    for name, row in rows.items():
+        finals = [r["final_cost"] for r in res["runs"] if r["policy"] == name]
+        assert row["final_H_V_mean"] == pytest.approx(np.mean(finals), rel=1e-12)
+        assert row["gap"] == pytest.approx((np.mean(finals) - h_star) / h_star, rel=1e-12)
+        assert row["S"] == pytest.approx(
+            (h_random - np.mean(finals)) / (h_random - h_star), rel=1e-9, abs=1e-12
+        )
+    table = format_table(res)
+    row = rows["rllib:tiny"]
+    assert f"| rllib:tiny | {row['final_H_V_mean']:.5g} " in table
+    assert f"| {row['gap_pct']:.2f} % | {row['S']:.4f} |" in table
+    # the run folder and --rllib-checkpoint name the same policy: the same episodes
+    again = evaluate_policy(
+        EvalArgs(rllib_checkpoint=str(run_dir), out=str(tmp_path / "o"), **fast)
+    )
+    assert again["summary"][0]["final_H_V_mean"] == row["final_H_V_mean"]
+    # deterministic actions: the Gaussian's mean (first half of the distribution inputs)
+    pol = RLlibPolicy(run_dir)
+    assert pol.api_stack == "new" and pol.policy_id == "shared"
+    obs = np.random.default_rng(0).normal(size=(5, *pol.observation_space.shape))
+    obs = obs.astype(np.float32)
+    with torch.no_grad():
+        logits = pol._module.forward_inference({"obs": torch.from_numpy(obs)})
+    mean = logits["action_dist_inputs"].numpy()[:, :2]
+    np.testing.assert_allclose(pol.predict(obs)[0], np.clip(mean, -1, 1), rtol=1e-6)
+    with pytest.raises(ValueError, match="deterministic"):
+        pol.predict(obs, deterministic=False)
+    with pytest.raises(ValueError, match="observations of shape"):
+        pol.predict(obs[:, :-1])
+
+
+def test_rllib_policy__loads_an_old_api_stack_checkpoint(tmp_path):
+    import ray
+
+    from training.rllib_policy import RLlibPolicy
+    from training.train_rllib import Args, build_config
+
+    args = Args(n_agents=3, max_cycles=10, train_batch_size=60, minibatch_size=30, num_epochs=1)
+    config = build_config(args).api_stack(
+        enable_rl_module_and_learner=False, enable_env_runner_and_connector_v2=False
+    )
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        algo = config.training(model={"fcnet_hiddens": [16, 16]}).build_algo()
+        algo.train()
+        algo.save(checkpoint_dir=str(tmp_path / "checkpoint"))
+        obs = np.random.default_rng(1).normal(size=(4, 87)).astype(np.float32)
+        expect = algo.get_policy("shared").compute_actions(obs, explore=False)[0]
+        algo.stop()
+    finally:
+        ray.shutdown()
+    pol = RLlibPolicy(tmp_path)
+    assert pol.api_stack == "old" and pol.observation_space.shape == (87,)
+    np.testing.assert_allclose(pol.predict(obs)[0], np.clip(expect, -1, 1), rtol=1e-6)
