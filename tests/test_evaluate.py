@@ -185,3 +185,15 @@ def test_evaluate__rllib_checkpoint_without_ray_says_what_to_install(tmp_path):
             evaluate_policy(Args(model=model, **FAST))
     with pytest.raises(ValueError, match="is not an RLlib checkpoint"):
         evaluate_policy(Args(rllib_checkpoint=str(tmp_path), **FAST))
+
+
+def test_score__cli_labels_the_policy_by_its_model_folder(tmp_path, capsys):
+    from training.score import main as score_main
+
+    zip_a = _untrained_model(tmp_path / "named_policy", {"scenario": "uniform", "n_agents": 3})
+    argv = ["--model", str(zip_a), "--scenarios", "uniform", "--sizes", "3", "--seeds", "1"]
+    argv += ["--env-kwargs", '{"max_cycles": 4}', "--optimal-starts", "1", "--no-plot"]
+    res = score_main(argv + ["--out", str(tmp_path / "o")])
+    assert res["label"] == "named_policy"
+    assert [r["policy"] for r in res["rows"]] == ["named_policy", "lloyd", "random"]
+    assert "named_policy gap" in capsys.readouterr().out

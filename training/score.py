@@ -62,8 +62,8 @@ class Args:
     """baseline controllers beside the policy (random is needed for S, lloyd for the goal)"""
     optimal_starts: int = 8
     """starts of the H* optimiser"""
-    label: str = "policy"
-    """name of the policy in tables"""
+    label: str | None = None
+    """name of the policy in tables (none: the model's folder name, e.g. lloyd_clone)"""
     out: str | None = None
     """output folder (none: the model's folder)"""
     plot: bool = True
@@ -355,7 +355,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             controllers=ctrls,
             env_overrides=overrides,
             optimal_starts=args.optimal_starts,
-            label=args.label,
+            label=args.label or Path(args.model).parent.name,
         )
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
