@@ -84,6 +84,8 @@ def test_evaluate__several_models_on_the_same_seeds_and_objects_as_env_overrides
     base = {"scenario": "uniform", "n_agents": 3, "max_cycles": 5}
     zip_a = _untrained_model(tmp_path / "a", base)
     shutil.copytree(tmp_path / "a", tmp_path / "b")
+    # b as training.imitate records it: the sizes it was trained at
+    (tmp_path / "b" / "config.json").write_text(json.dumps({"env_kwargs": base, "sizes": [3, 6]}))
     tri = ConvexPolygon(np.array([[0.0, 0.0], [2.0, 0.0], [0.5, 1.5]]))
     res = evaluate_policy(
         Args(model=f"{zip_a},{tmp_path / 'b' / 'model.zip'}", controllers="lloyd,random", **FAST),
@@ -92,6 +94,8 @@ def test_evaluate__several_models_on_the_same_seeds_and_objects_as_env_overrides
     rows = {r["policy"]: r for r in res["summary"]}
     assert list(rows) == ["a", "b", "lloyd", "random"]
     assert [m["label"] for m in res["models"]] == ["a", "b"]
+    assert [m["trained_sizes"] for m in res["models"]] == [[3], [3, 6]]
+    assert "(trained at n = a: 3; b: 3,6)" in format_table(res)
     # the same policy on the same seeds: the same episodes
     assert rows["a"]["final_H_V_mean"] == rows["b"]["final_H_V_mean"]
     assert res["S_over_S_lloyd"]["a"] == pytest.approx(rows["a"]["S"] / rows["lloyd"]["S"])

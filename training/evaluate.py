@@ -221,6 +221,8 @@ class LoadedPolicy:
     label : its name in tables.
     path : the model file or checkpoint folder.
     kind : ``"sb3"`` or ``"rllib"``.
+    trained_sizes : the team sizes it was trained at (``sizes`` of ``training.imitate``,
+        ``--mixed-n-agents`` of ``training.train_ppo``, else the env's ``n_agents``).
     """
 
     model: Any
@@ -228,9 +230,10 @@ class LoadedPolicy:
     label: str
     path: Path
     kind: str
+    trained_sizes: list[int] = dataclasses.field(default_factory=list)
 
 
-def _load_config(cfg_path: Path, what: str) -> dict[str, Any]:
+def _load_config(cfg_path: Path, what: str) -> tuple[dict[str, Any], list[int]]:
     if not cfg_path.exists():
         raise ValueError(f"no config.json beside the {what}")
     try:
@@ -244,7 +247,12 @@ def _load_config(cfg_path: Path, what: str) -> dict[str, Any]:
         env_kwargs["failure_schedule"] = {
             int(k): v for k, v in env_kwargs["failure_schedule"].items()
         }
-    return env_kwargs
+    sizes = cfg.get("sizes") or (cfg.get("args") or {}).get("mixed_n_agents")
+    if isinstance(sizes, str):
+        sizes = [int(x) for x in sizes.split(",") if x.strip()]
+    if not sizes and env_kwargs.get("n_agents") is not None:
+        sizes = [env_kwargs["n_agents"]]
+    return env_kwargs, [int(x) for x in (sizes or [])]
 
 
 def load_policy(
@@ -283,12 +291,15 @@ def _locate(path: str | Path, label: str | None, rllib: bool | None) -> LoadedPo
         rllib = p.is_dir()
     if rllib:
         ckpt = find_rllib_checkpoint(p)
-        env_kwargs = _load_config(ckpt.parent / "config.json", f"RLlib checkpoint {str(ckpt)!r}")
-        return LoadedPolicy(None, env_kwargs, label or f"rllib:{ckpt.parent.name}", ckpt, "rllib")
+        env_kwargs, sizes = _load_config(
+            ckpt.parent / "config.json", f"RLlib checkpoint {str(ckpt)!r}"
+        )
+        name = label or f"rllib:{ckpt.parent.name}"
+        return LoadedPolicy(None, env_kwargs, name, ckpt, "rllib", sizes)
     if p.is_dir():
         raise ValueError(f"{str(p)!r} is a folder, not an SB3 model.zip")
-    env_kwargs = _load_config(p.parent / "config.json", f"model {str(p)!r}")
-    return LoadedPolicy(None, env_kwargs, label or p.parent.name, p, "sb3")
+    env_kwargs, sizes = _load_config(p.parent / "config.json", f"model {str(p)!r}")
+    return LoadedPolicy(None, env_kwargs, label or p.parent.name, p, "sb3", sizes)
 
 
 def _load_model(path: Path, kind: str) -> Any:
@@ -511,6 +522,7 @@ def evaluate_policy(args: Args, env_overrides: dict[str, Any] | None = None) -> 
                 "path": str(p.path),
                 "kind": p.kind,
                 "trained_n_agents": p.env_kwargs.get("n_agents"),
+                "trained_sizes": p.trained_sizes,
             }
             for p in policies
         ],
@@ -637,6 +649,16 @@ def _num(v: float, spec: str, suffix: str = "") -> str:
     return format(v, spec) + suffix if math.isfinite(v) else "n/a"
 
 
+def _trained(result: dict[str, Any]) -> str:
+    models = result.get("models") or []
+    if not models:
+        return str(result["trained_n_agents"])
+    text = [",".join(map(str, m.get("trained_sizes") or [m["trained_n_agents"]])) for m in models]
+    if len(models) == 1:
+        return text[0]
+    return "; ".join(f"{m['label']}: {t}" for m, t in zip(models, text))
+
+
 def format_table(result: dict[str, Any]) -> str:
     """The summary of one n as a Markdown table."""
     sensed = bool(result.get("sensed"))
@@ -651,7 +673,7 @@ def format_table(result: dict[str, Any]) -> str:
     rule += "---|"
     lines = [
         f"{result.get('env_kwargs', {}).get('scenario', '')}, n = {result['n_agents']} "
-        f"(trained at n = {result['trained_n_agents']}), seeds "
+        f"(trained at n = {_trained(result)}), seeds "
         f"{result['seeds'][0]}..{result['seeds'][-1]}, H* = {h_text} "
         f"({result.get('H_star_s', math.nan):.1f} s)",
         "",
