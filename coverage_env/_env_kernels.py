@@ -4,6 +4,7 @@
 - :func:`separate`: hold back agents that would coincide;
 - :func:`patch_points`: the density patch's sample points and their inside-Q mask;
 - :func:`fill_observations`: every observation block of every agent in one pass;
+- :func:`egocentric_maps`: the egocentric local maps (partial knowledge) of every agent;
 - :func:`advance_points`: one step of a dynamics model, fused with the projection onto Q;
 - :func:`step_envs`: the whole move of B envs (finite check, :func:`advance_points`,
   :func:`separate`) in one call.
@@ -540,7 +541,24 @@ def raster_moments(verts, offs, known, phi, inside, ox, oy, h, unknown, maps, ou
         mp = maps[i]
         for r in range(r0, r1 + 1):
             y = oy + (r + 0.5) * h
-            for c in range(c0, c1 + 1):
+            # the row's chord [xl, xr] of the convex cell (scanline): pixels more than one
+            # pixel inside it need no test; those near its ends get the exact edge test
+            xl = np.inf
+            xr = -np.inf
+            for k in range(a, b):
+                k2 = k + 1 if k + 1 < b else a
+                ya = verts[k, 1]
+                yb = verts[k2, 1]
+                if ya == yb or y < min(ya, yb) or y > max(ya, yb):
+                    continue
+                x = verts[k, 0] + (y - ya) * (verts[k2, 0] - verts[k, 0]) / (yb - ya)
+                xl = min(xl, x)
+                xr = max(xr, x)
+            if xl > xr:
+                continue
+            lo = max(c0, int(np.ceil((xl - ox) / h - 0.5)) - 1)
+            hi = min(c1, int(np.floor((xr - ox) / h - 0.5)) + 1)
+            for c in range(lo, hi + 1):
                 if not inside[r, c]:
                     continue
                 w = phi[r, c] if known[mp, r, c] else unknown
@@ -548,14 +566,132 @@ def raster_moments(verts, offs, known, phi, inside, ox, oy, h, unknown, maps, ou
                     continue
                 x = ox + (c + 0.5) * h
                 ok = True
-                for k in range(a, b):
-                    k2 = k + 1 if k + 1 < b else a
-                    ex = verts[k2, 0] - verts[k, 0]
-                    ey = verts[k2, 1] - verts[k, 1]
-                    if ex * (y - verts[k, 1]) - ey * (x - verts[k, 0]) < 0.0:
-                        ok = False
-                        break
+                if c <= lo + 1 or c >= hi - 1:
+                    for k in range(a, b):
+                        k2 = k + 1 if k + 1 < b else a
+                        ex = verts[k2, 0] - verts[k, 0]
+                        ey = verts[k2, 1] - verts[k, 1]
+                        if ex * (y - verts[k, 1]) - ey * (x - verts[k, 0]) < 0.0:
+                            ok = False
+                            break
                 if ok:
                     out[i, 0] += w
                     out[i, 1] += w * x
                     out[i, 2] += w * y
+
+
+@njit(cache=True, nogil=True)
+def egocentric_maps(
+    pos, cos, sin, rotates, envs, known, phi, inside, ox, oy, h, inv_scale, S, K, q, R, out
+):
+    """The egocentric maps of every agent (see :func:`coverage_env.observations.build_maps`):
+    ``out[b, i, c K K + r K + k]`` for channel c, row r (agent-frame y, upwards), column k
+    (agent-frame x). Cell (r, k) averages the q x q points at agent-frame offsets
+    ``-S / 2 + (r q + a + 1/2) S / (K q)`` (a < q; the same along x); a point off the raster
+    counts as outside Q. Neighbour channels: the mean offset / R (agent frame) of the agents
+    within R whose offsets fall in the cell (R < 0: none). A window that keeps the world's
+    axes looks its rows and columns up once per agent (the points form a grid)."""
+    Bs, m = pos.shape[0], pos.shape[1]
+    H, W = inside.shape
+    KK = K * K
+    Kq = K * q
+    s = S / K
+    d = s / q
+    half = 0.5 * S
+    w = 1.0 / (q * q)
+    cnt = np.zeros(KK, dtype=np.int64)
+    rows = np.empty(Kq, dtype=np.int64)
+    cols = np.empty(Kq, dtype=np.int64)
+    for b in range(Bs):
+        e = envs[b]
+        sc = inv_scale[e]
+        for i in range(m):
+            px = pos[b, i, 0]
+            py = pos[b, i, 1]
+            c = cos[b, i] if rotates else 1.0
+            sn = sin[b, i] if rotates else 0.0
+            kn_i = known[e, i]
+            phi_e = phi[e]
+            if not rotates:
+                for t in range(Kq):
+                    g = -half + (t + 0.5) * d
+                    row = int(np.floor((py + g - oy) / h))
+                    col = int(np.floor((px + g - ox) / h))
+                    rows[t] = row if 0 <= row < H else -1
+                    cols[t] = col if 0 <= col < W else -1
+            for r in range(K):
+                for k in range(K):
+                    a_phi = 0.0
+                    a_kn = 0.0
+                    a_out = 0.0
+                    for a in range(q):
+                        if not rotates:
+                            row = rows[r * q + a]
+                            if row < 0:
+                                a_out += q
+                                continue
+                            for bb in range(q):
+                                col = cols[k * q + bb]
+                                if col < 0 or not inside[row, col]:
+                                    a_out += 1.0
+                                elif kn_i[row, col]:
+                                    a_kn += 1.0
+                                    a_phi += phi_e[row, col]
+                            continue
+                        v = -half + (r * q + a + 0.5) * d
+                        for bb in range(q):
+                            u = -half + (k * q + bb + 0.5) * d
+                            x = px + c * u - sn * v
+                            y = py + sn * u + c * v
+                            col = int(np.floor((x - ox) / h))
+                            row = int(np.floor((y - oy) / h))
+                            if 0 <= row < H and 0 <= col < W and inside[row, col]:
+                                if kn_i[row, col]:
+                                    a_kn += 1.0
+                                    a_phi += phi_e[row, col]
+                            else:
+                                a_out += 1.0
+                    j0 = r * K + k
+                    out[b, i, j0] = a_phi * w * sc
+                    out[b, i, KK + j0] = a_kn * w
+                    out[b, i, 2 * KK + j0] = a_out * w
+                    out[b, i, 3 * KK + j0] = 0.0
+                    out[b, i, 4 * KK + j0] = 0.0
+            if R <= 0.0:
+                continue
+            R2 = R * R
+            for j in range(m):
+                if j == i:
+                    continue
+                dx = pos[b, j, 0] - px
+                dy = pos[b, j, 1] - py
+                if dx * dx + dy * dy > R2:
+                    continue
+                u = c * dx + sn * dy
+                v = -sn * dx + c * dy
+                k = int(np.floor((u + half) / s))
+                r = int(np.floor((v + half) / s))
+                if 0 <= r < K and 0 <= k < K:
+                    j0 = r * K + k
+                    cnt[j0] += 1
+                    out[b, i, 3 * KK + j0] += u / R
+                    out[b, i, 4 * KK + j0] += v / R
+            for j in range(m):
+                if j == i:
+                    continue
+                dx = pos[b, j, 0] - px
+                dy = pos[b, j, 1] - py
+                if dx * dx + dy * dy > R2:
+                    continue
+                u = c * dx + sn * dy
+                v = -sn * dx + c * dy
+                k = int(np.floor((u + half) / s))
+                r = int(np.floor((v + half) / s))
+                if 0 <= r < K and 0 <= k < K:
+                    j0 = r * K + k
+                    n = cnt[j0]
+                    if n > 1:
+                        out[b, i, 3 * KK + j0] /= n
+                        out[b, i, 4 * KK + j0] /= n
+                    cnt[j0] = 0
+    return out

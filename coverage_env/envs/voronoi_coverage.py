@@ -127,7 +127,14 @@ Truncation after ``max_cycles`` steps (every agent at once). No termination by d
 ``tol * D`` of its centroid. Agent failures (``failure_schedule={k: [agents]}`` removes those
 agents in the k-th step, k >= 1; ``failure_prob`` removes each live agent with that
 probability per step) terminate the failed agents, which leave ``env.agents``; the survivors'
-cells grow to cover Q.
+cells grow to cover Q. Agent arrivals (``arrival_schedule={k: {agent: position}}``, k >= 1)
+are the converse: the scheduled agents are absent from ``env.agents`` until the k-th step,
+in which they enter it (``env.agents`` stays in index order) at the given position (None:
+uniform in Q from ``self.np_random``), at rest (a unicycle with a uniform heading), with an
+empty knowledge map; their cells are carved out of their neighbours' and the step's
+observations, rewards and infos include them. ``possible_agents`` never changes; with
+arrivals, ``initial_positions`` lists the agents present at reset only (in index order).
+An episode whose team has all failed ends, whatever arrivals are still to come.
 
 Arguments
 ---------
@@ -152,7 +159,8 @@ argument                      default             meaning
 ``cluster_corner``            None                vertex index for ``"clustered"``, or
                                                   ``"random"`` (scenario default, else random)
 ``sensing_radius``            None                None (exact cell), R > 0, or ``"adaptive"``
-``observation``               ``"flat"``          or ``"dict"``
+``observation``               ``"flat"``          or ``"dict"``; under ``sensed`` also
+                                                  ``"maps"`` / ``"maps_flat"`` (egocentric maps)
 ``max_vertices``              12                  cell vertices observed
 ``max_neighbors``             8                   neighbours observed
 ``patch_size``                None (5)            k of the k x k density patch (0: none)
@@ -165,6 +173,9 @@ argument                      default             meaning
 ``terminate_on_convergence``  None                tolerance (fraction of D) or None
 ``failure_schedule``          None                ``{k: [agent names or indices]}``, k >= 1
 ``failure_prob``              0.0                 per-agent, per-step failure probability
+``arrival_schedule``          None                ``{k: {agent: (x, y) or None}}`` or
+                                                  ``{k: [agents]}``: agents joining in step k
+``weights``                   None                (n,) power-partition weights (see below)
 ``subdivisions``              None                quadrature subdivision (density's own choice;
                                                   4 for ``line``)
 ``integration_tol``           None (1e-6)         relative tolerance of the density integrals
@@ -179,6 +190,9 @@ argument                      default             meaning
                                                   ``sensed`` the observed cell is W(p_i, R)
 ``share_maps``                False               merge neighbours' maps every step
 ``map_resolution``            None (128)          pixels of the knowledge maps (longer side)
+``map_size``                  None (32)           K of the K x K egocentric maps
+``map_window``                None (2 R)          side of their window (world units; 2 R, or
+                                                  4 ``sensor_size`` without a range R)
 ``render_mode``               None                ``"human"`` or ``"rgb_array"``
 ``render_size``               512                 frame width and height in pixels
 ``trail_length``              30                  steps of trajectory drawn
@@ -187,6 +201,16 @@ argument                      default             meaning
 Public attributes besides the PettingZoo API: ``config`` (the
 :class:`~coverage_env.envs.core.CoverageConfig`), ``partition`` (the true partition after the
 last step), ``positions``, ``time``, ``agent_views()``.
+
+Power partitions
+----------------
+``weights=w`` ((n,) finite numbers, one per possible agent) replaces the Voronoi cells by
+power cells {q : ||q - p_i||^2 - w_i <= ||q - p_j||^2 - w_j}: a larger weight claims more of
+Q (heterogeneous sensors). Cells stay convex, may be empty, and an agent may lie outside its
+own cell; H_V, H_i, the rewards and the infos use the power distance
+sum_i int_{W_i} (||q - p_i||^2 - w_i) phi (which may be negative), whose gradient is still
+2 M_i (p_i - C_i), so ``power_lloyd`` (Lloyd on these cells) descends it. Needs the exact
+cells (``sensing_radius=None``) and f = d^2; details in :mod:`coverage_env.geometry.power`.
 
 Partial knowledge
 -----------------
@@ -199,7 +223,11 @@ The density patch then shows only what the agent has sensed (0 elsewhere) and a
 ``density_known`` block (k x k, 1 where sensed) follows it. Rewards stay the true team cost
 (true density, true partition). Infos add ``exploration_ratio`` (share of the mass the team
 has sensed) and ``normalized_cost`` (H_V(t) / H_V(0)). ``knowledge()`` gives controllers the
-maps (read-only); ``exploration_ratio`` the current share. The density must be static; a
+maps (read-only); ``exploration_ratio`` the current share.
+``observation="maps"`` gives each agent ``{"maps": (5, K, K), "vector": (D,)}``: egocentric
+maps of its sensed density, where it has sensed, the outside of Q and its neighbours within
+R (CoverageControl's LPAC inputs), and the flat vector above; ``"maps_flat"`` the same as
+one vector (layout in :mod:`coverage_env.observations`). The density must be static; a
 scenario may draw a new one per episode from the env's generator (``lpac``), unless
 ``density`` is given.
 
@@ -232,12 +260,12 @@ from coverage_env.envs.batch import BatchCore
 from coverage_env.envs.spec import INFO_LEVELS, check_int, check_seed, make_task
 from coverage_env.geometry.types import Partition
 from coverage_env.observations import (
-    dict_observation_space,
-    flat_observation_space,
+    agent_observation_space,
     observation_layout,
+    split_map_observations,
     split_observations,
 )
-from coverage_env.views import AgentView
+from coverage_env.views import AgentView, deferred_views
 
 __all__ = ["VoronoiCoverageEnv"]
 
@@ -282,6 +310,8 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         terminate_on_convergence: float | None = None,
         failure_schedule: dict[int, Any] | None = None,
         failure_prob: float = 0.0,
+        arrival_schedule: dict[int, Any] | None = None,
+        weights: ArrayLike | None = None,
         subdivisions: int | None = None,
         integration_tol: float | None = None,
         performance: Any = "d2",
@@ -293,6 +323,8 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         communication_range: float | None = None,
         share_maps: bool = False,
         map_resolution: int | None = None,
+        map_size: int | None = None,
+        map_window: float | None = None,
         render_mode: str | None = None,
         render_size: int = 512,
         trail_length: int = 30,
@@ -327,12 +359,9 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         self._renderer: Any = None  # a coverage_env.rendering.Renderer, built on first render()
 
         ocfg = cfg.observation
-        flat = flat_observation_space(ocfg)
         self._obs_spaces = {
-            a: (flat if i == 0 else flat_observation_space(ocfg))
-            if observation == "flat"
-            else dict_observation_space(ocfg)
-            for i, a in enumerate(self.possible_agents)
+            a: agent_observation_space(task.observation_mode, ocfg, task.maps)
+            for a in self.possible_agents
         }
         self._act_spaces = {
             a: spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32) for a in self.possible_agents
@@ -537,7 +566,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
                 c.rngs[0].bit_generator.state = rng_state  # type: ignore[union-attr]
             raise
         self._views = None
-        self.agents = self.possible_agents[:]
+        self.agents = self._live_names()
         if self.render_mode is not None:
             self._trails = [self.positions]
         infos = self._infos(self.agents, self._alive, self._part)  # type: ignore[arg-type]
@@ -546,9 +575,14 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         return self._obs_dict(self.agents, self._obs), infos
 
     def _obs_dict(self, names: list[str], obs: NDArray[np.float32]) -> dict[str, Any]:
-        if self.observation_mode == "flat":
+        mode = self.observation_mode
+        if mode == "flat" or mode == "maps_flat":
             return dict(zip(names, obs))
-        blocks = split_observations(obs, self.config.observation)
+        if mode == "maps":
+            assert self.task.maps is not None
+            blocks = split_map_observations(obs, self.config.observation, self.task.maps)
+        else:
+            blocks = split_observations(obs, self.config.observation)
         return {a: {k: v[i] for k, v in blocks.items()} for i, a in enumerate(names)}
 
     def _infos(self, names: list[str], alive: NDArray[np.int64], part: Partition) -> dict:
@@ -703,8 +737,8 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         self._views = None
         truncated = bool(res.truncated[0])
         terminated = bool(res.terminated[0])
-        if res.failed is not None:
-            return self._step_with_failures(names, res, terminated, truncated)
+        if res.prev_live is not None:
+            return self._step_with_team_change(names, res, terminated, truncated)
         part = c.single
         assert part is not None
         rew = res.rewards[0]
@@ -729,13 +763,18 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
                 self.render()
         return out
 
-    def _step_with_failures(
+    def _live_names(self) -> list[str]:
+        return [self.possible_agents[i] for i in self._alive]
+
+    def _step_with_team_change(
         self, names: list[str], res: Any, terminated: bool, truncated: bool
     ) -> tuple[dict, dict, dict, dict, dict]:
+        """A step in which agents failed (they leave with their last observation, reward 0,
+        terminated) or arrived (they enter with the survivors, in index order)."""
         c = self._core
         fail = res.failed
-        dead = [names[i] for i in np.flatnonzero(fail)]
-        survivors = [names[i] for i in np.flatnonzero(~fail)]
+        dead = [] if fail is None else [names[i] for i in np.flatnonzero(fail)]
+        survivors = self._live_names()
         obs_d: dict[str, Any] = {}
         rew_d: dict[str, float] = {}
         infos: dict[str, dict[str, Any]] = {}
@@ -745,9 +784,10 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             obs_d = self._obs_dict(survivors, c.obs[0])
             rew_d = dict(zip(survivors, res.rewards[0].tolist()))
             infos = self._infos(survivors, c.live[0], part)
-        obs_d.update(self._obs_dict(dead, res.failed_obs))
-        rew_d.update(dict.fromkeys(dead, 0.0))
-        infos.update(self._failed_infos(dead))
+        if dead:
+            obs_d.update(self._obs_dict(dead, res.failed_obs))
+            rew_d.update(dict.fromkeys(dead, 0.0))
+            infos.update(self._failed_infos(dead))
         term = dict.fromkeys(survivors, terminated)
         term.update(dict.fromkeys(dead, True))
         trunc = dict.fromkeys(survivors, truncated)
@@ -804,7 +844,6 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             return self._views
         if self._state is None:
             raise ValueError("agent_views() called before reset()")
-        from coverage_env import geometry
 
         cfg = self.config
         s = self._state
@@ -818,32 +857,23 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             if self._core.single_full and self._part is not None and self._part.n == m:
                 part = self._part
             else:
-                part = core.evaluate(cfg, s.positions, t, compute_mec=True, compute_rates=rates)
+                part = core.evaluate(
+                    cfg, s.positions, t, compute_mec=True, compute_rates=rates, agents=self._alive
+                )
             verts, offs = part.vertices, part.offsets
             nbi, nbo = part.neighbor_index, part.neighbor_offsets
             mass, cen, mr, cr = part.mass, part.centroid, part.mass_rate, part.centroid_rate
             mec_c, mec_r = part.mec_center, part.mec_radius
             radii = np.full(m, np.inf)
         else:
-            sensed = core.sense(cfg, s.positions, t)
+            last = self._core.last_sensed  # the step's own sensed cells, if of this state
+            if last is not None and last[0] is self._core.state.positions and last[1] == t:
+                sensed = last[2]
+            else:  # pragma: no cover - every committed state was evaluated
+                sensed = core.sense(cfg, s.positions, t)
             assert sensed is not None  # limited sensing always senses
-            verts, offs, radii = sensed.vertices, sensed.offsets, sensed.radii
-            nbi, nbo = sensed.neighbor_index, sensed.neighbor_offsets
-            mass, cen, _, mr, cr = geometry.cell_integrals(
-                verts, offs, s.positions, cfg.density, t, cfg.subdivisions, **cfg.tol_kwargs
-            )
-            if not rates:
-                mr, cr = np.zeros(m), np.zeros((m, 2))
-            mec_c, mec_r = np.empty((m, 2)), np.empty(m)
-            from coverage_env.geometry import _kernels as gk
-
-            gk.mec_cells(
-                np.ascontiguousarray(verts, dtype=np.float64),
-                np.asarray(offs, dtype=np.int64),
-                s.positions,
-                mec_c,
-                mec_r,
-            )
+            self._views = self._deferred_views(sensed, s, t, rates)
+            return self._views
         views = {}
         scale = cfg.dynamics.action_scale
         for i, a in enumerate(self.agents):
@@ -869,6 +899,58 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             )
         self._views = views
         return views
+
+    def _deferred_views(
+        self, sensed: Any, s: AgentState, t: float, rates: bool
+    ) -> dict[str, AgentView]:
+        """Views of the sensed cells W(p_i, R_i) whose integrals and enclosing circles are
+        computed on first use (:func:`coverage_env.views.deferred_views`)."""
+        from coverage_env import geometry
+        from coverage_env.geometry import _kernels as gk
+
+        cfg = self.config
+        m = s.positions.shape[0]
+        verts, offs, radii = sensed.vertices, sensed.offsets, sensed.radii
+        nbi, nbo = sensed.neighbor_index, sensed.neighbor_offsets
+        pos = s.positions.copy()
+
+        def integrals() -> tuple:
+            mass, cen, _, mr, cr = geometry.cell_integrals(
+                verts, offs, pos, cfg.density, t, cfg.subdivisions, **cfg.tol_kwargs
+            )
+            if not rates:
+                mr, cr = np.zeros(m), np.zeros((m, 2))
+            return mass, cen, mr, cr
+
+        def mec() -> tuple:
+            mec_c, mec_r = np.empty((m, 2)), np.empty(m)
+            gk.mec_cells(
+                np.ascontiguousarray(verts, dtype=np.float64),
+                np.asarray(offs, dtype=np.int64),
+                pos,
+                mec_c,
+                mec_r,
+            )
+            return mec_c, mec_r
+
+        scale = cfg.dynamics.action_scale
+        rows = [
+            dict(
+                agent=a,
+                position=pos[i].copy(),
+                velocity=s.velocities[i].copy(),
+                heading=float(s.headings[i]),
+                cell=np.array(verts[offs[i] : offs[i + 1]]),
+                sensing_radius=float(radii[i]),
+                neighbors=pos[nbi[nbo[i] : nbo[i + 1]]] - pos[i],
+                t=t,
+                dt=cfg.dt,
+                dynamics=cfg.dynamics.name,
+                action_scale=scale.copy(),
+            )
+            for i, a in enumerate(self.agents)
+        ]
+        return dict(zip(self.agents, deferred_views(rows, integrals, mec)))
 
     # ------------------------------------------------------------------ rendering
     def _record_trail(self) -> None:
