@@ -93,6 +93,8 @@ OBSERVATION_KWARGS = (
     "patch_extent",
     "include_mass_centroid",
     "observation_scale",
+    "map_size",
+    "map_window",
 )
 """Env arguments that change only what a policy observes (the envs of several scored
 models may differ in these, nothing else)."""
