@@ -173,7 +173,9 @@ def test_evaluate__rllib_checkpoint_without_ray_says_what_to_install(tmp_path):
     try:
         import ray  # noqa: F401
 
-        pytest.skip("ray is installed here (the RLlib path is tested in tests/learning/test_rllib.py)")
+        pytest.skip(
+            "ray is installed here (the RLlib path is tested in tests/learning/test_rllib.py)"
+        )
     except ImportError:
         pass
     from training.rllib_policy import is_rllib_checkpoint
