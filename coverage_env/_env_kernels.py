@@ -600,6 +600,7 @@ def egocentric_maps(
     half = 0.5 * S
     w = 1.0 / (q * q)
     cnt = np.zeros(KK, dtype=np.int64)
+    hit = np.zeros(max(1, pos.shape[1]), dtype=np.int64)  # map cells holding a neighbour
     rows = np.empty(Kq, dtype=np.int64)
     cols = np.empty(Kq, dtype=np.int64)
     for b in range(Bs):
@@ -660,6 +661,7 @@ def egocentric_maps(
             if R <= 0.0:
                 continue
             R2 = R * R
+            nhit = 0
             for j in range(m):
                 if j == i:
                     continue
@@ -673,25 +675,17 @@ def egocentric_maps(
                 r = int(np.floor((v + half) / s))
                 if 0 <= r < K and 0 <= k < K:
                     j0 = r * K + k
+                    if cnt[j0] == 0:
+                        hit[nhit] = j0
+                        nhit += 1
                     cnt[j0] += 1
                     out[b, i, 3 * KK + j0] += u / R
                     out[b, i, 4 * KK + j0] += v / R
-            for j in range(m):
-                if j == i:
-                    continue
-                dx = pos[b, j, 0] - px
-                dy = pos[b, j, 1] - py
-                if dx * dx + dy * dy > R2:
-                    continue
-                u = c * dx + sn * dy
-                v = -sn * dx + c * dy
-                k = int(np.floor((u + half) / s))
-                r = int(np.floor((v + half) / s))
-                if 0 <= r < K and 0 <= k < K:
-                    j0 = r * K + k
-                    n = cnt[j0]
-                    if n > 1:
-                        out[b, i, 3 * KK + j0] /= n
-                        out[b, i, 4 * KK + j0] /= n
-                    cnt[j0] = 0
+            for ih in range(nhit):  # the mean offset of the neighbours sharing a map cell
+                j0 = hit[ih]
+                n = cnt[j0]
+                if n > 1:
+                    out[b, i, 3 * KK + j0] /= n
+                    out[b, i, 4 * KK + j0] /= n
+                cnt[j0] = 0
     return out

@@ -596,7 +596,7 @@ def power_cells(
         points, cx, cy, cl, cnt, diam, want_mec, np.bool_(True), mode, value, table, tab_off,
         s, l_ref, kind, form, rates, tol, rule,
     )  # fmt: skip
-    return bad, verts, I, nb_idx, S, V, cover, _fan_roots(points, verts, I[0])
+    return bad, verts, I, nb_idx, S, V, cover, _fan_roots(points, verts, I[I_CELLS])
 
 
 @njit(cache=True, error_model="numpy")
@@ -795,6 +795,8 @@ def mec_cells(verts, offs, fallback, out_c, out_r):
 S_MASS, S_COST, S_POLAR, S_MRATE, S_MECR, S_JP, S_RADIUS, S_ERR = range(8)
 N_S = 8
 V_CENTROID, V_GRAD, V_CRATE, V_MEC = range(4)
+# Rows of the packed offsets I (3, n + 1): cell vertices, neighbour lists, quadrature nodes.
+I_CELLS, I_NEIGHBORS, I_NODES = range(3)
 
 
 @njit(cache=True, error_model="numpy")
@@ -1858,7 +1860,7 @@ def _assemble(
     covering radius; total cost and total polar moment (mode 0)."""
     n = points.shape[0]
     I = np.zeros((3, n + 1), dtype=np.int64)
-    offsets = I[0]
+    offsets = I[I_CELLS]
     for i in range(n):
         offsets[i + 1] = offsets[i] + cell_cnt[i]
     nv = offsets[n]
@@ -1909,7 +1911,7 @@ def _assemble(
                         break
                 nb_tmp[o + b + 1] = j
             nb_cnt[i] = c
-    nb_off = I[1]
+    nb_off = I[I_NEIGHBORS]
     for i in range(n):
         nb_off[i + 1] = nb_off[i] + nb_cnt[i]
     nb_idx = np.empty(nb_off[n], dtype=np.int64)
@@ -2065,8 +2067,8 @@ def _batch_env(
         return -2
     vbuf[b, :nv] = verts
     nbuf[b, :ne] = nb_idx
-    ibuf[b, 0] = I[0]
-    ibuf[b, 1] = I[1]
+    ibuf[b, I_CELLS] = I[I_CELLS]
+    ibuf[b, I_NEIGHBORS] = I[I_NEIGHBORS]
     S_all[b] = S
     V_all[b] = V
     scal[b, 0] = cover

@@ -358,35 +358,35 @@ def partition(
     if bad >= 0:
         _raise_bad_point(p, domain, bad)
     if grid is not None:
-        rnodes, roff = K.raster_nodes(p, verts, I[0], grid[0], grid[1], degree4_rule())
+        rnodes, roff = K.raster_nodes(p, verts, I[K.I_CELLS], grid[0], grid[1], degree4_rule())
         total, lower = _reduce(K, p, roff, rnodes, dens, t, alpha, compute_rates, S, V)
     elif leaves:
         total, lower = _adaptive_nodes(
-            K, p, verts, I[0], dens, t, alpha, compute_rates, s, l_ref, tol_, S, V
+            K, p, verts, I[K.I_CELLS], dens, t, alpha, compute_rates, s, l_ref, tol_, S, V
         )
     elif mode == MODE_NODES:
-        total, lower = _reduce(K, p, I[2], nodes, dens, t, alpha, compute_rates, S, V)
+        total, lower = _reduce(K, p, I[K.I_NODES], nodes, dens, t, alpha, compute_rates, S, V)
     if tol_ < _INF:
         _check_errors(S[K.S_ERR], tol_, dens, strict)
     return _new_partition(
         points=p,
         t=t,
         vertices=verts,
-        offsets=I[0],
-        mass=S[0],
-        centroid=V[0],
-        cost_per_agent=S[1],
+        offsets=I[K.I_CELLS],
+        mass=S[K.S_MASS],
+        centroid=V[K.V_CENTROID],
+        cost_per_agent=S[K.S_COST],
         cost=total,
-        polar_moment=S[2],
+        polar_moment=S[K.S_POLAR],
         cost_lower_bound=lower,
-        gradient=V[1],
-        mass_rate=S[3],
-        centroid_rate=V[2],
-        mec_center=V[3],
-        mec_radius=S[4],
+        gradient=V[K.V_GRAD],
+        mass_rate=S[K.S_MRATE],
+        centroid_rate=V[K.V_CRATE],
+        mec_center=V[K.V_MEC],
+        mec_radius=S[K.S_MECR],
         covering_radius=cover,
         neighbor_index=nb_idx,
-        neighbor_offsets=I[1],
+        neighbor_offsets=I[K.I_NEIGHBORS],
         integration_error=S[K.S_ERR],
     )
 
@@ -439,13 +439,20 @@ def _power_partition(
     if dens.is_uniform:  # closed-form moments about the roots (cell_integrals, unchecked)
         value = float(dens(p[:1], t)[0])
         _, _, Si, Vi = K.integrate_cells(
-            roots, verts, I[0], MODE_UNIFORM, value, _TABLE0, _TAB_OFF0, 1, 1.0, 0, _FORM0,
+            roots, verts, I[K.I_CELLS], MODE_UNIFORM, value, _TABLE0, _TAB_OFF0, 1, 1.0, 0, _FORM0,
             False, _INF, _RULE,
         )  # fmt: skip
-        mass, cen, J, mrate, crate, err = Si[0], Vi[0], Si[K.S_JP], Si[3], Vi[2], Si[K.S_ERR]
+        mass, cen, J, mrate, crate, err = (
+            Si[K.S_MASS],
+            Vi[K.V_CENTROID],
+            Si[K.S_JP],
+            Si[K.S_MRATE],
+            Vi[K.V_CRATE],
+            Si[K.S_ERR],
+        )
     else:
         mass, cen, J, mrate, crate, err = cell_integrals(
-            verts, I[0], roots, dens, t, subdivisions, domain=domain, tol=tol, strict=strict,
+            verts, I[K.I_CELLS], roots, dens, t, subdivisions, domain=domain, tol=tol, strict=strict,
             return_error=True,
         )  # fmt: skip
     rates = compute_rates and not dens.is_static
@@ -454,7 +461,7 @@ def _power_partition(
         points=p,
         t=t,
         vertices=verts,
-        offsets=I[0],
+        offsets=I[K.I_CELLS],
         mass=mass,
         centroid=centroid,
         cost_per_agent=cpa,
@@ -468,7 +475,7 @@ def _power_partition(
         mec_radius=S[K.S_MECR],
         covering_radius=cover,
         neighbor_index=nb_idx,
-        neighbor_offsets=I[1],
+        neighbor_offsets=I[K.I_NEIGHBORS],
         integration_error=err,
     )
 
@@ -721,15 +728,16 @@ def sensed_cells(
         r = _check_radius(radius)
         adaptive = False
     qv, qn, qo = _domain_arrays(domain)
-    bad, verts, I, nb_idx, _, S, _, _, _, _ = _k().cells_and_integrals(
+    K = _k()
+    bad, verts, I, nb_idx, _, S, _, _, _, _ = K.cells_and_integrals(
         p, qv, qn, qo, domain.diameter, r, adaptive, False, bool(return_neighbors),
         MODE_SKIP, 1.0, _TABLE0, _TAB_OFF0, 1, 1.0, 0, _FORM0, False, _INF, _RULE,
     )  # fmt: skip
     if bad >= 0:
         _raise_bad_point(p, domain, bad)
     if return_neighbors:
-        return verts, I[0], S[6], nb_idx, I[1]
-    return verts, I[0], S[6]
+        return verts, I[K.I_CELLS], S[K.S_RADIUS], nb_idx, I[K.I_NEIGHBORS]
+    return verts, I[K.I_CELLS], S[K.S_RADIUS]
 
 
 def cell_integrals(
@@ -826,7 +834,7 @@ def cell_integrals(
             _reduce(K, g, node_off, nodes, dens, t, 2.0, True, S, V)
         if tol_ < _INF:
             _check_errors(S[K.S_ERR], tol_, dens, strict)
-    out = (S[0], V[0], S[5], S[3], V[2])
+    out = (S[K.S_MASS], V[K.V_CENTROID], S[K.S_JP], S[K.S_MRATE], V[K.V_CRATE])
     return (*out, S[K.S_ERR]) if return_error else out
 
 
