@@ -85,12 +85,18 @@ class _KnowledgeController(Controller):
         return self.unknown_importance * float(phi[known].max())
 
     def _toward(self, views: list[AgentView], centroids: Any) -> dict[str, Any]:
-        out = {}
-        for v, c in zip(views, centroids):
-            bad = c is None or not np.all(np.isfinite(c))  # nothing believed in the cell
-            u = np.zeros(2) if bad else -self.k * (v.position - c)
-            out[v.agent] = np.asarray(v.command_to_action(u), dtype=np.float32)
-        return out
+        """u = -k (p - C) for every agent at once (0 where nothing is believed in the
+        cell), as actions: ``AgentView.command_to_action`` of the integrators, vectorised."""
+        if not views:
+            return {}
+        pos = np.array([v.position for v in views])
+        cen = np.asarray(centroids, dtype=np.float64).reshape(len(views), 2)
+        bad = ~np.all(np.isfinite(cen), axis=1)  # nothing believed in the cell
+        u = np.where(bad[:, None], 0.0, -self.k * (pos - np.where(bad[:, None], 0.0, cen)))
+        a = u / views[0].action_scale
+        norm = np.hypot(a[:, 0], a[:, 1])
+        a = np.where((norm > 1.0)[:, None], a / np.maximum(norm, 1.0)[:, None], a)
+        return dict(zip((v.agent for v in views), a.astype(np.float32)))
 
 
 class Clairvoyant(_KnowledgeController):
