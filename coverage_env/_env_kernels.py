@@ -689,3 +689,36 @@ def egocentric_maps(
                     out[b, i, 4 * KK + j0] /= n
                 cnt[j0] = 0
     return out
+
+
+@njit(cache=True)
+def sense_footprints(known, positions, inside, centers, ox, oy, h, half, disk, team, phi):
+    """Mark in ``known`` (m, H, W) the pixels inside Q whose centres lie in each agent's
+    footprint (a square of half-side ``half`` around ``positions[i]``, or with ``disk`` the
+    disk of radius ``half``); with a non-empty ``team`` (H, W) also the team's map, returning
+    the sum of ``phi`` over the pixels the team had not sensed before (the agents in order)."""
+    H, W = inside.shape
+    has_team = team.shape[0] > 0
+    gained = 0.0
+    hh = half * half
+    for i in range(positions.shape[0]):
+        x = positions[i, 0]
+        y = positions[i, 1]
+        c0 = max(0, int(np.ceil((x - half - ox) / h - 0.5)))
+        c1 = min(W - 1, int(np.floor((x + half - ox) / h - 0.5)))
+        r0 = max(0, int(np.ceil((y - half - oy) / h - 0.5)))
+        r1 = min(H - 1, int(np.floor((y + half - oy) / h - 0.5)))
+        for r in range(r0, r1 + 1):
+            for c in range(c0, c1 + 1):
+                if not inside[r, c]:
+                    continue
+                if disk:
+                    dx = centers[r, c, 0] - x
+                    dy = centers[r, c, 1] - y
+                    if not dx * dx + dy * dy <= hh:
+                        continue
+                known[i, r, c] = True
+                if has_team and not team[r, c]:
+                    team[r, c] = True
+                    gained += phi[r, c]
+    return gained

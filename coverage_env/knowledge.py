@@ -162,6 +162,10 @@ class KnowledgeConfig:
             )
 
 
+_NO_TEAM = np.zeros((0, 0), dtype=bool)
+_NO_PHI = np.zeros((0, 0))
+
+
 def sense(
     known: _B,
     positions: _F,
@@ -176,33 +180,24 @@ def sense(
     With ``team`` (H, W), the union of the team's maps, it is updated too and the return
     value is the sum of ``phi`` (H, W) over the pixels the team had not sensed before (0
     without them): the exploration ratio then costs nothing per step."""
-    gained = 0.0
-    half = 0.5 * cfg.sensor_size
-    h = raster.pixel
-    H, W = raster.shape
-    ox, oy = raster.origin
-    for i in range(positions.shape[0]):
-        x, y = positions[i]
-        # pixel c has its centre at ox + (c + 0.5) h: inside [x - half, x + half]
-        c0 = max(0, math.ceil((x - half - ox) / h - 0.5))
-        c1 = min(W - 1, math.floor((x + half - ox) / h - 0.5))
-        r0 = max(0, math.ceil((y - half - oy) / h - 0.5))
-        r1 = min(H - 1, math.floor((y + half - oy) / h - 0.5))
-        if c0 > c1 or r0 > r1:
-            continue
-        window = raster.inside[r0 : r1 + 1, c0 : c1 + 1]
-        if cfg.sensor_shape == "disk":
-            cen = raster.centers[r0 : r1 + 1, c0 : c1 + 1]
-            d2 = (cen[..., 0] - x) ** 2 + (cen[..., 1] - y) ** 2
-            window = window & (d2 <= half * half)
-        known[i, r0 : r1 + 1, c0 : c1 + 1] |= window
-        if team is not None and phi is not None:
-            tw = team[r0 : r1 + 1, c0 : c1 + 1]
-            new = window & ~tw
-            if new.any():
-                gained += float(phi[r0 : r1 + 1, c0 : c1 + 1][new].sum())
-                tw |= window
-    return gained
+    from coverage_env._compiled import env_kernels
+
+    with_team = team is not None and phi is not None
+    return float(
+        env_kernels().sense_footprints(
+            known,
+            np.ascontiguousarray(positions, dtype=np.float64),
+            raster.inside,
+            raster.centers,
+            float(raster.origin[0]),
+            float(raster.origin[1]),
+            float(raster.pixel),
+            0.5 * float(cfg.sensor_size),
+            cfg.sensor_shape == "disk",
+            team if with_team else _NO_TEAM,
+            phi if with_team else _NO_PHI,
+        )
+    )
 
 
 def communication_graph(positions: _F, radius: float | None) -> _B:

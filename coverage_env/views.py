@@ -132,9 +132,9 @@ def deferred_views(
     out: list[AgentView] = []
     for i, row in enumerate(rows):
         v = object.__new__(_DeferredView)
-        for k, val in row.items():
-            object.__setattr__(v, k, val)
-        object.__setattr__(v, "_deferred", d)
-        object.__setattr__(v, "_row", i)
+        fields_ = v.__dict__  # frozen: filled directly, once
+        fields_.update(row)
+        fields_["_deferred"] = d
+        fields_["_row"] = i
         out.append(v)
     return out

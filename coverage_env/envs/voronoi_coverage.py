@@ -934,15 +934,22 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             return mec_c, mec_r
 
         scale = cfg.dynamics.action_scale
+        # the views' arrays are slices of private copies (never the env's state, nor what
+        # the deferred integrals read)
+        own_p, own_v, own_c = pos.copy(), s.velocities.copy(), np.array(verts)
+        # every agent's neighbours relative to it, in one pass (sliced per agent below)
+        rel = pos[nbi] - np.repeat(pos, np.diff(nbo), axis=0)
+        heads, rad = s.headings.tolist(), np.asarray(radii, dtype=np.float64).tolist()
+        co, no = np.asarray(offs).tolist(), np.asarray(nbo).tolist()
         rows = [
             dict(
                 agent=a,
-                position=pos[i].copy(),
-                velocity=s.velocities[i].copy(),
-                heading=float(s.headings[i]),
-                cell=np.array(verts[offs[i] : offs[i + 1]]),
-                sensing_radius=float(radii[i]),
-                neighbors=pos[nbi[nbo[i] : nbo[i + 1]]] - pos[i],
+                position=own_p[i],
+                velocity=own_v[i],
+                heading=heads[i],
+                cell=own_c[co[i] : co[i + 1]],
+                sensing_radius=rad[i],
+                neighbors=rel[no[i] : no[i + 1]],
                 t=t,
                 dt=cfg.dt,
                 dynamics=cfg.dynamics.name,
