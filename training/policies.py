@@ -86,6 +86,7 @@ _OBS_FIELDS = (
     "patch_extent",
     "include_mass_centroid",
     "dynamics",
+    "density_known",
 )
 _MIN_SCALE = 1e-4  # local scale floor (units of D): a degenerate cell never divides by 0
 _NEG = -1e9
@@ -152,7 +153,7 @@ class CoverageSetExtractor(BaseFeaturesExtractor):
     ----------
     observation_space : the env's flat per-agent ``Box`` (its length must match the layout).
     max_vertices, max_neighbors, patch_size, patch_extent, include_mass_centroid,
-    dynamics : the env's observation configuration (see
+    dynamics, density_known : the env's observation configuration (see
         :class:`coverage_env.observations.ObservationConfig`;
         :func:`observation_config_kwargs` extracts them from ``env.config.observation``).
     embed_dim : width of the per-element embeddings and of the trunk.
@@ -174,6 +175,7 @@ class CoverageSetExtractor(BaseFeaturesExtractor):
         patch_extent: float = 0.15,
         include_mass_centroid: bool = False,
         dynamics: str = "single_integrator",
+        density_known: bool = False,
         embed_dim: int = 32,
         hidden: int = 64,
         heads: int = 4,
@@ -187,6 +189,7 @@ class CoverageSetExtractor(BaseFeaturesExtractor):
             patch_extent=patch_extent,
             include_mass_centroid=include_mass_centroid,
             dynamics=dynamics,
+            density_known=bool(density_known),
         )
         if pooling not in POOLINGS:
             raise ValueError(f"pooling must be one of {POOLINGS}, got {pooling!r}")
@@ -215,6 +218,7 @@ class CoverageSetExtractor(BaseFeaturesExtractor):
         self.n_neighbors = max_neighbors
         own_in = 4 + (2 if cfg.has_velocity else 0) + patch_size * patch_size
         own_in += 3 if include_mass_centroid else 0
+        own_in += patch_size * patch_size if cfg.density_known else 0
         self.own = _mlp([own_in, hidden, embed_dim])
         self.edge = _mlp([7, embed_dim, embed_dim])
         self.nbr = _mlp([3, embed_dim, embed_dim])
@@ -285,6 +289,8 @@ class CoverageSetExtractor(BaseFeaturesExtractor):
             own.append(self._block(obs, "velocity"))
         if self.cfg.patch_size > 0:
             own.append(self._block(obs, "density_patch"))
+        if self.cfg.density_known:  # partial knowledge: where the patch was sensed
+            own.append(self._block(obs, "density_known"))
         if self.cfg.include_mass_centroid:
             mass, cen = self._block(obs, "mass"), self._block(obs, "centroid")
             raw.append(cen)

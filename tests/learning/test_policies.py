@@ -230,3 +230,20 @@ def test_polygon_centroid_feature_is_the_uniform_density_centroid():
     f = _feat(ex, obs)
     g = ex.output_gain
     np.testing.assert_allclose(f[:, 0:2] / g, obs[:, lay["centroid"]], atol=2e-6)
+
+
+def test_partial_knowledge_observations_and_their_known_block_are_read():
+    """Under knowledge="sensed" the flat observation has a density_known block: the extractor
+    is built for it (from the env's own config) and its output depends on it."""
+    env = voronoi_coverage_v0.parallel_env(scenario="lpac-small", max_cycles=5)
+    obs, _ = env.reset(seed=0)
+    x = np.stack([obs[a] for a in env.agents]).astype(np.float32)
+    cfg = env.config.observation
+    assert cfg.density_known and observation_config_kwargs(cfg)["density_known"]
+    ex = _extractor(cfg)
+    f = _feat(ex, x)
+    assert f.shape == (len(env.agents), ex.features_dim) and np.all(np.isfinite(f))
+    flipped = x.copy()
+    block = observation_layout(cfg)["density_known"]
+    flipped[:, block] = 1.0 - flipped[:, block]
+    assert not np.allclose(_feat(ex, flipped), f)
