@@ -18,6 +18,7 @@ name              domain Q                              density                 
 ``uniform``       [0, 1]^2                              ``Uniform()``                    16  uniform
 ``lpac``          [0, 1024]^2                           32 random Gaussians (new draw    32  uniform
                                                         every reset), sensed locally
+``lpac-large``    [0, 1448]^2                           64 random Gaussians, sensed      64  uniform
 ``lpac-small``    [0, 512]^2                            8 random Gaussians, sensed       8   uniform
 ================= ===================================== ================================ === ===========
 
@@ -203,6 +204,15 @@ SCENARIOS: dict[str, Scenario] = {
             lambda: GaussianFeatures()(np.random.default_rng(0)),
             {**_LPAC, "n_agents": 32, "patch_extent": 0.045},
             sample_density=GaussianFeatures(),
+        ),
+        Scenario(
+            "lpac-large",
+            "Partial knowledge, large: 64 agents sense 64 random Gaussians on a 1448 square "
+            "(lpac's agents and features per area, twice its area)",
+            lambda: ConvexPolygon.box(0.0, 0.0, 1448.0, 1448.0),
+            lambda: GaussianFeatures(side=1448.0, n=64)(np.random.default_rng(0)),
+            {**_LPAC, "n_agents": 64, "map_resolution": 362, "patch_extent": 0.0318},
+            sample_density=GaussianFeatures(side=1448.0, n=64),
         ),
         Scenario(
             "lpac-small",
