@@ -282,7 +282,9 @@ def test_tracking_laws__reject_misuse_with_clear_errors():
 
 
 def test_tracking_error_figure__draws_one_curve_per_law(tracking_runs):
-    pytest.importorskip("matplotlib")
+    pytest.importorskip(
+        "matplotlib", reason="the figures need matplotlib (the train or docs extra)"
+    )
     from baselines.plotting import import_pyplot, tracking_error_figure
 
     fig = tracking_error_figure([("translating target", tracking_runs)], caption="test")

@@ -92,7 +92,9 @@ def test_rendering__write_gif_and_mp4(tmp_path):
     gif = record_episode(env, None, tmp_path / "ep.gif", seed=0)
     frames = imageio.mimread(gif)
     assert len(frames) == 7 and frames[0].shape[:2] == (128, 128)
-    pytest.importorskip("imageio_ffmpeg")
+    pytest.importorskip(
+        "imageio_ffmpeg", reason="MP4 writing needs imageio-ffmpeg (the render extra)"
+    )
     mp4 = write_video([np.zeros((64, 64, 3), np.uint8)] * 4, tmp_path / "ep.mp4", fps=5)
     assert os.path.getsize(mp4) > 0
     with pytest.raises(ValueError, match=r"\.gif or \.mp4"):

@@ -10,7 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("stable_baselines3")
+pytest.importorskip(
+    "stable_baselines3", reason="scoring SB3 models needs stable-baselines3 (the train extra)"
+)
 
 from coverage_env import voronoi_coverage_v0  # noqa: E402
 from training.evaluate import Args, evaluate_policy, evaluate_sizes, format_table  # noqa: E402

@@ -12,7 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("stable_baselines3")
+pytest.importorskip(
+    "stable_baselines3", reason="training needs stable-baselines3 (the train extra)"
+)
 
 from coverage_env import voronoi_coverage_v0  # noqa: E402
 from training.cli import field_docs, parse_args  # noqa: E402

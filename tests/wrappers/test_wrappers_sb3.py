@@ -11,7 +11,9 @@ import pytest
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-pytest.importorskip("stable_baselines3")
+pytest.importorskip(
+    "stable_baselines3", reason="the SB3 bridges need stable-baselines3 (the train extra)"
+)
 
 from coverage_env.wrappers.sb3 import SharedPolicyVecEnv  # noqa: E402
 
