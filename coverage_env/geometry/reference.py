@@ -477,6 +477,20 @@ def reference_partition(
             if compute_rates and not dens.is_static:
                 mrate[i] = md
                 crate[i] = (fd - md * off) / m
+    return _assemble(
+        p, t, domain, cells, None, compute_mec, mass, centroid, cost, polar_c,
+        float(np.sum(polar_c)), grad, mrate, crate,
+    )  # fmt: skip
+
+
+def _assemble(
+    p: _F, t: float, domain: ConvexPolygon, cells: list[_F], weights: _F | None,
+    compute_mec: bool, mass: _F, centroid: _F, cost: _F, polar_c: _F, lower: float,
+    grad: _F, mrate: _F, crate: _F,
+) -> Partition:  # fmt: skip
+    """The reference :class:`Partition` from its cells and per-cell integrals: enclosing
+    circles, covering radius, neighbours (power bisectors with ``weights``) and packing."""
+    n = p.shape[0]
     mec_c = p.copy()
     mec_r = np.zeros(n)
     if compute_mec:
@@ -486,7 +500,9 @@ def reference_partition(
     cover = max(
         float(np.max(np.linalg.norm(c - p[i], axis=1))) for i, c in enumerate(cells) if c.shape[0]
     )
-    nbrs = _neighbors(cells, p, domain)
+    nbrs = (
+        _neighbors(cells, p, domain) if weights is None else _neighbors(cells, p, domain, weights)
+    )
     offsets = np.zeros(n + 1, dtype=np.int64)
     offsets[1:] = np.cumsum([c.shape[0] for c in cells])
     noff = np.zeros(n + 1, dtype=np.int64)
@@ -501,7 +517,7 @@ def reference_partition(
         cost_per_agent=cost,
         cost=float(np.sum(cost)),
         polar_moment=polar_c,
-        cost_lower_bound=float(np.sum(polar_c)),
+        cost_lower_bound=lower,
         gradient=grad,
         mass_rate=mrate,
         centroid_rate=crate,
@@ -554,37 +570,7 @@ def _power_reference(
                     mrate[i] = md
                     crate[i] = (fd - md * off) / m
         mass[i] = m
-    mec_c = p.copy()
-    mec_r = np.zeros(n)
-    if compute_mec:
-        for i, c in enumerate(cells):
-            if c.shape[0]:
-                mec_c[i], mec_r[i] = reference_mec(c)
-    cover = max(
-        float(np.max(np.linalg.norm(c - p[i], axis=1))) for i, c in enumerate(cells) if c.shape[0]
-    )
-    nbrs = _neighbors(cells, p, domain, w)
-    offsets = np.zeros(n + 1, dtype=np.int64)
-    offsets[1:] = np.cumsum([c.shape[0] for c in cells])
-    noff = np.zeros(n + 1, dtype=np.int64)
-    noff[1:] = np.cumsum([x.size for x in nbrs])
-    return Partition(
-        points=p,
-        t=float(t),
-        vertices=np.concatenate(cells, axis=0),
-        offsets=offsets,
-        mass=mass,
-        centroid=centroid,
-        cost_per_agent=cost,
-        cost=float(np.sum(cost)),
-        polar_moment=polar_c,
-        cost_lower_bound=float(np.sum(polar_c - w * mass)),
-        gradient=2.0 * mass[:, None] * (p - centroid),
-        mass_rate=mrate,
-        centroid_rate=crate,
-        mec_center=mec_c,
-        mec_radius=mec_r,
-        covering_radius=cover,
-        neighbor_index=np.concatenate(nbrs).astype(np.int64),
-        neighbor_offsets=noff,
-    )
+    return _assemble(
+        p, t, domain, cells, w, compute_mec, mass, centroid, cost, polar_c,
+        float(np.sum(polar_c - w * mass)), 2.0 * mass[:, None] * (p - centroid), mrate, crate,
+    )  # fmt: skip
