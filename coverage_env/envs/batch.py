@@ -390,10 +390,9 @@ class BatchCore:
             arrived = np.setdiff1d(live[0], prev_live)
             self.live = live
             if self.known is not None:
-                known = np.zeros((1, src.size, *self.known.shape[2:]), dtype=bool)
-                old = src >= 0
-                known[:, old] = self.known[:, src[old]]
-                self.known = known
+                # survivors keep their maps, newcomers start with empty ones
+                blank = np.zeros((src.size, *self.known.shape[2:]), dtype=bool)
+                self.known = _rows(self.known[0], src, blank)[None]
             if rew.ndim == 1:  # every agent gets the common value (an (1, m) array)
                 rew = np.repeat(rew[:, None], src.size, axis=1)
         if self.known is not None:  # the maps change in place
@@ -776,8 +775,9 @@ class BatchCore:
 
 
 # ---------------------------------------------------------------------- helpers
-def _rows(a: _F, src: _I, fill: _F) -> _F:
-    """Rows ``src`` of ``a``, with the rows of ``fill`` where ``src`` is -1."""
+def _rows(a: NDArray[Any], src: _I, fill: NDArray[Any]) -> NDArray[Any]:
+    """Rows ``src`` of ``a``, with the rows of ``fill`` where ``src`` is -1 (a copy of
+    ``fill`` written over)."""
     out = fill.copy()
     old = src >= 0
     out[old] = a[src[old]]
