@@ -38,7 +38,8 @@ Infos
 ``infos`` is a dict of arrays with a leading env axis: ``"cost"`` (B,) raw H_V,
 ``"cost_lower_bound"`` (B,) H_V,1, ``"covering_radius"`` (B,), ``"mass"`` (B, n) M_i,
 ``"centroid"`` (B, n, 2) C_i, ``"cost_i"`` (B, n) H_i, ``"t"`` (B,) time, ``"step"`` (B,)
-steps into the episode. The parallel env's per-agent ``neighbors`` lists are ragged and not
+steps into the episode, ``"alive"`` (B, n) which agents are in the team (all True unless
+agents fail or arrive: see below). The parallel env's per-agent ``neighbors`` lists are ragged and not
 copied out; :attr:`partition` (a :class:`~coverage_env.geometry.batched.BatchedPartition`)
 holds them, ``partition.env(b)`` gives env b as a plain ``Partition``.
 
@@ -57,14 +58,25 @@ The env is the simulation core (:class:`coverage_env.envs.batch.BatchCore`, shar
 parallel env) plus auto-reset and array infos; arguments are validated by
 :func:`coverage_env.envs.spec.make_task`, the parallel env's own validation.
 
+Changing teams (failures, arrivals)
+-----------------------------------
+With ``failure_schedule``, ``failure_prob`` or ``arrival_schedule`` each env's team follows
+its own course, which one compiled (B, m) batch cannot hold: the env then runs one core per
+env (:class:`coverage_env.envs.teams.TeamBatch`, the parallel env's own core, so env b
+still equals ``parallel_env(**kwargs)`` reset with ``seed + b``, bit for bit) and keeps the
+(B, n) arrays of all n possible agents, padded, with the mask ``infos["alive"]`` (B, n)
+(also :attr:`alive`): observations, positions and rewards are 0 for absent agents (not yet
+arrived, or failed), their cells in :attr:`partition` are empty, and their actions are
+ignored. In the step in which an agent fails, ``terminations[b, i]`` is True and its row of
+``obs`` holds its last observation (as the parallel env returns it); from the next step on
+its row is zeros. An arriving agent's row comes alive in the step it arrives. An env whose
+whole team has failed is terminated (and auto-reset). ``options["initial_positions"]`` then
+lists the team present at reset, (m, 2) or (B, m, 2). Without team changes ``alive`` is all
+True and nothing of this costs anything.
+
 Not supported here
 ------------------
-Agent failures (``failure_schedule``, ``failure_prob``) and arrivals (``arrival_schedule``)
-change the number of agents per env, which a fixed ``(B, n)`` layout cannot hold: they raise
-``ValueError`` (use
-:class:`coverage_env.wrappers.sb3.SharedPolicyVecEnv` over parallel envs for them).
-``render_mode="human"`` is not supported; ``"rgb_array"`` draws one env
-(:meth:`render`).
+``render_mode="human"`` is not supported; ``"rgb_array"`` draws one env (:meth:`render`).
 
 Example
 -------
@@ -93,6 +105,7 @@ from coverage_env.dynamics import AgentState
 from coverage_env.envs import core
 from coverage_env.envs.batch import BatchCore
 from coverage_env.envs.spec import check_int, check_seed, make_task
+from coverage_env.envs.teams import TeamBatch
 from coverage_env.geometry.batched import BatchedPartition
 from coverage_env.observations import (
     agent_observation_space,
@@ -139,8 +152,8 @@ class VectorCoverageEnv(gymnasium.vector.VectorEnv):
     **kwargs
         The keyword arguments of ``voronoi_coverage_v0.parallel_env`` (scenario, n_agents,
         domain, density, dynamics, sensing_radius, reward, ...), validated by the same code.
-        ``failure_schedule``/``failure_prob`` and ``render_mode="human"`` are rejected;
-        ``info_level`` is accepted but has no effect (the infos here are a few arrays,
+        ``render_mode="human"`` is rejected; failures and arrivals are supported with
+        padded arrays and an ``alive`` mask (see the module docstring); ``info_level`` is accepted but has no effect (the infos here are a few arrays,
         always complete: see the module docstring).
 
     Attributes
@@ -165,20 +178,6 @@ class VectorCoverageEnv(gymnasium.vector.VectorEnv):
         B = check_int("num_envs", num_envs, 1)
         if parallel is not None and not isinstance(parallel, bool):
             raise ValueError(f"parallel must be True, False or None, got {parallel!r}")
-        for key in ("failure_schedule", "arrival_schedule"):
-            if kwargs.get(key):
-                raise ValueError(
-                    f"{key} is not supported by VectorCoverageEnv (a fixed (B, n) layout "
-                    "cannot lose or gain agents); use SharedPolicyVecEnv over parallel envs"
-                )
-        fp = kwargs.get("failure_prob", 0.0)
-        if isinstance(fp, (int, float, np.number)) and not isinstance(fp, bool) and fp == 0:
-            kwargs.pop("failure_prob", None)
-        elif "failure_prob" in kwargs:
-            raise ValueError(
-                f"failure_prob={fp!r} is not supported by VectorCoverageEnv; use "
-                "SharedPolicyVecEnv over parallel envs"
-            )
         render_mode = kwargs.pop("render_mode", None)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(
@@ -213,7 +212,13 @@ class VectorCoverageEnv(gymnasium.vector.VectorEnv):
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(n, 2), dtype=np.float32)
         self.observation_space = _batched(self.agent_observation_space, (B, n))
         self.action_space = spaces.Box(-1.0, 1.0, shape=(B, n, 2), dtype=np.float32)
-        self._core = BatchCore(cfg, task, B, parallel=parallel)
+        # a team that changes size cannot share a compiled (B, m) batch: one core per env
+        self.team_changes = task.has_failures or task.has_arrivals
+        self._core: BatchCore | TeamBatch = (
+            TeamBatch(cfg, task, B)
+            if self.team_changes
+            else BatchCore(cfg, task, B, parallel=parallel)
+        )
         self._renderer: Any = None
 
     # ------------------------------------------------------------------ copies
@@ -243,6 +248,15 @@ class VectorCoverageEnv(gymnasium.vector.VectorEnv):
         """The agents' physical state (batch shape (B, n)); do not modify its arrays."""
         self._require_reset()
         return self._core.state
+
+    @property
+    def alive(self) -> NDArray[np.bool_]:
+        """(B, n) bool: which agents are in each env's team (all, without failures or
+        arrivals); a copy."""
+        self._require_reset()
+        if self.team_changes:
+            return self._core.alive.copy()
+        return np.ones((self.num_envs, self.num_agents), dtype=bool)
 
     @property
     def partition(self) -> BatchedPartition:
@@ -299,7 +313,8 @@ class VectorCoverageEnv(gymnasium.vector.VectorEnv):
         obs : (B, n, D) float32 (dict of blocks with ``observation="dict"`` or ``"maps"``);
         infos : dict.
         """
-        B, n = self.num_envs, self.num_agents
+        B = self.num_envs
+        n = self.task.initial_agents.size  # the team at reset (all but the arrivals)
         c = self._core
         if options is not None and not isinstance(options, dict):
             raise ValueError(f"options must be a dict or None, got {options!r}")
@@ -372,6 +387,14 @@ class VectorCoverageEnv(gymnasium.vector.VectorEnv):
         res = c.step(a)  # raises before any state changes
         rew = res.rewards if res.rewards.ndim == 2 else np.repeat(res.rewards[:, None], n, axis=1)
         truncated, terminated = res.truncated, res.terminated
+        if self.team_changes:  # per agent: the team after the step and who left in it
+            alive = c.alive
+            failed = np.zeros_like(alive) if res.failed is None else res.failed
+            term = failed | (terminated[:, None] & alive)
+            trunc = truncated[:, None] & alive
+        else:
+            term = np.repeat(terminated[:, None], n, axis=1)
+            trunc = np.repeat(truncated[:, None], n, axis=1)
         infos = self._infos()
         done = truncated | terminated
         if done.any():
@@ -393,8 +416,6 @@ class VectorCoverageEnv(gymnasium.vector.VectorEnv):
             infos["_final_obs"] = done.copy()
             infos["final_info"] = final_info
             infos["_final_info"] = done.copy()
-        term = np.repeat(terminated[:, None], n, axis=1)
-        trunc = np.repeat(truncated[:, None], n, axis=1)
         return self._out_obs(c.obs), rew, term, trunc, infos
 
     def _out_obs(self, obs: NDArray[np.float32]) -> Any:
@@ -428,6 +449,7 @@ class VectorCoverageEnv(gymnasium.vector.VectorEnv):
             "cost_i": part.cost_per_agent.copy(),
             "t": steps * self.config.dt,
             "step": steps.copy(),
+            "alive": self.alive,
         }
 
     def env_config(self, b: int) -> core.CoverageConfig:
@@ -461,12 +483,14 @@ class VectorCoverageEnv(gymnasium.vector.VectorEnv):
                 fps=VoronoiCoverageEnv.metadata["render_fps"],
             )
         s = self._core.state
+        b = int(env_index)
+        live = self.alive[b]
         return self._renderer.draw(
-            positions=s.positions[env_index],
-            partition=self.partition.env(int(env_index)),
-            t=float(self.time[env_index]),
+            positions=s.positions[b][live],
+            partition=self._core.env_partition(b),
+            t=float(self.time[b]),
             trails=None,
-            headings=s.headings[env_index] if self.config.dynamics.name == "unicycle" else None,
+            headings=s.headings[b][live] if self.config.dynamics.name == "unicycle" else None,
         )
 
     def close_extras(self, **kwargs: Any) -> None:

@@ -330,6 +330,31 @@ class BatchCore:
         steps[idx] = 0
         self.steps = steps
 
+    # ------------------------------------------------------------------ snapshots
+    # the arrays that reset and step write in place (everything else they replace)
+    _IN_PLACE = ("cost0", "known", "team_known", "explored", "phi_px", "total_px", "phi_max")
+
+    def snapshot(self) -> tuple[dict[str, Any], list[Any]]:
+        """Everything :meth:`restore` needs to put the core back as it is now, generators
+        included (copies of the arrays written in place; the rest is replaced, not
+        written, by reset and step)."""
+        d = dict(self.__dict__)
+        d["rngs"] = list(self.rngs)
+        for k in self._IN_PLACE:
+            if isinstance(d.get(k), np.ndarray):
+                d[k] = d[k].copy()
+        return d, [None if r is None else r.bit_generator.state for r in self.rngs]
+
+    def restore(self, snap: tuple[dict[str, Any], list[Any]]) -> None:
+        """Back to the state of :meth:`snapshot`."""
+        d, rng_states = snap
+        self.__dict__.clear()
+        self.__dict__.update(d)
+        self.rngs = list(d["rngs"])
+        for r, st in zip(self.rngs, rng_states):
+            if r is not None:
+                r.bit_generator.state = st
+
     # ------------------------------------------------------------------ step
     def step(self, actions: _F, names: list[str] | None = None) -> StepResult:
         """Advance every env one step under ``actions`` (B, m, 2) float64; the state is

@@ -32,7 +32,21 @@ class SlotVecEnv(VecEnv):
         self._ep_len = np.zeros(num_envs, dtype=np.int64)  # (S,)
         self._actions: NDArray[Any] | None = None
         self._t_start = time.time()
+        self._alive = np.ones(num_envs, dtype=bool)  # (S,) whose agent is alive now
+        self._dead_steps = 0  # slot-steps spent dead, of
+        self._slot_steps = 0  # all slot-steps so far
         self.num_envs = num_envs  # get_attr (called by VecEnv.__init__) needs it
+
+    # ------------------------------------------------------------------ dead slots
+    @property
+    def alive_mask(self) -> NDArray[np.bool_]:
+        """(num_envs,) bool: True where the current observation belongs to a living agent."""
+        return self._alive.copy()
+
+    @property
+    def dead_fraction(self) -> float:
+        """Share of slot-steps so far that were spent in dead slots (0.0 before any step)."""
+        return self._dead_steps / self._slot_steps if self._slot_steps else 0.0
 
     # ------------------------------------------------------------------ seeds and actions
     @staticmethod

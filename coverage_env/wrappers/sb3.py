@@ -69,7 +69,6 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from numpy.typing import NDArray
 from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvIndices,
     VecEnvObs,
@@ -153,23 +152,9 @@ class SharedPolicyVecEnv(SlotVecEnv):
         self._slot_copy = np.array([c for c, _ in self.slot_agents], dtype=np.int64)  # (S,)
         self._init_slots(num_envs)
         self._obs = np.zeros((num_envs, *obs_space.shape), dtype=obs_space.dtype)  # (S, d)
-        self._alive = np.zeros(num_envs, dtype=bool)  # (S,)
         self._copy_seeds: list[int | None] = [None] * self.n_copies
         self._copy_options: list[dict[str, Any]] = [{} for _ in range(self.n_copies)]
-        self._dead_steps = 0
-        self._slot_steps = 0
         super().__init__(num_envs, obs_space, act_space)
-
-    # ------------------------------------------------------------------ properties
-    @property
-    def alive_mask(self) -> NDArray[np.bool_]:
-        """(num_envs,) bool: True where the current observation belongs to a living agent."""
-        return self._alive.copy()
-
-    @property
-    def dead_fraction(self) -> float:
-        """Share of slot-steps so far that were spent in dead slots (0.0 before any step)."""
-        return self._dead_steps / self._slot_steps if self._slot_steps else 0.0
 
     # ------------------------------------------------------------------ seeding
     def seed(self, seed: int | None = None) -> Sequence[int | None]:

@@ -38,8 +38,12 @@ Semantics (what SB3 expects of a ``VecEnv``)
   env b with ``s + b`` (the vector env's rule) and seeds the action space; automatic
   resets then continue each env's own generator, so ``PPO(seed=s)`` is reproducible.
 
-Agent failures are not supported by the vector env (see :mod:`coverage_env.vector`); use
-:class:`coverage_env.wrappers.sb3.SharedPolicyVecEnv` for them.
+Agent failures and arrivals (a vector env whose teams change, :mod:`coverage_env.vector`)
+follow the dead-slot rules of :class:`~coverage_env.wrappers.sb3.SharedPolicyVecEnv`: the
+slot of an agent that failed or has not arrived yet is dead (zero observation, reward 0,
+its action ignored, ``infos[s]["alive"]`` False) until its env's episode ends or the agent
+arrives, when it reports ``done`` once with a zero ``terminal_observation`` and no
+``episode`` entry; :attr:`alive_mask` and :attr:`dead_fraction` tell which and how many.
 """
 
 from __future__ import annotations
@@ -48,7 +52,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvIndices,
     VecEnvObs,
@@ -113,16 +116,6 @@ class BatchedSharedPolicyVecEnv(SlotVecEnv):
         names = self.vector_env.possible_agents
         return [(b, a) for b in range(self.n_copies) for a in names]
 
-    @property
-    def alive_mask(self) -> NDArray[np.bool_]:
-        """(num_envs,) bool: always True (the vector env has no agent failures)."""
-        return np.ones(self.num_envs, dtype=bool)
-
-    @property
-    def dead_fraction(self) -> float:
-        """Share of dead slot-steps: always 0.0 (no agent failures)."""
-        return 0.0
-
     # ------------------------------------------------------------------ seeding
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
         """Seed the next ``reset``: env b is reset with ``seed + b`` (all its slots).
@@ -147,18 +140,22 @@ class BatchedSharedPolicyVecEnv(SlotVecEnv):
         self._ep_return[:] = 0.0
         self._ep_len[:] = 0
         self.reset_infos = [{} for _ in range(self.num_envs)]
+        self._alive = infos["alive"].reshape(self.num_envs).copy()
         return obs.reshape(self.num_envs, -1)
 
     def step_async(self, actions: np.ndarray) -> None:
-        a = self._take_actions(actions).astype(np.float64).reshape(self.n_copies, self.n_agents, 2)
-        if not np.isfinite(a).all():
-            s = int(np.flatnonzero(~np.isfinite(a.reshape(self.num_envs, 2)).all(axis=1))[0])
+        a = self._take_actions(actions).astype(np.float64).reshape(self.num_envs, 2)
+        bad = ~np.isfinite(a).all(axis=1) & self._alive  # a dead slot's action is ignored
+        if bad.any():
+            s = int(np.flatnonzero(bad)[0])
             b, i = divmod(s, self.n_agents)
             raise ValueError(
                 f"action of slot {s} (env {b}, agent {self.vector_env.possible_agents[i]!r}) "
-                f"is not finite: {a[b, i].tolist()}"
+                f"is not finite: {a[s].tolist()}"
             )
-        self._actions = a
+        if self.vector_env.team_changes:
+            a = np.where(self._alive[:, None], a, 0.0)
+        self._actions = a.reshape(self.n_copies, self.n_agents, 2)
 
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
@@ -166,11 +163,14 @@ class BatchedSharedPolicyVecEnv(SlotVecEnv):
         actions, self._actions = self._actions, None
         obs, rew, term, trunc, infos = self.vector_env.step(actions)
         self.last_infos = infos
+        if self.vector_env.team_changes:
+            return self._step_teams(obs, rew, term, trunc, infos)
         S = self.num_envs
         rewards = rew.reshape(S).astype(np.float32)
         dones = (term | trunc).reshape(S)
         self._ep_return += rew.reshape(S)
         self._ep_len += 1
+        self._slot_steps += S
         slot_infos: list[dict[str, Any]] = [{} for _ in range(S)]
         if dones.any():
             finals = infos["final_obs"]
@@ -185,6 +185,50 @@ class BatchedSharedPolicyVecEnv(SlotVecEnv):
                     "episode": self._episode(s),
                 }
         return obs.reshape(S, -1), rewards, dones, slot_infos
+
+    def _step_teams(
+        self, obs: Any, rew: Any, term: Any, trunc: Any, infos: dict[str, Any]
+    ) -> VecEnvStepReturn:
+        """A step of a vector env whose teams change (failures, arrivals): the dead-slot
+        rules of :class:`~coverage_env.wrappers.sb3.SharedPolicyVecEnv` (its module
+        docstring), on whole arrays."""
+        S, n = self.num_envs, self.n_agents
+        prev = self._alive  # whose agent acted in this transition
+        now = infos["alive"].reshape(S)  # after the step (a finished env: its next episode)
+        env_done = np.repeat(infos.get("_final_obs", np.zeros(self.n_copies, dtype=bool)), n)
+        ended = prev & (term | trunc).reshape(S)  # a failure or the episode's end
+        dead_done = ~prev & (env_done | now)  # dead time ends: env reset, or an arrival
+        rewards = np.where(prev, rew.reshape(S), 0.0)
+        self._ep_return += rewards
+        self._ep_len += prev
+        self._slot_steps += S
+        self._dead_steps += int((~prev).sum())
+        slot_infos: list[dict[str, Any]] = [{"alive": bool(a)} for a in prev]
+        flat = obs.reshape(S, -1)
+        trunc_s = (trunc & ~term).reshape(S)
+        finals = infos.get("final_obs", [])
+        final_cost = infos["final_info"]["cost"] if "final_info" in infos else infos["cost"]
+        for s in np.flatnonzero(ended).tolist():
+            b, i = divmod(s, n)
+            last = finals[b][i] if env_done[s] else flat[s]
+            slot_infos[s].update(
+                {
+                    "terminal_observation": np.array(last, dtype=np.float32),
+                    "TimeLimit.truncated": bool(trunc_s[s]),
+                    "cost": float(final_cost[b] if env_done[s] else infos["cost"][b]),
+                    "episode": self._episode(s),
+                }
+            )
+        zero = np.zeros(flat.shape[1], dtype=np.float32)
+        for s in np.flatnonzero(dead_done).tolist():
+            slot_infos[s].update(
+                {"terminal_observation": zero.copy(), "TimeLimit.truncated": False}
+            )
+            self._ep_return[s] = 0.0
+            self._ep_len[s] = 0
+        self._alive = now.copy()
+        out = np.where(now[:, None], flat, 0.0).astype(np.float32)
+        return out, rewards.astype(np.float32), ended | dead_done, slot_infos
 
     def close(self) -> None:
         self.vector_env.close()

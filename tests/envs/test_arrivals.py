@@ -10,7 +10,6 @@ from pettingzoo.test import parallel_api_test
 
 from baselines import make_controller, optimal_cost, rollout
 from coverage_env import voronoi_coverage_v0
-from coverage_env.vector import VectorCoverageEnv
 from coverage_env.wrappers.sb3 import SharedPolicyVecEnv
 
 ENV_DEFAULTS = dict(scenario="uniform", n_agents=6, max_cycles=20)
@@ -176,11 +175,6 @@ def test_arrivals__bad_schedule_is_a_value_error(schedule, match, make_env):
 def test_arrivals__failing_before_arriving_is_rejected(make_env):
     with pytest.raises(ValueError, match="before or when it arrives"):
         make_env(arrival_schedule={5: [2]}, failure_schedule={3: [2]})
-
-
-def test_arrivals__vector_env_rejects_them_with_the_alternative():
-    with pytest.raises(ValueError, match="SharedPolicyVecEnv"):
-        VectorCoverageEnv(2, scenario="uniform", n_agents=4, arrival_schedule={2: [1]})
 
 
 def test_arrivals__sb3_slot_comes_alive_when_its_agent_arrives(make_env):

@@ -355,8 +355,8 @@ def test_vector__bad_actions_name_env_and_agent_and_leave_state() -> None:
     "kwargs, match",
     [
         ({"num_envs": 0}, "num_envs"),
-        ({"num_envs": 2, "failure_prob": 0.1}, "failure_prob"),
-        ({"num_envs": 2, "failure_schedule": {2: [0]}}, "failure_schedule"),
+        ({"num_envs": 2, "failure_prob": 1.5}, "failure_prob"),
+        ({"num_envs": 2, "failure_schedule": {0: [0]}}, "failure_schedule"),
         ({"num_envs": 2, "render_mode": "human"}, "render_mode"),
         ({"num_envs": 2, "n_agents": 0}, "n_agents"),
     ],
