@@ -75,8 +75,8 @@ class Args:
     """comma-separated team sizes, one env copy each (e.g. 8,16,32): trains one policy on
     several team sizes at once through the dict bridge; overrides n_agents and n_copies"""
     vec_env: str = "auto"
-    """SB3 bridge: batched (array path, coverage_env.vector), dict (per-agent PettingZoo dicts,
-    supports agent failures) or auto (batched unless failures are configured)"""
+    """SB3 bridge: batched (array path, coverage_env.vector; agent failures and arrivals with
+    dead slots), dict (per-agent PettingZoo dicts) or auto (batched, dict for mixed sizes)"""
     total_timesteps: int = 1_000_000
     """training budget in agent-steps (one slot for one step), rounded up to whole rollouts
     (n_steps x slots)"""
@@ -169,8 +169,6 @@ def _check(args: Args) -> tuple[dict[str, Any], list[int]]:
     sizes = _mixed_sizes(args.mixed_n_agents)
     if sizes and args.vec_env == "batched":
         raise ValueError("--mixed-n-agents needs --vec-env dict or auto (copies differ in n)")
-    if args.vec_env == "batched" and _has_failures(kwargs):
-        raise ValueError("--vec-env batched does not support agent failures; use dict or auto")
     if sizes:
         per_copy = [check_env_kwargs({**kwargs, "n_agents": k}) for k in sizes]
     else:
@@ -248,15 +246,16 @@ def env_kwargs_from_args(args: Any) -> dict[str, Any]:
     }
     if args.max_cycles is not None:
         kwargs["max_cycles"] = args.max_cycles
-    schedule = extra.get("failure_schedule")
-    if isinstance(schedule, dict):
-        # JSON object keys are strings; the env counts steps with ints.
-        try:
-            extra["failure_schedule"] = {int(k): v for k, v in schedule.items()}
-        except ValueError:
-            raise ValueError(
-                f"--env-kwargs failure_schedule keys must be step numbers, got {list(schedule)}"
-            ) from None
+    for key in ("failure_schedule", "arrival_schedule"):
+        schedule = extra.get(key)
+        if isinstance(schedule, dict):
+            # JSON object keys are strings; the env counts steps with ints.
+            try:
+                extra[key] = {int(k): v for k, v in schedule.items()}
+            except ValueError:
+                raise ValueError(
+                    f"--env-kwargs {key} keys must be step numbers, got {list(schedule)}"
+                ) from None
     kwargs.update(extra)
     return kwargs
 
@@ -273,25 +272,17 @@ def _mixed_sizes(text: str) -> list[int]:
     return sizes
 
 
-def _has_failures(env_kwargs: dict[str, Any]) -> bool:
-    prob = env_kwargs.get("failure_prob", 0)
-    try:
-        prob = float(prob or 0)
-    except (TypeError, ValueError):
-        raise ValueError(f"--env-kwargs failure_prob must be a number, got {prob!r}") from None
-    return bool(env_kwargs.get("failure_schedule")) or prob > 0
-
-
 def make_vec_env(vec_env: str, env_kwargs: dict[str, Any], n_copies: int) -> Any:
     """The SB3 parameter-sharing VecEnv of ``n_copies`` envs built from ``env_kwargs``.
 
     ``vec_env="batched"`` steps the copies together on arrays
-    (:class:`~coverage_env.wrappers.sb3_vector.BatchedSharedPolicyVecEnv`); ``"dict"`` steps
-    PettingZoo envs one by one (:class:`~coverage_env.wrappers.sb3.SharedPolicyVecEnv`, the
-    only one that handles agent failures); ``"auto"`` picks batched unless failures are set.
+    (:class:`~coverage_env.wrappers.sb3_vector.BatchedSharedPolicyVecEnv`, agent failures and
+    arrivals included); ``"dict"`` steps PettingZoo envs one by one
+    (:class:`~coverage_env.wrappers.sb3.SharedPolicyVecEnv`); ``"auto"`` picks batched. Both
+    train the same model from the same seed.
     """
     if vec_env == "auto":
-        vec_env = "dict" if _has_failures(env_kwargs) else "batched"
+        vec_env = "batched"
     if vec_env == "batched":
         from coverage_env.wrappers.sb3_vector import make_vec_env as make_batched
 

@@ -252,12 +252,17 @@ def test_policy_controller__acts_on_the_env_observations():
     assert r.controller == "ppo" and r.steps == 5
 
 
-def test_train_ppo__batched_and_dict_bridges_train_the_same_model(tmp_path):
+@pytest.mark.parametrize(
+    "env_kwargs",
+    ["{}", '{"failure_schedule": {"5": [1]}, "arrival_schedule": {"3": [2], "9": [3]}}'],
+    ids=["fixed-team", "failures-and-arrivals"],
+)
+def test_train_ppo__batched_and_dict_bridges_train_the_same_model(tmp_path, env_kwargs):
     from stable_baselines3 import PPO
 
     def run(vec_env):
         args = Args(
-            **SMALL,
+            **{**SMALL, "env_kwargs": env_kwargs},
             total_timesteps=1024,
             seed=1,
             vec_env=vec_env,
@@ -275,9 +280,7 @@ def test_train_ppo__batched_and_dict_bridges_train_the_same_model(tmp_path):
     np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6)
 
 
-def test_train_ppo__batched_bridge_refuses_agent_failures():
-    with pytest.raises(ValueError, match="does not support agent failures"):
-        train(Args(vec_env="batched", env_kwargs='{"failure_prob": 0.01}', progress=False))
+def test_train_ppo__unknown_bridge_is_a_value_error():
     with pytest.raises(ValueError, match="--vec-env must be"):
         train(Args(vec_env="fast", progress=False))
 
