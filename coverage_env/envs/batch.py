@@ -130,6 +130,7 @@ class BatchCore:
         self._team_changes = task.has_failures or task.has_arrivals  # B = 1
         self._single_mass: tuple[Any, float] = (None, 0.0)
         self._reward = config.reward_fn  # type: ignore[attr-defined]
+        self._needs_context = bool(self._reward.needs_context)
         # the batched partition serves f = d^2 and one density for all envs
         # ... and no weights (a power partition is computed per env)
         self._one_at_a_time = (
@@ -167,6 +168,8 @@ class BatchCore:
             self.explored = np.zeros(self.num_envs)  # mass the team has sensed
             self.total_px = np.ones(self.num_envs)  # mass on the raster
             self.phi_max = np.ones(self.num_envs)  # largest phi on the raster (maps' scale)
+        # one env, a fixed team, full knowledge: step() takes the short path (_step_one)
+        self._one_fixed = self.num_envs == 1 and not self._team_changes and self.known is None
 
     # ------------------------------------------------------------------ properties
     @property
@@ -373,6 +376,8 @@ class BatchCore:
                 f"{actions[b, i].tolist()}"
             )
         steps = self.steps + 1
+        if self._one_fixed:
+            return self._step_one(new, steps)
         t = np.multiply(steps, cfg.dt, dtype=np.float64)
         prev_cost = self._cost
         rng_state = None
@@ -440,6 +445,30 @@ class BatchCore:
             failed_obs,
             prev_live,
             None if arrived is None or arrived.size == 0 else arrived,
+        )
+
+    def _step_one(self, new: AgentState, steps: _I) -> StepResult:
+        """:meth:`step` for one env whose team does not change, under full knowledge (the
+        parallel env's usual case): the same calls without the batch bookkeeping."""
+        t = float(steps[0]) * self.config.dt
+        _, part, obs = self._evaluate_one(new, t, steps, self.env_configs[0], self._initial)
+        cost = part.cost
+        args = (cost, part.cost_per_agent, self._single_mass[1], self._area, self._cost)
+        if self._needs_context:  # as core.batch_rewards calls a Reward
+            rew = self._reward(*args, self._context(new.positions, None, True))
+        else:
+            rew = self._reward(*args)
+        self.state, self._part, self.single, self.obs, self.steps = new, None, part, obs, steps
+        self._cost = cost
+        done = (
+            self._no_termination
+            if self._tol_converged is None
+            else self._terminated(part.points, part.centroid)
+        )
+        return StepResult(
+            rew[None] if isinstance(rew, np.ndarray) else np.array([rew]),
+            done,
+            steps >= self.task.max_cycles,
         )
 
     def _context(self, points: _F, src: _I | None, one: bool) -> RewardContext | None:
