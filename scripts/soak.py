@@ -42,6 +42,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from coverage_env import ConvexPolygon, voronoi_coverage_v0  # noqa: E402
 from coverage_env.densities import Gaussian, Uniform  # noqa: E402
+from coverage_env.vector import VectorCoverageEnv  # noqa: E402
 
 SCENARIOS = ["paper-fig1", "paper-fig2", "paper-fig3", "line", "moving-target", "uniform"]
 DYNAMICS = ["single_integrator", "double_integrator", "unicycle"]
@@ -259,6 +260,39 @@ def _make_env(cfg: dict, rng: np.random.Generator, problems: Counter):
     return voronoi_coverage_v0.parallel_env(**cfg)
 
 
+def vector_episode(cfg: dict, rng: np.random.Generator, steps: int, problems: Counter) -> int:
+    """Run ``cfg`` (a team that changes: failures or arrivals) as a vector env of 2-4 envs
+    with auto-resets; check the padded arrays against the ``alive`` mask. Returns the
+    agent-steps run (live agents only)."""
+    B = int(rng.integers(2, 5))
+    venv = VectorCoverageEnv(B, **{k: v for k, v in cfg.items() if k != "observation"})
+    obs, infos = venv.reset(seed=int(rng.integers(2**31)))
+    done = 0
+    for _ in range(steps):
+        alive = infos["alive"]
+        a = rng.uniform(-1.0, 1.0, (B, venv.num_agents, 2))
+        a[~alive] = np.nan  # absent agents' actions are ignored
+        obs, rew, term, trunc, infos = venv.step(a)
+        done += int(alive.sum())
+        now = infos["alive"]
+        ended = infos.get("_final_obs", np.zeros(B, dtype=bool))
+        just_failed = term & ~now & ~ended[:, None]
+        if not (np.isfinite(obs).all() and np.isfinite(rew).all()):
+            problems["vector env: non-finite observation or reward"] += 1
+        if obs[~now & ~just_failed].any():
+            problems["vector env: an absent agent's row is not zero"] += 1
+        if rew[~alive & ~now].any():
+            problems["vector env: an absent agent has a reward"] += 1
+        if (term & ~alive & ~now).any() or (trunc & ~alive & ~now).any():
+            problems["vector env: an absent agent terminated"] += 1
+        for key in ("mass", "cost_i", "centroid"):
+            if not np.isfinite(infos[key]).all():
+                problems[f"vector env: non-finite info {key}"] += 1
+        if not np.isfinite(infos["cost"]).all():
+            problems["vector env: non-finite cost"] += 1
+    return done
+
+
 def _short(cfg: dict) -> str:
     out = {}
     for k, v in cfg.items():
@@ -286,7 +320,7 @@ def main(argv: list[str] | None = None) -> int:
     problems: Counter = Counter()
     crashes: list[str] = []
     hangs: list[str] = []
-    agent_steps = steps = episodes = 0
+    agent_steps = steps = episodes = vector_steps = 0
     per_dyn: Counter = Counter()
     per_scn: Counter = Counter()
     per_dom: Counter = Counter()
@@ -320,6 +354,13 @@ def main(argv: list[str] | None = None) -> int:
                 where = "reset with bad seeds"
                 arm()
                 check_bad_seeds(env, rng, problems)
+            team_changes = cfg.get("arrival_schedule") or cfg.get("failure_prob", 0) > 0
+            if team_changes and episodes % 5 == 0:
+                where = "vector env with team changes"
+                arm()
+                m = vector_episode(cfg, rng, args.max_episode_steps, problems)
+                agent_steps += m
+                vector_steps += m
             for k in range(args.max_episode_steps):
                 if not env.agents:
                     break
@@ -366,6 +407,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print("  by dynamics: " + ", ".join(f"{k} {v:,}" for k, v in sorted(per_dyn.items())))
     print("  by scenario: " + ", ".join(f"{k} {v:,}" for k, v in sorted(per_scn.items())))
+    print(f"  of which in vector envs with team changes: {vector_steps:,}")
     print("  by domain: " + ", ".join(f"{k} {v:,}" for k, v in sorted(per_dom.items())))
     print(f"  crashes: {len(crashes)}")
     print(f"  hangs: {len(hangs)}")
