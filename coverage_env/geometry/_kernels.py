@@ -200,7 +200,9 @@ def _clip(
     Candidates come from a uniform bucket grid, visited in square rings around p_i's
     bucket (each ring sorted by distance). A candidate at distance d cuts the cell only if
     d <= 2 rho (rho = current max_v ||v - p_i||) and d <= R_i; the sweep stops once every
-    unvisited agent is farther than min(R_i, 2 rho), so the cell is exact.
+    unvisited agent is farther than min(R_i, 2 rho), so the cell is exact. Teams of up to
+    ``SMALL_TEAM`` agents get a grid of one bucket: ring 0 is the whole team, every other
+    agent a candidate in order of distance (ties by index), and the sweep ends after it.
 
     With ``weights`` (n,) the cells are power cells: clipped by the power bisectors
     (:func:`_power_offset`), the bound 2 rho replaced by :func:`_cut_limit`'s; a cell
@@ -232,11 +234,9 @@ def _clip(
     wmax = -np.inf
     for j in range(weights.shape[0]):
         wmax = max(wmax, weights[j])
-    if n <= SMALL_TEAM:
-        _clip_small(points, qv, diam, todo, radius, adaptive, cell_x, cell_y, cell_lab,
-                    cell_cnt, radius_used, status, ctol, eps, weights)  # fmt: skip
-        return -1
-    # bucket grid over the bounding box of Q, about two agents per bucket
+    small = n <= SMALL_TEAM
+    # bucket grid over the bounding box of Q, about two agents per bucket (one bucket for a
+    # small team)
     xmin = qv[0, 0]
     xmax = qv[0, 0]
     ymin = qv[0, 1]
@@ -248,9 +248,12 @@ def _clip(
         ymax = max(ymax, qv[e, 1])
     w = max(xmax - xmin, 1e-300)
     hgt = max(ymax - ymin, 1e-300)
-    hb = np.sqrt(2.0 * w * hgt / n)
-    gx = max(1, min(int(w / hb) + 1, 4096))
-    gy = max(1, min(int(hgt / hb) + 1, 4096))
+    gx = 1
+    gy = 1
+    if not small:
+        hb = np.sqrt(2.0 * w * hgt / n)
+        gx = max(1, min(int(w / hb) + 1, 4096))
+        gy = max(1, min(int(hgt / hb) + 1, 4096))
     hx = w / gx
     hy = hgt / gy
     bucket = np.empty(n, dtype=np.int64)
@@ -329,15 +332,18 @@ def _clip(
                         c = _gather(
                             by * gx + bx0 + r, start, items, points, px, py, ring_idx, ring_d, c
                         )
-            # keep only candidates that can cut the cell now, then sort those by distance
-            lim = _cut_limit(rho, big_r, weighted, gap)
-            lim2 = lim * lim
-            kept = np.int64(0)
-            for e in range(c):
-                if ring_d[e] <= lim2:
-                    ring_idx[kept] = ring_idx[e]
-                    ring_d[kept] = ring_d[e]
-                    kept += 1
+            # keep only candidates that can cut the cell now (a small team: all, as its
+            # one ring is the last), then sort those by distance
+            kept = c
+            if not small:
+                lim = _cut_limit(rho, big_r, weighted, gap)
+                lim2 = lim * lim
+                kept = np.int64(0)
+                for e in range(c):
+                    if ring_d[e] <= lim2:
+                        ring_idx[kept] = ring_idx[e]
+                        ring_d[kept] = ring_d[e]
+                        kept += 1
             _sort_pairs(ring_idx, ring_d, kept)
             for e in range(kept):
                 d = np.sqrt(ring_d[e])
@@ -418,90 +424,7 @@ def _store_cell(
     cell_cnt[i] = m
 
 
-SMALL_TEAM = 32  # up to this many agents _clip orders all candidates by distance directly
-
-
-@njit(cache=True, error_model="numpy")
-def _clip_small(
-    points, qv, diam, todo, radius, adaptive, cell_x, cell_y, cell_lab, cell_cnt,
-    radius_used, status, ctol, eps, weights,
-):  # fmt: skip
-    """:func:`_clip` for small teams: every other agent is a candidate, all sorted by
-    distance (no bucket grid); the same stopping rule (d > min(R_i, 2 rho), or
-    :func:`_cut_limit`'s for power cells), so the same exact cells."""
-    n = points.shape[0]
-    kq = qv.shape[0]
-    cap = cell_x.shape[1]
-    ctol2 = ctol * ctol
-    weighted = weights.shape[0] > 0
-    wmax = -np.inf
-    for j in range(weights.shape[0]):
-        wmax = max(wmax, weights[j])
-    owner = np.ones(n, dtype=np.bool_)
-    for j in range(n):
-        for k in range(n if weighted else j):
-            if (
-                k != j
-                and _beats(k, j, weighted, weights)
-                and _sq(points[k, 0] - points[j, 0]) + _sq(points[k, 1] - points[j, 1]) <= ctol2
-            ):
-                owner[j] = False
-                break
-    X = np.empty((2, cap))
-    Y = np.empty((2, cap))
-    L = np.empty((2, cap), dtype=np.int64)
-    S = np.empty(cap)
-    idx = np.empty(n, dtype=np.int64)
-    dist = np.empty(n)
-    for ti in range(todo.shape[0]):
-        i = todo[ti]
-        px = points[i, 0]
-        py = points[i, 1]
-        big_r = np.inf if adaptive else radius
-        cur = np.int64(0)
-        k = kq
-        for a in range(kq):
-            X[0, a] = qv[a, 0]
-            Y[0, a] = qv[a, 1]
-            L[0, a] = -1 - a
-        rho = _farthest(X, Y, cur, k, px, py)
-        st = OK
-        empty = not owner[i]
-        wi = weights[i] if weighted else 0.0
-        gap = wmax - wi
-        if empty:
-            rho = 0.0
-        else:
-            c = np.int64(0)
-            for j in range(n):
-                if j != i and owner[j]:
-                    idx[c] = j
-                    dist[c] = _sq(points[j, 0] - px) + _sq(points[j, 1] - py)
-                    c += 1
-            _sort_pairs(idx, dist, c)
-            for e in range(c):
-                d = np.sqrt(dist[e])
-                if d > _cut_limit(rho, big_r, weighted, gap):
-                    break
-                if d <= ctol:  # a coincident generator adds no bisector
-                    continue
-                j = idx[e]
-                h = _power_offset(d, wi, weights[j]) if weighted else 0.5 * d
-                m, cur2 = _clip_by(
-                    px, py, points[j, 0], points[j, 1], d, h, j, X, Y, L, S, cur, k, eps
-                )
-                if m < 0:
-                    st = OVERFLOW
-                    break
-                if cur2 != cur:
-                    cur = cur2
-                    k = m
-                    rho = _farthest(X, Y, cur, k, px, py)
-                    if k == 0:  # a power cell clipped away: empty
-                        empty = True
-                        break
-        _store_cell(i, st, empty, adaptive, radius, rho, X, Y, L, cur, k, eps,
-                    cell_x, cell_y, cell_lab, cell_cnt, radius_used, status)  # fmt: skip
+SMALL_TEAM = 32  # up to this many agents _clip uses one bucket (all candidates sorted)
 
 
 @njit(cache=True, error_model="numpy")
