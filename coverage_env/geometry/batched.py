@@ -33,6 +33,18 @@ from numpy.typing import NDArray
 from coverage_env.densities import Density, as_density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry import engine
+from coverage_env.geometry._k_layout import (
+    MODE_NODES,
+    MODE_UNIFORM,
+    N_S,
+    N_V,
+    S_COST,
+    S_ERR,
+    S_MASS,
+    S_POLAR,
+    V_CENTROID,
+    V_GRAD,
+)
 from coverage_env.geometry.types import Partition
 
 __all__ = [
@@ -385,20 +397,19 @@ def _compiled_partition(
     mode, value, table, tab_off, s, kind, form = engine._integration(
         dens, 2.0, float(tt[0]), subdivisions, p[0]
     )
-    if mode == engine.MODE_NODES:
+    if mode == MODE_NODES:
         return None
     mode = engine._prefer_gauss(mode, kind, form, tol)
     forms: NDArray[np.float64] | None = form[None]  # the form at tt[0] serves every env
-    if not (mode == engine.MODE_UNIFORM or dens.is_static or np.all(tt == tt[0])):
+    if not (mode == MODE_UNIFORM or dens.is_static or np.all(tt == tt[0])):
         forms = _forms(dens, tt)
         if forms is None:
             return None
     K = engine._k()
-    qv, qn, qo = engine._domain_arrays(domain)
+    _, qv, qn, qo, diam, l_ref = engine._domain_entry(domain)
     if parallel is None:
         parallel = B * n >= PARALLEL_MIN_AGENTS
     k = min(num_threads(), B) if parallel and B > 1 else 1
-    l_ref = float(engine._reference_edge(domain.bounds))
     cap = qv.shape[0] + 24
     # vertices (and neighbour entries) per env: see _VERTICES_PER_AGENT
     env_cap = _VERTICES_PER_AGENT * n + qv.shape[0] + 8
@@ -407,11 +418,11 @@ def _compiled_partition(
         lbuf = np.zeros((B, 2), dtype=np.int64)
         nbuf = np.empty((B, env_cap), dtype=np.int64)
         ibuf = np.zeros((B, 2, n + 1), dtype=np.int64)
-        S = np.empty((B, K.N_S, n))
-        V = np.empty((B, 4, n, 2))
+        S = np.empty((B, N_S, n))
+        V = np.empty((B, N_V, n, 2))
         scal = np.empty((B, 3))
         codes = np.full(B, -1, dtype=np.int64)
-        args = (p, qv, qn, qo, domain.diameter, cap, mode, value, table, tab_off, s, l_ref,
+        args = (p, qv, qn, qo, diam, cap, mode, value, table, tab_off, s, l_ref,
                 kind, forms, vbuf, lbuf, nbuf, ibuf, S, V, scal, codes, tol, engine._RULE)  # fmt: skip
         run = partial(_run_envs, K.batched_cells, args)
         if k > 1:
@@ -431,22 +442,22 @@ def _compiled_partition(
         cap = qv.shape[0] + n + 4  # each clip adds at most one vertex
         env_cap = n * cap
     verts, offs, nb_idx, nb_off = K.batch_stack(p, vbuf, lbuf, nbuf, ibuf)
-    est = S[:, K.S_ERR]
+    est = S[:, S_ERR]
     if tol < float("inf"):
         _check_batch_errors(est, tol, dens, strict)
-    mass = S[:, K.S_MASS]
+    mass = S[:, S_MASS]
     return BatchedPartition(
         points=p,
         t=tt,
         vertices=verts,
         offsets=offs,
         mass=mass,
-        centroid=V[:, K.V_CENTROID],
-        cost_per_agent=S[:, K.S_COST],
+        centroid=V[:, V_CENTROID],
+        cost_per_agent=S[:, S_COST],
         cost=scal[:, 1],
-        polar_moment=S[:, K.S_POLAR],
+        polar_moment=S[:, S_POLAR],
         cost_lower_bound=scal[:, 2],
-        gradient=V[:, K.V_GRAD],
+        gradient=V[:, V_GRAD],
         covering_radius=scal[:, 0],
         total_mass=mass.sum(axis=1),
         neighbor_index=nb_idx,

@@ -114,6 +114,30 @@ from numpy.typing import ArrayLike, NDArray
 
 from coverage_env.densities import KIND_GAUSSIANS, Density, Raster, Uniform, as_density
 from coverage_env.domain import ConvexPolygon
+from coverage_env.geometry._k_layout import (
+    I_CELLS,
+    I_NEIGHBORS,
+    I_NODES,
+    MODE_FORM,
+    MODE_GAUSS,
+    MODE_NODES,
+    MODE_SKIP,
+    MODE_UNIFORM,
+    N_EST,
+    N_RAW,
+    S_COST,
+    S_ERR,
+    S_JP,
+    S_MASS,
+    S_MECR,
+    S_MRATE,
+    S_POLAR,
+    S_RADIUS,
+    V_CENTROID,
+    V_CRATE,
+    V_GRAD,
+    V_MEC,
+)
 from coverage_env.geometry.performance import PerformanceLike, as_performance
 from coverage_env.geometry.power import check_weights
 from coverage_env.geometry.quadrature import (  # noqa: F401
@@ -172,28 +196,43 @@ def _k() -> Any:
     return _kernels
 
 
-# Contiguous writable copies of the domain arrays, so numba sees one array type.
-_domain_cache: dict[int, tuple[ConvexPolygon, _F, _F, _F]] = {}
+# Per domain (a ConvexPolygon is immutable): contiguous writable copies of its arrays, so
+# numba sees one array type, its diameter and the reference edge length of the quadrature.
+_DomainEntry = tuple[ConvexPolygon, _F, _F, _F, float, float]
+_domain_cache: dict[int, _DomainEntry] = {}
 
 
-def _domain_arrays(domain: ConvexPolygon) -> tuple[_F, _F, _F]:
+def _domain_entry(domain: ConvexPolygon) -> _DomainEntry:
+    """(domain, vertices, edge normals, edge offsets, diameter, reference edge), cached."""
     hit = _domain_cache.get(id(domain))
     if hit is not None and hit[0] is domain:
-        return hit[1], hit[2], hit[3]
+        return hit
     if not isinstance(domain, ConvexPolygon):
         raise ValueError(f"domain must be a ConvexPolygon, got {domain!r}")
-    arrs = (
+    entry = (
+        domain,
         np.array(domain.vertices, dtype=np.float64, order="C"),
         np.array(domain.edge_normals, dtype=np.float64, order="C"),
         np.array(domain.edge_offsets, dtype=np.float64, order="C"),
+        float(domain.diameter),
+        _reference_edge(domain.bounds),
     )
     if len(_domain_cache) > 16:
         _domain_cache.clear()
-    _domain_cache[id(domain)] = (domain, *arrs)
-    return arrs
+    _domain_cache[id(domain)] = entry
+    return entry
+
+
+def _domain_arrays(domain: ConvexPolygon) -> tuple[_F, _F, _F]:
+    """The domain's vertices, edge normals and edge offsets as the kernels take them."""
+    _, qv, qn, qo, _, _ = _domain_entry(domain)
+    return qv, qn, qo
 
 
 def _as_points(points: ArrayLike, domain: ConvexPolygon) -> _F:
+    if type(points) is np.ndarray and points.dtype == np.float64 and points.ndim == 2:
+        if points.shape[1] == 2 and points.shape[0] > 0:  # the common case, one copy
+            return points.copy()  # C order
     p = np.asarray(points, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] == 0:
         p = domain.validate_points(points)  # raises on a bad shape
@@ -342,56 +381,67 @@ def partition(
             p, w, domain, dens, t, subdivisions, bool(compute_mec), bool(compute_rates), tol_,
             strict,
         )  # fmt: skip
+    return _voronoi_partition(
+        p, domain, dens, t, alpha, subdivisions, bool(compute_mec), bool(compute_rates), tol_,
+        strict,
+    )  # fmt: skip
+
+
+def _voronoi_partition(
+    p: _F, domain: ConvexPolygon, dens: Density, t: float, alpha: float,
+    subdivisions: int | None, compute_mec: bool, compute_rates: bool, tol: float, strict: bool,
+) -> Partition:  # fmt: skip
+    """:func:`partition` without weights, from checked arguments: ``p`` an own (n, 2)
+    C-contiguous float64 array (the partition keeps it), ``dens`` a Density, ``t`` a finite
+    float, ``alpha`` the exponent of f, ``tol`` as :func:`check_tol` returns it (a private
+    entry for callers that hold checked arguments, such as the envs)."""
     K = _k()
     mode, value, table, tab_off, s, kind, form = _integration(dens, alpha, t, subdivisions, p)
-    mode = _prefer_gauss(mode, kind, form, tol_)
-    rates = bool(compute_rates) and not dens.is_static
-    qv, qn, qo = _domain_arrays(domain)
-    grid = _raster_grid(dens, alpha, tol_, mode)
-    leaves = mode == MODE_NODES and tol_ < _INF and grid is None
-    l_ref = _reference_edge(domain.bounds)
-    bad, verts, I, nb_idx, nodes, S, V, cover, total, lower = K.cells_and_integrals(
-        p, qv, qn, qo, domain.diameter, _INF, False, bool(compute_mec), True,
+    mode = _prefer_gauss(mode, kind, form, tol)
+    rates = compute_rates and not dens.is_static
+    _, qv, qn, qo, diam, l_ref = _domain_entry(domain)
+    grid = _raster_grid(dens, alpha, tol, mode)
+    leaves = mode == MODE_NODES and tol < _INF and grid is None
+    bad, verts, I, nb_idx, nodes, S, V, cover, total, lower, worst = K.cells_and_integrals(
+        p, qv, qn, qo, diam, _INF, False, compute_mec, True,
         MODE_SKIP if leaves or grid is not None else mode, value, table, tab_off, s, l_ref,
-        kind, form, rates, tol_, _RULE,
+        kind, form, rates, tol, _RULE,
     )  # fmt: skip
     if bad >= 0:
         _raise_bad_point(p, domain, bad)
     if grid is not None:
-        rnodes, roff = K.raster_nodes(p, verts, I[K.I_CELLS], grid[0], grid[1], degree4_rule())
+        rnodes, roff = K.raster_nodes(p, verts, I[I_CELLS], grid[0], grid[1], degree4_rule())
         total, lower = _reduce(K, p, roff, rnodes, dens, t, alpha, compute_rates, S, V)
     elif leaves:
         total, lower = _adaptive_nodes(
-            K, p, verts, I[K.I_CELLS], dens, t, alpha, compute_rates, s, l_ref, tol_, S, V
+            K, p, verts, I[I_CELLS], dens, t, alpha, compute_rates, s, l_ref, tol, S, V
         )
+        worst = _INF
     elif mode == MODE_NODES:
-        total, lower = _reduce(K, p, I[K.I_NODES], nodes, dens, t, alpha, compute_rates, S, V)
-    if tol_ < _INF:
-        _check_errors(S[K.S_ERR], tol_, dens, strict)
+        total, lower = _reduce(K, p, I[I_NODES], nodes, dens, t, alpha, compute_rates, S, V)
+    if worst > tol:  # some cell may be above tol (never under tol = inf)
+        _check_errors(S[S_ERR], tol, dens, strict)
     return _new_partition(
         points=p,
         t=t,
         vertices=verts,
-        offsets=I[K.I_CELLS],
-        mass=S[K.S_MASS],
-        centroid=V[K.V_CENTROID],
-        cost_per_agent=S[K.S_COST],
+        offsets=I[I_CELLS],
+        mass=S[S_MASS],
+        centroid=V[V_CENTROID],
+        cost_per_agent=S[S_COST],
         cost=total,
-        polar_moment=S[K.S_POLAR],
+        polar_moment=S[S_POLAR],
         cost_lower_bound=lower,
-        gradient=V[K.V_GRAD],
-        mass_rate=S[K.S_MRATE],
-        centroid_rate=V[K.V_CRATE],
-        mec_center=V[K.V_MEC],
-        mec_radius=S[K.S_MECR],
+        gradient=V[V_GRAD],
+        mass_rate=S[S_MRATE],
+        centroid_rate=V[V_CRATE],
+        mec_center=V[V_MEC],
+        mec_radius=S[S_MECR],
         covering_radius=cover,
         neighbor_index=nb_idx,
-        neighbor_offsets=I[K.I_NEIGHBORS],
-        integration_error=S[K.S_ERR],
+        neighbor_offsets=I[I_NEIGHBORS],
+        integration_error=S[S_ERR],
     )
-
-
-MODE_UNIFORM, MODE_NODES, MODE_FORM, MODE_SKIP, MODE_GAUSS = 0, 1, 2, 3, 4  # as in _kernels
 
 
 GAUSS_MOMENTS = True  # False: Gaussian forms through the 2-D quadrature too (comparisons)
@@ -403,9 +453,15 @@ def _prefer_gauss(mode: int, kind: int, form: _F, tol: float) -> int:
     quadrature at the same tolerance; otherwise ``mode`` unchanged."""
     if not GAUSS_MOMENTS or mode != MODE_FORM or kind != KIND_GAUSSIANS or tol == _INF:
         return mode
-    from coverage_env.geometry import _gauss_kernels
+    global _gauss
+    if _gauss is None:
+        from coverage_env.geometry import _gauss_kernels
 
-    return MODE_GAUSS if _gauss_kernels.supported(form) else mode
+        _gauss = _gauss_kernels
+    return MODE_GAUSS if _gauss.supported(form) else mode
+
+
+_gauss: Any = None  # coverage_env.geometry._gauss_kernels, imported on first use
 
 
 def _power_partition(
@@ -439,20 +495,20 @@ def _power_partition(
     if dens.is_uniform:  # closed-form moments about the roots (cell_integrals, unchecked)
         value = float(dens(p[:1], t)[0])
         _, _, Si, Vi = K.integrate_cells(
-            roots, verts, I[K.I_CELLS], MODE_UNIFORM, value, _TABLE0, _TAB_OFF0, 1, 1.0, 0, _FORM0,
+            roots, verts, I[I_CELLS], MODE_UNIFORM, value, _TABLE0, _TAB_OFF0, 1, 1.0, 0, _FORM0,
             False, _INF, _RULE,
         )  # fmt: skip
         mass, cen, J, mrate, crate, err = (
-            Si[K.S_MASS],
-            Vi[K.V_CENTROID],
-            Si[K.S_JP],
-            Si[K.S_MRATE],
-            Vi[K.V_CRATE],
-            Si[K.S_ERR],
+            Si[S_MASS],
+            Vi[V_CENTROID],
+            Si[S_JP],
+            Si[S_MRATE],
+            Vi[V_CRATE],
+            Si[S_ERR],
         )
     else:
         mass, cen, J, mrate, crate, err = cell_integrals(
-            verts, I[K.I_CELLS], roots, dens, t, subdivisions, domain=domain, tol=tol, strict=strict,
+            verts, I[I_CELLS], roots, dens, t, subdivisions, domain=domain, tol=tol, strict=strict,
             return_error=True,
         )  # fmt: skip
     rates = compute_rates and not dens.is_static
@@ -461,7 +517,7 @@ def _power_partition(
         points=p,
         t=t,
         vertices=verts,
-        offsets=I[K.I_CELLS],
+        offsets=I[I_CELLS],
         mass=mass,
         centroid=centroid,
         cost_per_agent=cpa,
@@ -471,11 +527,11 @@ def _power_partition(
         gradient=grad,
         mass_rate=mrate if rates else np.zeros_like(mass),
         centroid_rate=crate if rates else np.zeros_like(centroid),
-        mec_center=V[K.V_MEC],
-        mec_radius=S[K.S_MECR],
+        mec_center=V[V_MEC],
+        mec_radius=S[S_MECR],
         covering_radius=cover,
         neighbor_index=nb_idx,
-        neighbor_offsets=I[K.I_NEIGHBORS],
+        neighbor_offsets=I[I_NEIGHBORS],
         integration_error=err,
     )
 
@@ -538,34 +594,22 @@ def _adaptive_nodes(
     R = K.cell_radius(p, verts, offsets)
     LV, LC = K.initial_leaves(p, verts, offsets, s, l_ref)
     spec = dens.compiled_form(t)  # a Gaussian form under f = d^alpha: resolve its terms too
-    if spec is not None and int(spec[0]) == K.KIND_GAUSSIANS:
+    if spec is not None and int(spec[0]) == KIND_GAUSSIANS:
         LV, LC = K.presplit_gaussians(p, LV, LC, np.ascontiguousarray(spec[1], np.float64))
     T = LV.shape[0]
-    LQ = np.empty((T, K.N_RAW))
-    LE = np.empty((T, K.N_EST))
+    LQ = np.empty((T, N_RAW))
+    LE = np.empty((T, N_EST))
     todo = np.arange(T, dtype=np.int64)
-    raw = np.zeros((n, K.N_RAW))
+    raw = np.zeros((n, N_RAW))
     err = np.zeros(n)
     max_total = max(K.MAX_LEAVES_TOTAL, T)
     while True:
         for c0 in range(0, todo.shape[0], NODE_CHUNK):
             idx = todo[c0 : c0 + NODE_CHUNK]
             q = K.leaf_nodes(p, LV, LC, idx, _RULE).T  # (m, 2)
-            phi = np.asarray(dens(q, t), dtype=np.float64)
-            dphi = np.asarray(dens.time_derivative(q, t), dtype=np.float64) if want else _EMPTY_F
-            if phi.shape != (q.shape[0],) or (want and dphi.shape != phi.shape):
-                raise ValueError(
-                    f"density returned shape {phi.shape} (derivative {dphi.shape}) for "
-                    f"{q.shape[0]} points"
-                )
+            phi, dphi = _density_on(dens, q, t, want, p)
             bad = K.leaf_sums(p, LV, LC, idx, _RULE, phi, dphi, alpha, LQ, LE)
-            if bad < 0:
-                b = -1 - bad
-                raise ValueError(
-                    f"density returned an invalid value phi={phi[b]!r}"
-                    + (f", dphi/dt={dphi[b]!r}" if want else "")
-                    + f" at q = {q[b].tolist()} (densities must be finite and non-negative)"
-                )
+            _raise_bad_value(bad, phi, dphi, q, want)
         LV, LC, LQ, LE, todo, _ = K.refine(
             LV, LC, LQ, LE, n, R, tol, alpha, raw, err, K.MAX_LEAVES_PER_CELL, max_total
         )
@@ -589,13 +633,27 @@ def _integration(
         value = float(dens.value) if isinstance(dens, Uniform) else float(dens(p[:1], t)[0])
         return MODE_UNIFORM, value, _TABLE0, _TAB_OFF0, 1, 0, _FORM0
     sub = dens.subdivisions if subdivisions is None else subdivisions
-    s = check_subdivisions(sub)
-    table, tab_off = stacked_tables(s)
+    hit = _TABLES.get(sub) if type(sub) is int else None
+    if hit is None:
+        hit = _tables(sub)
+    s, table, tab_off = hit
     spec = dens.compiled_form(t) if alpha == 2.0 else None
     if spec is None:
         return MODE_NODES, 1.0, table, tab_off, s, 0, _FORM0
     kind, form = spec
     return MODE_FORM, 1.0, table, tab_off, s, int(kind), np.ascontiguousarray(form, np.float64)
+
+
+_TABLES: dict[int, tuple[int, _F, _I]] = {}  # (s, stacked node tables) by valid int subdivision
+
+
+def _tables(sub: Any) -> tuple[int, _F, _I]:
+    """(s, stacked node tables, their offsets) of the subdivision ``sub`` (checked)."""
+    s = check_subdivisions(sub)
+    table, tab_off = stacked_tables(s)
+    if type(sub) is int:
+        _TABLES[sub] = (s, table, tab_off)
+    return s, table, tab_off
 
 
 def _reference_edge(bounds: tuple[float, float, float, float]) -> float:
@@ -611,17 +669,30 @@ def _reduce(
 ) -> tuple[float, float]:  # fmt: skip
     """Evaluate the density on the nodes and reduce into S, V; returns the cost totals."""
     q = nodes[:2].T  # (N, 2), column-major: each coordinate column is contiguous
+    want = rates and not dens.is_static
+    phi, dphi = _density_on(dens, q, t, want, p)
+    bad, total, lower = K.reduce_nodes(p, node_off, nodes, phi, dphi, alpha, S, V)
+    _raise_bad_value(bad, phi, dphi, q, want)
+    return total, lower
+
+
+def _density_on(dens: Density, q: _F, t: float, want: bool, p: _F) -> tuple[_F, _F]:
+    """phi and (when ``want``, else empty) d(phi)/dt of ``dens`` at the nodes q (m, 2), of
+    the shape the reductions need (a uniform density: its value at p[0] everywhere)."""
     if dens.is_uniform:
         phi = np.full(q.shape[0], float(dens(p[:1], t)[0]))
     else:
         phi = np.asarray(dens(q, t), dtype=np.float64)
-    want = rates and not dens.is_static
     dphi = np.asarray(dens.time_derivative(q, t), dtype=np.float64) if want else _EMPTY_F
     if phi.shape != (q.shape[0],) or (want and dphi.shape != phi.shape):
         raise ValueError(
             f"density returned shape {phi.shape} (derivative {dphi.shape}) for {q.shape[0]} points"
         )
-    bad, total, lower = K.reduce_nodes(p, node_off, nodes, phi, dphi, alpha, S, V)
+    return phi, dphi
+
+
+def _raise_bad_value(bad: int, phi: _F, dphi: _F, q: _F, want: bool) -> None:
+    """Raise ValueError naming the node of a reduction's code bad = -1 - q (bad >= 0: none)."""
     if bad < 0:
         b = -1 - bad
         raise ValueError(
@@ -629,7 +700,6 @@ def _reduce(
             + (f", dphi/dt={dphi[b]!r}" if want else "")
             + f" at q = {q[b].tolist()} (densities must be finite and non-negative)"
         )
-    return total, lower
 
 
 def _check_radius(radius: Any) -> float:
@@ -729,15 +799,15 @@ def sensed_cells(
         adaptive = False
     qv, qn, qo = _domain_arrays(domain)
     K = _k()
-    bad, verts, I, nb_idx, _, S, _, _, _, _ = K.cells_and_integrals(
+    bad, verts, I, nb_idx, _, S, _, _, _, _, _ = K.cells_and_integrals(
         p, qv, qn, qo, domain.diameter, r, adaptive, False, bool(return_neighbors),
         MODE_SKIP, 1.0, _TABLE0, _TAB_OFF0, 1, 1.0, 0, _FORM0, False, _INF, _RULE,
     )  # fmt: skip
     if bad >= 0:
         _raise_bad_point(p, domain, bad)
     if return_neighbors:
-        return verts, I[K.I_CELLS], S[K.S_RADIUS], nb_idx, I[K.I_NEIGHBORS]
-    return verts, I[K.I_CELLS], S[K.S_RADIUS]
+        return verts, I[I_CELLS], S[S_RADIUS], nb_idx, I[I_NEIGHBORS]
+    return verts, I[I_CELLS], S[S_RADIUS]
 
 
 def cell_integrals(
@@ -833,9 +903,9 @@ def cell_integrals(
         elif mode == MODE_NODES:
             _reduce(K, g, node_off, nodes, dens, t, 2.0, True, S, V)
         if tol_ < _INF:
-            _check_errors(S[K.S_ERR], tol_, dens, strict)
-    out = (S[K.S_MASS], V[K.V_CENTROID], S[K.S_JP], S[K.S_MRATE], V[K.V_CRATE])
-    return (*out, S[K.S_ERR]) if return_error else out
+            _check_errors(S[S_ERR], tol_, dens, strict)
+    out = (S[S_MASS], V[V_CENTROID], S[S_JP], S[S_MRATE], V[V_CRATE])
+    return (*out, S[S_ERR]) if return_error else out
 
 
 def _check_orientation(v: _F, o: _I) -> None:

@@ -45,6 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from coverage_env.densities import Density, as_density
 from coverage_env.domain import ConvexPolygon
+from coverage_env.geometry._k_layout import SMALL_TEAM  # the fast engine's (no buckets up to it)
 from coverage_env.geometry.performance import PerformanceLike, as_performance
 from coverage_env.geometry.power import check_weights
 from coverage_env.geometry.quadrature import fan_node_table
@@ -72,7 +73,6 @@ LINE_TOL = 1e-12  # times diameter(Q): a cell vertex this close to a bisector li
 # vertices themselves carry that much rounding)
 _ROUNDING = 64.0 * float(np.finfo(np.float64).eps)
 CLIP_EPS = 1e-14  # times diameter(Q): the fast engine's in/out margin of a clip
-SMALL_TEAM = 32  # up to this many agents the fast engine clips nearest first (no buckets)
 
 
 def _halfplane(pi: _F, pj: _F, size: float, h: float | None = None) -> shapely.Polygon:
@@ -452,15 +452,8 @@ def reference_partition(
             )  # fmt: skip
         return _power_reference(p, w, domain, dens, t, s, compute_mec, compute_rates)
     cells = reference_cells(p, domain, algorithm=algorithm)
-    xmin, ymin, xmax, ymax = domain.bounds
-    l_ref = 0.25 * float(np.hypot(xmax - xmin, ymax - ymin))  # as the engine
-    mass = np.zeros(n)
-    centroid = p.copy()
-    cost = np.zeros(n)
-    polar_c = np.zeros(n)
+    l_ref, mass, centroid, cost, polar_c, mrate, crate = _outputs(p, domain)
     grad = np.zeros((n, 2))
-    mrate = np.zeros(n)
-    crate = np.zeros((n, 2))
     for i, c in enumerate(cells):
         if dens.is_uniform and perf.is_d2:
             value = float(dens(p[i : i + 1], t)[0])
@@ -529,21 +522,22 @@ def _assemble(
     )
 
 
+def _outputs(p: _F, domain: ConvexPolygon) -> tuple[float, _F, _F, _F, _F, _F, _F]:
+    """The reference edge of the fan quadrature (as the engine's) and the per-cell outputs
+    to fill: mass, centroid (= p), cost, polar moment, mass rate, centroid rate (zeros)."""
+    xmin, ymin, xmax, ymax = domain.bounds
+    l_ref = 0.25 * float(np.hypot(xmax - xmin, ymax - ymin))
+    n = p.shape[0]
+    return l_ref, np.zeros(n), p.copy(), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, 2))
+
+
 def _power_reference(
     p: _F, w: _F, domain: ConvexPolygon, dens: Density, t: float, s: int, compute_mec: bool,
     compute_rates: bool,
 ) -> Partition:  # fmt: skip
     """:func:`reference_partition` with unequal weights (f = d^2)."""
-    n = p.shape[0]
     cells = reference_cells(p, domain, weights=w)
-    xmin, ymin, xmax, ymax = domain.bounds
-    l_ref = 0.25 * float(np.hypot(xmax - xmin, ymax - ymin))  # as the engine
-    mass = np.zeros(n)
-    centroid = p.copy()
-    cost = np.zeros(n)
-    polar_c = np.zeros(n)
-    mrate = np.zeros(n)
-    crate = np.zeros((n, 2))
+    l_ref, mass, centroid, cost, polar_c, mrate, crate = _outputs(p, domain)
     for i, c in enumerate(cells):
         if c.shape[0] < 3:
             continue  # an empty cell: zero mass, centroid = generator

@@ -575,7 +575,9 @@ def test_geometry__import_compiles_nothing():
     code = (
         "import sys, coverage_env.geometry; "
         "assert 'numba' not in sys.modules, 'numba imported at import time'; "
-        "assert 'coverage_env.geometry._kernels' not in sys.modules"
+        "assert 'coverage_env.geometry._kernels' not in sys.modules; "
+        "kernels = [m for m in sys.modules if m.startswith('coverage_env.geometry._k')]; "
+        "assert kernels == ['coverage_env.geometry._k_layout'], kernels"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
 
