@@ -113,9 +113,13 @@ def _form_values(kind, form, px, py, xs, ys, m, rates, phi, dphi, ex, bits):
 
 @njit(cache=True, error_model="numpy")
 def form_at(kind, form, q):
-    """Values (m,) of a density's compiled form at the points q (m, 2), in blocks of 512
-    points (the scratch arrays stay in cache)."""
+    """Values of a density's compiled form at the points q (m, 2), in blocks of 512 points
+    (the scratch arrays stay in cache): (-1, values (m,)), or (r, empty) when q[r] is the
+    first point that is not finite."""
     m = q.shape[0]
+    for r in range(m):
+        if not (np.isfinite(q[r, 0]) and np.isfinite(q[r, 1])):
+            return r, np.empty(0)
     out = np.empty(m)
     blk = 512
     xs, ys, _, phi, dphi, ex, bits = _scratch(blk)
@@ -127,4 +131,4 @@ def form_at(kind, form, q):
         _form_values(kind, form, 0.0, 0.0, xs, ys, c, np.bool_(False), phi, dphi, ex, bits)
         for r in range(c):
             out[b0 + r] = phi[r]
-    return out
+    return -1, out

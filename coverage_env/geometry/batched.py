@@ -7,7 +7,7 @@ batch instead of B rounds of Python dispatch:
 
 - for a uniform density, or one with a compiled form (:meth:`Density.compiled_form`: the
   built-in analytic densities, time-varying ones included, each env at its own time), the
-  engine's kernel ``_kernels.batched_cells`` runs every env through the same clipper and
+  engine's kernel ``_k_partition.batched_cells`` runs every env through the same clipper and
   integrals as the single-env engine, into per-env buffers, and ``batch_stack`` flattens
   the cells. The kernel releases the GIL, so with ``parallel`` the env range is split over
   a small pool of threads (results are the same: each env is computed by one thread);
@@ -390,7 +390,7 @@ def _compiled_partition(
     p: _F, domain: ConvexPolygon, dens: Density, tt: _F, subdivisions: int | None,
     parallel: bool | None, tol: float = engine.DEFAULT_TOL, strict: bool = False,
 ) -> BatchedPartition | None:  # fmt: skip
-    """All B envs through ``_kernels.batched_cells`` (on several threads when ``parallel``)
+    """All B envs through ``_k_partition.batched_cells`` (on several threads when ``parallel``)
     for densities the kernels integrate themselves: uniform, or with a compiled form. None
     for the others."""
     B, n, _ = p.shape

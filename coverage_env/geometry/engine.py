@@ -182,6 +182,7 @@ _RULE = leaf_rule()
 NODE_CHUNK = 1 << 14  # leaves per density call of the error-controlled quadrature (80 nodes each)
 REFERENCE_EDGE_FRACTION = 0.25  # see _reference_edge
 _INF = float("inf")
+_FROM_DENSITY: Any = object()  # default of the private entries' spec: ask the density
 
 _kernels: Any = None
 
@@ -390,13 +391,16 @@ def partition(
 def _voronoi_partition(
     p: _F, domain: ConvexPolygon, dens: Density, t: float, alpha: float,
     subdivisions: int | None, compute_mec: bool, compute_rates: bool, tol: float, strict: bool,
+    spec: Any = _FROM_DENSITY,
 ) -> Partition:  # fmt: skip
     """:func:`partition` without weights, from checked arguments: ``p`` an own (n, 2)
     C-contiguous float64 array (the partition keeps it), ``dens`` a Density, ``t`` a finite
     float, ``alpha`` the exponent of f, ``tol`` as :func:`check_tol` returns it (a private
-    entry for callers that hold checked arguments, such as the envs)."""
+    entry for callers that hold checked arguments, such as the envs). ``spec``: the
+    density's ``compiled_form(t)`` when the caller already holds it (one call per step
+    serves this and :func:`_density_values`)."""
     K = _k()
-    mode, value, table, tab_off, s, kind, form = _integration(dens, alpha, t, subdivisions, p)
+    mode, value, table, tab_off, s, kind, form = _integration(dens, alpha, t, subdivisions, p, spec)
     mode = _prefer_gauss(mode, kind, form, tol)
     rates = compute_rates and not dens.is_static
     _, qv, qn, qo, diam, l_ref = _domain_entry(domain)
@@ -623,12 +627,14 @@ _FORM0 = np.zeros((1, 8))  # placeholder compiled form (modes 0 and 1)
 
 
 def _integration(
-    dens: Density, alpha: float, t: float, subdivisions: int | None, p: _F
-) -> tuple[int, float, _F, _I, int, int, _F]:
+    dens: Density, alpha: float, t: float, subdivisions: int | None, p: _F,
+    spec: Any = _FROM_DENSITY,
+) -> tuple[int, float, _F, _I, int, int, _F]:  # fmt: skip
     """How the engine integrates ``dens``: (mode, uniform value, node tables, table offsets,
     s, form kind, form). Closed-form moments for a uniform density with f = d^2; the
-    density's compiled form evaluated inside the kernels when it has one (f = d^2);
-    otherwise quadrature nodes that the density is called on."""
+    density's compiled form (``spec``, by default ``dens.compiled_form(t)``) evaluated inside
+    the kernels when it has one (f = d^2); otherwise quadrature nodes that the density is
+    called on."""
     if dens.is_uniform and alpha == 2.0:
         value = float(dens.value) if isinstance(dens, Uniform) else float(dens(p[:1], t)[0])
         return MODE_UNIFORM, value, _TABLE0, _TAB_OFF0, 1, 0, _FORM0
@@ -637,7 +643,10 @@ def _integration(
     if hit is None:
         hit = _tables(sub)
     s, table, tab_off = hit
-    spec = dens.compiled_form(t) if alpha == 2.0 else None
+    if alpha != 2.0:
+        spec = None
+    elif spec is _FROM_DENSITY:
+        spec = dens.compiled_form(t)
     if spec is None:
         return MODE_NODES, 1.0, table, tab_off, s, 0, _FORM0
     kind, form = spec
@@ -946,12 +955,20 @@ def density_values(density: Density, q: ArrayLike, t: float = 0.0) -> _F:
     a = np.ascontiguousarray(q, dtype=np.float64)
     if a.ndim != 2 or a.shape[1] != 2:
         raise ValueError(f"q must have shape (m, 2), got {a.shape}")
-    dens = as_density(density)
-    spec = dens.compiled_form(float(t))
+    return _density_values(as_density(density), a, float(t))
+
+
+def _density_values(dens: Density, a: _F, t: float, spec: Any = _FROM_DENSITY) -> _F:
+    """:func:`density_values` from checked arguments (``a`` (m, 2) C-contiguous float64);
+    ``spec``: the density's ``compiled_form(t)`` when the caller holds it (see
+    :func:`_voronoi_partition`)."""
+    if spec is _FROM_DENSITY:
+        spec = dens.compiled_form(t)
     if spec is not None:
-        if not np.isfinite(a).all():
-            raise ValueError("q must be finite")
-        return _k().form_at(int(spec[0]), np.ascontiguousarray(spec[1], np.float64), a)
+        bad, vals = _k().form_at(int(spec[0]), np.ascontiguousarray(spec[1], np.float64), a)
+        if bad >= 0:
+            raise ValueError(f"q must be finite, got q[{bad}] = {a[bad].tolist()}")
+        return vals  # type: ignore[no-any-return]
     out = np.asarray(dens(a, t), dtype=np.float64)
     if out.shape != (a.shape[0],):
         raise ValueError(f"density returned shape {out.shape} for {a.shape[0]} points")
