@@ -114,6 +114,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
@@ -121,7 +122,7 @@ from numpy.typing import NDArray
 
 from coverage_env._compiled import env_kernels
 from coverage_env.domain import ConvexPolygon
-from coverage_env.geometry.engine import density_values
+from coverage_env.geometry.engine import _FROM_DENSITY, _density_values, density_values
 
 __all__ = [
     "ObservationConfig",
@@ -446,6 +447,7 @@ def _build_from_arrays(
     max_speed: float,
     phi_scale: float,
     offsets_grid: _F | None,
+    form: Any = _FROM_DENSITY,
 ) -> NDArray[np.float32]:
     """:func:`build_observations` over plain arrays (the fields of
     :class:`ObservationInputs`, in order), without converting them: float64 and int64
@@ -469,7 +471,12 @@ def _build_from_arrays(
         tol = 1e-12 * max(1.0, domain.diameter)
         nrm, off = domain.edge_normals, domain.edge_offsets
         k.patch_points(positions, cos, sin, rotates, g, nrm, off, tol, q, inside)
-        vals = density_values(density, q, t)  # compiled form of built-in densities
+        # the compiled form of built-in densities (``form``: the caller's, when it holds it)
+        vals = (
+            density_values(density, q, t)
+            if form is _FROM_DENSITY
+            else _density_values(density, q, t, form)
+        )
     else:
         vals, inside = _EMPTY, _EMPTY_B
     k.fill_observations(

@@ -451,7 +451,7 @@ class BatchCore:
         """:meth:`step` for one env whose team does not change, under full knowledge (the
         parallel env's usual case): the same calls without the batch bookkeeping."""
         t = float(steps[0]) * self.config.dt
-        _, part, obs = self._evaluate_one(new, t, steps, self.env_configs[0], self._initial)
+        _, part, obs = self._evaluate_one(new, t, self.env_configs[0], self._initial)
         cost = part.cost
         args = (cost, part.cost_per_agent, self._single_mass[1], self._area, self._cost)
         if self._needs_context:  # as core.batch_rewards calls a Reward
@@ -578,15 +578,15 @@ class BatchCore:
         if Bs == 1:
             b0 = 0 if envs is None else int(envs[0])
             agents = self._initial if live is None else live[0]
-            return self._evaluate_one(state, float(t[0]), t, self.env_configs[b0], agents)
+            return self._evaluate_one(state, float(t[0]), self.env_configs[b0], agents)
         envs = np.arange(Bs) if envs is None else envs
         if self._one_at_a_time:  # a density per env, or f != d^2: one env at a time
             parts, obs = [], np.empty((Bs, m, self.obs_dim), dtype=np.float32)
             for k, b in enumerate(envs):
                 try:
                     one, p1, o1 = self._evaluate_one(
-                        _take(state, slice(k, k + 1)), float(t[k]), t[k : k + 1],
-                        self.env_configs[int(b)], self._initial,
+                        _take(state, slice(k, k + 1)), float(t[k]), self.env_configs[int(b)],
+                        self._initial,
                     )  # fmt: skip
                 except ValueError as err:
                     raise ValueError(f"env {int(b)}: {err}") from None
@@ -617,7 +617,7 @@ class BatchCore:
         return part, None, obs
 
     def _evaluate_one(
-        self, state: AgentState, t: float, tt: _F, cfg: core.CoverageConfig, agents: _I
+        self, state: AgentState, t: float, cfg: core.CoverageConfig, agents: _I
     ) -> tuple[None, Partition, NDArray[np.float32]]:
         full = self.full_partition and cfg.sensing_radius is None
         p = state.positions[0]

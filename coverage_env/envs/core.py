@@ -38,6 +38,7 @@ from coverage_env._compiled import env_kernels
 from coverage_env.densities import Density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.dynamics import AgentState, Dynamics
+from coverage_env.geometry.engine import _voronoi_partition
 from coverage_env.geometry.types import Partition
 from coverage_env.observations import (
     ObservationConfig,
@@ -173,6 +174,17 @@ class CoverageConfig:
             except ValueError as err:
                 raise ValueError(f"integration_tol: {err}") from None
         object.__setattr__(self, "_tol_kwargs", {} if tol is None else {"tol": float(tol)})
+        # what the engine's private entry takes (checked here once, not at every step): the
+        # tolerance, f's exponent, and a static density's compiled form (t-independent)
+        from coverage_env.geometry.engine import _FROM_DENSITY
+
+        object.__setattr__(self, "_tol", check_tol(tol))
+        object.__setattr__(self, "_alpha", float(self.performance.alpha))
+        object.__setattr__(
+            self,
+            "_form",
+            self.density.compiled_form(0.0) if self.density.is_static else _FROM_DENSITY,
+        )
         if self.observation.dynamics != self.dynamics.name:
             raise ValueError(
                 f"observation config is for {self.observation.dynamics!r}, dynamics is "
@@ -322,6 +334,14 @@ def evaluate(
     request, they cost extra); ``agents`` (m,): which of the n possible agents the rows are
     (for their weights; None: all n, in order)."""
     w = cfg.weights
+    if w is None and cfg.geometry_method == "fast":
+        # the engine's private entry: the config's arguments were checked when it was built
+        # (the kernel itself refuses a point that is not finite or outside Q)
+        return _voronoi_partition(
+            np.array(positions, dtype=np.float64, order="C"), cfg.domain, cfg.density, float(t),
+            cfg._alpha, cfg.subdivisions, bool(compute_mec), bool(compute_rates),  # type: ignore[attr-defined]
+            cfg._tol, False, cfg._form,  # type: ignore[attr-defined]
+        )  # fmt: skip
     return geometry.partition(
         positions,
         cfg.domain,
@@ -400,6 +420,7 @@ def observe(
         cfg.dynamics.max_speed,
         cfg.phi_scale,
         cfg.patch_grid,
+        cfg._form,  # type: ignore[attr-defined]
     )
 
 

@@ -182,7 +182,20 @@ _RULE = leaf_rule()
 NODE_CHUNK = 1 << 14  # leaves per density call of the error-controlled quadrature (80 nodes each)
 REFERENCE_EDGE_FRACTION = 0.25  # see _reference_edge
 _INF = float("inf")
-_FROM_DENSITY: Any = object()  # default of the private entries' spec: ask the density
+
+
+class _FromDensity:
+    """The default of the private entries' ``spec``: ask the density. One instance, which
+    pickles and copies as itself (an env's config holds it)."""
+
+    def __reduce__(self) -> str:
+        return "_FROM_DENSITY"
+
+    def __repr__(self) -> str:
+        return "_FROM_DENSITY"
+
+
+_FROM_DENSITY: Any = _FromDensity()
 
 _kernels: Any = None
 
