@@ -11,8 +11,10 @@ parallel env calls it (``compute_mec=False, compute_rates=False``):
   skipped).
 
 Each process compiles or loads its kernels first (its own ``NUMBA_CACHE_DIR`` per tree),
-cycles through 8 fixed random configurations (uniform in the heptagon) and reports CPU
-microseconds per call; the table gives the median over rounds and the spread (min .. max).
+cycles through 8 fixed random configurations (uniform in the heptagon) in 25 batches and
+reports the CPU microseconds per call of its fastest batch (on a shared machine the other
+batches mostly measure the neighbours); the table gives the median of those over rounds
+and the spread (min .. max).
 """
 
 from __future__ import annotations
@@ -49,19 +51,22 @@ while len(confs) < 8:
         confs.append(np.ascontiguousarray(q[inside][:n]))
 for c in confs:
     geometry.partition(c, Q, dens, 0.0, **kw)
-reps = max(1, calls // len(confs))
-t0 = time.process_time()
-for _ in range(reps):
-    for c in confs:
-        geometry.partition(c, Q, dens, 0.0, **kw)
-print(json.dumps({"us": (time.process_time() - t0) / (reps * len(confs)) * 1e6}))
-"""
+reps = max(1, calls // (len(confs) * BATCHES))
+best = float("inf")
+for _ in range(BATCHES):
+    t0 = time.process_time()
+    for _ in range(reps):
+        for c in confs:
+            geometry.partition(c, Q, dens, 0.0, **kw)
+    best = min(best, (time.process_time() - t0) / (reps * len(confs)))
+print(json.dumps({"us": best * 1e6}))
+""".replace("BATCHES", "25")
 
 CASES = {  # (n, tol): calls per process
     (16, float("inf")): 20000,
-    (16, 1e-6): 4000,
-    (1024, float("inf")): 200,
-    (1024, 1e-6): 40,
+    (16, 1e-6): 10000,
+    (1024, float("inf")): 400,
+    (1024, 1e-6): 200,
 }
 
 

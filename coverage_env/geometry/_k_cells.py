@@ -232,20 +232,25 @@ def _clip(
         gy = max(1, min(int(hgt / hb) + 1, 4096))
     hx = w / gx
     hy = hgt / gy
-    bucket = np.empty(n, dtype=np.int64)
+    # agents by bucket, in index order within each (a counting sort)
+    bucket = np.zeros(n, dtype=np.int64)
     start = np.zeros(gx * gy + 1, dtype=np.int64)
-    for j in range(n):
-        bx = min(max(int((points[j, 0] - xmin) / hx), 0), gx - 1)
-        by = min(max(int((points[j, 1] - ymin) / hy), 0), gy - 1)
-        bucket[j] = by * gx + bx
-        start[bucket[j] + 1] += 1
-    for b in range(gx * gy):
-        start[b + 1] += start[b]
-    fill = start[:-1].copy()
-    items = np.empty(n, dtype=np.int64)
-    for j in range(n):
-        items[fill[bucket[j]]] = j
-        fill[bucket[j]] += 1
+    if small:
+        start[1] = n
+        items = np.arange(n)
+    else:
+        for j in range(n):
+            bx = min(max(int((points[j, 0] - xmin) / hx), 0), gx - 1)
+            by = min(max(int((points[j, 1] - ymin) / hy), 0), gy - 1)
+            bucket[j] = by * gx + bx
+            start[bucket[j] + 1] += 1
+        for b in range(gx * gy):
+            start[b + 1] += start[b]
+        fill = start[:-1].copy()
+        items = np.empty(n, dtype=np.int64)
+        for j in range(n):
+            items[fill[bucket[j]]] = j
+            fill[bucket[j]] += 1
     # coincident generators (closer than ctol): the lowest index owns the cell, the others
     # get none and cut no other cell (their owner's bisector is theirs)
     owner = np.ones(n, dtype=np.bool_)
@@ -258,6 +263,8 @@ def _clip(
                 b = by * gx + bx
                 for e in range(start[b], start[b + 1]):
                     k = items[e]
+                    if not weighted and k >= j:  # only lower indices beat j (items ascend)
+                        break
                     if (
                         k != j
                         and _beats(k, j, weighted, weights)
