@@ -108,7 +108,9 @@ class CoverageConfig:
     Attributes
     ----------
     domain : Q.
-    density : phi(q, t).
+    density : phi(q, t). A static density's parameters are read once, when the config is
+        built (its compiled form serves every step): change a density by building a new env
+        (or config), not by editing its arrays in place.
     dynamics : the agents' model (declares its action scale).
     dt : step length.
     observation : the observation layout.

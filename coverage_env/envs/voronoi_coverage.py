@@ -149,6 +149,8 @@ argument                      default             meaning
 ``n_agents``                  None (16 for fig1)  team size
 ``domain``                    None                a ConvexPolygon or its (k, 2) vertices
 ``density``                   None                a Density or a vectorised callable phi(q)
+                                                  (read when the env is built: a static
+                                                  density edited in place later is not seen)
 ``max_cycles``                None (200)          truncation step
 ``dt``                        None (0.1)          step length
 ``max_speed``                 None (1.0)          v_max
