@@ -40,6 +40,20 @@ than ``SKIP_FRACTION`` * tol of the cell's mass (and of its H_i over R_i^2), and
 are added to the estimate. Moments about p_i follow from the whitened ones,
 q - p_i = (m - p_i) + a_1 xi + a_2 eta with a_k = e_k / sqrt(l_k).
 
+The nodes' exponentials and the mass integrand are computed for up to ``_CHUNK`` pieces at a
+time in branch-free loops that the compiler vectorises; the per-cell work runs inside one
+loop (:func:`_cells`) whose arrays are never reassigned, so that numba counts no references
+per piece or per cell.
+
+Each Voronoi edge is an edge of two cells, and its whitened moments about a full-rank
+term's mean do not depend on the cell: :func:`gauss_cells_shared` with ``share`` pairs the
+two sides (:func:`edge_twins`) and lets the second cell reuse the first one's pieces with
+the opposite sign (refining them further where its own tolerance asks for it). The sums
+equal the unshared ones to rounding (~1e-13) where both refine alike, and within their
+estimates otherwise; but finding the twins costs about as much as the integrals saved at
+n = 16 and n = 32 (``benchmarks/gauss_moments.py``), so :func:`gauss_cells` does not share
+(``SHARE_EDGES``).
+
 ``_kernels._integrate`` calls :func:`gauss_cells` (mode 4); numba's cache of those kernels
 does not see edits of this file: clear the cache folder after changing it.
 """
@@ -189,11 +203,12 @@ def supported(form):
     return ok
 
 
-@njit(cache=True, error_model="numpy")
-def _accumulate(W, j, dx, dy, rates, z, e, out, eo):
-    """Add whitened moments z (6,) = (mass, xi, eta, xi^2, eta^2, xi eta) of term j, with
-    estimates e (5,) of the first five, as sums about p to out (7,) (mass, first moments,
-    J, rates) and eo (4,) (estimates of the first four). (dx, dy) = m - p."""
+@njit(cache=True, error_model="numpy", inline="always")
+def _accumulate(W, j, dx, dy, rates, Z, zr, Q, qr, out, orow, eo, erow):
+    """Add whitened moments Z[zr] (6,) = (mass, xi, eta, xi^2, eta^2, xi eta) of term j,
+    with estimates Q[qr] (5,) of the first five, as sums about p to out[orow] (7,) (mass,
+    first moments, J, rates) and eo[erow] (4,) (estimates of the first four).
+    (dx, dy) = m - p. (Rows of 2-D arrays, not views: no reference counting per piece.)"""
     aj = W[j, 7]
     a1x = W[j, 10]
     a1y = W[j, 11]
@@ -204,23 +219,31 @@ def _accumulate(W, j, dx, dy, rates, z, e, out, eo):
     da1 = dx * a1x + dy * a1y
     da2 = dx * a2x + dy * a2y
     dd = dx * dx + dy * dy
-    out[0] += aj * z[0]
-    out[1] += aj * (dx * z[0] + a1x * z[1] + a2x * z[2])
-    out[2] += aj * (dy * z[0] + a1y * z[1] + a2y * z[2])
-    out[3] += aj * (dd * z[0] + 2.0 * (da1 * z[1] + da2 * z[2]) + n1 * z[3] + n2 * z[4])
-    eo[0] += aj * e[0]
-    eo[1] += aj * (abs(dx) * e[0] + abs(a1x) * e[1] + abs(a2x) * e[2])
-    eo[2] += aj * (abs(dy) * e[0] + abs(a1y) * e[1] + abs(a2y) * e[2])
-    eo[3] += aj * (dd * e[0] + 2.0 * (abs(da1) * e[1] + abs(da2) * e[2]) + n1 * e[3] + n2 * e[4])
+    z0 = Z[zr, 0]
+    z1 = Z[zr, 1]
+    z2 = Z[zr, 2]
+    e0 = Q[qr, 0]
+    e1 = Q[qr, 1]
+    e2 = Q[qr, 2]
+    out[orow, 0] += aj * z0
+    out[orow, 1] += aj * (dx * z0 + a1x * z1 + a2x * z2)
+    out[orow, 2] += aj * (dy * z0 + a1y * z1 + a2y * z2)
+    out[orow, 3] += aj * (dd * z0 + 2.0 * (da1 * z1 + da2 * z2) + n1 * Z[zr, 3] + n2 * Z[zr, 4])
+    eo[erow, 0] += aj * e0
+    eo[erow, 1] += aj * (abs(dx) * e0 + abs(a1x) * e1 + abs(a2x) * e2)
+    eo[erow, 2] += aj * (abs(dy) * e0 + abs(a1y) * e1 + abs(a2y) * e2)
+    eo[erow, 3] += aj * (
+        dd * e0 + 2.0 * (abs(da1) * e1 + abs(da2) * e2) + n1 * Q[qr, 3] + n2 * Q[qr, 4]
+    )
     if rates:  # d(phi)/dt = phi (w_1 xi + w_2 eta)
         w1 = W[j, 8]
         w2 = W[j, 9]
-        r0 = w1 * z[1] + w2 * z[2]
-        rx = w1 * z[3] + w2 * z[5]
-        ry = w1 * z[5] + w2 * z[4]
-        out[4] += aj * r0
-        out[5] += aj * (dx * r0 + a1x * rx + a2x * ry)
-        out[6] += aj * (dy * r0 + a1y * rx + a2y * ry)
+        r0 = w1 * z1 + w2 * z2
+        rx = w1 * Z[zr, 3] + w2 * Z[zr, 5]
+        ry = w1 * Z[zr, 5] + w2 * Z[zr, 4]
+        out[orow, 4] += aj * r0
+        out[orow, 5] += aj * (dx * r0 + a1x * rx + a2x * ry)
+        out[orow, 6] += aj * (dy * r0 + a1y * rx + a2y * ry)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -230,77 +253,86 @@ def _gk_error(k, g, ab):
     return max(abs(k - g), 4.0 * 2.220446049250313e-16 * ab)
 
 
-@njit(cache=True, error_model="numpy")
-def _sums_full(xs, ys, ea, rr, m0, near, hx, hy, cx, cy, z, e):
-    """Whitened moments z (6,) and estimates e (5,) of a full-rank piece from its 15 nodes
-    xs, ys, E = ea, |z|^2 = rr at m0 .. m0 + 15 (see the module docstring)."""
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _mass_integrand(ea, rr, nf, m):
+    """rr[:m] <- the mass integrand at the nodes, from E = ea and |z|^2 = rr: (1 - E) / |z|^2
+    where nf is 1 (near pieces; by its series (1 - exp(-x)) / x = sum of (-x)^k / (k + 1)!,
+    x = |z|^2 / 2, below x = 0.5), else E / |z|^2. Branch-free, so that the compiler
+    vectorises it (only FMA contraction allowed, as in ``_kernels._exp_inplace``)."""
+    for q in range(m):
+        E = ea[q]
+        r2 = rr[q]
+        x = 0.5 * r2
+        ser = 1.0 / 87178291200.0
+        ser = 1.0 / 6227020800.0 - x * ser
+        ser = 1.0 / 479001600.0 - x * ser
+        ser = 1.0 / 39916800.0 - x * ser
+        ser = 1.0 / 3628800.0 - x * ser
+        ser = 1.0 / 362880.0 - x * ser
+        ser = 1.0 / 40320.0 - x * ser
+        ser = 1.0 / 5040.0 - x * ser
+        ser = 1.0 / 720.0 - x * ser
+        ser = 1.0 / 120.0 - x * ser
+        ser = 1.0 / 24.0 - x * ser
+        ser = 1.0 / 6.0 - x * ser
+        ser = 0.5 - x * ser
+        ser = 1.0 - x * ser
+        inv = 1.0 / max(r2, 1e-300)
+        near = 0.5 * ser if x < 0.5 else (1.0 - E) * inv
+        rr[q] = near if nf[q] != 0.0 else E * inv
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _sums_full(xs, ys, ea, fm, m0, near, hx, hy, cx, cy, z, e, p):
+    """Whitened moments z[p] (6,) and estimates e[p] (5,) of a full-rank piece from its 15
+    nodes xs, ys, E = ea and the mass integrand fm (:func:`_mass_integrand`) at m0 .. m0 +
+    15 (see the module docstring)."""
     kE = kX = kY = kM = 0.0
     gE = gX = gY = gM = 0.0
     for q in range(15):
         E = ea[m0 + q]
-        r2 = rr[m0 + q]
-        if near:
-            x = 0.5 * r2
-            ser = 1.0 / 87178291200.0  # (1 - exp(-x)) / x = sum of (-x)^k / (k + 1)!
-            ser = 1.0 / 6227020800.0 - x * ser
-            ser = 1.0 / 479001600.0 - x * ser
-            ser = 1.0 / 39916800.0 - x * ser
-            ser = 1.0 / 3628800.0 - x * ser
-            ser = 1.0 / 362880.0 - x * ser
-            ser = 1.0 / 40320.0 - x * ser
-            ser = 1.0 / 5040.0 - x * ser
-            ser = 1.0 / 720.0 - x * ser
-            ser = 1.0 / 120.0 - x * ser
-            ser = 1.0 / 24.0 - x * ser
-            ser = 1.0 / 6.0 - x * ser
-            ser = 0.5 - x * ser
-            ser = 1.0 - x * ser
-            f = 0.5 * ser if x < 0.5 else (1.0 - E) / r2
-        else:
-            f = E / r2
-        rr[m0 + q] = abs(f)  # for the rounding bound
+        f = fm[m0 + q]
+        X = xs[m0 + q] * E
+        Y = ys[m0 + q] * E
         wk = _K15[q]
         wg = _G15[q]
         kE += wk * E
-        kX += wk * (xs[m0 + q] * E)
-        kY += wk * (ys[m0 + q] * E)
+        kX += wk * X
+        kY += wk * Y
         kM += wk * f
         gE += wg * E
-        gX += wg * (xs[m0 + q] * E)
-        gY += wg * (ys[m0 + q] * E)
+        gX += wg * X
+        gY += wg * Y
         gM += wg * f
-    bE = bX = bY = bM = 0.0
-    for q in range(15):
-        wk = _K15[q]
-        E = ea[m0 + q]
-        bE += wk * E
-        bX += wk * abs(xs[m0 + q] * E)
-        bY += wk * abs(ys[m0 + q] * E)
-        bM += wk * rr[m0 + q]
+    # rounding floors: E and f are >= 0, and |xi| <= |cx| + |hx| on the piece
+    bX = (abs(cx) + abs(hx)) * kE
+    bY = (abs(cy) + abs(hy)) * kE
     cr = cx * hy - cy * hx  # cross(z, dz / du), constant along the piece
     sm = cr if near else -cr
-    z[0] = sm * gM
-    z[1] = -hy * gE
-    z[2] = hx * gE
-    z[3] = z[0] - hy * gX
-    z[4] = z[0] + hx * gY
-    z[5] = -hy * gY
-    eE = _gk_error(kE, gE, bE)
-    e[0] = abs(cr) * _gk_error(kM, gM, bM)
-    e[1] = abs(hy) * eE
-    e[2] = abs(hx) * eE
-    e[3] = e[0] + abs(hy) * _gk_error(kX, gX, bX)
-    e[4] = e[0] + abs(hx) * _gk_error(kY, gY, bY)
+    z0 = sm * gM
+    z[p, 0] = z0
+    z[p, 1] = -hy * gE
+    z[p, 2] = hx * gE
+    z[p, 3] = z0 - hy * gX
+    z[p, 4] = z0 + hx * gY
+    z[p, 5] = -hy * gY
+    eE = _gk_error(kE, gE, kE)
+    e0 = abs(cr) * _gk_error(kM, gM, kM)
+    e[p, 0] = e0
+    e[p, 1] = abs(hy) * eE
+    e[p, 2] = abs(hx) * eE
+    e[p, 3] = e0 + abs(hy) * _gk_error(kX, gX, bX)
+    e[p, 4] = e0 + abs(hx) * _gk_error(kY, gY, bY)
 
 
 @njit(cache=True, error_model="numpy")
-def _piece_rank1(t, hx, hy, cx, cy, z, e, fv):
-    """Whitened moments z (6,) and estimates e (5,) of a piece of a rank-1 term (tail t);
-    fv (15, 6): scratch."""
+def _piece_rank1(t, hx, hy, cx, cy, z, e, p, fv):
+    """Whitened moments z[p] (6,) and estimates e[p] (5,) of a piece of a rank-1 term
+    (tail t); fv (15, 6): scratch."""
     for c in range(6):
-        z[c] = 0.0
+        z[p, c] = 0.0
     for c in range(5):
-        e[c] = 0.0
+        e[p, c] = 0.0
     if hy == 0.0:
         return
     for q in range(15):
@@ -323,21 +355,24 @@ def _piece_rank1(t, hx, hy, cx, cy, z, e, fv):
         for q in range(15):
             kk += _K15[q] * fv[q, c]
             gg += _G15[q] * fv[q, c]
-        z[c] = sign[c] * gg
+        z[p, c] = sign[c] * gg
         if c < 5:
             bb = 0.0
             for q in range(15):
                 bb += _K15[q] * abs(fv[q, c])
-            e[c] = abs(hy) * _gk_error(kk, gg, bb)
+            e[p, c] = abs(hy) * _gk_error(kk, gg, bb)
 
 
-_CHUNK = 64  # pieces evaluated per vectorised pass
+_CHUNK = 32  # pieces evaluated per vectorised pass
+SHARE_EDGES = False  # gauss_cells: share the integrals of each Voronoi edge (see there)
+_SHARE_MAX = 1 << 22  # edge sharing needs (edges x terms) index entries: at most this many
 
 
-@njit(cache=True, error_model="numpy")
-def _eval_pieces(W, PJ, PT, PZ, todo, nt, td, rates, PC, PE, xs, ys, ea, rr, bits, z, e, fv):
-    """PC, PE of the pieces todo[:nt]: the nodes of up to ``_CHUNK`` full-rank pieces at a
-    time, their exponentials in one vectorised pass, then the sums piece by piece."""
+@njit(cache=True, error_model="numpy", inline="always")
+def _eval_pieces(W, PJ, PT, PZ, todo, nt, PW, PX, xs, ys, ea, rr, nf, bits, fv):
+    """Whitened moments PW (6 per piece) and estimates PX (5) of the pieces todo[:nt]: the
+    nodes of up to ``_CHUNK`` full-rank pieces at a time, their exponentials in one
+    vectorised pass, then the sums piece by piece."""
     c0 = 0
     while c0 < nt:
         c1 = min(nt, c0 + _CHUNK)
@@ -359,25 +394,34 @@ def _eval_pieces(W, PJ, PT, PZ, todo, nt, td, rates, PC, PE, xs, ys, ea, rr, bit
                 ys[m] = eta
                 rr[m] = r2
                 ea[m] = -0.5 * r2
+                nf[m] = PT[p]
                 m += 1
         _K._exp_inplace(ea, bits, m)
+        _mass_integrand(ea, rr, nf, m)
         m = 0
         for r in range(c0, c1):
             p = todo[r]
-            j = PJ[p]
             hx = 0.5 * (PZ[p, 2] - PZ[p, 0])
             hy = 0.5 * (PZ[p, 3] - PZ[p, 1])
             cx = 0.5 * (PZ[p, 0] + PZ[p, 2])
             cy = 0.5 * (PZ[p, 1] + PZ[p, 3])
-            if W[j, 6] == 0.0:
-                _piece_rank1(PT[p], hx, hy, cx, cy, z, e, fv)
+            if W[PJ[p], 6] == 0.0:
+                _piece_rank1(PT[p], hx, hy, cx, cy, PW, PX, p, fv)
             else:
-                _sums_full(xs, ys, ea, rr, m, PT[p] != 0.0, hx, hy, cx, cy, z, e)
+                _sums_full(xs, ys, ea, rr, m, PT[p] != 0.0, hx, hy, cx, cy, PW, PX, p)
                 m += 15
-            PC[p, :] = 0.0
-            PE[p, :] = 0.0
-            _accumulate(W, j, td[j, 1], td[j, 2], rates, z, e, PC[p], PE[p])
         c0 = c1
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _cell_piece(W, PJ, PW, PX, td, rates, PC, PE, p):
+    """PC[p], PE[p]: the whitened moments of piece p as sums about the cell's point."""
+    for c in range(7):
+        PC[p, c] = 0.0
+    for c in range(4):
+        PE[p, c] = 0.0
+    j = PJ[p]
+    _accumulate(W, j, td[j, 1], td[j, 2], rates, PW, p, PX, p, PC, p, PE, p)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -405,22 +449,42 @@ def _negligible(g, flag, x0, y0, x1, y1):
 
 
 @njit(cache=True, error_model="numpy")
-def _grow(PJ, PT, PZ, PC, PE, npc, cap):
-    """The piece arrays with room for ``cap`` pieces (the first npc kept)."""
+def _grow(PJ, PT, PA, PZ, PW, PX, PC, PE, todo, npc, cap):
+    """The piece arrays with room for ``cap`` pieces (the first npc kept, all of todo)."""
     PJ2 = np.empty(cap, dtype=np.int64)
     PT2 = np.empty(cap)
+    PA2 = np.empty(cap, dtype=np.int64)
     PZ2 = np.empty((cap, 4))
-    PC2 = np.zeros((cap, 7))
-    PE2 = np.zeros((cap, 4))
+    PW2 = np.empty((cap, 6))
+    PX2 = np.empty((cap, 5))
+    PC2 = np.empty((cap, 7))
+    PE2 = np.empty((cap, 4))
+    todo2 = np.empty(cap, dtype=np.int64)
     PJ2[:npc] = PJ[:npc]
     PT2[:npc] = PT[:npc]
+    PA2[:npc] = PA[:npc]
     PZ2[:npc] = PZ[:npc]
+    PW2[:npc] = PW[:npc]
+    PX2[:npc] = PX[:npc]
     PC2[:npc] = PC[:npc]
     PE2[:npc] = PE[:npc]
-    return PJ2, PT2, PZ2, PC2, PE2
+    todo2[: todo.shape[0]] = todo
+    return PJ2, PT2, PA2, PZ2, PW2, PX2, PC2, PE2, todo2
 
 
 @njit(cache=True, error_model="numpy")
+def _grow_pool(QZ, QW, QX, qn, cap):
+    """The shared-edge piece pool with room for ``cap`` pieces (the first qn kept)."""
+    QZ2 = np.empty((cap, 4))
+    QW2 = np.empty((cap, 6))
+    QX2 = np.empty((cap, 5))
+    QZ2[:qn] = QZ[:qn]
+    QW2[:qn] = QW[:qn]
+    QX2[:qn] = QX[:qn]
+    return QZ2, QW2, QX2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _to_whitened(W, j, vertices, o, k, px, py, dx, dy, zx, zy):
     """The cell's vertices in the whitened coordinates of term j (mean at p + (dx, dy))."""
     for a in range(k):
@@ -431,50 +495,140 @@ def _to_whitened(W, j, vertices, o, k, px, py, dx, dy, zx, zy):
 
 
 @njit(cache=True, error_model="numpy")
+def edge_twins(vertices, offsets):
+    """For each edge of the flat convex cells (edge o + a of a cell: from its vertex a to
+    a + 1), the edge of another cell that runs between the same two points the other way
+    (the two sides of a Voronoi edge), or -1. Endpoints match within 64 eps of the
+    coordinates' magnitude; edges shorter than 16 times that are left unmatched."""
+    n = offsets.shape[0] - 1
+    nv = offsets[n]
+    twin = np.full(nv, -1, dtype=np.int64)
+    if nv == 0:
+        return twin
+    big = 0.0
+    for v in range(nv):
+        big = max(big, abs(vertices[v, 0]), abs(vertices[v, 1]))
+    dl = 64.0 * 2.220446049250313e-16 * big
+    nxt = np.empty(nv, dtype=np.int64)
+    cell = np.empty(nv, dtype=np.int64)
+    key = np.empty(nv)
+    for i in range(n):
+        o = offsets[i]
+        k = offsets[i + 1] - o
+        for a in range(k):
+            b = o + a + 1 if a + 1 < k else o
+            nxt[o + a] = b
+            cell[o + a] = i
+            key[o + a] = (vertices[o + a, 0] + vertices[b, 0]) + 0.6180339887498949 * (
+                vertices[o + a, 1] + vertices[b, 1]
+            )
+    order = np.argsort(key)
+    win = 4.0 * dl
+    for r in range(nv):
+        g = order[r]
+        if twin[g] >= 0:
+            continue
+        b = nxt[g]
+        if max(abs(vertices[b, 0] - vertices[g, 0]), abs(vertices[b, 1] - vertices[g, 1])) <= (
+            16.0 * dl
+        ):
+            continue
+        for s in range(r + 1, nv):
+            h = order[s]
+            if key[h] - key[g] > win:
+                break
+            if twin[h] >= 0 or cell[h] == cell[g]:
+                continue
+            c = nxt[h]
+            if (
+                abs(vertices[h, 0] - vertices[b, 0]) <= dl
+                and abs(vertices[h, 1] - vertices[b, 1]) <= dl
+                and abs(vertices[c, 0] - vertices[g, 0]) <= dl
+                and abs(vertices[c, 1] - vertices[g, 1]) <= dl
+            ):
+                twin[g] = h
+                twin[h] = g
+                break
+    return twin
+
+
+@njit(cache=True, error_model="numpy")
 def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
     """Raw sums (n, 10) (as ``_kernels.reduce_nodes``: mass, first moments about p_i, J, J,
     -2 first moments, mass rate, first-moment rates) of the Gaussian form (m, 8) over the
     convex CCW cells, and their relative error estimates err (n,) (the engine's measure:
     the largest of the mass, first-moment and J estimates over their scales, the mass
-    floored at 1e-12 of the total). Returns the number of cells above tol."""
+    floored at 1e-12 of the total). Returns the number of cells above tol.
+
+    Every cell integrates all its edges (``SHARE_EDGES`` False): sharing each Voronoi edge
+    between its two cells (:func:`gauss_cells_shared`) gives the same sums, but finding the
+    twins costs more than the edge integrals it saves at the scenarios' sizes
+    (``benchmarks/gauss_moments.py``)."""
+    return gauss_cells_shared(points, vertices, offsets, form, rates, tol, raw, err, SHARE_EDGES)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _store(o, m, W, npc, nreq, PJ, PA, PZ, PW, PX, req_s, req_f, req_c, slot, qs, qe, qf, qn,
+           QZ, QW, QX):  # fmt: skip
+    """Copy the pieces of the requested (edge, term) slots of the cell at vertex offset o
+    into the pool from qn on, grouped per slot (the pool holds at least qn + npc pieces);
+    clear the slots. Returns the new end of the pool."""
+    for r in range(nreq):
+        req_c[r] = 0
+    for e in range(npc):
+        r = slot[PA[e] * m + PJ[e]] if W[PJ[e], 6] != 0.0 else -1
+        if r >= 0:
+            req_c[r] += 1
+    for r in range(nreq):
+        s = (o + req_s[r] // m) * m + req_s[r] % m
+        qs[s] = qn
+        qe[s] = qn
+        qf[s] = req_f[r]
+        qn += req_c[r]
+    for e in range(npc):
+        r = slot[PA[e] * m + PJ[e]] if W[PJ[e], 6] != 0.0 else -1
+        if r < 0:
+            continue
+        s = (o + req_s[r] // m) * m + req_s[r] % m
+        q = qe[s]
+        qe[s] = q + 1
+        for c in range(4):
+            QZ[q, c] = PZ[e, c]
+        for c in range(6):
+            QW[q, c] = PW[e, c]
+        for c in range(5):
+            QX[q, c] = PX[e, c]
+    for r in range(nreq):
+        slot[req_s[r]] = -1
+    return qn
+
+
+@njit(cache=True, error_model="numpy")
+def _cells(
+    points, vertices, offsets, W, rates, tol, share, twin, qs, qe, qf, QZ, QW, QX,
+    PJ, PT, PA, PZ, PW, PX, PC, PE, todo, zx, zy, ub, order, td, req_s, req_f, req_c,
+    slot, nreq, T, ET, xs, ys, ea, rr, nf, bits, fv, zb, eb, raw, cell_err, R, state,
+):  # fmt: skip
+    """The sums of the cells state[0] .. n - 1 into raw[i], cell_err[i] (estimates), R[i]
+    (the pieces of cell i in the piece arrays, capacity PJ.shape[0]); the pieces of its
+    (edge, term) slots that a later twin will use into the pool from state[1] on
+    (:func:`_store`). Returns 0 when done, or stops at the cell that needs more room: 1 for
+    its pieces, or the pool size it needs (the caller grows them and calls again: the
+    arrays are never reassigned here, and the per-cell work is inlined, so that no call
+    in these loops counts references)."""
     n = points.shape[0]
-    W, _ = whiten(form)
-    m = W.shape[0]
-    cap = 256
-    PJ = np.empty(cap, dtype=np.int64)  # piece: term, flag (see _piece), ends (whitened)
-    PT = np.empty(cap)
-    PZ = np.empty((cap, 4))
-    PC = np.zeros((cap, 7))
-    PE = np.zeros((cap, 4))
-    kmax = 4
-    for i in range(n):
-        kmax = max(kmax, offsets[i + 1] - offsets[i])
-    zx = np.empty(kmax)
-    zy = np.empty(kmax)
-    ub = np.empty(m)
-    td = np.empty((m, 5))  # per term: tail t (rank 1), dx, dy, inside, boundary distance^2
-    cell_err = np.zeros((n, 4))
-    R = np.zeros(n)
-    tot = np.zeros(7)
-    etot = np.zeros(4)
-    fix = np.zeros(7)
-    efix = np.zeros(4)
-    sc = np.empty(4)
-    xs = np.empty(15 * _CHUNK)
-    ys = np.empty(15 * _CHUNK)
-    ea = np.empty(15 * _CHUNK)
-    rr = np.empty(15 * _CHUNK)
-    bits = np.empty(15 * _CHUNK, dtype=np.int64)
-    fv = np.empty((15, 6))
-    todo = np.empty(cap, dtype=np.int64)
-    zb = np.zeros(6)
-    eb = np.zeros(5)
-    for i in range(n):
+    qcap = QZ.shape[0]
+    while state[0] < n:
+        i = state[0]
+        cap = PJ.shape[0]
+        m = W.shape[0]
         for c in range(10):
             raw[i, c] = 0.0
+        nreq[0] = 0
         o = offsets[i]
         k = offsets[i + 1] - o
         if k < 3:
+            state[0] = i + 1
             continue
         px = points[i, 0]
         py = points[i, 1]
@@ -524,25 +678,35 @@ def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
             else:
                 d2 = 0.0 if inside else bd2
                 ub[j] = min(W[j, 14] * area * np.exp(-0.5 * d2), 2.0 * np.pi * W[j, 7])
-        order = np.argsort(-ub)
+        if m <= 32:  # terms by decreasing bound (insertion sort; argsort for many)
+            for r in range(m):
+                j = r
+                while j > 0 and ub[order[j - 1]] < ub[r]:
+                    order[j] = order[j - 1]
+                    j -= 1
+                order[j] = r
+        else:
+            order[:] = np.argsort(-ub)
         rest = 0.0
         for j in range(m):
             rest += ub[j]
         for c in range(7):
-            tot[c] = 0.0
-            fix[c] = 0.0
+            T[0, c] = 0.0
+            T[1, c] = 0.0
         for c in range(4):
-            efix[c] = 0.0
+            ET[1, c] = 0.0
         npc = 0
+        nrq = 0
+        fail = False
         for r in range(m):
             j = order[r]
-            msum = max(tot[0], _TINY)
-            jsum = max(tot[3], _TINY)
+            msum = max(T[0, 0], _TINY)
+            jsum = max(T[0, 3], _TINY)
             if rest <= SKIP_FRACTION * tol * msum and rest * r2 <= SKIP_FRACTION * tol * jsum:
-                efix[0] += rest
-                efix[1] += rest * Ri
-                efix[2] += rest * Ri
-                efix[3] += rest * r2
+                ET[1, 0] += rest
+                ET[1, 1] += rest * Ri
+                ET[1, 2] += rest * Ri
+                ET[1, 3] += rest * r2
                 break
             rest -= ub[j]
             dx = td[j, 1]
@@ -550,6 +714,7 @@ def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
             g = W[j, 6]
             _to_whitened(W, j, vertices, o, k, px, py, dx, dy, zx, zy)
             first = npc
+            nt = 0
             tail = g != 0.0 and td[j, 4] >= NEAR * NEAR  # no edge near the mean
             const = 0.0
             if tail:
@@ -562,6 +727,37 @@ def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
                 y1 = zy[b]
                 lx = x1 - x0
                 ly = y1 - y0
+                keep = False
+                if g != 0.0 and share:
+                    tg = twin[o + a]
+                    if (
+                        tg >= 0
+                        and tg < o
+                        and qs[tg * m + j] >= 0
+                        and not (tail and qf[tg * m + j] != 0.0)
+                    ):
+                        s = tg * m + j  # the twin's pieces, the other way round
+                        fl = qf[s]
+                        if npc + qe[s] - qs[s] > cap:
+                            fail = True
+                            break
+                        for q in range(qs[s], qe[s]):
+                            PJ[npc] = j
+                            PT[npc] = fl
+                            PA[npc] = a
+                            PZ[npc, 0] = QZ[q, 2]
+                            PZ[npc, 1] = QZ[q, 3]
+                            PZ[npc, 2] = QZ[q, 0]
+                            PZ[npc, 3] = QZ[q, 1]
+                            for c in range(6):
+                                PW[npc, c] = -QW[q, c]
+                            for c in range(5):
+                                PX[npc, c] = QX[q, c]
+                            npc += 1
+                        if fl == 0.0 and not tail:
+                            const += np.arctan2(x0 * y1 - x1 * y0, x0 * x1 + y0 * y1)
+                        continue
+                    keep = tg >= o + k
                 if g == 0.0:
                     flag = td[j, 0]
                     if ly == 0.0:
@@ -575,8 +771,17 @@ def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
                         else:
                             const += np.arctan2(x0 * y1 - x1 * y0, x0 * x1 + y0 * y1)
                     length = np.sqrt(lx * lx + ly * ly)
+                if keep:  # integrated here, kept for the twin
+                    req_s[nrq] = a * m + j
+                    req_f[nrq] = flag
+                    slot[a * m + j] = nrq
+                    nrq += 1
+                    nreq[0] = nrq
                 npieces = max(1, int(np.ceil(length / PIECE_LENGTH)))
                 npieces = min(npieces, MAX_PIECES_PER_CELL // 4)
+                if npc + npieces > cap:
+                    fail = True
+                    break
                 for h in range(npieces):
                     a0x = x0 + (h / npieces) * lx
                     a0y = y0 + (h / npieces) * ly
@@ -584,78 +789,65 @@ def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
                     a1y = y0 + ((h + 1) / npieces) * ly if h + 1 < npieces else y1
                     if _negligible(g, flag, a0x, a0y, a1x, a1y):
                         continue
-                    if npc == cap:
-                        cap *= 2
-                        PJ, PT, PZ, PC, PE = _grow(PJ, PT, PZ, PC, PE, npc, cap)
                     PJ[npc] = j
                     PT[npc] = flag
+                    PA[npc] = a
                     PZ[npc, 0] = a0x
                     PZ[npc, 1] = a0y
                     PZ[npc, 2] = a1x
                     PZ[npc, 3] = a1y
+                    todo[nt] = npc
+                    nt += 1
                     npc += 1
-            if todo.shape[0] < npc:
-                todo = np.empty(cap, dtype=np.int64)
-            nt = npc - first
-            for r in range(nt):
-                todo[r] = first + r
-            _eval_pieces(W, PJ, PT, PZ, todo, nt, td, rates, PC, PE, xs, ys, ea, rr, bits, zb,
-                         eb, fv)  # fmt: skip
+            if fail:
+                break
+            _eval_pieces(W, PJ, PT, PZ, todo, nt, PW, PX, xs, ys, ea, rr, nf, bits, fv)
             for e in range(first, npc):
+                _cell_piece(W, PJ, PW, PX, td, rates, PC, PE, e)
                 for c in range(7):
-                    tot[c] += PC[e, c]
+                    T[0, c] += PC[e, c]
             if const != 0.0:  # the angles: mass, and its share of xi^2 and eta^2
-                zb[:] = 0.0
-                eb[:] = 0.0
-                zb[0] = const
-                zb[3] = const
-                zb[4] = const
-                _accumulate(W, j, dx, dy, rates, zb, eb, fix, efix)
-                _accumulate(W, j, dx, dy, rates, zb, eb, tot, etot)
-        while True:
+                zb[0, 0] = const
+                zb[0, 3] = const
+                zb[0, 4] = const
+                _accumulate(W, j, dx, dy, rates, zb, 0, eb, 0, T, 1, ET, 1)
+                _accumulate(W, j, dx, dy, rates, zb, 0, eb, 0, T, 0, ET, 0)
+        while not fail:
             for c in range(7):
-                tot[c] = fix[c]
+                T[0, c] = T[1, c]
             for c in range(4):
-                etot[c] = efix[c]
+                ET[0, c] = ET[1, c]
             for e in range(npc):
                 for c in range(7):
-                    tot[c] += PC[e, c]
+                    T[0, c] += PC[e, c]
                 for c in range(4):
-                    etot[c] += PE[e, c]
-            msc = max(tot[0], _TINY)
-            sc[0] = msc
-            sc[1] = msc * Ri
-            sc[2] = msc * Ri
-            sc[3] = max(tot[3], _TINY * r2)
-            worst = 0.0
-            for c in range(4):
-                worst = max(worst, etot[c] / sc[c])
+                    ET[0, c] += PE[e, c]
+            msc = max(T[0, 0], _TINY)
+            s0 = msc
+            s1 = msc * Ri
+            s3 = max(T[0, 3], _TINY * r2)
+            worst = max(ET[0, 0] / s0, ET[0, 1] / s1, ET[0, 2] / s1, ET[0, 3] / s3)
             if not worst > tol or npc >= MAX_PIECES_PER_CELL:
                 break
             thr = tol / (2.0 * npc)
             n0 = npc
             nt = 0
-            if todo.shape[0] < 2 * n0:
-                todo = np.empty(2 * n0, dtype=np.int64)
             for e in range(n0):
-                pe = 0.0
-                for c in range(4):
-                    pe = max(pe, PE[e, c] / sc[c])
+                pe = max(PE[e, 0] / s0, PE[e, 1] / s1, PE[e, 2] / s1, PE[e, 3] / s3)
                 if not pe > thr or npc >= MAX_PIECES_PER_CELL:
                     continue
                 if npc == cap:
-                    cap *= 2
-                    PJ, PT, PZ, PC, PE = _grow(PJ, PT, PZ, PC, PE, npc, cap)
-                j = PJ[e]
-                flag = PT[e]
+                    fail = True
+                    break
                 x0 = PZ[e, 0]
                 y0 = PZ[e, 1]
                 x1 = PZ[e, 2]
                 y1 = PZ[e, 3]
                 xm = 0.5 * (x0 + x1)
                 ym = 0.5 * (y0 + y1)
-                PJ[npc] = j
-                PT[npc] = flag
+                PJ[npc] = PJ[e]
+                PT[npc] = PT[e]
+                PA[npc] = PA[e]
                 PZ[npc, 0] = xm
                 PZ[npc, 1] = ym
                 PZ[npc, 2] = x1
@@ -666,21 +858,111 @@ def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
                 todo[nt + 1] = npc
                 nt += 2
                 npc += 1
-            _eval_pieces(W, PJ, PT, PZ, todo, nt, td, rates, PC, PE, xs, ys, ea, rr, bits, zb,
-                         eb, fv)  # fmt: skip
-        raw[i, 0] = tot[0]
-        raw[i, 1] = tot[1]
-        raw[i, 2] = tot[2]
-        raw[i, 3] = tot[3]
-        raw[i, 4] = tot[3]
-        raw[i, 5] = -2.0 * tot[1]
-        raw[i, 6] = -2.0 * tot[2]
+            if fail:
+                break
+            _eval_pieces(W, PJ, PT, PZ, todo, nt, PW, PX, xs, ys, ea, rr, nf, bits, fv)
+            for r in range(nt):
+                _cell_piece(W, PJ, PW, PX, td, rates, PC, PE, todo[r])
+        if fail:  # the cell starts again once the caller made room
+            for r in range(nrq):
+                slot[req_s[r]] = -1
+            return 1
+        raw[i, 0] = T[0, 0]
+        raw[i, 1] = T[0, 1]
+        raw[i, 2] = T[0, 2]
+        raw[i, 3] = T[0, 3]
+        raw[i, 4] = T[0, 3]
+        raw[i, 5] = -2.0 * T[0, 1]
+        raw[i, 6] = -2.0 * T[0, 2]
         if rates:
-            raw[i, 7] = tot[4]
-            raw[i, 8] = tot[5]
-            raw[i, 9] = tot[6]
+            raw[i, 7] = T[0, 4]
+            raw[i, 8] = T[0, 5]
+            raw[i, 9] = T[0, 6]
         for c in range(4):
-            cell_err[i, c] = etot[c]
+            cell_err[i, c] = ET[0, c]
+        if nrq > 0:
+            if state[1] + npc > qcap:
+                for r in range(nrq):
+                    slot[req_s[r]] = -1
+                return state[1] + npc
+            state[1] = _store(o, m, W, npc, nrq, PJ, PA, PZ, PW, PX, req_s, req_f, req_c, slot,
+                              qs, qe, qf, state[1], QZ, QW, QX)  # fmt: skip
+        state[0] = i + 1
+    return 0
+
+
+@njit(cache=True, error_model="numpy")
+def gauss_cells_shared(points, vertices, offsets, form, rates, tol, raw, err, share):
+    """:func:`gauss_cells`; with ``share``, an edge that two cells have in common
+    (:func:`edge_twins`) is integrated once per term, by the first of them: its pieces
+    (whitened moments about the term's mean, which do not depend on the cell) serve the
+    other with the opposite sign and are refined further there if its tolerance asks for
+    it. Without ``share`` every cell integrates all its edges."""
+    n = points.shape[0]
+    W, _ = whiten(form)
+    m = W.shape[0]
+    nv = offsets[n]
+    share = share and m * nv <= _SHARE_MAX
+    twin = edge_twins(vertices, offsets) if share else np.full(nv, -1, dtype=np.int64)
+    ns = nv * m if share else 0
+    qs = np.full(ns, -1, dtype=np.int64)  # per (edge, term): its pieces in the pool, flag
+    qe = np.zeros(ns, dtype=np.int64)
+    qf = np.zeros(ns)
+    qcap = 64
+    QZ = np.empty((qcap, 4))
+    QW = np.empty((qcap, 6))
+    QX = np.empty((qcap, 5))
+    cap = 64
+    PJ = np.empty(cap, dtype=np.int64)  # piece: term, flag (see _piece), edge, ends (whitened)
+    PT = np.empty(cap)
+    PA = np.empty(cap, dtype=np.int64)
+    PZ = np.empty((cap, 4))
+    PW = np.empty((cap, 6))  # whitened moments and estimates
+    PX = np.empty((cap, 5))
+    PC = np.empty((cap, 7))  # the same about the cell's point
+    PE = np.empty((cap, 4))
+    todo = np.empty(cap, dtype=np.int64)
+    kmax = 4
+    for i in range(n):
+        kmax = max(kmax, offsets[i + 1] - offsets[i])
+    zx = np.empty(kmax)
+    zy = np.empty(kmax)
+    ub = np.empty(m)
+    order = np.empty(m, dtype=np.int64)
+    td = np.empty((m, 5))  # per term: tail t (rank 1), dx, dy, inside, boundary distance^2
+    req_s = np.empty(kmax * m, dtype=np.int64)  # (edge, term) slots to keep for a twin
+    req_f = np.empty(kmax * m)
+    req_c = np.empty(kmax * m, dtype=np.int64)
+    slot = np.full(kmax * m if share else 0, -1, dtype=np.int64)
+    nreq = np.zeros(1, dtype=np.int64)  # slots of the current cell
+    cell_err = np.zeros((n, 4))
+    R = np.zeros(n)
+    T = np.zeros((2, 7))  # the cell's sums (row 0) and their part from the angles (row 1)
+    ET = np.zeros((2, 4))  # their estimates
+    xs = np.empty(15 * _CHUNK)
+    ys = np.empty(15 * _CHUNK)
+    ea = np.empty(15 * _CHUNK)
+    rr = np.empty(15 * _CHUNK)
+    nf = np.empty(15 * _CHUNK)
+    bits = np.empty(15 * _CHUNK, dtype=np.int64)
+    fv = np.empty((15, 6))
+    zb = np.zeros((1, 6))
+    eb = np.zeros((1, 5))
+    state = np.zeros(2, dtype=np.int64)  # next cell, end of the pool
+    while state[0] < n:
+        need = _cells(
+            points, vertices, offsets, W, rates, tol, share, twin, qs, qe, qf, QZ, QW, QX,
+            PJ, PT, PA, PZ, PW, PX, PC, PE, todo, zx, zy, ub, order, td, req_s, req_f, req_c,
+            slot, nreq, T, ET, xs, ys, ea, rr, nf, bits, fv, zb, eb, raw, cell_err, R, state,
+        )  # fmt: skip
+        if need == 1:  # the cell state[0] needs more room for its pieces: again
+            cap *= 2
+            PJ, PT, PA, PZ, PW, PX, PC, PE, todo = _grow(
+                PJ, PT, PA, PZ, PW, PX, PC, PE, todo, 0, cap
+            )
+        elif need > 1:  # or the pool for its shared pieces
+            qcap = max(2 * qcap, need)
+            QZ, QW, QX = _grow_pool(QZ, QW, QX, state[1], qcap)
     total = 0.0
     for i in range(n):
         total += max(raw[i, 0], 0.0)

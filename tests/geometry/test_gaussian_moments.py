@@ -302,3 +302,101 @@ def test_gauss_moments__tiny_cell_far_from_the_mean_falls_back_to_the_2d_rule():
     assert err[0] <= 1e-6
     assert m[0] == pytest.approx(m2[0], rel=1e-6)
     assert j[0] == pytest.approx(j2[0], rel=1e-6)
+
+
+def _raw_cells(dom, dens, p, tol, share):
+    """gauss_cells_shared on the partition's cells: raw sums, estimates, cell radii."""
+    P = partition(p, dom, dens, tol=np.inf, compute_mec=False)
+    v, o = np.ascontiguousarray(P.vertices), np.ascontiguousarray(P.offsets)
+    form = np.ascontiguousarray(dens.compiled_form()[1])
+    raw = np.zeros((p.shape[0], 10))
+    est = np.zeros(p.shape[0])
+    gk.gauss_cells_shared(p, v, o, form, False, tol, raw, est, share)
+    R = np.array([np.max(np.linalg.norm(P.cell(i) - p[i], axis=1)) for i in range(P.n)])
+    return raw, est, R, P
+
+
+def _rel(raw, ref, R):
+    """The engine's per-cell measure of raw against ref: mass over M, first moments over
+    M R, J over J (cells below 1e-12 of the total against 1e-12 of it)."""
+    floor = 1e-12 * ref[:, 0].sum()
+    m = np.maximum(ref[:, 0], floor)
+    return np.maximum.reduce([
+        np.abs(raw[:, 0] - ref[:, 0]) / m,
+        np.abs(raw[:, 1] - ref[:, 1]) / (m * R),
+        np.abs(raw[:, 2] - ref[:, 2]) / (m * R),
+        np.abs(raw[:, 3] - ref[:, 3]) / np.maximum(ref[:, 3], floor * R**2),
+    ])  # fmt: skip
+
+
+def test_gauss_moments__edge_twins_pair_the_two_sides_of_each_voronoi_edge():
+    """Every edge between two cells has exactly one twin, in the other cell, running the
+    other way; edges on the boundary of Q have none."""
+    dom = ConvexPolygon.paper_fig1()
+    p = dom.sample_uniform(np.random.default_rng(1), 16)
+    P = partition(p, dom, compute_mec=False)
+    v, o = np.ascontiguousarray(P.vertices), np.ascontiguousarray(P.offsets)
+    tw = gk.edge_twins(v, o)
+    nxt = np.array([o[i] + (a + 1) % (o[i + 1] - o[i]) for i in range(P.n)
+                    for a in range(o[i + 1] - o[i])])  # fmt: skip
+    cell = np.repeat(np.arange(P.n), np.diff(o))
+    paired = tw >= 0
+    assert np.all(tw[tw[paired]] == np.flatnonzero(paired))
+    assert np.all(cell[tw[paired]] != cell[paired])
+    np.testing.assert_allclose(v[tw[paired]], v[nxt[paired]], atol=1e-13)
+    np.testing.assert_allclose(v[nxt[tw[paired]]], v[paired], atol=1e-13)
+    # unpaired edges lie on the boundary of Q
+    q = dom.vertices
+    qa, qb = q, np.roll(q, -1, axis=0)
+    for x in 0.5 * (v[~paired] + v[nxt[~paired]]):
+        s = np.clip(np.einsum("ij,ij->i", x - qa, qb - qa) / np.sum((qb - qa) ** 2, 1), 0, 1)
+        assert np.min(np.linalg.norm(qa + s[:, None] * (qb - qa) - x, axis=1)) < 1e-12
+    # each cell's neighbours are the cells across its paired edges
+    nb = P.neighbors
+    for i in range(P.n):
+        t = tw[o[i] : o[i + 1]]
+        assert set(cell[t[t >= 0]].tolist()) == set(nb[i].tolist())
+
+
+@pytest.mark.parametrize("tol", [1e-2, 1e-6, 1e-9])
+def test_gauss_moments__shared_edges_equal_unshared(tol):
+    """One Gaussian (paper-fig1's, and an anisotropic one): the cells that reuse their
+    twin's edge integrals get the sums that integrating every edge gives, to 2e-13 (1.0e-13
+    measured: the rounding of the two copies of each vertex) where both refine the same
+    pieces, as most cells do; a cell that inherits pieces its twin split further differs
+    by at most the two estimates."""
+    dom = ConvexPolygon.paper_fig1()
+    rng = np.random.default_rng(7)
+    for dens in (Gaussian((0.35, 0.25), 0.1), Gaussian((-0.2, 0.4), [[0.05, 0.02], [0.02, 0.03]])):
+        for _ in range(3):
+            p = dom.sample_uniform(rng, 16)
+            a, ea, R, _ = _raw_cells(dom, dens, p, tol, True)
+            b, eb, _, _ = _raw_cells(dom, dens, p, tol, False)
+            d = _rel(a, b, R)
+            assert np.all(d <= ea + eb + 2e-13), d.max()
+            assert np.median(d) <= 2e-13
+            assert np.all(ea <= tol) and np.all(eb <= tol)
+
+
+def test_gauss_moments__shared_edges_within_tol_of_a_fine_reference():
+    """A mixture (lpac's 32 features, and 32 narrow terms on the box): with shared edges the
+    cells refine what they inherit further where their own tolerance asks for it, so the two
+    ways differ by at most their estimates, and both are within tol of the 2-D quadrature
+    run to 1e-11."""
+    rng = np.random.default_rng(11)
+    cases = [
+        (ConvexPolygon.box(0.0, 0.0, 1024.0, 1024.0), GaussianFeatures()(rng), 32),
+        (BOX, _mixture32(rng), 24),
+    ]
+    tol = 1e-6
+    for dom, dens, n in cases:
+        p = dom.sample_uniform(rng, n)
+        a, ea, R, P = _raw_cells(dom, dens, p, tol, True)
+        b, eb, _, _ = _raw_cells(dom, dens, p, tol, False)
+        Q = _quadrature(p, dom, dens, tol=1e-11, compute_mec=False)
+        ref = np.column_stack([Q.mass, Q.mass[:, None] * (Q.centroid - Q.points), Q.cost_per_agent])
+        assert np.all(ea <= tol) and np.all(eb <= tol)
+        assert np.all(_rel(a, ref, R) <= tol)
+        assert np.all(_rel(b, ref, R) <= tol)
+        assert np.all(_rel(a, ref, R) <= ea + 1e-11)
+        assert np.all(_rel(a, b, R) <= ea + eb + 1e-11)
