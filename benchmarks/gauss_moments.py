@@ -6,7 +6,9 @@ n = 32), random configurations, every method on the same configuration in turn (
 sitting, alternating): ``partition`` with the fixed rule (``tol=inf``), the error-controlled
 2-D quadrature of the compiled form (``engine.GAUSS_MOMENTS = False``) and the edge
 integrals (the default) at ``tol`` = 1e-6 and 1e-4, and ``batched_partition`` of B = 64
-envs. Times: medians of this process's CPU time per call. Accuracy: the worst error over
+envs, and the edge integrals alone (``_gauss_kernels.gauss_cells_shared`` on the same cells,
+tol = 1e-6) with every cell integrating all its edges (the default) and with the two sides
+of each Voronoi edge sharing its integrals. Times: medians of this process's CPU time per call. Accuracy: the worst error over
 the cells (the engine's measure: mass, first moments over M R_i, H_i, cells below 1e-12 of
 the total mass against 1e-12 of it) against the collapsed Gauss product rule of
 ``benchmarks.accuracy`` (k = 16, independent of both methods), on the first configurations.
@@ -20,6 +22,7 @@ import time
 import numpy as np
 
 from benchmarks.accuracy import duffy_integrals, measures
+from coverage_env.geometry import _gauss_kernels as gk
 from coverage_env.geometry import engine, partition
 from coverage_env.geometry.batched import batched_partition
 from coverage_env.scenarios import get_scenario
@@ -78,6 +81,18 @@ def run(name: str, n: int, configs: int, checked: int, reps: int) -> None:
     print(f"{'method':28s} {'us/call':>9s} {'worst error':>12s}")
     for label, _, _ in METHODS:
         print(f"{label:28s} {1e6 * float(np.median(times[label])):9.1f} {worst[label]:12.2e}")
+    share: dict[bool, list[float]] = {False: [], True: []}
+    form = np.ascontiguousarray(dens.compiled_form()[1])
+    for p in pts:
+        P = partition(p, dom, dens, tol=np.inf, compute_mec=False)
+        v, o = np.ascontiguousarray(P.vertices), np.ascontiguousarray(P.offsets)
+        raw, est = np.zeros((n, 10)), np.zeros(n)
+        for s in (False, True):
+            args = (p, v, o, form, False, 1e-6, raw, est, s)
+            gk.gauss_cells_shared(*args)
+            share[s].append(_cpu(gk.gauss_cells_shared, args, {}, reps))
+    for s, label in ((False, "edge integrals alone"), (True, "  with shared edges")):
+        print(f"{label:28s} {1e6 * float(np.median(share[s])):9.1f}")
     B = 64
     batch = np.stack([dom.sample_uniform(rng, n) for _ in range(B)])
     print(f"batched_partition, B = {B}, 1 thread (us per env)")

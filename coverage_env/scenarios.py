@@ -30,8 +30,9 @@ CoverageControl does, so their integrals stay exact); the density is unknown
 communicates with the agents within 128 (its observed cell is then W(p_i, 128) of eq. (5)),
 moves at most 5 per unit time with dt = 0.2, for 600 steps. A new density is drawn from the
 env's generator at every reset unless ``density`` is given. Its integrals use the fixed
-quadrature rule (``integration_tol=inf``: H_V within 5e-4 relative of an exact reference;
-pass ``integration_tol=1e-6`` for error control, about 20 x slower on 32 features). ``lpac-small`` keeps the
+quadrature rule (``integration_tol=inf``: H_V within 5e-4 relative of an exact reference,
+single cells' masses, centroids and H_i up to 1.6e-2; pass ``integration_tol=1e-6`` for error
+control, about 2.7 x slower on 32 features). ``lpac-small`` keeps the
 density per area and the sensing on a square of side 512 with 8 agents and 8 features.
 
 All scenarios: ``dt = 0.1``, ``max_speed = 1.0``, ``max_cycles = 200`` (the unit square uses
@@ -126,10 +127,13 @@ _LPAC = {
     "communication_range": 128.0,
     "map_resolution": 256,
     "patch_size": 9,  # a 9 x 9 patch reaching 64 from the agent: twice the sensor's half-side
-    # the fixed degree-8 rule, without error control: measured against a 1e-9 reference on 5
-    # instances, H_V within 5e-4, centroids within 6e-4 of the side and cell masses within
-    # 2.4e-4 of the total, far below what separates the baselines (tens of percent), at
-    # 0.2 ms per partition of 32 agents instead of 4-6 ms with error control
+    # the fixed degree-8 rule, without error control: measured against the edge integrals at
+    # tol = 1e-10 on 5 instances x 4 configurations, H_V within 5.1e-4, centroids within
+    # 9.4e-4 of the side and cell masses within 3.7e-4 of the total, far below what
+    # separates the baselines (tens of percent); per cell (mass, first moments over M R_i,
+    # H_i) up to 1.6e-2 (1.1e-2 on cells holding >= 1e-3 of the mass), so use
+    # integration_tol for per-cell figures; 0.45 ms per partition of 32 agents instead of
+    # 1.2 ms with error control (medians on the shared 2-core machine)
     "integration_tol": float("inf"),
 }
 
