@@ -453,11 +453,11 @@ class BatchCore:
         t = float(steps[0]) * self.config.dt
         _, part, obs = self._evaluate_one(new, t, self.env_configs[0], self._initial)
         cost = part.cost
-        args = (cost, part.cost_per_agent, self._single_mass[1], self._area, self._cost)
-        if self._needs_context:  # as core.batch_rewards calls a Reward
-            rew = self._reward(*args, self._context(new.positions, None, True))
-        else:
-            rew = self._reward(*args)
+        ctx = self._context(new.positions, None, True) if self._needs_context else None
+        rew = core.batch_rewards(
+            self._reward, cost, part.cost_per_agent, self._single_mass[1], self._area,
+            self._cost, ctx,
+        )  # fmt: skip
         self.state, self._part, self.single, self.obs, self.steps = new, None, part, obs, steps
         self._cost = cost
         done = (

@@ -460,11 +460,11 @@ def reward_values(
 
 def batch_rewards(
     kind: str | Reward,
-    cost: _F,
+    cost: _F | float,
     cost_per_agent: _F,
-    total_mass: _F,
+    total_mass: _F | float,
     area: float,
-    previous_cost: _F | None,
+    previous_cost: _F | float | None,
     context: RewardContext | None = None,
 ) -> _F:
     """The rewards of B envs: (B,) the common reward of each env (``"team"``,
