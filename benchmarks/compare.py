@@ -1,7 +1,6 @@
 """Side-by-side step times of two source trees (e.g. a release and the working tree).
 
-``python -m benchmarks.compare --old PATH --new PATH [--rounds 3]`` times, in fresh
-processes that alternate between the two trees (old, new, new, old, ...), the cases that a
+``python -m benchmarks.compare --old PATH --new PATH [--rounds 15]`` times the cases that a
 change of the simulation core must not slow down:
 
 - ``parallel n=16``: ``voronoi_coverage_v0.parallel_env()`` (paper-fig1, 16 agents) step
@@ -10,12 +9,16 @@ change of the simulation core must not slow down:
   both trees (``info_level="ragged"`` where it exists);
 - ``vector B=256 n=16 1 thread`` / ``2 threads``: ``VectorCoverageEnv(256)`` on paper-fig1
   (its Gaussian) with ``parallel=False`` / ``True``;
-- ``parallel n=1024``: the parallel env with 1024 agents.
+- ``parallel n=1024``: the parallel env with 1024 agents (``ragged infos``: as above).
 
-Each process compiles or loads its own kernels first (its own ``NUMBA_CACHE_DIR`` per
-tree) and then reports CPU microseconds per step (parallel env) or wall microseconds per
-step (vector env, whose threads CPU time would double count); the table gives the median
-over rounds and the ratio new / old. Both trees must provide the public names above.
+This machine's speed drifts by up to 2x within minutes, so each case runs in two
+persistent worker processes, one per tree (its own ``PYTHONPATH`` and ``NUMBA_CACHE_DIR``),
+that build the env once and then time short bursts of steps on request, the two trees in
+turn (old, new, new, old, ...): the two bursts of a round see the same machine. The table
+gives per case the median over rounds of each tree's time per step (CPU microseconds for
+the parallel env, wall microseconds for the vector env, whose threads' CPU time would
+double count), the median and the quartiles of the per-round ratio new / old (the figure to
+read), and each tree's fastest burst.
 """
 
 from __future__ import annotations
@@ -28,10 +31,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-SNIPPET = r"""
+WORKER = r"""
 import json, sys, time
 import numpy as np
-case, steps = sys.argv[1], int(sys.argv[2])
+case = sys.argv[1]
 rng = np.random.default_rng(0)
 if case.startswith("parallel"):
     from coverage_env import voronoi_coverage_v0
@@ -40,78 +43,113 @@ if case.startswith("parallel"):
     # "ragged infos": the release's infos (variable-length neighbours) in both trees
     level = "ragged" if case.endswith("ragged infos") and "ragged" in getattr(
         VoronoiCoverageEnv, "INFO_LEVELS", ()) else "full"
-    env = voronoi_coverage_v0.parallel_env(n_agents=n, max_cycles=10**6, info_level=level)
+    env = voronoi_coverage_v0.parallel_env(n_agents=n, max_cycles=10**9, info_level=level)
     env.reset(seed=0)
     names = env.possible_agents
-    acts = [dict(zip(names, a)) for a in rng.uniform(-1, 1, (steps + 20, n, 2)).astype(np.float32)]
-    for d in acts[:20]:
-        env.step(d)
-    t0 = time.process_time()
-    for d in acts[20:]:
-        env.step(d)
-    dt = (time.process_time() - t0) / steps
+    acts = [dict(zip(names, a)) for a in rng.uniform(-1, 1, (64, n, 2)).astype(np.float32)]
+    clock = time.process_time
+    def step(k):
+        env.step(acts[k % 64])
 else:
     from coverage_env.vector import VectorCoverageEnv
     threads = case.endswith("2 threads")
     venv = VectorCoverageEnv(256, scenario="paper-fig1", n_agents=16, parallel=threads)
     venv.reset(seed=0)
-    a = rng.uniform(-1, 1, (steps + 5, 256, 16, 2))
-    for x in a[:5]:
-        venv.step(x)
-    t0 = time.perf_counter()
-    for x in a[5:]:
-        venv.step(x)
-    dt = (time.perf_counter() - t0) / steps
-print(json.dumps({"us": dt * 1e6}))
+    acts = rng.uniform(-1, 1, (16, 256, 16, 2))
+    clock = time.perf_counter
+    def step(k):
+        venv.step(acts[k % 16])
+for k in range(20):
+    step(k)
+k = 0
+for line in sys.stdin:
+    steps = int(line)
+    t0 = clock()
+    for _ in range(steps):
+        step(k)
+        k += 1
+    print(json.dumps({"us": (clock() - t0) / steps * 1e6}), flush=True)
 """
 
+# steps per burst (about 0.3 s each)
 CASES = {
-    "parallel n=16": 3000,
-    "parallel n=16 ragged infos": 3000,
-    "vector B=256 n=16 1 thread": 60,
-    "vector B=256 n=16 2 threads": 60,
-    "parallel n=1024": 60,
+    "parallel n=16": 2000,
+    "parallel n=16 ragged infos": 2000,
+    "vector B=256 n=16 1 thread": 16,
+    "vector B=256 n=16 2 threads": 24,
+    "parallel n=1024": 30,
+    "parallel n=1024 ragged infos": 30,
 }
 
 
-def run(tree: Path, case: str, steps: int) -> float:
+def _worker(tree: Path, case: str) -> subprocess.Popen:
     env = dict(os.environ)
     env["PYTHONPATH"] = str(tree)
     env["NUMBA_CACHE_DIR"] = str(tree / ".numba_cache")
     env["COVERAGE_ENV_NUM_THREADS"] = "2"
-    out = subprocess.run(
-        [sys.executable, "-c", SNIPPET, case, str(steps)],
-        capture_output=True,
+    return subprocess.Popen(
+        [sys.executable, "-c", WORKER, case],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
         text=True,
         env=env,
         cwd=str(tree),
-        check=True,
     )
-    return float(json.loads(out.stdout.strip().splitlines()[-1])["us"])
+
+
+def _burst(proc: subprocess.Popen, steps: int) -> float:
+    assert proc.stdin is not None and proc.stdout is not None
+    proc.stdin.write(f"{steps}\n")
+    proc.stdin.flush()
+    line = proc.stdout.readline()
+    if not line:
+        raise RuntimeError(f"worker exited with {proc.wait()}")
+    return float(json.loads(line)["us"])
+
+
+def compare(trees: dict[str, Path], case: str, rounds: int) -> tuple[list[float], list[float]]:
+    """Per-round times (old, new) of one case, the two workers' bursts interleaved."""
+    procs = {name: _worker(tree, case) for name, tree in trees.items()}
+    try:
+        for proc in procs.values():  # warm: the env built, its kernels loaded
+            _burst(proc, max(1, CASES[case] // 4))
+        times: dict[str, list[float]] = {"old": [], "new": []}
+        for r in range(rounds):
+            for name in ("old", "new") if r % 2 == 0 else ("new", "old"):
+                times[name].append(_burst(procs[name], CASES[case]))
+        return times["old"], times["new"]
+    finally:
+        for proc in procs.values():
+            if proc.stdin is not None:
+                proc.stdin.close()
+            proc.wait()
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--old", type=Path, required=True, help="source tree of the old version")
     ap.add_argument("--new", type=Path, default=Path("."), help="source tree of the new one")
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=15)
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     args = ap.parse_args(argv)
+    if args.rounds < 1:
+        raise SystemExit(f"--rounds must be at least 1, got {args.rounds}")
     trees = {"old": args.old.resolve(), "new": args.new.resolve()}
-    for tree in trees.values():  # compile or load each tree's kernels once
-        run(tree, "parallel n=16", 10)
-    times: dict[tuple[str, str], list[float]] = {}
-    for r in range(args.rounds):
-        order = ["old", "new"] if r % 2 == 0 else ["new", "old"]
-        for case in args.cases:
-            for name in order:
-                times.setdefault((case, name), []).append(run(trees[name], case, CASES[case]))
-    print(f"| case | old (us/step) | new (us/step) | new / old |   ({args.rounds} rounds)")
-    print("|---|---|---|---|")
+    print(
+        f"| case | old (us/step) | new (us/step) | new / old: median | quartiles | fastest "
+        f"old / new |   ({args.rounds} rounds)"
+    )
+    print("|---|---|---|---|---|---|")
     for case in args.cases:
-        o = statistics.median(times[case, "old"])
-        n = statistics.median(times[case, "new"])
-        print(f"| {case} | {o:.1f} | {n:.1f} | {n / o:.3f} |")
+        old, new = compare(trees, case, args.rounds)
+        ratios = sorted(b / a for a, b in zip(old, new))
+        q = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else ratios * 3
+        print(
+            f"| {case} | {statistics.median(old):.1f} | {statistics.median(new):.1f} "
+            f"| {statistics.median(ratios):.3f} | {q[0]:.3f} - {q[2]:.3f} "
+            f"| {min(old):.1f} / {min(new):.1f} |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":
