@@ -876,31 +876,58 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             assert sensed is not None  # limited sensing always senses
             self._views = self._deferred_views(sensed, s, t, rates)
             return self._views
-        views = {}
-        scale = cfg.dynamics.action_scale
-        for i, a in enumerate(self.agents):
-            rel = s.positions[nbi[nbo[i] : nbo[i + 1]]] - s.positions[i]
-            views[a] = AgentView(
-                agent=a,
-                position=s.positions[i].copy(),
-                velocity=s.velocities[i].copy(),
-                heading=float(s.headings[i]),
-                cell=np.array(verts[offs[i] : offs[i + 1]]),
-                sensing_radius=float(radii[i]),
+        rows = self._view_rows(s, verts, offs, nbi, nbo, radii, t)
+        views = {
+            row["agent"]: AgentView(
+                **row,
                 mass=float(mass[i]),
                 centroid=np.array(cen[i]),
                 mass_rate=float(mr[i]),
                 centroid_rate=np.array(cr[i]),
                 mec_center=np.array(mec_c[i]),
                 mec_radius=float(mec_r[i]),
-                neighbors=rel,
+            )
+            for i, row in enumerate(rows)
+        }
+        self._views = views
+        return views
+
+    def _view_rows(
+        self,
+        s: AgentState,
+        verts: Any,
+        offs: Any,
+        nbi: Any,
+        nbo: Any,
+        radii: Any,
+        t: float,
+    ) -> list[dict[str, Any]]:
+        """The fields of every live agent's view except its integrals and enclosing circle:
+        slices of private copies (never the env's state, nor what deferred integrals read),
+        every agent's neighbours relative to it computed in one pass."""
+        cfg = self.config
+        pos = s.positions
+        own_p, own_v, own_c = pos.copy(), s.velocities.copy(), np.array(verts)
+        rel = pos[nbi] - np.repeat(pos, np.diff(nbo), axis=0)
+        heads, rad = s.headings.tolist(), np.asarray(radii, dtype=np.float64).tolist()
+        co, no = np.asarray(offs).tolist(), np.asarray(nbo).tolist()
+        scale = cfg.dynamics.action_scale
+        return [
+            dict(
+                agent=a,
+                position=own_p[i],
+                velocity=own_v[i],
+                heading=heads[i],
+                cell=own_c[co[i] : co[i + 1]],
+                sensing_radius=rad[i],
+                neighbors=rel[no[i] : no[i + 1]],
                 t=t,
                 dt=cfg.dt,
                 dynamics=cfg.dynamics.name,
                 action_scale=scale.copy(),
             )
-        self._views = views
-        return views
+            for i, a in enumerate(self.agents)
+        ]
 
     def _deferred_views(
         self, sensed: Any, s: AgentState, t: float, rates: bool
@@ -935,30 +962,7 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
             )
             return mec_c, mec_r
 
-        scale = cfg.dynamics.action_scale
-        # the views' arrays are slices of private copies (never the env's state, nor what
-        # the deferred integrals read)
-        own_p, own_v, own_c = pos.copy(), s.velocities.copy(), np.array(verts)
-        # every agent's neighbours relative to it, in one pass (sliced per agent below)
-        rel = pos[nbi] - np.repeat(pos, np.diff(nbo), axis=0)
-        heads, rad = s.headings.tolist(), np.asarray(radii, dtype=np.float64).tolist()
-        co, no = np.asarray(offs).tolist(), np.asarray(nbo).tolist()
-        rows = [
-            dict(
-                agent=a,
-                position=own_p[i],
-                velocity=own_v[i],
-                heading=heads[i],
-                cell=own_c[co[i] : co[i + 1]],
-                sensing_radius=rad[i],
-                neighbors=rel[no[i] : no[i + 1]],
-                t=t,
-                dt=cfg.dt,
-                dynamics=cfg.dynamics.name,
-                action_scale=scale.copy(),
-            )
-            for i, a in enumerate(self.agents)
-        ]
+        rows = self._view_rows(s, verts, offs, nbi, nbo, radii, t)
         return dict(zip(self.agents, deferred_views(rows, integrals, mec)))
 
     # ------------------------------------------------------------------ rendering
