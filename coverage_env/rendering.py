@@ -53,6 +53,20 @@ def _pygame():
     return pygame
 
 
+class RendererFreeCopies:
+    """Mixin of the env front-ends: copies and pickles hold the whole env (mid-episode
+    state and generators included) but no window (``_renderer`` None: a copy draws its own
+    on its first ``render()``)."""
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+
+
 def density_colormap(values: _F) -> NDArray[np.uint8]:
     """Map values in [0, 1] (any shape) to RGB uint8 (shape + (3,)) on a white-to-blue ramp."""
     v = np.clip(np.nan_to_num(values, nan=0.0), 0.0, 1.0) * (len(_RAMP) - 1)

@@ -114,6 +114,7 @@ from coverage_env.observations import (
     split_map_observations,
     split_observations,
 )
+from coverage_env.rendering import RendererFreeCopies
 
 __all__ = ["VectorCoverageEnv"]
 
@@ -135,7 +136,7 @@ def _batched(space: spaces.Space, lead: tuple[int, ...]) -> spaces.Space:
     return spaces.Dict({k: _batched_box(cast(spaces.Box, b), lead) for k, b in d.spaces.items()})
 
 
-class VectorCoverageEnv(gymnasium.vector.VectorEnv):
+class VectorCoverageEnv(RendererFreeCopies, gymnasium.vector.VectorEnv):
     """``num_envs`` copies of ``voronoi_coverage_v0`` stepped together on arrays.
 
     Parameters
@@ -220,16 +221,6 @@ class VectorCoverageEnv(gymnasium.vector.VectorEnv):
             else BatchCore(cfg, task, B, parallel=parallel)
         )
         self._renderer: Any = None
-
-    # ------------------------------------------------------------------ copies
-    def __getstate__(self) -> dict[str, Any]:
-        """The whole batch, mid-episode state and generators included (no renderer)."""
-        state = self.__dict__.copy()
-        state["_renderer"] = None
-        return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
 
     # ------------------------------------------------------------------ read-only views
     @property

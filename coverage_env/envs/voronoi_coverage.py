@@ -267,6 +267,7 @@ from coverage_env.observations import (
     split_map_observations,
     split_observations,
 )
+from coverage_env.rendering import RendererFreeCopies
 from coverage_env.views import AgentView, deferred_views
 
 __all__ = ["VoronoiCoverageEnv"]
@@ -275,7 +276,7 @@ __all__ = ["VoronoiCoverageEnv"]
 _F = NDArray[np.float64]
 
 
-class VoronoiCoverageEnv(ParallelEnv, EzPickle):
+class VoronoiCoverageEnv(RendererFreeCopies, ParallelEnv, EzPickle):
     """The coverage env (PettingZoo parallel API); see the module docstring for the spec."""
 
     metadata: dict[str, Any] = {
@@ -426,17 +427,6 @@ class VoronoiCoverageEnv(ParallelEnv, EzPickle):
         """(H, W) the episode's phi at the raster's pixel centres (0 outside Q), or None:
         what an agent reads where its map says it has sensed."""
         return None if self._core.known is None else self._core.phi_px[0].copy()
-
-    # ------------------------------------------------------------------ copies
-    def __getstate__(self) -> dict[str, Any]:
-        """The whole env, mid-episode state and generator included (a window is not
-        copied: a copy draws its own on its first ``render()``)."""
-        state = self.__dict__.copy()
-        state["_renderer"] = None
-        return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
 
     # ------------------------------------------------------------------ core state (env 0)
     @property
