@@ -190,7 +190,10 @@ def test_vector_teams__lloyd_reconverges_to_the_optimum_of_the_grown_team():
 
 
 def test_vector_teams__sb3_bridge_dead_slots_equal_the_dict_bridge():
-    pytest.importorskip("stable_baselines3", reason="pip install -e '.[train]'")
+    pytest.importorskip(
+        "stable_baselines3",
+        reason="the SB3 bridges need stable-baselines3 (pip install -e '.[train]')",
+    )
     from coverage_env.wrappers.sb3 import SharedPolicyVecEnv
     from coverage_env.wrappers.sb3_vector import make_vec_env
 
