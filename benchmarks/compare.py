@@ -9,16 +9,20 @@ change of the simulation core must not slow down:
   both trees (``info_level="ragged"`` where it exists);
 - ``vector B=256 n=16 1 thread`` / ``2 threads``: ``VectorCoverageEnv(256)`` on paper-fig1
   (its Gaussian) with ``parallel=False`` / ``True``;
-- ``parallel n=1024``: the parallel env with 1024 agents (``ragged infos``: as above).
+- ``parallel n=1024``: the parallel env with 1024 agents (``ragged infos``: as above);
+- ``partition n=16`` (only with ``--cases``): ``geometry.partition`` alone, as the parallel
+  env calls it on paper-fig1 (its fixed rule, no circles or rates), on 8 random
+  configurations in turn: the compiled part of the n = 16 step.
 
 This machine's speed drifts by up to 2x within minutes, so each case runs in two
 persistent worker processes, one per tree (its own ``PYTHONPATH`` and ``NUMBA_CACHE_DIR``),
-that build the env once and then time short bursts of steps on request, the two trees in
-turn (old, new, new, old, ...): the two bursts of a round see the same machine. The table
+that build the env once and then time short bursts of steps (about 0.1 s) on request, four
+per round in the order old, new, new, old (the next round new, old, old, new): a drift of
+the machine that is linear over a round cancels in the round's ratio. The table
 gives per case the median over rounds of each tree's time per step (CPU microseconds for
 the parallel env, wall microseconds for the vector env, whose threads' CPU time would
 double count), the median and the quartiles of the per-round ratio new / old (the figure to
-read), and each tree's fastest burst.
+read), and each tree's fastest round.
 """
 
 from __future__ import annotations
@@ -50,6 +54,26 @@ if case.startswith("parallel"):
     clock = time.process_time
     def step(k):
         env.step(acts[k % 64])
+elif case.startswith("partition"):
+    import inspect
+    from coverage_env import ConvexPolygon, geometry
+    from coverage_env.densities import Gaussian
+    n = int(case.split("=")[1].split()[0])
+    Q = ConvexPolygon.paper_fig1()
+    dens = Gaussian((0.35, 0.25), 0.1)
+    kw = {"compute_mec": False, "compute_rates": False}
+    if "tol" in inspect.signature(geometry.partition).parameters:
+        kw["tol"] = float("inf")  # the release's only rule, as paper-fig1 runs it
+    x0, y0, x1, y1 = Q.bounds
+    confs = []
+    while len(confs) < 8:
+        q = rng.uniform((x0, y0), (x1, y1), (8 * n, 2))
+        inside = np.all(q @ np.asarray(Q.edge_normals).T - np.asarray(Q.edge_offsets) < -1e-9, axis=1)
+        if inside.sum() >= n:
+            confs.append(np.ascontiguousarray(q[inside][:n]))
+    clock = time.process_time
+    def step(k):
+        geometry.partition(confs[k % 8], Q, dens, 0.0, **kw)
 else:
     from coverage_env.vector import VectorCoverageEnv
     threads = case.endswith("2 threads")
@@ -71,7 +95,7 @@ for line in sys.stdin:
     print(json.dumps({"us": (clock() - t0) / steps * 1e6}), flush=True)
 """
 
-# steps per burst (about 0.3 s each)
+# steps per round and tree (about 0.3 s: two bursts of a third of it, see compare)
 CASES = {
     "parallel n=16": 2000,
     "parallel n=16 ragged infos": 2000,
@@ -79,7 +103,9 @@ CASES = {
     "vector B=256 n=16 2 threads": 24,
     "parallel n=1024": 30,
     "parallel n=1024 ragged infos": 30,
+    "partition n=16": 6000,
 }
+DEFAULT_CASES = [c for c in CASES if not c.startswith("partition")]
 
 
 def _worker(tree: Path, case: str) -> subprocess.Popen:
@@ -114,9 +140,15 @@ def compare(trees: dict[str, Path], case: str, rounds: int) -> tuple[list[float]
         for proc in procs.values():  # warm: the env built, its kernels loaded
             _burst(proc, max(1, CASES[case] // 4))
         times: dict[str, list[float]] = {"old": [], "new": []}
+        steps = max(1, CASES[case] // 3)
         for r in range(rounds):
-            for name in ("old", "new") if r % 2 == 0 else ("new", "old"):
-                times[name].append(_burst(procs[name], CASES[case]))
+            # a b b a: a drift that is linear over the round cancels in its ratio
+            order = ("old", "new", "new", "old") if r % 2 == 0 else ("new", "old", "old", "new")
+            got: dict[str, float] = {"old": 0.0, "new": 0.0}
+            for name in order:
+                got[name] += 0.5 * _burst(procs[name], steps)
+            times["old"].append(got["old"])
+            times["new"].append(got["new"])
         return times["old"], times["new"]
     finally:
         for proc in procs.values():
@@ -130,7 +162,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--old", type=Path, required=True, help="source tree of the old version")
     ap.add_argument("--new", type=Path, default=Path("."), help="source tree of the new one")
     ap.add_argument("--rounds", type=int, default=15)
-    ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
+    ap.add_argument("--cases", nargs="+", default=DEFAULT_CASES, choices=list(CASES))
     args = ap.parse_args(argv)
     if args.rounds < 1:
         raise SystemExit(f"--rounds must be at least 1, got {args.rounds}")

@@ -300,21 +300,30 @@ def _clip(
         by0 = bucket[i] // gx
         r = 0
         while not empty:
-            # gather ring r: buckets at Chebyshev distance r from (bx0, by0)
             c = np.int64(0)
-            for by in range(max(0, by0 - r), min(gy - 1, by0 + r) + 1):
-                if by == by0 - r or by == by0 + r:
-                    for bx in range(max(0, bx0 - r), min(gx - 1, bx0 + r) + 1):
-                        c = _gather(by * gx + bx, start, items, points, px, py, ring_idx, ring_d, c)
-                else:
-                    if bx0 - r >= 0:
-                        c = _gather(
-                            by * gx + bx0 - r, start, items, points, px, py, ring_idx, ring_d, c
-                        )
-                    if bx0 + r <= gx - 1:
-                        c = _gather(
-                            by * gx + bx0 + r, start, items, points, px, py, ring_idx, ring_d, c
-                        )
+            if small:  # one ring, the whole team: the other owners, straight from points
+                for j in range(n):
+                    if j != i and owner[j]:
+                        ring_idx[c] = j
+                        ring_d[c] = _sq(points[j, 0] - px) + _sq(points[j, 1] - py)
+                        c += 1
+            else:
+                # gather ring r: buckets at Chebyshev distance r from (bx0, by0)
+                for by in range(max(0, by0 - r), min(gy - 1, by0 + r) + 1):
+                    if by == by0 - r or by == by0 + r:
+                        for bx in range(max(0, bx0 - r), min(gx - 1, bx0 + r) + 1):
+                            c = _gather(
+                                by * gx + bx, start, items, points, px, py, ring_idx, ring_d, c
+                            )
+                    else:
+                        if bx0 - r >= 0:
+                            c = _gather(
+                                by * gx + bx0 - r, start, items, points, px, py, ring_idx, ring_d, c
+                            )
+                        if bx0 + r <= gx - 1:
+                            c = _gather(
+                                by * gx + bx0 + r, start, items, points, px, py, ring_idx, ring_d, c
+                            )
             # keep only candidates that can cut the cell now (a small team: all, as its
             # one ring is the last), then sort those by distance
             kept = c
@@ -351,7 +360,7 @@ def _clip(
                     if k == 0:  # a power cell clipped away: empty
                         empty = True
                         break
-            if empty or st != OK:
+            if empty or st != OK or small:
                 break
             # every agent outside the visited block is at least `reach` away
             reach = np.inf
