@@ -46,15 +46,18 @@ loop (:func:`_cells`) whose arrays are never reassigned, so that numba counts no
 per piece or per cell.
 
 Each Voronoi edge is an edge of two cells, and its whitened moments about a full-rank
-term's mean do not depend on the cell: :func:`gauss_cells_shared` with ``share`` pairs the
-two sides (:func:`edge_twins`) and lets the second cell reuse the first one's pieces with
-the opposite sign (refining them further where its own tolerance asks for it). The sums
-equal the unshared ones to rounding (~1e-13) where both refine alike, and within their
-estimates otherwise; but finding the twins costs about as much as the integrals saved at
-n = 16 and n = 32 (``benchmarks/gauss_moments.py``), so :func:`gauss_cells` does not share
-(``SHARE_EDGES``).
+term's mean do not depend on the cell: the engine passes the clipper's edge labels (the
+agent whose bisector carries each edge), :func:`label_twins` pairs the two sides of each
+edge from them (a scan of the neighbour's few edges, no sort), and the second cell reuses
+the first one's pieces with the opposite sign (refining them further where its own
+tolerance asks for it). The sums equal the unshared ones to rounding (~1e-13) where both
+refine alike, and within their estimates otherwise; sharing saves about a tenth of the
+edge integrals' time at n = 16 (``benchmarks/gauss_moments.py``). Cells given without
+labels (``cell_integrals``) are paired by their endpoints (:func:`edge_twins`: the same
+pairs, found by a sort that costs about what sharing saves), so that they get a
+partition's sums exactly; :func:`gauss_cells_shared` chooses either way (comparisons).
 
-``_kernels._integrate`` calls :func:`gauss_cells` (mode 4); numba's cache of those kernels
+``_k_moments._integrate`` calls :func:`gauss_cells` (mode 4); numba's cache of those kernels
 does not see edits of this file: clear the cache folder after changing it.
 """
 
@@ -364,7 +367,7 @@ def _piece_rank1(t, hx, hy, cx, cy, z, e, p, fv):
 
 
 _CHUNK = 32  # pieces evaluated per vectorised pass
-SHARE_EDGES = False  # gauss_cells: share the integrals of each Voronoi edge (see there)
+SHARE_EDGES = True  # gauss_cells: share the integrals of each Voronoi edge (see there)
 _SHARE_MAX = 1 << 22  # edge sharing needs (edges x terms) index entries: at most this many
 
 
@@ -553,18 +556,75 @@ def edge_twins(vertices, offsets):
 
 
 @njit(cache=True, error_model="numpy")
-def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err):
+def label_twins(vertices, offsets, labels):
+    """:func:`edge_twins` from the clipper's edge labels (``labels`` (V,): the agent j >= 0
+    whose bisector carries edge o + a of a cell, or < 0 for an edge of Q): the twin of an
+    edge of cell i labelled j is the edge of cell j labelled i, accepted when its endpoints
+    are the first edge's the other way round (within 64 eps of the coordinates' magnitude;
+    edges shorter than 16 times that are left unmatched, as there). No sort: a scan of cell
+    j's few edges per edge."""
+    n = offsets.shape[0] - 1
+    nv = offsets[n]
+    twin = np.full(nv, -1, dtype=np.int64)
+    big = 0.0
+    for v in range(nv):
+        big = max(big, abs(vertices[v, 0]), abs(vertices[v, 1]))
+    dl = 64.0 * 2.220446049250313e-16 * big
+    for i in range(n):
+        o = offsets[i]
+        k = offsets[i + 1] - o
+        for a in range(k):
+            g = o + a
+            j = labels[g]
+            if j <= i or j >= n:  # each pair from its lower cell; < 0: an edge of Q
+                continue
+            b = g + 1 if a + 1 < k else o
+            if max(abs(vertices[b, 0] - vertices[g, 0]), abs(vertices[b, 1] - vertices[g, 1])) <= (
+                16.0 * dl
+            ):
+                continue
+            oj = offsets[j]
+            kj = offsets[j + 1] - oj
+            for c in range(kj):
+                h = oj + c
+                if labels[h] != i or twin[h] >= 0:
+                    continue
+                d = h + 1 if c + 1 < kj else oj
+                if (
+                    abs(vertices[h, 0] - vertices[b, 0]) <= dl
+                    and abs(vertices[h, 1] - vertices[b, 1]) <= dl
+                    and abs(vertices[d, 0] - vertices[g, 0]) <= dl
+                    and abs(vertices[d, 1] - vertices[g, 1]) <= dl
+                ):
+                    twin[g] = h
+                    twin[h] = g
+                    break
+    return twin
+
+
+@njit(cache=True, error_model="numpy")
+def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err, labels):
     """Raw sums (n, 10) (as ``_kernels.reduce_nodes``: mass, first moments about p_i, J, J,
     -2 first moments, mass rate, first-moment rates) of the Gaussian form (m, 8) over the
     convex CCW cells, and their relative error estimates err (n,) (the engine's measure:
     the largest of the mass, first-moment and J estimates over their scales, the mass
     floored at 1e-12 of the total). Returns the number of cells above tol.
 
-    Every cell integrates all its edges (``SHARE_EDGES`` False): sharing each Voronoi edge
-    between its two cells (:func:`gauss_cells_shared`) gives the same sums, but finding the
-    twins costs more than the edge integrals it saves at the scenarios' sizes
-    (``benchmarks/gauss_moments.py``)."""
-    return gauss_cells_shared(points, vertices, offsets, form, rates, tol, raw, err, SHARE_EDGES)
+    With ``SHARE_EDGES`` the two sides of each Voronoi edge share its integrals, paired by
+    the clipper's edge labels (``labels`` (V,), :func:`label_twins`) or, for cells given
+    from outside (``labels`` of length 0), by their endpoints (:func:`edge_twins`, the same
+    pairs on Voronoi and power cells): ``cell_integrals`` of a partition's cells gives its
+    sums exactly."""
+    n = points.shape[0]
+    nv = offsets[n]
+    if SHARE_EDGES and form.shape[0] * nv <= _SHARE_MAX:
+        if labels.shape[0] == nv:
+            twin = label_twins(vertices, offsets, labels)
+        else:
+            twin = edge_twins(vertices, offsets)
+        return _gauss_cells(points, vertices, offsets, form, rates, tol, raw, err, True, twin)
+    none = np.zeros(0, dtype=np.int64)
+    return _gauss_cells(points, vertices, offsets, form, rates, tol, raw, err, False, none)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -893,17 +953,24 @@ def _cells(
 
 @njit(cache=True, error_model="numpy")
 def gauss_cells_shared(points, vertices, offsets, form, rates, tol, raw, err, share):
-    """:func:`gauss_cells`; with ``share``, an edge that two cells have in common
-    (:func:`edge_twins`) is integrated once per term, by the first of them: its pieces
-    (whitened moments about the term's mean, which do not depend on the cell) serve the
-    other with the opposite sign and are refined further there if its tolerance asks for
-    it. Without ``share`` every cell integrates all its edges."""
+    """:func:`gauss_cells` of cells without labels; with ``share``, an edge that two cells
+    have in common (:func:`edge_twins`) is integrated once per term, by the first of them:
+    its pieces (whitened moments about the term's mean, which do not depend on the cell)
+    serve the other with the opposite sign and are refined further there if its tolerance
+    asks for it. Without ``share`` every cell integrates all its edges."""
+    nv = offsets[points.shape[0]]
+    share = share and form.shape[0] * nv <= _SHARE_MAX
+    twin = edge_twins(vertices, offsets) if share else np.zeros(0, dtype=np.int64)
+    return _gauss_cells(points, vertices, offsets, form, rates, tol, raw, err, share, twin)
+
+
+@njit(cache=True, error_model="numpy")
+def _gauss_cells(points, vertices, offsets, form, rates, tol, raw, err, share, twin):
+    """:func:`gauss_cells_shared` with the twins given (``twin`` (V,) when ``share``)."""
     n = points.shape[0]
     W, _ = whiten(form)
     m = W.shape[0]
     nv = offsets[n]
-    share = share and m * nv <= _SHARE_MAX
-    twin = edge_twins(vertices, offsets) if share else np.full(nv, -1, dtype=np.int64)
     ns = nv * m if share else 0
     qs = np.full(ns, -1, dtype=np.int64)  # per (edge, term): its pieces in the pool, flag
     qe = np.zeros(ns, dtype=np.int64)

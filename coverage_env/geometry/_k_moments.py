@@ -125,7 +125,7 @@ def _uniform_moments(points, vertices, offsets, value, raw):
 @njit(cache=True, error_model="numpy")
 def _integrate(
     points, vertices, offsets, mode, value, table, tab_off, s, l_ref, kind, form, rates, tol, rule,
-    err,
+    err, labels,
 ):  # fmt: skip
     """mode 0: raw sums (n, 10) of the closed-form uniform moments (density ``value``,
     :func:`_uniform_moments`), f = d^2. mode 1: fan quadrature nodes (3, N) (rows x, y,
@@ -136,7 +136,8 @@ def _integrate(
     mode 4: raw sums of a Gaussian form by Green's theorem to ``tol`` (:mod:`._gauss_kernels`).
 
     err (n,) receives the relative error estimate of each cell: 0 for the closed form, inf
-    for a fixed rule (not estimated)."""
+    for a fixed rule (not estimated). labels (V,): the clipper's edge labels of the flat
+    cells (mode 4 shares each Voronoi edge's integrals between its two cells), or (0,)."""
     n = points.shape[0]
     raw = np.zeros((n, N_RAW))
     node_off = np.zeros(n + 1, dtype=np.int64)
@@ -144,7 +145,7 @@ def _integrate(
     if mode == MODE_SKIP:
         err[:] = 0.0
     elif mode == MODE_GAUSS:
-        if _gk.gauss_cells(points, vertices, offsets, form, rates, tol, raw, err) > 0:
+        if _gk.gauss_cells(points, vertices, offsets, form, rates, tol, raw, err, labels) > 0:
             _gauss_fallback(points, vertices, offsets, form, rates, s, l_ref, tol, rule, raw, err)
     elif mode == MODE_FORM:
         if np.isfinite(tol):
@@ -173,7 +174,7 @@ def integrate_cells(
     S = np.zeros((N_S, n))
     raw, nodes, node_off = _integrate(
         points, vertices, offsets, mode, value, table, tab_off, s, l_ref, kind, form, rates, tol,
-        rule, S[S_ERR],
+        rule, S[S_ERR], np.zeros(0, dtype=np.int64),
     )  # fmt: skip
     V = np.zeros((4, n, 2))
     _finish(points, raw, rates, S, V)

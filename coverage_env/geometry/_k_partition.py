@@ -108,6 +108,7 @@ def _assemble(
         offsets[i + 1] = offsets[i] + cell_cnt[i]
     nv = offsets[n]
     vertices = np.empty((nv, 2))
+    labels = np.empty(nv if mode == MODE_GAUSS else 0, dtype=np.int64)  # edge labels, flat
     cover = 0.0
     etol2 = _sq(1e-10 * diam)
     nb_cnt = np.zeros(n, dtype=np.int64)
@@ -120,6 +121,8 @@ def _assemble(
         for a in range(k):
             vertices[o + a, 0] = cell_x[i, a]
             vertices[o + a, 1] = cell_y[i, a]
+            if mode == MODE_GAUSS:
+                labels[o + a] = cell_lab[i, a]
             d = np.sqrt(_sq(cell_x[i, a] - px) + _sq(cell_y[i, a] - py))
             if d > cover:
                 cover = d
@@ -180,7 +183,7 @@ def _assemble(
             V[V_MEC, i, 1] = points[i, 1]
     raw, nodes, node_off = _integrate(
         points, vertices, offsets, mode, value, table, tab_off, s, l_ref, kind, form, rates, tol,
-        rule, S[S_ERR],
+        rule, S[S_ERR], labels,
     )  # fmt: skip
     I[2, :] = node_off
     total, lower = _finish(points, raw, rates and (mode == MODE_FORM or mode == MODE_GAUSS), S, V)

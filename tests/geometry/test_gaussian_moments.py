@@ -292,7 +292,8 @@ def test_gauss_moments__tiny_cell_far_from_the_mean_falls_back_to_the_2d_rule():
         m, c, j, _, _, err = cell_integrals(v, o, root, g, tol=1e-6, return_error=True)
     raw = np.zeros((1, 10))
     est = np.zeros(1)
-    gk.gauss_cells(root, v, o, np.ascontiguousarray(g.compiled_form()[1]), False, 1e-6, raw, est)
+    form = np.ascontiguousarray(g.compiled_form()[1])
+    gk.gauss_cells(root, v, o, form, False, 1e-6, raw, est, np.zeros(0, dtype=np.int64))
     assert est[0] > 1e-6  # the edge integrals alone miss tol here
     engine.GAUSS_MOMENTS = False
     try:
@@ -356,6 +357,47 @@ def test_gauss_moments__edge_twins_pair_the_two_sides_of_each_voronoi_edge():
     for i in range(P.n):
         t = tw[o[i] : o[i + 1]]
         assert set(cell[t[t >= 0]].tolist()) == set(nb[i].tolist())
+
+
+def _labelled_cells(dom, p, weights=None):
+    """The clipper's cells of p flattened as the engine flattens them: vertices, offsets
+    and the label of each edge (the agent whose bisector carries it, < 0 for Q's)."""
+    from coverage_env.geometry import _k_cells
+
+    qv = np.ascontiguousarray(dom.vertices, dtype=float)
+    qn = np.ascontiguousarray(dom.edge_normals, dtype=float)
+    qo = np.ascontiguousarray(dom.edge_offsets, dtype=float)
+    w = np.zeros(0) if weights is None else weights
+    n = p.shape[0]
+    bad, cx, cy, cl, cnt, _ = _k_cells._clip_all(
+        p, qv, qn, qo, dom.diameter, np.arange(n), np.inf, False, w
+    )
+    assert bad < 0
+    o = np.concatenate([[0], np.cumsum(cnt)])
+    v = np.concatenate([np.column_stack([cx[i, : cnt[i]], cy[i, : cnt[i]]]) for i in range(n)])
+    lab = np.concatenate([cl[i, : cnt[i]] for i in range(n)])
+    return np.ascontiguousarray(v), o, lab
+
+
+@pytest.mark.parametrize("n", [2, 16, 64])
+def test_gauss_moments__label_twins_equal_the_geometric_twins(n):
+    """The twins read off the clipper's edge labels (what the engine shares) are the twins
+    found by matching endpoints (edge_twins), Voronoi cells and power cells alike, also
+    with agents on a common line (collinear bisector ends)."""
+    dom = ConvexPolygon.paper_fig1()
+    rng = np.random.default_rng(n)
+    for trial in range(6):
+        p = dom.sample_uniform(rng, n)
+        if trial == 5:  # a row of agents: parallel bisectors ending on Q's edges
+            p[:, 1] = 0.1
+            p[:, 0] = np.linspace(-0.3, 0.5, n)
+        w = None if trial % 2 == 0 else rng.uniform(0.0, 0.01, n)
+        v, o, lab = _labelled_cells(dom, p, w)
+        got = gk.label_twins(v, o, lab)
+        ref = gk.edge_twins(v, o)
+        np.testing.assert_array_equal(got, ref)
+        if n > 2:
+            assert (got >= 0).sum() > 0
 
 
 @pytest.mark.parametrize("tol", [1e-2, 1e-6, 1e-9])
