@@ -1,6 +1,6 @@
 """Side-by-side step times of two source trees (e.g. a release and the working tree).
 
-``python -m benchmarks.compare --old PATH --new PATH [--rounds 15]`` times the cases that a
+``python -m benchmarks.compare --old PATH --new PATH [--rounds 15] [--pairs 3]`` times the cases that a
 change of the simulation core must not slow down:
 
 - ``parallel n=16``: ``voronoi_coverage_v0.parallel_env()`` (paper-fig1, 16 agents) step
@@ -18,11 +18,14 @@ This machine's speed drifts by up to 2x within minutes, so each case runs in two
 persistent worker processes, one per tree (its own ``PYTHONPATH`` and ``NUMBA_CACHE_DIR``),
 that build the env once and then time short bursts of steps (about 0.1 s) on request, four
 per round in the order old, new, new, old (the next round new, old, old, new): a drift of
-the machine that is linear over a round cancels in the round's ratio. The table
+the machine that is linear over a round cancels in the round's ratio. A worker keeps its
+luck for its lifetime (the threaded case once measured 1.12 and then 1.01 with two fresh
+pairs, each with tight quartiles), so the rounds are split over ``--pairs`` (3) fresh pairs
+of workers in turn. The table
 gives per case the median over rounds of each tree's time per step (CPU microseconds for
 the parallel env, wall microseconds for the vector env, whose threads' CPU time would
 double count), the median and the quartiles of the per-round ratio new / old (the figure to
-read), and each tree's fastest round.
+read), each pair's median ratio, and each tree's fastest round.
 """
 
 from __future__ import annotations
@@ -133,8 +136,30 @@ def _burst(proc: subprocess.Popen, steps: int) -> float:
     return float(json.loads(line)["us"])
 
 
-def compare(trees: dict[str, Path], case: str, rounds: int) -> tuple[list[float], list[float]]:
-    """Per-round times (old, new) of one case, the two workers' bursts interleaved."""
+def compare(
+    trees: dict[str, Path], case: str, rounds: int, pairs: int = 3
+) -> tuple[list[float], list[float], list[float]]:
+    """Per-round times (old, new) of one case and each pair's median ratio: ``pairs`` pairs of fresh workers in turn, each
+    pair the two trees' bursts interleaved over its share of the rounds (a process keeps
+    its luck, e.g. where its threads run, for its lifetime: one pair alone measured the same
+    two trees 1.12 and 1.01 apart, each with tight quartiles)."""
+    old: list[float] = []
+    new: list[float] = []
+    per_pair: list[float] = []
+    for k in range(pairs):
+        share = rounds // pairs + (1 if k < rounds % pairs else 0)
+        if share > 0:
+            a, b = _compare_pair(trees, case, share)
+            old += a
+            new += b
+            per_pair.append(statistics.median(y / x for x, y in zip(a, b)))
+    return old, new, per_pair
+
+
+def _compare_pair(
+    trees: dict[str, Path], case: str, rounds: int
+) -> tuple[list[float], list[float]]:
+    """Per-round times (old, new) of one case, the bursts of two workers interleaved."""
     procs = {name: _worker(tree, case) for name, tree in trees.items()}
     try:
         for proc in procs.values():  # warm: the env built, its kernels loaded
@@ -162,23 +187,27 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--old", type=Path, required=True, help="source tree of the old version")
     ap.add_argument("--new", type=Path, default=Path("."), help="source tree of the new one")
     ap.add_argument("--rounds", type=int, default=15)
+    ap.add_argument("--pairs", type=int, default=3, help="fresh worker pairs per case")
     ap.add_argument("--cases", nargs="+", default=DEFAULT_CASES, choices=list(CASES))
     args = ap.parse_args(argv)
     if args.rounds < 1:
         raise SystemExit(f"--rounds must be at least 1, got {args.rounds}")
+    if not 1 <= args.pairs <= args.rounds:
+        raise SystemExit(f"--pairs must be between 1 and --rounds, got {args.pairs}")
     trees = {"old": args.old.resolve(), "new": args.new.resolve()}
     print(
-        f"| case | old (us/step) | new (us/step) | new / old: median | quartiles | fastest "
-        f"old / new |   ({args.rounds} rounds)"
+        f"| case | old (us/step) | new (us/step) | new / old: median | quartiles | per pair "
+        f"| fastest old / new |   ({args.rounds} rounds, {args.pairs} worker pairs)"
     )
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|")
     for case in args.cases:
-        old, new = compare(trees, case, args.rounds)
+        old, new, per_pair = compare(trees, case, args.rounds, args.pairs)
         ratios = sorted(b / a for a, b in zip(old, new))
         q = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else ratios * 3
         print(
             f"| {case} | {statistics.median(old):.1f} | {statistics.median(new):.1f} "
             f"| {statistics.median(ratios):.3f} | {q[0]:.3f} - {q[2]:.3f} "
+            f"| {' '.join(f'{r:.3f}' for r in per_pair)} "
             f"| {min(old):.1f} / {min(new):.1f} |",
             flush=True,
         )
