@@ -36,7 +36,10 @@ import os
 import statistics
 import subprocess
 import sys
+import textwrap
 from pathlib import Path
+
+from benchmarks.partition_compare import CONFIGS
 
 WORKER = r"""
 import json, sys, time
@@ -67,13 +70,7 @@ elif case.startswith("partition"):
     kw = {"compute_mec": False, "compute_rates": False}
     if "tol" in inspect.signature(geometry.partition).parameters:
         kw["tol"] = float("inf")  # the release's only rule, as paper-fig1 runs it
-    x0, y0, x1, y1 = Q.bounds
-    confs = []
-    while len(confs) < 8:
-        q = rng.uniform((x0, y0), (x1, y1), (8 * n, 2))
-        inside = np.all(q @ np.asarray(Q.edge_normals).T - np.asarray(Q.edge_offsets) < -1e-9, axis=1)
-        if inside.sum() >= n:
-            confs.append(np.ascontiguousarray(q[inside][:n]))
+    CONFIGS
     clock = time.process_time
     def step(k):
         geometry.partition(confs[k % 8], Q, dens, 0.0, **kw)
@@ -96,7 +93,7 @@ for line in sys.stdin:
         step(k)
         k += 1
     print(json.dumps({"us": (clock() - t0) / steps * 1e6}), flush=True)
-"""
+""".replace("    CONFIGS\n", textwrap.indent(CONFIGS.lstrip("\n"), "    "))
 
 # steps per round and tree (about 0.3 s: two bursts of a third of it, see compare)
 CASES = {

@@ -27,6 +27,19 @@ import subprocess
 import sys
 from pathlib import Path
 
+# 8 fixed configurations of n agents, uniform in Q (source text: it runs in each tree's
+# own process, which may predate it; ``benchmarks.compare`` uses it too)
+CONFIGS = r"""
+rng = np.random.default_rng(0)
+x0, y0, x1, y1 = Q.bounds
+confs = []
+while len(confs) < 8:
+    q = rng.uniform((x0, y0), (x1, y1), (8 * n, 2))
+    inside = np.all(q @ np.asarray(Q.edge_normals).T - np.asarray(Q.edge_offsets) < -1e-9, axis=1)
+    if inside.sum() >= n:
+        confs.append(np.ascontiguousarray(q[inside][:n]))
+"""
+
 SNIPPET = r"""
 import inspect, json, sys, time
 import numpy as np
@@ -41,14 +54,7 @@ if "tol" in inspect.signature(geometry.partition).parameters:
 elif tol != float("inf"):
     print(json.dumps({"us": None}))
     sys.exit(0)
-rng = np.random.default_rng(0)
-x0, y0, x1, y1 = Q.bounds
-confs = []
-while len(confs) < 8:
-    q = rng.uniform((x0, y0), (x1, y1), (8 * n, 2))
-    inside = np.all(q @ np.asarray(Q.edge_normals).T - np.asarray(Q.edge_offsets) < -1e-9, axis=1)
-    if inside.sum() >= n:
-        confs.append(np.ascontiguousarray(q[inside][:n]))
+CONFIGS
 for c in confs:
     geometry.partition(c, Q, dens, 0.0, **kw)
 reps = max(1, calls // (len(confs) * BATCHES))
@@ -60,7 +66,7 @@ for _ in range(BATCHES):
             geometry.partition(c, Q, dens, 0.0, **kw)
     best = min(best, (time.process_time() - t0) / (reps * len(confs)))
 print(json.dumps({"us": best * 1e6}))
-""".replace("BATCHES", "25")
+""".replace("BATCHES", "25").replace("CONFIGS\n", CONFIGS.lstrip("\n"))
 
 CASES = {  # (n, tol): calls per process
     (16, float("inf")): 20000,

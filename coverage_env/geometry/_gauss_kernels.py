@@ -497,6 +497,18 @@ def _to_whitened(W, j, vertices, o, k, px, py, dx, dy, zx, zy):
         zy[a] = W[j, 4] * qx + W[j, 5] * qy
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _runs_back(vertices, g, b, h, c, dl):
+    """Whether the edge h -> c (vertex rows) is the edge g -> b the other way round, its
+    endpoints within dl per coordinate."""
+    return (
+        abs(vertices[h, 0] - vertices[b, 0]) <= dl
+        and abs(vertices[h, 1] - vertices[b, 1]) <= dl
+        and abs(vertices[c, 0] - vertices[g, 0]) <= dl
+        and abs(vertices[c, 1] - vertices[g, 1]) <= dl
+    )
+
+
 @njit(cache=True, error_model="numpy")
 def edge_twins(vertices, offsets):
     """For each edge of the flat convex cells (edge o + a of a cell: from its vertex a to
@@ -542,13 +554,7 @@ def edge_twins(vertices, offsets):
                 break
             if twin[h] >= 0 or cell[h] == cell[g]:
                 continue
-            c = nxt[h]
-            if (
-                abs(vertices[h, 0] - vertices[b, 0]) <= dl
-                and abs(vertices[h, 1] - vertices[b, 1]) <= dl
-                and abs(vertices[c, 0] - vertices[g, 0]) <= dl
-                and abs(vertices[c, 1] - vertices[g, 1]) <= dl
-            ):
+            if _runs_back(vertices, g, b, h, nxt[h], dl):
                 twin[g] = h
                 twin[h] = g
                 break
@@ -589,13 +595,7 @@ def label_twins(vertices, offsets, labels):
                 h = oj + c
                 if labels[h] != i or twin[h] >= 0:
                     continue
-                d = h + 1 if c + 1 < kj else oj
-                if (
-                    abs(vertices[h, 0] - vertices[b, 0]) <= dl
-                    and abs(vertices[h, 1] - vertices[b, 1]) <= dl
-                    and abs(vertices[d, 0] - vertices[g, 0]) <= dl
-                    and abs(vertices[d, 1] - vertices[g, 1]) <= dl
-                ):
+                if _runs_back(vertices, g, b, h, h + 1 if c + 1 < kj else oj, dl):
                     twin[g] = h
                     twin[h] = g
                     break
