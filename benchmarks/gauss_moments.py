@@ -7,8 +7,9 @@ sitting, alternating): ``partition`` with the fixed rule (``tol=inf``), the erro
 2-D quadrature of the compiled form (``engine.GAUSS_MOMENTS = False``) and the edge
 integrals (the default) at ``tol`` = 1e-6 and 1e-4, and ``batched_partition`` of B = 64
 envs, and the edge integrals alone (``_gauss_kernels.gauss_cells_shared`` on the same cells,
-tol = 1e-6) with every cell integrating all its edges (the default) and with the two sides
-of each Voronoi edge sharing its integrals. Times: medians of this process's CPU time per call. Accuracy: the worst error over
+tol = 1e-6) with every cell integrating all its edges and with the two sides of each Voronoi
+edge sharing its integrals, paired by their endpoints (``edge_twins``, a sort; ``partition``
+shares too, paired by the clipper's edge labels, which costs almost nothing). Times: medians of this process's CPU time per call. Accuracy: the worst error over
 the cells (the engine's measure: mass, first moments over M R_i, H_i, cells below 1e-12 of
 the total mass against 1e-12 of it) against the collapsed Gauss product rule of
 ``benchmarks.accuracy`` (k = 16, independent of both methods), on the first configurations.
