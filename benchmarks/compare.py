@@ -12,7 +12,8 @@ change of the simulation core must not slow down:
 - ``parallel n=1024``: the parallel env with 1024 agents (``ragged infos``: as above);
 - ``partition n=16`` (only with ``--cases``): ``geometry.partition`` alone, as the parallel
   env calls it on paper-fig1 (its fixed rule, no circles or rates), on 8 random
-  configurations in turn: the compiled part of the n = 16 step.
+  configurations in turn: the compiled part of the n = 16 step; ``partition n=16 tol=1e-6``
+  the same under error control (the Gaussian's edge integrals; trees after the release).
 
 This machine's speed drifts by up to 2x within minutes, so each case runs in two
 persistent worker processes, one per tree (its own ``PYTHONPATH`` and ``NUMBA_CACHE_DIR``),
@@ -68,8 +69,11 @@ elif case.startswith("partition"):
     Q = ConvexPolygon.paper_fig1()
     dens = Gaussian((0.35, 0.25), 0.1)
     kw = {"compute_mec": False, "compute_rates": False}
+    tol = float(case.split("tol=")[1]) if "tol=" in case else float("inf")
     if "tol" in inspect.signature(geometry.partition).parameters:
-        kw["tol"] = float("inf")  # the release's only rule, as paper-fig1 runs it
+        kw["tol"] = tol  # inf: the release's only rule, as paper-fig1 runs it
+    elif tol != float("inf"):
+        raise SystemExit(f"{case}: this tree's partition has no tol")
     CONFIGS
     clock = time.process_time
     def step(k):
@@ -104,6 +108,7 @@ CASES = {
     "parallel n=1024": 30,
     "parallel n=1024 ragged infos": 30,
     "partition n=16": 6000,
+    "partition n=16 tol=1e-6": 6000,
 }
 DEFAULT_CASES = [c for c in CASES if not c.startswith("partition")]
 

@@ -52,10 +52,11 @@ edge from them (a scan of the neighbour's few edges, no sort), and the second ce
 the first one's pieces with the opposite sign (refining them further where its own
 tolerance asks for it). The sums equal the unshared ones to rounding (~1e-13) where both
 refine alike, and within their estimates otherwise; sharing saves about a tenth of the
-edge integrals' time at n = 16 (``benchmarks/gauss_moments.py``). Cells given without
-labels (``cell_integrals``) are paired by their endpoints (:func:`edge_twins`: the same
-pairs, found by a sort that costs about what sharing saves), so that they get a
-partition's sums exactly; :func:`gauss_cells_shared` chooses either way (comparisons).
+edge integrals' time at n = 16 for one Gaussian, and mixtures do not share
+(``SHARE_MAX_TERMS``: lpac's 32 terms were slower shared). Cells given without labels
+(``cell_integrals``) are paired by their endpoints (:func:`edge_twins`: the same pairs,
+found by a sort that costs about what sharing saves), so that they get a partition's sums
+exactly; :func:`gauss_cells_shared` chooses either way (comparisons).
 
 ``_k_moments._integrate`` calls :func:`gauss_cells` (mode 4); numba's cache of those kernels
 does not see edits of this file: clear the cache folder after changing it.
@@ -368,6 +369,7 @@ def _piece_rank1(t, hx, hy, cx, cy, z, e, p, fv):
 
 _CHUNK = 32  # pieces evaluated per vectorised pass
 SHARE_EDGES = True  # gauss_cells: share the integrals of each Voronoi edge (see there)
+SHARE_MAX_TERMS = 1  # ... for forms of at most this many terms (mixtures: slower, see there)
 _SHARE_MAX = 1 << 22  # edge sharing needs (edges x terms) index entries: at most this many
 
 
@@ -610,14 +612,17 @@ def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err, labels):
     the largest of the mass, first-moment and J estimates over their scales, the mass
     floored at 1e-12 of the total). Returns the number of cells above tol.
 
-    With ``SHARE_EDGES`` the two sides of each Voronoi edge share its integrals, paired by
+    With ``SHARE_EDGES``, for a form of at most ``SHARE_MAX_TERMS`` terms (one Gaussian:
+    0.89x the time at n = 16; lpac's 32-term mixture was 1.12x slower shared, its per-(edge,
+    term) slot arrays and the pieces kept for terms the twin then drops cost more than they
+    save), the two sides of each Voronoi edge share its integrals, paired by
     the clipper's edge labels (``labels`` (V,), :func:`label_twins`) or, for cells given
     from outside (``labels`` of length 0), by their endpoints (:func:`edge_twins`, the same
     pairs on Voronoi and power cells): ``cell_integrals`` of a partition's cells gives its
     sums exactly."""
     n = points.shape[0]
     nv = offsets[n]
-    if SHARE_EDGES and form.shape[0] * nv <= _SHARE_MAX:
+    if SHARE_EDGES and form.shape[0] <= SHARE_MAX_TERMS and form.shape[0] * nv <= _SHARE_MAX:
         if labels.shape[0] == nv:
             twin = label_twins(vertices, offsets, labels)
         else:
