@@ -364,9 +364,7 @@ def _labelled_cells(dom, p, weights=None):
     and the label of each edge (the agent whose bisector carries it, < 0 for Q's)."""
     from coverage_env.geometry import _k_cells
 
-    qv = np.ascontiguousarray(dom.vertices, dtype=float)
-    qn = np.ascontiguousarray(dom.edge_normals, dtype=float)
-    qo = np.ascontiguousarray(dom.edge_offsets, dtype=float)
+    qv, qn, qo = engine._domain_arrays(dom)
     w = np.zeros(0) if weights is None else weights
     n = p.shape[0]
     bad, cx, cy, cl, cnt, _ = _k_cells._clip_all(
