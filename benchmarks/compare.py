@@ -1,7 +1,7 @@
 """Side-by-side step times of two source trees (e.g. a release and the working tree).
 
-``python -m benchmarks.compare --old PATH --new PATH [--rounds 15] [--pairs 3]`` times the cases that a
-change of the simulation core must not slow down:
+``python -m benchmarks.compare --old PATH --new PATH [--rounds 15] [--pairs 3]`` times the
+cases that a change of the simulation core must not slow down:
 
 - ``parallel n=16``: ``voronoi_coverage_v0.parallel_env()`` (paper-fig1, 16 agents) step
   with random actions, default infos of each tree (fixed-shape in the new one);
@@ -141,10 +141,11 @@ def _burst(proc: subprocess.Popen, steps: int) -> float:
 def compare(
     trees: dict[str, Path], case: str, rounds: int, pairs: int = 3
 ) -> tuple[list[float], list[float], list[float]]:
-    """Per-round times (old, new) of one case and each pair's median ratio: ``pairs`` pairs of fresh workers in turn, each
-    pair the two trees' bursts interleaved over its share of the rounds (a process keeps
-    its luck, e.g. where its threads run, for its lifetime: one pair alone measured the same
-    two trees 1.12 and 1.01 apart, each with tight quartiles)."""
+    """Per-round times (old, new) of one case and each pair's median ratio: ``pairs`` pairs
+    of fresh workers in turn, each pair the two trees' bursts interleaved over its share of
+    the rounds (a process keeps its luck, e.g. where its threads run, for its lifetime: one
+    pair alone measured the same two trees 1.12 and 1.01 apart, each with tight
+    quartiles)."""
     old: list[float] = []
     new: list[float] = []
     per_pair: list[float] = []
