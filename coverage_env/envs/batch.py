@@ -398,7 +398,7 @@ class BatchCore:
                 joined = self._arrivals(int(steps[0]), live[0], new)
                 if joined is not None:
                     new, rows, live = joined
-                    src = rows if src is None else np.where(rows >= 0, src[rows], -1)
+                    src = rows if src is None else _compose_rows(src, rows)
             if live.shape[1] == 0:  # the whole team is gone
                 return self._all_failed(new, fail, steps)
             part, single, obs = self.evaluate(new, t, live=live)
@@ -835,6 +835,15 @@ def _rows(a: NDArray[Any], src: _I, fill: NDArray[Any]) -> NDArray[Any]:
     out = fill.copy()
     old = src >= 0
     out[old] = a[src[old]]
+    return out
+
+
+def _compose_rows(src: _I, rows: _I) -> _I:
+    """``src[rows]`` with -1 kept where ``rows`` is -1 (a newcomer); ``src`` may be empty
+    (the whole team failed in the step in which the newcomers arrive)."""
+    out = np.full(rows.size, -1, dtype=np.int64)
+    old = rows >= 0
+    out[old] = src[rows[old]]
     return out
 
 
