@@ -589,8 +589,12 @@ def egocentric_maps(
     (agent-frame x). Cell (r, k) averages the q x q points at agent-frame offsets
     ``-S / 2 + (r q + a + 1/2) S / (K q)`` (a < q; the same along x); a point off the raster
     counts as outside Q. Neighbour channels: the mean offset / R (agent frame) of the agents
-    within R whose offsets fall in the cell (R < 0: none). A window that keeps the world's
-    axes looks its rows and columns up once per agent (the points form a grid)."""
+    within R whose offsets fall in the cell (R < 0: none).
+
+    Only the points that may land on the raster are visited (a range of point rows, and for
+    each row a range of point columns, from the raster's rectangle, two points wider on
+    each side): every other point is outside, so the work is O(K^2 + points on the raster)
+    whatever the window's size, and the sums are those of visiting every point."""
     Bs, m = pos.shape[0], pos.shape[1]
     H, W = inside.shape
     KK = K * K
@@ -598,11 +602,15 @@ def egocentric_maps(
     s = S / K
     d = s / q
     half = 0.5 * S
-    w = 1.0 / (q * q)
+    qq = float(q) * float(q)  # (q * q in integers may overflow)
+    w = 1.0 / qq
+    x1 = ox + W * h
+    y1 = oy + H * h
     cnt = np.zeros(KK, dtype=np.int64)
     hit = np.zeros(max(1, pos.shape[1]), dtype=np.int64)  # map cells holding a neighbour
-    rows = np.empty(Kq, dtype=np.int64)
-    cols = np.empty(Kq, dtype=np.int64)
+    a_phi = np.zeros(KK)
+    a_kn = np.zeros(KK)
+    a_in = np.zeros(KK)
     for b in range(Bs):
         e = envs[b]
         sc = inv_scale[e]
@@ -613,51 +621,70 @@ def egocentric_maps(
             sn = sin[b, i] if rotates else 0.0
             kn_i = known[e, i]
             phi_e = phi[e]
-            if not rotates:
-                for t in range(Kq):
-                    g = -half + (t + 0.5) * d
-                    row = int(np.floor((py + g - oy) / h))
-                    col = int(np.floor((px + g - ox) / h))
-                    rows[t] = row if 0 <= row < H else -1
-                    cols[t] = col if 0 <= col < W else -1
-            for r in range(K):
-                for k in range(K):
-                    a_phi = 0.0
-                    a_kn = 0.0
-                    a_out = 0.0
-                    for a in range(q):
-                        if not rotates:
-                            row = rows[r * q + a]
-                            if row < 0:
-                                a_out += q
-                                continue
-                            for bb in range(q):
-                                col = cols[k * q + bb]
-                                if col < 0 or not inside[row, col]:
-                                    a_out += 1.0
-                                elif kn_i[row, col]:
-                                    a_kn += 1.0
-                                    a_phi += phi_e[row, col]
-                            continue
-                        v = -half + (r * q + a + 0.5) * d
-                        for bb in range(q):
-                            u = -half + (k * q + bb + 0.5) * d
-                            x = px + c * u - sn * v
-                            y = py + sn * u + c * v
-                            col = int(np.floor((x - ox) / h))
-                            row = int(np.floor((y - oy) / h))
-                            if 0 <= row < H and 0 <= col < W and inside[row, col]:
-                                if kn_i[row, col]:
-                                    a_kn += 1.0
-                                    a_phi += phi_e[row, col]
-                            else:
-                                a_out += 1.0
-                    j0 = r * K + k
-                    out[b, i, j0] = a_phi * w * sc
-                    out[b, i, KK + j0] = a_kn * w
-                    out[b, i, 2 * KK + j0] = a_out * w
-                    out[b, i, 3 * KK + j0] = 0.0
-                    out[b, i, 4 * KK + j0] = 0.0
+            a_phi[:] = 0.0
+            a_kn[:] = 0.0
+            a_in[:] = 0.0
+            # point rows t (offset v = -half + (t + 1/2) d) whose line may meet the raster
+            vlo = np.inf
+            vhi = -np.inf
+            for cx in (ox, x1):
+                for cy in (oy, y1):
+                    vv = -sn * (cx - px) + c * (cy - py)
+                    vlo = min(vlo, vv)
+                    vhi = max(vhi, vv)
+            # rounding slack, in points, on top of the two points of margin
+            sl = 2.5 + 1e-12 * (abs(px) + abs(py) + abs(ox) + abs(oy) + abs(x1) + abs(y1) + S) / d
+            t0 = _point_index_range_lo(vlo, half, d, Kq, sl)
+            t1 = _point_index_range_hi(vhi, half, d, Kq, sl)
+            for t in range(t0, t1):
+                v = -half + (t + 0.5) * d
+                r = t // q
+                if not rotates:
+                    row = int(np.floor((py + v - oy) / h))
+                    if row < 0 or row >= H:
+                        continue
+                    u0 = _point_index_range_lo(ox - px, half, d, Kq, sl)
+                    u1 = _point_index_range_hi(x1 - px, half, d, Kq, sl)
+                else:
+                    # the columns u with ox <= px + c u - sn v <= x1, oy <= py + sn u + c v <= y1
+                    ulo = -np.inf
+                    uhi = np.inf
+                    if abs(c) > 1e-12:
+                        ea = (ox - px + sn * v) / c
+                        eb = (x1 - px + sn * v) / c
+                        ulo = max(ulo, min(ea, eb))
+                        uhi = min(uhi, max(ea, eb))
+                    if abs(sn) > 1e-12:
+                        ea = (oy - py - c * v) / sn
+                        eb = (y1 - py - c * v) / sn
+                        ulo = max(ulo, min(ea, eb))
+                        uhi = min(uhi, max(ea, eb))
+                    if ulo > uhi + 2.0 * sl * d:
+                        continue
+                    u0 = _point_index_range_lo(ulo, half, d, Kq, sl)
+                    u1 = _point_index_range_hi(uhi, half, d, Kq, sl)
+                for uu in range(u0, u1):
+                    u = -half + (uu + 0.5) * d
+                    if not rotates:
+                        row = int(np.floor((py + v - oy) / h))
+                        col = int(np.floor((px + u - ox) / h))
+                    else:
+                        x = px + c * u - sn * v
+                        y = py + sn * u + c * v
+                        col = int(np.floor((x - ox) / h))
+                        row = int(np.floor((y - oy) / h))
+                    if 0 <= row < H and 0 <= col < W and inside[row, col]:
+                        j0 = r * K + uu // q
+                        a_in[j0] += 1.0
+                        if kn_i[row, col]:
+                            a_kn[j0] += 1.0
+                            a_phi[j0] += phi_e[row, col]
+            for j0 in range(KK):
+                out[b, i, j0] = a_phi[j0] * w * sc
+                out[b, i, KK + j0] = a_kn[j0] * w
+                out[b, i, 2 * KK + j0] = (qq - a_in[j0]) * w
+                out[b, i, 3 * KK + j0] = 0.0
+                out[b, i, 4 * KK + j0] = 0.0
             if R <= 0.0:
                 continue
             R2 = R * R
@@ -689,6 +716,30 @@ def egocentric_maps(
                     out[b, i, 4 * KK + j0] /= n
                 cnt[j0] = 0
     return out
+
+
+@njit(cache=True, inline="always")
+def _point_index_range_lo(lo, half, d, n, slack):
+    """The first point index t (offset ``-half + (t + 1/2) d``) that may lie at or above the
+    offset ``lo``, ``slack`` points early, clipped to [0, n]."""
+    f = (lo + half) / d - slack
+    if not f > 0.0:  # NaN or negative
+        return 0
+    if f >= n:
+        return n
+    return int(np.floor(f))
+
+
+@njit(cache=True, inline="always")
+def _point_index_range_hi(hi, half, d, n, slack):
+    """One past the last point index that may lie at or below the offset ``hi``, ``slack``
+    points late, clipped to [0, n]."""
+    f = (hi + half) / d + slack
+    if not f < n:  # NaN or beyond
+        return n
+    if f <= 0.0:
+        return 0
+    return int(np.ceil(f))
 
 
 @njit(cache=True)

@@ -25,7 +25,7 @@ from coverage_env.densities import Density, as_density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.dynamics import make_dynamics
 from coverage_env.envs import core
-from coverage_env.knowledge import KnowledgeConfig
+from coverage_env.knowledge import KnowledgeConfig, Raster
 from coverage_env.observations import MapConfig, ObservationConfig
 from coverage_env.rewards import Reward
 from coverage_env.scenarios import get_scenario
@@ -51,6 +51,8 @@ INFO_LEVELS = ("full", "minimal", "ragged")
 OBSERVATION_SCALES = ("diameter", "local")
 OBSERVATION_MODES = ("flat", "dict", "maps", "maps_flat")
 MAP_MODES = ("maps", "maps_flat")
+MAX_MAP_POINTS = 2**40
+"""Most sample points along a side of an egocentric map window (map_size x subsamples)."""
 
 
 def local_length_scale(domain: ConvexPolygon, n: int) -> float:
@@ -225,10 +227,12 @@ def _map_config(
     dynamics: str,
     map_size: int | None,
     map_window: float | None,
+    pixel: float,
 ) -> MapConfig | None:
     """The egocentric maps of ``observation="maps"`` / ``"maps_flat"`` (None for the other
     modes). Window side: ``map_window``, else twice the communication range (the LPAC
-    setting: 256 for R = 128), else four sensor sides."""
+    setting: 256 for R = 128), else four sensor sides. ``pixel``: the side of a knowledge
+    pixel; a window more than ``MAX_MAP_POINTS`` pixels wide is refused."""
     if not isinstance(observation, str) or observation not in OBSERVATION_MODES:
         raise ValueError(f"observation must be one of {OBSERVATION_MODES}, got {observation!r}")
     if observation not in MAP_MODES:
@@ -249,12 +253,22 @@ def _map_config(
         window = 2.0 * float(r) if r is not None else 4.0 * float(kcfg.sensor_size)
     else:
         window = check_positive("map_window", map_window)
-    return MapConfig(
+    maps = MapConfig(
         size=32 if map_size is None else map_size,  # type: ignore[arg-type]
         window=window,
         communication_range=None if r is None else float(r),
         rotates=dynamics == "unicycle",
     )
+    if maps.size * maps.subsamples(pixel) > MAX_MAP_POINTS:
+        name, value = (
+            ("map_window", map_window) if map_window is not None else ("communication_range", r)
+        )
+        raise ValueError(
+            f"{name}={value!r} gives a map window of {window:.6g} world units, more than "
+            f"{MAX_MAP_POINTS:.3g} raster pixels ({pixel:.6g} each) wide; use a smaller "
+            f"{'map_window' if map_window is not None else 'map_window or ' + name}"
+        )
+    return maps
 
 
 def _check_env_weights(
@@ -440,7 +454,9 @@ def make_task(
             f"(diameter {dom.diameter:.6g}); one step could not be represented"
         )
     dyn = make_dynamics(dynamics, max_speed=vmax, max_accel=max_accel, max_turn_rate=max_turn_rate)
-    maps = _map_config(observation, kcfg, dyn.name, map_size, map_window)
+    maps = _map_config(
+        observation, kcfg, dyn.name, map_size, map_window, Raster.shape_of(dom, kcfg.resolution)[0]
+    )
     patch_size = dflt.get("patch_size", 5) if patch_size is None else patch_size
     patch_extent = dflt.get("patch_extent", 0.15) if patch_extent is None else patch_extent
     if observation_scale not in OBSERVATION_SCALES:
