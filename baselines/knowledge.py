@@ -11,6 +11,11 @@ name                      what it knows                                    cell
                                                                            R = comm. range
 ========================  ===============================================  ==================
 
+The controllers that read only ``env.agent_views()`` (``lloyd`` and the other laws of
+:mod:`baselines.controllers`) know, under ``knowledge="sensed"``, what the agent has sensed
+itself: a view's mass and centroid are those of its own map's density (phi where sensed, 0
+elsewhere), like ``decentralized_cvt``'s with ``unknown_importance=0``.
+
 Each moves every agent toward the centroid of its cell under the density it believes in,
 u = -k (p - C) (saturated by the env at ``max_speed``); an agent whose believed cell mass is
 0 stays. ``unknown_importance`` (CoverageControl's ``UnknownImportance``) is the density

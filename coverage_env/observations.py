@@ -30,6 +30,15 @@ block              length       content
 ``centroid``       2            optional: (C_i - p_i) / D in the agent frame
 ================== ============ ===========================================================
 
+Under partial knowledge (``knowledge="sensed"``) no block carries what the agent has not
+sensed: the patch shows phi only at the sample points its own knowledge map holds (0
+elsewhere, ``density_known`` marks them), and ``mass`` / ``centroid`` are those of the
+density its map holds (phi where sensed, 0 elsewhere, by the midpoint rule on the raster):
+M_i / (that density's mass over Q), 0 when nothing is known, and C_i = p_i when M_i = 0.
+The geometric blocks (own state, cell, neighbours) need no density. The normalisers
+(``phi_scale`` of the patch, ``phi_max`` of the maps' density channel) are constants of
+the episode's density, the one scalar an observation takes from it.
+
 Index ranges with the defaults (``max_vertices=12, max_neighbors=8, patch_size=5``):
 
 ================== =================== =============================

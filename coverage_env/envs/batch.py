@@ -56,6 +56,7 @@ from coverage_env.knowledge import (
     Raster,
     communication_graph,
     merge_maps,
+    raster_centroids,
     sense,
 )
 from coverage_env.observations import build_maps, observation_layout
@@ -311,6 +312,7 @@ class BatchCore:
                 self.phi_max[b] = float(self.phi_px[b].max())
             self._sense(fresh.positions, idx)
             self._mask_patch(obs, fresh, idx)
+            self._mask_mass_centroid(obs, fresh, idx, part, single)
             obs = self._with_maps(obs, fresh, idx)
         if not self.ready or idx.size == B:
             self._cost = cost0 if part is None else part.cost
@@ -429,6 +431,7 @@ class BatchCore:
             envs = np.arange(B)
             self._sense(new.positions, envs)
             self._mask_patch(obs, new, envs)
+            self._mask_mass_centroid(obs, new, envs, part, single)
             obs = self._with_maps(obs, new, envs)
         self.state, self._part, self.single, self.obs, self.steps = new, part, single, obs, steps
         self._cost = cost
@@ -782,6 +785,64 @@ class BatchCore:
             outside = patch < 0
             obs[k][:, lay["density_patch"]] = np.where(seen | outside, patch, 0.0)
             obs[k][:, lay["density_known"]] = seen & ~outside
+
+    def believed_integrals(
+        self, b: int, positions: _F, verts: _F, offsets: _I
+    ) -> tuple[_F, _F, _F]:
+        """What each agent of env ``b`` believes of its cell (``verts``/``offsets``, one
+        per row of ``positions``) under partial knowledge: the density of its own knowledge
+        map (phi where it has sensed, 0 elsewhere) integrated by the midpoint rule on the
+        raster. Returns masses (m,), centroids (m, 2) (p_i where the mass is 0) and the
+        mass (m,) of that density over all of Q."""
+        assert self.known is not None and self.raster is not None
+        m = positions.shape[0]
+        known, phi = self.known[b], self.phi_px[b]
+        mass, cen = raster_centroids(
+            verts, offsets, known, np.arange(m, dtype=np.intp), phi, self.raster
+        )
+        cen = np.where(np.isfinite(cen), cen, positions)
+        h2 = self.raster.pixel * self.raster.pixel
+        total = np.array([float(phi[known[i]].sum()) * h2 for i in range(m)])
+        return mass, cen, total
+
+    def _mask_mass_centroid(
+        self,
+        obs: NDArray[np.float32],
+        state: AgentState,
+        envs: _I,
+        part: BatchedPartition | None,
+        single: Partition | None,
+    ) -> None:
+        """Under partial knowledge, the ``mass`` and ``centroid`` blocks
+        (``include_mass_centroid``) from what each agent has sensed
+        (:meth:`believed_integrals` over its observed cell: M_i / its known mass of Q, and
+        (C_i - p_i) / L in the agent frame), never from the true density."""
+        cfg = self.config
+        lay = observation_layout(cfg.observation)
+        if "mass" not in lay or self.known is None or self.raster is None:
+            return
+        inv = 1.0 / cfg.observation.scale(cfg.domain.diameter)
+        for k, b in enumerate(envs):
+            p = state.positions[k]
+            if cfg.sensing_radius is not None:
+                last = self.last_sensed
+                if single is not None and last is not None and last[0] is state.positions:
+                    sc = last[2]
+                else:
+                    sc = core.sense(cfg, p, 0.0)
+                verts, offs = sc.vertices, sc.offsets
+            else:
+                cell = single if single is not None else cast(BatchedPartition, part).env(k)
+                verts, offs = cell.vertices, cell.offsets
+            mass, cen, total = self.believed_integrals(int(b), p, verts, offs)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                fm = np.where(total > 0, mass / np.where(total > 0, total, 1.0), 0.0)
+            d = (cen - p) * inv
+            if cfg.observation.rotates:
+                c, sn = np.cos(state.headings[k]), np.sin(state.headings[k])
+                d = np.stack([c * d[:, 0] + sn * d[:, 1], c * d[:, 1] - sn * d[:, 0]], axis=1)
+            obs[k][:, lay["mass"]] = np.clip(np.nan_to_num(fm), 0.0, 1.0)[:, None]
+            obs[k][:, lay["centroid"]] = np.clip(d, -1.0, 1.0)
 
     def _with_maps(
         self, obs: NDArray[np.float32], state: AgentState, envs: NDArray[np.intp]

@@ -222,8 +222,14 @@ map (:mod:`coverage_env.knowledge`; a raster of ``map_resolution`` pixels); with
 ``communication_range`` R the agents within R are neighbours and an agent's observed cell is
 W(p_i, R) of eq. (5) built from them; ``share_maps`` merges the neighbours' maps every step.
 The density patch then shows only what the agent has sensed (0 elsewhere) and a
-``density_known`` block (k x k, 1 where sensed) follows it. Rewards stay the true team cost
-(true density, true partition). Infos add ``exploration_ratio`` (share of the mass the team
+``density_known`` block (k x k, 1 where sensed) follows it; ``include_mass_centroid`` gives
+the mass share and centroid of the density the agent's own map holds (phi where sensed, 0
+elsewhere), and so do the views of ``agent_views()`` (rates 0): nothing an agent observes or
+a view-reading controller (``lloyd``, ``decentralized_cvt``, ...) reads carries what the
+agent has not sensed. What does carry the true density is labelled so: the rewards (the true
+team cost), the infos (``cost``, ``mass``, ...), ``partition`` (the true partition, which the
+``clairvoyant`` oracle reads), ``knowledge().phi`` (to be read only where a map says True;
+``centralized_cvt`` reads the team's union map). Infos add ``exploration_ratio`` (share of the mass the team
 has sensed) and ``normalized_cost`` (H_V(t) / H_V(0)). ``knowledge()`` gives controllers the
 maps (read-only); ``exploration_ratio`` the current share.
 ``observation="maps"`` gives each agent ``{"maps": (5, K, K), "vector": (D,)}``: egocentric
@@ -829,7 +835,10 @@ class VoronoiCoverageEnv(RendererFreeCopies, ParallelEnv, EzPickle):
 
         Cells, masses, centroids, rates and minimum enclosing circles are those of the
         *sensed* cell: the exact Voronoi cell, or W(p_i, R_i) under limited sensing.
-        Computed on demand and cached until the next step.
+        Under partial knowledge (``knowledge="sensed"``) the mass and centroid are those of
+        the density the agent has sensed (its own knowledge map: phi where sensed, 0
+        elsewhere, on the raster), the rates 0: a view never carries what the agent has not
+        sensed. Computed on demand and cached until the next step.
         """
         self._views_used = True
         if self._views is not None:
@@ -856,6 +865,9 @@ class VoronoiCoverageEnv(RendererFreeCopies, ParallelEnv, EzPickle):
             nbi, nbo = part.neighbor_index, part.neighbor_offsets
             mass, cen, mr, cr = part.mass, part.centroid, part.mass_rate, part.centroid_rate
             mec_c, mec_r = part.mec_center, part.mec_radius
+            if self._core.known is not None:  # what each agent has sensed, no more
+                mass, cen, _ = self._core.believed_integrals(0, s.positions, verts, offs)
+                mr, cr = np.zeros(m), np.zeros((m, 2))
             radii = np.full(m, np.inf)
         else:
             last = self._core.last_sensed  # the step's own sensed cells, if of this state
@@ -934,6 +946,9 @@ class VoronoiCoverageEnv(RendererFreeCopies, ParallelEnv, EzPickle):
         pos = s.positions.copy()
 
         def integrals() -> tuple:
+            if self._core.known is not None:  # what each agent has sensed, no more
+                mass, cen, _ = self._core.believed_integrals(0, pos, verts, offs)
+                return mass, cen, np.zeros(m), np.zeros((m, 2))
             mass, cen, _, mr, cr = geometry.cell_integrals(
                 verts, offs, pos, cfg.density, t, cfg.subdivisions, **cfg.tol_kwargs
             )

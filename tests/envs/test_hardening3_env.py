@@ -118,3 +118,92 @@ def test_a_window_of_too_many_raster_pixels_is_refused_naming_the_argument():
         voronoi_coverage_v0.parallel_env(
             scenario="uniform", knowledge="sensed", observation="maps", map_window=1e200
         )
+
+
+# -- 4. nothing under sensed knowledge carries what was not sensed --------------------------
+def _two_densities():
+    from coverage_env import densities
+
+    return (
+        densities.GaussianMixture([(0.3, 0.3)], covs=[0.01], weights=[1.0]),
+        densities.GaussianMixture([(0.7, 0.6)], covs=[0.02], weights=[3.0]),
+    )
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [{}, {"communication_range": 0.3}, {"dynamics": "unicycle"}, {"observation": "maps"}],
+    ids=["exact-cells", "range", "unicycle", "maps"],
+)
+def test_sensed_nothing_observations_do_not_depend_on_the_density(extra):
+    """Sensor 1e-6: nothing is ever sensed, so observations (mass and centroid blocks
+    included) and agent views' integrals are the same under two different densities."""
+    runs = []
+    for d in _two_densities():
+        env = voronoi_coverage_v0.parallel_env(
+            scenario="uniform", n_agents=4, density=d, knowledge="sensed", sensor_size=1e-6,
+            include_mass_centroid=True, max_cycles=5, **extra,
+        )  # fmt: skip
+        obs, _ = env.reset(seed=0)
+        seq = [obs]
+        views = [env.agent_views()]
+        for _ in range(2):
+            obs, *_ = env.step({a: np.full(2, 0.5) for a in env.agents})
+            seq.append(obs)
+            views.append(env.agent_views())
+        runs.append((seq, views))
+    (s1, v1), (s2, v2) = runs
+    for o1, o2 in zip(s1, s2):
+        for a in o1:
+            f1 = o1[a]["vector"] if isinstance(o1[a], dict) else o1[a]
+            f2 = o2[a]["vector"] if isinstance(o2[a], dict) else o2[a]
+            np.testing.assert_array_equal(f1, f2)
+    for w1, w2 in zip(v1, v2):
+        for a in w1:
+            assert w1[a].mass == w2[a].mass == 0.0
+            np.testing.assert_array_equal(w1[a].centroid, w2[a].centroid)
+            np.testing.assert_array_equal(w1[a].centroid, w1[a].position)
+
+
+def test_sensed_everything_mass_centroid_match_full_knowledge():
+    """A sensor that covers Q senses all of phi: the believed mass share and centroid offset
+    are the true ones up to the raster's midpoint rule."""
+    from coverage_env.observations import observation_layout
+
+    d = _two_densities()[1]
+    kw = dict(scenario="uniform", n_agents=5, density=d, include_mass_centroid=True)
+    full = voronoi_coverage_v0.parallel_env(**kw)
+    sensed = voronoi_coverage_v0.parallel_env(
+        **kw, knowledge="sensed", sensor_size=10.0, map_resolution=256
+    )
+    of, _ = full.reset(seed=4)
+    os_, _ = sensed.reset(seed=4)
+    lf = observation_layout(full.config.observation)
+    ls = observation_layout(sensed.config.observation)
+    for a in of:
+        for block in ("mass", "centroid"):
+            np.testing.assert_allclose(of[a][lf[block]], os_[a][ls[block]], atol=5e-3)
+    vf, vs = full.agent_views(), sensed.agent_views()
+    for a in vf:
+        assert vs[a].mass == pytest.approx(vf[a].mass, rel=2e-2)
+        np.testing.assert_allclose(vs[a].centroid, vf[a].centroid, atol=5e-3)
+
+
+def test_sensed_views_report_the_agents_own_map_not_the_true_density():
+    """A view's integrals under sensed knowledge are the own map's (what decentralized_cvt
+    integrates), not the true density's."""
+    from coverage_env.knowledge import raster_centroids
+
+    env = voronoi_coverage_v0.parallel_env(scenario="lpac-small", max_cycles=5)
+    env.reset(seed=1)
+    env.step({a: np.zeros(2) for a in env.agents})
+    kv = env.knowledge()
+    views = env.agent_views()
+    for i, a in enumerate(env.agents):
+        cell = views[a].cell
+        m, c = raster_centroids(
+            cell, np.array([0, cell.shape[0]]), kv.maps, np.array([i]), kv.phi, kv.raster
+        )
+        assert views[a].mass == pytest.approx(m[0], rel=1e-12, abs=0.0)
+        if m[0] > 0:
+            np.testing.assert_allclose(views[a].centroid, c[0], rtol=1e-12)
