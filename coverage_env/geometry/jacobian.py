@@ -38,6 +38,7 @@ _I = NDArray[np.int64]
 
 EDGE_TOLERANCE = 1e-8  # an edge is on a bisector if both ends are this close (x diameter)
 REFERENCE_EDGE_FRACTION = 0.25  # as in the engine: a quarter of the bounding-box diagonal
+MAX_ORDER = 64  # Gauss-Legendre nodes per edge piece
 
 
 @lru_cache(maxsize=16)
@@ -53,12 +54,14 @@ def _positive_int(name: str, value: object) -> int:
     return int(value)
 
 
-def bisector_edges(partition: Partition) -> tuple[_I, _I, _F, _F]:
+def bisector_edges(partition: Partition, weights: Any = None) -> tuple[_I, _I, _F, _F]:
     """The bisector edges of every cell: which neighbour each is shared with.
 
     An edge of cell i lies on the bisector of (p_i, p_j) when both its ends are within
     ``1e-8 * diameter`` of that line, for a Voronoi neighbour j (the closest such line when
-    several are that close); the other edges lie on the boundary of Q.
+    several are that close); the other edges lie on the boundary of Q. With ``weights`` (the
+    power weights the partition was computed with) the lines are the power bisectors
+    ``(q - (p_i + p_j) / 2) . (p_j - p_i) = (w_i - w_j) / 2``.
 
     Returns
     -------
@@ -95,8 +98,12 @@ def bisector_edges(partition: Partition) -> tuple[_I, _I, _F, _F]:
     i = cell_of[pair_edge]
     j = nbi[nbo[i] + rank]
     dp = p[j] - p[i]
-    unit = dp / np.linalg.norm(dp, axis=1)[:, None]
+    dist = np.linalg.norm(dp, axis=1)
+    unit = dp / dist[:, None]
     mid = 0.5 * (p[j] + p[i])
+    if weights is not None:  # the power bisector is the midpoint line moved along unit
+        w = _check_jacobian_weights(weights, partition.n)
+        mid = mid + ((w[i] - w[j]) / (2.0 * dist))[:, None] * unit
     da = np.abs(np.einsum("mc,mc->m", a[pair_edge] - mid, unit))
     db = np.abs(np.einsum("mc,mc->m", b[pair_edge] - mid, unit))
     res = np.maximum(da, db)
@@ -118,6 +125,39 @@ def bisector_edges(partition: Partition) -> tuple[_I, _I, _F, _F]:
     )
 
 
+def _check_jacobian_weights(weights: Any, n: int) -> _F:
+    from coverage_env.geometry.power import check_weights
+
+    return check_weights(weights, n)
+
+
+def _check_every_neighbour_has_an_edge(
+    partition: Partition, owner: _I, other: _I, weighted: bool
+) -> None:
+    """``ValueError`` when a neighbour pair (i, j) of cells of positive mass shares no
+    edge on the bisector of (p_i, p_j): the cells are not those of the points (a power
+    partition needs its weights)."""
+    n = partition.n
+    nbo = np.asarray(partition.neighbor_offsets, dtype=np.int64)
+    nbi = np.asarray(partition.neighbor_index, dtype=np.int64)
+    i = np.repeat(np.arange(n), np.diff(nbo))
+    ok = (partition.mass[i] > 0.0) & (partition.mass[nbi] > 0.0)
+    want = np.unique(i[ok] * n + nbi[ok])
+    have = np.unique(owner * n + other)
+    missing = np.setdiff1d(want, have)
+    if missing.size:
+        a, b = divmod(int(missing[0]), n)
+        hint = (
+            "the weights do not match the partition"
+            if weighted
+            else "a power partition (partition(..., weights=w)) needs weights=w here"
+        )
+        raise ValueError(
+            f"cells {a} and {b} are neighbours but share no edge on the bisector of their "
+            f"points: {hint}"
+        )
+
+
 def centroid_jacobian(
     partition: Partition,
     density: Density | None = None,
@@ -126,6 +166,7 @@ def centroid_jacobian(
     order: int = 8,
     subdivisions: int | None = None,
     sparse: bool = False,
+    weights: Any = None,
 ) -> Any:
     """The Jacobian dC/dP of the Voronoi centroids with respect to all generators.
 
@@ -149,6 +190,11 @@ def centroid_jacobian(
     sparse : bool
         Return the (2 n, 2 n) matrix as a ``scipy.sparse.csr_array`` (about 14 n 2 x 2
         blocks are non-zero) instead of the dense (n, 2, n, 2) array.
+    weights : array_like, shape (n,), optional
+        The power weights of a power partition (``partition(..., weights=w)``): its edges
+        lie on the power bisectors, whose normal speeds are those of the bisectors (the
+        formulas above hold unchanged). A partition whose cells are not bounded by the
+        bisectors of its points (a power partition without its ``weights``) is refused.
 
     Returns
     -------
@@ -163,7 +209,9 @@ def centroid_jacobian(
     ------
     ValueError
         If ``partition`` is not a Partition, ``t`` is not finite, ``order`` or
-        ``subdivisions`` is not a positive integer, or the density returns a bad value.
+        ``subdivisions`` is not a positive integer (``order`` at most ``MAX_ORDER``), the
+        weights are not (n,) finite numbers, a neighbour pair shares no bisector edge, or
+        the density returns a bad value.
     """
     if not isinstance(partition, Partition):
         raise ValueError(f"partition must be a Partition, got {type(partition).__name__}")
@@ -172,9 +220,11 @@ def centroid_jacobian(
     if not math.isfinite(tt):
         raise ValueError(f"t must be finite, got {t!r}")
     order = _positive_int("order", order)
+    if order > MAX_ORDER:
+        raise ValueError(f"order must be at most {MAX_ORDER} (nodes per edge piece), got {order}")
     s = _positive_int("subdivisions", dens.subdivisions if subdivisions is None else subdivisions)
     n = partition.n
-    rows, cols, blocks = _blocks(partition, dens, tt, order, s)
+    rows, cols, blocks = _blocks(partition, dens, tt, order, s, weights)
     if sparse:
         from scipy.sparse import coo_array
 
@@ -192,7 +242,9 @@ def centroid_jacobian(
     return J
 
 
-def _blocks(partition: Partition, dens: Density, t: float, order: int, s: int) -> tuple[_I, _I, _F]:
+def _blocks(
+    partition: Partition, dens: Density, t: float, order: int, s: int, weights: Any = None
+) -> tuple[_I, _I, _F]:
     """The non-zero 2 x 2 blocks (rows i, columns j, values (m, 2, 2)); repeated (i, j)
     pairs are to be summed."""
     p = partition.points
@@ -200,7 +252,8 @@ def _blocks(partition: Partition, dens: Density, t: float, order: int, s: int) -
     cen = partition.centroid
     dead = np.flatnonzero(mass <= 0.0)  # C_i := p_i for a zero-mass cell
     rows, cols, vals = [dead], [dead], [np.broadcast_to(np.eye(2), (dead.size, 2, 2))]
-    owner, other, a, b = bisector_edges(partition)
+    owner, other, a, b = bisector_edges(partition, weights)
+    _check_every_neighbour_has_an_edge(partition, owner, other, weights is not None)
     keep = mass[owner] > 0.0
     owner, other, a, b = owner[keep], other[keep], a[keep], b[keep]
     if owner.size:
