@@ -15,8 +15,9 @@ from coverage_env import (
 )
 from coverage_env._version import __version__
 from coverage_env.domain import ConvexPolygon
+from coverage_env.polyhedron import ConvexPolyhedron
 
-__all__ = ["ConvexPolygon", "densities", "__version__"]
+__all__ = ["ConvexPolygon", "ConvexPolyhedron", "densities", "__version__"]
 
 
 def _register() -> None:

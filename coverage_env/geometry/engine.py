@@ -371,6 +371,14 @@ def partition(
     >>> round(P.cost, 12) == round(5 / 48, 12)
     True
     """
+    if not isinstance(domain, ConvexPolygon):  # 3-D: a ConvexPolyhedron (geometry.partition3d)
+        from coverage_env.geometry.partition3d import dispatch
+
+        return dispatch(
+            points, domain, density, t, method=method, weights=weights, performance=performance,
+            subdivisions=subdivisions, compute_mec=compute_mec, compute_rates=compute_rates,
+            tol=tol, strict=strict,
+        )  # fmt: skip
     if method == "reference":
         return reference_partition(
             np.asarray(points, dtype=np.float64), domain, density, t, performance=performance, subdivisions=subdivisions,
