@@ -755,10 +755,11 @@ def sense_footprints(known, positions, inside, centers, ox, oy, h, half, disk, t
     for i in range(positions.shape[0]):
         x = positions[i, 0]
         y = positions[i, 1]
-        c0 = max(0, int(np.ceil((x - half - ox) / h - 0.5)))
-        c1 = min(W - 1, int(np.floor((x + half - ox) / h - 0.5)))
-        r0 = max(0, int(np.ceil((y - half - oy) / h - 0.5)))
-        r1 = min(H - 1, int(np.floor((y + half - oy) / h - 0.5)))
+        # clipped as floats: a footprint far larger than the raster overflows int64
+        c0 = int(min(max(np.ceil((x - half - ox) / h - 0.5), 0.0), W))
+        c1 = int(max(min(np.floor((x + half - ox) / h - 0.5), W - 1.0), -1.0))
+        r0 = int(min(max(np.ceil((y - half - oy) / h - 0.5), 0.0), H))
+        r1 = int(max(min(np.floor((y + half - oy) / h - 0.5), H - 1.0), -1.0))
         for r in range(r0, r1 + 1):
             for c in range(c0, c1 + 1):
                 if not inside[r, c]:

@@ -6,8 +6,9 @@ the agents do not know phi. Each agent senses phi inside its footprint (a square
 has sensed in its own *knowledge map*; with ``share_maps`` it also merges, every step, the
 maps of the agents within ``communication_range`` (one hop per step, so knowledge spreads
 along the communication graph over time). Maps live on a raster of Q's bounding box with
-square pixels (``map_resolution`` pixels along its longer side); a pixel is sensed when its
-centre lies in the footprint.
+square pixels (``map_resolution`` pixels along its longer side; where Q is so thin that no
+pixel centre would lie in it, the pixel side is halved until one does); a pixel is sensed
+when its centre lies in the footprint.
 
 This module is pure: arrays in, arrays out. :class:`KnowledgeConfig` holds the constants,
 :class:`Raster` the pixel grid, and the functions update boolean maps of shape
@@ -50,6 +51,7 @@ _B = NDArray[np.bool_]
 KNOWLEDGE_MODES = ("full", "sensed")
 SENSOR_SHAPES = ("square", "disk")
 MAX_MAP_BYTES = 512 * 2**20  # knowledge maps of one env
+MAX_RASTER_PIXELS = 2**24  # the finest raster a thin Q gets
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,22 +72,38 @@ class Raster:
 
     @staticmethod
     def shape_of(domain: ConvexPolygon, resolution: int) -> tuple[float, int, int]:
-        """(pixel side, H, W) of the raster of ``domain`` (without building it)."""
+        """(pixel side, H, W) of the raster of ``domain`` (without keeping it): ``resolution``
+        pixels along the bounding box's longer side, or, where Q is so thin that no pixel
+        centre would lie in it, the side halved until one does (``ValueError`` when even
+        ``MAX_RASTER_PIXELS`` pixels leave Q empty)."""
+        return Raster._layout(domain, resolution)[:3]
+
+    @staticmethod
+    def _layout(domain: ConvexPolygon, resolution: int) -> tuple[float, int, int, _F, _B]:
         xmin, ymin, xmax, ymax = domain.bounds
         h = max(xmax - xmin, ymax - ymin) / resolution
-        W = max(1, math.ceil((xmax - xmin) / h - 1e-9))
-        H = max(1, math.ceil((ymax - ymin) / h - 1e-9))
-        return h, H, W
+        while True:
+            W = max(1, math.ceil((xmax - xmin) / h - 1e-9))
+            H = max(1, math.ceil((ymax - ymin) / h - 1e-9))
+            xs = xmin + (np.arange(W) + 0.5) * h
+            ys = ymin + (np.arange(H) + 0.5) * h
+            gx, gy = np.meshgrid(xs, ys)
+            centers = np.stack([gx, gy], axis=-1)
+            inside = domain.contains(centers.reshape(-1, 2)).reshape(H, W)
+            if inside.any():
+                return h, H, W, centers, inside
+            if 4 * H * W > MAX_RASTER_PIXELS:
+                raise ValueError(
+                    f"Q (bounds {tuple(float(b) for b in domain.bounds)}) is too thin for a "
+                    f"knowledge raster: no pixel centre lies in it even with pixels of side "
+                    f"{h:.3g} ({H} x {W}, map_resolution={resolution!r})"
+                )
+            h *= 0.5
 
     @classmethod
     def of(cls, domain: ConvexPolygon, resolution: int) -> Raster:
         xmin, ymin, _, _ = domain.bounds
-        h, H, W = cls.shape_of(domain, resolution)
-        xs = xmin + (np.arange(W) + 0.5) * h
-        ys = ymin + (np.arange(H) + 0.5) * h
-        gx, gy = np.meshgrid(xs, ys)
-        centers = np.stack([gx, gy], axis=-1)
-        inside = domain.contains(centers.reshape(-1, 2)).reshape(H, W)
+        h, H, W, centers, inside = cls._layout(domain, resolution)
         return cls(np.array([xmin, ymin]), float(h), (H, W), centers, inside)
 
     def index(self, q: _F) -> tuple[NDArray[np.intp], NDArray[np.intp]]:

@@ -75,6 +75,7 @@ def test_huge_map_windows_are_cheap_and_all_outside(kw):
         scenario="uniform", n_agents=4, knowledge="sensed", observation="maps", **kw
     )
     env.reset(seed=0)  # compiles on first use
+    env.step(_zero(env))
     t0 = time.perf_counter()
     obs, _ = env.reset(seed=1)
     for _ in range(3):
@@ -207,3 +208,37 @@ def test_sensed_views_report_the_agents_own_map_not_the_true_density():
         assert views[a].mass == pytest.approx(m[0], rel=1e-12, abs=0.0)
         if m[0] > 0:
             np.testing.assert_allclose(views[a].centroid, c[0], rtol=1e-12)
+
+
+# -- 5. a domain thinner than half a knowledge pixel ----------------------------------------
+def test_a_thin_domain_gets_pixels_inside_it():
+    from baselines import make_controller, rollout
+    from coverage_env import ConvexPolygon
+    from coverage_env.knowledge import Raster
+
+    Q = ConvexPolygon.box(0.0, 0.0, 100.0, 0.3)
+    r = Raster.of(Q, 128)
+    assert r.inside.any() and r.pixel < 0.6
+    assert Raster.shape_of(Q, 128) == (r.pixel, *r.shape)
+    env = voronoi_coverage_v0.parallel_env(
+        scenario="uniform", domain=Q, n_agents=4, knowledge="sensed", max_cycles=20,
+        observation="maps",
+    )  # fmt: skip
+    obs, infos = env.reset(seed=0)
+    assert infos["agent_0"]["exploration_ratio"] > 0
+    assert min(o["maps"][2].min() for o in obs.values()) < 1.0  # not all "outside"
+    res = rollout(env, make_controller("decentralized_cvt"), seed=0)
+    assert np.abs(res.positions[-1] - res.positions[0]).max() > 0.1
+    # a square domain keeps its raster
+    assert Raster.shape_of(ConvexPolygon.box(0.0, 0.0, 1.0, 1.0), 128) == (1 / 128, 128, 128)
+
+
+# -- 6. a sensor far larger than the raster -------------------------------------------------
+@pytest.mark.parametrize("size", [1e17, 1e19, 1e300])
+@pytest.mark.parametrize("shape", ["square", "disk"])
+def test_a_huge_sensor_senses_everything(size, shape):
+    env = voronoi_coverage_v0.parallel_env(
+        scenario="uniform", n_agents=3, knowledge="sensed", sensor_size=size, sensor_shape=shape
+    )
+    _, infos = env.reset(seed=0)
+    assert infos["agent_0"]["exploration_ratio"] == pytest.approx(1.0)
