@@ -527,9 +527,19 @@ class BatchCore:
         assert rng is not None
         idx = np.array(sorted(group), dtype=np.int64)
         pos = np.empty((idx.size, 2))
+        placed = [state.positions[0]]
         for k, i in enumerate(idx):
             p = group[int(i)]
-            pos[k] = core.UniformStart().sample(cfg.domain, 1, rng, 0.0)[0] if p is None else p
+            if p is None:
+                q = core.UniformStart().sample(cfg.domain, 1, rng, 0.0)[0]
+                for _ in range(64):  # never on another agent: drawn again
+                    if _clear_of(q, placed, cfg.min_separation):
+                        break
+                    q = core.UniformStart().sample(cfg.domain, 1, rng, 0.0)[0]
+            else:
+                q = _moved_off(np.asarray(p, dtype=np.float64), placed, cfg)
+            pos[k] = q
+            placed.append(q[None])
         heads = (
             rng.uniform(-np.pi, np.pi, idx.size)
             if cfg.dynamics.name == "unicycle"
@@ -897,6 +907,35 @@ def _rows(a: NDArray[Any], src: _I, fill: NDArray[Any]) -> NDArray[Any]:
     old = src >= 0
     out[old] = a[src[old]]
     return out
+
+
+def _clear_of(q: _F, placed: list[_F], sep: float) -> bool:
+    """Whether ``q`` (2,) is farther than ``sep`` from every point of ``placed``."""
+    for a in placed:
+        if a.shape[0] and float(((a - q) ** 2).sum(axis=1).min()) <= sep * sep:
+            return False
+    return True
+
+
+def _moved_off(q: _F, placed: list[_F], cfg: core.CoverageConfig) -> _F:
+    """``q``, or, when it lies within ``min_separation`` of an agent already placed, the
+    first point of Q clear of every agent at 2, 4, 8, ... ``min_separation`` from that agent
+    (away from it, then turning by 1/16 turns)."""
+    sep = cfg.min_separation
+    if _clear_of(q, placed, sep):
+        return q
+    pts = np.concatenate([a for a in placed if a.shape[0]])
+    a = pts[int(np.argmin(((pts - q) ** 2).sum(axis=1)))]
+    d = q - a
+    base = float(np.arctan2(d[1], d[0])) if np.any(d != 0) else 0.0
+    for k in range(1, 40):
+        r = sep * 2.0**k
+        for j in range(16):
+            ang = base + 2.0 * np.pi * j / 16
+            c = cfg.domain.project((a + r * np.array([np.cos(ang), np.sin(ang)]))[None])[0]
+            if _clear_of(c, placed, sep):
+                return c
+    return q  # pragma: no cover - Q has room for one more agent
 
 
 def _compose_rows(src: _I, rows: _I) -> _I:

@@ -130,7 +130,9 @@ probability per step) terminate the failed agents, which leave ``env.agents``; t
 cells grow to cover Q. Agent arrivals (``arrival_schedule={k: {agent: position}}``, k >= 1)
 are the converse: the scheduled agents are absent from ``env.agents`` until the k-th step,
 in which they enter it (``env.agents`` stays in index order) at the given position (None:
-uniform in Q from ``self.np_random``), at rest (a unicycle with a uniform heading), with an
+uniform in Q from ``self.np_random``; never within ``min_separation`` of another agent: a
+drawn position is drawn again, a given one is moved to the nearest clear point at 2, 4, 8,
+... ``min_separation`` from the agent it would land on), at rest (a unicycle with a uniform heading), with an
 empty knowledge map; their cells are carved out of their neighbours' and the step's
 observations, rewards and infos include them. ``possible_agents`` never changes; with
 arrivals, ``initial_positions`` lists the agents present at reset only (in index order).

@@ -242,3 +242,34 @@ def test_a_huge_sensor_senses_everything(size, shape):
     )
     _, infos = env.reset(seed=0)
     assert infos["agent_0"]["exploration_ratio"] == pytest.approx(1.0)
+
+
+# -- 7. an arrival never lands on another agent ---------------------------------------------
+@pytest.mark.parametrize("extra", [{}, {"knowledge": "sensed"}], ids=["full", "sensed"])
+def test_an_arrival_on_an_occupied_point_is_moved_off_it(extra):
+    env = voronoi_coverage_v0.parallel_env(
+        scenario="uniform", n_agents=3, initial_positions=[[0.2, 0.2], [0.7, 0.7]],
+        arrival_schedule={2: {2: (0.2, 0.2)}, 3: {}}, max_cycles=5, **extra,
+    )  # fmt: skip
+    env.reset(seed=0)
+    env.step(_zero(env))
+    _, _, _, _, infos = env.step(_zero(env))
+    p = env.positions
+    d = np.linalg.norm(p[:, None] - p[None], axis=-1) + np.eye(3)
+    sep = env.config.min_separation
+    assert d.min() > sep
+    assert np.linalg.norm(p[2] - [0.2, 0.2]) < 8 * sep  # close to where it was sent
+    assert all(infos[a]["mass"] > 0 for a in env.agents)
+
+
+def test_two_arrivals_on_one_point_are_separated():
+    env = voronoi_coverage_v0.parallel_env(
+        scenario="uniform", n_agents=3, initial_positions=[[0.9, 0.9]],
+        arrival_schedule={1: {1: (0.0, 0.0), 2: (0.0, 0.0)}}, max_cycles=3,
+    )  # fmt: skip
+    env.reset(seed=0)
+    _, _, _, _, infos = env.step(_zero(env))
+    p = env.positions
+    assert np.linalg.norm(p[1] - p[2]) > env.config.min_separation
+    assert env.config.domain.contains(p).all()
+    assert all(infos[a]["mass"] > 0 for a in env.agents)
