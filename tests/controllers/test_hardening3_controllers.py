@@ -1,0 +1,44 @@
+"""Hardening round 3 (issue 27): the controllers under hostile inputs (tracking near a
+singular I - dC/dP, bad gains and term counts, weights they do not model)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from baselines import make_controller, rollout
+from baselines.controllers import ExactTracking
+from baselines.optimal import lloyd_fixed_point
+from coverage_env import voronoi_coverage_v0
+from coverage_env.scenarios import get_scenario
+
+
+# -- 9. exact tracking where I - dC/dP is nearly singular --------------------------------
+def test_exact_tracking_is_damped_where_i_minus_dc_dp_is_nearly_singular():
+    """The circular moving target, 8 agents, dt 0.01, no saturation, centroidal start
+    (this start makes I - dC/dP nearly singular along the way): the damped law stays well
+    below law (6); undamped (min_singular_value=0) it was worse than law (6)."""
+    sc = get_scenario("moving-target")
+    dom = sc.make_domain()
+    start = dom.sample_uniform(np.random.default_rng(6), 8)
+    p0 = lloyd_fixed_point(start, dom, sc.make_density(), tol=1e-12, max_iter=5000)
+    h2 = {}
+    for key, ctrl in (
+        ("law6", make_controller("tracking")),
+        ("exact", ExactTracking()),
+        ("undamped", ExactTracking(min_singular_value=0.0)),
+    ):
+        env = voronoi_coverage_v0.parallel_env(
+            scenario="moving-target", n_agents=8, initial_positions=p0, dt=0.01,
+            max_speed=1e4, max_cycles=500,
+        )  # fmt: skip
+        r = rollout(env, ctrl, seed=0)
+        h2[key] = float((r.cost - r.cost_lower_bound).max())
+    assert h2["exact"] < 0.1 * h2["law6"]  # measured 1.7e-7 vs 8.7e-4
+    assert h2["undamped"] > h2["law6"]  # measured 9.8e-3
+
+
+def test_exact_tracking_min_singular_value_is_checked():
+    for bad in (-1.0, float("nan"), "0.1", True):
+        with pytest.raises(ValueError, match="min_singular_value"):
+            ExactTracking(min_singular_value=bad)
