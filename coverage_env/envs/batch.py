@@ -295,7 +295,16 @@ class BatchCore:
         except Exception:
             self.env_configs = old_configs
             raise
-        cost0 = self._costs(part, single)[0]
+        costs = self._costs(part, single)
+        try:
+            _check_reward_scale(
+                costs[1].shape[-1], costs[2], self.config.domain.area,
+                lambda k: self.where(int(idx[k])),
+            )  # fmt: skip
+        except ValueError:
+            self.env_configs = old_configs
+            raise
+        cost0 = costs[0]
         self.cost0[idx] = cost0
         if part is None and (self.ready and idx.size != B):
             assert single is not None
@@ -907,6 +916,22 @@ def _rows(a: NDArray[Any], src: _I, fill: NDArray[Any]) -> NDArray[Any]:
     old = src >= 0
     out[old] = a[src[old]]
     return out
+
+
+def _check_reward_scale(m: int, total_mass: Any, area: float, where: Any) -> None:
+    """``ValueError`` when the rewards' scale m / (M_total area(Q)) overflows: a density
+    whose integral over Q is positive but too small (such as a constant 1e-308)."""
+    mass = np.atleast_1d(np.asarray(total_mass, dtype=np.float64))
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        scale = m / (mass * area)
+    bad = np.flatnonzero((mass > 0) & ~np.isfinite(scale))
+    if bad.size:
+        b = int(bad[0])
+        raise ValueError(
+            f"{where(b)}density: its integral over Q is "
+            f"{float(mass[b]):.3g}, too small for the rewards' scale n / (M_total area(Q)) "
+            f"(area {area:.3g}); scale the density up"
+        )
 
 
 def _clear_of(q: _F, placed: list[_F], sep: float) -> bool:

@@ -271,28 +271,73 @@ def _map_config(
     return maps
 
 
+MAX_WEIGHT = 1e12
+"""Largest |w_i| / D^2 the env accepts (a weight D^2 above the others already claims Q)."""
+
+
 def _check_env_weights(
-    weights: object, n: int, sensing_radius: object, performance: Any
+    weights: object,
+    n: int,
+    sensing_radius: object,
+    performance: Any,
+    diameter: float = 1.0,
+    radius_from: str = "sensing_radius",
 ) -> _F | None:
     """The power-partition weights of the n possible agents (None: an ordinary Voronoi
-    partition); they need exact cells and f = d^2."""
+    partition); they need exact cells and f = d^2, and |w_i| <= ``MAX_WEIGHT`` D^2 (so that
+    costs and rewards stay finite). ``radius_from``: the argument the sensing radius came
+    from (``communication_range`` under sensed knowledge)."""
     if weights is None:
         return None
     from coverage_env.geometry.performance import as_performance
     from coverage_env.geometry.power import check_weights
 
     if sensing_radius is not None:
+        if radius_from == "sensing_radius":
+            raise ValueError(
+                f"weights need the exact cells (sensing_radius=None), got sensing_radius="
+                f"{sensing_radius!r} (limited-range cells are ordinary Voronoi cells)"
+            )
         raise ValueError(
-            f"weights need the exact cells (sensing_radius=None), got sensing_radius="
-            f"{sensing_radius!r} (limited-range cells are ordinary Voronoi cells)"
+            f"weights need the exact cells, but {radius_from}={sensing_radius!r} (under "
+            f"knowledge='sensed') gives limited-range cells W(p_i, R), which are ordinary "
+            f"Voronoi cells; pass {radius_from}=None or weights=None"
         )
     try:
         alpha = 2.0 if performance == "d2" else as_performance(performance).alpha
     except (ValueError, TypeError) as err:
         raise ValueError(f"performance: {err}") from None
     w = check_weights(weights, n, alpha)
+    big = np.flatnonzero(np.abs(w) > MAX_WEIGHT * diameter * diameter)
+    if big.size:
+        i = int(big[0])
+        raise ValueError(
+            f"weights[{i}] = {float(w[i])!r} is beyond {MAX_WEIGHT:g} D^2 = "
+            f"{MAX_WEIGHT * diameter * diameter:.3g} (D = {diameter:.6g}, the diameter of Q): "
+            "costs and rewards would overflow"
+        )
     w.flags.writeable = False
     return w
+
+
+MAX_PERFORMANCE_DECADES = 250.0
+"""Largest alpha |log10 D| accepted: d^alpha over Q (diameter D) then stays far from the
+float64 range's ends, and so do costs and rewards."""
+
+
+def _check_performance_range(cfg: core.CoverageConfig, performance: Any) -> None:
+    """``ValueError`` when f(d) = d^alpha over distances up to the diameter D of Q spans more
+    than ``MAX_PERFORMANCE_DECADES`` decades (D^alpha would overflow or vanish)."""
+    alpha = float(cfg.performance.alpha)  # type: ignore[attr-defined]
+    D = float(cfg.domain.diameter)
+    decades = alpha * abs(np.log10(D))
+    if decades > MAX_PERFORMANCE_DECADES:
+        raise ValueError(
+            f"performance={performance!r}: d^alpha up to the diameter of Q (D = {D:.6g}) "
+            f"reaches D^alpha = 10^{alpha * np.log10(D):.4g}, beyond what costs and rewards "
+            f"can hold (alpha |log10 D| <= {MAX_PERFORMANCE_DECADES:g}); use a smaller alpha "
+            "or rescale Q"
+        )
 
 
 def _check_arrivals(
@@ -436,6 +481,7 @@ def make_task(
             else (128 if map_resolution is None else map_resolution)
         ),
     )
+    radius_from = "sensing_radius"
     if kcfg.sensed:
         if not dens.is_static:
             raise ValueError(
@@ -444,6 +490,8 @@ def make_task(
             )
         if sensing_radius is None:
             sensing_radius = kcfg.communication_range
+            if sensing_radius is not None:
+                radius_from = "communication_range"
     cycles = check_int("max_cycles", pick(max_cycles, "max_cycles"), 1)
     step = check_positive("dt", pick(dt, "dt"))
     vmax = check_positive("max_speed", pick(max_speed, "max_speed"))
@@ -487,9 +535,12 @@ def make_task(
         ),
         performance=performance,
         geometry_method=geometry_method,
-        weights=_check_env_weights(weights, n, sensing_radius, performance),
+        weights=_check_env_weights(
+            weights, n, sensing_radius, performance, dom.diameter, radius_from
+        ),
     )
 
+    _check_performance_range(cfg, performance)
     failures = _check_schedule(failure_schedule, n)
     arrivals = _check_arrivals(arrival_schedule, n, dom, failures)
     n_start = n - sum(len(g) for g in arrivals.values())  # the team at reset

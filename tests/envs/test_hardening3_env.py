@@ -273,3 +273,52 @@ def test_two_arrivals_on_one_point_are_separated():
     assert np.linalg.norm(p[1] - p[2]) > env.config.min_separation
     assert env.config.domain.contains(p).all()
     assert all(infos[a]["mass"] > 0 for a in env.agents)
+
+
+# -- 15. values that made rewards silently infinite are refused -------------------------------
+def test_a_huge_performance_exponent_is_refused_naming_it():
+    with pytest.raises(ValueError, match=r"performance=\('power', 1000000.0\).*D\^alpha"):
+        voronoi_coverage_v0.parallel_env(scenario="paper-fig1", performance=("power", 1e6))
+    env = voronoi_coverage_v0.parallel_env(scenario="paper-fig1", performance=("power", 8.0))
+    env.reset(seed=0)
+    _, rew, *_ = env.step(_zero(env))
+    assert np.isfinite(list(rew.values())).all()
+
+
+def test_a_density_too_small_for_the_reward_scale_is_refused():
+    from coverage_env.densities import DensityFunction
+
+    tiny = DensityFunction(lambda q, t=0.0: np.full(len(q), 1e-308))
+    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=4, density=tiny)
+    with pytest.raises(ValueError, match=r"density: its integral over Q is 1e-308"):
+        env.reset(seed=0)
+    venv = VectorCoverageEnv(2, scenario="uniform", n_agents=4, density=tiny)
+    with pytest.raises(ValueError, match=r"env 0: density"):
+        venv.reset(seed=0)
+    small = DensityFunction(lambda q, t=0.0: np.full(len(q), 1e-200))
+    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=4, density=small)
+    env.reset(seed=0)
+    _, rew, *_ = env.step(_zero(env))
+    assert np.isfinite(list(rew.values())).all()
+
+
+@pytest.mark.parametrize("w", [1e308, -1e308, 1e300])
+def test_huge_weights_are_refused_naming_them(w):
+    with pytest.raises(ValueError, match=r"weights\[0\] = .*e\+30[08]"):
+        voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=4, weights=[w, 0, 0, 0])
+    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=4, weights=[1e6, 0, 0, 0])
+    env.reset(seed=0)
+    _, rew, *_ = env.step(_zero(env))
+    assert np.isfinite(list(rew.values())).all()
+
+
+# -- 14. (first part) weights under sensed knowledge blame the argument the user gave ------
+def test_weights_under_sensed_knowledge_name_communication_range():
+    with pytest.raises(
+        ValueError, match=r"communication_range=128\.0 \(under knowledge='sensed'\)"
+    ):
+        voronoi_coverage_v0.parallel_env(scenario="lpac-small", weights=np.zeros(8))
+    with pytest.raises(ValueError, match=r"sensing_radius=0\.3"):
+        voronoi_coverage_v0.parallel_env(
+            scenario="uniform", sensing_radius=0.3, weights=np.zeros(16)
+        )
