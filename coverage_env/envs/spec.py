@@ -25,7 +25,7 @@ from coverage_env.densities import Density, as_density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.dynamics import make_dynamics
 from coverage_env.envs import core
-from coverage_env.knowledge import KnowledgeConfig, Raster
+from coverage_env.knowledge import KNOWLEDGE_MODES, KnowledgeConfig, Raster
 from coverage_env.observations import MapConfig, ObservationConfig
 from coverage_env.rewards import Reward
 from coverage_env.scenarios import get_scenario
@@ -460,7 +460,30 @@ def make_task(
         dom = ConvexPolygon(domain)
     sampler = sc.sample_density if density is None else None
     dens = sc.make_density() if density is None else as_density(density)
-    kmode = pick(knowledge, "knowledge") if "knowledge" in dflt else (knowledge or "full")
+    kmode = pick(knowledge, "knowledge") if "knowledge" in dflt else knowledge
+    if kmode is None:
+        kmode = "full"
+    if not isinstance(kmode, str) or kmode not in KNOWLEDGE_MODES:
+        raise ValueError(f"knowledge must be one of {KNOWLEDGE_MODES}, got {knowledge!r}")
+    if kmode == "full":  # the sensed-only arguments have no meaning: refused, not ignored
+        given = [
+            (name, v)
+            for name, v, set_ in (
+                ("communication_range", communication_range, communication_range is not None),
+                ("share_maps", share_maps, not (isinstance(share_maps, (bool, np.bool_))
+                                                and not share_maps)),
+                ("sensor_size", sensor_size, sensor_size is not None),
+                ("sensor_shape", sensor_shape, sensor_shape != "square"),
+                ("map_resolution", map_resolution, map_resolution is not None),
+            )
+            if set_
+        ]  # fmt: skip
+        if given:
+            name, v = given[0]
+            raise ValueError(
+                f"{name}={v!r} applies only to knowledge='sensed' (partial knowledge), got "
+                f"knowledge={kmode!r}"
+            )
     kcfg = KnowledgeConfig(
         mode=kmode,
         sensor_size=(

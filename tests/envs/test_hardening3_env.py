@@ -322,3 +322,44 @@ def test_weights_under_sensed_knowledge_name_communication_range():
         voronoi_coverage_v0.parallel_env(
             scenario="uniform", sensing_radius=0.3, weights=np.zeros(16)
         )
+
+
+# -- 16. knowledge values that meant "full", sensed-only arguments that were ignored -------
+@pytest.mark.parametrize("k", ["", False, 0, [], "Full"])
+def test_a_falsy_or_unknown_knowledge_is_refused(k):
+    with pytest.raises(ValueError, match=r"knowledge must be one of \('full', 'sensed'\), got"):
+        voronoi_coverage_v0.parallel_env(scenario="uniform", knowledge=k)
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"communication_range": 0.3},
+        {"share_maps": True},
+        {"sensor_size": 0.1},
+        {"sensor_shape": "disk"},
+        {"map_resolution": 64},
+    ],
+)
+def test_sensed_only_arguments_under_full_knowledge_are_refused(kw):
+    ((name, value),) = kw.items()
+    with pytest.raises(ValueError, match=rf"{name}={value!r} applies only to knowledge='sensed'"):
+        voronoi_coverage_v0.parallel_env(scenario="uniform", **kw)
+    with pytest.raises(ValueError, match=rf"{name}="):
+        voronoi_coverage_v0.parallel_env(scenario="lpac-small", knowledge="full", **kw)
+    voronoi_coverage_v0.parallel_env(
+        scenario="uniform", knowledge="sensed", **{"communication_range": 0.3, **kw}
+    )
+
+
+def test_full_knowledge_keeps_its_defaults():
+    env = voronoi_coverage_v0.parallel_env(
+        scenario="uniform", knowledge="full", share_maps=np.False_, communication_range=None
+    )
+    assert env.task.knowledge.mode == "full"
+    assert (
+        voronoi_coverage_v0.parallel_env(
+            scenario="lpac-small", knowledge="full"
+        ).task.knowledge.mode
+        == "full"
+    )
