@@ -53,6 +53,8 @@ __all__ = [
     "Uniform",
     "Gaussian",
     "GaussianMixture",
+    "NormalFeatures",
+    "KIND_NORMAL_FEATURES",
     "Line",
     "EllipseRing",
     "EllipseDisk",
@@ -71,6 +73,8 @@ KIND_GAUSSIANS = 1  # rows (mx, my, p00, p01, p11, amp, vx, vy): sum of
 # (vx, vy) = dm/dt, so that d(phi)/dt = sum of amp * exp(...) * (P d) . v
 KIND_RING = 2  # one row (k, a, b, xc, yc, r2, 0, 0): exp(-k e^2), e = a dx^2 + b dy^2 - r2
 KIND_DISK = 3  # one row as KIND_RING: exp(-k SR_k(e))
+KIND_NORMAL_FEATURES = 4  # rows (mx, my, p00, p01, p11, amp, c2, 0): as KIND_GAUSSIANS, each
+# term zero where d' P d > c2 (a truncated feature, static: no velocity columns)
 FORM_WIDTH = 8
 MAX_SUBDIVISIONS = 16  # bound of ``Density.subdivisions`` (a starting hint, see above)
 
@@ -230,6 +234,146 @@ class GaussianMixture(Density):
         if self._overrides(GaussianMixture):
             return None
         return KIND_GAUSSIANS, np.array([g._row() for g in self.components])
+
+
+def _feature_covariances(sigmas: ArrayLike, k: int) -> _F:
+    """(k, 2, 2) covariances from ``sigmas``: (k,) isotropic sigmas or (k, 3) rows
+    (sigma_x, sigma_y, rho), CoverageControl's ``BND``."""
+    s = np.asarray(sigmas, dtype=np.float64)
+    if s.ndim == 0:
+        s = np.full(k, float(s))
+    if not np.all(np.isfinite(s)):
+        raise ValueError(f"sigmas must be finite, got {sigmas!r}")
+    if s.shape == (k,):
+        if np.any(s <= 0):
+            raise ValueError(f"sigmas must be positive, got {sigmas!r}")
+        return s[:, None, None] ** 2 * np.eye(2)[None]
+    if s.shape == (k, 3):
+        sx, sy, rho = s[:, 0], s[:, 1], s[:, 2]
+        if np.any(sx <= 0) or np.any(sy <= 0):
+            raise ValueError(f"sigma_x and sigma_y must be positive, got {sigmas!r}")
+        if np.any(np.abs(rho) >= 1):
+            raise ValueError(f"rho must lie in (-1, 1), got {s[:, 2].tolist()}")
+        c = np.empty((k, 2, 2))
+        c[:, 0, 0] = sx * sx
+        c[:, 1, 1] = sy * sy
+        c[:, 0, 1] = c[:, 1, 0] = rho * sx * sy
+        return c
+    raise ValueError(
+        f"sigmas must have shape ({k},) (one sigma per feature) or ({k}, 3) "
+        f"(sigma_x, sigma_y, rho per feature), got shape {s.shape}"
+    )
+
+
+class NormalFeatures(Density):
+    """CoverageControl's importance density: a sum of scaled bivariate normal pdfs, each
+    truncated to the ellipse of ``truncation`` standard deviations around its mean.
+
+    phi(q) = sum_j scales[j] N(q; means[j], S_j) [ (q - m_j)' S_j^{-1} (q - m_j) <= c^2 ]
+
+    with c = ``truncation``. ``scales[j]`` is the feature's mass over the whole plane
+    (CoverageControl's ``scale`` of ``BivariateNormalDistribution``: its peak value is
+    scale / (2 pi sigma_x sigma_y sqrt(1 - rho^2))), so a wide feature is lower, not heavier.
+    ``sigmas`` is (k,) (``CircularBND``) or (k, 3) rows (sigma_x, sigma_y, rho) (``BND``).
+    ``truncation=None`` keeps the whole pdf (then this is a :class:`GaussianMixture`).
+
+    CoverageControl's world map drops a feature from every 1 x 1 map cell whose midpoint lies
+    beyond ``TruncationBND`` (2) sigmas; here the cut is the ellipse itself, the limit of that
+    rule as the map cells shrink. The retained mass of one feature is
+    ``scale (1 - exp(-c^2 / 2))`` (86.5 % at c = 2) before the domain clips it.
+
+    Integrals. The cut is a jump (at c = 2 the pdf drops from exp(-2) = 13.5 % of its peak
+    to 0). Under error control (``integration_tol`` finite) the engine's adaptive quadrature
+    refines the triangles that the ellipse crosses until its error estimate meets the
+    tolerance; the jump makes the estimate converge at first order in the triangle size, so
+    the cost grows as the tolerance shrinks (``lpac``'s measured costs: the scenario
+    docstring). The estimate sees a jump only through its nodes: at c = 2 and 3 a feature's
+    total mass comes within 2e-4 at tol 1e-4, at c = 1 (a jump of 61 % of the peak) it was
+    off by 6.8e-4 with no warning. With the fixed rule (``integration_tol=inf``) the jump is not
+    resolved; its error is measured per scenario.
+    """
+
+    def __init__(
+        self,
+        means: ArrayLike,
+        sigmas: ArrayLike,
+        scales: ArrayLike | float = 1.0,
+        truncation: float | None = 2.0,
+    ) -> None:
+        m = np.asarray(means, dtype=np.float64)
+        if m.ndim != 2 or m.shape[1] != 2 or m.shape[0] < 1:
+            raise ValueError(f"means must have shape (k, 2) with k >= 1, got {np.shape(means)}")
+        if not np.all(np.isfinite(m)):
+            raise ValueError(f"means must be finite, got {m.tolist()}")
+        k = m.shape[0]
+        cov = _feature_covariances(sigmas, k)
+        w = np.asarray(scales, dtype=np.float64)
+        if w.ndim == 0:
+            w = np.full(k, float(w))
+        if w.shape != (k,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
+            raise ValueError(f"scales must be {k} finite positive masses, got {scales!r}")
+        if truncation is not None:
+            if isinstance(truncation, bool) or not isinstance(truncation, (int, float, np.number)):
+                raise ValueError(
+                    f"truncation must be a positive number or None, got {truncation!r}"
+                )
+            if not (np.isfinite(truncation) and truncation > 0):
+                raise ValueError(f"truncation must be finite and positive, got {truncation!r}")
+            truncation = float(truncation)
+        self.means = m
+        self.covariances = cov
+        self.scales = w
+        self.truncation = truncation
+        det = cov[:, 0, 0] * cov[:, 1, 1] - cov[:, 0, 1] ** 2
+        self.precisions = np.linalg.inv(cov)
+        self.peaks = w / (2.0 * np.pi * np.sqrt(det))
+        self._c2 = np.inf if truncation is None else truncation * truncation
+
+    @property
+    def n_features(self) -> int:
+        return int(self.means.shape[0])
+
+    def __call__(self, q: ArrayLike, t: float = 0.0) -> _F:
+        q = _points(q)
+        out = np.zeros(q.shape[0])
+        for j in range(self.n_features):
+            x = q[:, 0] - self.means[j, 0]
+            y = q[:, 1] - self.means[j, 1]
+            p = self.precisions[j]
+            e = x * x * p[0, 0] + 2.0 * p[0, 1] * x * y + y * y * p[1, 1]
+            v = np.exp(-0.5 * e)
+            v *= self.peaks[j]
+            if self._c2 != np.inf:
+                v[e > self._c2] = 0.0
+            out += v
+        return out
+
+    def feature_masses(self) -> _F:
+        """Mass of each feature over the plane after truncation: scale (1 - exp(-c^2 / 2))."""
+        if self.truncation is None:
+            return self.scales.copy()
+        return self.scales * -np.expm1(-0.5 * self._c2)
+
+    def compiled_form(self, t: float = 0.0) -> tuple[int, _F] | None:
+        if self._overrides(NormalFeatures):
+            return None
+        p = self.precisions
+        rows = np.zeros((self.n_features, FORM_WIDTH))
+        rows[:, 0:2] = self.means
+        rows[:, 2] = p[:, 0, 0]
+        rows[:, 3] = p[:, 0, 1]
+        rows[:, 4] = p[:, 1, 1]
+        rows[:, 5] = self.peaks
+        if self.truncation is None:
+            return KIND_GAUSSIANS, rows
+        rows[:, 6] = self._c2
+        return KIND_NORMAL_FEATURES, rows
+
+    def __repr__(self) -> str:
+        return (
+            f"NormalFeatures({self.n_features} features, scales {self.scales.sum():.4g} in all, "
+            f"truncation={self.truncation})"
+        )
 
 
 class Line(Density):

@@ -16,24 +16,55 @@ name              domain Q                              density                 
 ``moving-target`` [-1, 1]^2                             ``MovingTarget.circle`` radius   8   uniform
                                                         0.5, omega 0.5, k 5
 ``uniform``       [0, 1]^2                              ``Uniform()``                    16  uniform
-``lpac``          [0, 1024]^2                           32 random Gaussians (new draw    32  uniform
-                                                        every reset), sensed locally
-``lpac-large``    [0, 1448]^2                           64 random Gaussians, sensed      64  uniform
-``lpac-small``    [0, 512]^2                            8 random Gaussians, sensed       8   uniform
+``lpac``          [0, 1024]^2                           32 random normal features        32  uniform
+                                                        (new draw every reset), sensed
+``lpac-large``    [0, 1448]^2                           64 random normal features        64  uniform
+``lpac-small``    [0, 512]^2                            8 random normal features         8   uniform
+``lpac-peaks*``   as ``lpac*``                          the previous release's draw      as  uniform
 ================= ===================================== ================================ === ===========
 
-``lpac`` is the partial-knowledge task with CoverageControl's default parameters (the LPAC
-papers): each of the 32 Gaussian features has sigma uniform in [40, 60] and peak uniform in
-[6, 10], means uniform in the square (the features are not truncated at 2 sigma as
-CoverageControl does, so their integrals stay exact); the density is unknown
-(``knowledge="sensed"``): every agent senses it in a square of side 64 around itself,
-communicates with the agents within 128 (its observed cell is then W(p_i, 128) of eq. (5)),
-moves at most 5 per unit time with dt = 0.2, for 600 steps. A new density is drawn from the
-env's generator at every reset unless ``density`` is given. Its integrals use the fixed
-quadrature rule (``integration_tol=inf``: H_V within 5e-4 relative of an exact reference,
-single cells' masses, centroids and H_i up to 1.6e-2; pass ``integration_tol=1e-6`` for error
-control, about 2.7 x slower on 32 features). ``lpac-small`` keeps the
-density per area and the sensing on a square of side 512 with 8 agents and 8 features.
+``lpac`` is the partial-knowledge task as CoverageControl 1.3.1 defines it (the LPAC
+papers' parameters), each value with its source in CoverageControl's files:
+
+========================== =========== ===========================================================
+parameter                  value       source (CoverageControl 1.3.1)
+========================== =========== ===========================================================
+map (domain)               1024 square ``params/coverage_control_params.toml`` WorldMapSize 1024
+features                   32          ``NumGaussianFeatures`` 32
+feature sigma              U[40, 60]   ``MinSigma`` / ``MaxSigma``
+feature mass (scale)       U[6, 10]    ``MinPeak`` / ``MaxPeak``, passed as the ``scale`` of a
+                                       normalised ``BivariateNormalDistribution``
+                                       (``coverage_system.cpp``)
+truncation                 2 sigma     ``TruncationBND`` 2 (``world_idf.cpp``)
+agents                     32          ``NumRobots`` 32
+start                      uniform     ``RobotInitDist`` 1024: uniform over the map
+sensor                     square 64   ``SensorSize`` 64, centred on the robot
+communication range        128         ``CommunicationRange`` 128
+max speed, dt              5, 0.2      ``MaxRobotSpeed`` 5, ``TimeStep`` 0.2
+episode                    600 steps   ``params/eval.toml`` ``EpisodeSteps`` 600
+knowledge raster           4-unit px   here (``map_resolution=256``); CoverageControl: 1 m cells
+========================== =========== ===========================================================
+
+The density is :class:`~coverage_env.densities.NormalFeatures`: feature j is ``scale_j``
+times a normalised normal pdf, cut to 0 beyond 2 sigma (CoverageControl also scales its map to
+a maximum of 1, which no normalized cost sees). It is unknown (``knowledge="sensed"``): every
+agent senses it in a square of side 64 around itself and communicates with the agents within
+128 (its observed cell is then W(p_i, 128) of eq. (5)). A new density is drawn from the env's
+generator at every reset unless ``density`` is given. Its integrals use the fixed degree-8 rule
+on 2 x 2 subdivided triangles (``integration_tol=inf``, ``subdivisions=2``): measured against
+the adaptive quadrature at tol 1e-4 on 3 instances x 32 random agents, H_V within 4.8e-4
+relative, cell masses within 4.2e-4 of the total, centroids within 4.7e-3 of the side (the
+2-sigma cut is a jump that no fixed rule resolves; error control at tol 1e-4 costs about 6 s a
+partition). ``lpac-small`` keeps the density per area and the sensing on a square of side 512
+with 8 agents and 8 features; ``lpac-large`` doubles the area (side 1448, 64 agents, 64
+features).
+
+``lpac-peaks``, ``lpac-peaks-large``, ``lpac-peaks-small`` are the previous release's draw
+(:class:`GaussianFeatures`: the *peak* value drawn in [6, 10], untruncated, so a sigma = 60
+feature carries 2.25 x the mass of a sigma = 40 one), kept so that its figures reproduce. Their
+fixed rule (no subdivision) gives H_V within 5e-4 of an exact reference, single cells' masses,
+centroids and H_i up to 1.6e-2; pass ``integration_tol=1e-6`` for error control (about 2.7 x
+slower on 32 features).
 
 All scenarios: ``dt = 0.1``, ``max_speed = 1.0``, ``max_cycles = 200`` (the unit square uses
 ``max_speed = 0.5``); ``line`` integrates with ``subdivisions = 4`` (its ridge is sharp).
@@ -61,7 +92,14 @@ import numpy as np
 from coverage_env import densities
 from coverage_env.domain import ConvexPolygon
 
-__all__ = ["Scenario", "SCENARIOS", "GaussianFeatures", "get_scenario", "scenario_names"]
+__all__ = [
+    "Scenario",
+    "SCENARIOS",
+    "GaussianFeatures",
+    "NormalFeatureDraw",
+    "get_scenario",
+    "scenario_names",
+]
 
 
 def _box() -> ConvexPolygon:
@@ -117,6 +155,26 @@ class GaussianFeatures:
         return densities.GaussianMixture(means, covs=list(sig**2), weights=peak)
 
 
+@dataclass(frozen=True)
+class NormalFeatureDraw:
+    """CoverageControl's random importance density on the square [0, side]^2 (the ``lpac``
+    density): ``n`` :class:`~coverage_env.densities.NormalFeatures`, means uniform in the
+    square, sigma uniform in ``sigma``, mass (CoverageControl's ``scale``) uniform in
+    ``scale``, each cut at ``truncation`` sigmas. ``NormalFeatureDraw(...)(rng)`` draws one."""
+
+    side: float = 1024.0
+    n: int = 32
+    sigma: tuple[float, float] = (40.0, 60.0)
+    scale: tuple[float, float] = (6.0, 10.0)
+    truncation: float | None = 2.0
+
+    def __call__(self, rng: np.random.Generator) -> densities.Density:
+        means = rng.uniform(0.0, self.side, (self.n, 2))
+        sig = rng.uniform(*self.sigma, self.n)
+        scale = rng.uniform(*self.scale, self.n)
+        return densities.NormalFeatures(means, sig, scale, truncation=self.truncation)
+
+
 _LPAC = {
     "dt": 0.2,
     "max_speed": 5.0,
@@ -136,6 +194,9 @@ _LPAC = {
     # 1.2 ms with error control (medians on the shared 2-core machine)
     "integration_tol": float("inf"),
 }
+# CoverageControl's truncated features: the fixed rule on 2 x 2 subdivided triangles (its error:
+# the module docstring)
+_LPAC_NORMAL = {**_LPAC, "subdivisions": 2}
 
 
 def _fig1_density() -> densities.Density:
@@ -202,25 +263,50 @@ SCENARIOS: dict[str, Scenario] = {
         ),
         Scenario(
             "lpac",
-            "Partial knowledge (CoverageControl / LPAC defaults): 32 agents sense 32 random "
-            "Gaussians on a 1024 square, communication range 128",
+            "Partial knowledge (CoverageControl / LPAC): 32 agents sense 32 random "
+            "normal features on a 1024 square, communication range 128",
             lambda: ConvexPolygon.box(0.0, 0.0, 1024.0, 1024.0),
-            lambda: GaussianFeatures()(np.random.default_rng(0)),
-            {**_LPAC, "n_agents": 32, "patch_extent": 0.045},
-            sample_density=GaussianFeatures(),
+            lambda: NormalFeatureDraw(side=1024.0, n=32)(np.random.default_rng(0)),
+            {**_LPAC_NORMAL, "n_agents": 32, "map_resolution": 256, "patch_extent": 0.045},
+            sample_density=NormalFeatureDraw(side=1024.0, n=32),
         ),
         Scenario(
             "lpac-large",
-            "Partial knowledge, large: 64 agents sense 64 random Gaussians on a 1448 square "
-            "(lpac's agents and features per area, twice its area)",
+            "Partial knowledge, large: 64 agents sense 64 random normal features on a 1448 "
+            "square (lpac's agents and features per area, twice its area)",
+            lambda: ConvexPolygon.box(0.0, 0.0, 1448.0, 1448.0),
+            lambda: NormalFeatureDraw(side=1448.0, n=64)(np.random.default_rng(0)),
+            {**_LPAC_NORMAL, "n_agents": 64, "map_resolution": 362, "patch_extent": 0.0318},
+            sample_density=NormalFeatureDraw(side=1448.0, n=64),
+        ),
+        Scenario(
+            "lpac-small",
+            "Partial knowledge, small: 8 agents sense 8 random normal features on a 512 square",
+            lambda: ConvexPolygon.box(0.0, 0.0, 512.0, 512.0),
+            lambda: NormalFeatureDraw(side=512.0, n=8)(np.random.default_rng(0)),
+            {**_LPAC_NORMAL, "n_agents": 8, "map_resolution": 128, "patch_extent": 0.09},
+            sample_density=NormalFeatureDraw(side=512.0, n=8),
+        ),
+        Scenario(
+            "lpac-peaks",
+            "lpac with the previous release's draw: 32 random untruncated Gaussians of peak "
+            "6-10 on a 1024 square",
+            lambda: ConvexPolygon.box(0.0, 0.0, 1024.0, 1024.0),
+            lambda: GaussianFeatures(side=1024.0, n=32)(np.random.default_rng(0)),
+            {**_LPAC, "n_agents": 32, "map_resolution": 256, "patch_extent": 0.045},
+            sample_density=GaussianFeatures(side=1024.0, n=32),
+        ),
+        Scenario(
+            "lpac-peaks-large",
+            "lpac-large with the previous release's draw (64 untruncated Gaussians, peak 6-10)",
             lambda: ConvexPolygon.box(0.0, 0.0, 1448.0, 1448.0),
             lambda: GaussianFeatures(side=1448.0, n=64)(np.random.default_rng(0)),
             {**_LPAC, "n_agents": 64, "map_resolution": 362, "patch_extent": 0.0318},
             sample_density=GaussianFeatures(side=1448.0, n=64),
         ),
         Scenario(
-            "lpac-small",
-            "Partial knowledge, small: 8 agents sense 8 random Gaussians on a 512 square",
+            "lpac-peaks-small",
+            "lpac-small with the previous release's draw (8 untruncated Gaussians, peak 6-10)",
             lambda: ConvexPolygon.box(0.0, 0.0, 512.0, 512.0),
             lambda: GaussianFeatures(side=512.0, n=8)(np.random.default_rng(0)),
             {**_LPAC, "n_agents": 8, "map_resolution": 128, "patch_extent": 0.09},

@@ -567,6 +567,18 @@ def _versions() -> dict[str, str]:
 
 
 def main(argv: list[str] | None = None) -> Path:
+    rest = list(sys.argv[1:] if argv is None else argv)
+    if "--policy" in rest:  # --policy set (default) or lpac (training.lpac's command line)
+        k = rest.index("--policy")
+        choice = rest[k + 1] if k + 1 < len(rest) else ""
+        if choice not in ("set", "lpac"):
+            raise SystemExit(f"error: --policy must be 'set' or 'lpac', got {choice!r}")
+        rest = rest[:k] + rest[k + 2 :]
+        if choice == "lpac":
+            from training.lpac import main as lpac_main
+
+            return lpac_main(rest)
+        argv = rest
     args = parse_args(Args, argv)
     try:
         out = imitate(args, argv)

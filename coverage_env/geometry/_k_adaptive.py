@@ -18,7 +18,14 @@ from numba import njit
 
 from coverage_env.geometry._k_cells import _cell_of, _sq
 from coverage_env.geometry._k_forms import _form_values, _scratch
-from coverage_env.geometry._k_layout import KIND_GAUSSIANS, LEAF_NODES, N_EST, N_RAW, RULE_SIZE
+from coverage_env.geometry._k_layout import (
+    KIND_GAUSSIANS,
+    KIND_NORMAL_FEATURES,
+    LEAF_NODES,
+    N_EST,
+    N_RAW,
+    RULE_SIZE,
+)
 from coverage_env.geometry._k_quad import (
     _fan_edge,
     _first_bad,
@@ -398,7 +405,7 @@ def _adaptive_form(points, vertices, offsets, kind, form, rates, s, l_ref, tol, 
     T = LV.shape[0]
     LQ = np.empty((T, N_RAW))
     LE = np.empty((T, N_EST))
-    if kind == KIND_GAUSSIANS:  # make every term visible to the nodes first
+    if kind == KIND_GAUSSIANS or kind == KIND_NORMAL_FEATURES:  # every term visible to the nodes
         LV, LC = presplit_gaussians(points, LV, LC, form)
         T = LV.shape[0]
         LQ = np.empty((T, N_RAW))

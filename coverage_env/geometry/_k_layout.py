@@ -9,12 +9,12 @@ and of the quadrature's leaves.
 
 from __future__ import annotations
 
-from coverage_env.densities import KIND_DISK, KIND_GAUSSIANS, KIND_RING
+from coverage_env.densities import KIND_DISK, KIND_GAUSSIANS, KIND_NORMAL_FEATURES, KIND_RING
 
 __all__ = [
     "OK", "OVERFLOW", "SMALL_TEAM",
     "MODE_UNIFORM", "MODE_NODES", "MODE_FORM", "MODE_SKIP", "MODE_GAUSS",
-    "KIND_GAUSSIANS", "KIND_RING", "KIND_DISK",
+    "KIND_GAUSSIANS", "KIND_RING", "KIND_DISK", "KIND_NORMAL_FEATURES",
     "S_MASS", "S_COST", "S_POLAR", "S_MRATE", "S_MECR", "S_JP", "S_RADIUS", "S_ERR", "N_S",
     "V_CENTROID", "V_GRAD", "V_CRATE", "V_MEC", "N_V",
     "I_CELLS", "I_NEIGHBORS", "I_NODES",

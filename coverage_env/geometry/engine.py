@@ -112,7 +112,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from coverage_env.densities import KIND_GAUSSIANS, Density, Raster, Uniform, as_density
+from coverage_env.densities import (
+    KIND_GAUSSIANS,
+    KIND_NORMAL_FEATURES,
+    Density,
+    Raster,
+    Uniform,
+    as_density,
+)
 from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry._k_layout import (
     I_CELLS,
@@ -619,7 +626,7 @@ def _adaptive_nodes(
     R = K.cell_radius(p, verts, offsets)
     LV, LC = K.initial_leaves(p, verts, offsets, s, l_ref)
     spec = dens.compiled_form(t)  # a Gaussian form under f = d^alpha: resolve its terms too
-    if spec is not None and int(spec[0]) == KIND_GAUSSIANS:
+    if spec is not None and int(spec[0]) in (KIND_GAUSSIANS, KIND_NORMAL_FEATURES):
         LV, LC = K.presplit_gaussians(p, LV, LC, np.ascontiguousarray(spec[1], np.float64))
     T = LV.shape[0]
     LQ = np.empty((T, N_RAW))

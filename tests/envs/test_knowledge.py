@@ -108,12 +108,16 @@ def test_patch_shows_only_what_the_agent_has_sensed():
 
 def test_a_new_density_every_episode_from_the_env_generator():
     env = voronoi_coverage_v0.parallel_env(scenario="lpac-small", max_cycles=5)
+    grid = np.stack(np.meshgrid(np.linspace(0, 512, 17), np.linspace(0, 512, 17)), -1).reshape(
+        -1, 2
+    )
     env.reset(seed=0)
-    d0 = env.config.density(np.array([[100.0, 100.0]]))
+    d0 = env.config.density(grid)
+    assert d0.max() > 0
     env.reset(seed=0)
-    assert env.config.density(np.array([[100.0, 100.0]])) == d0
+    np.testing.assert_array_equal(env.config.density(grid), d0)
     env.reset(seed=1)
-    assert env.config.density(np.array([[100.0, 100.0]])) != d0
+    assert not np.array_equal(env.config.density(grid), d0)
     fixed = voronoi_coverage_v0.parallel_env(
         scenario="lpac-small", density=densities.Gaussian((256.0, 256.0), 3000.0)
     )
