@@ -70,7 +70,13 @@ __all__ = [
 _F = NDArray[np.float64]
 
 
+MAX_TERMS = 1024
+"""Most powers of dC/dP that :class:`DistributedTracking` keeps (one hop each)."""
+
+
 def _positive(name: str, value: Any) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
+        raise ValueError(f"{name} must be a positive number, got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -551,7 +557,7 @@ class DistributedTracking(_CentroidTracking):
     k : float
         Positive feedback gain (1/s).
     terms : int
-        Number of powers of dC/dP kept (>= 1).
+        Number of powers of dC/dP kept (1 to ``MAX_TERMS`` = 1024).
     domain, density, subdivisions : optional, as for :class:`ExactTracking`.
     """
 
@@ -567,8 +573,12 @@ class DistributedTracking(_CentroidTracking):
         subdivisions: int | None = None,
     ) -> None:
         super().__init__(k, domain=domain, density=density, subdivisions=subdivisions)
-        if isinstance(terms, bool) or not isinstance(terms, (int, np.integer)) or terms < 1:
-            raise ValueError(f"terms must be an integer >= 1, got {terms!r}")
+        if (
+            isinstance(terms, bool)
+            or not isinstance(terms, (int, np.integer))
+            or not 1 <= terms <= MAX_TERMS
+        ):
+            raise ValueError(f"terms must be an integer in [1, {MAX_TERMS}], got {terms!r}")
         self.terms = int(terms)
 
     def _map(self, J: Any, u: _F) -> _F:

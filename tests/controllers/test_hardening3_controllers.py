@@ -42,3 +42,24 @@ def test_exact_tracking_min_singular_value_is_checked():
     for bad in (-1.0, float("nan"), "0.1", True):
         with pytest.raises(ValueError, match="min_singular_value"):
             ExactTracking(min_singular_value=bad)
+
+
+# -- 17. gains and term counts that are not numbers --------------------------------------
+@pytest.mark.parametrize("name", ["lloyd", "pcenter", "tracking", "gradient", "exact_tracking"])
+@pytest.mark.parametrize("k", ["1", True, np.True_, None, [1.0]])
+def test_a_gain_that_is_not_a_number_is_refused(name, k):
+    with pytest.raises(ValueError, match=r"k must be a positive number, got"):
+        make_controller(name, k=k)
+
+
+def test_numpy_gains_are_accepted():
+    assert make_controller("lloyd", k=np.float32(2.0)).k == 2.0
+    assert make_controller("lloyd", k=np.int64(3)).k == 3.0
+
+
+def test_distributed_tracking_terms_are_bounded():
+    from baselines.controllers import DistributedTracking
+
+    with pytest.raises(ValueError, match=r"terms must be an integer in \[1, 1024\], got 1000000"):
+        DistributedTracking(terms=10**6)
+    assert DistributedTracking(terms=1024).terms == 1024
