@@ -287,15 +287,34 @@ class _WholeTeam(Controller):
         self._world: tuple[ConvexPolygon, Density, int | None, str] | None = (
             None if domain is None else (domain, as_density(density), subdivisions, "fast")
         )
+        self._weights: _F | None = None  # the bound env's power weights (n possible agents)
+        self._live_weights: _F | None = None  # those of the agents of the current act()
 
     def bind(self, env: Any) -> None:
-        """Read the domain, density, quadrature subdivision and geometry method of the env."""
+        """Read the domain, density, quadrature subdivision, geometry method and power
+        weights of the env (with weights the law works on the power cells)."""
         cfg = env.config
         self._world = (
             cfg.domain,
             cfg.density,
             cfg.subdivisions,
             getattr(cfg, "geometry_method", "fast"),
+        )
+        w = getattr(cfg, "weights", None)
+        self._weights = None if w is None else np.asarray(w, dtype=np.float64)
+        self._live_weights = None
+
+    def _weights_for(self, n: int) -> _F | None:
+        """The power weights of the n agents being controlled (None: Voronoi cells)."""
+        if self._weights is None:
+            return None
+        if self._live_weights is not None and self._live_weights.shape[0] == n:
+            return self._live_weights
+        if self._weights.shape[0] == n:
+            return self._weights
+        raise ValueError(
+            f"controller {self.name!r} is bound to an env with {self._weights.shape[0]} power "
+            f"weights but got {n} agents: call act(env.agent_views())"
         )
 
     def __call__(self, view: AgentView) -> NDArray[np.float32]:
@@ -313,6 +332,9 @@ class _WholeTeam(Controller):
                 "baselines.rollout, call bind(env), or pass domain= and density="
             )
         domain, density, subdivisions, method = self._world
+        w = self._weights_for(positions.shape[0])
+        if w is not None:
+            kw["weights"] = w
         return partition(
             positions, domain, density, t, subdivisions=subdivisions, method=method,
             compute_mec=False, **kw,
@@ -333,6 +355,9 @@ class _WholeTeam(Controller):
                     f"(supported: {', '.join(self.supported_dynamics)})"
                 )
         positions = np.array([v.position for v in vs], dtype=np.float64)
+        if self._weights is not None:  # the weights of these agents (agent_<i>)
+            idx = [int(str(a).rsplit("_", 1)[1]) for a in views]
+            self._live_weights = self._weights[idx]
         pdot = self.velocities(positions, float(vs[0].t))
         out = {}
         for agent, v, u in zip(views, vs, pdot):
@@ -352,7 +377,9 @@ class Gradient(_WholeTeam):
     For alpha = 2 this is the Lloyd law (4), p_dot = -k (p - C); for any alpha the flow
     descends H_V (dH_V/dt = -sum_i k / (alpha M_i) ||dH_V/dp_i||^2). The gradient is the
     engine's (``Partition.gradient`` with ``performance=("power", alpha)``), an integral
-    over the agent's own Voronoi cell. An agent with a zero-mass cell holds still.
+    over the agent's own Voronoi cell. An agent with a zero-mass cell holds still. On an
+    env with power weights (``weights=``) the cells are the power cells (alpha = 2 only;
+    the law is then ``power_lloyd``'s).
 
     Parameters
     ----------
@@ -385,6 +412,11 @@ class Gradient(_WholeTeam):
         super().bind(env)
         perf = getattr(env.config, "performance", None)
         self._env_alpha = None if perf is None else as_performance(perf).alpha
+        if self._weights is not None and self.exponent != 2.0:
+            raise ValueError(
+                f"controller 'gradient' with alpha={self.exponent:g}: the env's power weights "
+                "define cells for f = d^2 only (alpha=2)"
+            )
 
     @property
     def exponent(self) -> float:
@@ -412,7 +444,10 @@ class _CentroidTracking(_WholeTeam):
         part = self._partition(positions, t, compute_rates=True)
         assert self._world is not None  # _partition checked it
         _, density, subdivisions, _ = self._world
-        J = centroid_jacobian(part, density, t, subdivisions=subdivisions, sparse=True)
+        J = centroid_jacobian(
+            part, density, t, subdivisions=subdivisions, sparse=True,
+            weights=self._weights_for(part.n),
+        )  # fmt: skip
         dead = part.mass <= 0.0
         u = part.centroid_rate - self.k * (part.points - part.centroid)
         if dead.any():
@@ -440,7 +475,9 @@ class ExactTracking(_CentroidTracking):
     (``centroid_rate``); dC/dP comes from line integrals along the Voronoi edges
     (:func:`coverage_env.geometry.jacobian.centroid_jacobian`). The 2n x 2n system is solved
     for all agents at once (sparse LU). An agent with a zero-mass cell holds still. The law
-    uses the exact Voronoi partition of the whole team whatever the env's ``sensing_radius``.
+    uses the exact Voronoi partition of the whole team whatever the env's ``sensing_radius``;
+    on an env with power weights (``weights=``), the power partition and its centroids
+    (dC/dP along the power bisectors).
 
     Regularisation: where the smallest singular value sigma of A = I - dC/dP falls below
     ``min_singular_value`` s0 the system is solved damped toward the open-loop term u (law

@@ -63,3 +63,24 @@ def test_distributed_tracking_terms_are_bounded():
     with pytest.raises(ValueError, match=r"terms must be an integer in \[1, 1024\], got 1000000"):
         DistributedTracking(terms=10**6)
     assert DistributedTracking(terms=1024).terms == 1024
+
+
+# -- 18. the whole-team laws on an env with power weights --------------------------------
+@pytest.mark.parametrize("name", ["gradient", "exact_tracking", "distributed_tracking"])
+def test_whole_team_laws_follow_the_power_centroids_of_a_weighted_env(name):
+    """They converge to the centroids of the env's power cells (before: to the Voronoi
+    centroids, ignoring the weights), also after a failure changes the team."""
+    w = np.linspace(-0.02, 0.03, 6)
+    env = voronoi_coverage_v0.parallel_env(
+        scenario="uniform", n_agents=6, weights=w, max_cycles=200, failure_schedule={40: [2]}
+    )
+    r = rollout(env, make_controller(name), seed=0)
+    assert np.abs(r.positions[-1] - r.centroids[-1]).max() < 1e-6
+
+
+def test_gradient_with_another_exponent_refuses_a_weighted_env():
+    from baselines.controllers import Gradient
+
+    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=4, weights=np.zeros(4))
+    with pytest.raises(ValueError, match=r"alpha=4.*f = d\^2 only"):
+        Gradient(alpha=4.0).bind(env)
