@@ -34,6 +34,7 @@ import csv
 import dataclasses
 import importlib.util
 import json
+import math
 import os
 import platform
 import sys
@@ -156,6 +157,7 @@ def _check(args: Args) -> tuple[dict[str, Any], list[int]]:
         raise ValueError(f"--max-cycles must be >= 1, got {args.max_cycles}")
     if not (0 < args.gamma <= 1):
         raise ValueError(f"--gamma must be in (0, 1], got {args.gamma}")
+    _check_ppo_numbers(args)
     if args.seed < 0:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
     if args.vec_env not in ("auto", "batched", "dict"):
@@ -179,6 +181,30 @@ def _check(args: Args) -> tuple[dict[str, Any], list[int]]:
 
 
 POLICIES = ("mlp", "attention")
+
+# the PPO settings' ranges: (low, low included, high, high included); all must be finite
+_PPO_RANGES = {
+    "learning_rate": (0.0, False, math.inf, False),
+    "gae_lambda": (0.0, True, 1.0, True),
+    "clip_range": (0.0, False, math.inf, False),
+    "ent_coef": (0.0, True, math.inf, False),
+    "vf_coef": (0.0, True, math.inf, False),
+    "max_grad_norm": (0.0, False, math.inf, False),
+    "log_std_init": (-math.inf, False, math.inf, False),
+}
+
+
+def _check_ppo_numbers(args: Args) -> None:
+    """Every float PPO setting finite and in its range (``_PPO_RANGES``), named."""
+    for name, (lo, lo_in, hi, hi_in) in _PPO_RANGES.items():
+        v = getattr(args, name)
+        flag = "--" + name.replace("_", "-")
+        ok = math.isfinite(v) and (v >= lo if lo_in else v > lo) and (v <= hi if hi_in else v < hi)
+        if not ok:
+            left = "[" if lo_in else "("
+            right = "]" if hi_in else ")"
+            where = f"in {left}{lo:g}, {hi:g}{right}" if math.isfinite(lo) else "finite"
+            raise ValueError(f"{flag} must be {where}, got {v}")
 
 
 def _obs_config(env_kwargs: dict[str, Any]) -> Any:
