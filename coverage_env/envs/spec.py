@@ -200,6 +200,14 @@ def _agent_index(who: object, n: int, where: str = "failure_schedule") -> int:
     raise ValueError(f"{where} entries must be agent names or integer indices, got {who!r}")
 
 
+def _json_key(k: object) -> object:
+    """A schedule's step key: a decimal string (JSON objects have string keys, as from
+    ``--env-kwargs``) as the int it spells, anything else as it is."""
+    if isinstance(k, str) and k.strip().isdecimal():
+        return int(k)
+    return k
+
+
 def _check_schedule(schedule: object, n: int) -> dict[int, list[int]]:
     if schedule is None:
         return {}
@@ -207,7 +215,7 @@ def _check_schedule(schedule: object, n: int) -> dict[int, list[int]]:
         raise ValueError(f"failure_schedule must be a dict {{step: [agents]}}, got {schedule!r}")
     out: dict[int, list[int]] = {}
     for k, who in schedule.items():
-        step = check_int(f"failure_schedule key {k!r}", k, 1)
+        step = check_int(f"failure_schedule key {k!r}", _json_key(k), 1)
         if isinstance(who, (str, int, np.integer)) and not isinstance(who, (bool, np.bool_)):
             items: list[Any] = [who]
         elif isinstance(who, (list, tuple, np.ndarray)):
@@ -355,7 +363,7 @@ def _check_arrivals(
     out: dict[int, dict[int, _F | None]] = {}
     when: dict[int, int] = {}
     for k, group in schedule.items():
-        step = check_int(f"arrival_schedule key {k!r}", k, 1)
+        step = check_int(f"arrival_schedule key {k!r}", _json_key(k), 1)
         if isinstance(group, dict):
             items = list(group.items())
         elif isinstance(group, (list, tuple)) or (

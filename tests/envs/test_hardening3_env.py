@@ -363,3 +363,19 @@ def test_full_knowledge_keeps_its_defaults():
         ).task.knowledge.mode
         == "full"
     )
+
+
+# -- 14. (last part) schedules through JSON (string keys) -----------------------------------
+def test_schedules_from_json_with_string_keys():
+    import json
+
+    kw = json.loads(
+        '{"scenario": "uniform", "n_agents": 4, "failure_schedule": {"3": ["agent_0"]},'
+        ' "arrival_schedule": {"2": {"agent_3": [0.5, 0.5]}}, "max_cycles": 5}'
+    )
+    env = voronoi_coverage_v0.parallel_env(**kw)
+    assert env.task.failure_schedule == {3: [0]} and 2 in env.task.arrival_schedule
+    with pytest.raises(ValueError, match=r"failure_schedule key 'x'"):
+        voronoi_coverage_v0.parallel_env(scenario="uniform", failure_schedule={"x": [0]})
+    with pytest.raises(ValueError, match=r"arrival_schedule key '0'"):
+        voronoi_coverage_v0.parallel_env(scenario="uniform", arrival_schedule={"0": [1]})
