@@ -29,7 +29,7 @@ from coverage_env.densities import Density, as_density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry.engine import density_values
 from coverage_env.geometry.performance import PerformanceLike, as_performance
-from coverage_env.geometry.quadrature import fan_node_table
+from coverage_env.geometry.quadrature import check_subdivisions, fan_node_table
 
 __all__ = ["cost_of_partition", "triangulate_polygon"]
 
@@ -253,7 +253,7 @@ def cost_of_partition(
     s = dens.subdivisions if subdivisions is None else subdivisions
     if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 1:
         raise ValueError(f"subdivisions must be a positive integer, got {subdivisions!r}")
-    s = int(s)
+    s = check_subdivisions(s)  # at most MAX_SUBDIVISIONS: long triangles get up to 4 s
     if check:
         _check_partition(polys, domain)
 

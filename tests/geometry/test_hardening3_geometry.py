@@ -58,3 +58,19 @@ def test_jacobian_order_is_bounded():
     with pytest.raises(ValueError, match=r"order must be at most 64.*1000000"):
         centroid_jacobian(part, order=10**6)
     centroid_jacobian(part, order=64)
+
+
+# -- 13. (first half) cost_of_partition's subdivision limit is the user's --------------------
+def test_cost_of_partition_subdivisions_limit_names_the_users_value():
+    from coverage_env.geometry import cost_of_partition
+    from coverage_env.geometry.quadrature import MAX_SUBDIVISIONS
+
+    P = np.array([[0.3, 0.5], [0.7, 0.5]])
+    cells = partition(P, UNIT).cells
+    with pytest.raises(ValueError, match=rf"at most {MAX_SUBDIVISIONS} .*got 24"):
+        cost_of_partition(P, cells, UNIT, subdivisions=24)
+    # the largest accepted value works whatever the geometry (long triangles: 4 s)
+    long_q = ConvexPolygon.box(0.0, 0.0, 100.0, 1.0)
+    P2 = np.array([[0.5, 0.5], [99.5, 0.5]])
+    c = cost_of_partition(P2, partition(P2, long_q).cells, long_q, subdivisions=MAX_SUBDIVISIONS)
+    assert np.isfinite(c)
