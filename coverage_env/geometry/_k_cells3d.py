@@ -23,10 +23,17 @@ ST_EMPTY = 3  # _clip3: the plane leaves nothing of the cell
 
 
 @njit(cache=True, error_model="numpy")
-def _clip3(VX, FV, FD, FL, FN, cur, nv, nf, ux, uy, uz, h, lab, eps, S, MAP, CA, CB, CI, ON, AN):
+def _clip3(VX, FV, FD, FL, FN, cur, nv, nf, ux, uy, uz, h, lab, eps, S, MAP, CA, CB, CI, GA, GB):
     """Cut the cell in buffer ``cur`` by {x : x . u <= h} (u a unit vector); the new face
     gets label ``lab``. Returns (nv, nf, buffer, status): status ST_OVERFLOW when a buffer
-    is too small, ST_EMPTY when nothing of the cell is left beyond rounding."""
+    is too small, ST_EMPTY when nothing of the cell is left beyond rounding.
+
+    Vertices within ``eps`` of the plane stay. Each face keeps its vertices inside, with a
+    new vertex where an edge crosses the plane; where a face skips cut-off vertices, the
+    edge that closes the gap (from the last point before it to the first after) is an edge
+    of the new face, traversed the other way. The new face is those edges chained: its
+    edges are exactly the reverses of edges of the other faces, so the cell stays a closed
+    surface whatever the rounding (no ordering by angle, which slivers defeat)."""
     smax = -np.inf
     smin = np.inf
     for a in range(nv):
@@ -44,30 +51,39 @@ def _clip3(VX, FV, FD, FL, FN, cur, nv, nf, ux, uy, uz, h, lab, eps, S, MAP, CA,
     maxv = VX.shape[1]
     maxf = FV.shape[1]
     maxd = FV.shape[2]
+    ng_cap = GA.shape[0]
     m = 0
-    non = 0
     for a in range(nv):
         if S[a] <= eps:
             MAP[a] = m
             VX[nxt, m, 0] = VX[cur, a, 0]
             VX[nxt, m, 1] = VX[cur, a, 1]
             VX[nxt, m, 2] = VX[cur, a, 2]
-            if S[a] >= -eps:
-                ON[non] = m
-                non += 1
             m += 1
         else:
             MAP[a] = -1
     ncut = 0
+    ng = 0
     g = 0
     coplanar = False
     for f in range(nf):
         d = FD[cur, f]
-        k = 0
-        allon = True
+        e0 = -1
+        for e in range(d):  # start the walk at a vertex that stays
+            if S[FV[cur, f, e]] <= eps:
+                e0 = e
+                break
+        if e0 < 0:
+            continue  # the whole face is cut off
         if g >= maxf:
             return nv, nf, cur, ST_OVERFLOW
-        for e in range(d):
+        k = 0
+        allon = True
+        gap = False
+        for r in range(d):
+            e = e0 + r
+            if e >= d:
+                e -= d
             a = FV[cur, f, e]
             b = FV[cur, f, e + 1 if e + 1 < d else 0]
             sa = S[a]
@@ -76,11 +92,19 @@ def _clip3(VX, FV, FD, FL, FN, cur, nv, nf, ux, uy, uz, h, lab, eps, S, MAP, CA,
                 if k >= maxd:
                     return nv, nf, cur, ST_OVERFLOW
                 FV[nxt, g, k] = MAP[a]
+                if gap:
+                    if ng >= ng_cap:
+                        return nv, nf, cur, ST_OVERFLOW
+                    GA[ng] = MAP[a]
+                    GB[ng] = FV[nxt, g, k - 1]
+                    ng += 1
+                    gap = False
                 k += 1
                 if sa < -eps:
                     allon = False
             else:
                 allon = False
+                gap = True
             if (sa < -eps and sb > eps) or (sa > eps and sb < -eps):
                 lo = min(a, b)
                 hi = max(a, b)
@@ -90,7 +114,7 @@ def _clip3(VX, FV, FD, FL, FN, cur, nv, nf, ux, uy, uz, h, lab, eps, S, MAP, CA,
                         idx = CI[c]
                         break
                 if idx < 0:
-                    if m >= maxv:
+                    if m >= maxv or ncut >= maxv:
                         return nv, nf, cur, ST_OVERFLOW
                     ia = a if sa < 0 else b  # from the inner end
                     ib = b if sa < 0 else a
@@ -107,7 +131,20 @@ def _clip3(VX, FV, FD, FL, FN, cur, nv, nf, ux, uy, uz, h, lab, eps, S, MAP, CA,
                 if k >= maxd:
                     return nv, nf, cur, ST_OVERFLOW
                 FV[nxt, g, k] = idx
+                if gap:
+                    if ng >= ng_cap:
+                        return nv, nf, cur, ST_OVERFLOW
+                    GA[ng] = idx
+                    GB[ng] = FV[nxt, g, k - 1]
+                    ng += 1
+                    gap = False
                 k += 1
+        if gap:  # cut-off vertices at the end of the walk: the gap closes at its start
+            if ng >= ng_cap:
+                return nv, nf, cur, ST_OVERFLOW
+            GA[ng] = FV[nxt, g, 0]
+            GB[ng] = FV[nxt, g, k - 1]
+            ng += 1
         if k >= 3:
             FD[nxt, g] = k
             FL[nxt, g] = FL[cur, f]
@@ -115,62 +152,44 @@ def _clip3(VX, FV, FD, FL, FN, cur, nv, nf, ux, uy, uz, h, lab, eps, S, MAP, CA,
             FN[nxt, g, 1] = FN[cur, f, 1]
             FN[nxt, g, 2] = FN[cur, f, 2]
             g += 1
-            if allon:
+            # a face on the plane itself (not merely a sliver within eps of it) already is
+            # the new face
+            if allon and FN[cur, f, 0] * ux + FN[cur, f, 1] * uy + FN[cur, f, 2] * uz > 1.0 - 1e-9:
                 coplanar = True
-    cnt = non + ncut
-    if not coplanar and cnt >= 3:
-        if g >= maxf or cnt > maxd:
+    # the new face: chain its edges GA[c] -> GB[c] (each gap edge reversed); rounding can
+    # leave more than one loop, each becomes a face on the plane
+    if not coplanar and ng >= 3:
+        if ng > maxd:
             return nv, nf, cur, ST_OVERFLOW
-        for c in range(ncut):
-            ON[non + c] = CI[c]
-        # the new face: its points sorted by angle about their mean, CCW seen along -u
-        cx = 0.0
-        cy = 0.0
-        cz = 0.0
-        for c in range(cnt):
-            cx += VX[nxt, ON[c], 0]
-            cy += VX[nxt, ON[c], 1]
-            cz += VX[nxt, ON[c], 2]
-        cx /= cnt
-        cy /= cnt
-        cz /= cnt
-        # e1 perpendicular to u, e2 = u x e1
-        if abs(ux) <= abs(uy) and abs(ux) <= abs(uz):
-            e1x, e1y, e1z = 0.0, -uz, uy
-        elif abs(uy) <= abs(uz):
-            e1x, e1y, e1z = uz, 0.0, -ux
-        else:
-            e1x, e1y, e1z = -uy, ux, 0.0
-        ln = np.sqrt(e1x * e1x + e1y * e1y + e1z * e1z)
-        e1x /= ln
-        e1y /= ln
-        e1z /= ln
-        e2x = uy * e1z - uz * e1y
-        e2y = uz * e1x - ux * e1z
-        e2z = ux * e1y - uy * e1x
-        for c in range(cnt):
-            dx = VX[nxt, ON[c], 0] - cx
-            dy = VX[nxt, ON[c], 1] - cy
-            dz = VX[nxt, ON[c], 2] - cz
-            AN[c] = np.arctan2(dx * e2x + dy * e2y + dz * e2z, dx * e1x + dy * e1y + dz * e1z)
-        for c in range(1, cnt):  # insertion sort (a face has few vertices)
-            av = AN[c]
-            ov = ON[c]
-            q = c - 1
-            while q >= 0 and AN[q] > av:
-                AN[q + 1] = AN[q]
-                ON[q + 1] = ON[q]
-                q -= 1
-            AN[q + 1] = av
-            ON[q + 1] = ov
-        for c in range(cnt):
-            FV[nxt, g, c] = ON[c]
-        FD[nxt, g] = cnt
-        FL[nxt, g] = lab
-        FN[nxt, g, 0] = ux
-        FN[nxt, g, 1] = uy
-        FN[nxt, g, 2] = uz
-        g += 1
+        for c0 in range(ng):
+            if GA[c0] < 0:
+                continue
+            if g >= maxf:
+                return nv, nf, cur, ST_OVERFLOW
+            c = c0
+            start = GA[c0]
+            k = 0
+            while True:
+                FV[nxt, g, k] = GA[c]
+                k += 1
+                to = GB[c]
+                GA[c] = -1  # used
+                if to == start:
+                    break
+                c = -1
+                for q in range(ng):
+                    if GA[q] == to:
+                        c = q
+                        break
+                if c < 0:
+                    break
+            if k >= 3:
+                FD[nxt, g] = k
+                FL[nxt, g] = lab
+                FN[nxt, g, 0] = ux
+                FN[nxt, g, 1] = uy
+                FN[nxt, g, 2] = uz
+                g += 1
     if g < 4:
         return 0, 0, nxt, ST_EMPTY
     return m, g, nxt, ST_OK
@@ -298,8 +317,8 @@ def cells3d(P, OWN, DV, DFV, DFD, DN, DB, diam, maxv, maxf, maxd, cap_v, cap_f, 
     CA = np.empty(maxv, dtype=np.int64)
     CB = np.empty(maxv, dtype=np.int64)
     CI = np.empty(maxv, dtype=np.int64)
-    ON = np.empty(maxv, dtype=np.int64)
-    AN = np.empty(maxv)
+    GA = np.empty(maxf, dtype=np.int64)
+    GB = np.empty(maxf, dtype=np.int64)
     USED = np.empty(maxv, dtype=np.int64)
     CJ = np.empty(n, dtype=np.int64)
     CDv = np.empty(n)
@@ -384,7 +403,7 @@ def cells3d(P, OWN, DV, DFV, DFD, DN, DB, diam, maxv, maxf, maxd, cap_v, cap_f, 
                     uz = (P[j, 2] - pz) / d
                     nv, nf, cur, st = _clip3(
                         VX, FV, FD, FL, FN, cur, nv, nf, ux, uy, uz, 0.5 * d, j, eps,
-                        S, MAP, CA, CB, CI, ON, AN,
+                        S, MAP, CA, CB, CI, GA, GB,
                     )  # fmt: skip
                     if st == ST_OVERFLOW:
                         return ST_OVERFLOW, -1, VO, OV, FO, FVO, FVI, FLAB, FA, MOM, RAD

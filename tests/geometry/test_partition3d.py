@@ -2,6 +2,7 @@ import warnings
 
 import numpy as np
 import pytest
+from scipy.spatial import ConvexHull
 from scipy.special import erf
 
 from coverage_env import ConvexPolyhedron
@@ -32,12 +33,13 @@ def _assert_matches(P, R, domain, tol=1e-10):
     assert P.mass.sum() == pytest.approx(R.mass.sum(), rel=tol)
     for a, b in zip(P.neighbors, R.neighbors):
         np.testing.assert_array_equal(a, b)
-    for i in range(P.n):  # the same corners
+    for i in range(P.n):  # the same cells: the corners of each lie in the other
         a, b = P.cell(i), R.cell(i)
-        assert a.shape == b.shape
+        assert (a.size == 0) == (b.size == 0)
         if a.size:
-            d = np.linalg.norm(a[:, None] - b[None], axis=2)
-            assert d.min(axis=1).max() <= 1e-9 * diam
+            for u, w in ((a, b), (b, a)):
+                eq = ConvexHull(w).equations
+                assert np.max(u @ eq[:, :3].T + eq[:, 3]) <= 1e-9 * diam
     del vol
 
 
@@ -157,6 +159,24 @@ def test_degenerate_generators_match_reference(case):
     R = partition(x, CUBE, method="reference")
     _assert_matches(P, R, CUBE)
     assert P.mass.sum() == pytest.approx(1.0, rel=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_jittered_lattice_in_a_thin_box_stays_closed(seed):
+    # bisectors at small angles: slivers of vertices within rounding of a plane; each cell
+    # must stay a closed surface (its faces' area vectors sum to zero) and tile Q
+    Q = ConvexPolyhedron.box((0, 0, 0), (1, 1e-3, 1))
+    rng = np.random.default_rng(seed)
+    x = _grid(3) * [1, 1e-3, 1] + rng.normal(size=(27, 3)) * 1e-13
+    P = partition(x, Q)
+    _assert_matches(P, partition(x, Q, method="reference"), Q)
+    assert P.mass.sum() == pytest.approx(Q.volume, rel=1e-12)
+    for i in range(P.n):
+        total = sum(
+            0.5 * sum(np.cross(f[k] - f[0], f[k + 1] - f[0]) for k in range(1, len(f) - 1))
+            for f in P.faces(i)
+        )
+        np.testing.assert_allclose(total, 0.0, atol=1e-15)
 
 
 def test_boundary_generators_of_a_random_polyhedron():
