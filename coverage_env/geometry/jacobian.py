@@ -13,7 +13,9 @@ functions") with d_ij = ||p_j - p_i|| the outward normal speed of e_ij is
                 integral over e_ij of phi(q) (q - C_i) (q - p_i)^T / d_ij  ds,
 
 and dC_i/dp_j = 0 for agents that are not Voronoi neighbours. The edges of Q do not move.
-The line integrals use a composite Gauss-Legendre rule along each edge, for any density.
+The line integrals use a composite Gauss-Legendre rule along each edge, for any density;
+for a :class:`~coverage_env.densities.Raster` the pieces also end at its grid lines (between
+them the integrand is a polynomial, which the rule integrates exactly).
 Together with the rate at fixed cells ``Partition.centroid_rate`` this gives the total
 derivative dC/dt = dC/dP P_dot + dC/dt|_cells used by exact tracking laws.
 """
@@ -129,6 +131,28 @@ def _check_jacobian_weights(weights: Any, n: int) -> _F:
     from coverage_env.geometry.power import check_weights
 
     return check_weights(weights, n)
+
+
+def _grid_pieces(a: _F, b: _F, pieces: _I, grid: tuple[_F, _F]) -> tuple[_I, _F, _F]:
+    """The pieces [s0, s1] (fractions of each edge a -> b) of the uniform split into
+    ``pieces`` further cut where the edge crosses a grid line x = X or y = Y: every piece
+    lies between consecutive lines. Returns (edge of each piece, s0, s1), edges in order."""
+    gx, gy = grid
+    owners, lo, hi = [], [], []
+    for i in range(a.shape[0]):
+        cuts = [np.arange(int(pieces[i]) + 1) / pieces[i]]
+        for c, lines in ((0, gx), (1, gy)):
+            d = b[i, c] - a[i, c]
+            if d != 0.0:
+                s = (lines - a[i, c]) / d
+                cuts.append(s[(s > 0.0) & (s < 1.0)])
+        bp = np.unique(np.concatenate(cuts))
+        bp = bp[np.r_[True, np.diff(bp) > 1e-14]]
+        bp[-1] = 1.0
+        owners.append(np.full(bp.size - 1, i, dtype=np.int64))
+        lo.append(bp[:-1])
+        hi.append(bp[1:])
+    return np.concatenate(owners), np.concatenate(lo), np.concatenate(hi)
 
 
 def _check_every_neighbour_has_an_edge(
@@ -264,13 +288,21 @@ def _blocks(
         pieces = np.maximum(1, np.ceil(s * length / l_ref)).astype(np.int64)
         x, w = _gauss_legendre(order)
         # nodes of every edge: piece k of edge e covers [k, k + 1] / pieces[e]
-        edge_of_piece = np.repeat(np.arange(owner.size), pieces)
-        first = np.cumsum(pieces) - pieces
-        k = np.arange(edge_of_piece.size) - first[edge_of_piece]
-        frac = ((k[:, None] + x[None, :]) / pieces[edge_of_piece][:, None]).ravel()
-        e = np.repeat(edge_of_piece, order)  # edge of each node
+        grid = dens.grid_lines() if hasattr(dens, "grid_lines") else None
+        if grid is None:
+            edge_of_piece = np.repeat(np.arange(owner.size), pieces)
+            first = np.cumsum(pieces) - pieces
+            k = np.arange(edge_of_piece.size) - first[edge_of_piece]
+            frac = ((k[:, None] + x[None, :]) / pieces[edge_of_piece][:, None]).ravel()
+            e = np.repeat(edge_of_piece, order)  # edge of each node
+            wt = np.tile(w, edge_of_piece.size) * (length[e] / pieces[e])
+        else:  # a raster: pieces also end at the grid lines (smooth between them)
+            edge_of_piece, s0, s1 = _grid_pieces(a, b, pieces, grid)
+            first = np.flatnonzero(np.r_[True, edge_of_piece[1:] != edge_of_piece[:-1]])
+            frac = (s0[:, None] + x[None, :] * (s1 - s0)[:, None]).ravel()
+            e = np.repeat(edge_of_piece, order)
+            wt = np.tile(w, edge_of_piece.size) * length[e] * np.repeat(s1 - s0, order)
         q = a[e] + frac[:, None] * (b[e] - a[e])  # (N, 2)
-        wt = np.tile(w, edge_of_piece.size) * (length[e] / pieces[e])
         phi = density_values(dens, q, t)
         i, j = owner[e], other[e]
         scale = wt * phi / (np.linalg.norm(p[j] - p[i], axis=1) * mass[i])

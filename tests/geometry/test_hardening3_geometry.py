@@ -74,3 +74,15 @@ def test_cost_of_partition_subdivisions_limit_names_the_users_value():
     P2 = np.array([[0.5, 0.5], [99.5, 0.5]])
     c = cost_of_partition(P2, partition(P2, long_q).cells, long_q, subdivisions=MAX_SUBDIVISIONS)
     assert np.isfinite(c)
+
+
+# -- 20. centroid_jacobian on a Raster splits its edges at the grid lines ------------------
+def test_raster_jacobian_matches_finite_differences_at_the_defaults():
+    from coverage_env.densities import Raster
+
+    rng = np.random.default_rng(5)
+    dens = Raster(rng.uniform(0.1, 3.0, (7, 9)), (0.0, 0.0, 1.0, 1.0))
+    P = rng.uniform(0.1, 0.9, (6, 2))
+    J = centroid_jacobian(partition(P, UNIT, dens), dens)
+    fd = _fd_jacobian(P, UNIT, h=1e-6, density=dens)
+    np.testing.assert_allclose(J, fd, atol=1e-6)  # measured 2e-8 (uniform split: 1.4e-2)
