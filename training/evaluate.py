@@ -100,6 +100,12 @@ OBSERVATION_KWARGS = (
 models may differ in these, nothing else)."""
 
 
+FULL_CONTROLLERS = ("lloyd", "pcenter", "random")
+"""Default baselines under full knowledge."""
+SENSED_CONTROLLERS = ("clairvoyant", "centralized_cvt", "decentralized_cvt", "random")
+"""Default baselines on sensed scenarios (``knowledge="sensed"``): the knowledge-aware ones."""
+
+
 @dataclass
 class Args:
     """Score trained policies (SB3 or RLlib) beside lloyd, pcenter, random and H*."""
@@ -128,8 +134,10 @@ class Args:
     """number of seeds (the same for every policy)"""
     seed_offset: int = 0
     """first seed"""
-    controllers: str = "lloyd,pcenter,random"
-    """baseline controllers to run beside the policy (random is needed for S)"""
+    controllers: str | None = None
+    """baseline controllers to run beside the policy (random is needed for S; none:
+    lloyd,pcenter,random, and on sensed scenarios the knowledge-aware
+    clairvoyant,centralized_cvt,decentralized_cvt,random)"""
     optimal_starts: int = 8
     """starts of the H* optimiser"""
     out: str | None = None
@@ -222,7 +230,7 @@ class LoadedPolicy:
     env_kwargs : the env arguments of its training run (``config.json``).
     label : its name in tables.
     path : the model file or checkpoint folder.
-    kind : ``"sb3"`` or ``"rllib"``.
+    kind : ``"sb3"``, ``"rllib"`` or ``"lpac"`` (a ``model.pt`` of :mod:`training.lpac`).
     trained_sizes : the team sizes it was trained at (``sizes`` of ``training.imitate``,
         ``--mixed-n-agents`` of ``training.train_ppo``, else the env's ``n_agents``).
     """
@@ -301,10 +309,15 @@ def _locate(path: str | Path, label: str | None, rllib: bool | None) -> LoadedPo
     if p.is_dir():
         raise ValueError(f"{str(p)!r} is a folder, not an SB3 model.zip")
     env_kwargs, sizes = _load_config(p.parent / "config.json", f"model {str(p)!r}")
-    return LoadedPolicy(None, env_kwargs, label or p.parent.name, p, "sb3", sizes)
+    kind = "lpac" if p.suffix == ".pt" else "sb3"
+    return LoadedPolicy(None, env_kwargs, label or p.parent.name, p, kind, sizes)
 
 
 def _load_model(path: Path, kind: str) -> Any:
+    if kind == "lpac":
+        from training.lpac import LPACPolicy
+
+        return LPACPolicy.load(path)
     if kind == "rllib":
         from training.rllib_policy import RLlibPolicy
 
@@ -342,8 +355,8 @@ def _check_args(args: Args) -> tuple[list[tuple[str, bool]], list[str], list[str
         raise ValueError(f"--max-cycles must be >= 1, got {args.max_cycles}")
     if args.optimal_starts < 1:
         raise ValueError(f"--optimal-starts must be >= 1, got {args.optimal_starts}")
-    names = _split(args.controllers)
-    if "random" not in names:
+    names = _split(args.controllers) if args.controllers is not None else []
+    if args.controllers is not None and "random" not in names:
         raise ValueError(
             f"--controllers must include random (S needs it), got {args.controllers!r}"
         )
@@ -416,12 +429,14 @@ def evaluate_policy(args: Args, env_overrides: dict[str, Any] | None = None) -> 
     paths, names, labels = _check_args(args)
     overrides = _parse_overrides(args.env_kwargs)
     objects = dict(env_overrides or {})
-    controllers = [make_controller(c) for c in names]
     first = Path(paths[0][0])
     out = check_output_dir(args.out if args.out else (first if first.is_dir() else first.parent))
     policies = [_locate(p, lab, True if rl else None) for (p, rl), lab in zip(paths, labels)]
     taken = [pol.label for pol in policies]
-    dup = sorted({x for x in taken if taken.count(x) > 1} | (set(taken) & set(names)))
+    dup = sorted(
+        {x for x in taken if taken.count(x) > 1}
+        | (set(taken) & set(names or FULL_CONTROLLERS + SENSED_CONTROLLERS))
+    )
     if dup:
         raise ValueError(f"policy labels {dup} repeat or name a controller; pass --label")
     kwargs = [_eval_kwargs(pol.env_kwargs, args, overrides, objects) for pol in policies]
@@ -443,6 +458,10 @@ def evaluate_policy(args: Args, env_overrides: dict[str, Any] | None = None) -> 
     probes = []
     for pol, kw in zip(policies, kwargs):
         probe = voronoi_coverage_v0.parallel_env(**kw)
+        if pol.kind == "lpac":
+            pol.model.check_env(probe)
+            probes.append(probe)
+            continue
         shape = probe.observation_space(probe.possible_agents[0]).shape
         if shape != pol.model.observation_space.shape:
             raise ValueError(
@@ -454,6 +473,9 @@ def evaluate_policy(args: Args, env_overrides: dict[str, Any] | None = None) -> 
     n = len(probe.possible_agents)
     ecfg = probe.config
     sensed = bool(probe.task.knowledge.sensed)
+    if not names:
+        names = list(SENSED_CONTROLLERS if sensed else FULL_CONTROLLERS)
+    controllers = [make_controller(c) for c in names]
     seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
     t0 = time.perf_counter()
     if probe.task.density_sampler is not None:
@@ -477,7 +499,12 @@ def evaluate_policy(args: Args, env_overrides: dict[str, Any] | None = None) -> 
     ] + [(c.name, c, kwargs[0]) for c in controllers]
     for label, actor, kw in plan:
         env: Any = ObservationTap(voronoi_coverage_v0.parallel_env(**kw))
-        ctrl = actor if isinstance(actor, Controller) else PolicyController(actor, env, label)
+        if isinstance(actor, Controller):
+            ctrl = actor
+        elif hasattr(actor, "controller"):  # a policy of the whole team (training.lpac)
+            ctrl = actor.controller(env, label)
+        else:
+            ctrl = PolicyController(actor, env, label)
         series = []
         t1 = time.perf_counter()
         for s in seeds:

@@ -523,7 +523,7 @@ def train(args: TrainArgs, argv: list[str] | None = None) -> Path:
     r0 = pairs[0][1].task.knowledge.communication_range
     if r0 is None:
         raise ValueError("the LPAC policy needs a communication_range")
-    for kw, env in pairs:
+    for _, env in pairs:
         if env.task.knowledge.communication_range != r0:
             raise ValueError("every scenario must share one communication_range")
     out = Path(args.out)
