@@ -137,8 +137,17 @@ _COMMON = {"dt": 0.1, "max_speed": 1.0, "max_cycles": 200}
 _FIXED_RULE = {"integration_tol": float("inf")}  # see the module docstring for its error
 
 
+class DensityDraw:
+    """A distribution of densities: ``draw(rng)`` returns a new
+    :class:`~coverage_env.densities.Density`. Passed as an env's ``density``, the env draws
+    one from its own generator at every reset (as the ``lpac`` scenarios do)."""
+
+    def __call__(self, rng: np.random.Generator) -> densities.Density:  # pragma: no cover
+        raise NotImplementedError
+
+
 @dataclass(frozen=True)
-class GaussianFeatures:
+class GaussianFeatures(DensityDraw):
     """Random Gaussian features on the square [0, side]^2 (the ``lpac`` density): ``n``
     components, means uniform in the square, sigma uniform in ``sigma``, peak value uniform
     in ``peak``; ``GaussianFeatures(...)(rng)`` draws one density."""
@@ -156,7 +165,7 @@ class GaussianFeatures:
 
 
 @dataclass(frozen=True)
-class NormalFeatureDraw:
+class NormalFeatureDraw(DensityDraw):
     """CoverageControl's random importance density on the square [0, side]^2 (the ``lpac``
     density): ``n`` :class:`~coverage_env.densities.NormalFeatures`, means uniform in the
     square, sigma uniform in ``sigma``, mass (CoverageControl's ``scale``) uniform in

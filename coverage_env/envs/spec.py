@@ -28,7 +28,7 @@ from coverage_env.envs import core
 from coverage_env.knowledge import KNOWLEDGE_MODES, KnowledgeConfig, Raster
 from coverage_env.observations import MapConfig, ObservationConfig
 from coverage_env.rewards import Reward
-from coverage_env.scenarios import get_scenario
+from coverage_env.scenarios import DensityDraw, get_scenario
 
 __all__ = [
     "TaskSpec",
@@ -466,8 +466,11 @@ def make_task(
         dom = domain
     else:
         dom = ConvexPolygon(domain)
-    sampler = sc.sample_density if density is None else None
-    dens = sc.make_density() if density is None else as_density(density)
+    if isinstance(density, DensityDraw):  # a distribution: one density per episode
+        sampler, dens = density, density(np.random.default_rng(0))
+    else:
+        sampler = sc.sample_density if density is None else None
+        dens = sc.make_density() if density is None else as_density(density)
     kmode = pick(knowledge, "knowledge") if "knowledge" in dflt else knowledge
     if kmode is None:
         kmode = "full"

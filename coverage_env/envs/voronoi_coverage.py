@@ -152,7 +152,9 @@ argument                      default             meaning
 ``domain``                    None                a ConvexPolygon or its (k, 2) vertices
 ``density``                   None                a Density or a vectorised callable phi(q)
                                                   (read when the env is built: a static
-                                                  density edited in place later is not seen)
+                                                  density edited in place later is not seen),
+                                                  or a ``scenarios.DensityDraw`` (a new
+                                                  density from the env's generator per reset)
 ``max_cycles``                None (200)          truncation step
 ``dt``                        None (0.1)          step length
 ``max_speed``                 None (1.0)          v_max
@@ -239,7 +241,8 @@ maps of its sensed density, where it has sensed, the outside of Q and its neighb
 R (CoverageControl's LPAC inputs), and the flat vector above; ``"maps_flat"`` the same as
 one vector (layout in :mod:`coverage_env.observations`). The density must be static; a
 scenario may draw a new one per episode from the env's generator (``lpac``), unless
-``density`` is given.
+``density`` is given; ``density=NormalFeatureDraw(n=16)`` (any
+:class:`~coverage_env.scenarios.DensityDraw`) draws from another distribution instead.
 
 Version History
 ---------------

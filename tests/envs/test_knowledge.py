@@ -250,3 +250,20 @@ def test_compiled_raster_centroids_equal_the_numpy_integrals():
             m_ref, c_ref = raster_integrals(cell, known[maps[i]], phi, r, unknown)
             assert mass[i] == pytest.approx(m_ref, rel=1e-12)
             np.testing.assert_allclose(cen[i], c_ref, rtol=1e-12)
+
+
+def test_a_density_draw_passed_as_density_gives_a_new_draw_every_episode():
+    from coverage_env.densities import NormalFeatures
+    from coverage_env.scenarios import NormalFeatureDraw
+
+    env = voronoi_coverage_v0.parallel_env(
+        scenario="lpac", density=NormalFeatureDraw(n=16), max_cycles=3
+    )
+    env.reset(seed=0)
+    d0 = env.config.density
+    assert isinstance(d0, NormalFeatures) and d0.n_features == 16
+    env.reset(seed=0)
+    np.testing.assert_array_equal(env.config.density.means, d0.means)
+    env.reset(seed=1)
+    assert env.config.density.n_features == 16
+    assert not np.array_equal(env.config.density.means, d0.means)
