@@ -283,11 +283,12 @@ def _cell_moments(VX, FV, FD, cur, nf):
 
 
 @njit(cache=True, error_model="numpy")
-def cells3d(P, OWN, DV, DFV, DFD, DN, DB, diam, maxv, maxf, maxd, cap_v, cap_f, cap_fv):
+def cells3d(P, OWN, DV, DFV, DFD, DN, DB, diam, vslack, maxv, maxf, maxd, cap_v, cap_f, cap_fv):
     """Every bounded Voronoi cell of the points P (n, 3) in the polyhedron with vertices DV,
     faces DFV / DFD (padded cycles, degrees), outward normals DN and offsets DB (all about
     one local origin, as P). OWN[i] is False for a generator that repeats one of lower
-    index (it gets an empty cell and cuts no other cell).
+    index (it gets an empty cell and cuts no other cell). A point farther than ``vslack``
+    outside a face of Q, or not finite, is returned as ``bad``.
 
     Returns (status, bad, VO, OV, FO, FVO, FVI, FLAB, FA, MOM, RAD): cell i's vertices
     (relative to p_i) are OV[VO[i]:VO[i+1]], its faces FO[i] .. FO[i+1] (face g's vertex
@@ -324,7 +325,6 @@ def cells3d(P, OWN, DV, DFV, DFD, DN, DB, diam, maxv, maxf, maxd, cap_v, cap_f, 
     CDv = np.empty(n)
     eps = 1e-13 * diam
     ctol = 1e-9 * diam
-    vslack = 1e-9 * diam
     if DV.shape[0] > maxv or nfd > maxf or DFV.shape[1] > maxd:
         return ST_OVERFLOW, -1, VO, OV, FO, FVO, FVI, FLAB, FA, MOM, RAD
     lo, hb, dims, start, order, B = _grid(P, n)
@@ -383,14 +383,19 @@ def cells3d(P, OWN, DV, DFV, DFD, DN, DB, diam, maxv, maxf, maxd, cap_v, cap_f, 
                             d2 = (P[j, 0] - px) ** 2 + (P[j, 1] - py) ** 2 + (P[j, 2] - pz) ** 2
                             if d2 >= 4.0 * R2:  # too far to cut the cell
                                 continue
-                            CJ[nc] = j
-                            CDv[nc] = np.sqrt(d2)
+                            # insertion into the shell's candidates, nearest first
+                            q = nc - 1
+                            while q >= 0 and CDv[q] > d2:
+                                CDv[q + 1] = CDv[q]
+                                CJ[q + 1] = CJ[q]
+                                q -= 1
+                            CDv[q + 1] = d2
+                            CJ[q + 1] = j
                             nc += 1
             if nc > 0:
-                srt = np.argsort(CDv[:nc])
                 for c in range(nc):
-                    j = CJ[srt[c]]
-                    d = CDv[srt[c]]
+                    j = CJ[c]
+                    d = np.sqrt(CDv[c])
                     if d <= ctol:
                         if j < i:
                             empty = True

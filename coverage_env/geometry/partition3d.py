@@ -309,9 +309,10 @@ def _cells(p_local: _F, domain: ConvexPolyhedron) -> tuple[Any, ...]:
     cap_v, cap_f, cap_fv = 40 * n + 4 * dv.shape[0], 24 * n + 2 * dfv.shape[0], 140 * n
     cap_fv += 4 * int(dfd.sum())
     own = _owners(p_local, 1e-9 * float(domain.diameter))
+    slack = 1e-9 * float(domain.diameter) + domain._slack  # as domain.validate_points
     for _ in range(12):
         st, bad, *out = K.cells3d(
-            p_local, own, dv, dfv, dfd, dn, db, float(domain.diameter), maxv, maxf, maxd,
+            p_local, own, dv, dfv, dfd, dn, db, float(domain.diameter), slack, maxv, maxf, maxd,
             cap_v, cap_f, cap_fv,
         )  # fmt: skip
         if st == K.ST_OK:
@@ -325,13 +326,20 @@ def _cells(p_local: _F, domain: ConvexPolyhedron) -> tuple[Any, ...]:
 
 def _owners(p: _F, ctol: float) -> NDArray[np.bool_]:
     """False for each generator within ctol of one of lower index (coincident)."""
+    n = p.shape[0]
+    own = np.ones(n, dtype=bool)
+    if n <= 1:
+        return own
+    if n <= 128:
+        d2 = np.sum((p[:, None, :] - p[None, :, :]) ** 2, axis=2)
+        close = np.tril(d2 <= ctol * ctol, -1)
+        own[close.any(axis=1)] = False
+        return own
     from scipy.spatial import cKDTree
 
-    own = np.ones(p.shape[0], dtype=bool)
-    if p.shape[0] > 1:
-        pairs = cKDTree(p).query_pairs(ctol, output_type="ndarray")
-        if pairs.size:
-            own[pairs.max(axis=1)] = False
+    pairs = cKDTree(p).query_pairs(ctol, output_type="ndarray")
+    if pairs.size:
+        own[pairs.max(axis=1)] = False
     return own
 
 
@@ -446,7 +454,13 @@ def _warn(rel: _F, tol: float, dens: Density, strict: bool) -> None:
     warnings.warn(msg, IntegrationWarning, stacklevel=4)
 
 
-def _as_points3(points: ArrayLike, domain: ConvexPolyhedron) -> _F:
+def _as_points3(points: ArrayLike, domain: ConvexPolyhedron, check: bool = True) -> _F:
+    """An own C-contiguous (n, 3) copy; ``check=False``: the shape and finiteness only (the
+    kernel tests containment and raises through ``domain.validate_points``)."""
+    if not check and type(points) is np.ndarray and points.dtype == np.float64:
+        if points.ndim == 2 and points.shape[1] == 3 and points.shape[0] > 0:
+            if np.isfinite(points).all():
+                return np.array(points, order="C", copy=True)
     p = domain.validate_points(points)
     if p.shape[0] == 0:
         raise ValueError("points must hold at least one generator, got shape (0, 3)")
@@ -484,7 +498,7 @@ def partition3d(
     tol_ = check_tol(tol)
     dens = _as_density3(density)
     levels = _levels(dens, subdivisions)
-    p = _as_points3(points, domain)
+    p = _as_points3(points, domain, check=False)
     n = p.shape[0]
     origin = np.asarray(domain.local_origin)
     p_local = np.ascontiguousarray(p - origin)
