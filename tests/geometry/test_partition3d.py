@@ -325,6 +325,21 @@ def test_lloyd_from_random_starts_is_monotone():
         assert costs[-1] < 0.8 * costs[0]
 
 
+def test_lloyd_at_64_reaches_the_grid_cost():
+    # 4 x 4 x 4 grid: H = 1/64; Lloyd from random starts ends at or below it
+    for seed in range(2):
+        x = CUBE.sample_uniform(np.random.default_rng(seed), 64)
+        costs = []
+        for _ in range(150):
+            P = partition(x, CUBE, compute_mec=False)
+            costs.append(P.cost)
+            x = P.centroid
+        assert np.all(np.diff(costs) <= 1e-14 * costs[0])
+        assert costs[-1] <= 1 / 64
+        step = np.linalg.norm(P.gradient, axis=1) / (2 * P.mass)  # ||p_i - C_i||
+        assert step.max() < 0.01 * 0.25  # a hundredth of the cells' width
+
+
 def test_arguments_are_checked():
     x = np.full((2, 3), 0.5) + [[0.1, 0, 0], [-0.1, 0, 0]]
     with pytest.raises(ValueError, match=r"points\[1\] = .* lies outside"):
