@@ -33,9 +33,9 @@ def _register() -> None:
         if registry is not None and name not in registry:
             module = f"coverage_env.voronoi_coverage_{version}"
             pettingzoo.register(
-                "parallel", name, entry_point=f"{module}:parallel_env", max_cycles=200
+                "parallel", name, entry_point=f"{module}:parallel_env", max_cycles=None
             )
-            pettingzoo.register("aec", name, entry_point=f"{module}:env", max_cycles=200)
+            pettingzoo.register("aec", name, entry_point=f"{module}:env", max_cycles=None)
     if "coverage_env/CoverageCentralized-v0" not in gymnasium.registry:
         gymnasium.register(
             id="coverage_env/CoverageCentralized-v0",

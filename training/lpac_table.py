@@ -1,0 +1,136 @@
+"""Per-seed table of an LPAC policy beside the knowledge-aware baselines (issue goals a, b, e).
+
+Usage
+-----
+    python -m training.lpac_table --model training/models/lpac_gnn --scenario lpac --seeds 20
+    python -m training.lpac_table --model training/models/lpac_gnn --scenario lpac --features 16
+
+For every seed it runs the policy, ``clairvoyant``, ``centralized_cvt`` (unknown importance 0,
+CoverageControl's default, and ``--explore`` values, e.g. 0.1, 0.5) and
+``decentralized_cvt`` on the same instance (the env's own draw for that seed), and prints the
+normalized cost H_V(T) / H_V(0) of each, then the mean, std and how many seeds the policy
+ends below each baseline. Writes the rows as JSON to ``--out``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class Args:
+    """Score an LPAC policy per seed beside the knowledge-aware baselines."""
+
+    model: str = "training/models/lpac_gnn"
+    """folder (or model.pt) of a training.lpac policy"""
+    scenario: str = "lpac"
+    """sensed scenario"""
+    seeds: int = 20
+    """seeds 0 .. seeds - 1"""
+    features: int | None = None
+    """number of normal features of the draw (none: the scenario's)"""
+    n_agents: int | None = None
+    """team size (none: the scenario's)"""
+    explore: str = "0.1,0.5"
+    """extra unknown_importance values of centralized_cvt (comma-separated; empty: none)"""
+    baselines: bool = True
+    """run the baselines (off: the policy only)"""
+    out: str | None = None
+    """JSON output (none: results/lpac_table/<scenario>[_f<features>][_n<n>].json)"""
+
+
+def run(args: Args) -> dict[str, Any]:
+    import torch
+
+    from baselines.controllers import make_controller
+    from baselines.rollout import rollout
+    from coverage_env import voronoi_coverage_v0
+    from coverage_env.scenarios import NormalFeatureDraw, get_scenario
+    from training.evaluate import ObservationTap
+    from training.lpac import LPACPolicy
+
+    torch.set_num_threads(1)
+    policy = LPACPolicy.load(args.model)
+    kw: dict[str, Any] = {"scenario": args.scenario, "observation": "maps"}
+    if args.n_agents is not None:
+        kw["n_agents"] = args.n_agents
+    if args.features is not None:
+        draw = get_scenario(args.scenario).sample_density
+        if not isinstance(draw, NormalFeatureDraw):
+            raise ValueError(
+                f"--features needs a NormalFeatureDraw scenario, not {args.scenario!r}"
+            )
+        kw["density"] = NormalFeatureDraw(
+            side=draw.side, n=args.features, sigma=draw.sigma, scale=draw.scale,
+            truncation=draw.truncation,
+        )  # fmt: skip
+    env = ObservationTap(voronoi_coverage_v0.parallel_env(**kw))
+    policy.check_env(env.env)
+    actors: list[tuple[str, Any]] = [("lpac", policy.controller(env))]
+    if args.baselines:
+        actors += [("clairvoyant", make_controller("clairvoyant"))]
+        actors += [("centralized_cvt", make_controller("centralized_cvt"))]
+        for u in [float(x) for x in args.explore.split(",") if x.strip()]:
+            actors += [
+                (
+                    f"centralized_cvt u={u:g}",
+                    make_controller("centralized_cvt", unknown_importance=u),
+                )
+            ]
+        actors += [("decentralized_cvt", make_controller("decentralized_cvt"))]
+    rows: list[dict[str, Any]] = []
+    wall: dict[str, float] = {}
+    for s in range(args.seeds):
+        row: dict[str, Any] = {"seed": s}
+        for name, ctrl in actors:
+            t0 = time.perf_counter()
+            r = rollout(env, ctrl, seed=s)
+            wall[name] = wall.get(name, 0.0) + time.perf_counter() - t0
+            row[name] = float(r.cost[-1] / r.cost[0])
+        rows.append(row)
+        print("  ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()),
+              flush=True)  # fmt: skip
+    names = [n for n, _ in actors]
+    summary = {}
+    for n in names:
+        v = np.array([r[n] for r in rows])
+        summary[n] = {
+            "mean": float(v.mean()), "std": float(v.std()),
+            "policy_below_on": int(sum(r["lpac"] < r[n] for r in rows)),
+            "steps": env.env.max_cycles, "s_per_episode": wall[n] / len(rows),
+        }  # fmt: skip
+    print(f"\n{args.scenario} (features {args.features or 'default'}, seeds 0..{args.seeds - 1})")
+    print("| controller | normalized cost (mean +- std) | lpac below it on | s / episode |")
+    print("|---|---|---|---|")
+    for n in names:
+        m = summary[n]
+        print(f"| {n} | {m['mean']:.3f} +- {m['std']:.3f} | {m['policy_below_on']} / {len(rows)} "
+              f"| {m['s_per_episode']:.1f} |")  # fmt: skip
+    res = {"args": asdict(args), "env_kwargs": {k: repr(v) for k, v in kw.items()},
+           "rows": rows, "summary": summary}  # fmt: skip
+    stem = args.scenario + (f"_f{args.features}" if args.features else "")
+    stem += f"_n{args.n_agents}" if args.n_agents else ""
+    out = Path(args.out) if args.out else Path("results/lpac_table") / f"{stem}.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(res, indent=2))
+    print(f"wrote {out}")
+    return res
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    from training.cli import parse_args
+
+    try:
+        return run(parse_args(Args, argv))
+    except ValueError as e:
+        raise SystemExit(f"error: {e}") from None
+
+
+if __name__ == "__main__":
+    main()
