@@ -86,8 +86,10 @@ class GaussianMixture3D(Density):
         if m.ndim != 2 or m.shape[1] != 3 or m.shape[0] < 1:
             raise ValueError(f"means must have shape (j, 3) with j >= 1, got {np.shape(means)}")
         j = m.shape[0]
-        c = np.asarray(covs, dtype=np.float64)
-        cov_list = [covs] * j if c.ndim == 0 else list(covs)  # type: ignore[arg-type]
+        shared = isinstance(covs, (int, float, np.number)) or (
+            isinstance(covs, np.ndarray) and covs.ndim == 0
+        )
+        cov_list = [covs] * j if shared else list(covs)  # type: ignore[arg-type]
         if len(cov_list) != j:
             raise ValueError(f"need one covariance per component ({j}), got {len(cov_list)}")
         w = np.ones(j) if weights is None else np.asarray(weights, dtype=np.float64)

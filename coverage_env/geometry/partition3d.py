@@ -35,8 +35,11 @@ How it is computed:
    ``MAX_LEAVES_PER_CELL`` leaves per cell and ``MAX_LEAVES_TOTAL`` per call; past the
    budget an :class:`~coverage_env.geometry.engine.IntegrationWarning` (``strict``: a
    ValueError) names the cell and its estimated error. ``tol=math.inf``: the rule on the
-   starting leaves, no estimate (``integration_error`` inf). Measured on Gaussians of
-   standard deviation 0.05 .. 0.5 in the unit cube (``tests/geometry/test_partition3d.py``)
+   starting leaves, no estimate (``integration_error`` inf). A static
+   :class:`~coverage_env.densities3d.Gaussian3D` or ``GaussianMixture3D`` is evaluated on
+   the nodes inside compiled kernels (:mod:`._k_quad3d`; the same sums to rounding), any
+   other density is called on arrays of nodes. Measured on Gaussians of
+   standard deviation 0.1 .. 0.5 in the unit cube (``tests/geometry/test_partition3d.py``)
    the true error stays below the estimate and below tol.
 3. Neighbours: cells sharing a face of area above ``NEIGHBOR_AREA`` = 1e-10 times the
    squared diameter of Q, nearest first (ties by index). Covering radius: the largest
@@ -377,13 +380,57 @@ def _fan(p_rel_verts: _F, FO: _I, FVO: _I, FVI: _I, n: int) -> tuple[_F, _I]:
     return T, cell_of_face[face]
 
 
+def _gauss_form(dens: Density) -> _F | None:
+    """The terms (m, 10) of a Gaussian3D or GaussianMixture3D whose values are the built-in
+    ones (rows: mean (3), precision p00, p01, p02, p11, p12, p22, amplitude), else None."""
+    from coverage_env.densities3d import Gaussian3D, GaussianMixture3D
+
+    def row(g: Gaussian3D) -> list[float]:
+        P = g._prec
+        return [*g.mean, P[0, 0], P[0, 1], P[0, 2], P[1, 1], P[1, 2], P[2, 2], g.amplitude]
+
+    if isinstance(dens, Gaussian3D) and type(dens).__call__ is Gaussian3D.__call__:
+        return np.array([row(dens)], dtype=np.float64)
+    if isinstance(dens, GaussianMixture3D) and type(dens).__call__ is GaussianMixture3D.__call__:
+        if all(type(g).__call__ is Gaussian3D.__call__ for g in dens.components):
+            return np.array([row(g) for g in dens.components], dtype=np.float64)
+    return None
+
+
+_LeafSums = Callable[[_F, _F], _F]
+_LeafPairs = Callable[[_F, _F], tuple[_F, _F]]
+
+
+def _rule_on(dens: Density, t: float, rates: bool) -> tuple[_LeafSums, _LeafPairs]:
+    """The rule's sums and pairs on leaves (T, base) for ``dens``: compiled for Gaussian
+    forms (:mod:`._k_quad3d`), else on node arrays through the density's call."""
+    form = None if rates else _gauss_form(dens)
+    if form is not None:
+        from coverage_env.geometry import _k_quad3d as KQ
+
+        def sums(T: _F, b: _F) -> _F:
+            return KQ.gauss_leaf_sums(
+                np.ascontiguousarray(T), np.ascontiguousarray(b), form, _BARY, _W
+            )
+
+        def pairs(T: _F, b: _F) -> tuple[_F, _F]:
+            return KQ.gauss_leaf_pairs(
+                np.ascontiguousarray(T), np.ascontiguousarray(b), form, _BARY, _W, _MID, _CHILD,
+                EST_FACTOR,
+            )  # fmt: skip
+
+        return sums, pairs
+    fn = _density_fn(dens, t, rates)
+    return (lambda T, b: _leaf_sums(T, b, fn)), (lambda T, b: _leaf_pairs(T, b, fn))
+
+
 def _integrate(
     T: _F, cell: _I, p: _F, R: _F, dens: Density, t: float, rates: bool, tol: float,
     levels: int, l_ref: float, strict: bool,
 ) -> tuple[_F, _F]:  # fmt: skip
     """Raw sums (n, _NR) of every cell and their estimated relative errors (n,)."""
     n = p.shape[0]
-    fn = _density_fn(dens, t, rates)
+    leaf_sums, leaf_pairs = _rule_on(dens, t, rates)
     for _ in range(3):  # long fan tetrahedra first
         long = _longest_edge(T) > l_ref
         if not long.any():
@@ -397,10 +444,10 @@ def _integrate(
     if tol == _INF:
         sums = np.zeros((n, _NR))
         for s in range(0, T.shape[0], _CHUNK):
-            q = _leaf_sums(T[s : s + _CHUNK], p[cell[s : s + _CHUNK]], fn)
+            q = leaf_sums(T[s : s + _CHUNK], p[cell[s : s + _CHUNK]])
             np.add.at(sums, cell[s : s + _CHUNK], q)
         return sums, np.full(n, _INF)
-    Q2, E = _leaf_pairs(T, p[cell], fn)
+    Q2, E = leaf_pairs(T, p[cell])
     total = 0
     while True:
         sums = np.zeros((n, _NR))
@@ -428,7 +475,7 @@ def _integrate(
             break
         kids = _refine(T[split])
         kc = np.repeat(cell[split], 8)
-        q2, e = _leaf_pairs(kids, p[kc], fn)
+        q2, e = leaf_pairs(kids, p[kc])
         keep = ~split
         T = np.concatenate([T[keep], kids])
         cell = np.concatenate([cell[keep], kc])

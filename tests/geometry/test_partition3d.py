@@ -295,6 +295,46 @@ def test_mixture_and_callables_match_reference():
         assert P.integration_error is not None and np.all(P.integration_error <= 1e-10)
 
 
+def test_compiled_gaussian_rule_equals_the_node_path():
+    mix = GaussianMixture3D(
+        [[0.2, 0.3, 0.4], [0.7, 0.1, 0.6]],
+        [[[0.05, 0.01, 0.0], [0.01, 0.03, 0.005], [0.0, 0.005, 0.02]], 0.1],
+        [1.0, 2.5],
+    )
+    rng = np.random.default_rng(8)
+    T, b = rng.random((200, 4, 3)), rng.random((200, 3))
+    sums, pairs = p3._rule_on(mix, 0.0, False)
+    fn = p3._density_fn(mix, 0.0, False)
+    ref = p3._leaf_sums(T, b, fn)
+    np.testing.assert_allclose(sums(T, b), ref, rtol=0, atol=1e-14 * np.abs(ref).max())
+    q2, e = pairs(T, b)
+    r2, re = p3._leaf_pairs(T, b, fn)
+    np.testing.assert_allclose(q2, r2, rtol=0, atol=1e-14 * np.abs(r2).max())
+    np.testing.assert_allclose(e, re, rtol=1e-9, atol=1e-16)
+
+    class Shifted(Gaussian3D):  # its own values: the node path
+        def __call__(self, q, t=0.0):
+            return super().__call__(q, t) + 1.0
+
+    assert p3._gauss_form(Shifted()) is None
+    assert p3._gauss_form(Gaussian3D()) is not None
+
+
+def test_3d_densities_check_their_arguments():
+    with pytest.raises(ValueError, match=r"mean must be a finite \(3,\)"):
+        Gaussian3D(mean=(0.0, 0.0))
+    with pytest.raises(ValueError, match="symmetric positive definite"):
+        Gaussian3D(cov=-1.0)
+    with pytest.raises(ValueError, match="amplitude"):
+        Gaussian3D(amplitude=0.0)
+    with pytest.raises(ValueError, match="one covariance per component"):
+        GaussianMixture3D([[0, 0, 0], [1, 1, 1]], [0.1])
+    with pytest.raises(ValueError, match="weights"):
+        GaussianMixture3D([[0, 0, 0]], 0.1, [-1.0])
+    with pytest.raises(ValueError, match=r"shape \(m, 3\)"):
+        Gaussian3D()(np.zeros((2, 2)))
+
+
 def test_time_varying_density_rates():
     def fn(q, t):
         return np.exp(-np.sum((q - [0.3 + 0.1 * t, 0.5, 0.5]) ** 2, axis=1) / 0.1)
