@@ -2,8 +2,10 @@
 
 Run ``python scripts/soak.py`` (about 1e6 agent-steps by default; ``--agent-steps`` to
 change). Every episode draws a scenario, team size, dynamics, sensing, observation options,
-reward, failure rate, arrivals and speed; actions mix uniform values, huge values (clipped) and
-zeros. After every step it checks that observations lie in their spaces and are finite,
+reward, failure rate, failure schedule, arrivals (sometimes in the step in which every agent
+present at reset fails) and speed, and on top sensed knowledge (sensor, range, shared maps,
+raster, egocentric maps), power weights or a performance ``("power", alpha)``; team events
+also run in the vector env. Actions mix uniform values, huge values (clipped) and zeros. After every step it checks that observations lie in their spaces and are finite,
 rewards and infos are finite, the state lies in the state space, and agents are inside Q.
 It also fires a few invalid steps (NaN actions, wrong agents) that must raise ValueError
 and leave the env unchanged.
@@ -127,13 +129,68 @@ def arrivals(rng: np.random.Generator, n: int) -> dict | None:
     return out
 
 
+def failures(rng: np.random.Generator, n: int, arrive: dict | None) -> dict | None:
+    """A fifth of the teams get a failure schedule: some agents present at reset fail at
+    random steps; one time in four every agent present at reset fails in the very step in
+    which an arrival joins (the team is then only the newcomers)."""
+    if rng.random() >= 0.2:
+        return None
+    late = {i for g in (arrive or {}).values() for i in g}
+    start = [i for i in range(n) if i not in late]
+    if arrive and rng.random() < 0.25:
+        return {int(min(arrive)): start}
+    pick = rng.choice(start, size=int(rng.integers(1, len(start) + 1)), replace=False)
+    out: dict[int, list[int]] = {}
+    for i in pick.tolist():
+        out.setdefault(int(rng.integers(1, 60)), []).append(int(i))
+    return out
+
+
+def knowledge_options(rng: np.random.Generator, cfg: dict, diameter: float) -> dict:
+    """Half of the episodes on a static density sense it (``knowledge="sensed"``): sensor,
+    range, shared maps, raster resolution, and a third of them egocentric maps."""
+    if rng.random() >= 0.5:
+        return {}
+    r = None if rng.random() < 0.3 else float(rng.uniform(0.1, 0.6)) * diameter
+    out: dict = {
+        "knowledge": "sensed",
+        "sensor_size": float(rng.choice([1e-6, 0.05, 0.2, 10.0])) * diameter,
+        "sensor_shape": str(rng.choice(["square", "disk"])),
+        "communication_range": r,
+        "share_maps": bool(r is not None and rng.random() < 0.5),
+        "map_resolution": int(rng.choice([16, 64, 128])),
+        "sensing_radius": None,
+    }
+    if rng.random() < 0.35:
+        out["observation"] = str(rng.choice(["maps", "maps_flat"]))
+        out["map_size"] = int(rng.choice([4, 8, 16]))
+        if rng.random() < 0.3:
+            out["map_window"] = float(10.0 ** rng.uniform(-1.0, 2.0)) * diameter
+    return out
+
+
+def weights_and_performance(rng: np.random.Generator, cfg: dict, diameter: float) -> dict:
+    """A fifth of the episodes use power weights (exact cells, f = d^2), another fifth a
+    performance ``("power", alpha)``."""
+    u = rng.random()
+    exact = cfg.get("sensing_radius") is None and cfg.get("communication_range") is None
+    if u < 0.2 and exact:
+        w = rng.uniform(-0.05, 0.05, cfg["n_agents"]) * diameter**2
+        return {"weights": w.tolist()}
+    if u < 0.4:
+        return {"performance": ("power", float(rng.choice([1.0, 3.0, 4.0])))}
+    return {}
+
+
 def random_config(rng: np.random.Generator) -> dict:
     sensing = rng.choice(["none", "radius", "adaptive"], p=[0.6, 0.25, 0.15])
     n = int(rng.integers(1, 33))
+    arrive = arrivals(rng, n)
     return {
         "scenario": str(rng.choice(SCENARIOS)),
         "n_agents": n,
-        "arrival_schedule": arrivals(rng, n),
+        "arrival_schedule": arrive,
+        "failure_schedule": failures(rng, n, arrive),
         "dynamics": str(rng.choice(DYNAMICS)),
         "sensing_radius": None
         if sensing == "none"
@@ -153,7 +210,9 @@ def random_config(rng: np.random.Generator) -> dict:
 
 def hostile_config(rng: np.random.Generator) -> tuple[str, dict]:
     """A random configuration, on a hostile domain 60 % of the time (with a density and
-    speeds in the domain's own units)."""
+    speeds in the domain's own units), with sensed knowledge (and maps), power weights or a
+    performance ``("power", alpha)`` drawn on top (:func:`knowledge_options`,
+    :func:`weights_and_performance`)."""
     cfg = random_config(rng)
     kind, dom = random_domain(rng)
     if dom is not None:
@@ -165,7 +224,20 @@ def hostile_config(rng: np.random.Generator) -> tuple[str, dict]:
             cfg["sensing_radius"] = cfg["sensing_radius"] * d / 2.5
         if cfg["dynamics"] == "double_integrator":
             cfg["max_accel"] = 2.0 * cfg["max_speed"]
+    else:
+        d = ConvexPolygon_of(cfg["scenario"]).diameter
+    static = cfg["scenario"] != "moving-target" or dom is not None
+    if static and kind != "sliver":
+        cfg.update(knowledge_options(rng, cfg, d))
+    cfg.update(weights_and_performance(rng, cfg, d))
     return kind, cfg
+
+
+def ConvexPolygon_of(scenario: str) -> ConvexPolygon:  # noqa: N802 - reads as a type
+    """The domain of a named scenario."""
+    from coverage_env.scenarios import get_scenario
+
+    return get_scenario(scenario).make_domain()
 
 
 def random_actions(env, rng: np.random.Generator) -> dict:
@@ -265,7 +337,10 @@ def vector_episode(cfg: dict, rng: np.random.Generator, steps: int, problems: Co
     with auto-resets; check the padded arrays against the ``alive`` mask. Returns the
     agent-steps run (live agents only)."""
     B = int(rng.integers(2, 5))
-    venv = VectorCoverageEnv(B, **{k: v for k, v in cfg.items() if k != "observation"})
+    kw = {k: v for k, v in cfg.items() if k != "observation"}
+    if cfg.get("observation") in ("maps", "maps_flat"):
+        kw["observation"] = "maps_flat"  # one array per env
+    venv = VectorCoverageEnv(B, **kw)
     obs, infos = venv.reset(seed=int(rng.integers(2**31)))
     done = 0
     for _ in range(steps):
@@ -291,6 +366,40 @@ def vector_episode(cfg: dict, rng: np.random.Generator, steps: int, problems: Co
         if not np.isfinite(infos["cost"]).all():
             problems["vector env: non-finite cost"] += 1
     return done
+
+
+def _from_hang(e: BaseException) -> bool:
+    """Whether ``e`` was raised because of a :class:`Hang` (numba turns an exception raised
+    in a signal handler during a compiled call into a ``SystemError`` caused by it)."""
+    seen = 0
+    cur: BaseException | None = e
+    while cur is not None and seen < 20:
+        if isinstance(cur, Hang):
+            return True
+        cur = cur.__cause__ or cur.__context__
+        seen += 1
+    return False
+
+
+def _features(cfg: dict) -> list[str]:
+    """The drawn features of ``cfg`` that the summary counts agent-steps of."""
+    out = []
+    sensed = cfg.get("knowledge") == "sensed"
+    if sensed:
+        out.append("sensed")
+    if str(cfg.get("observation", "")).startswith("maps"):
+        out.append("maps")
+    if cfg.get("weights") is not None:
+        out.append("weights")
+    if "performance" in cfg:
+        out.append("performance")
+    teams = bool(cfg.get("arrival_schedule") or cfg.get("failure_schedule"))
+    teams = teams or cfg.get("failure_prob", 0) > 0
+    if teams:
+        out.append("team events")
+        if sensed:
+            out.append("team events + sensed")
+    return out
 
 
 def _short(cfg: dict) -> str:
@@ -324,6 +433,7 @@ def main(argv: list[str] | None = None) -> int:
     per_dyn: Counter = Counter()
     per_scn: Counter = Counter()
     per_dom: Counter = Counter()
+    per_feat: Counter = Counter()
     # compile (or load) the kernels before any call is timed
     warm = voronoi_coverage_v0.parallel_env(n_agents=3)
     warm.reset(seed=0)
@@ -354,7 +464,11 @@ def main(argv: list[str] | None = None) -> int:
                 where = "reset with bad seeds"
                 arm()
                 check_bad_seeds(env, rng, problems)
-            team_changes = cfg.get("arrival_schedule") or cfg.get("failure_prob", 0) > 0
+            team_changes = (
+                cfg.get("arrival_schedule")
+                or cfg.get("failure_schedule")
+                or cfg.get("failure_prob", 0) > 0
+            )
             if team_changes and episodes % 5 == 0:
                 where = "vector env with team changes"
                 arm()
@@ -383,13 +497,19 @@ def main(argv: list[str] | None = None) -> int:
                 per_dyn[cfg["dynamics"]] += m
                 per_scn[cfg["scenario"]] += m
                 per_dom[kind] += m
+                for feat in _features(cfg):
+                    per_feat[feat] += m
         except Hang:
             hangs.append(f"{where} took over {args.hang_seconds:g} s; domain {kind}, config "
                          f"{_short(cfg)}")  # fmt: skip
-        except Exception:  # noqa: BLE001 - a soak test counts every crash
-            crashes.append(
-                f"{where}; domain {kind}, config {_short(cfg)}\n{traceback.format_exc()}"
-            )
+        except Exception as e:  # noqa: BLE001 - a soak test counts every crash
+            if _from_hang(e):  # the alarm fired inside compiled code, which wrapped it
+                hangs.append(f"{where} took over {args.hang_seconds:g} s; domain {kind}, "
+                             f"config {_short(cfg)}")  # fmt: skip
+            else:
+                crashes.append(
+                    f"{where}; domain {kind}, config {_short(cfg)}\n{traceback.format_exc()}"
+                )
         finally:
             if has_alarm:
                 signal.setitimer(signal.ITIMER_REAL, 0.0)
@@ -409,6 +529,7 @@ def main(argv: list[str] | None = None) -> int:
     print("  by scenario: " + ", ".join(f"{k} {v:,}" for k, v in sorted(per_scn.items())))
     print(f"  of which in vector envs with team changes: {vector_steps:,}")
     print("  by domain: " + ", ".join(f"{k} {v:,}" for k, v in sorted(per_dom.items())))
+    print("  by feature: " + ", ".join(f"{k} {v:,}" for k, v in sorted(per_feat.items())))
     print(f"  crashes: {len(crashes)}")
     print(f"  hangs: {len(hangs)}")
     nonfinite = sum(v for k, v in problems.items() if "non-finite" in k)
