@@ -34,10 +34,11 @@ def _clip3(VX, FV, FD, FL, FN, cur, nv, nf, ux, uy, uz, h, lab, eps, S, MAP, CA,
     of the new face, traversed the other way. The new face is those edges chained: its
     edges are exactly the reverses of edges of the other faces, so the cell stays a closed
     surface whatever the rounding (no ordering by angle, which slivers defeat)."""
+    vx0 = VX[cur]
     smax = -np.inf
     smin = np.inf
     for a in range(nv):
-        s = VX[cur, a, 0] * ux + VX[cur, a, 1] * uy + VX[cur, a, 2] * uz - h
+        s = vx0[a, 0] * ux + vx0[a, 1] * uy + vx0[a, 2] * uz - h
         S[a] = s
         if s > smax:
             smax = s
@@ -48,6 +49,15 @@ def _clip3(VX, FV, FD, FL, FN, cur, nv, nf, ux, uy, uz, h, lab, eps, S, MAP, CA,
     if smin >= -eps:
         return 0, 0, cur, ST_EMPTY
     nxt = 1 - cur
+    vx1 = VX[nxt]
+    fv0 = FV[cur]
+    fv1 = FV[nxt]
+    fd0 = FD[cur]
+    fd1 = FD[nxt]
+    fl0 = FL[cur]
+    fl1 = FL[nxt]
+    fnm0 = FN[cur]
+    fnm1 = FN[nxt]
     maxv = VX.shape[1]
     maxf = FV.shape[1]
     maxd = FV.shape[2]
@@ -56,9 +66,9 @@ def _clip3(VX, FV, FD, FL, FN, cur, nv, nf, ux, uy, uz, h, lab, eps, S, MAP, CA,
     for a in range(nv):
         if S[a] <= eps:
             MAP[a] = m
-            VX[nxt, m, 0] = VX[cur, a, 0]
-            VX[nxt, m, 1] = VX[cur, a, 1]
-            VX[nxt, m, 2] = VX[cur, a, 2]
+            vx1[m, 0] = vx0[a, 0]
+            vx1[m, 1] = vx0[a, 1]
+            vx1[m, 2] = vx0[a, 2]
             m += 1
         else:
             MAP[a] = -1
@@ -67,10 +77,10 @@ def _clip3(VX, FV, FD, FL, FN, cur, nv, nf, ux, uy, uz, h, lab, eps, S, MAP, CA,
     g = 0
     coplanar = False
     for f in range(nf):
-        d = FD[cur, f]
+        d = fd0[f]
         e0 = -1
         for e in range(d):  # start the walk at a vertex that stays
-            if S[FV[cur, f, e]] <= eps:
+            if S[fv0[f, e]] <= eps:
                 e0 = e
                 break
         if e0 < 0:
@@ -84,19 +94,19 @@ def _clip3(VX, FV, FD, FL, FN, cur, nv, nf, ux, uy, uz, h, lab, eps, S, MAP, CA,
             e = e0 + r
             if e >= d:
                 e -= d
-            a = FV[cur, f, e]
-            b = FV[cur, f, e + 1 if e + 1 < d else 0]
+            a = fv0[f, e]
+            b = fv0[f, e + 1 if e + 1 < d else 0]
             sa = S[a]
             sb = S[b]
             if sa <= eps:
                 if k >= maxd:
                     return nv, nf, cur, ST_OVERFLOW
-                FV[nxt, g, k] = MAP[a]
+                fv1[g, k] = MAP[a]
                 if gap:
                     if ng >= ng_cap:
                         return nv, nf, cur, ST_OVERFLOW
                     GA[ng] = MAP[a]
-                    GB[ng] = FV[nxt, g, k - 1]
+                    GB[ng] = fv1[g, k - 1]
                     ng += 1
                     gap = False
                 k += 1
@@ -121,7 +131,7 @@ def _clip3(VX, FV, FD, FL, FN, cur, nv, nf, ux, uy, uz, h, lab, eps, S, MAP, CA,
                     si = S[ia]
                     t = si / (si - S[ib])
                     for q in range(3):
-                        VX[nxt, m, q] = VX[cur, ia, q] + t * (VX[cur, ib, q] - VX[cur, ia, q])
+                        vx1[m, q] = vx0[ia, q] + t * (vx0[ib, q] - vx0[ia, q])
                     CA[ncut] = lo
                     CB[ncut] = hi
                     CI[ncut] = m
@@ -130,31 +140,31 @@ def _clip3(VX, FV, FD, FL, FN, cur, nv, nf, ux, uy, uz, h, lab, eps, S, MAP, CA,
                     m += 1
                 if k >= maxd:
                     return nv, nf, cur, ST_OVERFLOW
-                FV[nxt, g, k] = idx
+                fv1[g, k] = idx
                 if gap:
                     if ng >= ng_cap:
                         return nv, nf, cur, ST_OVERFLOW
                     GA[ng] = idx
-                    GB[ng] = FV[nxt, g, k - 1]
+                    GB[ng] = fv1[g, k - 1]
                     ng += 1
                     gap = False
                 k += 1
         if gap:  # cut-off vertices at the end of the walk: the gap closes at its start
             if ng >= ng_cap:
                 return nv, nf, cur, ST_OVERFLOW
-            GA[ng] = FV[nxt, g, 0]
-            GB[ng] = FV[nxt, g, k - 1]
+            GA[ng] = fv1[g, 0]
+            GB[ng] = fv1[g, k - 1]
             ng += 1
         if k >= 3:
-            FD[nxt, g] = k
-            FL[nxt, g] = FL[cur, f]
-            FN[nxt, g, 0] = FN[cur, f, 0]
-            FN[nxt, g, 1] = FN[cur, f, 1]
-            FN[nxt, g, 2] = FN[cur, f, 2]
+            fd1[g] = k
+            fl1[g] = fl0[f]
+            fnm1[g, 0] = fnm0[f, 0]
+            fnm1[g, 1] = fnm0[f, 1]
+            fnm1[g, 2] = fnm0[f, 2]
             g += 1
             # a face on the plane itself (not merely a sliver within eps of it) already is
             # the new face
-            if allon and FN[cur, f, 0] * ux + FN[cur, f, 1] * uy + FN[cur, f, 2] * uz > 1.0 - 1e-9:
+            if allon and fnm0[f, 0] * ux + fnm0[f, 1] * uy + fnm0[f, 2] * uz > 1.0 - 1e-9:
                 coplanar = True
     # the new face: chain its edges GA[c] -> GB[c] (each gap edge reversed); rounding can
     # leave more than one loop, each becomes a face on the plane
@@ -170,7 +180,7 @@ def _clip3(VX, FV, FD, FL, FN, cur, nv, nf, ux, uy, uz, h, lab, eps, S, MAP, CA,
             start = GA[c0]
             k = 0
             while True:
-                FV[nxt, g, k] = GA[c]
+                fv1[g, k] = GA[c]
                 k += 1
                 to = GB[c]
                 GA[c] = -1  # used
@@ -184,11 +194,11 @@ def _clip3(VX, FV, FD, FL, FN, cur, nv, nf, ux, uy, uz, h, lab, eps, S, MAP, CA,
                 if c < 0:
                     break
             if k >= 3:
-                FD[nxt, g] = k
-                FL[nxt, g] = lab
-                FN[nxt, g, 0] = ux
-                FN[nxt, g, 1] = uy
-                FN[nxt, g, 2] = uz
+                fd1[g] = k
+                fl1[g] = lab
+                fnm1[g, 0] = ux
+                fnm1[g, 1] = uy
+                fnm1[g, 2] = uz
                 g += 1
     if g < 4:
         return 0, 0, nxt, ST_EMPTY
