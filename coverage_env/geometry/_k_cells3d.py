@@ -637,11 +637,28 @@ def meb_cells(OV, VO):
     n = VO.shape[0] - 1
     C = np.zeros((n, 3))
     r = np.zeros(n)
+    buf = np.empty((0, 3))
+    s = np.uint64(88172645463325252)
     for i in range(n):
-        if VO[i + 1] > VO[i]:
-            c, rad = meb3(OV[VO[i] : VO[i + 1]])
-            C[i] = c
-            r[i] = rad
+        k = VO[i + 1] - VO[i]
+        if k == 0:
+            continue
+        if buf.shape[0] < k:
+            buf = np.empty((2 * k, 3))
+        X = buf[:k]
+        X[:] = OV[VO[i] : VO[i + 1]]
+        # a fixed pseudo-random order (xorshift): neighbouring corners come in runs along
+        # the faces, the worst order for Welzl's expected linear time
+        for a in range(k - 1, 0, -1):
+            s ^= s << np.uint64(13)
+            s ^= s >> np.uint64(7)
+            s ^= s << np.uint64(17)
+            b = int(s % np.uint64(a + 1))
+            for q in range(3):
+                X[a, q], X[b, q] = X[b, q], X[a, q]
+        c, rad = meb3(X)
+        C[i] = c
+        r[i] = rad
     return C, r
 
 
