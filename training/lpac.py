@@ -25,8 +25,8 @@ Decentralized at execution: agent i's action depends only on the maps of the age
 one-hop neighbours' offsets, so on the positions of agents at most ``receptive_hops`` =
 ``hops + 1`` hops away (``tests/learning/test_lpac.py`` moves an agent farther away and checks
 that the action does not change). Inference is batched: one forward pass for B envs of n
-agents (tensors (B, n, ...)); the pairwise messages are dense (B, n, n, H) with the graph as
-a mask, which suits teams of up to a few hundred agents.
+agents (tensors (B, n, ...)); the messages are computed on the edges of the B graphs only (an edge list), so the cost grows
+with the number of links, not with n^2.
 
 Training is imitation of ``clairvoyant`` (the centralized planner that knows phi and every
 position) with DAgger (:func:`train`): round 0 the expert drives; in round r each agent's
@@ -76,7 +76,7 @@ class LPACConfig:
 
     channels: int = 5
     map_size: int = 32
-    cnn: tuple[int, ...] = (16, 32, 32)
+    cnn: tuple[int, ...] = (8, 16, 32)
     cnn_out: int = 32
     hidden: int = 64
     hops: int = 3
@@ -154,22 +154,24 @@ def _build_net(cfg: LPACConfig):
             )
 
         def forward(self, maps, rel, adj):
-            """maps (B, n, C, K, K), rel (B, n, n, 2), adj (B, n, n) -> actions (B, n, 2)."""
+            """maps (B, n, C, K, K), rel (B, n, n, 2), adj (B, n, n) -> actions (B, n, 2).
+            Messages are computed on the graph's edges only (an edge list of the B graphs)."""
             B, n = maps.shape[0], maps.shape[1]
-            z = self.cnn(maps.reshape(B * n, *maps.shape[2:])).reshape(B, n, -1)
+            z = self.cnn(maps.reshape(B * n, *maps.shape[2:])).reshape(B * n, -1)
             h = torch.relu(self.enc(z))
             if self.cfg.hops:
-                dist = torch.sqrt((rel * rel).sum(-1, keepdim=True))
-                geo = torch.cat([rel, dist], -1)
-                deg = adj.sum(-1, keepdim=True).clamp(min=1.0)
-                w = adj.unsqueeze(-1)
+                b, i, j = torch.nonzero(adj > 0, as_tuple=True)
+                dst = b * n + i
+                src = b * n + j
+                r = rel[b, i, j]
+                geo = torch.cat([r, torch.sqrt((r * r).sum(-1, keepdim=True))], -1)
+                deg = torch.zeros(B * n, 1).index_add_(0, dst, torch.ones(dst.shape[0], 1))
+                deg = deg.clamp(min=1.0)
                 for msg, upd in zip(self.msg, self.upd, strict=True):
-                    hi = h.unsqueeze(2).expand(B, n, n, h.shape[-1])
-                    hj = h.unsqueeze(1).expand(B, n, n, h.shape[-1])
-                    m = msg(torch.cat([hi, hj, geo], -1))
-                    agg = (m * w).sum(2) / deg
+                    m = msg(torch.cat([h[dst], h[src], geo], -1))
+                    agg = torch.zeros_like(h).index_add_(0, dst, m) / deg
                     h = h + torch.relu(upd(torch.cat([h, agg], -1)))
-            return self.head(torch.cat([h, z], -1))
+            return self.head(torch.cat([h, z], -1)).reshape(B, n, 2)
 
     return LPACNet(cfg)
 
@@ -348,7 +350,7 @@ class TrainArgs:
     """passes over all data after each round"""
     final_epochs: int = 4
     """extra passes after the last round, with the learning rate decayed"""
-    batch_graphs: int = 16
+    batch_graphs: int = 32
     """teams per gradient step"""
     learning_rate: float = 1e-3
     """Adam's step size"""
@@ -358,7 +360,7 @@ class TrainArgs:
     """message-passing rounds (communication hops)"""
     seed: int = 0
     """seed of the network's initialisation, the shuffling and the episode seeds"""
-    torch_threads: int = 2
+    torch_threads: int = 1
     """torch CPU threads while fitting (collection uses one: torch's threads beside the env's
     compiled kernels slow a step several times)"""
     env_kwargs: str = "{}"

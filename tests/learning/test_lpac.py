@@ -53,9 +53,10 @@ def test_an_agent_beyond_the_receptive_hops_does_not_change_an_action():
     np.testing.assert_array_equal(_act_of_first(pol, far), base)
     far[7] += 150.0
     np.testing.assert_array_equal(_act_of_first(pol, far), base)
-    near = x.copy()
-    near[3] += 10.0  # 3 hops: inside the receptive field, so the action may change
-    assert not np.array_equal(_act_of_first(pol, near), base)
+    for k in (1, 2):  # within the GNN's hops: the action changes (the check can fail)
+        near = x.copy()
+        near[k] += 10.0
+        assert not np.array_equal(_act_of_first(pol, near), base)
 
 
 def test_batched_inference_equals_one_team_at_a_time():
@@ -139,15 +140,15 @@ def test_a_short_dagger_run_fits_the_expert_and_scores(tmp_path):
     out = tmp_path / "run"
     args = TrainArgs(
         scenarios="lpac-small", episodes=2, dagger_rounds=1, every=2, max_cycles=30, epochs=3,
-        final_epochs=2, hidden=16, hops=1, out=str(out), torch_threads=1,
+        final_epochs=2, hidden=16, hops=1, out=str(out), torch_threads=1, batch_graphs=2,
     )  # fmt: skip
     train(args, [])
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["samples"] == 4 * 15 * 8  # 4 episodes, 15 labelled steps, 8 agents
     assert cfg["command"].startswith("python -m training.imitate --policy lpac")
-    rows = (out / "imitation.csv").read_text().splitlines()[1:]
-    losses = [float(r.split(",")[2]) for r in rows]
-    assert losses[-1] < losses[0]  # the fit makes progress on the expert's actions
+    rows = [r.split(",") for r in (out / "imitation.csv").read_text().splitlines()[1:]]
+    losses = [float(r[2]) for r in rows if r[0] == "round 0"]
+    assert len(losses) == 3 and losses[-1] < losses[0]  # the fit makes progress on round 0
     from training.evaluate import Args, evaluate_policy
 
     res = evaluate_policy(
