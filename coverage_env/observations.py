@@ -326,7 +326,9 @@ def density_scale(density, domain: ConvexPolygon, t: float = 0.0, grid: int = 64
     gx, gy = np.meshgrid(np.linspace(xmin, xmax, grid), np.linspace(ymin, ymax, grid))
     q = np.stack([gx.ravel(), gy.ravel()], axis=1)
     q = np.concatenate([q[domain.contains(q)], domain.vertices, domain.centroid[None]])
-    m = float(np.max(density(q, t)))
+    from coverage_env.geometry.engine import _call_density
+
+    m = float(np.max(_call_density(density, q, t)))
     return m if np.isfinite(m) and m > 0 else 1.0
 
 

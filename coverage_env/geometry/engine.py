@@ -106,6 +106,7 @@ Numba compiles the kernels on first use and caches them on disk (set
 from __future__ import annotations
 
 import math
+import threading
 import warnings
 from typing import Any
 
@@ -719,7 +720,7 @@ def _density_on(dens: Density, q: _F, t: float, want: bool, p: _F) -> tuple[_F, 
     if dens.is_uniform:
         phi = np.full(q.shape[0], float(dens(p[:1], t)[0]))
     else:
-        phi = np.asarray(dens(q, t), dtype=np.float64)
+        phi = _call_density(dens, q, t)
     dphi = np.asarray(dens.time_derivative(q, t), dtype=np.float64) if want else _EMPTY_F
     if phi.shape != (q.shape[0],) or (want and dphi.shape != phi.shape):
         raise ValueError(
@@ -997,7 +998,7 @@ def _density_values(dens: Density, a: _F, t: float, spec: Any = _FROM_DENSITY) -
         if bad >= 0:
             raise ValueError(f"q must be finite, got q[{bad}] = {a[bad].tolist()}")
         return vals  # type: ignore[no-any-return]
-    out = np.asarray(dens(a, t), dtype=np.float64)
+    out = _call_density(dens, a, t)
     if out.shape != (a.shape[0],):
         raise ValueError(f"density returned shape {out.shape} for {a.shape[0]} points")
     bad = ~(np.isfinite(out) & (out >= 0))
@@ -1008,6 +1009,42 @@ def _density_values(dens: Density, a: _F, t: float, spec: Any = _FROM_DENSITY) -
             "(densities must be finite and non-negative)"
         )
     return out
+
+
+_ComplexWarning = getattr(getattr(np, "exceptions", np), "ComplexWarning", Warning)
+
+
+def _call_density(dens: Density, a: _F, t: float) -> _F:
+    """``dens(a, t)`` as float64, with ``ValueError`` (not a numpy warning, a raw
+    ``TypeError``) for complex values and for a callable that does not take ``(q, t)``.
+    Complex values are caught on the main thread (the warnings filters are process-wide;
+    the envs evaluate their density there first, when they are built)."""
+    try:
+        if threading.current_thread() is not threading.main_thread():
+            return _as_real(dens, dens(a, t))
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", _ComplexWarning)
+            return _as_real(dens, dens(a, t))
+    except _ComplexWarning:
+        raise ValueError(_complex_message(dens)) from None
+    except TypeError as err:
+        raise ValueError(
+            f"density {type(dens).__name__} could not be evaluated at (q, t): {err} (a "
+            "time-varying density, such as DensityFunction(fn, static=False), calls fn(q, t))"
+        ) from err
+
+
+def _as_real(dens: Density, raw: Any) -> _F:
+    if np.iscomplexobj(raw):
+        raise ValueError(_complex_message(dens))
+    return np.asarray(raw, dtype=np.float64)
+
+
+def _complex_message(dens: Density) -> str:
+    return (
+        f"density {type(dens).__name__} returned complex values (densities must be real, "
+        "finite and non-negative)"
+    )
 
 
 def minimum_enclosing_circle(points: ArrayLike) -> tuple[_F, float]:

@@ -86,3 +86,23 @@ def test_raster_jacobian_matches_finite_differences_at_the_defaults():
     J = centroid_jacobian(partition(P, UNIT, dens), dens)
     fd = _fd_jacobian(P, UNIT, h=1e-6, density=dens)
     np.testing.assert_allclose(J, fd, atol=1e-6)  # measured 2e-8 (uniform split: 1.4e-2)
+
+
+# -- 22. complex values and a q-only callable declared time-varying -------------------------
+def test_a_complex_density_is_refused():
+    from coverage_env.densities import DensityFunction
+
+    dens = DensityFunction(lambda q, t=0.0: np.ones(len(q)) + 1j * q[:, 0])
+    with pytest.raises(ValueError, match="returned complex values"):
+        partition(np.array([[0.3, 0.5], [0.7, 0.5]]), UNIT, dens)
+
+
+def test_a_q_only_callable_declared_time_varying_is_a_value_error():
+    from coverage_env import voronoi_coverage_v0
+    from coverage_env.densities import DensityFunction
+
+    dens = DensityFunction(lambda q: np.ones(len(q)), static=False)
+    with pytest.raises(ValueError, match=r"could not be evaluated at \(q, t\).*static=False"):
+        partition(np.array([[0.3, 0.5], [0.7, 0.5]]), UNIT, dens)
+    with pytest.raises(ValueError, match="static=False"):
+        voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=3, density=dens)
