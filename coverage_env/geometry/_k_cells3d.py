@@ -257,6 +257,34 @@ def _grid(P, n):
 
 
 @njit(cache=True, error_model="numpy")
+def _owners(P, hb, dims, start, order, B, ctol):
+    """False for each point within ctol of one of lower index (from the buckets within
+    ctol of its own)."""
+    n = P.shape[0]
+    own = np.ones(n, dtype=np.bool_)
+    rr = np.empty(3, dtype=np.int64)
+    for q in range(3):
+        rr[q] = min(dims[q] - 1, int(np.ceil(ctol / hb[q])))
+    c2 = ctol * ctol
+    for i in range(n):
+        for z in range(max(0, B[i, 2] - rr[2]), min(dims[2], B[i, 2] + rr[2] + 1)):
+            for y in range(max(0, B[i, 1] - rr[1]), min(dims[1], B[i, 1] + rr[1] + 1)):
+                for x in range(max(0, B[i, 0] - rr[0]), min(dims[0], B[i, 0] + rr[0] + 1)):
+                    b = x + dims[0] * (y + dims[1] * z)
+                    for s in range(start[b], start[b + 1]):
+                        j = order[s]
+                        if j < i:
+                            d2 = (
+                                (P[j, 0] - P[i, 0]) ** 2
+                                + (P[j, 1] - P[i, 1]) ** 2
+                                + (P[j, 2] - P[i, 2]) ** 2
+                            )
+                            if d2 <= c2:
+                                own[i] = False
+    return own
+
+
+@njit(cache=True, error_model="numpy")
 def _cell_moments(VX, FV, FD, cur, nf):
     """Volume, first moments and int ||q||^2 of the cell about its generator (the
     tetrahedral fan from p_i: for a tetrahedron (0, a, b, c), int q = vol (a + b + c) / 4,
@@ -293,11 +321,11 @@ def _cell_moments(VX, FV, FD, cur, nf):
 
 
 @njit(cache=True, error_model="numpy")
-def cells3d(P, OWN, DV, DFV, DFD, DN, DB, diam, vslack, maxv, maxf, maxd, cap_v, cap_f, cap_fv):
+def cells3d(P, DV, DFV, DFD, DN, DB, diam, vslack, maxv, maxf, maxd, cap_v, cap_f, cap_fv):
     """Every bounded Voronoi cell of the points P (n, 3) in the polyhedron with vertices DV,
     faces DFV / DFD (padded cycles, degrees), outward normals DN and offsets DB (all about
-    one local origin, as P). OWN[i] is False for a generator that repeats one of lower
-    index (it gets an empty cell and cuts no other cell). A point farther than ``vslack``
+    one local origin, as P). A generator within 1e-9 diam of one of lower index repeats it
+    (it gets an empty cell and cuts no other cell). A point farther than ``vslack``
     outside a face of Q, or not finite, is returned as ``bad``.
 
     Returns (status, bad, VO, OV, FO, FVO, FVI, FLAB, FA, MOM, RAD): cell i's vertices
@@ -338,6 +366,7 @@ def cells3d(P, OWN, DV, DFV, DFD, DN, DB, diam, vslack, maxv, maxf, maxd, cap_v,
     if DV.shape[0] > maxv or nfd > maxf or DFV.shape[1] > maxd:
         return ST_OVERFLOW, -1, VO, OV, FO, FVO, FVI, FLAB, FA, MOM, RAD
     lo, hb, dims, start, order, B = _grid(P, n)
+    OWN = _owners(P, hb, dims, start, order, B, ctol)
     nv_out = 0
     nf_out = 0
     nfv_out = 0

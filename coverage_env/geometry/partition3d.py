@@ -311,11 +311,10 @@ def _cells(p_local: _F, domain: ConvexPolyhedron) -> tuple[Any, ...]:
     maxd = max(32, dfv.shape[1] + 24)
     cap_v, cap_f, cap_fv = 40 * n + 4 * dv.shape[0], 24 * n + 2 * dfv.shape[0], 140 * n
     cap_fv += 4 * int(dfd.sum())
-    own = _owners(p_local, 1e-9 * float(domain.diameter))
     slack = 1e-9 * float(domain.diameter) + domain._slack  # as domain.validate_points
     for _ in range(12):
         st, bad, *out = K.cells3d(
-            p_local, own, dv, dfv, dfd, dn, db, float(domain.diameter), slack, maxv, maxf, maxd,
+            p_local, dv, dfv, dfd, dn, db, float(domain.diameter), slack, maxv, maxf, maxd,
             cap_v, cap_f, cap_fv,
         )  # fmt: skip
         if st == K.ST_OK:
@@ -325,25 +324,6 @@ def _cells(p_local: _F, domain: ConvexPolyhedron) -> tuple[Any, ...]:
         else:
             cap_v, cap_f, cap_fv = 2 * cap_v, 2 * cap_f, 2 * cap_fv
     raise RuntimeError("3-D cells: buffers kept overflowing")  # pragma: no cover
-
-
-def _owners(p: _F, ctol: float) -> NDArray[np.bool_]:
-    """False for each generator within ctol of one of lower index (coincident)."""
-    n = p.shape[0]
-    own = np.ones(n, dtype=bool)
-    if n <= 1:
-        return own
-    if n <= 128:
-        d2 = np.sum((p[:, None, :] - p[None, :, :]) ** 2, axis=2)
-        close = np.tril(d2 <= ctol * ctol, -1)
-        own[close.any(axis=1)] = False
-        return own
-    from scipy.spatial import cKDTree
-
-    pairs = cKDTree(p).query_pairs(ctol, output_type="ndarray")
-    if pairs.size:
-        own[pairs.max(axis=1)] = False
-    return own
 
 
 def _check_args(performance: Any, weights: Any, t: Any) -> float:
