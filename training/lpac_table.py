@@ -43,6 +43,9 @@ class Args:
     """run the baselines (off: the policy only)"""
     out: str | None = None
     """JSON output (none: results/lpac_table/<scenario>[_f<features>][_n<n>].json)"""
+    figure: bool = True
+    """also write <out>.png: mean normalized cost over time per controller, and the policy's
+    final configuration on seed 0 (its explored area over the density)"""
 
 
 def run(args: Args) -> dict[str, Any]:
@@ -86,6 +89,8 @@ def run(args: Args) -> dict[str, Any]:
         actors += [("decentralized_cvt", make_controller("decentralized_cvt"))]
     rows: list[dict[str, Any]] = []
     wall: dict[str, float] = {}
+    curves: dict[str, list[np.ndarray]] = {}
+    final: dict[str, Any] = {}
     for s in range(args.seeds):
         row: dict[str, Any] = {"seed": s}
         for name, ctrl in actors:
@@ -93,6 +98,13 @@ def run(args: Args) -> dict[str, Any]:
             r = rollout(env, ctrl, seed=s)
             wall[name] = wall.get(name, 0.0) + time.perf_counter() - t0
             row[name] = float(r.cost[-1] / r.cost[0])
+            curves.setdefault(name, []).append(r.cost / r.cost[0])
+            if s == 0 and name == "lpac":
+                final = {
+                    "positions": r.positions[-1], "known": env.env.knowledge_maps.any(0),
+                    "phi": env.env.density_pixels, "raster": env.env.knowledge_raster,
+                    "times": r.times,
+                }  # fmt: skip
         rows.append(row)
         print("  ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()),
               flush=True)  # fmt: skip
@@ -120,7 +132,43 @@ def run(args: Args) -> dict[str, Any]:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=2))
     print(f"wrote {out}")
+    if args.figure:
+        _figure(out.with_suffix(".png"), curves, final, f"{stem}, seeds 0..{args.seeds - 1}")
+        print(f"wrote {out.with_suffix('.png')}")
     return res
+
+
+def _figure(path: Path, curves: dict[str, list[np.ndarray]], final: dict[str, Any], title: str):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 5))
+    t = final["times"]
+    for name, cs in curves.items():
+        w = min(c.size for c in cs)
+        m = np.mean([c[:w] for c in cs], 0)
+        ax.plot(t[:w], m, lw=2.2 if name == "lpac" else 1.2, label=name)
+    ax.set_xlabel("t")
+    ax.set_ylabel("H_V(t) / H_V(0), mean over seeds")
+    ax.set_title(title)
+    ax.legend()
+    ax.grid(alpha=0.3)
+    ras = final["raster"]
+    H, W = final["phi"].shape
+    (x0, y0), h = ras.origin, ras.pixel
+    ext = (x0, x0 + W * h, y0, y0 + H * h)
+    bx.imshow(final["phi"], origin="lower", extent=ext, cmap="Greys")
+    bx.imshow(np.where(final["known"], 1.0, np.nan), origin="lower", extent=ext, cmap="autumn",
+              alpha=0.35, vmin=0, vmax=1)  # fmt: skip
+    p = final["positions"]
+    bx.scatter(p[:, 0], p[:, 1], s=14, c="tab:blue")
+    bx.set_title("lpac policy, seed 0, final: density (grey), explored (yellow)")
+    bx.set_aspect("equal")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
