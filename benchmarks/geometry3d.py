@@ -69,7 +69,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"3-D partitions, unit cube, median of {args.rounds} interleaved rounds (CPU time)")
     print(f"{'case':32s} {'n':>5s} {'time':>10s} {'/ Delaunay':>11s}")
     for name, n, _ in todo:
-        base = med.get(("scipy Delaunay", n))
+        base = med.get(("scipy Delaunay", n)) if "Gaussian" not in name else None
         ratio = f"{med[(name, n)] / base:10.2f}x" if base else f"{'':>11s}"
         print(f"{name:32s} {n:5d} {med[(name, n)] * 1e3:8.2f} ms {ratio}")
 
