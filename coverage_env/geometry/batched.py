@@ -407,6 +407,8 @@ def _compiled_partition(
             return None
     K = engine._k()
     _, qv, qn, qo, diam, l_ref = engine._domain_entry(domain)
+    p_abs = p
+    p, qv, qo, origin = engine._relative_to_domain(p, domain, qv, qo, mode)
     if parallel is None:
         parallel = B * n >= PARALLEL_MIN_AGENTS
     k = min(num_threads(), B) if parallel and B > 1 else 1
@@ -433,7 +435,7 @@ def _compiled_partition(
         if bad_envs.size:
             b = int(bad_envs[0])
             try:
-                domain.validate_points(p[b])
+                domain.validate_points(p_abs[b])
             except ValueError as err:
                 raise ValueError(f"env {b}: {err}") from None
             raise ValueError(f"env {b}: points[{int(codes[b])}] is not valid")  # pragma: no cover
@@ -442,6 +444,10 @@ def _compiled_partition(
         cap = qv.shape[0] + n + 4  # each clip adds at most one vertex
         env_cap = n * cap
     verts, offs, nb_idx, nb_off = K.batch_stack(p, vbuf, lbuf, nbuf, ibuf)
+    if origin is not None:  # back to the domain's coordinates
+        verts = verts + origin
+        V[:, V_CENTROID] += origin
+        p = p_abs
     est = S[:, S_ERR]
     if tol < float("inf"):
         _check_batch_errors(est, tol, dens, strict)

@@ -435,13 +435,18 @@ def _voronoi_partition(
     _, qv, qn, qo, diam, l_ref = _domain_entry(domain)
     grid = _raster_grid(dens, alpha, tol, mode)
     leaves = mode == MODE_NODES and tol < _INF and grid is None
+    pk, qv, qo, origin = _relative_to_domain(p, domain, qv, qo, mode)
     bad, verts, I, nb_idx, nodes, S, V, cover, total, lower, worst = K.cells_and_integrals(
-        p, qv, qn, qo, diam, _INF, False, compute_mec, True,
+        pk, qv, qn, qo, diam, _INF, False, compute_mec, True,
         MODE_SKIP if leaves or grid is not None else mode, value, table, tab_off, s, l_ref,
         kind, form, rates, tol, _RULE,
     )  # fmt: skip
     if bad >= 0:
         _raise_bad_point(p, domain, bad)
+    if origin is not None:  # back to the domain's coordinates
+        verts = verts + origin
+        V[V_CENTROID] += origin
+        V[V_MEC] += origin
     if grid is not None:
         rnodes, roff = K.raster_nodes(p, verts, I[I_CELLS], grid[0], grid[1], degree4_rule())
         total, lower = _reduce(K, p, roff, rnodes, dens, t, alpha, compute_rates, S, V)
@@ -474,6 +479,25 @@ def _voronoi_partition(
         neighbor_index=nb_idx,
         neighbor_offsets=I[I_NEIGHBORS],
         integration_error=S[S_ERR],
+    )
+
+
+def _relative_to_domain(
+    p: _F, domain: ConvexPolygon, qv: _F, qo: _F, mode: int
+) -> tuple[_F, _F, _F, _F | None]:
+    """The points and the domain's vertices and edge offsets about the domain's local
+    origin, where the integrals do not depend on where Q lies (a uniform density with
+    f = d^2, the closed-form moments): far from (0, 0) the cells are then computed without
+    cancellation. Returns ``(p, vertices, offsets, origin)``, origin None (nothing moved)
+    near (0, 0) or for the other modes."""
+    o = domain.local_origin
+    if mode != MODE_UNIFORM or (o[0] == 0.0 and o[1] == 0.0):
+        return p, qv, qo, None
+    return (
+        np.ascontiguousarray(p - o),
+        np.ascontiguousarray(qv - o),
+        np.ascontiguousarray(domain.local_edge_offsets, dtype=np.float64),
+        o,
     )
 
 

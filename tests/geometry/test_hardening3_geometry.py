@@ -106,3 +106,23 @@ def test_a_q_only_callable_declared_time_varying_is_a_value_error():
         partition(np.array([[0.3, 0.5], [0.7, 0.5]]), UNIT, dens)
     with pytest.raises(ValueError, match="static=False"):
         voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=3, density=dens)
+
+
+# -- 10. far from the origin, cells are computed about the domain's local origin ------------
+def test_far_domain_uniform_masses_sum_to_the_area():
+    from coverage_env.geometry.batched import batched_partition
+
+    Q = ConvexPolygon.regular(9, 3e-3, center=(4.5e5, 5.2e6))
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        P = Q.sample_uniform(rng, int(rng.integers(2, 12)))
+        part = partition(P, Q)
+        assert abs(part.mass.sum() - Q.area) <= 1e-12 * Q.area  # was 5.8e-8
+        assert Q.contains(part.centroid).all() and part.points is not P
+        np.testing.assert_array_equal(part.points, P)
+        bp = batched_partition(np.stack([P, P[::-1]]), Q, None, np.zeros(2))
+        assert np.abs(bp.mass.sum(axis=1) - Q.area).max() <= 1e-12 * Q.area
+        np.testing.assert_array_equal(bp.points[0], P)
+        np.testing.assert_allclose(bp.centroid[0], part.centroid, rtol=0, atol=1e-12)
+    # near the origin nothing moves: the same numbers as before (the local origin is 0)
+    assert np.all(UNIT.local_origin == 0.0)
