@@ -466,6 +466,7 @@ def make_task(
         dom = domain
     else:
         dom = ConvexPolygon(domain)
+    sampler: Any
     if isinstance(density, DensityDraw):  # a distribution: one density per episode
         sampler, dens = density, density(np.random.default_rng(0))
     else:
