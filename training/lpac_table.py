@@ -4,6 +4,7 @@ Usage
 -----
     python -m training.lpac_table --model training/models/lpac_gnn --scenario lpac --seeds 20
     python -m training.lpac_table --model training/models/lpac_gnn --scenario lpac --features 16
+    python -m training.lpac_table merge A.json,B.json [POLICY.json]
 
 For every seed it runs the policy, ``clairvoyant``, ``centralized_cvt`` (unknown importance 0,
 CoverageControl's default, and ``--explore`` values, e.g. 0.1, 0.5) and
@@ -32,7 +33,9 @@ class Args:
     scenario: str = "lpac"
     """sensed scenario"""
     seeds: int = 20
-    """seeds 0 .. seeds - 1"""
+    """number of seeds"""
+    seed_offset: int = 0
+    """first seed (seeds seed_offset .. seed_offset + seeds - 1)"""
     features: int | None = None
     """number of normal features of the draw (none: the scenario's)"""
     n_agents: int | None = None
@@ -45,7 +48,7 @@ class Args:
     """JSON output (none: results/lpac_table/<scenario>[_f<features>][_n<n>].json)"""
     figure: bool = True
     """also write <out>.png: mean normalized cost over time per controller, and the policy's
-    final configuration on seed 0 (its explored area over the density)"""
+    final configuration on the first seed (its explored area over the density)"""
 
 
 def run(args: Args) -> dict[str, Any]:
@@ -91,7 +94,7 @@ def run(args: Args) -> dict[str, Any]:
     wall: dict[str, float] = {}
     curves: dict[str, list[np.ndarray]] = {}
     final: dict[str, Any] = {}
-    for s in range(args.seeds):
+    for s in range(args.seed_offset, args.seed_offset + args.seeds):
         row: dict[str, Any] = {"seed": s}
         for name, ctrl in actors:
             t0 = time.perf_counter()
@@ -99,7 +102,7 @@ def run(args: Args) -> dict[str, Any]:
             wall[name] = wall.get(name, 0.0) + time.perf_counter() - t0
             row[name] = float(r.cost[-1] / r.cost[0])
             curves.setdefault(name, []).append(r.cost / r.cost[0])
-            if s == 0 and name == "lpac":
+            if s == args.seed_offset and name == "lpac":
                 final = {
                     "positions": r.positions[-1], "known": env.env.knowledge_maps.any(0),
                     "phi": env.env.density_pixels, "raster": env.env.knowledge_raster,
@@ -109,33 +112,65 @@ def run(args: Args) -> dict[str, Any]:
         print("  ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()),
               flush=True)  # fmt: skip
     names = [n for n, _ in actors]
-    summary = {}
-    for n in names:
-        v = np.array([r[n] for r in rows])
-        summary[n] = {
-            "mean": float(v.mean()), "std": float(v.std()),
-            "policy_below_on": int(sum(r["lpac"] < r[n] for r in rows)),
-            "steps": env.env.max_cycles, "s_per_episode": wall[n] / len(rows),
-        }  # fmt: skip
-    print(f"\n{args.scenario} (features {args.features or 'default'}, seeds 0..{args.seeds - 1})")
-    print("| controller | normalized cost (mean +- std) | lpac below it on | s / episode |")
-    print("|---|---|---|---|")
-    for n in names:
-        m = summary[n]
-        print(f"| {n} | {m['mean']:.3f} +- {m['std']:.3f} | {m['policy_below_on']} / {len(rows)} "
-              f"| {m['s_per_episode']:.1f} |")  # fmt: skip
+    summary = summarise(rows, names, {n: wall[n] / len(rows) for n in names})
+    last = args.seed_offset + args.seeds - 1
+    print(f"\n{args.scenario} (features {args.features or 'default'}, "
+          f"seeds {args.seed_offset}..{last}, {env.env.max_cycles} steps)")  # fmt: skip
+    print_table(summary, len(rows))
     res = {"args": asdict(args), "env_kwargs": {k: repr(v) for k, v in kw.items()},
            "rows": rows, "summary": summary}  # fmt: skip
     stem = args.scenario + (f"_f{args.features}" if args.features else "")
     stem += f"_n{args.n_agents}" if args.n_agents else ""
+    stem += f"_s{args.seed_offset}" if args.seed_offset else ""
     out = Path(args.out) if args.out else Path("results/lpac_table") / f"{stem}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=2))
     print(f"wrote {out}")
     if args.figure:
-        _figure(out.with_suffix(".png"), curves, final, f"{stem}, seeds 0..{args.seeds - 1}")
+        _figure(out.with_suffix(".png"), curves, final, f"{stem}, seeds {args.seed_offset}..{last}")
         print(f"wrote {out.with_suffix('.png')}")
     return res
+
+
+def summarise(rows: list[dict[str, Any]], names: list[str], s_per_episode: dict[str, float]):
+    """Mean, std and the number of seeds the policy (column ``lpac``) ends below each."""
+    out = {}
+    for n in names:
+        v = np.array([r[n] for r in rows if n in r])
+        both = [r for r in rows if n in r and "lpac" in r]
+        out[n] = {
+            "mean": float(v.mean()), "std": float(v.std()),
+            "policy_below_on": int(sum(r["lpac"] < r[n] for r in both)), "seeds": len(both),
+            "s_per_episode": s_per_episode.get(n, float("nan")),
+        }  # fmt: skip
+    return out
+
+
+def print_table(summary: dict[str, Any], n_rows: int) -> None:
+    print("| controller | normalized cost (mean +- std) | lpac below it on | s / episode |")
+    print("|---|---|---|---|")
+    for n, m in summary.items():
+        print(f"| {n} | {m['mean']:.3f} +- {m['std']:.3f} | {m['policy_below_on']} / {m['seeds']} "
+              f"| {m['s_per_episode']:.1f} |")  # fmt: skip
+
+
+def merge(paths: list[str], policy_from: str | None = None) -> dict[str, Any]:
+    """One table from several runs' JSON (seed ranges of one setting); with ``policy_from``,
+    the ``lpac`` column of that JSON replaces the policy's (another training seed scored on
+    the same instances)."""
+    rows: dict[int, dict[str, Any]] = {}
+    for p in paths:
+        for r in json.loads(Path(p).read_text())["rows"]:
+            rows.setdefault(r["seed"], {}).update(r)
+    if policy_from:
+        for r in json.loads(Path(policy_from).read_text())["rows"]:
+            if r["seed"] in rows:
+                rows[r["seed"]]["lpac"] = r["lpac"]
+    ordered = [rows[k] for k in sorted(rows)]
+    names = [k for k in ordered[0] if k != "seed"]
+    summary = summarise(ordered, names, {})
+    print_table(summary, len(ordered))
+    return {"rows": ordered, "summary": summary}
 
 
 def _figure(path: Path, curves: dict[str, list[np.ndarray]], final: dict[str, Any], title: str):
@@ -164,7 +199,7 @@ def _figure(path: Path, curves: dict[str, list[np.ndarray]], final: dict[str, An
               alpha=0.35, vmin=0, vmax=1)  # fmt: skip
     p = final["positions"]
     bx.scatter(p[:, 0], p[:, 1], s=14, c="tab:blue")
-    bx.set_title("lpac policy, seed 0, final: density (grey), explored (yellow)")
+    bx.set_title("lpac policy, first seed, final: density (grey), explored (yellow)")
     bx.set_aspect("equal")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -172,8 +207,17 @@ def _figure(path: Path, curves: dict[str, list[np.ndarray]], final: dict[str, An
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
+    import sys
+
     from training.cli import parse_args
 
+    rest = list(sys.argv[1:] if argv is None else argv)
+    if rest and rest[0] == "merge":  # merge A.json,B.json [POLICY.json]
+        if len(rest) not in (2, 3):
+            raise SystemExit(
+                "usage: python -m training.lpac_table merge A.json,B.json [POLICY.json]"
+            )
+        return merge(rest[1].split(","), rest[2] if len(rest) == 3 else None)
     try:
         return run(parse_args(Args, argv))
     except ValueError as e:
