@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from typing import Any
 
 PEER = {  # CoverageControl 1.3.1, controller + step, ms (DESIGN.md)
     "clairvoyant": "14-22",
@@ -34,19 +35,36 @@ def measure(name: str, scenario: str, steps: int, **env_kwargs: object) -> tuple
         max_cycles=steps + 1,
         **env_kwargs,  # type: ignore[arg-type]
     )
-    ctrl = make_controller(name)
-    env.reset(seed=0)
+    t_ctrl, t_step, _ = timed_episode(env, make_controller(name), steps, seed=0)
+    return t_ctrl, t_step
+
+
+def timed_episode(
+    env: Any, ctrl: Any, steps: int, *, seed: int = 0, options: dict[str, Any] | None = None
+) -> tuple[float, float, list[float]]:
+    """Reset ``env`` (``seed``, ``options``), bind ``ctrl`` and run ``steps`` steps (fewer if
+    the episode ends): wall ms per step of ``ctrl.act`` and of ``env.step``, and H_V after
+    the reset and after each step (the infos' ``cost``)."""
+    ctrl.reset(seed)
+    _, infos = env.reset(seed=seed, options=options)
     ctrl.bind(env)
+    cost = [float(next(iter(infos.values()))["cost"])]
     t_ctrl = t_step = 0.0
+    done = 0
     for _ in range(steps):
+        if not env.agents:
+            break
         t0 = time.perf_counter()
         act = ctrl.act(env.agent_views())
         t1 = time.perf_counter()
-        env.step(act)
+        _, _, _, _, infos = env.step(act)
         t2 = time.perf_counter()
         t_ctrl += t1 - t0
         t_step += t2 - t1
-    return t_ctrl / steps * 1e3, t_step / steps * 1e3
+        done += 1
+        cost.append(float(next(iter(infos.values()))["cost"]))
+    n = max(done, 1)
+    return t_ctrl / n * 1e3, t_step / n * 1e3, cost
 
 
 def main(argv: list[str] | None = None) -> None:
