@@ -4,6 +4,11 @@ Usage
 -----
     python -m training.imitate --scenarios paper-fig1,uniform --sizes 8,16,32 --seed 0
     python -m training.imitate --help
+    python -m training.imitate --policy lpac --scenarios lpac --seed 0   # CNN + GNN policy
+
+``--policy set`` (the default) clones into the set policy below; ``--policy lpac`` hands the
+rest of the command line to :mod:`training.lpac` (an LPAC-class CNN + GNN policy of the
+partial-knowledge task; ``python -m training.imitate --policy lpac --help``).
 
 The expert is a controller of :mod:`baselines.controllers` (``lloyd`` by default); its action
 for each agent is what it outputs for that agent's ``env.agent_views()`` entry, and the
