@@ -493,12 +493,22 @@ def _relative_to_domain(
     o = domain.local_origin
     if mode != MODE_UNIFORM or (o[0] == 0.0 and o[1] == 0.0):
         return p, qv, qo, None
-    return (
-        np.ascontiguousarray(p - o),
-        np.ascontiguousarray(qv - o),
-        np.ascontiguousarray(domain.local_edge_offsets, dtype=np.float64),
-        o,
-    )
+    q = np.array(p - o, dtype=np.float64, order="C")
+    lo = np.ascontiguousarray(domain.local_edge_offsets, dtype=np.float64)
+    # points the domain accepts but that lie outside it by the rounding of their absolute
+    # coordinates (an agent pushed against the boundary) are put on it: the kernels'
+    # tolerance about the local origin no longer includes that rounding
+    nrm = domain.edge_normals
+    accept = 1e-9 * domain.diameter + domain._slack
+    for _ in range(4):
+        sd = q.reshape(-1, 2) @ nrm.T - lo
+        e = np.argmax(sd, axis=1)
+        worst = sd[np.arange(sd.shape[0]), e]
+        fix = (worst > 0.0) & (worst <= accept)
+        if not fix.any():
+            break
+        q.reshape(-1, 2)[fix] -= worst[fix, None] * nrm[e[fix]]
+    return q, np.ascontiguousarray(qv - o), lo, o
 
 
 GAUSS_MOMENTS = True  # False: Gaussian forms through the 2-D quadrature too (comparisons)
