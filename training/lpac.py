@@ -4,7 +4,7 @@ network whose messages pass only along the communication graph, an MLP head.
 Usage
 -----
     python -m training.imitate --policy lpac --scenarios lpac --seed 0 \\
-        --out training/models/lpac_gnn
+        --out training/models/lpac_gnn      # the shipped model's settings (about 40 min)
     python -m training.evaluate --model training/models/lpac_gnn/model.pt --seeds 20
 
 The architecture follows LPAC (Agarwal, Muthukrishnan, Gosrich, Kumar, Ribeiro; the learned
@@ -336,19 +336,19 @@ class TrainArgs:
     """team sizes, comma-separated (none: each scenario's own)"""
     expert: str = "clairvoyant"
     """controller of baselines.controllers that labels the states"""
-    episodes: int = 24
+    episodes: int = 16
     """episodes per round and (scenario, size) pair"""
     dagger_rounds: int = 3
     """DAgger rounds after the expert's round 0"""
     beta: float = 0.5
     """the expert drives an agent's step with probability beta ** round"""
-    every: int = 6
+    every: int = 8
     """label every this many steps"""
     max_cycles: int | None = None
     """episode length (none: the scenario's)"""
-    epochs: int = 4
+    epochs: int = 2
     """passes over all data after each round"""
-    final_epochs: int = 4
+    final_epochs: int = 3
     """extra passes after the last round, with the learning rate decayed"""
     batch_graphs: int = 32
     """teams per gradient step"""
