@@ -271,8 +271,11 @@ def load_policy(folder: Path) -> tuple[Any, str]:
     if not (folder / "model.pt").exists():
         return None, f"no learned policy at {str(folder / 'model.pt')!r}: its row is skipped"
     try:
+        import torch
+
         from training.lpac import LPACPolicy
 
+        torch.set_num_threads(1)  # torch's threads beside the env's compiled kernels slow both
         return LPACPolicy.load(folder), f"learned policy: {folder}"
     except (ImportError, ValueError) as e:
         return None, f"the learned policy in {str(folder)!r} does not load ({e}): skipped"
