@@ -300,6 +300,9 @@ class _WholeTeam(Controller):
             cfg.subdivisions,
             getattr(cfg, "geometry_method", "fast"),
         )
+        # the env's own integration (e.g. the fixed rule of the lpac scenarios): the law's
+        # cells are integrated as the env integrates its own
+        self._tol_kwargs = dict(getattr(cfg, "tol_kwargs", {}))
         w = getattr(cfg, "weights", None)
         self._weights = None if w is None else np.asarray(w, dtype=np.float64)
         self._live_weights = None
@@ -335,6 +338,8 @@ class _WholeTeam(Controller):
         w = self._weights_for(positions.shape[0])
         if w is not None:
             kw["weights"] = w
+        for key, value in getattr(self, "_tol_kwargs", {}).items():
+            kw.setdefault(key, value)
         return partition(
             positions, domain, density, t, subdivisions=subdivisions, method=method,
             compute_mec=False, **kw,

@@ -346,3 +346,17 @@ def test_gradient__takes_alpha_from_the_bound_env_else_two():
         Gradient(alpha=0.5)
     with pytest.raises(ValueError, match="not bound"):
         Gradient().act(_square_views([[0.2, 0.3]]))
+
+
+def test_whole_team_laws_integrate_their_cells_as_the_env_does():
+    # the lpac scenarios integrate with the fixed rule (integration_tol=inf); the tracking laws'
+    # own partitions must too (error control on the truncated features took seconds a step)
+    from coverage_env import voronoi_coverage_v0
+
+    env = voronoi_coverage_v0.parallel_env(scenario="lpac-small", n_agents=4, max_cycles=3)
+    env.reset(seed=0)
+    ctrl = make_controller("exact_tracking")
+    ctrl.bind(env)
+    mine = ctrl._partition(np.asarray(env.positions), env.time)
+    np.testing.assert_array_equal(mine.mass, env.partition.mass)
+    np.testing.assert_array_equal(mine.centroid, env.partition.centroid)
