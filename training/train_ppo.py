@@ -184,7 +184,7 @@ POLICIES = ("mlp", "attention")
 
 # the PPO settings' ranges: (low, low included, high, high included); all must be finite
 _PPO_RANGES = {
-    "learning_rate": (0.0, False, math.inf, False),
+    "learning_rate": (0.0, True, math.inf, False),  # 0: evaluate a warm start unchanged
     "gae_lambda": (0.0, True, 1.0, True),
     "clip_range": (0.0, False, math.inf, False),
     "ent_coef": (0.0, True, math.inf, False),

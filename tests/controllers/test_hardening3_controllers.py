@@ -30,7 +30,7 @@ def test_exact_tracking_is_damped_where_i_minus_dc_dp_is_nearly_singular():
     ):
         env = voronoi_coverage_v0.parallel_env(
             scenario="moving-target", n_agents=8, initial_positions=p0, dt=0.01,
-            max_speed=1e4, max_cycles=500,
+            max_speed=1e4, max_cycles=500, integration_tol=1e-6,
         )  # fmt: skip
         r = rollout(env, ctrl, seed=0)
         h2[key] = float((r.cost - r.cost_lower_bound).max())

@@ -244,7 +244,8 @@ def test_tracking_laws__registered_and_bound_through_rollout():
 
 
 def test_tracking_laws__explicit_world_gives_the_same_actions_as_the_bound_env():
-    env = make_env(scenario="moving-target", n_agents=5)
+    # the bound law integrates as its env does; the explicit one with the geometry's default
+    env = make_env(scenario="moving-target", n_agents=5, integration_tol=1e-6)
     env.reset(seed=3)
     views = env.agent_views()
     bound = ExactTracking()

@@ -24,7 +24,7 @@ pytest.importorskip(
         ("--log-std-init", "nan"),
         ("--log-std-init", "-inf"),
         ("--learning-rate", "nan"),
-        ("--learning-rate", "0"),
+        ("--learning-rate", "-1"),
         ("--clip-range", "-1"),
         ("--clip-range", "nan"),
         ("--gamma", "nan"),
