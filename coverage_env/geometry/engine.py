@@ -58,16 +58,18 @@ How a partition is computed (see also ``DESIGN.md``, "Geometry engine"):
 
    A Gaussian compiled form (f = d^2: Gaussians, mixtures, ``Line``, ``MovingTarget``) is
    integrated along the cell edges instead (``GAUSS_MOMENTS``; :mod:`._gauss_kernels`): by
-   Green's theorem, after whitening each term, the mass, first moments and H_i are line
-   integrals of closed forms in exp (erfc for the rank-1 ``Line``), each edge cut into
-   pieces of at most 5 standard deviations and integrated with the 7-point Gauss rule,
-   the 15-point Kronrod extension giving its error estimate; pieces are bisected until each
-   cell meets the same criteria as above (budget: 8192 pieces per cell); a cell still above
-   ``tol`` (a cell tiny next to its distance from the mean, where moments about the mean
-   cancel) is integrated again with the 2-D rule. It is faster than
-   the 2-D rule at the same tolerance (``benchmarks/gauss_moments.py``: 2x for
-   ``paper-fig1``, 4.5x for 32 ``lpac`` features at 1e-6) but not than the fixed rule, which
-   ``tol=math.inf`` keeps.
+   Green's theorem, after whitening each term, the first moments and H_i are closed forms in
+   erf and exp at the ends of each edge, and the mass is each edge's angle less its shadow,
+   a difference of Owen's T function (:mod:`._k_owen`): nothing is sampled, the error is
+   rounding, and each cell carries a bound of it (measured against mpmath: within 1e-12 in
+   the measure above, ``tests/geometry/test_gaussian_closed_forms.py``). A cell whose bound
+   exceeds ``tol`` (far out in a tail, or tiny next to its distance from the mean, where
+   its moments about the mean cancel) is integrated again along its edges by 7-point Gauss
+   quadrature with the 15-point Kronrod estimate, bisected to ``tol`` (:mod:`._k_gauss_quad`,
+   also the path of forms with a rank-1 term, ``Line``), and if that misses too, with the
+   2-D rule. It is faster than the 2-D rule at the same tolerance
+   (``benchmarks/gauss_moments.py``) but not than the fixed rule, which ``tol=math.inf``
+   keeps.
 
    A :class:`~coverage_env.densities.Raster` (f = d^2) is integrated exactly instead: each
    cell is split along the raster's grid lines into pieces on which the bilinear
@@ -516,8 +518,8 @@ GAUSS_MOMENTS = True  # False: Gaussian forms through the 2-D quadrature too (co
 
 def _prefer_gauss(mode: int, kind: int, form: _F, tol: float) -> int:
     """MODE_GAUSS for a Gaussian compiled form (f = d^2) under error control: its moments by
-    Green's theorem along the cell edges (:mod:`._gauss_kernels`), faster than the 2-D
-    quadrature at the same tolerance; otherwise ``mode`` unchanged."""
+    Green's theorem along the cell edges, in closed form (:mod:`._gauss_kernels`), faster
+    than the 2-D quadrature at the same tolerance; otherwise ``mode`` unchanged."""
     if not GAUSS_MOMENTS or mode != MODE_FORM or kind != KIND_GAUSSIANS or tol == _INF:
         return mode
     global _gauss

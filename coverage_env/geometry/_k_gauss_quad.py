@@ -1,4 +1,10 @@
-"""Moments of Gaussian densities over convex polygons by Green's theorem (numba, cached).
+"""Moments of Gaussian densities over convex polygons by Green's theorem, by quadrature
+along the edges (numba, cached): the path of forms with a rank-1 term (``Line``) and of
+cells that the closed forms of :mod:`._gauss_kernels` cannot give to the tolerance (cells
+far out in a term's tail, where their differences of Owen's T cancel). This module also
+holds what both share: the whitening of a form's terms (:func:`whiten`), the carrying of
+whitened moments to sums about the cell's point (:func:`_accumulate`) and the pairing of
+the two sides of each Voronoi edge (:func:`label_twins`, :func:`edge_twins`).
 
 A term ``amp * exp(-(q - m)' P (q - m) / 2)`` of a compiled Gaussian form
 (``coverage_env.densities.KIND_GAUSSIANS``: Gaussians, mixtures, ``Line``, ``MovingTarget``)
@@ -58,8 +64,9 @@ edge integrals' time at n = 16 for one Gaussian, and mixtures do not share
 found by a sort that costs about what sharing saves), so that they get a partition's sums
 exactly; :func:`gauss_cells_shared` chooses either way (comparisons).
 
-``_k_moments._integrate`` calls :func:`gauss_cells` (mode 4); numba's cache of those kernels
-does not see edits of this file: clear the cache folder after changing it.
+:func:`quad_cells` is the entry (:func:`._gauss_kernels.gauss_cells`, mode 4, calls it);
+numba's cache of those kernels does not see edits of this file: clear the cache folder
+after changing it.
 """
 
 from __future__ import annotations
@@ -69,7 +76,7 @@ import math
 import numpy as np
 from numba import njit
 
-from coverage_env.geometry import _kernels as _K  # its vectorised exp (resolved on compile)
+from coverage_env.geometry import _k_forms as _K  # its vectorised exp (resolved on compile)
 
 PIECE_LENGTH = 5.0  # longest piece of an edge, in whitened units (standard deviations)
 NEAR = 1.0  # edges closer than this to a term's mean integrate (1 - E) / |z|^2 for the mass
@@ -605,7 +612,7 @@ def label_twins(vertices, offsets, labels):
 
 
 @njit(cache=True, error_model="numpy")
-def gauss_cells(points, vertices, offsets, form, rates, tol, raw, err, labels):
+def quad_cells(points, vertices, offsets, form, rates, tol, raw, err, labels):
     """Raw sums (n, 10) (as ``_kernels.reduce_nodes``: mass, first moments about p_i, J, J,
     -2 first moments, mass rate, first-moment rates) of the Gaussian form (m, 8) over the
     convex CCW cells, and their relative error estimates err (n,) (the engine's measure:
