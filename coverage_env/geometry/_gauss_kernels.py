@@ -19,20 +19,23 @@ n = (t_y, -t_x), so E = exp(-h^2 / 2) exp(-s^2 / 2) and everything is erf and ex
   two right triangles (mean, foot, end) (:func:`._k_owen.fan`: atan(s / h) - 2 pi
   T(h, s / h) by Owen's series where h is small, so that a cell holding the mean sums terms
   of its own size); for the others the edge's angle minus its shadow int E d(theta) (the
-  mass beyond it, :func:`._k_owen.shadow`: Owen's T in the form that cancels least), and
+  mass beyond it, the difference 2 pi (T(h, s_1 / h) - T(h, s_0 / h)),
+  :func:`._k_owen.shadow`: for a short edge one 12-point Gauss-Legendre integral of the
+  difference, which does not cancel; else Owen's T in the form that cancels least), and
   for a cell whose edges all stay that far from the mean, 2 pi (mean inside) or 0 less
   the sum of the shadows: a cell in a term's tail sums terms of about its own size.
 
-Nothing is sampled: the only error is rounding, and each value carries a bound of it (a
-multiple of the double rounding unit times the sum of the magnitudes it was formed from,
-times 1 + r^2, r the largest whitened distance of the edge's ends, for the rounding of the
-whitened coordinates that E(z) amplifies), carried to the cell's mass, first moments and
-H_i as the engine measures them (``_accumulate``). A cell whose bound exceeds ``tol`` (a
-cell far out in a tail, where the differences of T cancel by about exp(d^2 / 4), d its
-whitened distance from the mean, or one tiny next to its distance from the mean, where the
-moments about the mean cancel) is integrated again by quadrature along its edges
-(:mod:`._k_gauss_quad`), and, if that misses too, by the engine's 2-D rule. A form with a
-rank-1 term (``Line``) goes to the quadrature path whole.
+The error is rounding, and each value carries a bound of it (``_ROUND`` times the sum of
+the magnitudes it was formed from, times (1 + r^2) (1 + 1 / 2L), r the larger whitened
+distance of the edge's ends and L its length: the rounding of the whitened coordinates,
+which E(z) amplifies by r^2 and the edge's direction by r / L), carried to the cell's
+mass, first moments and H_i as the engine measures them (``_accumulate``). Against mpmath
+(``tests/geometry/test_gaussian_closed_forms.py``): within 1e-12 in that measure on random
+cells, cells holding the mean and cells 6 and 15 standard deviations out (the bounds are
+10 to 1000 times the true errors). A cell whose bound exceeds ``tol`` (one tiny next to its
+distance from the mean, where its moments about the mean cancel) is integrated again by
+quadrature along its edges (:mod:`._k_gauss_quad`), and, if that misses too, by the
+engine's 2-D rule. A form with a rank-1 term (``Line``) goes to the quadrature whole.
 
 Terms of a mixture are taken in decreasing order of an upper bound of their mass in the
 cell; the rest are dropped once their bounds add up to less than ``SKIP_FRACTION`` * tol of
@@ -105,16 +108,18 @@ def edge_moments(x0, y0, x1, y1, ea, eb, near, A, row):
     if not L2 > 0.0:
         return
     L = math.sqrt(L2)
-    tx = lx / L
-    ty = ly / L
+    iL = 1.0 / L
+    tx = lx * iL
+    ty = ly * iL
     h = x0 * ty - y0 * tx
     s0 = x0 * tx + y0 * ty
     s1 = x1 * tx + y1 * ty
     hh = abs(h)
     # sensitivity to the rounding of the whitened ends (E's to |z|^2, the direction's to
-    # |z| / L, which moves the foot and the arc parameters of a short edge)
+    # |z| / L <= (1 + |z|^2) / 2L, which moves the foot and the arc parameters of a short
+    # edge)
     r2 = max(x0 * x0 + y0 * y0, x1 * x1 + y1 * y1)
-    cond = 1.0 + r2 + math.sqrt(r2) / L
+    cond = (1.0 + r2) * (1.0 + 0.5 * iL)
     G = math.exp(-0.5 * h * h)
     e0, c0 = _erf_pair(s0 * _SQRT_HALF)
     e1, c1 = _erf_pair(s1 * _SQRT_HALF)

@@ -1,7 +1,7 @@
 """Moments of Gaussian densities over convex polygons by Green's theorem, by quadrature
 along the edges (numba, cached): the path of forms with a rank-1 term (``Line``) and of
-cells that the closed forms of :mod:`._gauss_kernels` cannot give to the tolerance (cells
-far out in a term's tail, where their differences of Owen's T cancel). This module also
+cells whose closed-form bound in :mod:`._gauss_kernels` exceeds the tolerance (cells tiny
+next to their distance from a mean, where moments about the mean cancel). This module also
 holds what both share: the whitening of a form's terms (:func:`whiten`), the carrying of
 whitened moments to sums about the cell's point (:func:`_accumulate`) and the pairing of
 the two sides of each Voronoi edge (:func:`label_twins`, :func:`edge_twins`).
@@ -375,7 +375,7 @@ def _piece_rank1(t, hx, hy, cx, cy, z, e, p, fv):
 
 
 _CHUNK = 32  # pieces evaluated per vectorised pass
-SHARE_EDGES = True  # gauss_cells: share the integrals of each Voronoi edge (see there)
+SHARE_EDGES = True  # quad_cells: share the integrals of each Voronoi edge (see there)
 SHARE_MAX_TERMS = 1  # ... for forms of at most this many terms (mixtures: slower, see there)
 _SHARE_MAX = 1 << 22  # edge sharing needs (edges x terms) index entries: at most this many
 
@@ -965,7 +965,7 @@ def _cells(
 
 @njit(cache=True, error_model="numpy")
 def gauss_cells_shared(points, vertices, offsets, form, rates, tol, raw, err, share):
-    """:func:`gauss_cells` of cells without labels; with ``share``, an edge that two cells
+    """:func:`quad_cells` of cells without labels; with ``share``, an edge that two cells
     have in common (:func:`edge_twins`) is integrated once per term, by the first of them:
     its pieces (whitened moments about the term's mean, which do not depend on the cell)
     serve the other with the opposite sign and are refined further there if its tolerance

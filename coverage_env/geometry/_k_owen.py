@@ -10,14 +10,15 @@ from the origin, points on it (h, s) in a frame where the line is x = h:
   F(h, s) = atan(s / h) - 2 pi T(h, s / h);
 - :func:`shadow_from_foot` W(h, s) = 2 pi T(h, s / h) and :func:`shadow_beyond` U(h, s), the
   mass of {x > h, y > s x / h} (W + U = pi Q(h), Q the normal tail), the pieces of
-  :func:`shadow` (the mass beyond a segment of the line, within the rays through its ends).
+  :func:`shadow`: the mass beyond a segment of the line within the rays through its ends,
+  int E d(theta) along it, a difference of T at its two ends.
 
 T is evaluated for 0 <= a <= 1 (the others by T(h, a) + T(a h, 1 / a) = (Q(h) + Q(a h)) / 2
 - Q(h) Q(a h), used inside :func:`fan` and :func:`shadow_beyond` in the forms that do not
 cancel), to a few units of double rounding relative to T itself, by region (in the manner
 of Patefield and Tandy, "Fast and accurate calculation of Owen's T function", J. Stat.
-Softw. 5 (5), 2000, with their methods' ideas; the regions and orders here are chosen for
-relative, not absolute, accuracy):
+Softw. 5 (5), 2000; the regions, methods and orders here are chosen for relative, not
+absolute, accuracy, which a cell far out in a tail needs):
 
 - h <= ``_H_SERIES``: Owen's series. F = atan(a) - 2 pi T is summed directly,
   F = sum_j (-1)^j a^(2j+1) / (2j+1) P(j+1, h^2/2), P the regularised lower incomplete gamma
@@ -28,13 +29,24 @@ relative, not absolute, accuracy):
   integrand being smooth there;
 - beyond: 1 / (1 + x^2) replaced by a polynomial in x^2 of degree 22 (relative error below
   1e-16 on [0, 1], its coefficients ``_CHEB`` from the Chebyshev interpolant in x^2 computed
-  to 60 digits), and the moments int_0^a x^(2i) exp(-h^2 x^2 / 2) dx by their forward
-  recurrence from erf (stable for h^2 / 2 > i, here h > 3).
+  to 60 digits), and the moments int_0^a x^(2i) exp(-h^2 x^2 / 2) dx from erf through their
+  recurrence (stable for h^2 / 2 > i, here h > 3), summed from the top (:func:`_t_cheb`).
 
 Measured against mpmath (35 digits) on a grid of h in [1e-3, 38], a in [1e-4, 1]: relative
 error at most 2e-15 for h <= 12, and about h^2 / 2 units of rounding beyond (the condition
-number of exp(-h^2 / 2) in h, which the inputs carry too). ``tests/geometry/
-test_gaussian_moments.py`` holds the checks.
+number of exp(-h^2 / 2) in h, which the inputs carry too).
+
+A difference of T at the two ends of a segment cancels where both ends lie beyond the
+foot, far out along the line (by about exp(min(h, s)^2 / 2) at the nearer end s). Where the
+segment is short next to its distance from the poles +-ih of the integrand
+(:func:`short_segment`, most edges of a partition), the difference is one integral of a
+positive, smooth function, by the 12-point Gauss-Legendre rule (:func:`shadow_short`:
+nothing cancels, about the cost of one T); far out with both h and s >= ``_H_CONE`` the
+mass beyond each end is :func:`cone`, the integral over the cone at that end in polar
+coordinates about it (Gauss-Laguerre); elsewhere the difference takes whichever of W or U
+cancels least. Each returns the sum of the magnitudes it was formed from, for the caller's
+rounding bound. ``tests/geometry/test_gaussian_closed_forms.py`` holds the checks against
+mpmath.
 """
 
 from __future__ import annotations
