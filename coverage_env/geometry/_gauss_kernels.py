@@ -78,7 +78,6 @@ _ROUND = 16.0 * _EPS  # the bound's multiple of the rounding unit (measured erro
 _TINY = 1e-290  # masses below this are at the underflow limit: met absolutely
 _SQRT_HALF = math.sqrt(0.5)
 _SQRT_HALF_PI = math.sqrt(0.5 * math.pi)
-_TWO_PI = 2.0 * math.pi
 
 
 @njit(cache=True, error_model="numpy", inline="always")
