@@ -30,6 +30,10 @@ import numbers
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from coverage_env._convex import ConvexBody, as_points
+from coverage_env._convex import count as _count
+from coverage_env._convex import real as _real
+
 __all__ = ["ConvexPolygon"]
 
 _FloatArray = NDArray[np.float64]
@@ -62,38 +66,6 @@ _PAPER_FIG1_VERTICES = (
     (-0.55, 0.95),
     (-1.00, 0.15),
 )
-
-
-def _as_points(points: ArrayLike, name: str = "points") -> _FloatArray:
-    raw = np.asarray(points)
-    if raw.dtype.kind not in "fiu":
-        raise ValueError(f"{name} must be real numbers, got an array of dtype {raw.dtype}")
-    q = raw.astype(np.float64, copy=False)
-    if q.ndim == 1 and q.shape[0] == 2:
-        q = q[None, :]
-    if q.ndim != 2 or q.shape[1] != 2:
-        raise ValueError(f"{name} must have shape (m, 2), got {np.shape(points)}")
-    return q
-
-
-def _real(value: object, name: str) -> float:
-    """A finite real number (Python or numpy scalar; not bool), else a ValueError."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    x = float(value)
-    if not np.isfinite(x):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return x
-
-
-def _count(value: object, name: str) -> int:
-    """A non-negative whole number (int, numpy integer, or an integral float; not bool)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
-    x = float(value)
-    if not (np.isfinite(x) and x >= 0 and x == int(x)):
-        raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
-    return int(x)
 
 
 def _alternate(flag: NDArray[np.bool_]) -> NDArray[np.bool_]:
@@ -153,7 +125,7 @@ def _calipers_diameter(r: _FloatArray) -> float:
     return float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d))))
 
 
-class ConvexPolygon:
+class ConvexPolygon(ConvexBody):
     """A convex polygon Q in the plane.
 
     Parameters
@@ -405,7 +377,7 @@ class ConvexPolygon:
         rounding slack of Q's coordinates (a few units in their last place). Points that
         are not finite are outside.
         """
-        q = _as_points(points)
+        q = as_points(points, dim=2)
         with np.errstate(invalid="ignore", over="ignore"):
             s = self._signed(q)  # (m, k) signed distances
             return np.all(s <= tol * self.diameter + self._slack, axis=1)
@@ -413,7 +385,7 @@ class ConvexPolygon:
     def signed_distance(self, points: ArrayLike) -> _FloatArray:
         """Largest signed distance to the edge lines (m,): <= 0 inside. Exact inside,
         a lower bound of the Euclidean distance outside."""
-        q = _as_points(points)
+        q = as_points(points, dim=2)
         return np.max(self._signed(q), axis=1)
 
     def project(self, points: ArrayLike) -> _FloatArray:
@@ -427,7 +399,7 @@ class ConvexPolygon:
         ValueError
             If a point is not finite (the message names its index).
         """
-        q = _as_points(points).copy()
+        q = as_points(points, dim=2).copy()
         bad = np.flatnonzero(~np.isfinite(q).all(axis=1))
         if bad.size:
             i = int(bad[0])
@@ -498,35 +470,3 @@ class ConvexPolygon:
             + r1[:, None] * (tri_b[idx] - tri_a[idx])
             + r2[:, None] * (tri_c[idx] - tri_a[idx])
         )
-
-    def validate_points(
-        self, points: ArrayLike, name: str = "points", tol: float = 1e-9
-    ) -> _FloatArray:
-        """Return points as a float (n, 2) array; raise ``ValueError`` naming the first index
-        that is not finite or lies outside Q (by more than ``tol`` times the diameter, plus
-        the rounding slack of Q's coordinates)."""
-        p = _as_points(points, name)
-        bad = np.flatnonzero(~np.isfinite(p).all(axis=1))
-        if bad.size:
-            i = int(bad[0])
-            raise ValueError(f"{name}[{i}] is not finite: {p[i].tolist()}")
-        s = self.signed_distance(p)
-        out = np.flatnonzero(s > tol * self.diameter + self._slack)
-        if out.size:
-            i = int(out[0])
-            raise ValueError(
-                f"{name}[{i}] = {p[i].tolist()} lies outside the domain (by {s[i]:.3g})"
-            )
-        return p
-
-    def __repr__(self) -> str:
-        return f"ConvexPolygon({self.vertices.tolist()!r})"
-
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, ConvexPolygon) and np.array_equal(self.vertices, other.vertices)
-
-    def __hash__(self) -> int:
-        return hash(self.vertices.tobytes())
-
-    def __reduce__(self):  # picklable despite __slots__ / read-only arrays
-        return (ConvexPolygon, (np.array(self.vertices),))

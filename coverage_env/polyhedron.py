@@ -20,10 +20,12 @@ Example
 
 from __future__ import annotations
 
-import numbers
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from coverage_env._convex import ConvexBody, as_points
+from coverage_env._convex import count as _count
+from coverage_env._convex import real as _real
 
 __all__ = ["ConvexPolyhedron"]
 
@@ -38,36 +40,6 @@ _MAX_EXTENT = 1e60
 _NEAR_ORIGIN = 4.0  # Q within this many extents of the origin is computed about the origin
 _PROJECT_BLOCK = 1 << 18  # (point, feature) pairs per block of project()
 _SOLIDS = ("tetrahedron", "cube", "octahedron", "dodecahedron", "icosahedron")
-
-
-def _as_points(points: ArrayLike, name: str = "points") -> _FloatArray:
-    raw = np.asarray(points)
-    if raw.dtype.kind not in "fiu":
-        raise ValueError(f"{name} must be real numbers, got an array of dtype {raw.dtype}")
-    q = raw.astype(np.float64, copy=False)
-    if q.ndim == 1 and q.shape[0] == 3:
-        q = q[None, :]
-    if q.ndim != 2 or q.shape[1] != 3:
-        raise ValueError(f"{name} must have shape (m, 3), got {np.shape(points)}")
-    return q
-
-
-def _real(value: object, name: str) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    x = float(value)
-    if not np.isfinite(x):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return x
-
-
-def _count(value: object, name: str) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
-    x = float(value)
-    if not (np.isfinite(x) and x >= 0 and x == int(x)):
-        raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
-    return int(x)
 
 
 def _vector3(value: object, name: str) -> _FloatArray:
@@ -95,7 +67,7 @@ def _fan_moments(r: _FloatArray, faces: list[_IntArray]) -> tuple[float, _FloatA
     return vol, first, second
 
 
-class ConvexPolyhedron:
+class ConvexPolyhedron(ConvexBody):
     """A convex polyhedron Q in R^3.
 
     Parameters
@@ -124,6 +96,7 @@ class ConvexPolyhedron:
         or Q's size is outside 1e-60 .. 1e60.
     """
 
+    DIM = 3
     __slots__ = (
         "vertices",
         "faces",
@@ -431,7 +404,7 @@ class ConvexPolyhedron:
         """Boolean mask (m,) of points inside Q or on its boundary (within ``tol`` times
         the diameter plus the rounding slack of Q's coordinates). Non-finite points are
         outside."""
-        q = _as_points(points)
+        q = as_points(points, dim=3)
         with np.errstate(invalid="ignore", over="ignore"):
             s = self._signed(q)
             return np.all(s <= tol * self.diameter + self._slack, axis=1)
@@ -439,7 +412,7 @@ class ConvexPolyhedron:
     def signed_distance(self, points: ArrayLike) -> _FloatArray:
         """Largest signed distance to the face planes (m,): <= 0 inside; exact inside, a
         lower bound of the Euclidean distance outside."""
-        return np.max(self._signed(_as_points(points)), axis=1)
+        return np.max(self._signed(as_points(points, dim=3)), axis=1)
 
     def project(self, points: ArrayLike) -> _FloatArray:
         """Nearest point of Q for each point (m, 3); points inside are returned unchanged.
@@ -454,7 +427,7 @@ class ConvexPolyhedron:
         ValueError
             If a point is not finite (the message names its index).
         """
-        q = _as_points(points).copy()
+        q = as_points(points, dim=3).copy()
         bad = np.flatnonzero(~np.isfinite(q).all(axis=1))
         if bad.size:
             i = int(bad[0])
@@ -576,35 +549,3 @@ class ConvexPolyhedron:
         w /= w.sum(axis=1, keepdims=True)
         local = c + w[:, 1:2] * a[pick] + w[:, 2:3] * b[pick] + w[:, 3:4] * d[pick]
         return self._origin + local
-
-    def validate_points(
-        self, points: ArrayLike, name: str = "points", tol: float = 1e-9
-    ) -> _FloatArray:
-        """Return points as a float (n, 3) array; raise ``ValueError`` naming the first index
-        that is not finite or lies outside Q (by more than ``tol`` times the diameter plus
-        the rounding slack of Q's coordinates)."""
-        p = _as_points(points, name)
-        bad = np.flatnonzero(~np.isfinite(p).all(axis=1))
-        if bad.size:
-            i = int(bad[0])
-            raise ValueError(f"{name}[{i}] is not finite: {p[i].tolist()}")
-        s = self.signed_distance(p)
-        out = np.flatnonzero(s > tol * self.diameter + self._slack)
-        if out.size:
-            i = int(out[0])
-            raise ValueError(
-                f"{name}[{i}] = {p[i].tolist()} lies outside the domain (by {s[i]:.3g})"
-            )
-        return p
-
-    def __repr__(self) -> str:
-        return f"ConvexPolyhedron({self.vertices.tolist()!r})"
-
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, ConvexPolyhedron) and np.array_equal(self.vertices, other.vertices)
-
-    def __hash__(self) -> int:
-        return hash(self.vertices.tobytes())
-
-    def __reduce__(self):
-        return (ConvexPolyhedron, (np.array(self.vertices),))
