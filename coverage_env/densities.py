@@ -140,17 +140,54 @@ class Uniform(Density):
         return np.full(_points(q).shape[0], self.value)
 
 
-def _cov_matrix(cov: ArrayLike | float) -> _F:
+def _cov_matrix(cov: ArrayLike | float, dim: int = 2) -> _F:
+    """A (dim, dim) symmetric positive definite covariance from a scalar variance, a (dim,)
+    diagonal or a (dim, dim) matrix."""
     c = np.asarray(cov, dtype=np.float64)
     if c.ndim == 0:
-        c = np.eye(2) * float(c)
-    elif c.shape == (2,):
+        c = np.eye(dim) * float(c)
+    elif c.shape == (dim,):
         c = np.diag(c)
-    if c.shape != (2, 2) or not np.all(np.isfinite(c)):
-        raise ValueError(f"covariance must be a scalar, (2,) or (2, 2) finite array, got {cov!r}")
+    if c.shape != (dim, dim) or not np.all(np.isfinite(c)):
+        raise ValueError(
+            f"covariance must be a scalar, ({dim},) or ({dim}, {dim}) finite array, got {cov!r}"
+        )
     if not np.allclose(c, c.T) or np.any(np.linalg.eigvalsh(c) <= 0):
         raise ValueError(f"covariance must be symmetric positive definite, got {c.tolist()}")
     return c
+
+
+def _gaussian_parts(
+    mean: ArrayLike, cov: ArrayLike | float, amplitude: float, dim: int
+) -> tuple[_F, _F, float]:
+    """The checked (mean, covariance, amplitude) of one unnormalised Gaussian in R^dim."""
+    m = np.asarray(mean, dtype=np.float64)
+    if m.shape != (dim,) or not np.all(np.isfinite(m)):
+        raise ValueError(f"mean must be a finite ({dim},) array, got {mean!r}")
+    if not (np.isfinite(amplitude) and amplitude > 0):
+        raise ValueError(f"amplitude must be finite and positive, got {amplitude!r}")
+    return m, _cov_matrix(cov, dim), float(amplitude)
+
+
+def _mixture_parts(
+    means: ArrayLike, covs: ArrayLike | float, weights: ArrayLike | None, dim: int
+) -> tuple[_F, list[Any], _F]:
+    """The checked means (j, dim), one covariance spec per component and the weights (j,)
+    of a Gaussian mixture in R^dim (a scalar variance is shared by all components)."""
+    m = np.asarray(means, dtype=np.float64)
+    if m.ndim != 2 or m.shape[1] != dim or m.shape[0] < 1:
+        raise ValueError(f"means must have shape (j, {dim}) with j >= 1, got {np.shape(means)}")
+    j = m.shape[0]
+    shared = isinstance(covs, (int, float, np.number)) or (
+        isinstance(covs, np.ndarray) and covs.ndim == 0
+    )
+    cov_list = [covs] * j if shared else list(covs)  # type: ignore[arg-type]
+    if len(cov_list) != j:
+        raise ValueError(f"need one covariance per component ({j}), got {len(cov_list)}")
+    w = np.ones(j) if weights is None else np.asarray(weights, dtype=np.float64)
+    if w.shape != (j,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
+        raise ValueError(f"weights must be {j} finite positive numbers, got {weights!r}")
+    return m, cov_list, w
 
 
 class Gaussian(Density):
@@ -160,14 +197,7 @@ class Gaussian(Density):
     def __init__(
         self, mean: ArrayLike = (0.0, 0.0), cov: ArrayLike | float = 0.1, amplitude: float = 1.0
     ) -> None:
-        m = np.asarray(mean, dtype=np.float64)
-        if m.shape != (2,) or not np.all(np.isfinite(m)):
-            raise ValueError(f"mean must be a finite (2,) array, got {mean!r}")
-        if not (np.isfinite(amplitude) and amplitude > 0):
-            raise ValueError(f"amplitude must be finite and positive, got {amplitude!r}")
-        self.mean = m
-        self.cov = _cov_matrix(cov)
-        self.amplitude = float(amplitude)
+        self.mean, self.cov, self.amplitude = _gaussian_parts(mean, cov, amplitude, 2)
         self._prec = np.linalg.inv(self.cov)
 
     def __call__(self, q: ArrayLike, t: float = 0.0) -> _F:
@@ -207,21 +237,8 @@ class GaussianMixture(Density):
     def __init__(
         self, means: ArrayLike, covs: ArrayLike | float = 0.1, weights: ArrayLike | None = None
     ):
-        m = np.asarray(means, dtype=np.float64)
-        if m.ndim != 2 or m.shape[1] != 2 or m.shape[0] < 1:
-            raise ValueError(f"means must have shape (j, 2) with j >= 1, got {np.shape(means)}")
-        j = m.shape[0]
-        # a scalar variance is shared; otherwise one covariance spec per component
-        shared = isinstance(covs, (int, float, np.number)) or (
-            isinstance(covs, np.ndarray) and covs.ndim == 0
-        )
-        cov_list = [covs] * j if shared else list(covs)  # type: ignore[arg-type]
-        if len(cov_list) != j:
-            raise ValueError(f"need one covariance per component ({j}), got {len(cov_list)}")
-        w = np.ones(j) if weights is None else np.asarray(weights, dtype=np.float64)
-        if w.shape != (j,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
-            raise ValueError(f"weights must be {j} finite positive numbers, got {weights!r}")
-        self.components = [Gaussian(m[i], cov_list[i], w[i]) for i in range(j)]
+        m, cov_list, w = _mixture_parts(means, covs, weights, 2)
+        self.components = [Gaussian(m[i], cov_list[i], w[i]) for i in range(m.shape[0])]
 
     def __call__(self, q: ArrayLike, t: float = 0.0) -> _F:
         q = _points(q)

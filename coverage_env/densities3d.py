@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from coverage_env.densities import Density
+from coverage_env.densities import Density, _gaussian_parts, _mixture_parts
 
 __all__ = ["Gaussian3D", "GaussianMixture3D"]
 
@@ -33,19 +33,6 @@ def _points3(q: ArrayLike) -> _F:
     return a
 
 
-def _cov3(cov: ArrayLike | float) -> _F:
-    c = np.asarray(cov, dtype=np.float64)
-    if c.ndim == 0:
-        c = np.eye(3) * float(c)
-    elif c.shape == (3,):
-        c = np.diag(c)
-    if c.shape != (3, 3) or not np.all(np.isfinite(c)):
-        raise ValueError(f"covariance must be a scalar, (3,) or (3, 3) finite array, got {cov!r}")
-    if not np.allclose(c, c.T) or np.any(np.linalg.eigvalsh(c) <= 0):
-        raise ValueError(f"covariance must be symmetric positive definite, got {c.tolist()}")
-    return c
-
-
 class Gaussian3D(Density):
     """phi(q) = amplitude * exp(-(q - mean)' cov^{-1} (q - mean) / 2) in R^3 (peak
     ``amplitude``); ``cov`` a scalar variance, a (3,) diagonal or a (3, 3) matrix."""
@@ -56,14 +43,7 @@ class Gaussian3D(Density):
         cov: ArrayLike | float = 0.1,
         amplitude: float = 1.0,
     ) -> None:
-        m = np.asarray(mean, dtype=np.float64)
-        if m.shape != (3,) or not np.all(np.isfinite(m)):
-            raise ValueError(f"mean must be a finite (3,) array, got {mean!r}")
-        if not (np.isfinite(amplitude) and amplitude > 0):
-            raise ValueError(f"amplitude must be finite and positive, got {amplitude!r}")
-        self.mean = m
-        self.cov = _cov3(cov)
-        self.amplitude = float(amplitude)
+        self.mean, self.cov, self.amplitude = _gaussian_parts(mean, cov, amplitude, 3)
         self._prec = np.linalg.inv(self.cov)
 
     def __call__(self, q: ArrayLike, t: float = 0.0) -> _F:
@@ -82,20 +62,8 @@ class GaussianMixture3D(Density):
     def __init__(
         self, means: ArrayLike, covs: ArrayLike | float = 0.1, weights: ArrayLike | None = None
     ) -> None:
-        m = np.asarray(means, dtype=np.float64)
-        if m.ndim != 2 or m.shape[1] != 3 or m.shape[0] < 1:
-            raise ValueError(f"means must have shape (j, 3) with j >= 1, got {np.shape(means)}")
-        j = m.shape[0]
-        shared = isinstance(covs, (int, float, np.number)) or (
-            isinstance(covs, np.ndarray) and covs.ndim == 0
-        )
-        cov_list = [covs] * j if shared else list(covs)  # type: ignore[arg-type]
-        if len(cov_list) != j:
-            raise ValueError(f"need one covariance per component ({j}), got {len(cov_list)}")
-        w = np.ones(j) if weights is None else np.asarray(weights, dtype=np.float64)
-        if w.shape != (j,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
-            raise ValueError(f"weights must be {j} finite positive numbers, got {weights!r}")
-        self.components = [Gaussian3D(m[i], cov_list[i], float(w[i])) for i in range(j)]
+        m, cov_list, w = _mixture_parts(means, covs, weights, 3)
+        self.components = [Gaussian3D(m[i], cov_list[i], float(w[i])) for i in range(m.shape[0])]
 
     def __call__(self, q: ArrayLike, t: float = 0.0) -> _F:
         q = _points3(q)
