@@ -33,22 +33,28 @@ def as_points(points: ArrayLike, name: str = "points", dim: int = 2) -> _F:
     return q
 
 
-def real(value: object, name: str) -> float:
-    """A finite real number (Python or numpy scalar; not bool), else a ValueError."""
+def _finite(value: object, name: str, what: str) -> float:
+    """``value`` as a float if it is a finite real number (not a bool), else a ValueError
+    saying that ``name`` must be ``what``."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
+        raise ValueError(f"{name} must be {what}, got {value!r}")
     x = float(value)
     if not np.isfinite(x):
-        raise ValueError(f"{name} must be finite, got {value!r}")
+        raise ValueError(
+            f"{name} must be {'finite' if what == 'a real number' else what}, got {value!r}"
+        )
     return x
+
+
+def real(value: object, name: str) -> float:
+    """A finite real number (Python or numpy scalar; not bool), else a ValueError."""
+    return _finite(value, name, "a real number")
 
 
 def count(value: object, name: str) -> int:
     """A non-negative whole number (int, numpy integer, or an integral float; not bool)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
-    x = float(value)
-    if not (np.isfinite(x) and x >= 0 and x == int(x)):
+    x = _finite(value, name, "a non-negative integer")
+    if not (x >= 0 and x == int(x)):
         raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
     return int(x)
 
