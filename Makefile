@@ -36,7 +36,7 @@ $(RLLIB_VENV)/.installed: pyproject.toml constraints.txt
 	touch $@
 
 test-rllib: $(RLLIB_VENV)/.installed
-	RAY_AUTH_MODE=disabled $(RLLIB_VENV)/bin/python -m pytest -q -p no:cacheprovider -m rllib tests/learning/test_rllib.py
+	RAY_AUTH_MODE=disabled $(RLLIB_VENV)/bin/python -m pytest -q -p no:cacheprovider -m rllib tests/training/test_train_rllib.py
 
 ## The lowest declared dependency versions (constraints-lowest.txt) in their own venv: the quick start and the env tests
 LOWEST_VENV ?= .venv-lowest

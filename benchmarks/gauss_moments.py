@@ -22,8 +22,8 @@ accuracy against the mpmath reference too, slow; ``--goals``: only the goals tab
    env. The ratios: Gaussian partition / Delaunay (goal 0.5) and batched Gaussian /
    uniform (goal 1.3), medians of the per-round ratios with their quartiles.
 
-The reference (:func:`cell_moments_ref`, used by ``tests/geometry/
-test_gaussian_closed_forms.py``): Green's theorem along the edges in mpmath from the same
+The reference (:func:`cell_moments_ref`, used by ``tests/coverage_env/geometry/
+test_gauss_kernels_closed_forms.py``): Green's theorem along the edges in mpmath from the same
 double inputs (the whitening too), the first and second moments from erf and exp at 40
 digits (and more for cells far out, where the edges' terms cancel), each edge's shadow
 int E d(theta) by mpmath's quadrature on pieces along which the exponent changes by at

@@ -83,7 +83,7 @@ The error falls about as the first power of the triangle size at an edge; at
 ``integration_tol=1e-4`` a partition took 30 to 60 s and the cell masses were no closer (no
 warning: the estimate misses slivers that no node sees). The ``lpac`` scenarios use the
 fixed rule at subdivisions 2; for a density with polygons pass ``subdivisions=8`` (the
-starting subdivision :class:`UniformPolygons` declares; ``tests/test_coveragecontrol.py``
+starting subdivision :class:`UniformPolygons` declares; ``tests/coverage_env/test_coveragecontrol.py``
 checks its row). A :class:`DensitySum` with polygons evaluates its normal features with
 numpy on the nodes too.
 

@@ -23,7 +23,7 @@ policy of CoverageControl), scaled to train on two CPU cores:
 Decentralized at execution: agent i's action depends only on the maps of the agents at most
 ``hops`` communication hops from it, and their maps only on their own sensing and on their
 one-hop neighbours' offsets, so on the positions of agents at most ``receptive_hops`` =
-``hops + 1`` hops away (``tests/learning/test_lpac.py`` moves an agent farther away and checks
+``hops + 1`` hops away (``tests/training/test_lpac.py`` moves an agent farther away and checks
 that the action does not change). Inference is batched: one forward pass for B envs of n
 agents (tensors (B, n, ...)); the messages are computed on the edges of the B graphs only (an edge list), so the cost grows
 with the number of links, not with n^2.

@@ -30,7 +30,7 @@ the magnitudes it was formed from, times (1 + r^2) (1 + 1 / 2L), r the larger wh
 distance of the edge's ends and L its length: the rounding of the whitened coordinates,
 which E(z) amplifies by r^2 and the edge's direction by r / L), carried to the cell's
 mass, first moments and H_i as the engine measures them (``_accumulate``). Against mpmath
-(``tests/geometry/test_gaussian_closed_forms.py``): within 1e-12 in that measure on random
+(``tests/coverage_env/geometry/test_gauss_kernels_closed_forms.py``): within 1e-12 in that measure on random
 cells, cells holding the mean and cells 6 and 15 standard deviations out (the bounds are
 10 to 1000 times the true errors). A cell whose bound exceeds ``tol`` (one tiny next to its
 distance from the mean, where its moments about the mean cancel) is integrated again by

@@ -45,7 +45,7 @@ nothing cancels, about the cost of one T); far out with both h and s >= ``_H_CON
 mass beyond each end is :func:`cone`, the integral over the cone at that end in polar
 coordinates about it (Gauss-Laguerre); elsewhere the difference takes whichever of W or U
 cancels least. Each returns the sum of the magnitudes it was formed from, for the caller's
-rounding bound. ``tests/geometry/test_gaussian_closed_forms.py`` holds the checks against
+rounding bound. ``tests/coverage_env/geometry/test_gauss_kernels_closed_forms.py`` holds the checks against
 mpmath.
 """
 

@@ -62,7 +62,7 @@ How a partition is computed (see also ``DESIGN.md``, "Geometry engine"):
    erf and exp at the ends of each edge, and the mass is each edge's angle less its shadow,
    a difference of Owen's T function (:mod:`._k_owen`): nothing is sampled, the error is
    rounding, and each cell carries a bound of it (measured against mpmath: within 1e-12 in
-   the measure above, ``tests/geometry/test_gaussian_closed_forms.py``). A cell whose bound
+   the measure above, ``tests/coverage_env/geometry/test_gauss_kernels_closed_forms.py``). A cell whose bound
    exceeds ``tol`` (far out in a tail, or tiny next to its distance from the mean, where
    its moments about the mean cancel) is integrated again along its edges by 7-point Gauss
    quadrature with the 15-point Kronrod estimate, bisected to ``tol`` (:mod:`._k_gauss_quad`,

@@ -39,7 +39,7 @@ How it is computed:
    :class:`~coverage_env.densities3d.Gaussian3D` or ``GaussianMixture3D`` is evaluated on
    the nodes inside compiled kernels (:mod:`._k_quad3d`; the same sums to rounding), any
    other density is called on arrays of nodes. Measured on Gaussians of
-   standard deviation 0.1 .. 0.5 in the unit cube (``tests/geometry/test_partition3d.py``)
+   standard deviation 0.1 .. 0.5 in the unit cube (``tests/coverage_env/geometry/test_partition3d.py``)
    the true error stays below the estimate and below tol.
 3. Neighbours: cells sharing a face of area above ``NEIGHBOR_AREA`` = 1e-10 times the
    squared diameter of Q, nearest first (ties by index). Covering radius: the largest

@@ -1,7 +1,7 @@
 """Golden trajectories: the cases, how they are driven, and how a step is digested.
 
 ``python -m tests.golden.record`` writes ``trajectories.npz`` (run it only to accept a
-deliberate change, and say why in the commit); ``tests/envs/test_golden.py`` replays every case
+deliberate change, and say why in the commit); ``tests/coverage_env/envs/test_golden.py`` replays every case
 and compares. Actions come from a generator of their own (seeded per case), so positions
 depend only on the dynamics and are compared bit for bit, as are observations (the blocks
 that do not come from density integrals), neighbour sets and the step bookkeeping. Values

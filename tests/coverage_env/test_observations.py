@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from twins.observations import build_observations_numpy
+from tests.twins.observations import build_observations_numpy
 
 from coverage_env import ConvexPolygon, densities, geometry
 from coverage_env.observations import (

@@ -9,7 +9,7 @@ import warnings
 import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test
-from twins.observations import build_observations_numpy
+from tests.twins.observations import build_observations_numpy
 
 from coverage_env import ConvexPolygon, voronoi_coverage_v0
 from coverage_env.dynamics import AgentState, SingleIntegrator

@@ -176,7 +176,7 @@ def test_evaluate__rllib_checkpoint_without_ray_says_what_to_install(tmp_path):
         import ray  # noqa: F401
 
         pytest.skip(
-            "ray is installed here (the RLlib path is tested in tests/learning/test_rllib.py)"
+            "ray is installed here (the RLlib path is tested in tests/training/test_train_rllib.py)"
         )
     except ImportError:
         pass

@@ -15,7 +15,7 @@ import pickle
 
 import numpy as np
 import pytest
-from golden import cases, record
+from tests.golden import cases, record
 
 with gzip.open(record.PATH, "rb") as _f:
     GOLDEN = pickle.load(_f)
