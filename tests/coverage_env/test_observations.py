@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from tests.twins.observations import build_observations_numpy
 
 from coverage_env import ConvexPolygon, densities, geometry
 from coverage_env.observations import (
@@ -17,6 +16,7 @@ from coverage_env.observations import (
     observation_size,
     split_observations,
 )
+from tests.twins.observations import build_observations_numpy
 
 SQ = ConvexPolygon.unit_square()
 

@@ -9,7 +9,6 @@ import warnings
 import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test
-from tests.twins.observations import build_observations_numpy
 
 from coverage_env import ConvexPolygon, voronoi_coverage_v0
 from coverage_env.dynamics import AgentState, SingleIntegrator
@@ -20,6 +19,7 @@ from coverage_env.observations import (
     build_observations,
 )
 from coverage_env.rewards import REWARD_KINDS, REWARDS, compute_reward_values, compute_rewards
+from tests.twins.observations import build_observations_numpy
 
 KINDS = ["single_integrator", "double_integrator", "unicycle"]
 

@@ -15,6 +15,7 @@ import pickle
 
 import numpy as np
 import pytest
+
 from tests.golden import cases, record
 
 with gzip.open(record.PATH, "rb") as _f:
