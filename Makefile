@@ -2,11 +2,12 @@
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
-export NUMBA_CACHE_DIR ?= $(CURDIR)/.numba_cache
+# The compiled kernels: make targets and plain python share one cache, the package's rule
+# (NUMBA_CACHE_DIR when set, else a per-user folder); `make cache-dir` prints it.
 export SDL_VIDEODRIVER ?= dummy
 export MPLBACKEND ?= Agg
 
-.PHONY: setup demo test test-all test-rllib test-lowest test-marl test-benchmarl test-agilerl test-integrations warmup docs docs-check lint format type bench figures clean
+.PHONY: setup demo test test-all test-rllib test-lowest test-marl test-benchmarl test-agilerl test-integrations warmup cache-dir clean-cache docs docs-check lint format type bench figures clean
 
 $(VENV)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -83,6 +84,14 @@ test-integrations: test-marl test-benchmarl test-agilerl
 ## Compile every numba kernel ahead (python -m coverage_env.warmup)
 warmup: setup
 	$(PY) -m coverage_env.warmup
+
+## Print the folder the compiled kernels are cached in (the same one plain python uses)
+cache-dir:
+	@$(PY) -m coverage_env.warmup --print-cache-dir
+
+## Remove the compiled kernels (after editing a module that cached kernels call into)
+clean-cache:
+	@dir="$$($(PY) -m coverage_env.warmup --print-cache-dir)" && test -n "$$dir" && rm -rf "$$dir" && echo "removed $$dir"
 
 ## The documentation site (Sphinx + MyST): docs/ pages + docstrings -> site/, warnings are errors
 DOCS_VENV ?= .venv-docs

@@ -19,8 +19,14 @@ Rules for coverage-env's kernels (``@njit(cache=True)``):
 3. No writable location at all: the kernels compile without caching (every new process
    compiles again); nothing crashes.
 
-The first compile in a process prints one line to stderr (it takes tens of seconds);
-``python -m coverage_env.warmup`` compiles everything ahead.
+The Makefile's targets use the same rules (they do not set ``NUMBA_CACHE_DIR``), so ``make
+demo`` and plain ``python`` share one cache.
+
+When compiling coverage-env's kernels in a process has taken :data:`ANNOUNCE_AFTER_S` seconds
+(cache loads are not compiles and never count), one line goes to stderr, on its own line (through
+``tqdm.write`` while a tqdm bar is shown), with the time a full compile takes: the range that
+``python -m coverage_env.warmup`` measured on this cache (:func:`compile_seconds`), else
+:data:`MEASURED_FULL_COMPILE_S`. Short compiles (one new signature) print nothing.
 """
 
 from __future__ import annotations
@@ -33,13 +39,27 @@ import threading
 from pathlib import Path
 from typing import Any
 
-__all__ = ["cache_root", "cache_status", "install"]
+__all__ = [
+    "ANNOUNCE_AFTER_S",
+    "MEASURED_FULL_COMPILE_S",
+    "cache_root",
+    "cache_status",
+    "compile_message",
+    "compile_seconds",
+    "install",
+    "record_compile_seconds",
+]
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
-_COMPILE_SECONDS = 40  # cold compile of every kernel on a laptop core (warmup measures it)
+ANNOUNCE_AFTER_S = 2.0
+"""Seconds of compiling in one process after which the compile line is printed."""
+MEASURED_FULL_COMPILE_S = (104, 130)
+"""A cold ``python -m coverage_env.warmup`` (every kernel), seconds, measured on 2 CPU
+cores; the message quotes it until warmup has measured the machine it runs on."""
+_RECORD_NAME = "compile_seconds.json"
+_RECORD_KEEP = 5
 _installed = False
 _lock = threading.Lock()
-_announced = False
 _status: dict[str, str] = {}
 
 
@@ -143,33 +163,58 @@ def _make_locator_classes() -> tuple[type, type]:
     return CoverageEnvLocator, ReadOnlyLocator
 
 
-class _CompileListener:
-    """Prints one line on the first compile of a coverage-env kernel in this process."""
-
-    def __init__(self) -> None:
-        from numba.core import event
-
-        class Listener(event.Listener):  # type: ignore[misc]
-            def on_start(self, ev: Any) -> None:
-                _announce(ev)
-
-            def on_end(self, ev: Any) -> None:
-                return None
-
-        event.register("numba:compile", Listener())
-
-
-def _announce(ev: Any) -> None:
-    global _announced
-    if _announced:
-        return
+def _record_path() -> Path | None:
+    """The file beside this Python's and numba's cache entries that holds warmup's timings."""
     try:
-        module = ev.data["dispatcher"].py_func.__module__ or ""
-    except (AttributeError, KeyError, TypeError):
-        return
-    if not (module == "coverage_env" or module.startswith("coverage_env.")):
-        return
-    _announced = True
+        import numba
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return None
+    v = sys.version_info
+    root, _ = cache_root()
+    return root / f"py{v[0]}{v[1]}-numba{numba.__version__}" / _RECORD_NAME
+
+
+def compile_seconds() -> list[float]:
+    """The seconds of the last full (cold) compiles that ``coverage_env.warmup`` measured
+    on this cache, oldest first; empty if none was recorded (or the record is unreadable)."""
+    import json
+
+    path = _record_path()
+    try:
+        data = json.loads(path.read_text()) if path is not None else []
+        return [float(x) for x in data if float(x) > 0]
+    except (OSError, ValueError, TypeError):
+        return []
+
+
+def record_compile_seconds(seconds: float) -> bool:
+    """Append a measured full compile (seconds) to the record beside the cache (the last
+    few are kept); False when the cache folder cannot be written."""
+    import json
+
+    path = _record_path()
+    if path is None or not _writable(path.parent):
+        return False
+    kept = [*compile_seconds(), round(float(seconds), 1)][-_RECORD_KEEP:]
+    try:
+        path.write_text(json.dumps(kept))
+    except OSError:
+        return False
+    return True
+
+
+def _seconds_text() -> str:
+    measured = compile_seconds()
+    if measured:
+        lo, hi = min(measured), max(measured)
+        span = f"{lo:.0f} s" if round(lo) == round(hi) else f"{lo:.0f}-{hi:.0f} s"
+        return f"a full compile took {span} on this machine"
+    lo, hi = MEASURED_FULL_COMPILE_S
+    return f"a full compile takes about {lo}-{hi} s on 2 CPU cores"
+
+
+def compile_message() -> str:
+    """The line printed when compiling takes a while (see the module docstring)."""
     status = cache_status()
     if status.get("mode") == "read-write":
         where = f"cached in {status['root']}"
@@ -178,12 +223,97 @@ def _announce(ev: Any) -> None:
     else:
         where = "not cached: no writable cache directory (set NUMBA_CACHE_DIR)"
     once = "once" if status.get("mode") == "read-write" else "in every new process"
-    print(
-        f"coverage-env: compiling kernels, about {_COMPILE_SECONDS} s, {once} ({where}); "
-        "`python -m coverage_env.warmup` compiles ahead",
-        file=sys.stderr,
-        flush=True,
+    return (
+        f"coverage-env: compiling numba kernels, {once} ({_seconds_text()}; {where}); "
+        "`python -m coverage_env.warmup` compiles ahead"
     )
+
+
+def _emit(line: str) -> None:
+    """Print ``line`` to stderr on its own line, above any tqdm bar that is being shown."""
+    tqdm_mod = sys.modules.get("tqdm")
+    bars = getattr(getattr(tqdm_mod, "tqdm", None), "_instances", None)
+    if tqdm_mod is not None and bars:
+        try:
+            tqdm_mod.tqdm.write(line, file=sys.stderr)
+            return
+        except Exception:  # pragma: no cover - fall back to a plain line
+            pass
+    print(line, file=sys.stderr, flush=True)
+
+
+class _CompileClock:
+    """Adds up the time spent compiling coverage-env kernels in this process and prints
+    :func:`compile_message` once, when the sum reaches :data:`ANNOUNCE_AFTER_S` (a timer
+    fires during a long compile, so the line comes before the wait, not after it)."""
+
+    def __init__(self, after: float = ANNOUNCE_AFTER_S) -> None:
+        self.after = after
+        self.spent = 0.0
+        self.depth = 0
+        self.started = 0.0
+        self.announced = False
+        self.timer: threading.Timer | None = None
+        self.lock = threading.Lock()
+
+    def start(self) -> None:
+        import time
+
+        with self.lock:
+            self.depth += 1
+            if self.depth > 1 or self.announced:
+                return
+            self.started = time.perf_counter()
+            self.timer = threading.Timer(max(self.after - self.spent, 0.0), self.announce)
+            self.timer.daemon = True
+            self.timer.start()
+
+    def end(self) -> None:
+        import time
+
+        with self.lock:
+            self.depth = max(self.depth - 1, 0)
+            if self.depth:
+                return
+            self.spent += time.perf_counter() - self.started
+            if self.timer is not None:
+                self.timer.cancel()
+                self.timer = None
+
+    def announce(self) -> None:
+        with self.lock:
+            if self.announced:
+                return
+            self.announced = True
+        _emit(compile_message())
+
+
+_clock = _CompileClock()
+
+
+def _ours(ev: Any) -> bool:
+    try:
+        module = ev.data["dispatcher"].py_func.__module__ or ""
+    except (AttributeError, KeyError, TypeError):
+        return False
+    return module == "coverage_env" or module.startswith("coverage_env.")
+
+
+def _register_listener() -> None:
+    """Feed :data:`_clock` from numba's compile events (fired for real compiles only:
+    a kernel loaded from the cache fires none)."""
+    from numba.core import event
+
+    class Listener(event.Listener):  # type: ignore[misc]
+        def on_start(self, ev: Any) -> None:
+            if _ours(ev):
+                _clock.start()
+
+        def on_end(self, ev: Any) -> None:
+            if _ours(ev):
+                _clock.end()
+
+    event.register("numba:compile", Listener())
 
 
 def _patch_save() -> bool:
@@ -224,7 +354,7 @@ def install() -> None:
         locator, _ = _make_locator_classes()
         impl._locator_classes = [locator, *impl._locator_classes]
         try:
-            _CompileListener()
+            _register_listener()
         except Exception:  # pragma: no cover - the message is a courtesy
             pass
 
