@@ -31,68 +31,41 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 from numpy.typing import ArrayLike, NDArray
 
+from coverage_env.envs.args import check_names, signature
 from coverage_env.envs.voronoi_coverage import VoronoiCoverageEnv
 
-__all__ = ["CoverageCentralizedEnv"]
+__all__ = ["CoverageCentralizedEnv", "TEAM_ARGS"]
+
+TEAM_ARGS: tuple[str, ...] = (
+    "scenario", "n_agents", "domain", "density", "max_cycles", "dt", "max_speed",
+    "dynamics", "max_accel", "max_turn_rate", "initial_positions", "cluster_corner",
+    "reward", "terminate_on_convergence", "subdivisions", "geometry_method",
+)  # fmt: skip
+"""The :class:`~coverage_env.envs.args.EnvArgs` the twin takes (those of a fixed team whose
+observation is the global state), besides ``render_mode`` and ``render_size``."""
+_RENDER = ("render_mode", "render_size")
 
 
 class CoverageCentralizedEnv(gymnasium.Env, EzPickle):
     """Single-agent Gymnasium env over the whole team (see the module docstring).
 
     Keyword arguments are those of :class:`VoronoiCoverageEnv` that make sense for a fixed
-    team; ``reward`` is ``"team"`` or ``"improvement"``.
+    team (:data:`TEAM_ARGS`, ``render_mode``, ``render_size``); ``reward`` is ``"team"`` or
+    ``"improvement"``.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
 
-    def __init__(
-        self,
-        *,
-        scenario: str = "paper-fig1",
-        n_agents: int | None = None,
-        domain: Any = None,
-        density: Any = None,
-        max_cycles: int | None = None,
-        dt: float | None = None,
-        max_speed: float | None = None,
-        dynamics: str = "single_integrator",
-        max_accel: float | None = None,
-        max_turn_rate: float | None = None,
-        initial_positions: str | ArrayLike | None = None,
-        cluster_corner: int | str | None = None,
-        reward: str = "team",
-        terminate_on_convergence: float | None = None,
-        subdivisions: int | None = None,
-        geometry_method: str = "fast",
-        render_mode: str | None = None,
-        render_size: int = 512,
-    ) -> None:
-        kwargs: dict[str, Any] = dict(
-            scenario=scenario,
-            n_agents=n_agents,
-            domain=domain,
-            density=density,
-            max_cycles=max_cycles,
-            dt=dt,
-            max_speed=max_speed,
-            dynamics=dynamics,
-            max_accel=max_accel,
-            max_turn_rate=max_turn_rate,
-            initial_positions=initial_positions,
-            cluster_corner=cluster_corner,
-            reward=reward,
-            terminate_on_convergence=terminate_on_convergence,
-            subdivisions=subdivisions,
-            geometry_method=geometry_method,
-            render_mode=render_mode,
-            render_size=render_size,
-        )
+    def __init__(self, **kwargs: Any) -> None:
+        # keywords: TEAM_ARGS and render_mode, render_size (the signature below)
         EzPickle.__init__(self, **kwargs)
+        check_names(kwargs, (*TEAM_ARGS, *_RENDER), "CoverageCentralizedEnv()")
+        reward = kwargs.get("reward", "team")
         if reward not in ("team", "improvement"):
             raise ValueError(f"reward must be 'team' or 'improvement', got {reward!r}")
         # the team env without the local-only observation parts (the state is global)
         self.team = VoronoiCoverageEnv(**kwargs, patch_size=0, max_neighbors=0)
-        self.render_mode = render_mode
+        self.render_mode = self.team.render_mode
         self.n_agents = len(self.team.possible_agents)
         self.observation_space = self.team.state_space
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2 * self.n_agents,), dtype=np.float32)
@@ -141,3 +114,8 @@ class CoverageCentralizedEnv(gymnasium.Env, EzPickle):
 
     def close(self) -> None:
         self.team.close()
+
+
+CoverageCentralizedEnv.__init__.__signature__ = signature(  # type: ignore[attr-defined]
+    TEAM_ARGS, render=_RENDER, self=True
+)

@@ -1,8 +1,10 @@
 """Named scenarios: the paper's figures and a few standard tasks.
 
 A scenario is a set of default constructor values for the environment; explicit keyword
-arguments to the env override them. Defaults are chosen so that a Lloyd-type controller
-(saturated at ``max_speed``) converges well within ``max_cycles`` steps of length ``dt``.
+arguments to the env override them (``None`` for an argument whose default is None keeps the
+scenario's value; :func:`coverage_env.envs.args.resolve` is the one merge). Defaults are
+chosen so that a Lloyd-type controller (saturated at ``max_speed``) converges well within
+``max_cycles`` steps of length ``dt``.
 
 ================= ===================================== ================================ === ===========
 name              domain Q                              density                          n   start
@@ -116,7 +118,10 @@ class Scenario:
     description : one line.
     make_domain, make_density : zero-argument factories (fresh objects per env).
     defaults : other constructor defaults (n_agents, dt, max_speed, max_cycles,
-        initial_positions, cluster_corner, ...).
+        initial_positions, cluster_corner, ...): names of
+        :class:`~coverage_env.envs.args.EnvArgs` fields, merged into a call's arguments by
+        :func:`~coverage_env.envs.args.resolve` (an unknown name is a ``ValueError`` when an
+        env is made).
     sample_density : None, or a callable ``rng -> Density`` drawing a new density for every
         episode from the env's generator (used unless the env is given a ``density``).
     """

@@ -93,6 +93,7 @@ Example
 
 from __future__ import annotations
 
+import inspect
 from typing import Any, cast
 
 import gymnasium
@@ -103,6 +104,7 @@ from numpy.typing import NDArray
 
 from coverage_env.dynamics import AgentState
 from coverage_env.envs import core
+from coverage_env.envs.args import ARG_NAMES, check_names, signature
 from coverage_env.envs.batch import BatchCore
 from coverage_env.envs.spec import check_int, check_seed, make_task
 from coverage_env.envs.teams import TeamBatch
@@ -187,6 +189,7 @@ class VectorCoverageEnv(RendererFreeCopies, gymnasium.vector.VectorEnv):
             )
         render_size = check_int("render_size", kwargs.pop("render_size", 512), 64)
         kwargs.pop("trail_length", None)
+        check_names(kwargs, ARG_NAMES, "VectorCoverageEnv()")
         self.kwargs = dict(kwargs, render_mode=render_mode)
         cfg, task = make_task(**kwargs)
         self.config: core.CoverageConfig = cfg
@@ -491,3 +494,14 @@ class VectorCoverageEnv(RendererFreeCopies, gymnasium.vector.VectorEnv):
 
     def __repr__(self) -> str:
         return f"VectorCoverageEnv(num_envs={self.num_envs}, n_agents={self.num_agents})"
+
+
+VectorCoverageEnv.__init__.__signature__ = signature(  # type: ignore[attr-defined]
+    leading=(
+        inspect.Parameter("num_envs", inspect.Parameter.POSITIONAL_OR_KEYWORD, annotation="int"),
+        inspect.Parameter(
+            "parallel", inspect.Parameter.KEYWORD_ONLY, default=None, annotation="bool | None"
+        ),
+    ),
+    self=True,
+)

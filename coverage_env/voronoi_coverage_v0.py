@@ -15,6 +15,7 @@ from typing import Any
 
 from pettingzoo.utils.conversions import parallel_to_aec
 
+from coverage_env.envs.args import signature
 from coverage_env.envs.voronoi_coverage import VoronoiCoverageEnv
 from coverage_env.envs.voronoi_coverage import __doc__ as _env_doc
 
@@ -32,3 +33,6 @@ def parallel_env(**kwargs: Any) -> VoronoiCoverageEnv:
 def env(**kwargs: Any):
     """The AEC env (PettingZoo ``parallel_to_aec`` of :func:`parallel_env`)."""
     return parallel_to_aec(VoronoiCoverageEnv(**kwargs))
+
+
+parallel_env.__signature__ = env.__signature__ = signature()  # type: ignore[attr-defined]

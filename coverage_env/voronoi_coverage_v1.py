@@ -24,6 +24,7 @@ from typing import Any
 
 from pettingzoo.utils.conversions import parallel_to_aec
 
+from coverage_env.envs.args import signature
 from coverage_env.envs.voronoi_coverage import VoronoiCoverageEnv
 
 __all__ = ["env", "parallel_env", "raw_env", "V1_DEFAULTS"]
@@ -51,3 +52,11 @@ def parallel_env(**kwargs: Any) -> VoronoiCoverageEnvV1:
 def env(**kwargs: Any):
     """The v1 AEC env (PettingZoo ``parallel_to_aec`` of :func:`parallel_env`)."""
     return parallel_to_aec(VoronoiCoverageEnvV1(**kwargs))
+
+
+VoronoiCoverageEnvV1.__init__.__signature__ = signature(  # type: ignore[attr-defined]
+    defaults=V1_DEFAULTS, self=True
+)
+parallel_env.__signature__ = env.__signature__ = signature(  # type: ignore[attr-defined]
+    defaults=V1_DEFAULTS
+)

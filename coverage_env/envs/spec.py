@@ -14,20 +14,21 @@ numpy scalars are accepted alike, booleans never count as numbers, and every rej
 
 from __future__ import annotations
 
+import inspect
 import numbers
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from coverage_env.densities import Density, as_density
+from coverage_env.densities import as_density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.dynamics import make_dynamics
 from coverage_env.envs import core
+from coverage_env.envs.args import ARG_NAMES, EnvArgs, check_names, resolve, signature
 from coverage_env.knowledge import KNOWLEDGE_MODES, KnowledgeConfig, Raster
 from coverage_env.observations import MapConfig, ObservationConfig
-from coverage_env.rewards import Reward
 from coverage_env.scenarios import DensityDraw, get_scenario
 
 __all__ = [
@@ -149,6 +150,8 @@ class TaskSpec:
     knowledge : what the agents know of the density, a
         :class:`~coverage_env.knowledge.KnowledgeConfig`.
     density_sampler : None, or ``rng -> Density``: a new density every episode.
+    args : the :class:`~coverage_env.envs.args.EnvArgs` it was made from (the scenario's
+        defaults merged in).
     """
 
     scenario: str
@@ -166,6 +169,7 @@ class TaskSpec:
     density_sampler: Any = None
     maps: MapConfig | None = None
     arrival_schedule: dict[int, dict[int, _F | None]] = field(default_factory=dict)
+    args: EnvArgs | None = None
 
     @property
     def possible_agents(self) -> list[str]:
@@ -187,6 +191,8 @@ class TaskSpec:
 
 
 def _agent_index(who: object, n: int, where: str = "failure_schedule") -> int:
+    if isinstance(who, str) and who.isdecimal():  # an index as a JSON object key
+        who = int(who)
     if isinstance(who, str):
         if not who.startswith("agent_") or not who[6:].isdigit() or int(who[6:]) >= n:
             raise ValueError(f"unknown agent {who!r} in {where}")
@@ -410,56 +416,36 @@ def _check_arrivals(
     return out
 
 
-def make_task(
-    *,
-    scenario: str = "paper-fig1",
-    n_agents: int | None = None,
-    domain: ConvexPolygon | ArrayLike | None = None,
-    density: Density | Any | None = None,
-    max_cycles: int | None = None,
-    dt: float | None = None,
-    max_speed: float | None = None,
-    dynamics: str = "single_integrator",
-    max_accel: float | None = None,
-    max_turn_rate: float | None = None,
-    initial_positions: str | ArrayLike | core.Start | None = None,
-    cluster_corner: int | str | None = None,
-    sensing_radius: float | str | None = None,
-    observation: str = "flat",
-    max_vertices: int = 12,
-    max_neighbors: int = 8,
-    patch_size: int | None = None,
-    patch_extent: float | None = None,
-    include_mass_centroid: bool = False,
-    observation_scale: str = "diameter",
-    reward: str | Reward = "team",
-    terminate_on_convergence: float | None = None,
-    failure_schedule: dict[int, Any] | None = None,
-    failure_prob: float = 0.0,
-    arrival_schedule: dict[int, Any] | None = None,
-    weights: ArrayLike | None = None,
-    subdivisions: int | None = None,
-    integration_tol: float | None = None,
-    performance: Any = "d2",
-    geometry_method: str = "fast",
-    info_level: str = "full",
-    knowledge: str | None = None,
-    sensor_size: float | None = None,
-    sensor_shape: str = "square",
-    communication_range: float | None = None,
-    share_maps: bool = False,
-    map_resolution: int | None = None,
-    map_size: int | None = None,
-    map_window: float | None = None,
-) -> tuple[core.CoverageConfig, TaskSpec]:
-    """Validate the env's keyword arguments (scenario defaults filled in) and build its
-    :class:`~coverage_env.envs.core.CoverageConfig` and :class:`TaskSpec`. Arguments as in
-    the module docstring of :mod:`coverage_env.envs.voronoi_coverage`."""
-    sc = get_scenario(scenario)
-    dflt = sc.defaults
-    pick = lambda value, key: dflt[key] if value is None else value  # noqa: E731
+_DEFAULTS = EnvArgs().as_kwargs()
 
-    n = check_int("n_agents", pick(n_agents, "n_agents"), 1)
+
+def make_task(
+    args: EnvArgs | None = None, /, **kwargs: Any
+) -> tuple[core.CoverageConfig, TaskSpec]:
+    """Validate the env's arguments and build its
+    :class:`~coverage_env.envs.core.CoverageConfig` and :class:`TaskSpec`.
+
+    The arguments are the keywords of :class:`~coverage_env.envs.args.EnvArgs` (their
+    meaning: the module docstring of :mod:`coverage_env.envs.voronoi_coverage`), given as
+    keywords, as an ``EnvArgs`` (its fields that differ from their defaults count as
+    given), or both (the keywords win). The scenario's defaults are merged by
+    :func:`~coverage_env.envs.args.resolve`; an unknown name is an
+    :class:`~coverage_env.envs.args.UnknownArgumentError` (a ``ValueError``)."""
+    if args is not None:
+        if not isinstance(args, EnvArgs):
+            raise ValueError(f"args must be an EnvArgs or None, got {args!r}")
+        check_names(kwargs, ARG_NAMES, "make_task()")
+        kwargs = {**args.given(), **kwargs}
+    a = resolve(kwargs)
+    given = {**_DEFAULTS, **kwargs}  # what the call passed, before the scenario's defaults
+    scenario = a.scenario
+    sc = get_scenario(scenario)
+    domain, density, dynamics, observation = a.domain, a.density, a.dynamics, a.observation
+    sensing_radius = a.sensing_radius
+    # never None once resolved (their fields have fallbacks)
+    patch_size, patch_extent = cast(int, a.patch_size), cast(float, a.patch_extent)
+    observation_scale, performance, weights = a.observation_scale, a.performance, a.weights
+    n = check_int("n_agents", a.n_agents, 1)
     if domain is None:
         dom = sc.make_domain()
     elif isinstance(domain, ConvexPolygon):
@@ -472,13 +458,14 @@ def make_task(
     else:
         sampler = sc.sample_density if density is None else None
         dens = sc.make_density() if density is None else as_density(density)
-    kmode = pick(knowledge, "knowledge") if "knowledge" in dflt else knowledge
-    if kmode is None:
-        kmode = "full"
+    kmode = a.knowledge
     if not isinstance(kmode, str) or kmode not in KNOWLEDGE_MODES:
-        raise ValueError(f"knowledge must be one of {KNOWLEDGE_MODES}, got {knowledge!r}")
+        raise ValueError(f"knowledge must be one of {KNOWLEDGE_MODES}, got {kmode!r}")
     if kmode == "full":  # the sensed-only arguments have no meaning: refused, not ignored
-        given = [
+        communication_range, share_maps = given["communication_range"], given["share_maps"]
+        sensor_size, sensor_shape = given["sensor_size"], given["sensor_shape"]
+        map_resolution = given["map_resolution"]
+        refused = [
             (name, v)
             for name, v, set_ in (
                 ("communication_range", communication_range, communication_range is not None),
@@ -490,31 +477,19 @@ def make_task(
             )
             if set_
         ]  # fmt: skip
-        if given:
-            name, v = given[0]
+        if refused:
+            name, v = refused[0]
             raise ValueError(
                 f"{name}={v!r} applies only to knowledge='sensed' (partial knowledge), got "
                 f"knowledge={kmode!r}"
             )
     kcfg = KnowledgeConfig(
         mode=kmode,
-        sensor_size=(
-            pick(sensor_size, "sensor_size")
-            if "sensor_size" in dflt
-            else (0.2 * dom.diameter if sensor_size is None else sensor_size)
-        ),
-        sensor_shape=sensor_shape,
-        communication_range=(
-            pick(communication_range, "communication_range")
-            if "communication_range" in dflt
-            else communication_range
-        ),
-        share_maps=share_maps,
-        resolution=(
-            pick(map_resolution, "map_resolution")
-            if "map_resolution" in dflt
-            else (128 if map_resolution is None else map_resolution)
-        ),
+        sensor_size=0.2 * dom.diameter if a.sensor_size is None else a.sensor_size,
+        sensor_shape=a.sensor_shape,
+        communication_range=a.communication_range,
+        share_maps=a.share_maps,
+        resolution=cast(int, a.map_resolution),
     )
     radius_from = "sensing_radius"
     if kcfg.sensed:
@@ -527,31 +502,32 @@ def make_task(
             sensing_radius = kcfg.communication_range
             if sensing_radius is not None:
                 radius_from = "communication_range"
-    cycles = check_int("max_cycles", pick(max_cycles, "max_cycles"), 1)
-    step = check_positive("dt", pick(dt, "dt"))
-    vmax = check_positive("max_speed", pick(max_speed, "max_speed"))
+    cycles = check_int("max_cycles", a.max_cycles, 1)
+    step = check_positive("dt", a.dt)
+    vmax = check_positive("max_speed", a.max_speed)
     reach = step * vmax * (2.0 if dynamics == "double_integrator" else 1.0)
     if not np.isfinite(reach) or reach > 1e12 * dom.diameter:
         raise ValueError(
             f"dt * max_speed = {step!r} * {vmax!r} is far beyond the size of Q "
             f"(diameter {dom.diameter:.6g}); one step could not be represented"
         )
-    dyn = make_dynamics(dynamics, max_speed=vmax, max_accel=max_accel, max_turn_rate=max_turn_rate)
-    maps = _map_config(
-        observation, kcfg, dyn.name, map_size, map_window, Raster.shape_of(dom, kcfg.resolution)[0]
+    dyn = make_dynamics(
+        dynamics, max_speed=vmax, max_accel=a.max_accel, max_turn_rate=a.max_turn_rate
     )
-    patch_size = dflt.get("patch_size", 5) if patch_size is None else patch_size
-    patch_extent = dflt.get("patch_extent", 0.15) if patch_extent is None else patch_extent
+    maps = _map_config(
+        observation, kcfg, dyn.name, a.map_size, a.map_window,
+        Raster.shape_of(dom, kcfg.resolution)[0],
+    )  # fmt: skip
     if observation_scale not in OBSERVATION_SCALES:
         raise ValueError(
             f"observation_scale must be one of {OBSERVATION_SCALES}, got {observation_scale!r}"
         )
     ocfg = ObservationConfig(
-        max_vertices=max_vertices,
-        max_neighbors=max_neighbors,
+        max_vertices=a.max_vertices,
+        max_neighbors=a.max_neighbors,
         patch_size=patch_size,
         patch_extent=patch_extent,
-        include_mass_centroid=include_mass_centroid,
+        include_mass_centroid=a.include_mass_centroid,
         dynamics=dyn.name,
         length_scale=None if observation_scale == "diameter" else local_length_scale(dom, n),
         density_known=kcfg.sensed and patch_size > 0,
@@ -562,24 +538,22 @@ def make_task(
         dynamics=dyn,
         dt=step,
         observation=ocfg,
-        reward=reward,
+        reward=a.reward,
         sensing_radius=sensing_radius,
-        subdivisions=dflt.get("subdivisions") if subdivisions is None else subdivisions,
-        integration_tol=(
-            dflt.get("integration_tol") if integration_tol is None else integration_tol
-        ),
+        subdivisions=a.subdivisions,
+        integration_tol=a.integration_tol,
         performance=performance,
-        geometry_method=geometry_method,
+        geometry_method=a.geometry_method,
         weights=_check_env_weights(
             weights, n, sensing_radius, performance, dom.diameter, radius_from
         ),
     )
 
     _check_performance_range(cfg, performance)
-    failures = _check_schedule(failure_schedule, n)
-    arrivals = _check_arrivals(arrival_schedule, n, dom, failures)
+    failures = _check_schedule(a.failure_schedule, n)
+    arrivals = _check_arrivals(a.arrival_schedule, n, dom, failures)
     n_start = n - sum(len(g) for g in arrivals.values())  # the team at reset
-    init = pick(initial_positions, "initial_positions")
+    init = a.initial_positions
     init_mode: str | _F
     if isinstance(init, core.Start):
         init_mode = "custom"
@@ -591,8 +565,8 @@ def make_task(
             )
         init_mode = init
     else:
-        init_mode = check_positions(dom, init, n_start, cfg.min_separation)
-    corner = dflt.get("cluster_corner") if cluster_corner is None else cluster_corner
+        init_mode = check_positions(dom, cast(ArrayLike, init), n_start, cfg.min_separation)
+    corner = a.cluster_corner
     if corner == "random":
         corner = None
     if corner is not None:
@@ -602,8 +576,9 @@ def make_task(
                 f"cluster_corner must be < {dom.n_vertices} (vertices of Q), got {corner}"
             )
     tol = None
-    if terminate_on_convergence is not None:
-        tol = check_positive("terminate_on_convergence", terminate_on_convergence)
+    if a.terminate_on_convergence is not None:
+        tol = check_positive("terminate_on_convergence", a.terminate_on_convergence)
+    info_level = a.info_level
     if info_level not in INFO_LEVELS:
         raise ValueError(f"info_level must be one of {INFO_LEVELS}, got {info_level!r}")
     start: core.Start
@@ -622,14 +597,25 @@ def make_task(
         cluster_corner=corner,
         terminate_on_convergence=tol,
         failure_schedule=failures,
-        failure_prob=check_probability("failure_prob", failure_prob),
+        failure_prob=check_probability("failure_prob", a.failure_prob),
         info_level=info_level,
         observation_mode=observation,
         knowledge=kcfg,
         density_sampler=sampler,
         maps=maps,
         arrival_schedule=arrivals,
+        args=a,
     )
     if kcfg.sensed:
         kcfg.check_memory(dom, n)
     return cfg, spec
+
+
+make_task.__signature__ = signature(  # type: ignore[attr-defined]
+    render=(),
+    leading=(
+        inspect.Parameter(
+            "args", inspect.Parameter.POSITIONAL_ONLY, default=None, annotation="EnvArgs | None"
+        ),
+    ),
+)

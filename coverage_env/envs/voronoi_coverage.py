@@ -146,27 +146,32 @@ All keyword-only, validated on construction (``ValueError`` quoting the bad valu
 ============================= =================== =============================================
 argument                      default             meaning
 ============================= =================== =============================================
-``scenario``                  ``"paper-fig1"``    ``paper-fig1/2/3``, ``line``, ``moving-target``,
-                                                  ``uniform``
+``scenario``                  ``"paper-fig1"``    one of ``paper-fig1``, ``paper-fig2``,
+                                                  ``paper-fig3``, ``line``, ``moving-target``,
+                                                  ``uniform``, ``lpac``, ``lpac-large``,
+                                                  ``lpac-small``, ``lpac-peaks``,
+                                                  ``lpac-peaks-large``, ``lpac-peaks-small``
 ``n_agents``                  None (16 for fig1)  team size
 ``domain``                    None                a ConvexPolygon or its (k, 2) vertices
 ``density``                   None                a Density or a vectorised callable phi(q)
-                                                  (read when the env is built: a static
-                                                  density edited in place later is not seen),
-                                                  or a ``scenarios.DensityDraw`` (a new
-                                                  density from the env's generator per reset)
+                                                  (read when the env is built: a static density
+                                                  edited in place later is not seen), or a
+                                                  ``scenarios.DensityDraw`` (a new density from
+                                                  the env's generator per reset)
 ``max_cycles``                None (200)          truncation step
 ``dt``                        None (0.1)          step length
 ``max_speed``                 None (1.0)          v_max
 ``dynamics``                  single_integrator   or ``double_integrator``, ``unicycle``
 ``max_accel``                 None (2 v_max)      double integrator's a_max
 ``max_turn_rate``             None (pi)           unicycle's omega_max
-``initial_positions``         None                ``"uniform"``, ``"clustered"`` or (n, 2) array
+``initial_positions``         None                ``"uniform"``, ``"clustered"``, an (n, 2)
+                                                  array or a ``Start``
 ``cluster_corner``            None                vertex index for ``"clustered"``, or
                                                   ``"random"`` (scenario default, else random)
 ``sensing_radius``            None                None (exact cell), R > 0, or ``"adaptive"``
 ``observation``               ``"flat"``          or ``"dict"``; under ``sensed`` also
-                                                  ``"maps"`` / ``"maps_flat"`` (egocentric maps)
+                                                  ``"maps"`` / ``"maps_flat"`` (egocentric
+                                                  maps)
 ``max_vertices``              12                  cell vertices observed
 ``max_neighbors``             8                   neighbours observed
 ``patch_size``                None (5)            k of the k x k density patch (0: none)
@@ -189,7 +194,8 @@ argument                      default             meaning
                                                   alpha >= 1: cost, rewards and infos follow
 ``geometry_method``           ``"fast"``          or ``"reference"`` (shapely oracle, slow)
 ``info_level``                ``"full"``          or ``"minimal"``, ``"ragged"`` (see Infos)
-``knowledge``                 ``"full"``          or ``"sensed"`` (see Partial knowledge)
+``knowledge``                 None (``"full"``)   ``"full"`` or ``"sensed"`` (see Partial
+                                                  knowledge)
 ``sensor_size``               None (0.2 D)        side of the square sensed around an agent
 ``sensor_shape``              ``"square"``        or ``"disk"`` (diameter ``sensor_size``)
 ``communication_range``       None                agents within it are neighbours; under
@@ -197,8 +203,8 @@ argument                      default             meaning
 ``share_maps``                False               merge neighbours' maps every step
 ``map_resolution``            None (128)          pixels of the knowledge maps (longer side)
 ``map_size``                  None (32)           K of the K x K egocentric maps
-``map_window``                None (2 R)          side of their window (world units; 2 R, or
-                                                  4 ``sensor_size`` without a range R)
+``map_window``                None (2 R)          side of their window (world units; 2 R, or 4
+                                                  ``sensor_size`` without a range R)
 ``render_mode``               None                ``"human"`` or ``"rgb_array"``
 ``render_size``               512                 frame width and height in pixels
 ``trail_length``              30                  steps of trajectory drawn
@@ -261,14 +267,13 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from coverage_env._compiled import env_kernels
-from coverage_env.densities import Density
-from coverage_env.domain import ConvexPolygon
 from coverage_env.dynamics import AgentState
 from coverage_env.envs import core
+from coverage_env.envs.args import ARG_NAMES, RENDER_NAMES, check_names, signature
 from coverage_env.envs.batch import BatchCore
 from coverage_env.envs.spec import INFO_LEVELS, check_int, check_seed, make_task
 from coverage_env.geometry.types import Partition
@@ -285,6 +290,7 @@ __all__ = ["VoronoiCoverageEnv"]
 
 
 _F = NDArray[np.float64]
+_NAMES = (*ARG_NAMES, *RENDER_NAMES)
 
 
 class VoronoiCoverageEnv(RendererFreeCopies, ParallelEnv, EzPickle):
@@ -297,57 +303,15 @@ class VoronoiCoverageEnv(RendererFreeCopies, ParallelEnv, EzPickle):
         "is_parallelizable": True,
     }
 
-    def __init__(
-        self,
-        *,
-        scenario: str = "paper-fig1",
-        n_agents: int | None = None,
-        domain: ConvexPolygon | ArrayLike | None = None,
-        density: Density | Any | None = None,
-        max_cycles: int | None = None,
-        dt: float | None = None,
-        max_speed: float | None = None,
-        dynamics: str = "single_integrator",
-        max_accel: float | None = None,
-        max_turn_rate: float | None = None,
-        initial_positions: str | ArrayLike | core.Start | None = None,
-        cluster_corner: int | str | None = None,
-        sensing_radius: float | str | None = None,
-        observation: str = "flat",
-        max_vertices: int = 12,
-        max_neighbors: int = 8,
-        patch_size: int | None = None,
-        patch_extent: float | None = None,
-        include_mass_centroid: bool = False,
-        observation_scale: str = "diameter",
-        reward: str | Any = "team",
-        terminate_on_convergence: float | None = None,
-        failure_schedule: dict[int, Any] | None = None,
-        failure_prob: float = 0.0,
-        arrival_schedule: dict[int, Any] | None = None,
-        weights: ArrayLike | None = None,
-        subdivisions: int | None = None,
-        integration_tol: float | None = None,
-        performance: Any = "d2",
-        geometry_method: str = "fast",
-        info_level: str = "full",
-        knowledge: str | None = None,
-        sensor_size: float | None = None,
-        sensor_shape: str = "square",
-        communication_range: float | None = None,
-        share_maps: bool = False,
-        map_resolution: int | None = None,
-        map_size: int | None = None,
-        map_window: float | None = None,
-        render_mode: str | None = None,
-        render_size: int = 512,
-        trail_length: int = 30,
-    ) -> None:
-        args = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
-        EzPickle.__init__(self, **args)
-        for k in ("render_mode", "render_size", "trail_length"):
-            del args[k]
-        cfg, task = make_task(**args)
+    def __init__(self, **kwargs: Any) -> None:
+        # keywords: those of EnvArgs and RenderArgs (the signature below is theirs)
+        EzPickle.__init__(self, **kwargs)
+        check_names(kwargs, _NAMES, "VoronoiCoverageEnv()")
+        render_mode = kwargs.pop("render_mode", None)
+        render_size = kwargs.pop("render_size", 512)
+        trail_length = kwargs.pop("trail_length", 30)
+        cfg, task = make_task(**kwargs)
+        scenario = task.scenario
         self.scenario = scenario
         self.task = task
         self._core = BatchCore(cfg, task, 1)
@@ -1026,3 +990,6 @@ class VoronoiCoverageEnv(RendererFreeCopies, ParallelEnv, EzPickle):
 
     def __str__(self) -> str:
         return str(self.metadata["name"])
+
+
+VoronoiCoverageEnv.__init__.__signature__ = signature(self=True)  # type: ignore[attr-defined]
