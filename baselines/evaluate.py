@@ -6,10 +6,12 @@ Command line::
         --n-agents 8 --seeds 10
 
 runs every controller on seeds 0..seeds-1 (the same seeds, hence the same initial
-positions, for every controller), prints a table and writes, under ``--out``,
+positions, for every controller), prints a table and writes, under ``--out`` (default
+``results/baselines``),
 ``{scenario}__n{n}.csv`` (one row per run), ``.json`` (settings, H*, summary and runs) and
 ``.png`` (H_V over time, mean and spread over seeds, with H* as a dashed line). Bad
-arguments and an unwritable ``--out`` are reported (exit code 2) before any episode runs.
+arguments and an unwritable ``--out`` are reported (exit code 2, the usage line and the
+error) before any episode runs.
 
 Metrics per run:
 
@@ -23,7 +25,10 @@ Metrics per run:
 - ``normalized_cost``: H_V at the end divided by H_V at the start (the partial-knowledge
   task's score, as in CoverageControl);
 - ``exploration_ratio``: share of the total mass the team has sensed by the end
-  (``knowledge="sensed"`` scenarios such as ``lpac``; NaN otherwise).
+  (``knowledge="sensed"`` scenarios such as ``lpac``; undefined otherwise).
+
+Undefined values (no H*, no exploration under full knowledge) print as ``n/a`` (a column
+that is undefined for every controller is left out) and are ``null`` in the JSON.
 
 A controller may carry parameters: ``decentralized_cvt:unknown_importance=0.5`` (several
 separated by ``;``). Scenarios that draw a new density every episode (``lpac``) have no
@@ -39,8 +44,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
-import sys
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -48,7 +51,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines._cli import check_output_dir
+from baselines._cli import RESULTS, check_output_dir, report_bad_arguments, write_json
 from baselines.controllers import CONTROLLERS, make_controller
 from baselines.optimal import optimal_cost
 from baselines.rollout import Rollout, rollout
@@ -295,12 +298,18 @@ def evaluate(
     return ev
 
 
+def _pm(mean: float, std: float, fm: str, fs: str) -> str:
+    """``mean +- std``, or ``n/a`` where the metric is undefined (NaN)."""
+    if not np.isfinite(mean):
+        return "n/a"
+    return f"{mean:{fm}} +- {std:{fs}}"
+
+
 def format_table(ev: Evaluation) -> str:
     """The summary as a fixed-width text table (mean +- std over seeds)."""
-    head = (
-        f"scenario {ev.scenario}, n = {ev.n_agents}, {len(ev.seeds)} seeds, "
-        f"H* = {ev.optimal_cost:.6g}"
-    )
+    has_opt = bool(np.isfinite(ev.optimal_cost))
+    h_text = f"{ev.optimal_cost:.6g}" if has_opt else "n/a (not computed)"
+    head = f"scenario {ev.scenario}, n = {ev.n_agents}, {len(ev.seeds)} seeds, H* = {h_text}"
     cols = [
         "controller",
         "dynamics",
@@ -319,7 +328,7 @@ def format_table(ev: Evaluation) -> str:
             s["controller"],
             s["dynamics"],
             f"{s['final_cost_mean']:.5g} +- {s['final_cost_std']:.3g}",
-            f"{s['gap_pct_mean']:.2f} +- {s['gap_pct_std']:.2f}",
+            _pm(s["gap_pct_mean"], s["gap_pct_std"], ".2f", ".2f"),
             f"{s['steps_to_1pct_mean']:.1f} +- {s['steps_to_1pct_std']:.1f}",
             f"{s['covering_radius_mean']:.4f} +- {s['covering_radius_std']:.4f}",
             f"{s['control_effort_mean']:.3f} +- {s['control_effort_std']:.3f}",
@@ -330,6 +339,10 @@ def format_table(ev: Evaluation) -> str:
                 f"{s['exploration_ratio_mean']:.3f} +- {s['exploration_ratio_std']:.3f}",
             ]
         rows.append(row)
+    if not has_opt:  # no single H* (a new density every episode, or --no-optimal)
+        k = cols.index("gap to H* %")
+        cols = cols[:k] + cols[k + 1 :]
+        rows = [r[:k] + r[k + 1 :] for r in rows]
     w = [max(len(c), *(len(r[i]) for r in rows)) for i, c in enumerate(cols)]
     line = lambda cells: "  ".join(c.ljust(w[i]) for i, c in enumerate(cells))  # noqa: E731
     return "\n".join([head, line(cols), line(["-" * x for x in w]), *map(line, rows)])
@@ -350,12 +363,11 @@ def write_outputs(ev: Evaluation, out_dir: str | Path) -> dict[str, Path]:
         "scenario": ev.scenario,
         "n_agents": ev.n_agents,
         "seeds": ev.seeds,
-        "optimal_cost": ev.optimal_cost if np.isfinite(ev.optimal_cost) else None,
+        "optimal_cost": ev.optimal_cost,
         "summary": ev.summary(),
         "runs": [asdict(r) for r in ev.runs],
     }
-    with open(paths["json"], "w") as f:
-        json.dump(doc, f, indent=2, default=lambda x: None if x != x else float(x))
+    write_json(paths["json"], doc)  # null, not NaN, where a value is undefined
     plot_costs(ev, paths["png"])
     return paths
 
@@ -405,7 +417,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--sensing-radius", default=None, help="'none', 'adaptive' or a number")
     p.add_argument("--no-optimal", action="store_true", help="skip the H* computation")
     p.add_argument("--optimal-starts", type=int, default=8)
-    p.add_argument("--out", default="results/baselines", help="output folder")
+    p.add_argument(
+        "--out", default=str(RESULTS / "baselines"), help="output folder (default: %(default)s)"
+    )
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
     try:
@@ -424,8 +438,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             progress=not a.no_progress,
         )
     except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return report_bad_arguments(p, e)
     print(format_table(ev))
     paths = write_outputs(ev, a.out)
     print("wrote " + ", ".join(str(v) for v in paths.values()))

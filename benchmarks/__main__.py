@@ -239,7 +239,9 @@ def ppo_rows(tab: Table, quick: bool) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks", description=(__doc__ or "").splitlines()[0]
+    )
     ap.add_argument("--quick", action="store_true", help="fewer cases and repeats (~1 minute)")
     args = ap.parse_args(argv)
     from coverage_env import geometry

@@ -254,7 +254,9 @@ def run(configs: dict[int, int], only: str | None = None) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.accuracy", description=__doc__.splitlines()[0]
+    )
     ap.add_argument("--quick", action="store_true", help="2 configurations per n")
     ap.add_argument("--configs", type=int, default=10, help="configurations per n (n = 4, 16)")
     ap.add_argument("--only", default=None, help="run only densities whose name contains this")

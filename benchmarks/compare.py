@@ -186,7 +186,9 @@ def _compare_pair(
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.compare", description=(__doc__ or "").splitlines()[0]
+    )
     ap.add_argument("--old", type=Path, required=True, help="source tree of the old version")
     ap.add_argument("--new", type=Path, default=Path("."), help="source tree of the new one")
     ap.add_argument("--rounds", type=int, default=15)
@@ -194,9 +196,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--cases", nargs="+", default=DEFAULT_CASES, choices=list(CASES))
     args = ap.parse_args(argv)
     if args.rounds < 1:
-        raise SystemExit(f"--rounds must be at least 1, got {args.rounds}")
+        ap.error(f"--rounds must be at least 1, got {args.rounds}")
     if not 1 <= args.pairs <= args.rounds:
-        raise SystemExit(f"--pairs must be between 1 and --rounds, got {args.pairs}")
+        ap.error(f"--pairs must be between 1 and --rounds, got {args.pairs}")
     trees = {"old": args.old.resolve(), "new": args.new.resolve()}
     print(
         f"| case | old (us/step) | new (us/step) | new / old: median | quartiles | per pair "

@@ -43,7 +43,6 @@ import argparse
 import contextlib
 import importlib.metadata
 import importlib.util
-import json
 import os
 import statistics
 import sys
@@ -54,6 +53,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
+from baselines._cli import write_json
 from benchmarks.lpac import timed_episode
 
 CC_VERSION = "1.3.1"
@@ -333,7 +333,9 @@ def goals(runs: list[Run], instances: list[str], policy_name: str | None) -> lis
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.coveragecontrol", description=(__doc__ or "").splitlines()[0]
+    )
     ap.add_argument("--instances", type=int, default=3, help="instances CoverageControl draws")
     ap.add_argument("--steps", type=int, default=600)
     ap.add_argument("--from", dest="from_dir", type=Path, default=None,
@@ -383,7 +385,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = goals(runs, instances, policy_name)
     print("\n" + "\n".join(summary))
     path = a.out / "coveragecontrol.json"
-    path.write_text(json.dumps({
+    write_json(path, {
         "coverage_control": note,
         "steps": a.steps,
         "parameters": CC_PARAMS.format(steps=a.steps),
@@ -391,7 +393,7 @@ def main(argv: list[str] | None = None) -> int:
         "policy": pnote,
         "goals": summary,
         "runs": [asdict(r) for r in runs],
-    }, indent=1))  # fmt: skip
+    }, indent=1)  # fmt: skip
     print(f"wrote {path}")
     return 0
 

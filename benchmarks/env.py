@@ -110,7 +110,9 @@ def _time_render(scenario: str, frames: int) -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.env", description=__doc__.splitlines()[0]
+    )
     ap.add_argument("--scenario", default="paper-fig1")
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--repeats", type=int, default=5)

@@ -370,7 +370,9 @@ def goals(rounds: int) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.gauss_moments", description=(__doc__ or "").splitlines()[0]
+    )
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--mpmath", action="store_true", help="accuracy against mpmath (slow)")
     ap.add_argument("--goals", action="store_true", help="only the goals table")

@@ -149,7 +149,9 @@ def compile_times() -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.geometry", description=__doc__.splitlines()[0]
+    )
     ap.add_argument("--repeats", type=int, default=200)
     ap.add_argument("--no-reference", action="store_true")
     ap.add_argument("--no-accuracy", action="store_true")

@@ -51,7 +51,9 @@ def cases() -> list[tuple[str, int, Callable[[], object]]]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.geometry3d", description=__doc__.splitlines()[0]
+    )
     ap.add_argument("--rounds", type=int, default=15)
     args = ap.parse_args(argv)
     todo = cases()

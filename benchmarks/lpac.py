@@ -68,7 +68,9 @@ def timed_episode(
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.lpac", description=(__doc__ or "").splitlines()[0]
+    )
     ap.add_argument("--scenario", default="lpac")
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--repeats", type=int, default=3)

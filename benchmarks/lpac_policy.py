@@ -30,12 +30,14 @@ def _median_cpu(fn, repeats: int) -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.lpac_policy", description=__doc__.splitlines()[0]
+    )
     ap.add_argument("--model", default="training/models/lpac_gnn")
     ap.add_argument("--repeats", type=int, default=30)
     a = ap.parse_args(argv)
     if a.repeats < 1:
-        raise SystemExit(f"error: --repeats must be >= 1, got {a.repeats}")
+        ap.error(f"--repeats must be >= 1, got {a.repeats}")
     import torch
 
     from baselines.controllers import make_controller

@@ -69,7 +69,9 @@ def run(kind: str, steps: int, scenario: str, n: int, num_envs: int) -> list[tup
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.memory", description=(__doc__ or "").splitlines()[0]
+    )
     ap.add_argument("--steps", type=int, default=100_000)
     ap.add_argument("--scenario", default="paper-fig1")
     ap.add_argument("--n", type=int, default=16)

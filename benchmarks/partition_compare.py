@@ -93,7 +93,9 @@ def run(tree: Path, n: int, tol: float, calls: int) -> float | None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.partition_compare", description=(__doc__ or "").splitlines()[0]
+    )
     ap.add_argument(
         "--tree", action="append", required=True, help="NAME=PATH of a source tree (repeat)"
     )

@@ -105,7 +105,9 @@ def table(sizes=SIZES, repeats: int = 5) -> list[dict[str, Any]]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.scale", description=(__doc__ or "").splitlines()[0]
+    )
     ap.add_argument("--n", type=int, nargs="+", default=list(SIZES))
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args(argv)

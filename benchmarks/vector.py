@@ -241,7 +241,9 @@ def table(batches=BATCHES, repeats: int = 5, min_time: float = 0.2) -> list[dict
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.vector", description=(__doc__ or "").splitlines()[0]
+    )
     ap.add_argument("--batches", type=int, nargs="+", default=list(BATCHES))
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--min-time", type=float, default=0.2, help="seconds per timed loop")

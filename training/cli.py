@@ -3,7 +3,9 @@
 The training scripts follow CleanRL: a typed ``Args`` dataclass with a docstring under every
 field is the whole command line. :func:`parse_args` builds an ``argparse`` parser from it
 (``--field-name``; ``bool`` fields get ``--flag/--no-flag``; ``X | None`` fields accept
-``none``) and returns a filled instance. :func:`check_env_kwargs` and
+``none``; usage line ``python -m <module>``) and returns a filled instance;
+:func:`usage_error` reports bad arguments with exit status 2 (the exit codes of
+:mod:`baselines._cli`). :func:`check_env_kwargs` and
 :func:`check_run_dir` validate a run before anything is created.
 """
 
@@ -16,17 +18,21 @@ import inspect
 import math
 import os
 import shutil
+import sys
 import textwrap
 import types
 import typing
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, NoReturn, TypeVar
 
-from baselines._cli import check_output_dir
+from baselines._cli import bad_arguments, check_output_dir
 
 __all__ = [
+    "build_parser",
+    "module_prog",
     "parse_args",
+    "usage_error",
     "field_docs",
     "check_env_kwargs",
     "check_run_dir",
@@ -81,13 +87,37 @@ def _converter(tp: Any, optional: bool, name: str):
     return convert
 
 
-def parse_args(cls: type[T], argv: Sequence[str] | None = None, description: str = "") -> T:
-    """Parse ``argv`` (default: ``sys.argv[1:]``) into an instance of dataclass ``cls``."""
+def module_prog(module: str) -> str:
+    """``python -m <module>``: the usage line's program name of a command line defined in
+    ``module`` (``__main__`` resolves to the module ``python -m`` ran)."""
+    if module == "__main__":
+        spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+        module = getattr(spec, "name", None) or module
+    return f"python -m {module}"
+
+
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Adds ``(default: X)`` unless the help text states its default itself (it says
+    "default" or, for an option whose default is None, what none means)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "default" in text.lower() or action.default is None:
+            return text
+        return super()._get_help_string(action) or text
+
+
+def build_parser(
+    cls: type, description: str = "", prog: str | None = None
+) -> argparse.ArgumentParser:
+    """The ``argparse`` parser of dataclass ``cls`` (see the module docstring); ``prog``
+    defaults to ``python -m <the module defining cls>``."""
     hints = typing.get_type_hints(cls)
     docs = field_docs(cls)
     parser = argparse.ArgumentParser(
+        prog=prog or module_prog(cls.__module__),
         description=description or (inspect.getdoc(cls) or "").split("\n\n")[0],
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=_HelpFormatter,
     )
     for f in dataclasses.fields(cls):  # type: ignore[arg-type]
         flag = "--" + f.name.replace("_", "-")
@@ -115,8 +145,21 @@ def parse_args(cls: type[T], argv: Sequence[str] | None = None, description: str
             )
         else:
             raise TypeError(f"field {f.name!r} of {cls.__name__} has unsupported type {tp!r}")
-    ns = parser.parse_args(argv)
+    return parser
+
+
+def parse_args(
+    cls: type[T], argv: Sequence[str] | None = None, description: str = "", prog: str | None = None
+) -> T:
+    """Parse ``argv`` (default: ``sys.argv[1:]``) into an instance of dataclass ``cls``."""
+    ns = build_parser(cls, description, prog).parse_args(argv)
     return cls(**vars(ns))
+
+
+def usage_error(cls: type, err: BaseException | str, prog: str | None = None) -> NoReturn:
+    """Bad arguments of the command line of ``cls``: its usage line and ``error: err`` on
+    stderr, exit status 2 (:func:`baselines._cli.bad_arguments`)."""
+    bad_arguments(build_parser(cls, prog=prog), err)
 
 
 def check_env_kwargs(kwargs: dict[str, Any], flag: str = "--env-kwargs") -> int:

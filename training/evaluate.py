@@ -44,7 +44,7 @@ Metrics, for each n (over the seeds):
 
 Prints a table per n, writes ``eval__{scenario}__n{n}.json`` / ``.csv`` (one row per run)
 and a PNG of H_V over time (mean over seeds, H* dashed; not with ``--no-plot``) in ``--out``
-(default: the first model's folder). Every argument, the envs of the policies and the
+(default: ``results/evaluate/<label>``, ignored by git; never the model's own folder). Every argument, the envs of the policies and the
 output folder are checked before any episode runs. :func:`evaluate_policy` and
 :func:`evaluate_sizes` also take env keyword arguments as objects (``env_overrides``: a
 ``ConvexPolygon`` domain, a ``Density``), so a policy can be scored on any domain, density
@@ -66,10 +66,10 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from baselines._cli import check_output_dir
+from baselines._cli import RESULTS, check_output_dir, write_json
 from baselines.controllers import Controller, make_controller
 from coverage_env.views import DYNAMICS_KINDS, AgentView
-from training.cli import check_env_kwargs, parse_args
+from training.cli import check_env_kwargs, parse_args, usage_error
 
 __all__ = [
     "Args",
@@ -81,6 +81,7 @@ __all__ = [
     "load_policy",
     "evaluate_policy",
     "evaluate_sizes",
+    "default_out",
     "format_table",
     "main",
 ]
@@ -141,7 +142,7 @@ class Args:
     optimal_starts: int = 8
     """starts of the H* optimiser"""
     out: str | None = None
-    """output folder (none: the first model's folder)"""
+    """output folder (none: results/evaluate/<label of the first model>)"""
     plot: bool = True
     """write the PNG of H_V over time"""
     progress: bool = True
@@ -429,9 +430,8 @@ def evaluate_policy(args: Args, env_overrides: dict[str, Any] | None = None) -> 
     paths, names, labels = _check_args(args)
     overrides = _parse_overrides(args.env_kwargs)
     objects = dict(env_overrides or {})
-    first = Path(paths[0][0])
-    out = check_output_dir(args.out if args.out else (first if first.is_dir() else first.parent))
     policies = [_locate(p, lab, True if rl else None) for (p, rl), lab in zip(paths, labels)]
+    out = check_output_dir(args.out if args.out else default_out(policies[0].label))
     taken = [pol.label for pol in policies]
     dup = sorted(
         {x for x in taken if taken.count(x) > 1}
@@ -462,11 +462,20 @@ def evaluate_policy(args: Args, env_overrides: dict[str, Any] | None = None) -> 
             pol.model.check_env(probe)
             probes.append(probe)
             continue
-        shape = probe.observation_space(probe.possible_agents[0]).shape
-        if shape != pol.model.observation_space.shape:
+        space = probe.observation_space(probe.possible_agents[0])
+        wanted = pol.model.observation_space
+        if space.shape is None or wanted.shape is None:  # a Dict space on either side
+            if type(space) is not type(wanted) or space != wanted:
+                raise ValueError(
+                    f"the policy {pol.label!r} takes {_describe_space(wanted)}; its env "
+                    f"(observation={kw.get('observation', 'flat')!r}) gives "
+                    f"{_describe_space(space)}: set the env's observation option to the "
+                    "one the policy was trained with (--env-kwargs)"
+                )
+        elif space.shape != wanted.shape:
             raise ValueError(
                 f"the policy {pol.label!r} takes observations of shape "
-                f"{pol.model.observation_space.shape}, its env gives {shape}"
+                f"{wanted.shape}, its env gives {space.shape}"
             )
         probes.append(probe)
     probe = probes[0]
@@ -571,7 +580,7 @@ def evaluate_policy(args: Args, env_overrides: dict[str, Any] | None = None) -> 
     }
     out.mkdir(parents=True, exist_ok=True)
     stem = f"eval__{kwargs[0].get('scenario', 'env')}__n{n}"
-    (out / f"{stem}.json").write_text(json.dumps(result, indent=2, default=str))
+    write_json(out / f"{stem}.json", result)  # null where a value is undefined
     with open(out / f"{stem}.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(runs[0]))
         w.writeheader()
@@ -583,6 +592,22 @@ def evaluate_policy(args: Args, env_overrides: dict[str, Any] | None = None) -> 
         written.append("png")
     result["out_files"] = [str(out / f"{stem}.{ext}") for ext in written]
     return result
+
+
+def _describe_space(space: Any) -> str:
+    """A space in words: ``flat observations of shape (87,)`` or ``dict observations with
+    keys [...]``."""
+    if space.shape is not None:
+        return f"flat observations of shape {space.shape}"
+    keys = list(getattr(space, "spaces", {}) or {})
+    return f"dict observations with keys {keys}"
+
+
+def default_out(label: str) -> Path:
+    """``results/evaluate/<label>``: where scores go without ``--out`` (never the model's
+    own folder, which may be a shipped, tracked one)."""
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in label) or "policy"
+    return RESULTS / "evaluate" / safe
 
 
 def evaluate_sizes(args: Args, env_overrides: dict[str, Any] | None = None) -> list[dict[str, Any]]:
@@ -741,7 +766,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         torch.set_num_threads(args.torch_threads)
         results = evaluate_sizes(args)
     except ValueError as e:
-        raise SystemExit(f"error: {e}") from None
+        usage_error(Args, e)
     for result in results:
         print(format_table(result))
         print("wrote " + ", ".join(result["out_files"]))

@@ -63,7 +63,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from training.cli import check_env_kwargs, check_run_dir, make_run_dir, parse_args
+from training.cli import check_env_kwargs, check_run_dir, make_run_dir, parse_args, usage_error
 from training.policies import SetActorCriticPolicy, saturate
 
 __all__ = ["Args", "Dataset", "collect_episode", "imitate", "action_agreement", "main"]
@@ -399,14 +399,33 @@ def _check(args: Args) -> tuple[list[str], list[int], dict[str, Any]]:
 
 
 def _obs_dim(env_kwargs: dict[str, Any]) -> int:
+    """The length of the flat observation the set policy reads.
+
+    Raises
+    ------
+    ValueError
+        Naming the ``observation`` option, when the env's observations are not the flat
+        vector (``"dict"``, ``"maps"``, ``"maps_flat"``: the set policy reads the vector's
+        layout only; ``--policy lpac`` learns from the maps).
+    """
     from coverage_env import voronoi_coverage_v0
 
+    mode = env_kwargs.get("observation", "flat")
+    if mode != "flat":
+        raise ValueError(
+            f"--policy set reads the flat observation vector; --env-kwargs gives "
+            f"observation={mode!r}: leave observation out (or 'flat'), or use --policy lpac "
+            "for the egocentric maps"
+        )
     env = voronoi_coverage_v0.parallel_env(**env_kwargs)
     shape = env.observation_space(env.possible_agents[0]).shape
-    assert shape is not None
-    d = int(shape[0])
     env.close()
-    return d
+    if shape is None or len(shape) != 1:
+        raise ValueError(
+            f"--policy set reads a flat observation vector; the env of {env_kwargs} gives "
+            f"observations of shape {shape}"
+        )
+    return int(shape[0])
 
 
 def make_model(args: Args, env_kwargs: dict[str, Any]) -> Any:
@@ -577,7 +596,7 @@ def main(argv: list[str] | None = None) -> Path:
         k = rest.index("--policy")
         choice = rest[k + 1] if k + 1 < len(rest) else ""
         if choice not in ("set", "lpac"):
-            raise SystemExit(f"error: --policy must be 'set' or 'lpac', got {choice!r}")
+            usage_error(Args, f"--policy must be 'set' or 'lpac', got {choice!r}")
         rest = rest[:k] + rest[k + 2 :]
         if choice == "lpac":
             from training.lpac import main as lpac_main
@@ -588,7 +607,7 @@ def main(argv: list[str] | None = None) -> Path:
     try:
         out = imitate(args, argv)
     except ValueError as e:
-        raise SystemExit(f"error: {e}") from None
+        usage_error(Args, e)
     cfg = json.loads((out / "config.json").read_text())
     print(f"saved {out / 'model.zip'} ({cfg['samples']} samples, {cfg['wall_time_s']} s)")
     for v in cfg["validation"]:

@@ -53,6 +53,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from baselines.controllers import Controller
+from coverage_env.observations import MAP_CHANNELS, map_channel_bounds
 from coverage_env.views import DYNAMICS_KINDS
 
 __all__ = [
@@ -66,15 +67,15 @@ __all__ = [
 ]
 
 _F = NDArray[np.float64]
-_MAPS_LOW = np.array([0.0, 0.0, 0.0, -1.0, -1.0], dtype=np.float32)  # channel ranges
-_MAPS_SPAN = np.array([1.0, 1.0, 1.0, 2.0, 2.0], dtype=np.float32)
+_MAPS_LOW, _MAPS_HIGH = map_channel_bounds()  # the channels' ranges (uint8 quantisation)
+_MAPS_SPAN = _MAPS_HIGH - _MAPS_LOW
 
 
 @dataclass(frozen=True)
 class LPACConfig:
     """Shape of an :class:`LPACNet`."""
 
-    channels: int = 5
+    channels: int = len(MAP_CHANNELS)
     map_size: int = 32
     cnn: tuple[int, ...] = (8, 16, 32)
     cnn_out: int = 32
@@ -619,13 +620,13 @@ def train(args: TrainArgs, argv: list[str] | None = None) -> Path:
 
 
 def main(argv: list[str] | None = None) -> Path:
-    from training.cli import parse_args
+    from training.cli import parse_args, usage_error
 
     args = parse_args(TrainArgs, argv)
     try:
         out = train(args, argv)
     except ValueError as e:
-        raise SystemExit(f"error: {e}") from None
+        usage_error(TrainArgs, e)
     cfg = json.loads((out / "config.json").read_text())
     print(
         f"saved {out / 'model.pt'} ({cfg['samples']} agent samples, {cfg['wall_time_s']} s: "

@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from baselines._cli import RESULTS, write_json
+
 
 @dataclass
 class Args:
@@ -122,9 +124,9 @@ def run(args: Args) -> dict[str, Any]:
     stem = args.scenario + (f"_f{args.features}" if args.features else "")
     stem += f"_n{args.n_agents}" if args.n_agents else ""
     stem += f"_s{args.seed_offset}" if args.seed_offset else ""
-    out = Path(args.out) if args.out else Path("results/lpac_table") / f"{stem}.json"
+    out = Path(args.out) if args.out else RESULTS / "lpac_table" / f"{stem}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(res, indent=2))
+    write_json(out, res)  # null where a value is undefined
     print(f"wrote {out}")
     if args.figure:
         _figure(out.with_suffix(".png"), curves, final, f"{stem}, seeds {args.seed_offset}..{last}")
@@ -209,19 +211,24 @@ def _figure(path: Path, curves: dict[str, list[np.ndarray]], final: dict[str, An
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     import sys
 
-    from training.cli import parse_args
+    from baselines._cli import BadArguments
+    from training.cli import parse_args, usage_error
 
     rest = list(sys.argv[1:] if argv is None else argv)
     if rest and rest[0] == "merge":  # merge A.json,B.json [POLICY.json]
         if len(rest) not in (2, 3):
-            raise SystemExit(
-                "usage: python -m training.lpac_table merge A.json,B.json [POLICY.json]"
+            print(
+                "usage: python -m training.lpac_table merge A.json,B.json [POLICY.json]\n"
+                "python -m training.lpac_table: error: merge takes the runs' JSON files "
+                "(comma-separated) and optionally a policy's",
+                file=sys.stderr,
             )
+            raise BadArguments("merge takes A.json,B.json [POLICY.json]")
         return merge(rest[1].split(","), rest[2] if len(rest) == 3 else None)
     try:
         return run(parse_args(Args, argv))
     except ValueError as e:
-        raise SystemExit(f"error: {e}") from None
+        usage_error(Args, e)
 
 
 if __name__ == "__main__":

@@ -21,8 +21,8 @@ episode return per agent, and whether the policy meets ``gap <= max(2 x gap(lloy
 ``Density`` object), so a policy can be scored on any domain, density and team size.
 
 Writes ``score.json`` (every run), ``score.md`` (the table) and one PNG per scenario of H_V
-over time (policy beside lloyd, mean over the seeds, H* dashed) in ``--out`` (default: the
-model's folder).
+over time (policy beside lloyd, mean over the seeds, H* dashed) in ``--out`` (default:
+``results/score/<label>``, ignored by git; never the model's own folder).
 """
 
 from __future__ import annotations
@@ -36,8 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from baselines._cli import check_output_dir
-from training.cli import check_env_kwargs, parse_args
+from baselines._cli import RESULTS, check_output_dir, write_json
+from training.cli import check_env_kwargs, parse_args, usage_error
 
 __all__ = ["Args", "load_policy", "score_policy", "format_score_table", "goal_met", "main"]
 
@@ -65,7 +65,7 @@ class Args:
     label: str | None = None
     """name of the policy in tables (none: the model's folder name, e.g. lloyd_clone)"""
     out: str | None = None
-    """output folder (none: the model's folder)"""
+    """output folder (none: results/score/<label>)"""
     plot: bool = True
     """write the PNGs of H_V over time"""
     torch_threads: int = 1
@@ -343,7 +343,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             raise ValueError(f"--env-kwargs is not valid JSON ({e})") from None
         if not isinstance(overrides, dict):
             raise ValueError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
-        out = check_output_dir(args.out if args.out else Path(args.model).parent)
+        label = args.label or Path(args.model).parent.name
+        out = check_output_dir(args.out if args.out else RESULTS / "score" / label)
         model, base = load_policy(args.model)
         ctrls = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
         result = score_policy(
@@ -355,16 +356,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             controllers=ctrls,
             env_overrides=overrides,
             optimal_starts=args.optimal_starts,
-            label=args.label or Path(args.model).parent.name,
+            label=label,
         )
     except ValueError as e:
-        raise SystemExit(f"error: {e}") from None
+        usage_error(Args, e)
     result["model"] = args.model
     result["env_overrides"] = overrides
     table = format_score_table(result)
     out.mkdir(parents=True, exist_ok=True)
     stem = "score__" + "_".join(scenarios)
-    (out / f"{stem}.json").write_text(json.dumps(result, indent=2, default=str))
+    write_json(out / f"{stem}.json", result)  # null where a value is undefined
     (out / f"{stem}.md").write_text(table + "\n")
     written = [out / f"{stem}.json", out / f"{stem}.md"]
     if args.plot:

@@ -51,6 +51,7 @@ from training.cli import (
     make_run_dir,
     parse_args,
     rounded_budget,
+    usage_error,
 )
 
 __all__ = ["Args", "make_env_fn", "make_vec_env", "env_kwargs_from_args", "train", "main"]
@@ -65,7 +66,8 @@ class Args:
     n_agents: int = 8
     """number of agents per env copy"""
     reward: str = "team"
-    """reward kind of the env: team (-H_V, shared), local (-H_i) or improvement"""
+    """reward kind of the env: team (-H_V, shared), local (-H_i), improvement (H_V(t-1) -
+    H_V(t)) or difference (each agent's first-order share of the improvement)"""
     max_cycles: int | None = None
     """episode length in steps (none: the scenario's default)"""
     env_kwargs: str = "{}"
@@ -518,7 +520,7 @@ def main(argv: list[str] | None = None) -> Path:
     try:
         run_dir = train(args)
     except ValueError as e:
-        raise SystemExit(f"error: {e}") from None
+        usage_error(Args, e)
     cfg = json.loads((run_dir / "config.json").read_text())
     print(
         f"saved {run_dir / 'model.zip'}  ({cfg['agent_steps']} agent-steps in "

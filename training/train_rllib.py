@@ -40,7 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from training.cli import check_env_kwargs, check_run_dir, make_run_dir, parse_args
+from training.cli import check_env_kwargs, check_run_dir, make_run_dir, parse_args, usage_error
 
 __all__ = ["Args", "build_config", "make_rllib_env", "train", "main", "ENV_NAME"]
 
@@ -286,7 +286,7 @@ def main(argv: list[str] | None = None) -> Path:
     try:
         return train(args)
     except ValueError as e:
-        raise SystemExit(f"error: {e}") from None
+        usage_error(Args, e)
 
 
 if __name__ == "__main__":

@@ -53,7 +53,8 @@ def _check_metrics(res: dict) -> None:
         assert row["wall_s"] >= 0
 
 
-def test_evaluate__table_per_n_has_gap_S_return_and_labels_by_model(tmp_path):
+def test_evaluate__table_per_n_has_gap_S_return_and_labels_by_model(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the default output folder is results/ under the working one
     base = {"scenario": "uniform", "n_agents": 3, "max_cycles": 6}
     zip_a = _untrained_model(tmp_path / "my_policy", base)
     results = evaluate_sizes(Args(model=str(zip_a), sizes="3,5", **FAST))
@@ -205,3 +206,55 @@ def test_score__cli_labels_the_policy_by_its_model_folder(tmp_path, capsys):
     assert res["label"] == "named_policy"
     assert [r["policy"] for r in res["rows"]] == ["named_policy", "lloyd", "random"]
     assert "named_policy gap" in capsys.readouterr().out
+
+
+def _strict_json(path: Path) -> dict:
+    """The file's JSON, failing on a bare NaN or Infinity (not JSON)."""
+
+    def bare(c: str) -> None:
+        pytest.fail(f"bare {c} in {path}")
+
+    return json.loads(path.read_text(), parse_constant=bare)
+
+
+def test_evaluate__outputs_go_under_results_not_into_the_model_folder(tmp_path, monkeypatch):
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    shipped = tmp_path / "models" / "shipped_policy"
+    zip_a = _untrained_model(shipped, {"scenario": "uniform", "n_agents": 3, "max_cycles": 4})
+    res = evaluate_policy(Args(model=str(zip_a), **{**FAST, "seeds": 1}))
+    assert sorted(p.name for p in shipped.iterdir()) == ["config.json", "model.zip"]
+    for f in res["out_files"]:
+        assert Path(f).parent == Path("results") / "evaluate" / "shipped_policy"
+        assert (work / f).is_file()
+    # --out still decides when given
+    res = evaluate_policy(Args(model=str(zip_a), out=str(tmp_path / "o"), **{**FAST, "seeds": 1}))
+    assert all(Path(f).parent == tmp_path / "o" for f in res["out_files"])
+
+
+def test_evaluate__sensed_scenario_defaults_to_the_knowledge_aware_baselines(tmp_path):
+    """On lpac scenarios the policy is compared with clairvoyant and the two CVT laws, and
+    the undefined H*, gap and S are null in the JSON."""
+    from training.evaluate import SENSED_CONTROLLERS
+
+    base = {"scenario": "lpac-small", "n_agents": 2, "max_cycles": 3}
+    model = _untrained_model(tmp_path / "sensed_policy", base)
+    res = evaluate_policy(Args(model=str(model), out=str(tmp_path / "o"), **{**FAST, "seeds": 1}))
+    names = [r["policy"] for r in res["summary"]]
+    assert names == ["sensed_policy", *SENSED_CONTROLLERS]
+    assert {"clairvoyant", "centralized_cvt", "decentralized_cvt"} <= set(names)
+    saved = _strict_json(Path(res["out_files"][0]))
+    assert saved["H_star"] is None
+    assert all(row["gap"] is None and row["S"] is None for row in saved["summary"])
+
+
+def test_evaluate__dict_observations_say_what_differs(tmp_path):
+    zip_a = _untrained_model(tmp_path / "flat_policy", {"scenario": "uniform", "n_agents": 3})
+    args = Args(model=str(zip_a), env_kwargs='{"observation": "dict"}', out=str(tmp_path / "o"))
+    with pytest.raises(ValueError) as err:
+        evaluate_policy(args)
+    text = str(err.value)
+    assert "shape None" not in text
+    assert "takes flat observations of shape (" in text
+    assert "observation='dict'" in text and "gives dict observations with keys [" in text

@@ -173,3 +173,12 @@ def test_value_head_fitted_only_when_asked(tmp_path):
     # equal up to the rounding of the orthogonal initialisation on another thread count
     np.testing.assert_allclose(critic(m0), critic(fresh), rtol=0, atol=1e-6)
     assert np.abs(critic(m1) - critic(fresh)).max() > 1e-3
+
+
+@pytest.mark.parametrize("mode", ["maps", "dict", "maps_flat"])
+def test_imitate__set_policy_rejects_non_flat_observations_by_name(mode):
+    from training.imitate import Args, _check
+
+    args = Args(scenarios="lpac-small", sizes="2", env_kwargs=json.dumps({"observation": mode}))
+    with pytest.raises(ValueError, match=f"observation='{mode}'.*--policy lpac"):
+        _check(args)

@@ -180,7 +180,7 @@ def test_improvement_share__closed_form():
     assert np.isnan(improvement_share(0.3, 0.1, 0.1))  # no room to improve: undefined
 
 
-def test_evaluate__policy_scored_beside_baselines_on_the_same_seeds(tmp_path):
+def test_evaluate__policy_scored_beside_baselines_on_the_same_seeds(tmp_path, monkeypatch):
     from training.evaluate import Args as EvalArgs
     from training.evaluate import evaluate_policy, format_table
 
@@ -193,6 +193,9 @@ def test_evaluate__policy_scored_beside_baselines_on_the_same_seeds(tmp_path):
         tensorboard=False,
     )
     run_dir = train(args)
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
     res = evaluate_policy(
         EvalArgs(
             model=str(run_dir / "model.zip"),
@@ -219,9 +222,11 @@ def test_evaluate__policy_scored_beside_baselines_on_the_same_seeds(tmp_path):
     # Same seeds: every policy starts from the same clustered positions.
     assert len({round(float(c[0]), 12) for c in res["curves_mean"].values()}) == 1
     assert "| m |" in format_table(res)
-    assert (run_dir / "eval__paper-fig1__n5.json").exists()
+    out = work / "results" / "evaluate" / "m"  # not the run folder: results/ by default
+    assert (out / "eval__paper-fig1__n5.json").exists()
+    assert not (run_dir / "eval__paper-fig1__n5.json").exists()
     # --no-plot: no PNG written, and none reported
-    assert not (run_dir / "eval__paper-fig1__n5.png").exists()
+    assert not (out / "eval__paper-fig1__n5.png").exists()
     assert [Path(f).suffix for f in res["out_files"]] == [".json", ".csv"]
 
 
