@@ -22,6 +22,8 @@ from baselines.controllers import (
 from coverage_env import ConvexPolygon
 from coverage_env.views import AgentView
 
+ENV_DEFAULTS = {"scenario": "uniform"}
+
 
 def make_view(**kw) -> AgentView:
     base = dict(
@@ -304,19 +306,16 @@ def test_gradient__alpha_2_is_the_lloyd_law():
         np.testing.assert_allclose(g[a], lloyd[a], rtol=1e-6, atol=1e-7)
 
 
-def test_gradient__alpha_4_descends_H_to_the_2x2_grid_from_a_symmetric_start():
+def test_gradient__alpha_4_descends_H_to_the_2x2_grid_from_a_symmetric_start(make_env):
     # the quarter-turn symmetric start keeps its symmetry; the 2 x 2 grid is then the
     # critical point, with H = 4 * integral over [-a, a]^2 of ||u||^4 = 4 * 8 a^6 * 14 / 45
-    from coverage_env import voronoi_coverage_v0
     from coverage_env.geometry import partition
 
     p = [(0.1, 0.2)]
     for _ in range(3):
         x, y = p[-1]
         p.append((1 - y, x))
-    env = voronoi_coverage_v0.parallel_env(
-        scenario="uniform", n_agents=4, initial_positions=np.array(p), max_cycles=200
-    )
+    env = make_env(n_agents=4, initial_positions=np.array(p), max_cycles=200)
     from baselines import rollout
 
     # near the optimum the scaled gradient of d^4 is (4/3) a^2 = 1/12 of the offset (a = 1/4,
@@ -333,10 +332,9 @@ def test_gradient__alpha_4_descends_H_to_the_2x2_grid_from_a_symmetric_start():
         assert np.min(np.linalg.norm(r.positions[-1] - q, axis=1)) < 5e-4
 
 
-def test_gradient__takes_alpha_from_the_bound_env_else_two():
-    from coverage_env import voronoi_coverage_v0
+def test_gradient__takes_alpha_from_the_bound_env_else_two(make_env):
 
-    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=3)
+    env = make_env(n_agents=3)
     c = Gradient()
     c.bind(env)
     expected = getattr(env.config, "performance", None)
@@ -348,12 +346,11 @@ def test_gradient__takes_alpha_from_the_bound_env_else_two():
         Gradient().act(_square_views([[0.2, 0.3]]))
 
 
-def test_whole_team_laws_integrate_their_cells_as_the_env_does():
+def test_whole_team_laws_integrate_their_cells_as_the_env_does(make_env):
     # the lpac scenarios integrate with the fixed rule (integration_tol=inf); the tracking laws'
     # own partitions must too (error control on the truncated features took seconds a step)
-    from coverage_env import voronoi_coverage_v0
 
-    env = voronoi_coverage_v0.parallel_env(scenario="lpac-small", n_agents=4, max_cycles=3)
+    env = make_env(scenario="lpac-small", n_agents=4, max_cycles=3)
     env.reset(seed=0)
     ctrl = make_controller("exact_tracking")
     ctrl.bind(env)

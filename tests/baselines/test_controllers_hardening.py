@@ -9,12 +9,13 @@ import pytest
 from baselines import make_controller, rollout
 from baselines.controllers import ExactTracking
 from baselines.optimal import lloyd_fixed_point
-from coverage_env import voronoi_coverage_v0
 from coverage_env.scenarios import get_scenario
+
+ENV_DEFAULTS = {"scenario": "uniform"}
 
 
 # -- 9. exact tracking where I - dC/dP is nearly singular --------------------------------
-def test_exact_tracking_is_damped_where_i_minus_dc_dp_is_nearly_singular():
+def test_exact_tracking_is_damped_where_i_minus_dc_dp_is_nearly_singular(make_env):
     """The circular moving target, 8 agents, dt 0.01, no saturation, centroidal start
     (this start makes I - dC/dP nearly singular along the way): the damped law stays well
     below law (6); undamped (min_singular_value=0) it was worse than law (6)."""
@@ -28,7 +29,7 @@ def test_exact_tracking_is_damped_where_i_minus_dc_dp_is_nearly_singular():
         ("exact", ExactTracking()),
         ("undamped", ExactTracking(min_singular_value=0.0)),
     ):
-        env = voronoi_coverage_v0.parallel_env(
+        env = make_env(
             scenario="moving-target", n_agents=8, initial_positions=p0, dt=0.01,
             max_speed=1e4, max_cycles=500, integration_tol=1e-6,
         )  # fmt: skip
@@ -67,20 +68,18 @@ def test_distributed_tracking_terms_are_bounded():
 
 # -- 18. the whole-team laws on an env with power weights --------------------------------
 @pytest.mark.parametrize("name", ["gradient", "exact_tracking", "distributed_tracking"])
-def test_whole_team_laws_follow_the_power_centroids_of_a_weighted_env(name):
+def test_whole_team_laws_follow_the_power_centroids_of_a_weighted_env(name, make_env):
     """They converge to the centroids of the env's power cells (before: to the Voronoi
     centroids, ignoring the weights), also after a failure changes the team."""
     w = np.linspace(-0.02, 0.03, 6)
-    env = voronoi_coverage_v0.parallel_env(
-        scenario="uniform", n_agents=6, weights=w, max_cycles=200, failure_schedule={40: [2]}
-    )
+    env = make_env(n_agents=6, weights=w, max_cycles=200, failure_schedule={40: [2]})
     r = rollout(env, make_controller(name), seed=0)
     assert np.abs(r.positions[-1] - r.centroids[-1]).max() < 1e-6
 
 
-def test_gradient_with_another_exponent_refuses_a_weighted_env():
+def test_gradient_with_another_exponent_refuses_a_weighted_env(make_env):
     from baselines.controllers import Gradient
 
-    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=4, weights=np.zeros(4))
+    env = make_env(n_agents=4, weights=np.zeros(4))
     with pytest.raises(ValueError, match=r"alpha=4.*f = d\^2 only"):
         Gradient(alpha=4.0).bind(env)

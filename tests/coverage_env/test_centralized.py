@@ -11,8 +11,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import coverage_env  # noqa: F401  (registers the envs)
-from coverage_env import voronoi_coverage_v0
 from coverage_env.centralized import CoverageCentralizedEnv
+
+ENV_DEFAULTS = {"scenario": "paper-fig1"}
 
 
 def test_centralized__gymnasium_check_env():
@@ -35,9 +36,9 @@ def test_centralized__sb3_check_env():
     assert not complaints, complaints
 
 
-def test_centralized__matches_the_parallel_env_team_reward():
+def test_centralized__matches_the_parallel_env_team_reward(make_env):
     cen = CoverageCentralizedEnv(scenario="paper-fig1", n_agents=6, max_cycles=30)
-    par = voronoi_coverage_v0.parallel_env(scenario="paper-fig1", n_agents=6, max_cycles=30)
+    par = make_env(n_agents=6, max_cycles=30)
     obs, info = cen.reset(seed=3)
     par.reset(seed=3)
     np.testing.assert_array_equal(obs, par.state())

@@ -24,6 +24,8 @@ from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry import partition
 from coverage_env.scenarios import NormalFeatureDraw
 
+ENV_DEFAULTS = {"scenario": "lpac"}
+
 # CoverageControl's WriteDistributions layout: the keyword on a line of its own
 CC_LAYOUT = """CircularBND
 100.5 200.25 40 8
@@ -267,8 +269,7 @@ def test_engine_error_on_polygon_features_is_what_the_docstring_says():
     assert abs(part.cost - cost.sum()) <= 3e-3 * cost.sum()
 
 
-def test_env_runs_a_read_instance(tmp_path):
-    from coverage_env import voronoi_coverage_v0
+def test_env_runs_a_read_instance(tmp_path, make_env):
 
     rng = np.random.default_rng(3)
     write_idf(
@@ -276,8 +277,7 @@ def test_env_runs_a_read_instance(tmp_path):
         DensitySum([NormalFeatureDraw()(rng), UniformPolygons([SQUARE], [1e-4])]),
     )
     write_positions(tmp_path / "0.pos", rng.uniform(0, 1024, (32, 2)))
-    env = voronoi_coverage_v0.parallel_env(
-        scenario="lpac",
+    env = make_env(
         max_cycles=3,
         subdivisions=8,
         **read_instance(tmp_path / "0.env", tmp_path / "0.pos"),

@@ -19,6 +19,8 @@ from coverage_env.knowledge import (
 )
 from coverage_env.vector import VectorCoverageEnv
 
+ENV_DEFAULTS = {"scenario": "lpac-small"}
+
 
 def _area(v):
     x, y = v[:, 0], v[:, 1]
@@ -65,10 +67,8 @@ def test_merged_maps_are_the_union_of_the_neighbours_maps():
     np.testing.assert_array_equal(communication_graph(big, 7.0), expect)
 
 
-def test_decentralized_cell_is_the_voronoi_cell_once_the_range_covers_everyone():
-    env = voronoi_coverage_v0.parallel_env(
-        scenario="lpac-small", communication_range=2000.0, max_cycles=5
-    )
+def test_decentralized_cell_is_the_voronoi_cell_once_the_range_covers_everyone(make_env):
+    env = make_env(communication_range=2000.0, max_cycles=5)
     env.reset(seed=3)
     views = env.agent_views()
     part = env.partition
@@ -78,8 +78,8 @@ def test_decentralized_cell_is_the_voronoi_cell_once_the_range_covers_everyone()
         assert _area(cell) == pytest.approx(_area(exact), rel=1e-9)
 
 
-def test_exploration_ratio_and_normalized_cost_in_the_infos():
-    env = voronoi_coverage_v0.parallel_env(scenario="lpac-small", max_cycles=30)
+def test_exploration_ratio_and_normalized_cost_in_the_infos(make_env):
+    env = make_env(max_cycles=30)
     _, infos = env.reset(seed=0)
     r0 = infos["agent_0"]["exploration_ratio"]
     assert 0 < r0 < 1 and infos["agent_0"]["normalized_cost"] == 1.0
@@ -95,8 +95,8 @@ def test_exploration_ratio_and_normalized_cost_in_the_infos():
     )
 
 
-def test_patch_shows_only_what_the_agent_has_sensed():
-    env = voronoi_coverage_v0.parallel_env(scenario="lpac-small", patch_size=7, max_cycles=5)
+def test_patch_shows_only_what_the_agent_has_sensed(make_env):
+    env = make_env(patch_size=7, max_cycles=5)
     obs, _ = env.reset(seed=2)
     lay = env._layout
     for a in env.agents:
@@ -106,8 +106,8 @@ def test_patch_shows_only_what_the_agent_has_sensed():
         assert seen.sum() < seen.size  # but not the whole patch
 
 
-def test_a_new_density_every_episode_from_the_env_generator():
-    env = voronoi_coverage_v0.parallel_env(scenario="lpac-small", max_cycles=5)
+def test_a_new_density_every_episode_from_the_env_generator(make_env):
+    env = make_env(max_cycles=5)
     grid = np.stack(np.meshgrid(np.linspace(0, 512, 17), np.linspace(0, 512, 17)), -1).reshape(
         -1, 2
     )
@@ -118,19 +118,17 @@ def test_a_new_density_every_episode_from_the_env_generator():
     np.testing.assert_array_equal(env.config.density(grid), d0)
     env.reset(seed=1)
     assert not np.array_equal(env.config.density(grid), d0)
-    fixed = voronoi_coverage_v0.parallel_env(
-        scenario="lpac-small", density=densities.Gaussian((256.0, 256.0), 3000.0)
-    )
+    fixed = make_env(density=densities.Gaussian((256.0, 256.0), 3000.0))
     fixed.reset(seed=1)
     assert isinstance(fixed.config.density, densities.Gaussian)
 
 
-def test_vector_env_matches_parallel_envs_under_partial_knowledge():
+def test_vector_env_matches_parallel_envs_under_partial_knowledge(make_env):
     venv = VectorCoverageEnv(num_envs=2, scenario="lpac-small", max_cycles=6)
     obs, infos = venv.reset(seed=4)
     rng = np.random.default_rng(0)
     acts = rng.uniform(-1, 1, (8, 2, 8, 2))
-    envs = [voronoi_coverage_v0.parallel_env(scenario="lpac-small", max_cycles=6) for _ in range(2)]
+    envs = [make_env(max_cycles=6) for _ in range(2)]
     pobs = [e.reset(seed=4 + b)[0] for b, e in enumerate(envs)]
     for b in range(2):
         np.testing.assert_array_equal(obs[b], np.stack(list(pobs[b].values())))
@@ -142,19 +140,17 @@ def test_vector_env_matches_parallel_envs_under_partial_knowledge():
             assert infos["exploration_ratio"][b] == inf["agent_0"]["exploration_ratio"]
 
 
-def test_lpac_small_passes_the_pettingzoo_api_tests():
+def test_lpac_small_passes_the_pettingzoo_api_tests(make_env):
     from pettingzoo.test import api_test, parallel_api_test
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        parallel_api_test(
-            voronoi_coverage_v0.parallel_env(scenario="lpac-small", max_cycles=15), num_cycles=15
-        )
+        parallel_api_test(make_env(max_cycles=15), num_cycles=15)
         api_test(voronoi_coverage_v0.env(scenario="lpac-small", max_cycles=10), num_cycles=10)
 
 
-def test_lpac_memory_is_bounded_and_reported():
-    env = voronoi_coverage_v0.parallel_env(scenario="lpac")
+def test_lpac_memory_is_bounded_and_reported(make_env):
+    env = make_env(scenario="lpac")
     kn, r = env.task.knowledge, env.knowledge_raster
     assert r.shape == (256, 256)
     assert kn.bytes_per_env(r, 32) == (32 + 1 + 8) * 256 * 256  # 2.6 MiB
@@ -172,16 +168,16 @@ def test_lpac_memory_is_bounded_and_reported():
         ({"knowledge": "psychic"}, "knowledge must be one of"),
     ],
 )
-def test_bad_knowledge_options_are_named(kw, match):
+def test_bad_knowledge_options_are_named(kw, match, make_env):
     with pytest.raises(ValueError, match=match):
-        voronoi_coverage_v0.parallel_env(scenario="lpac-small", **kw)
+        make_env(**kw)
 
 
-def test_sensed_needs_a_static_density_and_share_maps_a_range():
+def test_sensed_needs_a_static_density_and_share_maps_a_range(make_env):
     with pytest.raises(ValueError, match="static density"):
-        voronoi_coverage_v0.parallel_env(scenario="moving-target", knowledge="sensed")
+        make_env(scenario="moving-target", knowledge="sensed")
     with pytest.raises(ValueError, match="share_maps needs a communication_range"):
-        voronoi_coverage_v0.parallel_env(scenario="uniform", knowledge="sensed", share_maps=True)
+        make_env(scenario="uniform", knowledge="sensed", share_maps=True)
 
 
 def test_share_maps_spreads_knowledge_along_the_communication_graph():
@@ -199,12 +195,12 @@ def test_share_maps_spreads_knowledge_along_the_communication_graph():
     np.testing.assert_array_equal(a.any(axis=0), s.any(axis=0))  # the team knows the same
 
 
-def test_cvt_baselines_are_ordered_clairvoyant_centralized_decentralized():
+def test_cvt_baselines_are_ordered_clairvoyant_centralized_decentralized(make_env):
     """On average over seeds, knowing more covers better: clairvoyant < centralized_cvt <
     decentralized_cvt in normalized cost (lpac-small, a short horizon)."""
     from baselines import make_controller, rollout
 
-    env = voronoi_coverage_v0.parallel_env(scenario="lpac-small", max_cycles=120)
+    env = make_env(max_cycles=120)
     score = {}
     for name in ("clairvoyant", "centralized_cvt", "decentralized_cvt"):
         vals = []
@@ -215,10 +211,10 @@ def test_cvt_baselines_are_ordered_clairvoyant_centralized_decentralized():
     assert score["clairvoyant"] < score["centralized_cvt"] < score["decentralized_cvt"], score
 
 
-def test_unknown_importance_makes_the_cvt_baselines_explore():
+def test_unknown_importance_makes_the_cvt_baselines_explore(make_env):
     from baselines import make_controller, rollout
 
-    env = voronoi_coverage_v0.parallel_env(scenario="lpac-small", max_cycles=60)
+    env = make_env(max_cycles=60)
     ratios = []
     for u in (0.0, 0.5):
         got = []
@@ -252,13 +248,11 @@ def test_compiled_raster_centroids_equal_the_numpy_integrals():
             np.testing.assert_allclose(cen[i], c_ref, rtol=1e-12)
 
 
-def test_a_density_draw_passed_as_density_gives_a_new_draw_every_episode():
+def test_a_density_draw_passed_as_density_gives_a_new_draw_every_episode(make_env):
     from coverage_env.densities import NormalFeatures
     from coverage_env.scenarios import NormalFeatureDraw
 
-    env = voronoi_coverage_v0.parallel_env(
-        scenario="lpac", density=NormalFeatureDraw(n=16), max_cycles=3
-    )
+    env = make_env(scenario="lpac", density=NormalFeatureDraw(n=16), max_cycles=3)
     env.reset(seed=0)
     d0 = env.config.density
     assert isinstance(d0, NormalFeatures) and d0.n_features == 16

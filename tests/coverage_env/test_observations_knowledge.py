@@ -20,6 +20,8 @@ from coverage_env.observations import (
 )
 from coverage_env.vector import VectorCoverageEnv
 
+ENV_DEFAULTS = {"scenario": "lpac-small"}
+
 SIDE = 512.0
 BOX = ConvexPolygon.box(0.0, 0.0, SIDE, SIDE)
 PHI = densities.GaussianMixture(
@@ -172,9 +174,9 @@ def _reference_maps(p, theta, known, phi, inside, origin, h, S, K, rotates, scal
 
 
 @pytest.mark.parametrize("dynamics", ["single_integrator", "unicycle"])
-def test_maps_equal_a_numpy_twin_along_an_episode(dynamics):
-    env = voronoi_coverage_v0.parallel_env(
-        scenario="lpac-small", observation="maps", dynamics=dynamics, share_maps=True,
+def test_maps_equal_a_numpy_twin_along_an_episode(dynamics, make_env):
+    env = make_env(
+        observation="maps", dynamics=dynamics, share_maps=True,
         map_size=24, map_window=200.0,
     )  # fmt: skip
     obs, _ = env.reset(seed=3)
@@ -192,9 +194,9 @@ def test_maps_equal_a_numpy_twin_along_an_episode(dynamics):
         obs, *_ = env.step({a: rng.uniform(-1, 1, 2) for a in env.agents})
 
 
-def test_spaces_contain_the_observations_and_the_flat_form_splits():
-    envd = voronoi_coverage_v0.parallel_env(scenario="lpac-small", observation="maps")
-    envf = voronoi_coverage_v0.parallel_env(scenario="lpac-small", observation="maps_flat")
+def test_spaces_contain_the_observations_and_the_flat_form_splits(make_env):
+    envd = make_env(observation="maps")
+    envf = make_env(observation="maps_flat")
     od, _ = envd.reset(seed=1)
     of, _ = envf.reset(seed=1)
     mc = envf.task.maps
@@ -252,16 +254,14 @@ def test_parallel_and_vector_env_give_identical_maps_and_are_deterministic():
             tw, _ = twin.reset()
 
 
-def test_maps_pass_the_pettingzoo_parallel_api_test():
+def test_maps_pass_the_pettingzoo_parallel_api_test(make_env):
     from pettingzoo.test import api_test, parallel_api_test
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for mode in ("maps", "maps_flat"):
             parallel_api_test(
-                voronoi_coverage_v0.parallel_env(
-                    scenario="lpac-small", observation=mode, max_cycles=12
-                ),
+                make_env(observation=mode, max_cycles=12),
                 num_cycles=12,
             )
         api_test(
@@ -270,10 +270,8 @@ def test_maps_pass_the_pettingzoo_parallel_api_test():
         )
 
 
-def test_failed_agents_keep_fixed_shape_maps():
-    env = voronoi_coverage_v0.parallel_env(
-        scenario="lpac-small", observation="maps_flat", failure_schedule={2: [1, 5]}
-    )
+def test_failed_agents_keep_fixed_shape_maps(make_env):
+    env = make_env(observation="maps_flat", failure_schedule={2: [1, 5]})
     env.reset(seed=0)
     D = env.observation_space("agent_0").shape[0]
     for _ in range(3):
@@ -282,7 +280,7 @@ def test_failed_agents_keep_fixed_shape_maps():
     assert len(env.agents) == 6
 
 
-def test_sb3_bridges_take_the_flat_form_and_refuse_the_dict():
+def test_sb3_bridges_take_the_flat_form_and_refuse_the_dict(make_env):
     pytest.importorskip("stable_baselines3", reason="pip install stable-baselines3")
     from coverage_env.wrappers.sb3 import SharedPolicyVecEnv
     from coverage_env.wrappers.sb3_vector import make_vec_env
@@ -300,9 +298,7 @@ def test_sb3_bridges_take_the_flat_form_and_refuse_the_dict():
     ob = bat.reset()
     np.testing.assert_array_equal(ob, obs)  # same seeds, same maps through both bridges
     for bridge in (
-        lambda: SharedPolicyVecEnv(
-            [lambda: voronoi_coverage_v0.parallel_env(scenario="lpac-small", observation="maps")]
-        ),
+        lambda: SharedPolicyVecEnv([lambda: make_env(observation="maps")]),
         lambda: make_vec_env(1, scenario="lpac-small", observation="maps"),
     ):
         with pytest.raises(ValueError, match="maps_flat"):
@@ -331,8 +327,8 @@ def test_bad_map_options_are_named(kw, match):
         VectorCoverageEnv(2, **kw)
 
 
-def test_a_step_that_fails_leaves_maps_and_state_unchanged():
-    env = voronoi_coverage_v0.parallel_env(scenario="lpac-small", observation="maps")
+def test_a_step_that_fails_leaves_maps_and_state_unchanged(make_env):
+    env = make_env(observation="maps")
     obs, _ = env.reset(seed=0)
     env.step({a: np.full(2, 0.5) for a in env.agents})
     before = (env._core.obs.copy(), env._core.known.copy(), env.positions)
@@ -345,10 +341,8 @@ def test_a_step_that_fails_leaves_maps_and_state_unchanged():
     np.testing.assert_array_equal(env.positions, before[2])
 
 
-def test_an_arriving_agent_gets_maps_of_what_it_has_sensed_itself():
-    env = voronoi_coverage_v0.parallel_env(
-        scenario="lpac-small", observation="maps", arrival_schedule={2: {"agent_7": (60.0, 60.0)}}
-    )
+def test_an_arriving_agent_gets_maps_of_what_it_has_sensed_itself(make_env):
+    env = make_env(observation="maps", arrival_schedule={2: {"agent_7": (60.0, 60.0)}})
     obs, _ = env.reset(seed=0)
     assert "agent_7" not in obs
     for _ in range(2):

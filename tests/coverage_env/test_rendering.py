@@ -13,6 +13,8 @@ from pettingzoo.test import render_test  # noqa: E402
 
 from coverage_env import ConvexPolygon, densities, voronoi_coverage_v0  # noqa: E402
 
+ENV_DEFAULTS = {"scenario": "uniform"}
+
 pytest.importorskip("pygame", reason="rendering needs the optional render extra (pygame-ce)")
 
 
@@ -26,8 +28,8 @@ def test_rendering__pettingzoo_render_test():
 
 @pytest.mark.parametrize("scenario", ["paper-fig1", "moving-target"])
 @pytest.mark.parametrize("dynamics", ["single_integrator", "unicycle"])
-def test_rendering__rgb_array_frames(scenario, dynamics):
-    env = voronoi_coverage_v0.parallel_env(
+def test_rendering__rgb_array_frames(scenario, dynamics, make_env):
+    env = make_env(
         scenario=scenario, n_agents=6, render_mode="rgb_array", render_size=200, dynamics=dynamics
     )
     env.reset(seed=0)
@@ -42,9 +44,8 @@ def test_rendering__rgb_array_frames(scenario, dynamics):
     assert red.sum() > 6
 
 
-def test_rendering__agent_pixel_lands_where_the_agent_is():
-    env = voronoi_coverage_v0.parallel_env(
-        scenario="uniform",
+def test_rendering__agent_pixel_lands_where_the_agent_is(make_env):
+    env = make_env(
         n_agents=1,
         initial_positions=[[0.25, 0.75]],
         render_mode="rgb_array",
@@ -59,8 +60,8 @@ def test_rendering__agent_pixel_lands_where_the_agent_is():
     assert ys.mean() < 128  # y axis points up: the upper half of the square is on top
 
 
-def test_rendering__nothing_is_built_without_render_mode():
-    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=3)
+def test_rendering__nothing_is_built_without_render_mode(make_env):
+    env = make_env(n_agents=3)
     env.reset(seed=0)
     assert env._renderer is None
     with pytest.warns(UserWarning, match="render_mode"):
@@ -68,9 +69,8 @@ def test_rendering__nothing_is_built_without_render_mode():
     assert env._renderer is None
 
 
-def test_rendering__after_failures_and_episode_end():
-    env = voronoi_coverage_v0.parallel_env(
-        scenario="uniform",
+def test_rendering__after_failures_and_episode_end(make_env):
+    env = make_env(
         n_agents=3,
         render_mode="rgb_array",
         render_size=96,
@@ -81,12 +81,12 @@ def test_rendering__after_failures_and_episode_end():
     assert env.render().shape == (96, 96, 3)
 
 
-def test_rendering__write_gif_and_mp4(tmp_path):
+def test_rendering__write_gif_and_mp4(tmp_path, make_env):
     import imageio.v2 as imageio
 
     from coverage_env.rendering import record_episode, write_video
 
-    env = voronoi_coverage_v0.parallel_env(
+    env = make_env(
         scenario="paper-fig1", n_agents=5, render_mode="rgb_array", render_size=128, max_cycles=6
     )
     gif = record_episode(env, None, tmp_path / "ep.gif", seed=0)
@@ -114,11 +114,11 @@ def test_rendering__renderer_validates_arguments():
         Renderer(ConvexPolygon.unit_square(), densities.Uniform(), size=10)
 
 
-def test_rendering__missing_pygame_names_the_extra(monkeypatch):
+def test_rendering__missing_pygame_names_the_extra(monkeypatch, make_env):
     import sys
 
     monkeypatch.setitem(sys.modules, "pygame", None)  # import pygame now raises ImportError
-    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=2, render_mode="rgb_array")
+    env = make_env(n_agents=2, render_mode="rgb_array")
     env.reset(seed=0)
     with pytest.raises(ImportError, match=r"coverage-env\[render\]"):
         env.render()

@@ -9,17 +9,15 @@ import pytest
 from coverage_env import ConvexPolygon, voronoi_coverage_v0, voronoi_coverage_v1
 from coverage_env.vector import VectorCoverageEnv
 
+ENV_DEFAULTS = {"scenario": "uniform"}
+
 
 @pytest.mark.parametrize("scenario", ["uniform", "paper-fig1"])
-def test_difference_rewards_sum_to_the_team_improvement_to_first_order(scenario):
+def test_difference_rewards_sum_to_the_team_improvement_to_first_order(scenario, make_env):
     errs = []
     for dt in (0.02, 0.01, 0.005):
-        diff = voronoi_coverage_v0.parallel_env(
-            scenario=scenario, n_agents=6, dt=dt, reward="difference"
-        )
-        imp = voronoi_coverage_v0.parallel_env(
-            scenario=scenario, n_agents=6, dt=dt, reward="improvement"
-        )
+        diff = make_env(scenario=scenario, n_agents=6, dt=dt, reward="difference")
+        imp = make_env(scenario=scenario, n_agents=6, dt=dt, reward="improvement")
         diff.reset(seed=2)
         imp.reset(seed=2)
         rng = np.random.default_rng(0)
@@ -33,8 +31,8 @@ def test_difference_rewards_sum_to_the_team_improvement_to_first_order(scenario)
     assert errs[2] < errs[0] and errs[2] < 0.05
 
 
-def test_difference_reward_credits_only_the_mover():
-    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=5, reward="difference")
+def test_difference_reward_credits_only_the_mover(make_env):
+    env = make_env(n_agents=5, reward="difference")
     env.reset(seed=0)
     views = env.agent_views()
     act = {a: np.zeros(2) for a in env.agents}
@@ -45,15 +43,13 @@ def test_difference_reward_credits_only_the_mover():
     assert all(r[a] == 0.0 for a in env.agents if a != "agent_2")
 
 
-def test_difference_reward_in_the_vector_env_matches_parallel_envs():
+def test_difference_reward_in_the_vector_env_matches_parallel_envs(make_env):
     venv = VectorCoverageEnv(num_envs=2, scenario="paper-fig1", n_agents=4, reward="difference")
     venv.reset(seed=5)
     act = np.random.default_rng(1).uniform(-1, 1, (2, 4, 2))
     _, rv, *_ = venv.step(act)
     for b in range(2):
-        env = voronoi_coverage_v0.parallel_env(
-            scenario="paper-fig1", n_agents=4, reward="difference"
-        )
+        env = make_env(scenario="paper-fig1", n_agents=4, reward="difference")
         env.reset(seed=5 + b)
         _, r, *_ = env.step({a: act[b, i] for i, a in enumerate(env.agents)})
         np.testing.assert_array_equal(rv[b], [r[a] for a in env.possible_agents])

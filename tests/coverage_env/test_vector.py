@@ -14,6 +14,8 @@ from coverage_env.geometry.batched import BatchedPartition, batched_partition
 from coverage_env.scenarios import get_scenario
 from coverage_env.vector import VectorCoverageEnv
 
+ENV_DEFAULTS = {"scenario": "uniform"}
+
 BatchedPartitionFields = [f.name for f in dataclasses.fields(BatchedPartition)]
 
 
@@ -260,9 +262,9 @@ def test_vector__shapes_and_dtypes() -> None:
     assert np.all(venv.config.domain.contains(venv.positions.reshape(-1, 2)))
 
 
-def test_vector__dict_observations_have_the_parallel_blocks() -> None:
+def test_vector__dict_observations_have_the_parallel_blocks(make_env) -> None:
     venv = VectorCoverageEnv(num_envs=2, scenario="uniform", n_agents=4, observation="dict")
-    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=4, observation="dict")
+    env = make_env(n_agents=4, observation="dict")
     obs, _ = venv.reset(seed=4)
     ref, _ = env.reset(seed=5)  # env 1 of the vector env
     assert set(obs) == set(ref["agent_0"])
@@ -298,13 +300,13 @@ def test_vector__auto_reset_same_step() -> None:
     assert not trunc.any() and (infos["step"] == 1).all()
 
 
-def test_vector__reset_seeding_rule() -> None:
+def test_vector__reset_seeding_rule(make_env) -> None:
     a = VectorCoverageEnv(num_envs=3, scenario="uniform", n_agents=4)
     b = VectorCoverageEnv(num_envs=3, scenario="uniform", n_agents=4)
     a.reset(seed=10)
     b.reset(seed=[10, 11, 12])
     np.testing.assert_array_equal(a.positions, b.positions)
-    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=4)
+    env = make_env(n_agents=4)
     env.reset(seed=12)
     np.testing.assert_array_equal(a.positions[2], env.positions)
     # reset() continues each env's generator, as the parallel env's reset() does

@@ -26,6 +26,8 @@ from training.policies import (  # noqa: E402
     observation_config_kwargs,
 )
 
+ENV_DEFAULTS = {"scenario": "lpac-small"}
+
 
 def _env_obs(n: int, scenario: str = "uniform", seed: int = 0, **kw):
     env = voronoi_coverage_v0.parallel_env(scenario=scenario, n_agents=n, **kw)
@@ -232,10 +234,10 @@ def test_polygon_centroid_feature_is_the_uniform_density_centroid():
     np.testing.assert_allclose(f[:, 0:2] / g, obs[:, lay["centroid"]], atol=2e-6)
 
 
-def test_partial_knowledge_observations_and_their_known_block_are_read():
+def test_partial_knowledge_observations_and_their_known_block_are_read(make_env):
     """Under knowledge="sensed" the flat observation has a density_known block: the extractor
     is built for it (from the env's own config) and its output depends on it."""
-    env = voronoi_coverage_v0.parallel_env(scenario="lpac-small", max_cycles=5)
+    env = make_env(max_cycles=5)
     obs, _ = env.reset(seed=0)
     x = np.stack([obs[a] for a in env.agents]).astype(np.float32)
     cfg = env.config.observation

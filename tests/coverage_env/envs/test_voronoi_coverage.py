@@ -138,9 +138,9 @@ def test_env__single_agent_at_centre_has_cost_one_sixth(make_env):
     assert rew["agent_0"] == pytest.approx(-1 / 6, rel=1e-9)
 
 
-def test_env__lloyd_reaches_gersho_scale_reward():
+def test_env__lloyd_reaches_gersho_scale_reward(make_env):
     # a Lloyd step through the local views drives the scaled cost towards ~0.16-0.2
-    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=16, max_cycles=150)
+    env = make_env(n_agents=16, max_cycles=150)
     env.reset(seed=0)
     first = None
     while env.agents:

@@ -9,6 +9,8 @@ import pytest
 from coverage_env import voronoi_coverage_v0
 from coverage_env.vector import VectorCoverageEnv
 
+ENV_DEFAULTS = {"scenario": "uniform"}
+
 
 def _zero(env):
     return {a: np.zeros(2, dtype=np.float32) for a in env.agents}
@@ -68,12 +70,10 @@ def test_whole_team_fails_while_an_agent_arrives__vector_env():
         {"dynamics": "unicycle", "communication_range": 1e9},
     ],
 )
-def test_huge_map_windows_are_cheap_and_all_outside(kw):
+def test_huge_map_windows_are_cheap_and_all_outside(kw, make_env):
     import time
 
-    env = voronoi_coverage_v0.parallel_env(
-        scenario="uniform", n_agents=4, knowledge="sensed", observation="maps", **kw
-    )
+    env = make_env(n_agents=4, knowledge="sensed", observation="maps", **kw)
     env.reset(seed=0)  # compiles on first use
     env.step(_zero(env))
     t0 = time.perf_counter()
@@ -87,14 +87,14 @@ def test_huge_map_windows_are_cheap_and_all_outside(kw):
         assert m[2].mean() > 0.99  # Q is a speck in the window
 
 
-def test_a_wide_window_equals_the_maps_of_visiting_every_point():
+def test_a_wide_window_equals_the_maps_of_visiting_every_point(make_env):
     """The maps visit only the points that may land on the raster: the same values as
     averaging every point of every cell (a numpy twin), here with q = 80 points a cell."""
-    from tests.envs.test_knowledge_observations import _reference_maps
+    from tests.coverage_env.test_observations_knowledge import _reference_maps
 
     for dyn in ("single_integrator", "unicycle"):
-        env = voronoi_coverage_v0.parallel_env(
-            scenario="uniform", n_agents=3, knowledge="sensed", observation="maps",
+        env = make_env(
+            n_agents=3, knowledge="sensed", observation="maps",
             map_resolution=16, map_size=8, map_window=40.0, sensor_size=0.4, dynamics=dyn,
             communication_range=0.5,
         )  # fmt: skip
@@ -110,15 +110,11 @@ def test_a_wide_window_equals_the_maps_of_visiting_every_point():
             np.testing.assert_allclose(obs[a]["maps"], ref, atol=1e-6)
 
 
-def test_a_window_of_too_many_raster_pixels_is_refused_naming_the_argument():
+def test_a_window_of_too_many_raster_pixels_is_refused_naming_the_argument(make_env):
     with pytest.raises(ValueError, match=r"communication_range=1e\+300"):
-        voronoi_coverage_v0.parallel_env(
-            scenario="uniform", knowledge="sensed", observation="maps", communication_range=1e300
-        )
+        make_env(knowledge="sensed", observation="maps", communication_range=1e300)
     with pytest.raises(ValueError, match=r"map_window=1e\+200"):
-        voronoi_coverage_v0.parallel_env(
-            scenario="uniform", knowledge="sensed", observation="maps", map_window=1e200
-        )
+        make_env(knowledge="sensed", observation="maps", map_window=1e200)
 
 
 # -- 4. nothing under sensed knowledge carries what was not sensed --------------------------
@@ -136,13 +132,13 @@ def _two_densities():
     [{}, {"communication_range": 0.3}, {"dynamics": "unicycle"}, {"observation": "maps"}],
     ids=["exact-cells", "range", "unicycle", "maps"],
 )
-def test_sensed_nothing_observations_do_not_depend_on_the_density(extra):
+def test_sensed_nothing_observations_do_not_depend_on_the_density(extra, make_env):
     """Sensor 1e-6: nothing is ever sensed, so observations (mass and centroid blocks
     included) and agent views' integrals are the same under two different densities."""
     runs = []
     for d in _two_densities():
-        env = voronoi_coverage_v0.parallel_env(
-            scenario="uniform", n_agents=4, density=d, knowledge="sensed", sensor_size=1e-6,
+        env = make_env(
+            n_agents=4, density=d, knowledge="sensed", sensor_size=1e-6,
             include_mass_centroid=True, max_cycles=5, **extra,
         )  # fmt: skip
         obs, _ = env.reset(seed=0)
@@ -190,12 +186,12 @@ def test_sensed_everything_mass_centroid_match_full_knowledge():
         np.testing.assert_allclose(vs[a].centroid, vf[a].centroid, atol=5e-3)
 
 
-def test_sensed_views_report_the_agents_own_map_not_the_true_density():
+def test_sensed_views_report_the_agents_own_map_not_the_true_density(make_env):
     """A view's integrals under sensed knowledge are the own map's (what decentralized_cvt
     integrates), not the true density's."""
     from coverage_env.knowledge import raster_centroids
 
-    env = voronoi_coverage_v0.parallel_env(scenario="lpac-small", max_cycles=5)
+    env = make_env(scenario="lpac-small", max_cycles=5)
     env.reset(seed=1)
     env.step({a: np.zeros(2) for a in env.agents})
     kv = env.knowledge()
@@ -211,7 +207,7 @@ def test_sensed_views_report_the_agents_own_map_not_the_true_density():
 
 
 # -- 5. a domain thinner than half a knowledge pixel ----------------------------------------
-def test_a_thin_domain_gets_pixels_inside_it():
+def test_a_thin_domain_gets_pixels_inside_it(make_env):
     from baselines import make_controller, rollout
     from coverage_env import ConvexPolygon
     from coverage_env.knowledge import Raster
@@ -220,8 +216,8 @@ def test_a_thin_domain_gets_pixels_inside_it():
     r = Raster.of(Q, 128)
     assert r.inside.any() and r.pixel < 0.6
     assert Raster.shape_of(Q, 128) == (r.pixel, *r.shape)
-    env = voronoi_coverage_v0.parallel_env(
-        scenario="uniform", domain=Q, n_agents=4, knowledge="sensed", max_cycles=20,
+    env = make_env(
+        domain=Q, n_agents=4, knowledge="sensed", max_cycles=20,
         observation="maps",
     )  # fmt: skip
     obs, infos = env.reset(seed=0)
@@ -236,19 +232,17 @@ def test_a_thin_domain_gets_pixels_inside_it():
 # -- 6. a sensor far larger than the raster -------------------------------------------------
 @pytest.mark.parametrize("size", [1e17, 1e19, 1e300])
 @pytest.mark.parametrize("shape", ["square", "disk"])
-def test_a_huge_sensor_senses_everything(size, shape):
-    env = voronoi_coverage_v0.parallel_env(
-        scenario="uniform", n_agents=3, knowledge="sensed", sensor_size=size, sensor_shape=shape
-    )
+def test_a_huge_sensor_senses_everything(size, shape, make_env):
+    env = make_env(n_agents=3, knowledge="sensed", sensor_size=size, sensor_shape=shape)
     _, infos = env.reset(seed=0)
     assert infos["agent_0"]["exploration_ratio"] == pytest.approx(1.0)
 
 
 # -- 7. an arrival never lands on another agent ---------------------------------------------
 @pytest.mark.parametrize("extra", [{}, {"knowledge": "sensed"}], ids=["full", "sensed"])
-def test_an_arrival_on_an_occupied_point_is_moved_off_it(extra):
-    env = voronoi_coverage_v0.parallel_env(
-        scenario="uniform", n_agents=3, initial_positions=[[0.2, 0.2], [0.7, 0.7]],
+def test_an_arrival_on_an_occupied_point_is_moved_off_it(extra, make_env):
+    env = make_env(
+        n_agents=3, initial_positions=[[0.2, 0.2], [0.7, 0.7]],
         arrival_schedule={2: {2: (0.2, 0.2)}, 3: {}}, max_cycles=5, **extra,
     )  # fmt: skip
     env.reset(seed=0)
@@ -262,9 +256,9 @@ def test_an_arrival_on_an_occupied_point_is_moved_off_it(extra):
     assert all(infos[a]["mass"] > 0 for a in env.agents)
 
 
-def test_two_arrivals_on_one_point_are_separated():
-    env = voronoi_coverage_v0.parallel_env(
-        scenario="uniform", n_agents=3, initial_positions=[[0.9, 0.9]],
+def test_two_arrivals_on_one_point_are_separated(make_env):
+    env = make_env(
+        n_agents=3, initial_positions=[[0.9, 0.9]],
         arrival_schedule={1: {1: (0.0, 0.0), 2: (0.0, 0.0)}}, max_cycles=3,
     )  # fmt: skip
     env.reset(seed=0)
@@ -276,59 +270,57 @@ def test_two_arrivals_on_one_point_are_separated():
 
 
 # -- 15. values that made rewards silently infinite are refused -------------------------------
-def test_a_huge_performance_exponent_is_refused_naming_it():
+def test_a_huge_performance_exponent_is_refused_naming_it(make_env):
     with pytest.raises(ValueError, match=r"performance=\('power', 1000000.0\).*D\^alpha"):
-        voronoi_coverage_v0.parallel_env(scenario="paper-fig1", performance=("power", 1e6))
-    env = voronoi_coverage_v0.parallel_env(scenario="paper-fig1", performance=("power", 8.0))
+        make_env(scenario="paper-fig1", performance=("power", 1e6))
+    env = make_env(scenario="paper-fig1", performance=("power", 8.0))
     env.reset(seed=0)
     _, rew, *_ = env.step(_zero(env))
     assert np.isfinite(list(rew.values())).all()
 
 
-def test_a_density_too_small_for_the_reward_scale_is_refused():
+def test_a_density_too_small_for_the_reward_scale_is_refused(make_env):
     from coverage_env.densities import DensityFunction
 
     tiny = DensityFunction(lambda q, t=0.0: np.full(len(q), 1e-308))
-    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=4, density=tiny)
+    env = make_env(n_agents=4, density=tiny)
     with pytest.raises(ValueError, match=r"density: its integral over Q is 1e-308"):
         env.reset(seed=0)
     venv = VectorCoverageEnv(2, scenario="uniform", n_agents=4, density=tiny)
     with pytest.raises(ValueError, match=r"env 0: density"):
         venv.reset(seed=0)
     small = DensityFunction(lambda q, t=0.0: np.full(len(q), 1e-200))
-    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=4, density=small)
+    env = make_env(n_agents=4, density=small)
     env.reset(seed=0)
     _, rew, *_ = env.step(_zero(env))
     assert np.isfinite(list(rew.values())).all()
 
 
 @pytest.mark.parametrize("w", [1e308, -1e308, 1e300])
-def test_huge_weights_are_refused_naming_them(w):
+def test_huge_weights_are_refused_naming_them(w, make_env):
     with pytest.raises(ValueError, match=r"weights\[0\] = .*e\+30[08]"):
-        voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=4, weights=[w, 0, 0, 0])
-    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=4, weights=[1e6, 0, 0, 0])
+        make_env(n_agents=4, weights=[w, 0, 0, 0])
+    env = make_env(n_agents=4, weights=[1e6, 0, 0, 0])
     env.reset(seed=0)
     _, rew, *_ = env.step(_zero(env))
     assert np.isfinite(list(rew.values())).all()
 
 
 # -- 14. (first part) weights under sensed knowledge blame the argument the user gave ------
-def test_weights_under_sensed_knowledge_name_communication_range():
+def test_weights_under_sensed_knowledge_name_communication_range(make_env):
     with pytest.raises(
         ValueError, match=r"communication_range=128\.0 \(under knowledge='sensed'\)"
     ):
-        voronoi_coverage_v0.parallel_env(scenario="lpac-small", weights=np.zeros(8))
+        make_env(scenario="lpac-small", weights=np.zeros(8))
     with pytest.raises(ValueError, match=r"sensing_radius=0\.3"):
-        voronoi_coverage_v0.parallel_env(
-            scenario="uniform", sensing_radius=0.3, weights=np.zeros(16)
-        )
+        make_env(sensing_radius=0.3, weights=np.zeros(16))
 
 
 # -- 16. knowledge values that meant "full", sensed-only arguments that were ignored -------
 @pytest.mark.parametrize("k", ["", False, 0, [], "Full"])
-def test_a_falsy_or_unknown_knowledge_is_refused(k):
+def test_a_falsy_or_unknown_knowledge_is_refused(k, make_env):
     with pytest.raises(ValueError, match=r"knowledge must be one of \('full', 'sensed'\), got"):
-        voronoi_coverage_v0.parallel_env(scenario="uniform", knowledge=k)
+        make_env(knowledge=k)
 
 
 @pytest.mark.parametrize(
@@ -341,32 +333,23 @@ def test_a_falsy_or_unknown_knowledge_is_refused(k):
         {"map_resolution": 64},
     ],
 )
-def test_sensed_only_arguments_under_full_knowledge_are_refused(kw):
+def test_sensed_only_arguments_under_full_knowledge_are_refused(kw, make_env):
     ((name, value),) = kw.items()
     with pytest.raises(ValueError, match=rf"{name}={value!r} applies only to knowledge='sensed'"):
-        voronoi_coverage_v0.parallel_env(scenario="uniform", **kw)
+        make_env(**kw)
     with pytest.raises(ValueError, match=rf"{name}="):
-        voronoi_coverage_v0.parallel_env(scenario="lpac-small", knowledge="full", **kw)
-    voronoi_coverage_v0.parallel_env(
-        scenario="uniform", knowledge="sensed", **{"communication_range": 0.3, **kw}
-    )
+        make_env(scenario="lpac-small", knowledge="full", **kw)
+    make_env(knowledge="sensed", **{"communication_range": 0.3, **kw})
 
 
-def test_full_knowledge_keeps_its_defaults():
-    env = voronoi_coverage_v0.parallel_env(
-        scenario="uniform", knowledge="full", share_maps=np.False_, communication_range=None
-    )
+def test_full_knowledge_keeps_its_defaults(make_env):
+    env = make_env(knowledge="full", share_maps=np.False_, communication_range=None)
     assert env.task.knowledge.mode == "full"
-    assert (
-        voronoi_coverage_v0.parallel_env(
-            scenario="lpac-small", knowledge="full"
-        ).task.knowledge.mode
-        == "full"
-    )
+    assert make_env(scenario="lpac-small", knowledge="full").task.knowledge.mode == "full"
 
 
 # -- 14. (last part) schedules through JSON (string keys) -----------------------------------
-def test_schedules_from_json_with_string_keys():
+def test_schedules_from_json_with_string_keys(make_env):
     import json
 
     kw = json.loads(
@@ -376,6 +359,6 @@ def test_schedules_from_json_with_string_keys():
     env = voronoi_coverage_v0.parallel_env(**kw)
     assert env.task.failure_schedule == {3: [0]} and 2 in env.task.arrival_schedule
     with pytest.raises(ValueError, match=r"failure_schedule key 'x'"):
-        voronoi_coverage_v0.parallel_env(scenario="uniform", failure_schedule={"x": [0]})
+        make_env(failure_schedule={"x": [0]})
     with pytest.raises(ValueError, match=r"arrival_schedule key '0'"):
-        voronoi_coverage_v0.parallel_env(scenario="uniform", arrival_schedule={"0": [1]})
+        make_env(arrival_schedule={"0": [1]})

@@ -10,20 +10,20 @@ from baselines import make_controller, rollout
 from coverage_env import voronoi_coverage_v0
 from coverage_env.vector import VectorCoverageEnv
 
+ENV_DEFAULTS = {"scenario": "uniform"}
 
-def test_alpha_4_cost_of_one_agent_at_the_centre_of_the_unit_square():
+
+def test_alpha_4_cost_of_one_agent_at_the_centre_of_the_unit_square(make_env):
     """H = int over [-1/2, 1/2]^2 of (x^2 + y^2)^2 = 2/80 + 2/144 = 7/180."""
-    env = voronoi_coverage_v0.parallel_env(
-        scenario="uniform", n_agents=1, initial_positions=[[0.5, 0.5]],
+    env = make_env(
+        n_agents=1, initial_positions=[[0.5, 0.5]],
         performance=("power", 4.0),
     )  # fmt: skip
     _, infos = env.reset(seed=0)
     assert infos["agent_0"]["cost"] == pytest.approx(7 / 180, rel=1e-9)
     _, rew, *_ = env.step({"agent_0": np.zeros(2)})
     assert rew["agent_0"] == pytest.approx(-7 / 180, rel=1e-9)  # n / (M area) = 1
-    d2 = voronoi_coverage_v0.parallel_env(
-        scenario="uniform", n_agents=1, initial_positions=[[0.5, 0.5]]
-    )
+    d2 = make_env(n_agents=1, initial_positions=[[0.5, 0.5]])
     assert d2.reset(seed=0)[1]["agent_0"]["cost"] == pytest.approx(1 / 6, rel=1e-12)
 
 
@@ -40,14 +40,12 @@ def test_vector_env_with_alpha_matches_parallel_envs():
         np.testing.assert_allclose(rv[b], [r[a] for a in env.possible_agents], rtol=1e-12)
 
 
-def test_gradient_controller_descends_the_env_cost_for_alpha_3():
-    env = voronoi_coverage_v0.parallel_env(
-        scenario="uniform", n_agents=4, max_cycles=60, performance=("power", 3.0)
-    )
+def test_gradient_controller_descends_the_env_cost_for_alpha_3(make_env):
+    env = make_env(n_agents=4, max_cycles=60, performance=("power", 3.0))
     r = rollout(env, make_controller("gradient"), seed=0)
     assert r.final_cost < 0.7 * r.cost[0]
 
 
-def test_bad_performance_is_named():
+def test_bad_performance_is_named(make_env):
     with pytest.raises(ValueError, match="performance"):
-        voronoi_coverage_v0.parallel_env(scenario="uniform", performance=("power", 0.5))
+        make_env(performance=("power", 0.5))

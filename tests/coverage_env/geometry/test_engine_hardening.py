@@ -9,6 +9,8 @@ import pytest
 from coverage_env import ConvexPolygon
 from coverage_env.geometry import centroid_jacobian, partition
 
+ENV_DEFAULTS = {"scenario": "uniform"}
+
 UNIT = ConvexPolygon.box(0.0, 0.0, 1.0, 1.0)
 
 
@@ -97,15 +99,14 @@ def test_a_complex_density_is_refused():
         partition(np.array([[0.3, 0.5], [0.7, 0.5]]), UNIT, dens)
 
 
-def test_a_q_only_callable_declared_time_varying_is_a_value_error():
-    from coverage_env import voronoi_coverage_v0
+def test_a_q_only_callable_declared_time_varying_is_a_value_error(make_env):
     from coverage_env.densities import DensityFunction
 
     dens = DensityFunction(lambda q: np.ones(len(q)), static=False)
     with pytest.raises(ValueError, match=r"could not be evaluated at \(q, t\).*static=False"):
         partition(np.array([[0.3, 0.5], [0.7, 0.5]]), UNIT, dens)
     with pytest.raises(ValueError, match="static=False"):
-        voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=3, density=dens)
+        make_env(n_agents=3, density=dens)
 
 
 # -- 10. far from the origin, cells are computed about the domain's local origin ------------
