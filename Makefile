@@ -7,7 +7,7 @@ PY := $(VENV)/bin/python
 export SDL_VIDEODRIVER ?= dummy
 export MPLBACKEND ?= Agg
 
-.PHONY: setup demo test test-all test-rllib test-lowest test-marl test-benchmarl test-agilerl test-integrations warmup cache-dir clean-cache docs docs-check lint format type bench figures clean
+.PHONY: setup demo test test-slow test-all test-rllib test-lowest test-marl test-benchmarl test-agilerl test-integrations warmup cache-dir clean-cache docs docs-check lint format type bench figures clean
 
 $(VENV)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -21,9 +21,13 @@ setup: $(VENV)/.installed
 demo: setup
 	$(PY) -m baselines.demo
 
-## Lint, format check, type check, then the fast test suite (slow tests: make test-all)
+## Lint, format check, type check, then the fast test suite (slow tests: make test-slow; both: make test-all)
 test: setup lint type
 	$(PY) -m pytest -q
+
+## The tests marked slow (PPO training runs, subprocesses, the soak): their own step in .ci/run
+test-slow: setup
+	$(PY) -m pytest -q -m slow
 
 test-all: setup
 	$(PY) -m pytest -q -m "slow or not slow"
