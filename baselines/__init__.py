@@ -13,7 +13,15 @@ True
 
 Command lines: ``python -m baselines.demo``, ``python -m baselines.evaluate``,
 ``python -m baselines.figures``.
+
+The import name ``baselines`` is also that of OpenAI Baselines (the ``baselines`` distribution
+on PyPI). The two cannot be installed in one environment: the second install writes over the
+first's ``baselines`` folder. This one is the package that defines :data:`DISTRIBUTION`
+(``"coverage-env"``) and ``baselines.rollout``.
 """
+
+DISTRIBUTION = "coverage-env"
+"""The distribution that installs this ``baselines`` package (OpenAI Baselines has none)."""
 
 from baselines.controllers import (
     CONTROLLERS,
@@ -46,6 +54,7 @@ for _c in (Clairvoyant, CentralizedCVT, DecentralizedCVT):  # the partial-knowle
     CONTROLLERS.setdefault(_c.name, _c)
 
 __all__ = [
+    "DISTRIBUTION",
     "CONTROLLERS",
     "CentralizedCVT",
     "Clairvoyant",
