@@ -42,6 +42,7 @@ from baselines.plotting import (
     three_panel_figure,
 )
 from baselines.rollout import Rollout, rollout
+from coverage_env.dynamics import dynamics_class
 
 __all__ = ["FIGURES", "make_figure", "main"]
 
@@ -210,7 +211,7 @@ def _three(spec: FigureSpec, cfg: Any, r: Rollout, caption: str, path_marks: Any
         caption=caption,
         marks=_marks(dens, float(r.times[-1])),
         path_marks=path_marks,
-        headings=r.headings if r.dynamics == "unicycle" else None,
+        headings=r.headings if dynamics_class(r.dynamics).heading else None,
     )
 
 

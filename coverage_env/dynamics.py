@@ -32,6 +32,21 @@ realised over the step after projection, ``(p_new - p_old) / dt``.
 All functions accept any leading batch shape: positions ``(..., n, 2)``, so a batched
 vector env reuses them unchanged.
 
+Declarations. A model declares what the rest of the package needs to know of it as class
+attributes, so that nothing compares dynamics by name:
+
+===================== ======= ============== ================ ============= ========= =====
+model                 heading velocity_state observed_motion  rotates_frame saturates reach
+===================== ======= ============== ================ ============= ========= =====
+``single_integrator`` no      no             (none)           no            yes       1
+``double_integrator`` no      yes            ``"velocity"``   no            yes       2
+``unicycle``          yes     no             ``"heading"``    yes           no        1
+===================== ======= ============== ================ ============= ========= =====
+
+(``reach`` is :attr:`Dynamics.reach_factor`.) :func:`register_dynamics` adds a model to
+:data:`DYNAMICS_MODELS`, the registry :func:`make_dynamics` and the env's ``dynamics``
+argument read; docs/extending.md shows a new model end to end.
+
 Example
 -------
 >>> import numpy as np
@@ -47,6 +62,7 @@ Example
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -57,6 +73,9 @@ from coverage_env.domain import ConvexPolygon
 __all__ = [
     "AgentState",
     "Dynamics",
+    "DYNAMICS_MODELS",
+    "register_dynamics",
+    "dynamics_class",
     "SingleIntegrator",
     "DoubleIntegrator",
     "Unicycle",
@@ -170,20 +189,93 @@ def separate_coincident(new: _F, old: _F, min_separation: float) -> NDArray[np.b
 class Dynamics:
     """Base class of an agent dynamics model.
 
+    A new model is one subclass: its ``name``, its declarations below, ``command`` and
+    ``integrate`` (and ``_wall`` / ``_finish`` where the defaults do not fit), registered
+    with :func:`register_dynamics`. It runs through :meth:`step_numpy`; the built-in models
+    also have a fused compiled step (``_kind``).
+
     Attributes
     ----------
-    name : one of ``coverage_env.views.DYNAMICS_KINDS``.
+    name : the registry name (the env's ``dynamics`` argument).
     action_size : length of one agent's action (always 2).
     action_scale : (2,) physical command = action * action_scale.
     max_speed : the speed bound v_max.
+
+    Declarations (class attributes)
+    -------------------------------
+    heading : the state carries a heading theta_i: drawn uniformly in [-pi, pi) at reset
+        (:meth:`draw_headings`), drawn by the renderer.
+    velocity_state : the velocity is integrated state (kept as it is after the step); else
+        the reported velocity is the one realised over the step, (p_new - p_old) / dt.
+    observed_motion : what the observation's ``velocity`` block holds (:meth:`motion`):
+        ``"velocity"`` (v / v_max in the agent frame), ``"heading"`` ((cos, sin) of theta)
+        or None (no ``velocity`` block).
+    rotates_frame : the agent frame of the observation (cell, neighbours, patch, centroid)
+        and the egocentric map window turn with the heading (x axis = heading).
+    saturates : an action is clipped to the box and then saturated to unit norm (else only
+        clipped; :meth:`action_from_command`).
+    reach_factor : one step moves an agent at most ``reach_factor * dt * max_speed``
+        (:meth:`reach`; the argument check of ``dt * max_speed`` against the size of Q).
     """
 
     name: str = ""
     action_size: int = 2
     max_speed: float
     action_scale: _F
+    heading: ClassVar[bool] = False
+    velocity_state: ClassVar[bool] = False
+    observed_motion: ClassVar[str | None] = None
+    rotates_frame: ClassVar[bool] = False
+    saturates: ClassVar[bool] = True
+    reach_factor: ClassVar[float] = 1.0
     _scale0: float = 1.0
     _scale1: float = 1.0
+
+    @classmethod
+    def from_options(
+        cls,
+        max_speed: float = 1.0,
+        max_accel: float | None = None,
+        max_turn_rate: float | None = None,
+    ) -> Dynamics:
+        """The model from the env's dynamics arguments (:func:`make_dynamics`); a model
+        reads the ones it has and ignores the others."""
+        return cls(max_speed)  # type: ignore[call-arg]
+
+    @classmethod
+    def state_dims(cls) -> int:
+        """Numbers of one agent's state: position (2), velocity (2, when it is state) and
+        heading (1, when there is one)."""
+        return 2 + (2 if cls.velocity_state else 0) + (1 if cls.heading else 0)
+
+    @classmethod
+    def motion_dims(cls) -> int:
+        """Width of the observation's ``velocity`` block (2, or 0 without one)."""
+        return 0 if cls.observed_motion is None else 2
+
+    def reach(self, dt: float) -> float:
+        """A bound on one step's displacement: ``reach_factor * dt * max_speed``."""
+        return float(dt) * self.max_speed * self.reach_factor
+
+    def draw_headings(self, rng: np.random.Generator, n: int) -> _F | None:
+        """Starting headings (n,) drawn uniformly in [-pi, pi) (None without a heading)."""
+        return rng.uniform(-np.pi, np.pi, n) if self.heading else None
+
+    def motion(self, velocities: _F, headings: _F) -> _F:
+        """The ``velocity`` observation of (..., n) agents in world axes, (..., n, 2):
+        (cos, sin) of the heading, or v / v_max (see ``observed_motion``)."""
+        if self.observed_motion == "heading":
+            return np.stack([np.cos(headings), np.sin(headings)], axis=-1)
+        return velocities / self.max_speed
+
+    @classmethod
+    def action_from_command(cls, normalised: _F) -> _F:
+        """The env action of a command already divided by ``action_scale``: clipped to the
+        box, or (``saturates``) scaled back to unit norm when longer (as the env does)."""
+        if not cls.saturates:
+            return np.clip(normalised, -1.0, 1.0)
+        norm = float(np.hypot(normalised[0], normalised[1]))
+        return normalised / norm if norm > 1.0 else normalised
 
     def command(self, actions: _F) -> _F:
         """Physical commands (..., 2) from actions (..., 2): clip, saturate, scale."""
@@ -270,7 +362,9 @@ class Dynamics:
         return v
 
     def _finish(self, old: AgentState, new: AgentState, dt: float) -> AgentState:
-        # realised velocity (single integrator, unicycle)
+        if self.velocity_state:  # the integrated velocity is the state
+            return new
+        # the velocity realised over the step (single integrator, unicycle)
         return AgentState(new.positions, (new.positions - old.positions) / dt, new.headings)
 
     def __repr__(self) -> str:
@@ -305,7 +399,19 @@ class DoubleIntegrator(Dynamics):
     p <- p + dt v; the outward velocity component is zeroed at the boundary of Q."""
 
     name = "double_integrator"
+    velocity_state = True
+    observed_motion = "velocity"
+    reach_factor = 2.0
     _kind = 1
+
+    @classmethod
+    def from_options(
+        cls,
+        max_speed: float = 1.0,
+        max_accel: float | None = None,
+        max_turn_rate: float | None = None,
+    ) -> Dynamics:
+        return cls(max_speed, max_accel)
 
     def __init__(self, max_speed: float = 1.0, max_accel: float | None = None) -> None:
         self.max_speed = _positive("max_speed", max_speed)
@@ -339,7 +445,20 @@ class Unicycle(Dynamics):
     ``|omega| <= max_turn_rate``."""
 
     name = "unicycle"
+    heading = True
+    observed_motion = "heading"
+    rotates_frame = True
+    saturates = False
     _kind = 2
+
+    @classmethod
+    def from_options(
+        cls,
+        max_speed: float = 1.0,
+        max_accel: float | None = None,
+        max_turn_rate: float | None = None,
+    ) -> Dynamics:
+        return cls(max_speed, np.pi if max_turn_rate is None else max_turn_rate)
 
     def __init__(self, max_speed: float = 1.0, max_turn_rate: float = np.pi) -> None:
         self.max_speed = _positive("max_speed", max_speed)
@@ -358,6 +477,60 @@ class Unicycle(Dynamics):
         return AgentState(p, state.velocities, h)
 
 
+DYNAMICS_MODELS: dict[str, type[Dynamics]] = {}
+"""Registry name -> model class (:func:`register_dynamics`), in registration order."""
+
+
+def register_dynamics(cls: type[Dynamics]) -> type[Dynamics]:
+    """Add the model ``cls`` to :data:`DYNAMICS_MODELS` under ``cls.name`` (a class
+    decorator; returns ``cls``). ValueError for a class that is not a :class:`Dynamics`,
+    an empty name, a name already taken by another class, or undeclared motion."""
+    if not (isinstance(cls, type) and issubclass(cls, Dynamics)):
+        raise ValueError(f"dynamics model must be a Dynamics subclass, got {cls!r}")
+    name = cls.name
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"dynamics model {cls.__name__} needs a name, got {name!r}")
+    if DYNAMICS_MODELS.get(name, cls) is not cls:
+        raise ValueError(f"dynamics name {name!r} is taken by {DYNAMICS_MODELS[name].__name__}")
+    if cls.observed_motion not in (None, "velocity", "heading"):
+        raise ValueError(
+            f"{cls.__name__}.observed_motion must be None, 'velocity' or 'heading', got "
+            f"{cls.observed_motion!r}"
+        )
+    if cls.observed_motion == "heading" and not cls.heading:
+        raise ValueError(f"{cls.__name__} observes its heading but declares none (heading)")
+    if cls.rotates_frame != (cls.observed_motion == "heading"):
+        # the compiled observation pass writes (cos, sin) exactly when the frame turns
+        raise ValueError(
+            f"{cls.__name__}: rotates_frame={cls.rotates_frame!r} needs observed_motion="
+            f"'heading' (and the reverse), got {cls.observed_motion!r}"
+        )
+    DYNAMICS_MODELS[name] = cls
+    return cls
+
+
+for _cls in (SingleIntegrator, DoubleIntegrator, Unicycle):
+    register_dynamics(_cls)
+
+
+def _expected() -> str:
+    names = [repr(k) for k in DYNAMICS_MODELS]
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " or " + names[-1]
+
+
+def dynamics_class(kind: str | Dynamics | type[Dynamics]) -> type[Dynamics]:
+    """The model class of ``kind``: a registry name, a :class:`Dynamics` instance or
+    class. ValueError naming ``kind`` for an unknown name."""
+    if isinstance(kind, Dynamics):
+        return type(kind)
+    if isinstance(kind, type) and issubclass(kind, Dynamics):
+        return kind
+    cls = DYNAMICS_MODELS.get(kind) if isinstance(kind, str) else None
+    if cls is None:
+        raise ValueError(f"unknown dynamics {kind!r}; expected {_expected()}")
+    return cls
+
+
 def make_dynamics(
     kind: str | Dynamics,
     *,
@@ -365,17 +538,11 @@ def make_dynamics(
     max_accel: float | None = None,
     max_turn_rate: float | None = None,
 ) -> Dynamics:
-    """Build a dynamics model by name (``"single_integrator"``, ``"double_integrator"``,
-    ``"unicycle"``) or return a given :class:`Dynamics` instance unchanged."""
+    """Build a dynamics model by name (a key of :data:`DYNAMICS_MODELS`:
+    ``"single_integrator"``, ``"double_integrator"``, ``"unicycle"`` and the registered
+    ones) or return a given :class:`Dynamics` instance unchanged."""
     if isinstance(kind, Dynamics):
         return kind
-    if kind == "single_integrator":
-        return SingleIntegrator(max_speed)
-    if kind == "double_integrator":
-        return DoubleIntegrator(max_speed, max_accel)
-    if kind == "unicycle":
-        return Unicycle(max_speed, np.pi if max_turn_rate is None else max_turn_rate)
-    raise ValueError(
-        f"unknown dynamics {kind!r}; expected 'single_integrator', 'double_integrator' or "
-        "'unicycle'"
+    return dynamics_class(kind).from_options(
+        max_speed=max_speed, max_accel=max_accel, max_turn_rate=max_turn_rate
     )

@@ -9,26 +9,12 @@ diameter ``D``, so all entries lie in [-1, 1] on every domain:
   (x axis = heading), for the integrators it keeps the world's axes;
 - relative vectors (cell vertices, neighbours, centroid offset, patch grid) are divided by D.
 
-Flat layout (``observation="flat"``, default): one float32 vector per agent, blocks in this
-order (``Vmax = max_vertices``, ``Nmax = max_neighbors``, ``k = patch_size``):
+Flat layout (``observation="flat"``, default): one float32 vector per agent, the blocks of
+:data:`OBSERVATION_BLOCKS` that the configuration has, in this order (``Vmax =
+max_vertices``, ``Nmax = max_neighbors``, ``k = patch_size``; the table is generated from
+the blocks' declarations):
 
-================== ============ ===========================================================
-block              length       content
-================== ============ ===========================================================
-``position``       2            (p_i - centroid(Q)) / D, world frame
-``velocity``       2            double integrator: v_i / v_max in the agent frame;
-                                unicycle: (cos theta_i, sin theta_i); absent for the
-                                single integrator
-``cell``           2 Vmax       cell vertices (x0, y0, x1, y1, ...) CCW, relative to p_i / D
-``cell_mask``      Vmax         1 for a real vertex, 0 for padding
-``neighbors``      2 Nmax       Voronoi neighbours p_j - p_i, nearest first, / D
-``neighbor_mask``  Nmax         1 for a real neighbour, 0 for padding
-``density_patch``  k k          phi / phi_scale on a k x k grid of half-width
-                                ``patch_extent * D`` around p_i (agent frame, row-major,
-                                y outer, x inner), clipped to [0, 1]; -1 outside Q
-``mass``           1            optional (``include_mass_centroid``): M_i / M_total
-``centroid``       2            optional: (C_i - p_i) / D in the agent frame
-================== ============ ===========================================================
+__BLOCKS_TABLE__
 
 Under partial knowledge (``knowledge="sensed"``) no block carries what the agent has not
 sensed: the patch shows phi only at the sample points its own knowledge map holds (0
@@ -41,19 +27,7 @@ the episode's density, the one scalar an observation takes from it.
 
 Index ranges with the defaults (``max_vertices=12, max_neighbors=8, patch_size=5``):
 
-================== =================== =============================
-block              single integrator   double integrator / unicycle
-================== =================== =============================
-``position``       0:2                 0:2
-``velocity``       --                  2:4
-``cell``           2:26                4:28
-``cell_mask``      26:38               28:40
-``neighbors``      38:54               40:56
-``neighbor_mask``  54:62               56:64
-``density_patch``  62:87               64:89
-``mass``           87:88 (optional)    89:90 (optional)
-``centroid``       88:90 (optional)    90:92 (optional)
-================== =================== =============================
+__RANGES_TABLE__
 
 :func:`observation_layout` returns the exact ``slice`` of every block for any configuration,
 so learners can cut the flat vector apart; ``observation="dict"`` returns the same blocks as
@@ -122,8 +96,9 @@ antialiasing, communication maps x and y, and the obstacle map, 4 channels):
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
-from typing import Any
+import textwrap
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
@@ -131,9 +106,17 @@ from numpy.typing import NDArray
 
 from coverage_env._compiled import env_kernels
 from coverage_env.domain import ConvexPolygon
+from coverage_env.dynamics import DYNAMICS_MODELS, dynamics_class
 from coverage_env.geometry.engine import _FROM_DENSITY, _density_values, density_values
 
 __all__ = [
+    "ObservationBlock",
+    "OBSERVATION_BLOCKS",
+    "register_observation_block",
+    "unregister_observation_block",
+    "BlockContext",
+    "fill_blocks",
+    "observation_blocks_table",
     "ObservationConfig",
     "ObservationInputs",
     "observation_layout",
@@ -145,6 +128,9 @@ __all__ = [
     "density_scale",
     "patch_offsets",
     "MAP_CHANNELS",
+    "MAP_CHANNEL_SPECS",
+    "MapChannel",
+    "map_channel_bounds",
     "MapConfig",
     "map_observation_layout",
     "map_observation_size",
@@ -180,8 +166,9 @@ class ObservationConfig:
     patch_extent : half-width of the patch as a fraction of the length scale (the diameter
         by default), in (0, 1].
     include_mass_centroid : append M_i / M_total and the centroid offset (off by default).
-    dynamics : ``"single_integrator"``, ``"double_integrator"`` or ``"unicycle"`` (decides
-        the ``velocity`` block and the agent frame's rotation).
+    dynamics : a name of :data:`coverage_env.dynamics.DYNAMICS_MODELS`
+        (``"single_integrator"``, ``"double_integrator"``, ``"unicycle"`` or a registered
+        model); its declarations decide the ``velocity`` block and the frame's rotation.
     length_scale : the length that relative vectors (cell vertices, neighbours, centroid
         offset) and the patch extent are measured in. None (v0): the diameter D of Q; a
         number L > 0 (v1 uses ``3 sqrt(area(Q) / n)``, three typical cell widths): the
@@ -200,6 +187,9 @@ class ObservationConfig:
     dynamics: str = "single_integrator"
     length_scale: float | None = None
     density_known: bool = False
+    blocks: tuple[ObservationBlock, ...] = field(default=(), init=False, repr=False)
+    """The blocks of :data:`OBSERVATION_BLOCKS` this configuration has, in layout order
+    (fixed when the configuration is made)."""
 
     def __post_init__(self) -> None:
         _int_at_least("max_vertices", self.max_vertices, 3)
@@ -212,13 +202,14 @@ class ObservationConfig:
             raise ValueError(
                 f"include_mass_centroid must be a bool, got {self.include_mass_centroid!r}"
             )
-        if self.dynamics not in ("single_integrator", "double_integrator", "unicycle"):
+        if not isinstance(self.dynamics, str) or self.dynamics not in DYNAMICS_MODELS:
             raise ValueError(f"unknown dynamics {self.dynamics!r}")
         ls = self.length_scale
         if ls is not None and not (
             isinstance(ls, (int, float, np.floating)) and np.isfinite(ls) and ls > 0
         ):
             raise ValueError(f"length_scale must be None or a positive number, got {ls!r}")
+        object.__setattr__(self, "blocks", tuple(b for b in OBSERVATION_BLOCKS if b.present(self)))
 
     def scale(self, diameter: float) -> float:
         """The length relative vectors are divided by (``length_scale`` or D)."""
@@ -226,38 +217,259 @@ class ObservationConfig:
 
     @property
     def has_velocity(self) -> bool:
-        return self.dynamics != "single_integrator"
+        """Whether the layout has the ``velocity`` block (the dynamics observe a motion)."""
+        return dynamics_class(self.dynamics).observed_motion is not None
 
     @property
     def rotates(self) -> bool:
-        return self.dynamics == "unicycle"
+        """Whether the agent frame turns with the heading (the dynamics' rotates_frame)."""
+        return dynamics_class(self.dynamics).rotates_frame
 
 
-def _blocks(cfg: ObservationConfig) -> list[tuple[str, int]]:
-    b = [("position", 2)]
-    if cfg.has_velocity:
-        b.append(("velocity", 2))
-    b += [
-        ("cell", 2 * cfg.max_vertices),
-        ("cell_mask", cfg.max_vertices),
-        ("neighbors", 2 * cfg.max_neighbors),
-        ("neighbor_mask", cfg.max_neighbors),
-    ]
-    if cfg.patch_size > 0:
-        b.append(("density_patch", cfg.patch_size * cfg.patch_size))
-        if cfg.density_known:
-            b.append(("density_known", cfg.patch_size * cfg.patch_size))
-    if cfg.include_mass_centroid:
-        b += [("mass", 1), ("centroid", 2)]
-    return b
+# ---------------------------------------------------------------------- blocks
+class ObservationBlock:
+    """One block of the flat observation vector: its declaration and how it is filled.
+
+    A new block is one subclass (its class attributes, :meth:`shape`, :meth:`present` and
+    :meth:`fill`) whose instance is given to :func:`register_observation_block`; the flat
+    layout, the ``flat``/``dict``/``maps`` spaces, :func:`split_observations` and the docs
+    table follow from it. Registered blocks come after the built-in ones, so the offsets of
+    the built-in blocks never move.
+
+    Attributes
+    ----------
+    name : the block's key in the layout and in ``observation="dict"``.
+    low, high : the bounds of every entry (the spaces'; :meth:`fill`'s values are clipped
+        to them).
+    width_doc : the width as the docs table writes it (``"2 Vmax"``).
+    doc : one paragraph for the docs table.
+    kernel_slot : the column of the compiled pass's layout array that writes this block
+        (the built-in blocks; see ``coverage_env._env_kernels.fill_observations``), or
+        None: :meth:`fill` writes it after the compiled pass.
+    """
+
+    name: ClassVar[str] = ""
+    low: ClassVar[float] = -1.0
+    high: ClassVar[float] = 1.0
+    width_doc: ClassVar[str] = ""
+    doc: ClassVar[str] = ""
+    kernel_slot: ClassVar[int | None] = None
+
+    def present(self, cfg: ObservationConfig) -> bool:
+        """Whether a configuration has this block (always, unless overridden)."""
+        return True
+
+    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
+        """The block's shape in ``observation="dict"`` (its width is the product)."""
+        raise NotImplementedError
+
+    def width(self, cfg: ObservationConfig) -> int:
+        """The block's length in the flat vector."""
+        return int(np.prod(self.shape(cfg), dtype=np.int64))
+
+    def fill(self, out: NDArray[np.float32], ctx: BlockContext) -> None:
+        """Write the block of all m agents into ``out`` (m, width), a view of the flat
+        observations (blocks with a ``kernel_slot`` are written by the compiled pass)."""
+        raise NotImplementedError(f"observation block {self.name!r} has no fill")
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+
+class _Pair(ObservationBlock):
+    """A block of 2-vectors: shape (count, 2)."""
+
+    def count(self, cfg: ObservationConfig) -> int:
+        return 1
+
+    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
+        return (self.count(cfg), 2)
+
+
+class _Position(ObservationBlock):
+    name, width_doc, kernel_slot = "position", "2", 0
+    doc = "(p_i - centroid(Q)) / D, world frame"
+
+    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
+        return (2,)
+
+
+class _Velocity(ObservationBlock):
+    name, width_doc, kernel_slot = "velocity", "2", 1
+    doc = (
+        "the dynamics' observed motion: v_i / v_max in the agent frame (observed_motion "
+        '"velocity": double integrator) or (cos theta_i, sin theta_i) ("heading": '
+        "unicycle); absent when it is None (single integrator)"
+    )
+
+    def present(self, cfg: ObservationConfig) -> bool:
+        return dynamics_class(cfg.dynamics).observed_motion is not None
+
+    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
+        return (2,)
+
+
+class _Cell(_Pair):
+    name, width_doc, kernel_slot = "cell", "2 Vmax", 2
+    doc = "cell vertices (x0, y0, x1, y1, ...) CCW, relative to p_i / D"
+
+    def count(self, cfg: ObservationConfig) -> int:
+        return cfg.max_vertices
+
+
+class _CellMask(ObservationBlock):
+    name, width_doc, kernel_slot, low = "cell_mask", "Vmax", 3, 0.0
+    doc = "1 for a real vertex, 0 for padding"
+
+    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
+        return (cfg.max_vertices,)
+
+
+class _Neighbors(_Pair):
+    name, width_doc, kernel_slot = "neighbors", "2 Nmax", 4
+    doc = "Voronoi neighbours p_j - p_i, nearest first, / D"
+
+    def count(self, cfg: ObservationConfig) -> int:
+        return cfg.max_neighbors
+
+
+class _NeighborMask(ObservationBlock):
+    name, width_doc, kernel_slot, low = "neighbor_mask", "Nmax", 5, 0.0
+    doc = "1 for a real neighbour, 0 for padding"
+
+    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
+        return (cfg.max_neighbors,)
+
+
+class _DensityPatch(ObservationBlock):
+    name, width_doc, kernel_slot = "density_patch", "k k", 6
+    doc = (
+        "phi / phi_scale on a k x k grid of half-width ``patch_extent * D`` around p_i "
+        "(agent frame, row-major, y outer, x inner), clipped to [0, 1]; -1 outside Q"
+    )
+
+    def present(self, cfg: ObservationConfig) -> bool:
+        return cfg.patch_size > 0
+
+    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
+        return (cfg.patch_size, cfg.patch_size)
+
+
+class _DensityKnown(ObservationBlock):
+    name, width_doc, low = "density_known", "k k", 0.0
+    doc = (
+        "partial knowledge (``knowledge='sensed'``): 1 where the agent has sensed the "
+        "patch's sample point, else 0 (0 here; the env's knowledge pass writes it)"
+    )
+
+    def present(self, cfg: ObservationConfig) -> bool:
+        return cfg.patch_size > 0 and bool(cfg.density_known)
+
+    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
+        return (cfg.patch_size, cfg.patch_size)
+
+    def fill(self, out: NDArray[np.float32], ctx: BlockContext) -> None:
+        out[...] = 0.0
+
+
+class _Mass(ObservationBlock):
+    name, width_doc, kernel_slot, low = "mass", "1", 7, 0.0
+    doc = "optional (``include_mass_centroid``): M_i / M_total"
+
+    def present(self, cfg: ObservationConfig) -> bool:
+        return bool(cfg.include_mass_centroid)
+
+    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
+        return (1,)
+
+
+class _Centroid(_Mass):
+    name, width_doc, kernel_slot, low = "centroid", "2", 8, -1.0
+    doc = "optional: (C_i - p_i) / D in the agent frame"
+
+    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
+        return (2,)
+
+
+OBSERVATION_BLOCKS: list[ObservationBlock] = [
+    _Position(), _Velocity(), _Cell(), _CellMask(), _Neighbors(), _NeighborMask(),
+    _DensityPatch(), _DensityKnown(), _Mass(), _Centroid(),
+]  # fmt: skip
+"""Every observation block in layout order (:func:`register_observation_block` appends)."""
+
+_KERNEL_SLOTS = 9  # columns of the compiled pass's layout array before Vmax, Nmax, k^2
+
+
+def register_observation_block(block: ObservationBlock) -> ObservationBlock:
+    """Append ``block`` to :data:`OBSERVATION_BLOCKS` (configurations made from then on
+    have it where its :meth:`~ObservationBlock.present` says so). Returns ``block``.
+    ValueError for a block that is not an :class:`ObservationBlock`, has no name, a name
+    already taken, bounds with ``low > high``, or a ``kernel_slot`` (the compiled pass
+    writes the built-in blocks only)."""
+    if not isinstance(block, ObservationBlock):
+        raise ValueError(f"block must be an ObservationBlock instance, got {block!r}")
+    name = block.name
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"observation block {block!r} needs a name, got {name!r}")
+    if name in {b.name for b in OBSERVATION_BLOCKS} or name in ("maps", "vector"):
+        raise ValueError(f"observation block name {name!r} is taken")
+    if not (np.isfinite(block.low) and np.isfinite(block.high) and block.low <= block.high):
+        raise ValueError(f"block {name!r}: bounds must be finite, low <= high")
+    if block.kernel_slot is not None:
+        raise ValueError(f"block {name!r}: kernel_slot must be None (fill writes it)")
+    OBSERVATION_BLOCKS.append(block)
+    return block
+
+
+def unregister_observation_block(name: str) -> ObservationBlock:
+    """Remove the registered block ``name`` (not a built-in one) and return it."""
+    for i, b in enumerate(OBSERVATION_BLOCKS):
+        if b.name == name:
+            if b.kernel_slot is not None or i < _N_BUILTIN:
+                raise ValueError(f"{name!r} is a built-in observation block")
+            return OBSERVATION_BLOCKS.pop(i)
+    raise ValueError(f"no observation block named {name!r}")
+
+
+_N_BUILTIN = len(OBSERVATION_BLOCKS)
+
+
+@dataclass(frozen=True, eq=False)
+class BlockContext:
+    """What :meth:`ObservationBlock.fill` reads: the inputs of the m agents, the
+    configuration and the episode's constants."""
+
+    inputs: ObservationInputs
+    config: ObservationConfig
+    domain: ConvexPolygon
+    density: Any
+    max_speed: float = 1.0
+    phi_scale: float = 1.0
+
+    @property
+    def scale(self) -> float:
+        """The length relative vectors are divided by (``config.scale(D)``)."""
+        return self.config.scale(self.domain.diameter)
+
+    def to_agent_frame(self, vectors: _F) -> _F:
+        """World vectors (m, ..., 2) of the m agents in their agent frames (turned by
+        -theta_i when the dynamics rotate the frame)."""
+        v = np.asarray(vectors, dtype=np.float64)
+        if not self.config.rotates:
+            return v
+        h = self.inputs.headings.reshape((-1,) + (1,) * (v.ndim - 2))
+        c, s = np.cos(h), np.sin(h)
+        x, y = v[..., 0], v[..., 1]
+        return np.stack([c * x + s * y, c * y - s * x], axis=-1)
 
 
 def observation_layout(cfg: ObservationConfig) -> dict[str, slice]:
     """Block name -> slice of the flat observation vector (see the module docstring)."""
     out: dict[str, slice] = {}
     start = 0
-    for name, size in _blocks(cfg):
-        out[name] = slice(start, start + size)
+    for b in cfg.blocks:
+        size = b.width(cfg)
+        out[b.name] = slice(start, start + size)
         start += size
     return out
 
@@ -265,31 +477,24 @@ def observation_layout(cfg: ObservationConfig) -> dict[str, slice]:
 @functools.lru_cache(maxsize=64)
 def observation_size(cfg: ObservationConfig) -> int:
     """Length of the flat observation vector."""
-    return sum(size for _, size in _blocks(cfg))
-
-
-def _block_low(name: str) -> float:
-    if name in ("cell_mask", "neighbor_mask", "mass", "density_known"):
-        return 0.0
-    return -1.0
+    return sum(b.width(cfg) for b in cfg.blocks)
 
 
 def flat_observation_space(cfg: ObservationConfig) -> spaces.Box:
     """``Box`` of shape (observation_size,), float32, with per-entry bounds."""
     low = np.empty(observation_size(cfg), dtype=np.float32)
-    for name, sl in observation_layout(cfg).items():
-        low[sl] = _block_low(name)
-    return spaces.Box(low=low, high=np.ones_like(low), dtype=np.float32)
+    high = np.empty_like(low)
+    for b, sl in zip(cfg.blocks, observation_layout(cfg).values()):
+        low[sl], high[sl] = b.low, b.high
+    return spaces.Box(low=low, high=high, dtype=np.float32)
 
 
 def dict_observation_space(cfg: ObservationConfig) -> spaces.Dict:
-    """``Dict`` of the blocks; vector blocks with a pair axis have shape (m, 2)."""
-    d: dict[str, spaces.Space] = {}
-    for name, size in _blocks(cfg):
-        shape = (size // 2, 2) if name in ("cell", "neighbors") else (size,)
-        if name in ("density_patch", "density_known"):
-            shape = (cfg.patch_size, cfg.patch_size)
-        d[name] = spaces.Box(_block_low(name), 1.0, shape=shape, dtype=np.float32)
+    """``Dict`` of the blocks, each of its :meth:`ObservationBlock.shape` (pair blocks
+    (m, 2), the patch blocks (k, k))."""
+    d: dict[str, spaces.Space] = {
+        b.name: spaces.Box(b.low, b.high, shape=b.shape(cfg), dtype=np.float32) for b in cfg.blocks
+    }
     return spaces.Dict(d)
 
 
@@ -297,14 +502,62 @@ def split_observations(flat: NDArray[np.float32], cfg: ObservationConfig) -> dic
     """Cut flat observations (..., size) into the blocks of :func:`dict_observation_space`."""
     out = {}
     lead = flat.shape[:-1]
-    for name, sl in observation_layout(cfg).items():
+    for b, sl in zip(cfg.blocks, observation_layout(cfg).values()):
         block = flat[..., sl]
-        if name in ("cell", "neighbors"):
-            block = block.reshape(*lead, -1, 2)
-        elif name in ("density_patch", "density_known"):
-            block = block.reshape(*lead, cfg.patch_size, cfg.patch_size)
-        out[name] = block
+        shape = b.shape(cfg)
+        out[b.name] = block.reshape(*lead, *shape) if len(shape) > 1 else block
     return out
+
+
+def observation_blocks_table(cfg: ObservationConfig | None = None, style: str = "rst") -> str:
+    """The table of the blocks (name, width, content): of ``cfg``, or of every block of
+    :data:`OBSERVATION_BLOCKS` (None). ``style``: ``"rst"`` or ``"markdown"``."""
+    blocks = OBSERVATION_BLOCKS if cfg is None else cfg.blocks
+    rows = [(f"``{b.name}``", b.width_doc, " ".join(b.doc.split())) for b in blocks]
+    if style == "markdown":
+        lines = ["| block | width | content |", "| --- | --- | --- |"]
+        lines += [f"| {n.replace('``', '`')} | {w} | {d.replace('``', '`')} |" for n, w, d in rows]
+        return "\n".join(lines)
+    if style != "rst":
+        raise ValueError(f"style must be 'rst' or 'markdown', got {style!r}")
+    w0 = max(18, *(len(r[0]) for r in rows))
+    w1 = max(12, *(len(r[1]) for r in rows))
+    rule = f"{'=' * w0} {'=' * w1} {'=' * 59}"
+    out = [rule, f"{'block':<{w0}} {'length':<{w1}} content", rule]
+    for n, w, d in rows:
+        wrapped = textwrap.wrap(d, 59) or [""]
+        out.append(f"{n:<{w0}} {w:<{w1}} {wrapped[0]}")
+        out += [f"{'':<{w0}} {'':<{w1}} {line}" for line in wrapped[1:]]
+    out.append(rule)
+    return "\n".join(out)
+
+
+def _ranges_table() -> str:
+    """Index ranges of the defaults (with ``mass``/``centroid``) for the single integrator
+    and for the models with a ``velocity`` block."""
+    cols = [("single integrator", "single_integrator")]
+    cols.append(("double integrator / unicycle", "double_integrator"))
+    lays = [
+        observation_layout(ObservationConfig(include_mass_centroid=True, dynamics=d))
+        for _, d in cols
+    ]
+    names = [b.name for b in OBSERVATION_BLOCKS if any(b.name in lay for lay in lays)]
+    optional = {b.name for b in OBSERVATION_BLOCKS if not b.present(ObservationConfig())}
+    optional -= {"velocity"}
+
+    def cell(lay: dict[str, slice], name: str) -> str:
+        if name not in lay:
+            return "--"
+        sl = lay[name]
+        return f"{sl.start}:{sl.stop}" + (" (optional)" if name in optional else "")
+
+    w = [18, 19, 29]
+    rule = " ".join("=" * k for k in w)
+    out = [rule, f"{'block':<{w[0]}} {cols[0][0]:<{w[1]}} {cols[1][0]}", rule]
+    for n in names:
+        out.append(f"{'``' + n + '``':<{w[0]}} {cell(lays[0], n):<{w[1]}} {cell(lays[1], n)}")
+    out.append(rule)
+    return "\n".join(out)
 
 
 def patch_offsets(cfg: ObservationConfig, diameter: float) -> _F:
@@ -367,13 +620,47 @@ _kernels = env_kernels  # compiled on first use
 
 @functools.lru_cache(maxsize=64)
 def _layout_array(cfg: ObservationConfig) -> _I:
-    lay = observation_layout(cfg)
-    names = (
-        "position", "velocity", "cell", "cell_mask", "neighbors", "neighbor_mask",
-        "density_patch", "mass", "centroid",
-    )  # fmt: skip
-    a = [lay[k].start if k in lay else -1 for k in names]
+    """The compiled pass's layout: the start column of the block of each kernel slot (-1
+    when absent), then Vmax, Nmax, k^2."""
+    a = [-1] * _KERNEL_SLOTS
+    for b, sl in zip(cfg.blocks, observation_layout(cfg).values()):
+        if b.kernel_slot is not None:
+            a[b.kernel_slot] = sl.start
     return np.array(a + [cfg.max_vertices, cfg.max_neighbors, cfg.patch_size**2], dtype=np.int64)
+
+
+def _filled_blocks(cfg: ObservationConfig) -> tuple[tuple[ObservationBlock, slice], ...]:
+    """The blocks :meth:`ObservationBlock.fill` writes (no kernel slot), with their slices."""
+    lay = observation_layout(cfg).values()
+    return tuple((b, sl) for b, sl in zip(cfg.blocks, lay) if b.kernel_slot is None)
+
+
+def fill_blocks(
+    out: NDArray[np.float32],
+    inp: ObservationInputs,
+    cfg: ObservationConfig,
+    domain: ConvexPolygon,
+    density: Any,
+    *,
+    max_speed: float = 1.0,
+    phi_scale: float = 1.0,
+) -> None:
+    """Write the blocks without a kernel slot (their :meth:`ObservationBlock.fill`, clipped
+    to their bounds) into the flat observations ``out`` (m, observation_size(cfg))."""
+    fills = _kernel_constants(cfg)[7]
+    if fills:
+        _fill(out, fills, BlockContext(inp, cfg, domain, density, max_speed, phi_scale))
+
+
+def _fill(
+    out: NDArray[np.float32],
+    fills: tuple[tuple[ObservationBlock, slice], ...],
+    ctx: BlockContext,
+) -> None:
+    for b, sl in fills:
+        view = out[:, sl]
+        b.fill(view, ctx)
+        np.clip(view, b.low, b.high, out=view)
 
 
 @functools.lru_cache(maxsize=64)
@@ -434,6 +721,7 @@ def _kernel_constants(cfg: ObservationConfig) -> tuple:
             cfg.rotates,
             cfg.patch_size * cfg.patch_size,
             cfg.include_mass_centroid,
+            _filled_blocks(cfg),
         )
         object.__setattr__(cfg, "_kernel_constants", const)
     return const
@@ -466,7 +754,7 @@ def _build_from_arrays(
     calls this directly (building the inputs record and converting costs more than the
     compiled passes at small m)."""
     k = _kernels()
-    size, layout, flags_exact, flags_sensed, rotates, kk, inc_mc = _kernel_constants(cfg)
+    size, layout, flags_exact, flags_sensed, rotates, kk, inc_mc, fills = _kernel_constants(cfg)
     if inc_mc and (mass is None or centroid is None):
         raise ValueError("include_mass_centroid needs mass and centroid inputs")
     m = positions.shape[0]
@@ -514,12 +802,46 @@ def _build_from_arrays(
         1.0 / phi_scale,
         total_mass,
     )
+    if fills:
+        inp = ObservationInputs(
+            positions, velocities, headings, cell_vertices, cell_offsets, neighbor_index,
+            neighbor_offsets, sensing_radii, mass, centroid, total_mass, t,
+        )  # fmt: skip
+        _fill(out, fills, BlockContext(inp, cfg, domain, density, max_speed, phi_scale))
     return out
 
 
 # ---------------------------------------------------------------------- egocentric maps
-MAP_CHANNELS = ("density", "known", "boundary", "neighbors_x", "neighbors_y")
+@dataclass(frozen=True)
+class MapChannel:
+    """One channel of the egocentric maps: its name, bounds and docs line (the compiled
+    pass ``egocentric_maps`` writes the channels of :data:`MAP_CHANNEL_SPECS` in order)."""
+
+    name: str
+    low: float
+    high: float
+    doc: str
+
+
+MAP_CHANNEL_SPECS: tuple[MapChannel, ...] = (
+    MapChannel("density", 0.0, 1.0, "sensed phi / phi_max, cell mean (0 where unsensed)"),
+    MapChannel("known", 0.0, 1.0, "share of the cell the agent has sensed"),
+    MapChannel("boundary", 0.0, 1.0, "share of the cell outside Q"),
+    MapChannel("neighbors_x", -1.0, 1.0, "mean x offset / R of the agents within R"),
+    MapChannel("neighbors_y", -1.0, 1.0, "mean y offset / R of the agents within R"),
+)
+"""The egocentric maps' channels, in order (see :class:`MapConfig`)."""
+
+MAP_CHANNELS = tuple(c.name for c in MAP_CHANNEL_SPECS)
 """Channel names of the egocentric maps, in order (see :class:`MapConfig`)."""
+
+
+def map_channel_bounds() -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """(C,) lower and upper bounds of the map channels, in order."""
+    low = np.array([c.low for c in MAP_CHANNEL_SPECS], dtype=np.float32)
+    high = np.array([c.high for c in MAP_CHANNEL_SPECS], dtype=np.float32)
+    return low, high
+
 
 MAX_MAP_SIZE = 256
 
@@ -604,9 +926,9 @@ def map_observation_size(cfg: ObservationConfig, maps: MapConfig) -> int:
 
 def _map_bounds(maps: MapConfig) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     C, K, _ = maps.shape
-    low = np.zeros((C, K, K), dtype=np.float32)
-    low[MAP_CHANNELS.index("neighbors_x") :] = -1.0
-    return low, np.ones_like(low)
+    lo, hi = map_channel_bounds()
+    low = np.broadcast_to(lo[:, None, None], (C, K, K)).copy()
+    return low, np.broadcast_to(hi[:, None, None], (C, K, K)).copy()
 
 
 def map_observation_space(cfg: ObservationConfig, maps: MapConfig) -> spaces.Dict:
@@ -718,4 +1040,10 @@ def build_maps(
         maps.subsamples(pixel),
         -1.0 if r is None else float(r),
         out,
+    )
+
+
+if __doc__:  # the tables of the module docstring, from the blocks' declarations
+    __doc__ = __doc__.replace("__BLOCKS_TABLE__", observation_blocks_table()).replace(
+        "__RANGES_TABLE__", _ranges_table()
     )

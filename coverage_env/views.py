@@ -21,11 +21,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from coverage_env.dynamics import DYNAMICS_MODELS, dynamics_class
+
 __all__ = ["AgentView", "DYNAMICS_KINDS", "deferred_views"]
 
 _F = NDArray[np.float64]
 
-DYNAMICS_KINDS = ("single_integrator", "double_integrator", "unicycle")
+DYNAMICS_KINDS: tuple[str, ...] = tuple(DYNAMICS_MODELS)
+"""The built-in dynamics models' names (:data:`coverage_env.dynamics.DYNAMICS_MODELS`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,10 +78,7 @@ class AgentView:
         """Convert a physical command (velocity, acceleration or (v, omega)) to an action in
         the env's action space [-1, 1]^2, saturating like the env does."""
         a = np.asarray(command, dtype=np.float64) / self.action_scale
-        if self.dynamics == "unicycle":
-            return np.clip(a, -1.0, 1.0)
-        norm = float(np.hypot(a[0], a[1]))
-        return a / norm if norm > 1.0 else a
+        return dynamics_class(self.dynamics).action_from_command(a)
 
 
 # the fields a deferred view computes on first use, by group

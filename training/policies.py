@@ -53,7 +53,6 @@ is loaded).
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import numpy as np
@@ -88,6 +87,7 @@ _OBS_FIELDS = (
     "dynamics",
     "density_known",
 )
+_NOT_OWN = ("position", "cell", "cell_mask", "neighbors", "neighbor_mask", "mass", "centroid")
 _MIN_SCALE = 1e-4  # local scale floor (units of D): a degenerate cell never divides by 0
 _NEG = -1e9
 
@@ -96,8 +96,7 @@ def observation_config_kwargs(cfg: ObservationConfig) -> dict[str, Any]:
     """The fields of ``cfg`` the extractor needs, as plain (picklable) keyword arguments."""
     if not isinstance(cfg, ObservationConfig):
         raise ValueError(f"expected an ObservationConfig, got {cfg!r}")
-    d = dataclasses.asdict(cfg)
-    return {k: d[k] for k in _OBS_FIELDS}
+    return {k: getattr(cfg, k) for k in _OBS_FIELDS}
 
 
 def _mlp(sizes: list[int], out_act: bool = True) -> nn.Sequential:
@@ -208,17 +207,22 @@ class CoverageSetExtractor(BaseFeaturesExtractor):
                 f"has length {observation_size(cfg)} (pass the env's observation options)"
             )
         lay = observation_layout(cfg)
-        n_raw = 2 + (2 if cfg.has_velocity else 0) + (2 if include_mass_centroid else 0)
+        width = {k: s.stop - s.start for k, s in lay.items()}
+        # the agent's own blocks, in layout order: every block but the sets (cell,
+        # neighbours), the position and the mass and centroid (scaled apart)
+        self.own_blocks = tuple(k for k in lay if k not in _NOT_OWN)
+        self.raw_blocks = tuple(k for k in ("velocity", "centroid") if k in lay)
+        n_raw = 2 + sum(width[k] for k in self.raw_blocks)
         features_dim = n_raw + embed_dim
         super().__init__(observation_space, features_dim)
         self.cfg = cfg
         self.output_gain = self_gain
         self.slices = {k: (s.start, s.stop) for k, s in lay.items()}
-        self.n_vertices = max_vertices
-        self.n_neighbors = max_neighbors
-        own_in = 4 + (2 if cfg.has_velocity else 0) + patch_size * patch_size
-        own_in += 3 if include_mass_centroid else 0
-        own_in += patch_size * patch_size if cfg.density_known else 0
+        self.n_vertices = lay["cell_mask"].stop - lay["cell_mask"].start
+        self.n_neighbors = lay["neighbor_mask"].stop - lay["neighbor_mask"].start
+        # position, polygon centroid / s, the own blocks, then mass / s^2 and centroid / s
+        own_in = width["position"] + 2 + sum(width[k] for k in self.own_blocks)
+        own_in += sum(width[k] for k in ("mass", "centroid") if k in lay)
         self.own = _mlp([own_in, hidden, embed_dim])
         self.edge = _mlp([7, embed_dim, embed_dim])
         self.nbr = _mlp([3, embed_dim, embed_dim])
@@ -282,20 +286,16 @@ class CoverageSetExtractor(BaseFeaturesExtractor):
         # relative to p_i: sum_j (v_j + v_j+1) cross_j / (3 sum_j cross_j)
         area2 = cross.sum(dim=1, keepdim=True).clamp(min=2 * _MIN_SCALE**2)
         poly = ((verts + nxt) * cross.unsqueeze(-1)).sum(dim=1) / (3.0 * area2)
-        raw = [poly]
+        raw = [poly] + [self._block(obs, k) for k in self.raw_blocks]
+        # own blocks: velocity or heading, density patch, where it was sensed (partial
+        # knowledge), and any other block of the layout
         own = [self._block(obs, "position"), poly / s]
-        if self.cfg.has_velocity:
-            raw.append(self._block(obs, "velocity"))
-            own.append(self._block(obs, "velocity"))
-        if self.cfg.patch_size > 0:
-            own.append(self._block(obs, "density_patch"))
-        if self.cfg.density_known:  # partial knowledge: where the patch was sensed
-            own.append(self._block(obs, "density_known"))
-        if self.cfg.include_mass_centroid:
-            mass, cen = self._block(obs, "mass"), self._block(obs, "centroid")
-            raw.append(cen)
+        own += [self._block(obs, k) for k in self.own_blocks]
+        if "mass" in self.slices:
             # mass share times n is O(1) for a fair partition; n ~ 1 / s^2 (area share)
-            own += [mass / s**2, cen / s]
+            own.append(self._block(obs, "mass") / s**2)
+        if "centroid" in self.slices:
+            own.append(self._block(obs, "centroid") / s)
         h_own = self.own(torch.cat(own, dim=-1))
         e_cell = self.edge(edge_in)
         e_nbr = self.nbr(nb_in)

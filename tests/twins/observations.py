@@ -10,6 +10,7 @@ from coverage_env.domain import ConvexPolygon
 from coverage_env.observations import (
     ObservationConfig,
     ObservationInputs,
+    fill_blocks,
     observation_layout,
     observation_size,
     patch_offsets,
@@ -119,5 +120,7 @@ def build_observations_numpy(
         out[:, lay["mass"]] = np.clip(inp.mass / tm, 0.0, 1.0)[:, None]
         off = _to_frame(((inp.centroid - p) * inv_d)[:, None, :], cos, sin)[:, 0, :]
         out[:, lay["centroid"]] = off
+    # the blocks the compiled pass does not write (their own numpy fill)
+    fill_blocks(out, inp, cfg, domain, density, max_speed=max_speed, phi_scale=phi_scale)
     np.clip(out, -1.0, 1.0, out=out)  # float32 rounding can leave |x| a hair above 1
     return out
