@@ -20,9 +20,6 @@ first's ``baselines`` folder. This one is the package that defines :data:`DISTRI
 (``"coverage-env"``) and ``baselines.rollout``.
 """
 
-DISTRIBUTION = "coverage-env"
-"""The distribution that installs this ``baselines`` package (OpenAI Baselines has none)."""
-
 from baselines.controllers import (
     CONTROLLERS,
     Controller,
@@ -49,6 +46,9 @@ from baselines.optimal import (
     scenario_optimal_cost,
 )
 from baselines.rollout import Rollout, rollout
+
+DISTRIBUTION = "coverage-env"
+"""The distribution that installs this ``baselines`` package (OpenAI Baselines has none)."""
 
 for _c in (Clairvoyant, CentralizedCVT, DecentralizedCVT):  # the partial-knowledge baselines
     CONTROLLERS.setdefault(_c.name, _c)
