@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from coverage_env.densities import as_density
 from coverage_env.domain import ConvexPolygon
-from coverage_env.dynamics import make_dynamics
+from coverage_env.dynamics import dynamics_class, make_dynamics
 from coverage_env.envs import core
 from coverage_env.envs.args import ARG_NAMES, EnvArgs, check_names, resolve, signature
 from coverage_env.knowledge import KNOWLEDGE_MODES, KnowledgeConfig, Raster
@@ -271,7 +271,7 @@ def _map_config(
         size=32 if map_size is None else map_size,  # type: ignore[arg-type]
         window=window,
         communication_range=None if r is None else float(r),
-        rotates=dynamics == "unicycle",
+        rotates=dynamics_class(dynamics).rotates_frame,
     )
     if maps.size * maps.subsamples(pixel) > MAX_MAP_POINTS:
         name, value = (
@@ -505,7 +505,7 @@ def make_task(
     cycles = check_int("max_cycles", a.max_cycles, 1)
     step = check_positive("dt", a.dt)
     vmax = check_positive("max_speed", a.max_speed)
-    reach = step * vmax * (2.0 if dynamics == "double_integrator" else 1.0)
+    reach = step * vmax * dynamics_class(dynamics).reach_factor
     if not np.isfinite(reach) or reach > 1e12 * dom.diameter:
         raise ValueError(
             f"dt * max_speed = {step!r} * {vmax!r} is far beyond the size of Q "
