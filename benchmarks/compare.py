@@ -15,7 +15,7 @@ cases that a change of the simulation core must not slow down:
   configurations in turn: the compiled part of the n = 16 step; ``partition n=16 tol=1e-6``
   the same under error control (the Gaussian's edge integrals; trees after the release).
 
-This machine's speed drifts by up to 2x within minutes, so each case runs in two
+A shared machine's speed can drift by up to 2x within minutes, so each case runs in two
 persistent worker processes, one per tree (its own ``PYTHONPATH`` and ``NUMBA_CACHE_DIR``),
 that build the env once and then time short bursts of steps (about 0.1 s) on request, four
 per round in the order old, new, new, old (the next round new, old, old, new): a drift of

@@ -68,7 +68,7 @@ refines the triangles that an edge crosses; the estimate is only indicative at a
 integrals over any polygon (the intersections with the polygons' level sets, closed-form
 polygon moments). Measured against them (a 1024 square, three polygons of importance 0.5 to
 2, one not convex; 32 uniform agents, 5 draws; worst case; H_i and centroids over the cells
-holding >= 1e-3 of the mass; milliseconds per partition on a loaded 2-core machine):
+holding >= 1e-3 of the mass; milliseconds per partition on 2 CPU cores):
 
 =========================== ======= ================== =============== ======= =======
 integration                 H_V     cell mass / total  centroid / side H_i     ms

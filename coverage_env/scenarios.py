@@ -101,6 +101,7 @@ __all__ = [
     "NormalFeatureDraw",
     "get_scenario",
     "scenario_names",
+    "scenario_table",
 ]
 
 
@@ -205,7 +206,7 @@ _LPAC = {
     # separates the baselines (tens of percent); per cell (mass, first moments over M R_i,
     # H_i) up to 1.6e-2 (1.1e-2 on cells holding >= 1e-3 of the mass), so use
     # integration_tol for per-cell figures; 0.45 ms per partition of 32 agents instead of
-    # 1.2 ms with error control (medians on the shared 2-core machine)
+    # 1.2 ms with error control (medians on 2 CPU cores)
     "integration_tol": float("inf"),
 }
 # CoverageControl's truncated features: the fixed rule on 2 x 2 subdivided triangles (its error:
@@ -341,3 +342,24 @@ def get_scenario(name: str) -> Scenario:
         return SCENARIOS[name]
     except (KeyError, TypeError):
         raise ValueError(f"unknown scenario {name!r}; expected one of {scenario_names()}") from None
+
+
+def scenario_table() -> str:
+    """The Markdown table of the registered scenarios, generated from :data:`SCENARIOS`
+    (name, description, team size, start, episode length, step, what the agents know of the
+    density); docs/scenarios.md and the README hold it between ``scenario table`` markers."""
+    rows = [
+        "| name | description | n | start | steps | dt | density |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for sc in SCENARIOS.values():
+        d = sc.defaults
+        known = "sensed" if d.get("knowledge") == "sensed" else "known"
+        if sc.sample_density is not None:
+            known += ", new draw every reset"
+        rows.append(
+            f"| `{sc.name}` | {sc.description} | {d.get('n_agents', '')} | "
+            f"{d.get('initial_positions', 'random')} | {d.get('max_cycles', '')} | "
+            f"{d.get('dt', '')} | {known} |"
+        )
+    return "\n".join(rows)

@@ -130,7 +130,7 @@ class Args:
     env_kwargs: str = "{}"
     """env keyword arguments overriding the training env's, as a JSON object"""
     torch_threads: int = 1
-    """torch CPU threads (more made each policy step far slower on a loaded machine)"""
+    """torch CPU threads (on CPUs shared with other work, more make each policy step far slower)"""
     seeds: int = 10
     """number of seeds (the same for every policy)"""
     seed_offset: int = 0

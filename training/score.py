@@ -70,7 +70,7 @@ class Args:
     """write the PNGs of H_V over time"""
     torch_threads: int = 1
     """torch CPU threads (1: a policy acting for a few dozen agents gains nothing from more,
-    and on a loaded machine a second thread made each step 25 times slower)"""
+    and on CPUs shared with other work a second thread makes each step up to 25 times slower)"""
 
 
 def goal_met(gap_policy: float, gap_lloyd: float) -> bool:

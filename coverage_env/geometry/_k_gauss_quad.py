@@ -620,9 +620,9 @@ def quad_cells(points, vertices, offsets, form, rates, tol, raw, err, labels):
     floored at 1e-12 of the total). Returns the number of cells above tol.
 
     With ``SHARE_EDGES``, for a form of at most ``SHARE_MAX_TERMS`` terms (one Gaussian:
-    0.89x the time at n = 16; lpac's 32-term mixture was 1.12x slower shared, its per-(edge,
-    term) slot arrays and the pieces kept for terms the twin then drops cost more than they
-    save), the two sides of each Voronoi edge share its integrals, paired by
+    0.89x the time at n = 16 with sharing; lpac's 32-term mixture takes 1.12x the time with
+    it, its per-(edge, term) slot arrays and the pieces kept for terms the twin then drops
+    costing more than they save), the two sides of each Voronoi edge share its integrals, paired by
     the clipper's edge labels (``labels`` (V,), :func:`label_twins`) or, for cells given
     from outside (``labels`` of length 0), by their endpoints (:func:`edge_twins`, the same
     pairs on Voronoi and power cells): ``cell_integrals`` of a partition's cells gives its

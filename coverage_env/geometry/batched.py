@@ -15,7 +15,8 @@ batch instead of B rounds of Python dispatch:
   engine itself (one density call per env).
 
 Either way the per-cell arithmetic is the single-env engine's, so results agree to the
-last bit; ``tests/test_vector.py`` and ``tests/test_geometry_forms.py`` check it env by env.
+last bit; ``tests/coverage_env/test_vector.py`` and ``tests/coverage_env/geometry/test_engine_forms.py``
+check it env by env.
 One env, and ``method="reference"`` (the shapely oracle), go through
 :func:`~coverage_env.geometry.partition` directly.
 """

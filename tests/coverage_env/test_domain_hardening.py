@@ -24,7 +24,8 @@ def _moved(base: ConvexPolygon, scale: float, offset) -> ConvexPolygon:
 
 
 def test_lonlat_field__centroid_inside_and_polar_moment_exact():
-    # a 20 m field in lon/lat: the centroid was 1.26 diameters away, the moment negative
+    # a 20 m field in lon/lat (a 1e-4 extent far from the origin): moments taken about
+    # the global origin would put the centroid 1.26 diameters away and the moment below 0
     Q = _moved(FIG1, 1e-4, LONLAT)
     assert Q.contains(Q.centroid[None]).tolist() == [True]
     np.testing.assert_allclose(Q.centroid, FIG1.centroid * 1e-4 + LONLAT, rtol=0, atol=1e-12)

@@ -38,6 +38,8 @@ import numpy as np
 import coverage_env
 from coverage_env import _numba_setup
 from numba.core import event
+# announce even the short compiles these cases run (the default waits 2 s of compiling)
+_numba_setup._clock.after = 0.05
 
 compiled = []
 class L(event.Listener):
@@ -167,11 +169,11 @@ def test_user_cache_folder_by_default_not_the_package(sandbox: Path) -> None:
     assert list(root.rglob("*.nbi")), "nothing cached in the user folder"
     assert _in_tree_cache_files() == before, "wrote a cache next to the package sources"
     # one line, once, saying what takes the time and how to do it ahead
-    msgs = [x for x in err.splitlines() if x.startswith("coverage-env: compiling kernels")]
+    msgs = [x for x in err.splitlines() if x.startswith("coverage-env: compiling numba kernels")]
     assert len(msgs) == 1 and "coverage_env.warmup" in msgs[0], err
     # a second process loads it: nothing compiled, no message
     res2, err2 = _run(MEC, home=home, xdg=xdg)
-    assert res2["compiled"] == [] and "compiling kernels" not in err2
+    assert res2["compiled"] == [] and "compiling" not in err2
     assert _mec_ok(res2)
 
 
@@ -233,7 +235,7 @@ def test_read_only_prebuilt_cache_is_loaded(sandbox: Path) -> None:
     assert res["home_writable"] is False and res[str(cache) + "_writable"] is False
     assert res["status"]["mode"] == "read-only"
     assert res["compiled"] == [], f"recompiled {res['compiled']} despite a complete cache"
-    assert "compiling kernels" not in err
+    assert "compiling" not in err
     assert res["rewards"] == build["rewards"]
     assert _mec_ok(res)
 
@@ -291,7 +293,7 @@ venv.step(np.zeros((3, 6, 2), dtype=np.float32))
 @pytest.mark.slow
 def test_warmup_compiles_what_an_episode_needs(sandbox: Path) -> None:
     """After ``python -m coverage_env.warmup`` in a fresh cache, a default episode and a
-    vector-env step compile nothing (cold: about 40 s)."""
+    vector-env step compile nothing (cold: one to two minutes)."""
     home = sandbox / "home"
     home.mkdir()
     xdg = sandbox / "xdg"
@@ -304,4 +306,4 @@ def test_warmup_compiles_what_an_episode_needs(sandbox: Path) -> None:
     assert "read-write" in proc.stdout and str(xdg) in proc.stdout
     res, err = _run(EPISODE + VECTOR, home=home, xdg=xdg)
     assert res["compiled"] == [], f"warmup missed {res['compiled']}"
-    assert "compiling kernels" not in err
+    assert "compiling" not in err

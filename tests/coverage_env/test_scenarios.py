@@ -197,3 +197,20 @@ def test_scenarios__fixed_densities_are_deterministic():
         np.testing.assert_array_equal(
             _feature_means(sc.make_density()), _feature_means(sc.make_density())
         )
+
+
+def test_docs_scenario_table_is_the_generated_one() -> None:
+    """docs/scenarios.md holds scenario_table() as generated from the registry (every
+    scenario, lpac ones included); regenerate it with
+    ``python -c "from coverage_env.scenarios import scenario_table; print(scenario_table())"``."""
+    import re
+    from pathlib import Path
+
+    from coverage_env.scenarios import SCENARIOS, scenario_table
+
+    text = (Path(__file__).resolve().parents[2] / "docs" / "scenarios.md").read_text()
+    m = re.search(r"checks it -->\n(.*?)\n<!-- end scenario table -->", text, re.S)
+    assert m, "docs/scenarios.md has no generated scenario table"
+    assert m.group(1) == scenario_table()
+    for name in SCENARIOS:
+        assert f"| `{name}` |" in m.group(1)
