@@ -17,7 +17,7 @@ Env b of a ``VectorCoverageEnv(num_envs=B, **kwargs)`` reset with ``seed=s`` fol
 trajectory of ``voronoi_coverage_v0.parallel_env(**kwargs)`` reset with ``seed=s + b`` and
 given the same actions: positions and observations agree to the last bit, rewards to
 within 1e-15 relative (H_V is a sum of the H_i, whose order the geometry engine may change;
-today they are equal too); the test suite checks it over full episodes with auto-resets. The seeding rule is the one of
+with the current engine they are equal too); the test suite checks it over full episodes with auto-resets. The seeding rule is the one of
 Gymnasium's vector envs: ``reset(seed=s)`` seeds env b with ``s + b``; ``reset(seed=[s_0,
 ..., s_{B-1}])`` gives each env its own seed; ``reset()`` without a seed (and every
 automatic reset) continues each env's own generator, as the parallel env's ``reset()`` does.
