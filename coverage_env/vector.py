@@ -219,7 +219,7 @@ class VectorCoverageEnv(RendererFreeCopies, gymnasium.vector.VectorEnv):
         # a team that changes size cannot share a compiled (B, m) batch: one core per env
         self.team_changes = task.has_failures or task.has_arrivals
         self._core: BatchCore | TeamBatch = (
-            TeamBatch(cfg, task, B)
+            TeamBatch(cfg, task, B, parallel=parallel)
             if self.team_changes
             else BatchCore(cfg, task, B, parallel=parallel)
         )
@@ -424,7 +424,7 @@ class VectorCoverageEnv(RendererFreeCopies, gymnasium.vector.VectorEnv):
         return {k: v.copy() for k, v in blocks.items()}
 
     def _infos(self) -> dict[str, Any]:
-        part = self._core.part
+        part = self._core.cells  # the partitions' per-env and per-agent values
         assert part is not None
         steps = self._core.steps
         extra: dict[str, Any] = {}
@@ -484,7 +484,7 @@ class VectorCoverageEnv(RendererFreeCopies, gymnasium.vector.VectorEnv):
             partition=self._core.env_partition(b),
             t=float(self.time[b]),
             trails=None,
-            headings=s.headings[b][live] if self.config.dynamics.name == "unicycle" else None,
+            headings=s.headings[b][live] if self.config.dynamics.heading else None,
         )
 
     def close_extras(self, **kwargs: Any) -> None:

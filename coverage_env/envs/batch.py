@@ -27,12 +27,17 @@ State
 ``state`` is the :class:`~coverage_env.dynamics.AgentState` of the live agents, batch shape
 (B, m); ``live`` (B, m) int64 their indices into the n possible agents (with failures, B = 1,
 m shrinks as agents fail: failures are the mask ``alive``, ``alive[b, live[b]] = True``).
+The core is a composer of parts that each own their arrays and declare them
+(:mod:`coverage_env.envs.state`): the teams (:mod:`coverage_env.envs.team_state`), the
+evaluation paths (:mod:`coverage_env.envs.evaluation`) and the knowledge maps
+(:mod:`coverage_env.envs.knowledge_state`); :meth:`BatchCore.snapshot` and
+:meth:`BatchCore.restore` save and put back exactly what the core and its parts declare.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-from typing import Any, NamedTuple, cast
+from dataclasses import replace
+from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium.utils import seeding
@@ -40,29 +45,23 @@ from numpy.typing import NDArray
 
 from coverage_env.dynamics import AgentState
 from coverage_env.envs import core
-from coverage_env.envs.spec import TaskSpec
-from coverage_env.geometry.batched import (
-    PARALLEL_MIN_AGENTS,
-    BatchedPartition,
-    _from_partitions,
-    _wrap_one,
-    batched_partition,
-    concat_batches,
-    num_threads,
-    run_on_threads,
+from coverage_env.envs.evaluation import Evaluator, merge
+from coverage_env.envs.knowledge_state import KnowledgeState
+from coverage_env.envs.spec import TaskSpec, check_positions
+from coverage_env.envs.state import Declared
+from coverage_env.envs.team_state import (
+    TeamState,
+    arrivals,
+    compose_rows,
+    failures,
+    source_rows,
 )
+from coverage_env.geometry.batched import BatchedPartition, _wrap_one
 from coverage_env.geometry.types import Partition
-from coverage_env.knowledge import (
-    Raster,
-    communication_graph,
-    merge_maps,
-    raster_centroids,
-    sense,
-)
-from coverage_env.observations import build_maps, observation_layout
+from coverage_env.knowledge import Raster
 from coverage_env.rewards import RewardContext
 
-__all__ = ["BatchCore", "StepResult"]
+__all__ = ["BatchCore", "StepResult", "draw_start"]
 
 _F = NDArray[np.float64]
 _I = NDArray[np.int64]
@@ -86,16 +85,28 @@ class StepResult(NamedTuple):
     arrived: _I | None = None
 
 
-class BatchCore:
-    """State and step of B coverage environments (see the module docstring).
+class BatchCore(Declared):
+    """State and step of B coverage environments (see the module docstring): the composer
+    of the evaluation paths (:class:`~coverage_env.envs.evaluation.Evaluator`), the teams
+    (:class:`~coverage_env.envs.team_state.TeamState`) and, under partial knowledge, the
+    knowledge maps (:class:`~coverage_env.envs.knowledge_state.KnowledgeState`), each
+    owning and declaring its arrays; :meth:`snapshot` and :meth:`restore` follow those
+    declarations (:mod:`coverage_env.envs.state`).
 
     Parameters
     ----------
     config : the step's constants. task : the episode rules.
     num_envs : B >= 1 (failures need B = 1).
-    parallel : threads over envs: None (from :data:`PARALLEL_MIN_AGENTS` agents per
-        batch), True or False.
+    parallel : threads over envs: None (from
+        :data:`~coverage_env.geometry.batched.PARALLEL_MIN_AGENTS` agents per batch), True
+        or False.
     """
+
+    STATE = ("rngs", "seeds", "ready", "state", "_part", "single", "_cost", "obs", "steps",
+             "env_configs", "cost0")  # fmt: skip
+    SETTINGS = ("config", "task", "num_envs", "maps", "map_dim", "obs_dim", "_reward",
+                "_needs_context", "_area", "_no_termination", "_one_fixed")  # fmt: skip
+    PARTS = ("team", "evaluator", "know")
 
     def __init__(
         self,
@@ -113,66 +124,42 @@ class BatchCore:
             )
         self.config = config
         self.task = task
-        self.num_envs = int(num_envs)
-        self.parallel = parallel
-        self.rngs: list[np.random.Generator | None] = [None] * self.num_envs
-        self.seeds: list[int | None] = [None] * self.num_envs
+        self.num_envs = B = int(num_envs)
+        self.team = TeamState(task, B)
+        self.evaluator = Evaluator(config, task, parallel)
+        self.rngs: list[np.random.Generator | None] = [None] * B
+        self.seeds: list[int | None] = [None] * B
         self.ready = False
-        n = task.n_agents
-        self.state: AgentState = AgentState.at(np.zeros((self.num_envs, n, 2)))
-        self._initial = task.initial_agents  # present at reset (all but the arrivals)
-        self.live: _I = np.broadcast_to(self._initial, (self.num_envs, self._initial.size))
+        self.state: AgentState = AgentState.at(np.zeros((B, task.n_agents, 2)))
         self._part: BatchedPartition | None = None
         self.single: Partition | None = None  # B = 1: env 0's partition itself
-        self._cost: Any = np.zeros(self.num_envs)  # H_V after the last step (a float at B = 1)
-        self._no_termination = np.zeros(self.num_envs, dtype=bool)
+        self._cost: Any = np.zeros(B)  # H_V after the last step (a float at B = 1)
+        self._no_termination = np.zeros(B, dtype=bool)
         self._no_termination.flags.writeable = False
-        self._failures_possible = task.has_failures
-        self._team_changes = task.has_failures or task.has_arrivals  # B = 1
-        self._single_mass: tuple[Any, float] = (None, 0.0)
         self._reward = config.reward_fn  # type: ignore[attr-defined]
         self._needs_context = bool(self._reward.needs_context)
-        # the batched partition serves f = d^2 and one density for all envs
-        # ... and no weights (a power partition is computed per env)
-        self._one_at_a_time = (
-            task.density_sampler is not None
-            or not config.performance.is_d2
-            or config.weights is not None
-        )
         self._area = float(config.domain.area)
-        self._tol_converged = task.terminate_on_convergence
-        self.obs_dim = int(core.observation_size(config.observation))
+        self.obs_dim = self.evaluator.obs_dim
         # egocentric maps (observation="maps"/"maps_flat"): the first map_dim entries of obs
         self.maps = task.maps
         self.map_dim = 0 if task.maps is None else task.maps.flat_size
-        self.obs = np.zeros((self.num_envs, n, self.map_dim + self.obs_dim), dtype=np.float32)
-        self.steps = np.zeros(self.num_envs, dtype=np.int64)
-        # compute minimum enclosing circles and rates too (what agent views read; B = 1)
-        self.full_partition = False
-        self.single_full = False  # whether self.single has them
-        # B = 1: (positions array, t, SensedCells) of the last evaluation
-        self.last_sensed: tuple[Any, float, Any] | None = None
+        m0 = self.team.initial.size
+        self.obs = np.zeros((B, task.n_agents, self.map_dim + self.obs_dim), dtype=np.float32)
+        self.steps = np.zeros(B, dtype=np.int64)
         # each env's constants: the shared config, or with a density drawn for its episode
-        self.env_configs: list[core.CoverageConfig] = [config] * self.num_envs
-        self.cost0 = np.ones(self.num_envs)  # H_V at the start of each env's episode
+        self.env_configs: list[core.CoverageConfig] = [config] * B
+        self.cost0 = np.ones(B)  # H_V at the start of each env's episode
         # partial knowledge: each agent's map of where it has sensed the density
-        self.knowledge = task.knowledge
-        self.raster: Raster | None = None
-        self.known: NDArray[np.bool_] | None = None
-        self.phi_px = np.zeros((self.num_envs, 0, 0))
-        if self.knowledge.sensed:
-            self.raster = Raster.of(config.domain, self.knowledge.resolution)
-            H, W = self.raster.shape
-            self.known = np.zeros((self.num_envs, self._initial.size, H, W), dtype=bool)
-            self.team_known = np.zeros((self.num_envs, H, W), dtype=bool)
-            self.phi_px = np.zeros((self.num_envs, H, W))
-            self.explored = np.zeros(self.num_envs)  # mass the team has sensed
-            self.total_px = np.ones(self.num_envs)  # mass on the raster
-            self.phi_max = np.ones(self.num_envs)  # largest phi on the raster (maps' scale)
+        self.know: KnowledgeState | None = (
+            KnowledgeState(config, task.knowledge, task.maps, B, m0)
+            if task.knowledge.sensed
+            else None
+        )
         # one env, a fixed team, full knowledge: step() takes the short path (_step_one)
-        self._one_fixed = self.num_envs == 1 and not self._team_changes and self.known is None
+        team_changes = task.has_failures or task.has_arrivals
+        self._one_fixed = B == 1 and not team_changes and self.know is None
 
-    # ------------------------------------------------------------------ properties
+    # ------------------------------------------------------------------ views of the parts
     @property
     def part(self) -> BatchedPartition | None:
         """The true partitions of all envs (at B = 1 a batch of one wrapped around
@@ -186,6 +173,92 @@ class BatchCore:
     def part(self, value: BatchedPartition | None) -> None:
         self._part = value
 
+    @property
+    def cells(self) -> BatchedPartition | None:
+        """What the infos read of the partitions (:attr:`part` itself)."""
+        return self.part
+
+    @property
+    def live(self) -> _I:
+        """(B, m) int64: each env's live agents (indices into the n possible agents)."""
+        return self.team.live
+
+    @property
+    def alive(self) -> NDArray[np.bool_]:
+        """(B, n) bool: which possible agents are alive."""
+        return self.team.alive
+
+    @property
+    def n_live(self) -> int:
+        return int(self.state.positions.shape[1])
+
+    @property
+    def known(self) -> NDArray[np.bool_] | None:
+        """(B, m, H, W) each agent's knowledge map (None with full knowledge)."""
+        return None if self.know is None else self.know.known
+
+    @property
+    def team_known(self) -> NDArray[np.bool_]:
+        """(B, H, W) the union of each team's maps ((B, 0, 0) with full knowledge)."""
+        if self.know is None:
+            return np.zeros((self.num_envs, 0, 0), dtype=bool)
+        return self.know.team_known
+
+    @property
+    def phi_px(self) -> _F:
+        """(B, H, W) each episode's phi on the raster ((B, 0, 0) with full knowledge)."""
+        return np.zeros((self.num_envs, 0, 0)) if self.know is None else self.know.phi_px
+
+    @property
+    def raster(self) -> Raster | None:
+        return None if self.know is None else self.know.raster
+
+    @property
+    def full_partition(self) -> bool:
+        """Whether one-env partitions carry minimum enclosing circles and rates (what agent
+        views read)."""
+        return self.evaluator.full_partition
+
+    @full_partition.setter
+    def full_partition(self, value: bool) -> None:
+        self.evaluator.full_partition = bool(value)
+
+    @property
+    def single_full(self) -> bool:
+        return self.evaluator.single_full
+
+    @property
+    def last_sensed(self) -> tuple[Any, float, Any] | None:
+        """(positions array, t, SensedCells) of the last one-env evaluation."""
+        return self.evaluator.last_sensed
+
+    def believed_integrals(
+        self, b: int, positions: _F, verts: _F, offsets: _I
+    ) -> tuple[_F, _F, _F]:
+        """:meth:`KnowledgeState.believed_integrals` of env ``b``."""
+        assert self.know is not None
+        return self.know.believed_integrals(b, positions, verts, offsets)
+
+    def exploration_ratio(self) -> _F:
+        """(B,) share of each env's mass that its team has sensed (1 with full knowledge)."""
+        if self.know is None:
+            return np.ones(self.num_envs)
+        return self.know.exploration_ratio()
+
+    def evaluate(
+        self,
+        state: AgentState,
+        t: _F,
+        envs: NDArray[np.intp] | None = None,
+        live: _I | None = None,
+    ) -> tuple[BatchedPartition | None, Partition | None, NDArray[np.float32]]:
+        """:meth:`Evaluator.evaluate` with each env's constants."""
+        return self.evaluator.evaluate(state, t, self.env_configs, envs, live)
+
+    def threaded(self, B: int) -> bool:
+        """The one threading rule (:meth:`Evaluator.threaded`)."""
+        return self.evaluator.threaded(B)
+
     def _costs(self, part: BatchedPartition | None, single: Partition | None) -> tuple:
         """(cost, cost_per_agent, total_mass, points, centroid) of a step's partitions:
         (B,), (B, m), (B,), (B, m, 2), (B, m, 2) arrays, or for one env (``part`` None) the
@@ -193,7 +266,7 @@ class BatchCore:
         rule take either, and no batch of one is built at B = 1."""
         if part is None:
             assert single is not None
-            summed, mass = self._single_mass
+            summed, mass = self.evaluator.single_mass
             return (
                 single.cost,
                 single.cost_per_agent,
@@ -203,28 +276,8 @@ class BatchCore:
             )
         return part.cost, part.cost_per_agent, part.total_mass, part.points, part.centroid
 
-    @property
-    def n_live(self) -> int:
-        return int(self.state.positions.shape[1])
-
-    @property
-    def alive(self) -> NDArray[np.bool_]:
-        """(B, n) bool: which possible agents are alive."""
-        out = np.zeros((self.num_envs, self.task.n_agents), dtype=bool)
-        for b in range(self.num_envs):
-            out[b, self.live[b]] = True
-        return out
-
     def time(self) -> _F:
         return np.multiply(self.steps, self.config.dt, dtype=np.float64)
-
-    def threaded(self, B: int) -> bool:
-        """The one threading rule: split work over B envs on threads?"""
-        if B <= 1 or num_threads() <= 1:
-            return False
-        if self.parallel is None:
-            return B * self.task.n_agents >= PARALLEL_MIN_AGENTS
-        return bool(self.parallel)
 
     def where(self, b: int) -> str:
         """How messages name env b ("" for a single env)."""
@@ -242,30 +295,12 @@ class BatchCore:
     def draw(self, b: int, given: _F | None) -> tuple[_F, _F | None]:
         """The one reset draw: starting positions (m, 2) and headings of env b (m agents
         present at reset: n without the scheduled arrivals)."""
-        cfg, task = self.config, self.task
-        n = self._initial.size
-        rng = self.rngs[b]
-        if rng is None:  # pragma: no cover - seed() gives every env a generator
-            raise RuntimeError(f"env {b} has no generator")
-        if given is not None:
-            from coverage_env.envs.spec import check_positions
-
-            p = check_positions(cfg.domain, given, n, cfg.min_separation)
-        else:
-            p = task.start.sample(cfg.domain, n, rng, cfg.min_separation)
-            if not isinstance(
-                task.start, (core.UniformStart, core.ClusteredStart, core.FixedStart)
-            ):
-                from coverage_env.envs.spec import check_positions
-
-                p = check_positions(cfg.domain, p, n, cfg.min_separation)
-        heads = rng.uniform(-np.pi, np.pi, n) if cfg.dynamics.name == "unicycle" else None
-        return p, heads
+        return draw_start(self.config, self.task, self.rngs[b], b, given)
 
     def reset(self, idx: NDArray[np.intp] | None = None, given: Any = None) -> None:
         """Start new episodes in envs ``idx`` (all when None). ``given``: None or, per env
         in the whole batch, (B, n, 2) starting positions (rows of other envs unused)."""
-        B, n = self.num_envs, self._initial.size
+        B, n = self.num_envs, self.team.initial.size
         idx = np.arange(B) if idx is None else np.asarray(idx, dtype=np.intp)
         if idx.size == 0:
             return
@@ -309,24 +344,16 @@ class BatchCore:
         if part is None and (self.ready and idx.size != B):
             assert single is not None
             part = _wrap_one(single, np.zeros(1))
-        if self.known is not None:
-            if self.known.shape[1] != n:  # the team changed size in the last episode (B = 1)
-                self.known = np.zeros((B, n, *self.known.shape[2:]), dtype=bool)
-            self.known[idx] = False
-            self.team_known[idx] = False
-            self.explored[idx] = 0.0
-            for b in idx:
-                self.phi_px[b] = self._phi_pixels(configs[b])
-                self.total_px[b] = float(self.phi_px[b].sum())
-                self.phi_max[b] = float(self.phi_px[b].max())
-            self._sense(fresh.positions, idx)
-            self._mask_patch(obs, fresh, idx)
-            self._mask_mass_centroid(obs, fresh, idx, part, single)
-            obs = self._with_maps(obs, fresh, idx)
+        if self.know is not None:
+            self.know.reset(idx, configs, n)
+            self.know.sense(fresh.positions, idx)
+            obs = self.know.observe(
+                obs, fresh, idx, part, single, self.evaluator.last_sensed, self.threaded
+            )
         if not self.ready or idx.size == B:
             self._cost = cost0 if part is None else part.cost
             self.state, self.part, self.single, self.obs = fresh, part, single, obs
-            self.live = np.broadcast_to(self._initial, (B, n))
+            self.team.reset()
             self.steps = np.zeros(B, dtype=np.int64)
             self.ready = True
             return
@@ -338,36 +365,11 @@ class BatchCore:
         obs2[idx] = obs
         self.obs = obs2
         assert self.part is not None and part is not None
-        self.part = _merge(self.part, part, idx)
+        self.part = merge(self.part, part, idx)
         self._cost = self.part.cost
         steps = self.steps.copy()
         steps[idx] = 0
         self.steps = steps
-
-    # ------------------------------------------------------------------ snapshots
-    # the arrays that reset and step write in place (everything else they replace)
-    _IN_PLACE = ("cost0", "known", "team_known", "explored", "phi_px", "total_px", "phi_max")
-
-    def snapshot(self) -> tuple[dict[str, Any], list[Any]]:
-        """Everything :meth:`restore` needs to put the core back as it is now, generators
-        included (copies of the arrays written in place; the rest is replaced, not
-        written, by reset and step)."""
-        d = dict(self.__dict__)
-        d["rngs"] = list(self.rngs)
-        for k in self._IN_PLACE:
-            if isinstance(d.get(k), np.ndarray):
-                d[k] = d[k].copy()
-        return d, [None if r is None else r.bit_generator.state for r in self.rngs]
-
-    def restore(self, snap: tuple[dict[str, Any], list[Any]]) -> None:
-        """Back to the state of :meth:`snapshot`."""
-        d, rng_states = snap
-        self.__dict__.clear()
-        self.__dict__.update(d)
-        self.rngs = list(d["rngs"])
-        for r, st in zip(self.rngs, rng_states):
-            if r is not None:
-                r.bit_generator.state = st
 
     # ------------------------------------------------------------------ step
     def step(self, actions: _F, names: list[str] | None = None) -> StepResult:
@@ -391,25 +393,24 @@ class BatchCore:
             return self._step_one(new, steps)
         t = np.multiply(steps, cfg.dt, dtype=np.float64)
         prev_cost = self._cost
+        rng = self.rngs[0]
         rng_state = None
         fail = keep = None
         src: _I | None = None  # row of each agent after the step in the state before it
         live = self.live
-        if self._team_changes:  # B = 1
-            rng = self.rngs[0]
-            assert rng is not None
+        if (task.has_failures or task.has_arrivals) and rng is not None:  # B = 1
             rng_state = rng.bit_generator.state
         try:
-            if self._failures_possible:
-                fail = self._failures(int(steps[0]))
+            if task.has_failures:
+                fail = failures(task, int(steps[0]), live[0], rng)
                 if fail.any():
                     keep = np.flatnonzero(~fail)
                     new, src, live = new.take(keep), keep, live[:, keep]
-            if self.task.has_arrivals:
-                joined = self._arrivals(int(steps[0]), live[0], new)
+            if task.has_arrivals:
+                joined = arrivals(task, cfg, int(steps[0]), live[0], new, rng)
                 if joined is not None:
                     new, rows, live = joined
-                    src = rows if src is None else _compose_rows(src, rows)
+                    src = rows if src is None else compose_rows(src, rows)
             if live.shape[1] == 0:  # the whole team is gone
                 return self._all_failed(new, fail, steps)
             part, single, obs = self.evaluate(new, t, live=live)
@@ -429,26 +430,20 @@ class BatchCore:
             if fail is not None and fail.any():
                 failed_obs = self.obs[0][fail]
             arrived = np.setdiff1d(live[0], prev_live)
-            self.live = live
-            if self.known is not None:
-                # survivors keep their maps, newcomers start with empty ones
-                blank = np.zeros((src.size, *self.known.shape[2:]), dtype=bool)
-                self.known = _rows(self.known[0], src, blank)[None]
+            self.team.live = live
+            if self.know is not None:  # survivors keep their maps, newcomers start empty
+                self.know.follow_team(src)
             if rew.ndim == 1:  # every agent gets the common value (an (1, m) array)
                 rew = np.repeat(rew[:, None], src.size, axis=1)
-        if self.known is not None:  # the maps change in place
+        if self.know is not None:  # the maps change in place
             envs = np.arange(B)
-            self._sense(new.positions, envs)
-            self._mask_patch(obs, new, envs)
-            self._mask_mass_centroid(obs, new, envs, part, single)
-            obs = self._with_maps(obs, new, envs)
+            self.know.sense(new.positions, envs)
+            obs = self.know.observe(
+                obs, new, envs, part, single, self.evaluator.last_sensed, self.threaded
+            )
         self.state, self._part, self.single, self.obs, self.steps = new, part, single, obs, steps
         self._cost = cost
-        done = (
-            self._no_termination
-            if self._tol_converged is None
-            else self._terminated(points, centroid)
-        )
+        done = self._terminated(points, centroid)
         return StepResult(
             rew,
             done,
@@ -463,23 +458,19 @@ class BatchCore:
         """:meth:`step` for one env whose team does not change, under full knowledge (the
         parallel env's usual case): the same calls without the batch bookkeeping."""
         t = float(steps[0]) * self.config.dt
-        _, part, obs = self._evaluate_one(new, t, self.env_configs[0], self._initial)
+        ev = self.evaluator
+        _, part, obs = ev.evaluate_one(new, t, self.env_configs[0], ev.initial)
         cost = part.cost
         ctx = self._context(new.positions, None, True) if self._needs_context else None
         rew = core.batch_rewards(
-            self._reward, cost, part.cost_per_agent, self._single_mass[1], self._area,
+            self._reward, cost, part.cost_per_agent, ev.single_mass[1], self._area,
             self._cost, ctx,
         )  # fmt: skip
         self.state, self._part, self.single, self.obs, self.steps = new, None, part, obs, steps
         self._cost = cost
-        done = (
-            self._no_termination
-            if self._tol_converged is None
-            else self._terminated(part.points, part.centroid)
-        )
         return StepResult(
             rew[None] if isinstance(rew, np.ndarray) else np.array([rew]),
-            done,
+            self._terminated(part.points, part.centroid),
             steps >= self.task.max_cycles,
         )
 
@@ -488,13 +479,14 @@ class BatchCore:
         H_V before the step (``src``: the row before the step of each agent after it, -1
         for an arrival, which counts as not having moved, gradient 0); without the B axis
         when ``one`` (the rewards then get one env's values)."""
-        if not self.config.reward_fn.needs_context:  # type: ignore[attr-defined]
+        if not self._needs_context:
             return None
         if one:
             assert self.single is not None
             prev_p, grad, pts = self.state.positions[0], self.single.gradient, points[0]
             if src is not None:
-                prev_p, grad = _rows(prev_p, src, pts), _rows(grad, src, np.zeros_like(pts))
+                prev_p = source_rows(prev_p, src, pts)
+                grad = source_rows(grad, src, np.zeros_like(pts))
             return RewardContext(prev_points=prev_p, points=pts, prev_gradient=grad)
         part = self.part
         assert part is not None  # B > 1: the team never changes
@@ -508,70 +500,14 @@ class BatchCore:
         done = core.converged_batch(points, centroid, tol, self.config.domain.diameter)
         return done if done.ndim else done[None]
 
-    def _failures(self, step: int) -> NDArray[np.bool_]:
-        """Mask (m,) of env 0's live agents that fail in the step numbered ``step``."""
-        task = self.task
-        live = self.live[0]
-        fail = np.zeros(live.size, dtype=bool)
-        sched = task.failure_schedule.get(step)
-        if sched:
-            fail |= np.isin(live, sched)
-        if task.failure_prob > 0:
-            rng = self.rngs[0]
-            assert rng is not None
-            fail |= rng.random(live.size) < task.failure_prob
-        return fail
-
-    def _arrivals(self, step: int, live: _I, state: AgentState) -> tuple[AgentState, _I, _I] | None:
-        """The agents of env 0 that join in the step numbered ``step``: None if none, else
-        the new state (B = 1, rows in ascending agent index), ``src`` (each row's row in
-        ``state``, -1 for a newcomer) and the new live indices (1, m). Newcomers start at
-        their scheduled position (None: uniform in Q, from env 0's generator) at rest, a
-        unicycle with a uniform heading."""
-        group = self.task.arrival_schedule.get(step)
-        if not group:
-            return None
-        cfg = self.config
-        rng = self.rngs[0]
-        assert rng is not None
-        idx = np.array(sorted(group), dtype=np.int64)
-        pos = np.empty((idx.size, 2))
-        placed = [state.positions[0]]
-        for k, i in enumerate(idx):
-            p = group[int(i)]
-            if p is None:
-                q = core.UniformStart().sample(cfg.domain, 1, rng, 0.0)[0]
-                for _ in range(64):  # never on another agent: drawn again
-                    if _clear_of(q, placed, cfg.min_separation):
-                        break
-                    q = core.UniformStart().sample(cfg.domain, 1, rng, 0.0)[0]
-            else:
-                q = _moved_off(np.asarray(p, dtype=np.float64), placed, cfg)
-            pos[k] = q
-            placed.append(q[None])
-        heads = (
-            rng.uniform(-np.pi, np.pi, idx.size)
-            if cfg.dynamics.name == "unicycle"
-            else np.zeros(idx.size)
-        )
-        all_live = np.concatenate([live, idx])
-        order = np.argsort(all_live, kind="stable")
-        src = np.concatenate([np.arange(live.size), np.full(idx.size, -1)])[order]
-        cat = AgentState(
-            np.concatenate([state.positions[0], pos])[order][None],
-            np.concatenate([state.velocities[0], np.zeros((idx.size, 2))])[order][None],
-            np.concatenate([state.headings[0], heads])[order][None],
-        )
-        return cat, src, all_live[order][None]
-
     def _all_failed(self, new: AgentState, fail: Any, steps: _I) -> StepResult:
         """The step in which the last agents of env 0 fail: nothing is partitioned any
         more (``part`` None, no observations)."""
         failed_obs, prev_live = self.obs[0][fail], self.live[0]
         self.state, self.obs, self.steps = new, self.obs[:, :0], steps
-        self.live = prev_live[:0][None]
-        if self.known is not None:
-            self.known = self.known[:, :0]
+        self.team.live = prev_live[:0][None]
+        if self.know is not None:
+            self.know.drop_team()
         self.part, self.single = None, None
         return StepResult(
             rewards=np.zeros((1, 0)),
@@ -581,322 +517,6 @@ class BatchCore:
             failed_obs=failed_obs,
             prev_live=prev_live,
         )
-
-    # ------------------------------------------------------------------ evaluation
-    def evaluate(
-        self,
-        state: AgentState,
-        t: _F,
-        envs: NDArray[np.intp] | None = None,
-        live: _I | None = None,
-    ) -> tuple[BatchedPartition | None, Partition | None, NDArray[np.float32]]:
-        """Partitions and observations of the envs of ``state`` (batch (Bs, m)) at times
-        ``t`` (Bs,): ``(batched partition, None, observations)``, or, for Bs = 1,
-        ``(None, the Partition, observations)``. ``envs`` (Bs,): which envs the rows are
-        (all, in order, when None); ``live`` (Bs, m): which agents (None: the team at
-        reset)."""
-        cfg = self.config
-        Bs, m = state.positions.shape[:2]
-        if Bs == 1:
-            b0 = 0 if envs is None else int(envs[0])
-            agents = self._initial if live is None else live[0]
-            return self._evaluate_one(state, float(t[0]), self.env_configs[b0], agents)
-        envs = np.arange(Bs) if envs is None else envs
-        if self._one_at_a_time:  # a density per env, or f != d^2: one env at a time
-            parts, obs = [], np.empty((Bs, m, self.obs_dim), dtype=np.float32)
-            for k, b in enumerate(envs):
-                try:
-                    one, p1, o1 = self._evaluate_one(
-                        _take(state, slice(k, k + 1)), float(t[k]), self.env_configs[int(b)],
-                        self._initial,
-                    )  # fmt: skip
-                except ValueError as err:
-                    raise ValueError(f"env {int(b)}: {err}") from None
-                assert p1 is not None
-                parts.append(p1)
-                obs[k] = o1[0]
-            return _from_partitions(parts, t), None, obs
-        static_t = cfg.density.is_static or bool(np.all(t == t[0]))
-        threads = self.threaded(Bs)
-        if (
-            threads
-            and cfg.geometry_method == "fast"
-            and not cfg.needs_sensed_cells
-            and not cfg.observation.include_mass_centroid
-            and static_t
-        ):
-            part, obs = self._evaluate_on_threads(state, t)
-            return part, None, obs
-        part = self._partition(state.positions, t, threads)
-        if static_t:
-            obs = self._observe(state, part, float(t[0]))
-        else:  # a time-varying density seen at different times: one call per time
-            obs = np.empty((Bs, m, self.obs_dim), dtype=np.float32)
-            for tv in np.unique(t):
-                sel = np.flatnonzero(t == tv)
-                sub = _from_partitions([part.env(int(b)) for b in sel], part.t[sel])
-                obs[sel] = self._observe(_take(state, sel), sub, float(tv))
-        return part, None, obs
-
-    def _evaluate_one(
-        self, state: AgentState, t: float, cfg: core.CoverageConfig, agents: _I
-    ) -> tuple[None, Partition, NDArray[np.float32]]:
-        full = self.full_partition and cfg.sensing_radius is None
-        p = state.positions[0]
-        part = core.evaluate(
-            cfg, p, t, compute_mec=full, compute_rates=full and not cfg.density.is_static,
-            agents=agents,
-        )  # fmt: skip
-        self.single_full = full
-        one = AgentState(p, state.velocities[0], state.headings[0])
-        total_mass = float(part.mass.sum())
-        self._single_mass = (part, total_mass)  # read by _costs: summed once per step
-        sensed = None
-        if cfg.sensing_radius is not None:
-            sensed = core.sense(cfg, p, t, integrals=cfg.observation.include_mass_centroid)
-        obs = core.observe(cfg, one, part, sensed, t, total_mass=total_mass)
-        # the sensed cells of these positions, for agent views (matched by identity)
-        self.last_sensed = (state.positions, t, sensed)
-        return None, part, obs[None]
-
-    def _partition(self, positions: _F, t: _F, threads: bool) -> BatchedPartition:
-        cfg = self.config
-        try:
-            return batched_partition(
-                positions,
-                cfg.domain,
-                cfg.density,
-                t,
-                subdivisions=cfg.subdivisions,
-                method=cfg.geometry_method,
-                parallel=threads,
-                **cfg.tol_kwargs,
-            )
-        except ValueError as err:
-            raise self._named(err, positions, 0) from None
-
-    def _named(self, err: ValueError, positions: _F, b0: int) -> ValueError:
-        """``err`` with the env of the bad point named by its index in the whole batch (the
-        one place that names envs in errors of the geometry)."""
-        msg = str(err)
-        if msg.startswith("env "):
-            head, _, rest = msg.partition(":")
-            try:
-                b = int(head[4:]) + b0
-            except ValueError:
-                return err
-            return ValueError(f"env {b}:{rest}")
-        for b in range(positions.shape[0]):
-            try:
-                self.config.domain.validate_points(positions[b])
-            except ValueError as inner:
-                return ValueError(f"env {b + b0}: {inner}")
-        return err
-
-    def _evaluate_on_threads(
-        self, state: AgentState, t: _F
-    ) -> tuple[BatchedPartition, NDArray[np.float32]]:
-        """Each thread takes a range of envs through the partition and the observations
-        (one hand-off per step); the ranges' partitions are then joined. Every env is
-        computed exactly as on one thread."""
-        cfg = self.config
-        Bs, m = state.positions.shape[:2]
-        obs = np.empty((Bs, m, self.obs_dim), dtype=np.float32)
-        parts: dict[int, BatchedPartition] = {}
-        tv = float(t[0])
-
-        def chunk(b0: int, b1: int) -> None:
-            try:
-                sub = batched_partition(
-                    state.positions[b0:b1],
-                    cfg.domain,
-                    cfg.density,
-                    t[b0:b1],
-                    subdivisions=cfg.subdivisions,
-                    parallel=False,
-                    **cfg.tol_kwargs,
-                )
-            except ValueError as err:
-                raise self._named(err, state.positions[b0:b1], b0) from None
-            obs[b0:b1] = self._observe(_take(state, np.s_[b0:b1]), sub, tv)
-            parts[b0] = sub
-
-        run_on_threads(chunk, Bs)
-        return concat_batches([parts[b] for b in sorted(parts)]), obs
-
-    def _observe(self, state: AgentState, part: BatchedPartition, t: float) -> NDArray[np.float32]:
-        """Observations (Bs, m, D) of all agents of ``state``/``part`` at one time t:
-        :func:`core.observe` on the Bs m stacked agents in one call (per env when masses
-        are normalised by each env's total mass, ``include_mass_centroid``)."""
-        cfg = self.config
-        Bs, m = state.positions.shape[:2]
-        sensed: list[core.SensedCells] | None = None
-        if cfg.needs_sensed_cells:
-            sensed = []
-            for b in range(Bs):
-                sc = core.sense(
-                    cfg, state.positions[b], t, integrals=cfg.observation.include_mass_centroid
-                )
-                if sc is None:  # pragma: no cover - needs_sensed_cells guarantees cells
-                    raise RuntimeError("core.sense returned no cells under limited sensing")
-                sensed.append(sc)
-        if cfg.observation.include_mass_centroid:
-            out = np.empty((Bs, m, self.obs_dim), dtype=np.float32)
-            for b in range(Bs):
-                out[b] = core.observe(
-                    cfg, _take(state, b), part.env(b), None if sensed is None else sensed[b], t
-                )
-            return out
-        N = Bs * m
-        flat_state = AgentState(
-            state.positions.reshape(N, 2),
-            state.velocities.reshape(N, 2),
-            state.headings.reshape(N),
-        )
-        stacked = _stacked_range(part, 0, Bs)
-        stacked_sensed = None if sensed is None else _stack_sensed(sensed, m)
-        # core.observe reads only the fields _StackedPartition has
-        out = core.observe(cfg, flat_state, cast(Any, stacked), stacked_sensed, t)
-        return out.reshape(Bs, m, -1)
-
-    # ------------------------------------------------------------------ knowledge
-    def _phi_pixels(self, cfg: core.CoverageConfig) -> _F:
-        """phi at the raster's pixel centres (0 outside Q)."""
-        assert self.raster is not None
-        r = self.raster
-        vals = np.asarray(cfg.density(r.centers.reshape(-1, 2), 0.0), dtype=np.float64)
-        return np.where(r.inside, vals.reshape(r.shape), 0.0)
-
-    def _sense(self, positions: _F, envs: NDArray[np.intp]) -> None:
-        """Every agent of the envs ``envs`` (rows of ``positions``) senses its footprint;
-        with ``share_maps`` the maps are then merged along the communication graph."""
-        assert self.known is not None and self.raster is not None
-        kn = self.knowledge
-        for k, b in enumerate(envs):
-            maps = self.known[b]
-            self.explored[b] += sense(
-                maps, positions[k], self.raster, kn, self.team_known[b], self.phi_px[b]
-            )
-            if kn.share_maps:
-                adj = communication_graph(positions[k], kn.communication_range)
-                self.known[b] = merge_maps(maps, adj)
-
-    def _mask_patch(self, obs: NDArray[np.float32], state: AgentState, envs: _I) -> None:
-        """Hide, in the density patch, the sample points the agent has not sensed (value 0,
-        ``density_known`` 0); points outside Q keep their -1."""
-        lay = observation_layout(self.config.observation)
-        if "density_known" not in lay or self.known is None or self.raster is None:
-            return
-        grid = self.config.patch_grid  # (k2, 2) in the agent frame
-        for k, b in enumerate(envs):
-            p = state.positions[k]
-            if self.config.observation.rotates:
-                c, s = np.cos(state.headings[k])[:, None], np.sin(state.headings[k])[:, None]
-                wx = c * grid[None, :, 0] - s * grid[None, :, 1]
-                wy = s * grid[None, :, 0] + c * grid[None, :, 1]
-                q = np.stack([p[:, None, 0] + wx, p[:, None, 1] + wy], axis=-1)
-            else:
-                q = p[:, None, :] + grid[None, :, :]
-            r, col = self.raster.index(q)  # (m, k2)
-            agent = np.arange(p.shape[0])[:, None]
-            seen = self.known[b][agent, r, col]
-            patch = obs[k][:, lay["density_patch"]]
-            outside = patch < 0
-            obs[k][:, lay["density_patch"]] = np.where(seen | outside, patch, 0.0)
-            obs[k][:, lay["density_known"]] = seen & ~outside
-
-    def believed_integrals(
-        self, b: int, positions: _F, verts: _F, offsets: _I
-    ) -> tuple[_F, _F, _F]:
-        """What each agent of env ``b`` believes of its cell (``verts``/``offsets``, one
-        per row of ``positions``) under partial knowledge: the density of its own knowledge
-        map (phi where it has sensed, 0 elsewhere) integrated by the midpoint rule on the
-        raster. Returns masses (m,), centroids (m, 2) (p_i where the mass is 0) and the
-        mass (m,) of that density over all of Q."""
-        assert self.known is not None and self.raster is not None
-        m = positions.shape[0]
-        known, phi = self.known[b], self.phi_px[b]
-        mass, cen = raster_centroids(
-            verts, offsets, known, np.arange(m, dtype=np.intp), phi, self.raster
-        )
-        cen = np.where(np.isfinite(cen), cen, positions)
-        h2 = self.raster.pixel * self.raster.pixel
-        total = np.array([float(phi[known[i]].sum()) * h2 for i in range(m)])
-        return mass, cen, total
-
-    def _mask_mass_centroid(
-        self,
-        obs: NDArray[np.float32],
-        state: AgentState,
-        envs: _I,
-        part: BatchedPartition | None,
-        single: Partition | None,
-    ) -> None:
-        """Under partial knowledge, the ``mass`` and ``centroid`` blocks
-        (``include_mass_centroid``) from what each agent has sensed
-        (:meth:`believed_integrals` over its observed cell: M_i / its known mass of Q, and
-        (C_i - p_i) / L in the agent frame), never from the true density."""
-        cfg = self.config
-        lay = observation_layout(cfg.observation)
-        if "mass" not in lay or self.known is None or self.raster is None:
-            return
-        inv = 1.0 / cfg.observation.scale(cfg.domain.diameter)
-        for k, b in enumerate(envs):
-            p = state.positions[k]
-            if cfg.sensing_radius is not None:
-                last = self.last_sensed
-                if single is not None and last is not None and last[0] is state.positions:
-                    sc = last[2]
-                else:
-                    sc = core.sense(cfg, p, 0.0)
-                verts, offs = sc.vertices, sc.offsets
-            else:
-                cell = single if single is not None else cast(BatchedPartition, part).env(k)
-                verts, offs = cell.vertices, cell.offsets
-            mass, cen, total = self.believed_integrals(int(b), p, verts, offs)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                fm = np.where(total > 0, mass / np.where(total > 0, total, 1.0), 0.0)
-            d = (cen - p) * inv
-            if cfg.observation.rotates:
-                c, sn = np.cos(state.headings[k]), np.sin(state.headings[k])
-                d = np.stack([c * d[:, 0] + sn * d[:, 1], c * d[:, 1] - sn * d[:, 0]], axis=1)
-            obs[k][:, lay["mass"]] = np.clip(np.nan_to_num(fm), 0.0, 1.0)[:, None]
-            obs[k][:, lay["centroid"]] = np.clip(d, -1.0, 1.0)
-
-    def _with_maps(
-        self, obs: NDArray[np.float32], state: AgentState, envs: NDArray[np.intp]
-    ) -> NDArray[np.float32]:
-        """``obs`` (Bs, m, D) with the egocentric maps of the agents of ``state`` (rows:
-        the envs ``envs``) in front, (Bs, m, C K K + D), from the maps as sensed after this
-        step (``observation="maps"``/``"maps_flat"``; ``obs`` itself otherwise)."""
-        if self.maps is None or self.known is None or self.raster is None:
-            return obs
-        Bs, m = obs.shape[:2]
-        full = np.empty((Bs, m, self.map_dim + obs.shape[2]), dtype=np.float32)
-        full[..., self.map_dim :] = obs
-        r = self.raster
-        inv = 1.0 / np.where(self.phi_max > 0, self.phi_max, 1.0)
-        rows = np.asarray(envs, dtype=np.int64)
-        known, phi, maps = self.known, self.phi_px, self.maps
-
-        def chunk(b0: int, b1: int) -> None:
-            build_maps(
-                full[b0:b1], maps, state.positions[b0:b1], state.headings[b0:b1], known, phi,
-                r.inside, r.origin, r.pixel, inv, rows[b0:b1],
-            )  # fmt: skip
-
-        if self.threaded(Bs):  # the kernel releases the GIL
-            run_on_threads(chunk, Bs)
-        else:
-            chunk(0, Bs)
-        return full
-
-    def exploration_ratio(self) -> _F:
-        """(B,) share of each env's mass that its team has sensed (1 with full knowledge)."""
-        if self.known is None:
-            return np.ones(self.num_envs)
-        ok = self.total_px > 0
-        return np.where(ok, self.explored / np.where(ok, self.total_px, 1.0), 0.0)
 
     # ------------------------------------------------------------------ copies
     def env_partition(self, b: int) -> Partition | None:
@@ -908,16 +528,30 @@ class BatchCore:
         return self.part.env(b)
 
 
+def draw_start(
+    cfg: core.CoverageConfig,
+    task: TaskSpec,
+    rng: np.random.Generator | None,
+    b: int,
+    given: _F | None,
+) -> tuple[_F, _F | None]:
+    """The one reset draw: starting positions (m, 2) and headings (None but for the
+    unicycle) of env b's team at reset (m agents: n without the scheduled arrivals), from
+    its generator ``rng``, or the positions ``given`` (checked)."""
+    n = task.initial_agents.size
+    if rng is None:  # pragma: no cover - seed() gives every env a generator
+        raise RuntimeError(f"env {b} has no generator")
+    if given is not None:
+        p = check_positions(cfg.domain, given, n, cfg.min_separation)
+    else:
+        p = task.start.sample(cfg.domain, n, rng, cfg.min_separation)
+        if not isinstance(task.start, (core.UniformStart, core.ClusteredStart, core.FixedStart)):
+            p = check_positions(cfg.domain, p, n, cfg.min_separation)
+    heads = cfg.dynamics.draw_headings(rng, n)
+    return p, heads
+
+
 # ---------------------------------------------------------------------- helpers
-def _rows(a: NDArray[Any], src: _I, fill: NDArray[Any]) -> NDArray[Any]:
-    """Rows ``src`` of ``a``, with the rows of ``fill`` where ``src`` is -1 (a copy of
-    ``fill`` written over)."""
-    out = fill.copy()
-    old = src >= 0
-    out[old] = a[src[old]]
-    return out
-
-
 def _check_reward_scale(m: int, total_mass: Any, area: float, where: Any) -> None:
     """``ValueError`` when the rewards' scale m / (M_total area(Q)) overflows: a density
     whose integral over Q is positive but too small (such as a constant 1e-308)."""
@@ -932,103 +566,3 @@ def _check_reward_scale(m: int, total_mass: Any, area: float, where: Any) -> Non
             f"{float(mass[b]):.3g}, too small for the rewards' scale n / (M_total area(Q)) "
             f"(area {area:.3g}); scale the density up"
         )
-
-
-def _clear_of(q: _F, placed: list[_F], sep: float) -> bool:
-    """Whether ``q`` (2,) is farther than ``sep`` from every point of ``placed``."""
-    for a in placed:
-        if a.shape[0] and float(((a - q) ** 2).sum(axis=1).min()) <= sep * sep:
-            return False
-    return True
-
-
-def _moved_off(q: _F, placed: list[_F], cfg: core.CoverageConfig) -> _F:
-    """``q``, or, when it lies within ``min_separation`` of an agent already placed, the
-    first point of Q clear of every agent at 2, 4, 8, ... ``min_separation`` from that agent
-    (away from it, then turning by 1/16 turns)."""
-    sep = cfg.min_separation
-    if _clear_of(q, placed, sep):
-        return q
-    pts = np.concatenate([a for a in placed if a.shape[0]])
-    a = pts[int(np.argmin(((pts - q) ** 2).sum(axis=1)))]
-    d = q - a
-    base = float(np.arctan2(d[1], d[0])) if np.any(d != 0) else 0.0
-    for k in range(1, 40):
-        r = sep * 2.0**k
-        for j in range(16):
-            ang = base + 2.0 * np.pi * j / 16
-            c = cfg.domain.project((a + r * np.array([np.cos(ang), np.sin(ang)]))[None])[0]
-            if _clear_of(c, placed, sep):
-                return c
-    return q  # pragma: no cover - Q has room for one more agent
-
-
-def _compose_rows(src: _I, rows: _I) -> _I:
-    """``src[rows]`` with -1 kept where ``rows`` is -1 (a newcomer); ``src`` may be empty
-    (the whole team failed in the step in which the newcomers arrive)."""
-    out = np.full(rows.size, -1, dtype=np.int64)
-    old = rows >= 0
-    out[old] = src[rows[old]]
-    return out
-
-
-def _take(state: AgentState, idx: int | slice | NDArray[np.intp]) -> AgentState:
-    """The envs ``idx`` of a batched state."""
-    return AgentState(state.positions[idx], state.velocities[idx], state.headings[idx])
-
-
-@dataclass(frozen=True)
-class _StackedPartition:
-    """The fields of a Partition that :func:`core.observe` reads, over B n stacked agents
-    (neighbour indices are stacked indices)."""
-
-    vertices: _F
-    offsets: _I
-    neighbor_index: _I
-    neighbor_offsets: _I
-    mass: _F
-    centroid: _F
-
-
-def _stacked_range(part: BatchedPartition, b0: int, b1: int) -> _StackedPartition:
-    """The cells of envs b0 .. b1 - 1 of ``part`` as one flat stack (offsets and neighbour
-    indices rebased to the range; views where possible)."""
-    n = part.n
-    lo, hi = b0 * n, b1 * n
-    off = part.offsets[lo : hi + 1]
-    noff = part.neighbor_offsets[lo : hi + 1]
-    return _StackedPartition(
-        vertices=part.vertices[off[0] : off[-1]],
-        offsets=off - off[0] if off[0] else off,
-        neighbor_index=part.neighbor_index[noff[0] : noff[-1]] - lo if lo else part.neighbor_index,
-        neighbor_offsets=noff - noff[0] if noff[0] else noff,
-        mass=part.mass[b0:b1].reshape(-1),
-        centroid=part.centroid[b0:b1].reshape(-1, 2),
-    )
-
-
-def _stack_sensed(sensed: list[core.SensedCells], n: int) -> core.SensedCells:
-    """Concatenate per-env sensed cells into one over the stacked agents."""
-    vc = np.cumsum([0] + [s.vertices.shape[0] for s in sensed])
-    ec = np.cumsum([0] + [s.neighbor_index.shape[0] for s in sensed])
-    offs = np.concatenate([[0]] + [s.offsets[1:] + vc[b] for b, s in enumerate(sensed)])
-    noffs = np.concatenate([[0]] + [s.neighbor_offsets[1:] + ec[b] for b, s in enumerate(sensed)])
-    return core.SensedCells(
-        vertices=np.concatenate([s.vertices for s in sensed]),
-        offsets=offs.astype(np.int64),
-        radii=np.concatenate([s.radii for s in sensed]),
-        neighbor_index=np.concatenate(
-            [s.neighbor_index + b * n for b, s in enumerate(sensed)]
-        ).astype(np.int64),
-        neighbor_offsets=noffs.astype(np.int64),
-    )
-
-
-def _merge(old: BatchedPartition, new: BatchedPartition, idx: NDArray[np.intp]) -> BatchedPartition:
-    """``old`` with envs ``idx`` replaced by the envs of ``new`` (in order)."""
-    B = old.num_envs
-    pos = {int(b): k for k, b in enumerate(idx)}
-    parts = [new.env(pos[b]) if b in pos else old.env(b) for b in range(B)]
-    t = old.t.copy()
-    t[idx] = new.t
-    return _from_partitions(parts, t)
