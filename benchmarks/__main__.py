@@ -36,15 +36,12 @@ CPU time is also the PPO figure. The sections have their own scripts with larger
 from __future__ import annotations
 
 import argparse
-import os
 import time
 from typing import Any
 
 import numpy as np
 
-os.environ.setdefault("NUMBA_CACHE_DIR", "/tmp/numba_cache")
-
-from benchmarks.vector import cases, load_note, measure_batched, timed  # noqa: E402
+from benchmarks.vector import cases, load_note, measure_batched, timed
 
 
 def _fmt_time(sec: float) -> str:

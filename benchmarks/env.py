@@ -14,12 +14,9 @@ n = 16.
 from __future__ import annotations
 
 import argparse
-import os
 import time
 
 import numpy as np
-
-os.environ.setdefault("NUMBA_CACHE_DIR", "/tmp/numba_cache")
 
 # CPU time of this process: robust to other jobs sharing the machine (wall time is not)
 _clock = time.process_time

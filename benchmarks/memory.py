@@ -10,12 +10,9 @@ as RSS rising steadily between the samples; allocator noise stays within a few M
 from __future__ import annotations
 
 import argparse
-import os
 import time
 
 import numpy as np
-
-os.environ.setdefault("NUMBA_CACHE_DIR", "/tmp/numba_cache")
 
 
 def rss_mb() -> float:

@@ -15,13 +15,10 @@ Targets: step(1024) <= 6 ms and step(1024) / step(64) <= 25.
 from __future__ import annotations
 
 import argparse
-import os
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-
-os.environ.setdefault("NUMBA_CACHE_DIR", "/tmp/numba_cache")
 
 SIZES = (64, 256, 1024, 4096, 10000)
 

@@ -33,8 +33,6 @@ from typing import Any
 
 import numpy as np
 
-os.environ.setdefault("NUMBA_CACHE_DIR", "/tmp/numba_cache")
-
 N_AGENTS = 16
 BATCHES = (1, 16, 64, 256)
 

@@ -39,7 +39,6 @@ from collections import Counter
 
 import numpy as np
 
-os.environ.setdefault("NUMBA_CACHE_DIR", "/tmp/numba_cache")
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from coverage_env import ConvexPolygon, voronoi_coverage_v0  # noqa: E402

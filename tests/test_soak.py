@@ -28,7 +28,7 @@ def _soak_module():
 
 
 def _run(*extra: str) -> str:
-    env = dict(os.environ, NUMBA_CACHE_DIR=os.environ.get("NUMBA_CACHE_DIR", "/tmp/numba_cache"))
+    env = dict(os.environ)  # the kernel cache of the package's rule (NUMBA_CACHE_DIR if set)
     cmd = [sys.executable, str(REPO / "scripts" / "soak.py"), *extra]
     out = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=7200)
     assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-2000:]

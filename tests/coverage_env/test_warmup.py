@@ -184,3 +184,30 @@ def test_message_without_record_quotes_the_measured_range(tmp_path: Path, monkey
         assert _numba_setup.record_compile_seconds(s)
     assert _numba_setup.compile_seconds() == [150.2, 98.7, 120.0]
     assert "a full compile took 99-150 s" in _numba_setup.compile_message()
+
+
+def test_no_script_picks_a_cache_of_its_own() -> None:
+    """Scripts (benchmarks, the soak) use the package's cache rule: none sets a default
+    ``NUMBA_CACHE_DIR`` of its own (benchmarks.compare gives each compared source tree its
+    own cache on purpose, in the workers' environment only)."""
+    offenders = []
+    for pkg in ("coverage_env", "baselines", "training", "benchmarks", "scripts"):
+        for f in (ROOT / pkg).rglob("*.py"):
+            if _untracked(f):
+                continue
+            text = f.read_text(encoding="utf-8")
+            if 'environ.setdefault("NUMBA_CACHE_DIR"' in text or (
+                'os.environ["NUMBA_CACHE_DIR"] =' in text
+            ):
+                offenders.append(str(f.relative_to(ROOT)))
+    assert not offenders, offenders
+
+
+def _untracked(path: Path) -> bool:
+    """A file git does not track (work in progress of a clone); False without git."""
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        return False
+    proc = subprocess.run(
+        ["git", "ls-files", "--error-unmatch", str(path)], cwd=ROOT, capture_output=True
+    )
+    return proc.returncode != 0

@@ -29,7 +29,7 @@ def _params(model) -> np.ndarray:
 
 
 def test_train_ppo__smoke_run_writes_model_config_and_log(tmp_path):
-    env = dict(os.environ, NUMBA_CACHE_DIR=os.environ.get("NUMBA_CACHE_DIR", "/tmp/numba_cache"))
+    env = dict(os.environ)  # the kernel cache of the package's rule (NUMBA_CACHE_DIR if set)
     cmd = [
         sys.executable,
         "-m",
