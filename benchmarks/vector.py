@@ -238,6 +238,85 @@ def table(batches=BATCHES, repeats: int = 5, min_time: float = 0.2) -> list[dict
     return rows
 
 
+TEAM_CASES: dict[str, dict[str, Any]] = {
+    "fixed team": {},
+    "scheduled": {
+        "arrival_schedule": {20: [12, 13], 60: [14, 15]},
+        "failure_schedule": {100: [0, 1], 150: [2]},
+    },
+    "failure_prob": {"arrival_schedule": {20: [12, 13], 60: [14, 15]}, "failure_prob": 0.002},
+}
+
+
+def measure_teams(
+    kwargs: dict[str, Any], B: int, steps: int = 400, repeats: int = 3
+) -> dict[str, float]:
+    """CPU seconds per step and per agent-step (live agents, summed over the steps) of the
+    vector env (one thread) under random actions over ``steps`` steps with auto-resets,
+    the median over ``repeats`` runs; and the mean number of team-size groups per step."""
+    from coverage_env.vector import VectorCoverageEnv
+
+    venv = VectorCoverageEnv(B, parallel=False, **kwargs)
+    n = venv.num_agents
+    acts = np.random.default_rng(0).uniform(-1, 1, size=(8, B, n, 2))
+    per_step, per_agent, groups = [], [], []
+    for _ in range(repeats):
+        venv.reset(seed=0)
+        agents, g = 0, 0
+        c0 = time.process_time()
+        for i in range(steps):
+            agents += int(venv.alive.sum())
+            venv.step(acts[i % 8])
+            gs = getattr(venv._core, "groups", None)
+            if gs is not None:
+                g += len({id(x) for x in gs if x is not None})
+        dt = time.process_time() - c0
+        per_step.append(dt / steps)
+        per_agent.append(dt / agents)
+        groups.append(g / steps)
+    return {
+        "step": float(np.median(per_step)),
+        "agent_step": float(np.median(per_agent)),
+        "groups": float(np.median(groups)),
+    }
+
+
+def teams_table(B: int = 16, steps: int = 400, repeats: int = 3) -> list[dict[str, Any]]:
+    """Changing teams (failures, arrivals) beside a fixed team in one run: the vector env
+    at B envs of n = 16 possible agents on the Figure-1 Gaussian (12 at reset when agents
+    arrive), CPU time per step and per agent-step, and the ratio to the fixed team's time
+    per agent-step (the goal: at most 1.3). Rows are measured interleaved, round by
+    round."""
+    from coverage_env import geometry
+
+    geometry.warmup()
+    base = dict(cases()[0][1], max_cycles=200)
+    print(
+        f"VectorCoverageEnv B = {B}, n = {N_AGENTS} possible agents, Figure-1 Gaussian, one "
+        f"thread, {steps} steps with auto-resets, CPU time ({load_note()})"
+    )
+    head = (
+        f"{'team':14s} {'ms/step':>8s} {'us/agent-step':>14s} {'groups/step':>12s} {'x fixed':>8s}"
+    )
+    print(head)
+    print("-" * len(head))
+    runs: dict[str, list[dict[str, float]]] = {k: [] for k in TEAM_CASES}
+    for _ in range(repeats):
+        for name, extra in TEAM_CASES.items():
+            runs[name].append(measure_teams({**base, **extra}, B, steps, 1))
+    rows = []
+    fixed = float(np.median([r["agent_step"] for r in runs["fixed team"]]))
+    for name, rs in runs.items():
+        row = {k: float(np.median([r[k] for r in rs])) for k in rs[0]}
+        row["ratio"] = row["agent_step"] / fixed
+        print(
+            f"{name:14s} {row['step'] * 1e3:8.3f} {row['agent_step'] * 1e6:14.2f} "
+            f"{row['groups']:12.2f} {row['ratio']:8.2f}"
+        )
+        rows.append({"team": name, **row})
+    return rows
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(
         prog="python -m benchmarks.vector", description=(__doc__ or "").splitlines()[0]
@@ -245,7 +324,15 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--batches", type=int, nargs="+", default=list(BATCHES))
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--min-time", type=float, default=0.2, help="seconds per timed loop")
+    ap.add_argument(
+        "--teams",
+        action="store_true",
+        help="changing teams (failures, arrivals) beside a fixed team at B = 16 instead",
+    )
     args = ap.parse_args(argv)
+    if args.teams:
+        teams_table(repeats=args.repeats)
+        return
     table(tuple(args.batches), args.repeats, args.min_time)
 
 

@@ -378,8 +378,9 @@ class TeamBatch(Declared):
         task, cfg = self.task, self.config
         B, n = self.num_envs, task.n_agents
         alive = self.alive
-        bad = alive & ~np.isfinite(actions).all(axis=2)
-        if bad.any():  # every env's actions, before any env moves
+        finite = np.isfinite(actions)
+        bad = alive if finite.all() else alive & ~finite.all(axis=2)
+        if not finite.all() and bad.any():  # every env's actions, before any env moves
             b, i = (int(x) for x in np.argwhere(bad)[0])
             raise ValueError(
                 f"action of env {b}, agent {task.possible_agents[i]!r} is not "
@@ -389,7 +390,8 @@ class TeamBatch(Declared):
         t = np.multiply(steps, cfg.dt, dtype=np.float64)
         s = self.state
         pos, vel, head = np.zeros((B, n, 2)), np.zeros((B, n, 2)), np.zeros((B, n))
-        for envs, live in _groups(alive):  # the move, by team size
+        before = _groups(alive)
+        for envs, live in before:  # the move, by team size
             rows = (envs[:, None], live)
             sub = AgentState(s.positions[rows], s.velocities[rows], s.headings[rows])
             moved, _ = core.advance_batch(cfg, sub, actions[rows])
@@ -429,7 +431,7 @@ class TeamBatch(Declared):
                 evaluated = [
                     (envs, live, *self._evaluate(_rows(new, envs, live), t[envs],
                                                  self.env_configs, envs, live))
-                    for envs, live in _groups(new_alive)
+                    for envs, live in (before if new_alive is alive else _groups(new_alive))
                 ]  # fmt: skip
             except ValueError:
                 self._first_error(new, new_alive, t)
