@@ -5,8 +5,9 @@ heading, its own (sensed) cell, its Voronoi neighbours and a patch of density sa
 around it. Everything is expressed in the agent's frame and normalised by the domain's
 diameter ``D``, so all entries lie in [-1, 1] on every domain:
 
-- the *agent frame* is centred at p_i; for the unicycle it is also rotated by -theta_i
-  (x axis = heading), for the integrators it keeps the world's axes;
+- the *agent frame* is centred at p_i; for dynamics that declare ``rotates_frame`` (the
+  unicycle) it is also rotated by -theta_i (x axis = heading), for the others (the
+  integrators) it keeps the world's axes;
 - relative vectors (cell vertices, neighbours, centroid offset, patch grid) are divided by D.
 
 Flat layout (``observation="flat"``, default): one float32 vector per agent, the blocks of
@@ -274,6 +275,16 @@ class ObservationBlock:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
+
+    # a block is its class: copies and unpickled configurations compare equal
+    def __eq__(self, other: object) -> bool:
+        return type(other) is type(self)
+
+    def __hash__(self) -> int:
+        return hash(type(self))
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> ObservationBlock:
+        return self
 
 
 class _Pair(ObservationBlock):

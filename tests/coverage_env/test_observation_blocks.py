@@ -198,3 +198,13 @@ def test_the_docs_table_is_the_generated_one() -> None:
         "docs/extending.md: paste coverage_env.observations.observation_blocks_table("
         "style='markdown')"
     )
+
+
+def test_copies_and_pickles_of_a_configuration_are_equal() -> None:
+    import copy
+    import pickle
+
+    cfg = ObservationConfig(dynamics="unicycle", include_mass_centroid=True)
+    for other in (copy.deepcopy(cfg), pickle.loads(pickle.dumps(cfg))):
+        assert other == cfg and hash(other) == hash(cfg)
+        assert observation_layout(other) == observation_layout(cfg)
