@@ -38,7 +38,7 @@ from coverage_env._compiled import env_kernels
 from coverage_env.densities import Density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.dynamics import AgentState, Dynamics
-from coverage_env.geometry.engine import _voronoi_partition
+from coverage_env.geometry.prepared import Prepared
 from coverage_env.geometry.types import Partition
 from coverage_env.observations import (
     ObservationConfig,
@@ -163,30 +163,25 @@ class CoverageConfig:
             object.__setattr__(self, "performance", as_performance(self.performance))
         except (ValueError, TypeError) as err:
             raise ValueError(f"performance: {err}") from None
-        # the geometry's own rules: subdivisions in 1 .. 16, tol in [1e-12, 1] or inf
-        from coverage_env.geometry.engine import check_tol
+        # the geometry's own rules: subdivisions in 1 .. 16, tol in [1e-12, 1] or inf; the
+        # prepared entry holds the checked tolerance, f's exponent and a static density's
+        # compiled form (t-independent), so a step checks nothing again
         from coverage_env.geometry.quadrature import check_subdivisions
 
         if self.subdivisions is not None:
             check_subdivisions(self.subdivisions)
         tol = self.integration_tol
-        if tol is not None:
-            try:
-                check_tol(tol)
-            except ValueError as err:
-                raise ValueError(f"integration_tol: {err}") from None
+        try:
+            prepared = Prepared(
+                self.domain, self.density, subdivisions=self.subdivisions, tol=tol,
+                performance=self.performance,
+            )  # fmt: skip
+        except ValueError as err:
+            msg = str(err)
+            raise ValueError(f"integration_{msg}" if msg.startswith("tol:") else msg) from None
         object.__setattr__(self, "_tol_kwargs", {} if tol is None else {"tol": float(tol)})
-        # what the engine's private entry takes (checked here once, not at every step): the
-        # tolerance, f's exponent, and a static density's compiled form (t-independent)
-        from coverage_env.geometry.engine import _FROM_DENSITY
-
-        object.__setattr__(self, "_tol", check_tol(tol))
-        object.__setattr__(self, "_alpha", float(self.performance.alpha))
-        object.__setattr__(
-            self,
-            "_form",
-            self.density.compiled_form(0.0) if self.density.is_static else _FROM_DENSITY,
-        )
+        object.__setattr__(self, "_prepared", prepared)
+        object.__setattr__(self, "_form", prepared.form)
         if self.observation.dynamics != self.dynamics.name:
             raise ValueError(
                 f"observation config is for {self.observation.dynamics!r}, dynamics is "
@@ -337,13 +332,12 @@ def evaluate(
     (for their weights; None: all n, in order)."""
     w = cfg.weights
     if w is None and cfg.geometry_method == "fast":
-        # the engine's private entry: the config's arguments were checked when it was built
-        # (the kernel itself refuses a point that is not finite or outside Q)
-        return _voronoi_partition(
-            np.array(positions, dtype=np.float64, order="C"), cfg.domain, cfg.density, float(t),
-            cfg._alpha, cfg.subdivisions, bool(compute_mec), bool(compute_rates),  # type: ignore[attr-defined]
-            cfg._tol, False, cfg._form,  # type: ignore[attr-defined]
-        )  # fmt: skip
+        # the prepared entry: the config's arguments were checked when it was built (the
+        # kernel itself refuses a point that is not finite or outside Q)
+        prepared: Prepared = cfg._prepared  # type: ignore[attr-defined]
+        return prepared.partition(
+            positions, float(t), compute_mec=compute_mec, compute_rates=compute_rates
+        )
     return geometry.partition(
         positions,
         cfg.domain,

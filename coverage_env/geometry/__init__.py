@@ -25,6 +25,7 @@ from coverage_env.geometry.engine import (
 )
 from coverage_env.geometry.jacobian import bisector_edges, centroid_jacobian
 from coverage_env.geometry.performance import Performance
+from coverage_env.geometry.prepared import Prepared
 from coverage_env.geometry.quadrature import fan_node_table, triangle_rule
 from coverage_env.geometry.types import Partition
 from coverage_env.geometry.warmup import warmup
@@ -34,6 +35,7 @@ __all__ = [
     "IntegrationWarning",
     "DEFAULT_TOL",
     "Performance",
+    "Prepared",
     "partition",
     "limited_range_cell",
     "adaptive_range_cell",
