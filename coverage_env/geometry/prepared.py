@@ -106,7 +106,8 @@ class Prepared:
         if not self.performance.is_d2:
             raise ValueError(f"batched partitions need performance 'd2', got {self.performance!r}")
         return batched_partition(
-            points, self.domain, self.density, t, subdivisions=self.subdivisions,
+            np.asarray(points, dtype=np.float64), self.domain, self.density,
+            np.asarray(t, dtype=np.float64), subdivisions=self.subdivisions,
             parallel=parallel, tol=self.tol,
         )  # fmt: skip
 
