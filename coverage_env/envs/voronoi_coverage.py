@@ -270,11 +270,11 @@ from gymnasium.utils import EzPickle
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
-from coverage_env._compiled import env_kernels
 from coverage_env.dynamics import AgentState
 from coverage_env.envs import core
 from coverage_env.envs.args import ARG_NAMES, RENDER_NAMES, check_names, signature
 from coverage_env.envs.batch import BatchCore
+from coverage_env.envs.infos import agent_infos, failed_infos
 from coverage_env.envs.spec import INFO_LEVELS, check_int, check_seed, make_task
 from coverage_env.geometry.types import Partition
 from coverage_env.observations import (
@@ -553,107 +553,22 @@ class VoronoiCoverageEnv(RendererFreeCopies, ParallelEnv, EzPickle):
         return {a: {k: v[i] for k, v in blocks.items()} for i, a in enumerate(names)}
 
     def _infos(self, names: list[str], alive: NDArray[np.int64], part: Partition) -> dict:
-        """Per-agent infos (see the module docstring) with, under partial knowledge,
-        ``exploration_ratio`` and ``normalized_cost``."""
-        infos = self._agent_infos(names, alive, part)
-        if self._core.known is not None:
+        """Per-agent infos (see the module docstring; :func:`coverage_env.envs.infos.
+        agent_infos`) with, under partial knowledge, ``exploration_ratio`` and
+        ``normalized_cost``."""
+        c = self._core
+        extra = None
+        if c.known is not None:
             extra = {
-                "exploration_ratio": float(self._core.exploration_ratio()[0]),
-                "normalized_cost": float(part.cost / self._core.cost0[0])
-                if self._core.cost0[0] > 0
-                else 0.0,
+                "exploration_ratio": float(c.exploration_ratio()[0]),
+                "normalized_cost": float(part.cost / c.cost0[0]) if c.cost0[0] > 0 else 0.0,
             }
-            for v in infos.values():
-                v.update(extra)
-        return infos
-
-    def _agent_infos(self, names: list[str], alive: NDArray[np.int64], part: Partition) -> dict:
-        """Per-agent infos (see the module docstring); fresh objects, never views of the
-        env's state."""
-        c, lb, cr = part.cost, part.cost_lower_bound, part.covering_radius
-        cost = part.cost_per_agent.tolist()
-        level = self.info_level
-        if level == "minimal":
-            return {
-                a: {
-                    "cost_i": ci,
-                    "cost": c,
-                    "cost_lower_bound": lb,
-                    "covering_radius": cr,
-                    "failed": False,
-                }
-                for a, ci in zip(names, cost)
-            }
-        cen = part.centroid.copy()
-        if level == "ragged":
-            nb = alive[part.neighbor_index]  # a fresh array: the infos' views never alias part
-            no = part.neighbor_offsets.tolist()
-            # one literal per agent: measurably cheaper than merging a shared dict
-            return {
-                a: {
-                    "mass": mi,
-                    "centroid": ce,
-                    "cost_i": ci,
-                    "neighbors": nb[lo:hi],
-                    "cost": c,
-                    "cost_lower_bound": lb,
-                    "covering_radius": cr,
-                    "failed": False,
-                }
-                for a, mi, ce, ci, lo, hi in zip(names, part.mass.tolist(), cen, cost, no, no[1:])
-            }
-        # fixed shapes: neighbours nearest first, padded with -1 to max_neighbors
-        off = part.neighbor_offsets
-        padded = np.empty((len(names), self._nmax), dtype=np.int64)
-        env_kernels().pad_neighbors(part.neighbor_index, off, alive, padded)
-        mask = padded >= 0
-        counts = (off[1:] - off[:-1]).tolist()
-        return {
-            a: {
-                "mass": mi,
-                "centroid": ce,
-                "cost_i": ci,
-                "neighbors": pi,
-                "neighbors_mask": mk,
-                "num_neighbors": ni,
-                "cost": c,
-                "cost_lower_bound": lb,
-                "covering_radius": cr,
-                "failed": False,
-            }
-            for a, mi, ce, ci, pi, mk, ni in zip(
-                names, part.mass.tolist(), cen, cost, padded, mask, counts
-            )
-        }
+        return agent_infos(self.info_level, names, alive, part, self._nmax, extra)
 
     def _failed_infos(self, dead: list[str]) -> dict[str, dict[str, Any]]:
-        """Infos of the agents that failed in this step: the keys of the info level, zeros,
-        ``failed`` True (so that every agent's info has the same keys and shapes)."""
-        level = self.info_level
-        if level == "ragged":
-            return {a: {"failed": True} for a in dead}
-        out: dict[str, dict[str, Any]] = {}
-        k = self._nmax
-        for a in dead:
-            info: dict[str, Any] = {
-                "cost_i": 0.0,
-                "cost": 0.0,
-                "cost_lower_bound": 0.0,
-                "covering_radius": 0.0,
-                "failed": True,
-            }
-            if self._core.known is not None:
-                info.update(exploration_ratio=0.0, normalized_cost=0.0)
-            if level == "full":
-                info.update(
-                    mass=0.0,
-                    centroid=np.zeros(2),
-                    neighbors=np.full(k, -1, dtype=np.int64),
-                    neighbors_mask=np.zeros(k, dtype=bool),
-                    num_neighbors=0,
-                )
-            out[a] = info
-        return out
+        """Infos of the agents that failed in this step (the keys of the info level, zeros,
+        ``failed`` True)."""
+        return failed_infos(self.info_level, dead, self._nmax, self._core.known is not None)
 
     def _actions_to_array(self, actions: dict[str, Any]) -> _F:
         """The actions of ``self.agents`` stacked (m, 2) float64, shape and keys checked
