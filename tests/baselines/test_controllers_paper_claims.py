@@ -148,6 +148,7 @@ def test_formation__phi2_ring_agents_end_on_the_ellipse():
     assert gaps.max() < np.pi / 4
 
 
+@pytest.mark.slow
 def test_formation__phi3_disk_agents_end_inside_the_elliptic_disk():
     # Figure 3: every agent inside a x^2 + b y^2 <= r^2 and spread over it (not all on the
     # rim: some agents in the inner 60 % of the radius)

@@ -142,7 +142,16 @@ def test_knowledge_controllers_refuse_an_env_that_knows_everything(name):
         rollout(env, make_controller(name), seed=0)
 
 
-@pytest.mark.parametrize("scenario, name, dynamics", CASES)
+# on paper-fig3 the two Jacobian-based laws take most of the time: slow (the others run there)
+@pytest.mark.parametrize(
+    "scenario, name, dynamics",
+    [
+        pytest.param(*c, marks=pytest.mark.slow)
+        if c[0] == "paper-fig3" and c[1] in ("exact_tracking", "gradient")
+        else c
+        for c in CASES
+    ],
+)
 def test_controller__runs_to_the_end_on_every_supported_scenario(scenario, name, dynamics):
     # VMAS-style: each baseline is run to the end of an episode and its outcome checked
     extra = {}
@@ -166,7 +175,12 @@ def test_controller__runs_to_the_end_on_every_supported_scenario(scenario, name,
         assert r.final_cost < r.cost[0]
 
 
-@pytest.mark.parametrize("scenario", [s for s in scenario_names() if not _sensed(s)])
+def _slow_on_fig3(scenario: str):
+    """paper-fig3 (a density with a jump: error-controlled quadrature) runs slow."""
+    return pytest.param(scenario, marks=pytest.mark.slow) if scenario == "paper-fig3" else scenario
+
+
+@pytest.mark.parametrize("scenario", [_slow_on_fig3(s) for s in scenario_names() if not _sensed(s)])
 @pytest.mark.parametrize("radius", ["adaptive", 0.4])
 def test_distributed_lloyd__runs_to_the_end_under_limited_sensing(scenario, radius):
     env = voronoi_coverage_v0.parallel_env(

@@ -177,6 +177,7 @@ def test_user_cache_folder_by_default_not_the_package(sandbox: Path) -> None:
     assert _mec_ok(res2)
 
 
+@pytest.mark.slow
 def test_home_fallback_without_xdg(sandbox: Path) -> None:
     home = sandbox / "home"
     home.mkdir()
@@ -185,6 +186,7 @@ def test_home_fallback_without_xdg(sandbox: Path) -> None:
     assert list((home / ".cache" / "coverage-env" / "numba").rglob("*.nbi"))
 
 
+@pytest.mark.slow
 @needs_unprivileged
 def test_nothing_writable_compiles_without_cache(sandbox: Path) -> None:
     """Read-only HOME, no NUMBA_CACHE_DIR, read-only sources: compiles, never crashes
@@ -240,6 +242,7 @@ def test_read_only_prebuilt_cache_is_loaded(sandbox: Path) -> None:
     assert _mec_ok(res)
 
 
+@pytest.mark.slow
 @needs_unprivileged
 def test_read_only_cache_missing_entries_compile_in_memory(sandbox: Path) -> None:
     """A read-only NUMBA_CACHE_DIR that lacks a kernel: that kernel compiles, nothing is

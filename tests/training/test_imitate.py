@@ -98,6 +98,7 @@ def clone(tmp_path_factory):
     return main(argv)
 
 
+@pytest.mark.slow
 def test_clone_acts_like_the_expert(clone):
     """A few hundred samples suffice for a clone whose actions, on a fresh episode where it
     alone acts, correlate with Lloyd's; an untrained policy of the same class does not."""

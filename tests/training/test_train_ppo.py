@@ -28,6 +28,7 @@ def _params(model) -> np.ndarray:
     return np.concatenate([p.detach().numpy().ravel() for p in model.policy.parameters()])
 
 
+@pytest.mark.slow
 def test_train_ppo__smoke_run_writes_model_config_and_log(tmp_path):
     env = dict(os.environ)  # the kernel cache of the package's rule (NUMBA_CACHE_DIR if set)
     cmd = [
@@ -114,6 +115,7 @@ def _mean_return(policy, seeds, **env_kwargs) -> float:
     return float(np.mean(totals))
 
 
+@pytest.mark.slow
 def test_train_ppo__short_training_beats_random_actions(tmp_path):
     from stable_baselines3 import PPO
 

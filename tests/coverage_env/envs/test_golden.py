@@ -102,7 +102,15 @@ def test_golden__parallel_env_reproduces_release(ci: int, name: str) -> None:
         _compare(name, seed, got, GOLDEN["parallel"][(name, seed)])
 
 
-@pytest.mark.parametrize("ci,name", list(enumerate(n for n, _ in cases.VECTOR_CASES)))
+# the paper-fig3 cases (error-controlled quadrature, B envs) take most of the file's time: slow;
+# the parallel env replays them in the default suite
+@pytest.mark.parametrize(
+    "ci,name",
+    [
+        pytest.param(ci, n, marks=pytest.mark.slow) if n.startswith("paper-fig3/") else (ci, n)
+        for ci, n in enumerate(n for n, _ in cases.VECTOR_CASES)
+    ],
+)
 def test_golden__vector_env_reproduces_release(ci: int, name: str) -> None:
     kw = cases.VECTOR_CASES[ci][1]
     for seed in cases.SEEDS:

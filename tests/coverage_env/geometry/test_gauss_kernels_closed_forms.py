@@ -95,6 +95,7 @@ def _pairs(x):
     return e, 0.5 * math.erfc(abs(x) / math.sqrt(2))
 
 
+@pytest.mark.slow
 def test_shadow_and_fan_against_mpmath_within_their_magnitudes():
     """Random segments of lines at distance h from the mean: the shadow (every form: from
     the foot, beyond the 45 degree point, the cones far out, the short-segment rule) and
@@ -190,7 +191,11 @@ CELL_CASES = {
 }
 
 
-@pytest.mark.parametrize("name", list(CELL_CASES))
+# the default suite keeps the anisotropic case; the other mpmath references are slow
+@pytest.mark.parametrize(
+    "name",
+    [n if n == "anisotropic" else pytest.param(n, marks=pytest.mark.slow) for n in CELL_CASES],
+)
 def test_cells_within_1e_12_of_mpmath(name):
     """Random Voronoi cells (paper-fig1's Gaussian, an anisotropic one, a narrow one with a
     cell holding its mean, a mixture, a Gaussian 6 and 15 standard deviations outside Q,
@@ -228,6 +233,7 @@ def test_shared_edges_equal_unshared_to_rounding():
         assert np.all(d <= ea + eb) and np.median(d) <= 1e-14, (d.max(), np.median(d))
 
 
+@pytest.mark.slow
 def test_partition_uses_the_labels_and_equals_cells_given_from_outside():
     """partition (twins from the clipper's labels) and the closed forms on its cells given
     from outside (twins from the endpoints) agree to rounding."""

@@ -225,6 +225,7 @@ def test_shared_policy_vec_env__attribute_access_per_copy():
     assert venv.env_is_wrapped(object) == [False] * 4
 
 
+@pytest.mark.slow
 def test_shared_policy_vec_env__ppo_same_seed_same_result():
     from stable_baselines3 import PPO
 
