@@ -191,6 +191,7 @@ class ObservationConfig:
     blocks: tuple[ObservationBlock, ...] = field(default=(), init=False, repr=False)
     """The blocks of :data:`OBSERVATION_BLOCKS` this configuration has, in layout order
     (fixed when the configuration is made)."""
+    _slices: dict[str, slice] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         _int_at_least("max_vertices", self.max_vertices, 3)
@@ -210,7 +211,13 @@ class ObservationConfig:
             isinstance(ls, (int, float, np.floating)) and np.isfinite(ls) and ls > 0
         ):
             raise ValueError(f"length_scale must be None or a positive number, got {ls!r}")
-        object.__setattr__(self, "blocks", tuple(b for b in OBSERVATION_BLOCKS if b.present(self)))
+        blocks = tuple(b for b in OBSERVATION_BLOCKS if b.present(self))
+        object.__setattr__(self, "blocks", blocks)
+        start = 0
+        for b in blocks:
+            size = b.width(self)
+            self._slices[b.name] = slice(start, start + size)
+            start += size
 
     def scale(self, diameter: float) -> float:
         """The length relative vectors are divided by (``length_scale`` or D)."""
@@ -476,13 +483,7 @@ class BlockContext:
 
 def observation_layout(cfg: ObservationConfig) -> dict[str, slice]:
     """Block name -> slice of the flat observation vector (see the module docstring)."""
-    out: dict[str, slice] = {}
-    start = 0
-    for b in cfg.blocks:
-        size = b.width(cfg)
-        out[b.name] = slice(start, start + size)
-        start += size
-    return out
+    return dict(cfg._slices)
 
 
 @functools.lru_cache(maxsize=64)

@@ -208,3 +208,43 @@ def test_copies_and_pickles_of_a_configuration_are_equal() -> None:
     for other in (copy.deepcopy(cfg), pickle.loads(pickle.dumps(cfg))):
         assert other == cfg and hash(other) == hash(cfg)
         assert observation_layout(other) == observation_layout(cfg)
+
+
+class ToCentre(ObservationBlock):
+    """A toy pair block in the agent frame: (centroid(Q) - p_i) / D."""
+
+    name = "to_centre"
+    width_doc = "2"
+    doc = "(centroid(Q) - p_i) / D in the agent frame"
+
+    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
+        return (2,)
+
+    def fill(self, out: NDArray[np.float32], ctx: BlockContext) -> None:
+        d = (ctx.domain.centroid - ctx.inputs.positions) / ctx.domain.diameter
+        out[:] = ctx.to_agent_frame(d)
+
+
+def test_a_block_in_the_agent_frame_turns_with_the_heading() -> None:
+    dom = ConvexPolygon.unit_square()
+    p = np.array([[0.2, 0.3], [0.7, 0.8]])
+    h = np.array([np.pi / 2, -np.pi / 4])
+    block = register_observation_block(ToCentre())
+    try:
+        cfgs = {
+            d: ObservationConfig(dynamics=d, patch_size=0)
+            for d in ("unicycle", "double_integrator")
+        }
+    finally:
+        unregister_observation_block(block.name)
+    inp = _inputs(p, dom)
+    inp = ObservationInputs(**{**inp.__dict__, "headings": h})
+    d = (np.array([0.5, 0.5]) - p) / np.sqrt(2.0)
+    # x axis = heading: the world vector (x, y) is (x cos h + y sin h, y cos h - x sin h)
+    c, s = np.cos(h), np.sin(h)
+    turned = np.stack([c * d[:, 0] + s * d[:, 1], c * d[:, 1] - s * d[:, 0]], axis=1)
+    for dyn, want in (("unicycle", turned), ("double_integrator", d)):
+        out = build_observations(inp, cfgs[dyn], dom, Uniform())
+        np.testing.assert_allclose(
+            out[:, observation_layout(cfgs[dyn])["to_centre"]], want, atol=1e-7
+        )
