@@ -1,5 +1,8 @@
 """Environments: one simulation core and its front-ends.
 
+- :mod:`coverage_env.envs.args`: :class:`~coverage_env.envs.args.EnvArgs`, the env's
+  arguments declared once (types, defaults, meanings), the one merge of scenario defaults
+  (:func:`~coverage_env.envs.args.resolve`), the front-ends' signatures and the docs table;
 - :mod:`coverage_env.envs.spec`: :func:`~coverage_env.envs.spec.make_task`, the one
   validation of the env's keyword arguments (a
   :class:`~coverage_env.envs.core.CoverageConfig` of per-step constants and a
@@ -14,6 +17,7 @@
 
 from __future__ import annotations
 
+from coverage_env.envs.args import EnvArgs
 from coverage_env.envs.voronoi_coverage import VoronoiCoverageEnv
 
-__all__ = ["VoronoiCoverageEnv"]
+__all__ = ["EnvArgs", "VoronoiCoverageEnv"]
