@@ -163,7 +163,10 @@ def test_lpac_memory_is_bounded_and_reported(make_env):
         ({"sensor_size": -3}, "sensor_size"),
         ({"communication_range": 0}, "communication_range"),
         ({"map_resolution": 10**6}, "map_resolution"),
-        ({"map_resolution": 8000, "n_agents": 64}, "MiB per env"),
+        # the memory check comes after an expensive set-up (36 s warm): slow
+        pytest.param(
+            {"map_resolution": 8000, "n_agents": 64}, "MiB per env", marks=pytest.mark.slow
+        ),
         ({"sensor_shape": "hexagon"}, "sensor_shape"),
         ({"knowledge": "psychic"}, "knowledge must be one of"),
     ],
