@@ -14,14 +14,11 @@ script says so and times the coverage env alone.
 from __future__ import annotations
 
 import argparse
-import os
 import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-
-os.environ.setdefault("NUMBA_CACHE_DIR", "/tmp/numba_cache")
 
 GOAL = 1.0 / 16.0
 

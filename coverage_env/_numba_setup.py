@@ -53,9 +53,10 @@ __all__ = [
 _PACKAGE_DIR = Path(__file__).resolve().parent
 ANNOUNCE_AFTER_S = 2.0
 """Seconds of compiling in one process after which the compile line is printed."""
-MEASURED_FULL_COMPILE_S = (104, 130)
-"""A cold ``python -m coverage_env.warmup`` (every kernel), seconds, measured on 2 CPU
-cores; the message quotes it until warmup has measured the machine it runs on."""
+MEASURED_FULL_COMPILE_S = (104, 200)
+"""A cold compile, seconds, measured on 2 CPU cores: 104-130 s for the kernels of the README's
+Quick start, 200 s (CPU time) for every kernel ``python -m coverage_env.warmup`` compiles.
+The message quotes it until warmup has measured the machine it runs on."""
 _RECORD_NAME = "compile_seconds.json"
 _RECORD_KEEP = 5
 _installed = False
@@ -210,7 +211,7 @@ def _seconds_text() -> str:
         span = f"{lo:.0f} s" if round(lo) == round(hi) else f"{lo:.0f}-{hi:.0f} s"
         return f"a full compile took {span} on this machine"
     lo, hi = MEASURED_FULL_COMPILE_S
-    return f"a full compile takes about {lo}-{hi} s on 2 CPU cores"
+    return f"a cold compile takes about {lo}-{hi} s on 2 CPU cores"
 
 
 def compile_message() -> str:
