@@ -98,6 +98,7 @@ from __future__ import annotations
 
 import functools
 import textwrap
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -131,6 +132,9 @@ __all__ = [
     "MAP_CHANNELS",
     "MAP_CHANNEL_SPECS",
     "MapChannel",
+    "MapContext",
+    "register_map_channel",
+    "unregister_map_channel",
     "map_channel_bounds",
     "MapConfig",
     "map_observation_layout",
@@ -826,32 +830,67 @@ def _build_from_arrays(
 # ---------------------------------------------------------------------- egocentric maps
 @dataclass(frozen=True)
 class MapChannel:
-    """One channel of the egocentric maps: its name, bounds and docs line (the compiled
-    pass ``egocentric_maps`` writes the channels of :data:`MAP_CHANNEL_SPECS` in order)."""
+    """One channel of the egocentric maps: its name, bounds and docs line. The compiled
+    pass ``egocentric_maps`` writes the built-in channels; a registered channel
+    (:func:`register_map_channel`) has a ``fill(out, ctx)`` that writes ``out`` (Bs, m, K, K)
+    float32 of all agents from a :class:`MapContext` (values clipped to the bounds)."""
 
     name: str
     low: float
     high: float
     doc: str
+    fill: Callable[[NDArray[np.float32], MapContext], None] | None = None
 
 
-MAP_CHANNEL_SPECS: tuple[MapChannel, ...] = (
+MAP_CHANNEL_SPECS: list[MapChannel] = [
     MapChannel("density", 0.0, 1.0, "sensed phi / phi_max, cell mean (0 where unsensed)"),
     MapChannel("known", 0.0, 1.0, "share of the cell the agent has sensed"),
     MapChannel("boundary", 0.0, 1.0, "share of the cell outside Q"),
     MapChannel("neighbors_x", -1.0, 1.0, "mean x offset / R of the agents within R"),
     MapChannel("neighbors_y", -1.0, 1.0, "mean y offset / R of the agents within R"),
-)
-"""The egocentric maps' channels, in order (see :class:`MapConfig`)."""
+]
+"""The egocentric maps' channels, in order (see :class:`MapConfig`;
+:func:`register_map_channel` appends)."""
 
 MAP_CHANNELS = tuple(c.name for c in MAP_CHANNEL_SPECS)
-"""Channel names of the egocentric maps, in order (see :class:`MapConfig`)."""
+"""Channel names of the built-in egocentric maps, in order (see :class:`MapConfig`)."""
+
+_N_KERNEL_CHANNELS = len(MAP_CHANNEL_SPECS)  # the channels the compiled pass writes
 
 
-def map_channel_bounds() -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """(C,) lower and upper bounds of the map channels, in order."""
-    low = np.array([c.low for c in MAP_CHANNEL_SPECS], dtype=np.float32)
-    high = np.array([c.high for c in MAP_CHANNEL_SPECS], dtype=np.float32)
+def register_map_channel(channel: MapChannel) -> MapChannel:
+    """Append ``channel`` (with a ``fill``) to :data:`MAP_CHANNEL_SPECS`: maps configured
+    from then on have it after the built-in channels. ValueError for a taken name, bounds
+    with ``low > high`` or no ``fill``."""
+    if not isinstance(channel, MapChannel):
+        raise ValueError(f"channel must be a MapChannel, got {channel!r}")
+    if not channel.name or channel.name in {c.name for c in MAP_CHANNEL_SPECS}:
+        raise ValueError(f"map channel name {channel.name!r} is empty or taken")
+    if not (np.isfinite(channel.low) and np.isfinite(channel.high)) or channel.low > channel.high:
+        raise ValueError(f"map channel {channel.name!r}: bounds must be finite, low <= high")
+    if channel.fill is None:
+        raise ValueError(f"map channel {channel.name!r} needs a fill")
+    MAP_CHANNEL_SPECS.append(channel)
+    return channel
+
+
+def unregister_map_channel(name: str) -> MapChannel:
+    """Remove the registered map channel ``name`` (not a built-in one) and return it."""
+    for i, c in enumerate(MAP_CHANNEL_SPECS):
+        if c.name == name:
+            if i < _N_KERNEL_CHANNELS:
+                raise ValueError(f"{name!r} is a built-in map channel")
+            return MAP_CHANNEL_SPECS.pop(i)
+    raise ValueError(f"no map channel named {name!r}")
+
+
+def map_channel_bounds(
+    maps: MapConfig | None = None,
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """(C,) lower and upper bounds of the channels of ``maps`` (None: the built-in ones)."""
+    specs = MAP_CHANNEL_SPECS[:_N_KERNEL_CHANNELS] if maps is None else maps.channel_specs
+    low = np.array([c.low for c in specs], dtype=np.float32)
+    high = np.array([c.high for c in specs], dtype=np.float32)
     return low, high
 
 
@@ -877,8 +916,11 @@ class MapConfig:
     window: float = 256.0
     communication_range: float | None = None
     rotates: bool = False
+    channel_specs: tuple[MapChannel, ...] = field(default=(), init=False, repr=False)
+    """The channels of :data:`MAP_CHANNEL_SPECS` when the configuration was made."""
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "channel_specs", tuple(MAP_CHANNEL_SPECS))
         k = self.size
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)):
             raise ValueError(f"map_size must be an integer in [2, {MAX_MAP_SIZE}], got {k!r}")
@@ -897,7 +939,12 @@ class MapConfig:
 
     @property
     def channels(self) -> int:
-        return len(MAP_CHANNELS)
+        return len(self.channel_specs)
+
+    @property
+    def channel_names(self) -> tuple[str, ...]:
+        """The channels' names, in order."""
+        return tuple(c.name for c in self.channel_specs)
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -938,7 +985,7 @@ def map_observation_size(cfg: ObservationConfig, maps: MapConfig) -> int:
 
 def _map_bounds(maps: MapConfig) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     C, K, _ = maps.shape
-    lo, hi = map_channel_bounds()
+    lo, hi = map_channel_bounds(maps)
     low = np.broadcast_to(lo[:, None, None], (C, K, K)).copy()
     return low, np.broadcast_to(hi[:, None, None], (C, K, K)).copy()
 
@@ -991,6 +1038,45 @@ def split_map_observations(
     n = maps.flat_size
     lead = flat.shape[:-1]
     return {"maps": flat[..., :n].reshape(*lead, *maps.shape), "vector": flat[..., n:]}
+
+
+@dataclass(frozen=True, eq=False)
+class MapContext:
+    """What a registered map channel's ``fill`` reads (the arguments of
+    :func:`build_maps`): ``positions`` (Bs, m, 2), ``headings`` (Bs, m), ``known`` (B, m, H,
+    W), ``phi`` (B, H, W), ``inside`` (H, W), the raster's ``origin`` and ``pixel``,
+    ``inv_scale`` (B,) and ``envs`` (Bs,), the env of each row."""
+
+    maps: MapConfig
+    positions: _F
+    headings: _F
+    known: NDArray[np.bool_]
+    phi: _F
+    inside: NDArray[np.bool_]
+    origin: _F
+    pixel: float
+    inv_scale: _F
+    envs: _I
+
+    def cell_offsets(self) -> _F:
+        """(K, K, 2) agent-frame offsets of the map cells' centres: cell (r, k) at
+        ``(-S/2 + (k + 1/2) S/K, -S/2 + (r + 1/2) S/K)``."""
+        K, S = int(self.maps.size), float(self.maps.window)
+        g = -S / 2 + (np.arange(K) + 0.5) * (S / K)
+        gx, gy = np.meshgrid(g, g)  # row = y
+        return np.stack([gx, gy], axis=-1)
+
+    def cell_centres(self) -> _F:
+        """(Bs, m, K, K, 2) world coordinates of every agent's map cell centres (the window
+        turned by the heading when ``maps.rotates``)."""
+        off = self.cell_offsets()[None, None]
+        p = np.asarray(self.positions, dtype=np.float64)[:, :, None, None, :]
+        if not self.maps.rotates:
+            return p + off
+        h = np.asarray(self.headings, dtype=np.float64)[:, :, None, None]
+        c, s = np.cos(h), np.sin(h)
+        x, y = off[..., 0], off[..., 1]
+        return p + np.stack([c * x - s * y, s * x + c * y], axis=-1)
 
 
 def build_maps(
@@ -1053,6 +1139,19 @@ def build_maps(
         -1.0 if r is None else float(r),
         out,
     )
+    if maps.channels > _N_KERNEL_CHANNELS:
+        ctx = MapContext(
+            maps, positions, headings, known, phi, inside, origin, pixel, inv_scale, envs
+        )
+        K = int(maps.size)
+        KK = K * K
+        for c in range(_N_KERNEL_CHANNELS, maps.channels):
+            ch = maps.channel_specs[c]
+            assert ch.fill is not None  # register_map_channel checks it
+            block = np.zeros((out.shape[0], out.shape[1], K, K), dtype=np.float32)
+            ch.fill(block, ctx)
+            np.clip(block, ch.low, ch.high, out=block)
+            out[..., c * KK : (c + 1) * KK] = block.reshape(out.shape[0], out.shape[1], KK)
 
 
 if __doc__:  # the tables of the module docstring, from the blocks' declarations

@@ -18,6 +18,8 @@ from coverage_env.geometry import partition
 from coverage_env.observations import (
     OBSERVATION_BLOCKS,
     BlockContext,
+    MapChannel,
+    MapContext,
     ObservationBlock,
     ObservationConfig,
     ObservationInputs,
@@ -27,8 +29,10 @@ from coverage_env.observations import (
     observation_blocks_table,
     observation_layout,
     observation_size,
+    register_map_channel,
     register_observation_block,
     split_observations,
+    unregister_map_channel,
     unregister_observation_block,
 )
 from tests.twins.observations import build_observations_numpy
@@ -248,3 +252,35 @@ def test_a_block_in_the_agent_frame_turns_with_the_heading() -> None:
         np.testing.assert_allclose(
             out[:, observation_layout(cfgs[dyn])["to_centre"]], want, atol=1e-7
         )
+
+
+def _column_x(out: NDArray[np.float32], ctx: MapContext) -> None:
+    """A positional channel: each map cell's agent-frame x offset / (S / 2)."""
+    out[:] = (ctx.cell_offsets()[..., 0] / (0.5 * ctx.maps.window))[None, None]
+
+
+def test_a_registered_map_channel_follows_the_built_in_ones() -> None:
+    kw = {"scenario": "lpac-small", "n_agents": 3, "observation": "maps", "map_size": 8}
+    base_env = voronoi_coverage_v0.parallel_env(**kw)
+    ch = register_map_channel(MapChannel("column_x", -1.0, 1.0, "x offset / (S/2)", _column_x))
+    try:
+        env = voronoi_coverage_v0.parallel_env(**kw)
+    finally:
+        unregister_map_channel(ch.name)
+    assert env.task.maps is not None and env.task.maps.channel_names[-1] == "column_x"
+    box = env.observation_space("agent_0")["maps"]
+    assert box.shape == (6, 8, 8) and box.low[5].min() == -1.0
+    obs, _ = env.reset(seed=2)
+    ref, _ = base_env.reset(seed=2)
+    K = 8
+    want = np.tile(((np.arange(K) + 0.5) * 2.0 / K - 1.0)[None, :], (K, 1))
+    for a in env.agents:
+        m = obs[a]["maps"]
+        np.testing.assert_array_equal(m[:5], ref[a]["maps"])  # built-in channels unchanged
+        np.testing.assert_allclose(m[5], want, rtol=1e-6)
+        np.testing.assert_array_equal(obs[a]["vector"], ref[a]["vector"])
+    parallel_api_test(env, 20)  # the env keeps the channels it was made with
+    with pytest.raises(ValueError, match="needs a fill"):
+        register_map_channel(MapChannel("nofill", 0.0, 1.0, "none"))
+    with pytest.raises(ValueError, match="built-in"):
+        unregister_map_channel("known")
