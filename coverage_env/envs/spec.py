@@ -27,7 +27,7 @@ from coverage_env.domain import ConvexPolygon
 from coverage_env.dynamics import dynamics_class, make_dynamics
 from coverage_env.envs import core
 from coverage_env.envs.args import ARG_NAMES, EnvArgs, check_names, resolve, signature
-from coverage_env.knowledge import KNOWLEDGE_MODES, KnowledgeConfig, Raster
+from coverage_env.knowledge import KNOWLEDGE_MODES, MAX_MAP_BYTES, KnowledgeConfig, Raster
 from coverage_env.observations import MapConfig, ObservationConfig
 from coverage_env.scenarios import DensityDraw, get_scenario
 
@@ -419,6 +419,26 @@ def _check_arrivals(
 _DEFAULTS = EnvArgs().as_kwargs()
 
 
+def _check_map_memory(kcfg: KnowledgeConfig, domain: ConvexPolygon, n: int) -> None:
+    """Refuse knowledge maps over ``MAX_MAP_BYTES`` before the raster is laid out (laying
+    out a fine raster tests every pixel centre against Q): the raster of Q's bounding box
+    with ``resolution`` pixels along its longer side is the smallest the layout can give
+    (a thin Q only gets finer pixels), so this refusal is certain; the laid-out raster is
+    checked by :meth:`~coverage_env.knowledge.KnowledgeConfig.check_memory`."""
+    xmin, ymin, xmax, ymax = domain.bounds
+    h = max(xmax - xmin, ymax - ymin) / kcfg.resolution
+    W = max(1, int(np.ceil((xmax - xmin) / h - 1e-9)))
+    H = max(1, int(np.ceil((ymax - ymin) / h - 1e-9)))
+    b = (n + 9) * H * W
+    if b > MAX_MAP_BYTES:
+        raise ValueError(
+            f"map_resolution={kcfg.resolution} gives knowledge maps of {b / 2**20:.0f} MiB "
+            f"per env for {n} agents (more than {MAX_MAP_BYTES / 2**20:.0f} MiB); use a "
+            "lower resolution"
+        )
+    kcfg.check_memory(domain, n)
+
+
 def make_task(
     args: EnvArgs | None = None, /, **kwargs: Any
 ) -> tuple[core.CoverageConfig, TaskSpec]:
@@ -493,6 +513,7 @@ def make_task(
     )
     radius_from = "sensing_radius"
     if kcfg.sensed:
+        _check_map_memory(kcfg, dom, n)  # before any raster is laid out
         if not dens.is_static:
             raise ValueError(
                 "knowledge='sensed' needs a static density (what an agent sensed stays true); "
@@ -606,8 +627,6 @@ def make_task(
         arrival_schedule=arrivals,
         args=a,
     )
-    if kcfg.sensed:
-        kcfg.check_memory(dom, n)
     return cfg, spec
 
 

@@ -163,10 +163,7 @@ def test_lpac_memory_is_bounded_and_reported(make_env):
         ({"sensor_size": -3}, "sensor_size"),
         ({"communication_range": 0}, "communication_range"),
         ({"map_resolution": 10**6}, "map_resolution"),
-        # the memory check comes after an expensive set-up (36 s warm): slow
-        pytest.param(
-            {"map_resolution": 8000, "n_agents": 64}, "MiB per env", marks=pytest.mark.slow
-        ),
+        ({"map_resolution": 8000, "n_agents": 64}, "MiB per env"),
         ({"sensor_shape": "hexagon"}, "sensor_shape"),
         ({"knowledge": "psychic"}, "knowledge must be one of"),
     ],

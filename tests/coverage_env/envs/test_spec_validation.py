@@ -130,3 +130,37 @@ def test_make_task__sensing_radius_defaults_to_the_communication_range_when_sens
     assert cfg.sensing_radius == task.knowledge.communication_range == 128.0
     cfg, _ = make_task(scenario="lpac-small", sensing_radius=50.0)
     assert cfg.sensing_radius == 50.0
+
+
+def test_make_task__huge_knowledge_maps_are_refused_before_any_raster_is_laid_out(monkeypatch):
+    from coverage_env.knowledge import Raster
+
+    def no_layout(*args, **kwargs):
+        raise AssertionError("the raster was laid out before the memory check")
+
+    monkeypatch.setattr(Raster, "_layout", staticmethod(no_layout))
+    with pytest.raises(
+        ValueError, match=r"map_resolution=8000 gives knowledge maps of 4456 MiB per env for 64 "
+    ):
+        make_task(scenario="lpac-small", map_resolution=8000, n_agents=64)
+
+
+def test_make_task__the_memory_check_counts_the_laid_out_raster_of_a_thin_q(monkeypatch):
+    # no pixel centre of the 1 x 4 raster of this sliver's bounding box lies in it: the
+    # layout halves the pixel side to 1/32 (1 x 32 pixels, 8 times the bounding-box
+    # estimate), and the check counts those pixels
+    from coverage_env import knowledge
+    from coverage_env.knowledge import Raster
+
+    thin = ConvexPolygon([(0.0, 0.0), (1.0, 0.0), (1.0, 0.02)])
+    assert Raster.shape_of(thin, 4)[1:] == (1, 32)
+    kw = {"scenario": "uniform", "domain": thin, "knowledge": "sensed", "map_resolution": 4}
+    limit = (1 + 9) * 32 - 1  # above the estimate (10 * 4 bytes), below the maps
+    for module in (knowledge, spec):
+        monkeypatch.setattr(module, "MAX_MAP_BYTES", limit)
+    with pytest.raises(ValueError, match="map_resolution=4 gives knowledge maps of .* MiB per env"):
+        make_task(n_agents=1, **kw)
+    for module in (knowledge, spec):
+        monkeypatch.setattr(module, "MAX_MAP_BYTES", limit + 1)
+    _, task = make_task(n_agents=1, **kw)
+    assert task.knowledge.sensed
