@@ -216,6 +216,8 @@ class Dynamics:
         clipped; :meth:`action_from_command`).
     reach_factor : one step moves an agent at most ``reach_factor * dt * max_speed``
         (:meth:`reach`; the argument check of ``dt * max_speed`` against the size of Q).
+    options : the env's arguments besides ``max_speed`` that the constructor takes
+        (``"max_accel"``, ``"max_turn_rate"``; :meth:`from_options`).
     """
 
     name: str = ""
@@ -231,16 +233,15 @@ class Dynamics:
     _scale0: float = 1.0
     _scale1: float = 1.0
 
+    options: ClassVar[tuple[str, ...]] = ()
+
     @classmethod
-    def from_options(
-        cls,
-        max_speed: float = 1.0,
-        max_accel: float | None = None,
-        max_turn_rate: float | None = None,
-    ) -> Dynamics:
-        """The model from the env's dynamics arguments (:func:`make_dynamics`); a model
-        reads the ones it has and ignores the others."""
-        return cls(max_speed)  # type: ignore[call-arg]
+    def from_options(cls, max_speed: float = 1.0, **options: float | None) -> Dynamics:
+        """The model from the env's dynamics arguments (:func:`make_dynamics`):
+        ``cls(max_speed, **given)`` with the arguments of ``options`` that are not None
+        (the others are ignored)."""
+        given = {k: options[k] for k in cls.options if options.get(k) is not None}
+        return cls(max_speed, **given)  # type: ignore[call-arg]
 
     @classmethod
     def state_dims(cls) -> int:
@@ -402,16 +403,8 @@ class DoubleIntegrator(Dynamics):
     velocity_state = True
     observed_motion = "velocity"
     reach_factor = 2.0
+    options = ("max_accel",)
     _kind = 1
-
-    @classmethod
-    def from_options(
-        cls,
-        max_speed: float = 1.0,
-        max_accel: float | None = None,
-        max_turn_rate: float | None = None,
-    ) -> Dynamics:
-        return cls(max_speed, max_accel)
 
     def __init__(self, max_speed: float = 1.0, max_accel: float | None = None) -> None:
         self.max_speed = _positive("max_speed", max_speed)
@@ -449,16 +442,8 @@ class Unicycle(Dynamics):
     observed_motion = "heading"
     rotates_frame = True
     saturates = False
+    options = ("max_turn_rate",)
     _kind = 2
-
-    @classmethod
-    def from_options(
-        cls,
-        max_speed: float = 1.0,
-        max_accel: float | None = None,
-        max_turn_rate: float | None = None,
-    ) -> Dynamics:
-        return cls(max_speed, np.pi if max_turn_rate is None else max_turn_rate)
 
     def __init__(self, max_speed: float = 1.0, max_turn_rate: float = np.pi) -> None:
         self.max_speed = _positive("max_speed", max_speed)

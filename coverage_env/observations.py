@@ -258,6 +258,10 @@ class ObservationBlock:
     kernel_slot : the column of the compiled pass's layout array that writes this block
         (the built-in blocks; see ``coverage_env._env_kernels.fill_observations``), or
         None: :meth:`fill` writes it after the compiled pass.
+    dims : the shape (:meth:`shape`): numbers, or names of :class:`ObservationConfig`
+        fields (``("max_vertices", 2)``).
+    when : names of :class:`ObservationConfig` attributes that must all be true (non-zero)
+        for the block to be present (:meth:`present`; none: always).
     """
 
     name: ClassVar[str] = ""
@@ -266,14 +270,19 @@ class ObservationBlock:
     width_doc: ClassVar[str] = ""
     doc: ClassVar[str] = ""
     kernel_slot: ClassVar[int | None] = None
+    dims: ClassVar[tuple[int | str, ...]] = ()
+    when: ClassVar[tuple[str, ...]] = ()
 
     def present(self, cfg: ObservationConfig) -> bool:
-        """Whether a configuration has this block (always, unless overridden)."""
-        return True
+        """Whether a configuration has this block: every attribute of ``when`` is true."""
+        return all(getattr(cfg, w) for w in self.when)
 
     def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
-        """The block's shape in ``observation="dict"`` (its width is the product)."""
-        raise NotImplementedError
+        """The block's shape in ``observation="dict"`` (its width is the product), from
+        ``dims``."""
+        if not self.dims:
+            raise NotImplementedError(f"observation block {self.name!r} declares no dims")
+        return tuple(int(getattr(cfg, d)) if isinstance(d, str) else int(d) for d in self.dims)
 
     def width(self, cfg: ObservationConfig) -> int:
         """The block's length in the flat vector."""
@@ -298,97 +307,57 @@ class ObservationBlock:
         return self
 
 
-class _Pair(ObservationBlock):
-    """A block of 2-vectors: shape (count, 2)."""
-
-    def count(self, cfg: ObservationConfig) -> int:
-        return 1
-
-    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
-        return (self.count(cfg), 2)
-
-
 class _Position(ObservationBlock):
-    name, width_doc, kernel_slot = "position", "2", 0
+    name, width_doc, kernel_slot, dims = "position", "2", 0, (2,)
     doc = "(p_i - centroid(Q)) / D, world frame"
-
-    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
-        return (2,)
 
 
 class _Velocity(ObservationBlock):
-    name, width_doc, kernel_slot = "velocity", "2", 1
+    name, width_doc, kernel_slot, dims, when = "velocity", "2", 1, (2,), ("has_velocity",)
     doc = (
         "the dynamics' observed motion: v_i / v_max in the agent frame (observed_motion "
         '"velocity": double integrator) or (cos theta_i, sin theta_i) ("heading": '
         "unicycle); absent when it is None (single integrator)"
     )
 
-    def present(self, cfg: ObservationConfig) -> bool:
-        return dynamics_class(cfg.dynamics).observed_motion is not None
 
-    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
-        return (2,)
-
-
-class _Cell(_Pair):
-    name, width_doc, kernel_slot = "cell", "2 Vmax", 2
+class _Cell(ObservationBlock):
+    name, width_doc, kernel_slot, dims = "cell", "2 Vmax", 2, ("max_vertices", 2)
     doc = "cell vertices (x0, y0, x1, y1, ...) CCW, relative to p_i / D"
-
-    def count(self, cfg: ObservationConfig) -> int:
-        return cfg.max_vertices
 
 
 class _CellMask(ObservationBlock):
-    name, width_doc, kernel_slot, low = "cell_mask", "Vmax", 3, 0.0
+    name, width_doc, kernel_slot, dims, low = "cell_mask", "Vmax", 3, ("max_vertices",), 0.0
     doc = "1 for a real vertex, 0 for padding"
 
-    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
-        return (cfg.max_vertices,)
 
-
-class _Neighbors(_Pair):
-    name, width_doc, kernel_slot = "neighbors", "2 Nmax", 4
+class _Neighbors(ObservationBlock):
+    name, width_doc, kernel_slot, dims = "neighbors", "2 Nmax", 4, ("max_neighbors", 2)
     doc = "Voronoi neighbours p_j - p_i, nearest first, / D"
-
-    def count(self, cfg: ObservationConfig) -> int:
-        return cfg.max_neighbors
 
 
 class _NeighborMask(ObservationBlock):
     name, width_doc, kernel_slot, low = "neighbor_mask", "Nmax", 5, 0.0
+    dims = ("max_neighbors",)
     doc = "1 for a real neighbour, 0 for padding"
-
-    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
-        return (cfg.max_neighbors,)
 
 
 class _DensityPatch(ObservationBlock):
-    name, width_doc, kernel_slot = "density_patch", "k k", 6
+    name, width_doc, kernel_slot, when = "density_patch", "k k", 6, ("patch_size",)
+    dims = ("patch_size", "patch_size")
     doc = (
         "phi / phi_scale on a k x k grid of half-width ``patch_extent * D`` around p_i "
         "(agent frame, row-major, y outer, x inner), clipped to [0, 1]; -1 outside Q"
     )
 
-    def present(self, cfg: ObservationConfig) -> bool:
-        return cfg.patch_size > 0
-
-    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
-        return (cfg.patch_size, cfg.patch_size)
-
 
 class _DensityKnown(ObservationBlock):
     name, width_doc, low = "density_known", "k k", 0.0
+    dims, when = ("patch_size", "patch_size"), ("patch_size", "density_known")
     doc = (
         "partial knowledge (``knowledge='sensed'``): 1 where the agent has sensed the "
         "patch's sample point, else 0 (0 here; the env's knowledge pass writes it)"
     )
-
-    def present(self, cfg: ObservationConfig) -> bool:
-        return cfg.patch_size > 0 and bool(cfg.density_known)
-
-    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
-        return (cfg.patch_size, cfg.patch_size)
 
     def fill(self, out: NDArray[np.float32], ctx: BlockContext) -> None:
         out[...] = 0.0
@@ -396,21 +365,14 @@ class _DensityKnown(ObservationBlock):
 
 class _Mass(ObservationBlock):
     name, width_doc, kernel_slot, low = "mass", "1", 7, 0.0
+    dims, when = (1,), ("include_mass_centroid",)
     doc = "optional (``include_mass_centroid``): M_i / M_total"
 
-    def present(self, cfg: ObservationConfig) -> bool:
-        return bool(cfg.include_mass_centroid)
 
-    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
-        return (1,)
-
-
-class _Centroid(_Mass):
-    name, width_doc, kernel_slot, low = "centroid", "2", 8, -1.0
+class _Centroid(ObservationBlock):
+    name, width_doc, kernel_slot = "centroid", "2", 8
+    dims, when = (2,), ("include_mass_centroid",)
     doc = "optional: (C_i - p_i) / D in the agent frame"
-
-    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
-        return (2,)
 
 
 OBSERVATION_BLOCKS: list[ObservationBlock] = [
@@ -435,8 +397,7 @@ def register_observation_block(block: ObservationBlock) -> ObservationBlock:
         raise ValueError(f"observation block {block!r} needs a name, got {name!r}")
     if name in {b.name for b in OBSERVATION_BLOCKS} or name in ("maps", "vector"):
         raise ValueError(f"observation block name {name!r} is taken")
-    if not (np.isfinite(block.low) and np.isfinite(block.high) and block.low <= block.high):
-        raise ValueError(f"block {name!r}: bounds must be finite, low <= high")
+    _check_bounds(f"observation block {name!r}", block.low, block.high)
     if block.kernel_slot is not None:
         raise ValueError(f"block {name!r}: kernel_slot must be None (fill writes it)")
     OBSERVATION_BLOCKS.append(block)
@@ -445,12 +406,22 @@ def register_observation_block(block: ObservationBlock) -> ObservationBlock:
 
 def unregister_observation_block(name: str) -> ObservationBlock:
     """Remove the registered block ``name`` (not a built-in one) and return it."""
-    for i, b in enumerate(OBSERVATION_BLOCKS):
-        if b.name == name:
-            if b.kernel_slot is not None or i < _N_BUILTIN:
-                raise ValueError(f"{name!r} is a built-in observation block")
-            return OBSERVATION_BLOCKS.pop(i)
-    raise ValueError(f"no observation block named {name!r}")
+    return _remove(OBSERVATION_BLOCKS, name, _N_BUILTIN, "observation block")
+
+
+def _check_bounds(what: str, low: float, high: float) -> None:
+    if not (np.isfinite(low) and np.isfinite(high) and low <= high):
+        raise ValueError(f"{what}: bounds must be finite with low <= high, got {low!r}, {high!r}")
+
+
+def _remove(registry: list[Any], name: str, builtin: int, what: str) -> Any:
+    """Remove the entry ``name`` of ``registry`` (ValueError for the first ``builtin``)."""
+    for i, item in enumerate(registry):
+        if item.name == name:
+            if i < builtin:
+                raise ValueError(f"{name!r} is a built-in {what}")
+            return registry.pop(i)
+    raise ValueError(f"no {what} named {name!r}")
 
 
 _N_BUILTIN = len(OBSERVATION_BLOCKS)
@@ -866,8 +837,7 @@ def register_map_channel(channel: MapChannel) -> MapChannel:
         raise ValueError(f"channel must be a MapChannel, got {channel!r}")
     if not channel.name or channel.name in {c.name for c in MAP_CHANNEL_SPECS}:
         raise ValueError(f"map channel name {channel.name!r} is empty or taken")
-    if not (np.isfinite(channel.low) and np.isfinite(channel.high)) or channel.low > channel.high:
-        raise ValueError(f"map channel {channel.name!r}: bounds must be finite, low <= high")
+    _check_bounds(f"map channel {channel.name!r}", channel.low, channel.high)
     if channel.fill is None:
         raise ValueError(f"map channel {channel.name!r} needs a fill")
     MAP_CHANNEL_SPECS.append(channel)
@@ -876,12 +846,7 @@ def register_map_channel(channel: MapChannel) -> MapChannel:
 
 def unregister_map_channel(name: str) -> MapChannel:
     """Remove the registered map channel ``name`` (not a built-in one) and return it."""
-    for i, c in enumerate(MAP_CHANNEL_SPECS):
-        if c.name == name:
-            if i < _N_KERNEL_CHANNELS:
-                raise ValueError(f"{name!r} is a built-in map channel")
-            return MAP_CHANNEL_SPECS.pop(i)
-    raise ValueError(f"no map channel named {name!r}")
+    return _remove(MAP_CHANNEL_SPECS, name, _N_KERNEL_CHANNELS, "map channel")
 
 
 def map_channel_bounds(

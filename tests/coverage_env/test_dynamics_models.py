@@ -79,6 +79,17 @@ def test_the_built_in_declarations() -> None:
         assert cfg.rotates == c.rotates_frame
 
 
+def test_make_dynamics_passes_the_declared_options() -> None:
+    assert make_dynamics("unicycle", max_turn_rate=2.0).max_turn_rate == 2.0  # type: ignore[attr-defined]
+    assert make_dynamics("unicycle").max_turn_rate == np.pi  # type: ignore[attr-defined]
+    assert make_dynamics("double_integrator", max_speed=1.5).max_accel == 3.0  # type: ignore[attr-defined]
+    assert make_dynamics("double_integrator", max_accel=0.5).max_accel == 0.5  # type: ignore[attr-defined]
+    si = make_dynamics("single_integrator", max_speed=2.0, max_accel=9.0, max_turn_rate=1.0)
+    assert isinstance(si, SingleIntegrator) and si.max_speed == 2.0
+    with pytest.raises(ValueError, match="max_turn_rate"):
+        make_dynamics("unicycle", max_turn_rate=0.0)
+
+
 def test_motion_and_headings_from_the_declarations() -> None:
     v = np.array([[0.5, -0.25], [0.0, 1.0]])
     h = np.array([0.3, -2.0])

@@ -47,9 +47,7 @@ class BoundaryDistance(ObservationBlock):
     low, high = 0.0, 1.0
     width_doc = "1"
     doc = "distance from p_i to the boundary of Q / D"
-
-    def shape(self, cfg: ObservationConfig) -> tuple[int, ...]:
-        return (1,)
+    dims = (1,)
 
     def fill(self, out: NDArray[np.float32], ctx: BlockContext) -> None:
         dom, p = ctx.domain, ctx.inputs.positions
