@@ -200,9 +200,6 @@ class Dynamics:
     action_size : length of one agent's action (always 2).
     action_scale : (2,) physical command = action * action_scale.
     max_speed : the speed bound v_max.
-
-    Declarations (class attributes)
-    -------------------------------
     heading : the state carries a heading theta_i: drawn uniformly in [-pi, pi) at reset
         (:meth:`draw_headings`), drawn by the renderer.
     velocity_state : the velocity is integrated state (kept as it is after the step); else
@@ -230,10 +227,9 @@ class Dynamics:
     rotates_frame: ClassVar[bool] = False
     saturates: ClassVar[bool] = True
     reach_factor: ClassVar[float] = 1.0
+    options: ClassVar[tuple[str, ...]] = ()
     _scale0: float = 1.0
     _scale1: float = 1.0
-
-    options: ClassVar[tuple[str, ...]] = ()
 
     @classmethod
     def from_options(cls, max_speed: float = 1.0, **options: float | None) -> Dynamics:
