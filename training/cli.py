@@ -72,16 +72,15 @@ def _unwrap_optional(tp: Any) -> tuple[Any, bool]:
     return tp, False
 
 
-def _converter(tp: Any, optional: bool, name: str):
+def _converter(tp: Any, optional: bool):
+    # argparse prefixes the message with "argument --flag-name: "
     def convert(text: str) -> Any:
         if optional and text.lower() in ("none", "null", ""):
             return None
         try:
             return tp(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"--{name}: cannot read {text!r} as {tp.__name__}"
-            ) from None
+            raise argparse.ArgumentTypeError(f"cannot read {text!r} as {tp.__name__}") from None
 
     convert.__name__ = getattr(tp, "__name__", "value")
     return convert
@@ -138,7 +137,7 @@ def build_parser(
             parser.add_argument(
                 flag,
                 dest=f.name,
-                type=_converter(tp, optional, f.name),
+                type=_converter(tp, optional),
                 default=default,
                 help=help_text,
                 metavar=tp.__name__.upper(),
