@@ -169,7 +169,7 @@ def merge(paths: list[str], policy_from: str | None = None) -> dict[str, Any]:
             if r["seed"] in rows:
                 rows[r["seed"]]["lpac"] = r["lpac"]
     ordered = [rows[k] for k in sorted(rows)]
-    names = [k for k in ordered[0] if k != "seed"]
+    names = list(dict.fromkeys(k for r in ordered for k in r if k != "seed"))  # every column
     summary = summarise(ordered, names, {})
     print_table(summary, len(ordered))
     return {"rows": ordered, "summary": summary}
