@@ -3,9 +3,9 @@
 Run ``python -m benchmarks.mpe`` (``--rounds``, ``--steps``). Each round times ``steps``
 parallel steps of ``voronoi_coverage_v0`` (n = 16, ``paper-fig1``, the default fixed-shape
 infos, random actions) and then as many steps of MPE2's ``simple_spread_v3`` (N = 8, its
-default discrete actions, random), both through ``parallel_env(...).step(dict)`` with the
-action dicts built before the clock starts and a reset (outside the clock) when an episode
-ends. The rounds interleave the two envs so that a change in the machine's load reaches
+default discrete actions, random; ``simple_spread_v4`` where mpe2 >= 1.2 names it so), both
+through ``parallel_env(...).step(dict)`` with the action dicts built before the clock starts
+and a reset (outside the clock) when an episode ends. The rounds interleave the two envs so that a change in the machine's load reaches
 both; the table gives every round's CPU time per step (``time.process_time``) and their
 ratio, then the median ratio. The goal is a ratio <= 1/16. Without the ``mpe2`` package the
 script says so and times the coverage env alone.
@@ -54,10 +54,13 @@ def coverage_case(steps: int, seed: int = 0) -> Callable[[], float]:
 
 def mpe_case(steps: int, seed: int = 0) -> Callable[[], float] | None:
     try:
-        from mpe2 import simple_spread_v3
-    except ImportError:
-        return None
-    env = simple_spread_v3.parallel_env(N=8, max_cycles=25)
+        from mpe2 import simple_spread_v3 as spread
+    except ImportError:  # mpe2 >= 1.2 names it simple_spread_v4
+        try:
+            from mpe2 import simple_spread_v4 as spread  # type: ignore[no-redef]
+        except ImportError:
+            return None
+    env = spread.parallel_env(N=8, max_cycles=25)
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     n_act = int(env.action_space(env.possible_agents[0]).n)
