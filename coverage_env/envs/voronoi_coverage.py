@@ -463,10 +463,10 @@ class VoronoiCoverageEnv(RendererFreeCopies, ParallelEnv, EzPickle):
 
     def _make_state_space(self) -> spaces.Box:
         n = len(self.possible_agents)
-        has_v = self.config.observation.has_velocity
-        per = 6 + (2 if has_v else 0)
+        motion = self.config.dynamics.motion_dims()
+        per = 6 + motion
         low = -np.ones(n * per + 1, dtype=np.float32)
-        mass0 = n * (6 if has_v else 4)
+        mass0 = n * (4 + motion)
         low[mass0 : mass0 + 2 * n] = 0.0  # mass fractions and alive flags
         low[-1] = 0.0
         return spaces.Box(low, np.ones_like(low), dtype=np.float32)
@@ -697,10 +697,7 @@ class VoronoiCoverageEnv(RendererFreeCopies, ParallelEnv, EzPickle):
         o = 2 * n
         if has_v:
             vel = out[o : o + 2 * n].reshape(n, 2)
-            if cfg.dynamics.name == "unicycle":
-                vel[a] = np.stack([np.cos(s.headings), np.sin(s.headings)], axis=1)
-            else:
-                vel[a] = s.velocities / cfg.dynamics.max_speed
+            vel[a] = cfg.dynamics.motion(s.velocities, s.headings)
             o += 2 * n
         part = self._part
         if part is not None and a.size and part.n == a.size:
@@ -892,7 +889,7 @@ class VoronoiCoverageEnv(RendererFreeCopies, ParallelEnv, EzPickle):
             partition=self._part if self._alive.size else None,
             t=self.time,
             trails=trails,
-            headings=self._state.headings if self.config.dynamics.name == "unicycle" else None,
+            headings=self._state.headings if self.config.dynamics.heading else None,
         )
 
     def close(self) -> None:
