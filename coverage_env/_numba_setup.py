@@ -14,8 +14,11 @@ Rules for coverage-env's kernels (``@njit(cache=True)``):
 2. Otherwise a per-user cache directory: ``$XDG_CACHE_HOME/coverage-env/numba``, else
    ``~/.cache/coverage-env/numba`` (``%LOCALAPPDATA%\\coverage-env\\numba`` on Windows,
    ``~/Library/Caches/coverage-env/numba`` on macOS); never site-packages. It is keyed by
-   Python and numba versions and by package folder, not by install path, so a new
-   virtual environment with the same release reuses it (numba checks each file's stamp).
+   Python and numba versions, by a digest of the kernel sources
+   (:func:`source_fingerprint`) and by package folder, not by install path: a new virtual
+   environment with the same sources reuses it, and a change to any kernel module (numba
+   checks only the stamp of the file a kernel is defined in, not of its callees') starts a
+   fresh folder instead of loading stale code. ``make clean-cache`` removes old folders.
 3. No writable location at all: the kernels compile without caching (every new process
    compiles again); nothing crashes.
 
@@ -48,6 +51,7 @@ __all__ = [
     "compile_seconds",
     "install",
     "record_compile_seconds",
+    "source_fingerprint",
 ]
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
@@ -110,13 +114,42 @@ def cache_status() -> dict[str, str]:
     return dict(_status)
 
 
+_fingerprints: dict[Path, str] = {}
+
+
+def source_fingerprint(package_dir: Path = _PACKAGE_DIR) -> str:
+    """A digest of every kernel module below ``package_dir`` (the ``.py`` files that define
+    ``njit`` functions): names and contents.
+
+    numba checks the stamp of the file a cached kernel is defined in, not of the files its
+    callees come from, so a kernel that calls into a changed module would load stale
+    machine code. Cache entries are filed under this digest: a change to any kernel module
+    (an upgrade, a branch switch, an edit) starts a fresh cache folder for all of them."""
+    key = Path(package_dir).resolve()
+    if key not in _fingerprints:
+        import hashlib
+
+        h = hashlib.sha256()
+        for path in sorted(key.rglob("*.py")):
+            data = path.read_bytes()
+            if b"njit" in data:
+                h.update(str(path.relative_to(key)).encode())
+                h.update(b"\0")
+                h.update(data)
+                h.update(b"\0")
+        _fingerprints[key] = h.hexdigest()[:16]
+    return _fingerprints[key]
+
+
 def _subpath(py_file: str) -> str:
     import numba
 
     rel = Path(py_file).resolve().parent.relative_to(_PACKAGE_DIR)
     folder = ".".join(("coverage_env", *rel.parts))
     v = sys.version_info
-    return os.path.join(f"py{v[0]}{v[1]}-numba{numba.__version__}", folder)
+    return os.path.join(
+        f"py{v[0]}{v[1]}-numba{numba.__version__}", f"src-{source_fingerprint()}", folder
+    )
 
 
 def _make_locator_classes() -> tuple[type, type]:

@@ -310,3 +310,28 @@ def test_warmup_compiles_what_an_episode_needs(sandbox: Path) -> None:
     res, err = _run(EPISODE + VECTOR, home=home, xdg=xdg)
     assert res["compiled"] == [], f"warmup missed {res['compiled']}"
     assert "compiling" not in err
+
+
+def test_cache_folder_follows_every_kernel_source(tmp_path):
+    """A cached kernel is only checked against the stamp of its own file; the folder digest
+    covers every kernel module, so editing a callee's file moves all entries to a fresh
+    folder, while files without kernels and other checkouts of the same sources do not."""
+    from coverage_env import _numba_setup as ns
+
+    def tree(root, callee):
+        (root / "geometry").mkdir(parents=True)
+        (root / "geometry" / "_k_a.py").write_text("@njit(cache=True)\ndef f(x): return g(x)\n")
+        (root / "geometry" / "_k_b.py").write_text(
+            f"@njit(cache=True)\ndef g(x): return {callee}\n"
+        )
+        (root / "notes.py").write_text("x = 1\n")
+        return root
+
+    a = ns.source_fingerprint(tree(tmp_path / "a", "x"))
+    same = ns.source_fingerprint(tree(tmp_path / "same", "x"))
+    assert a == same  # another checkout of the same sources shares the cache
+    (tmp_path / "same" / "notes.py").write_text("x = 2\n")
+    ns._fingerprints.clear()
+    assert ns.source_fingerprint(tmp_path / "same") == a  # no kernel in it
+    assert ns.source_fingerprint(tree(tmp_path / "edited", "x + 1")) != a
+    assert ns.source_fingerprint() in ns._subpath(ns.__file__)
