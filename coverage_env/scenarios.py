@@ -214,6 +214,69 @@ _LPAC = {
 _LPAC_NORMAL = {**_LPAC, "subdivisions": 2}
 
 
+# The partial-knowledge scenarios: name, summary, side of the square Q, agents (= features),
+# map resolution (4 units a pixel), patch extent (the same 64-unit reach relative to the
+# diameter), the feature draw and the shared settings.
+_SENSED_TABLE: tuple[tuple[str, str, float, int, int, float, type, dict[str, Any]], ...] = (
+    (
+        "lpac",
+        "Partial knowledge (CoverageControl / LPAC): 32 agents sense 32 random "
+        "normal features on a 1024 square, communication range 128",
+        1024.0, 32, 256, 0.045, NormalFeatureDraw, _LPAC_NORMAL,
+    ),
+    (
+        "lpac-large",
+        "Partial knowledge, large: 64 agents sense 64 random normal features on a 1448 "
+        "square (lpac's agents and features per area, twice its area)",
+        1448.0, 64, 362, 0.0318, NormalFeatureDraw, _LPAC_NORMAL,
+    ),
+    (
+        "lpac-small",
+        "Partial knowledge, small: 8 agents sense 8 random normal features on a 512 square",
+        512.0, 8, 128, 0.09, NormalFeatureDraw, _LPAC_NORMAL,
+    ),
+    (
+        "lpac-peaks",
+        "lpac with the previous release's draw: 32 random untruncated Gaussians of peak "
+        "6-10 on a 1024 square",
+        1024.0, 32, 256, 0.045, GaussianFeatures, _LPAC,
+    ),
+    (
+        "lpac-peaks-large",
+        "lpac-large with the previous release's draw (64 untruncated Gaussians, peak 6-10)",
+        1448.0, 64, 362, 0.0318, GaussianFeatures, _LPAC,
+    ),
+    (
+        "lpac-peaks-small",
+        "lpac-small with the previous release's draw (8 untruncated Gaussians, peak 6-10)",
+        512.0, 8, 128, 0.09, GaussianFeatures, _LPAC,
+    ),
+)  # fmt: skip
+
+
+def _sensed_scenario(
+    name: str,
+    summary: str,
+    side: float,
+    n: int,
+    resolution: int,
+    extent: float,
+    draw_type: type,
+    base: dict[str, Any],
+) -> Scenario:
+    """A partial-knowledge scenario on the square [0, side]^2 whose density is drawn per
+    episode by ``draw_type(side=side, n=n)`` (its default density: the draw of seed 0)."""
+    draw = draw_type(side=side, n=n)
+    return Scenario(
+        name,
+        summary,
+        lambda: ConvexPolygon.box(0.0, 0.0, side, side),
+        lambda: draw(np.random.default_rng(0)),
+        {**base, "n_agents": n, "map_resolution": resolution, "patch_extent": extent},
+        sample_density=draw,
+    )
+
+
 def _fig1_density() -> densities.Density:
     return densities.Gaussian(mean=(0.35, 0.25), cov=0.1)
 
@@ -276,56 +339,9 @@ SCENARIOS: dict[str, Scenario] = {
             densities.Uniform,
             {**_COMMON, "max_speed": 0.5, "n_agents": 16, "initial_positions": "uniform"},
         ),
-        Scenario(
-            "lpac",
-            "Partial knowledge (CoverageControl / LPAC): 32 agents sense 32 random "
-            "normal features on a 1024 square, communication range 128",
-            lambda: ConvexPolygon.box(0.0, 0.0, 1024.0, 1024.0),
-            lambda: NormalFeatureDraw(side=1024.0, n=32)(np.random.default_rng(0)),
-            {**_LPAC_NORMAL, "n_agents": 32, "map_resolution": 256, "patch_extent": 0.045},
-            sample_density=NormalFeatureDraw(side=1024.0, n=32),
-        ),
-        Scenario(
-            "lpac-large",
-            "Partial knowledge, large: 64 agents sense 64 random normal features on a 1448 "
-            "square (lpac's agents and features per area, twice its area)",
-            lambda: ConvexPolygon.box(0.0, 0.0, 1448.0, 1448.0),
-            lambda: NormalFeatureDraw(side=1448.0, n=64)(np.random.default_rng(0)),
-            {**_LPAC_NORMAL, "n_agents": 64, "map_resolution": 362, "patch_extent": 0.0318},
-            sample_density=NormalFeatureDraw(side=1448.0, n=64),
-        ),
-        Scenario(
-            "lpac-small",
-            "Partial knowledge, small: 8 agents sense 8 random normal features on a 512 square",
-            lambda: ConvexPolygon.box(0.0, 0.0, 512.0, 512.0),
-            lambda: NormalFeatureDraw(side=512.0, n=8)(np.random.default_rng(0)),
-            {**_LPAC_NORMAL, "n_agents": 8, "map_resolution": 128, "patch_extent": 0.09},
-            sample_density=NormalFeatureDraw(side=512.0, n=8),
-        ),
-        Scenario(
-            "lpac-peaks",
-            "lpac with the previous release's draw: 32 random untruncated Gaussians of peak "
-            "6-10 on a 1024 square",
-            lambda: ConvexPolygon.box(0.0, 0.0, 1024.0, 1024.0),
-            lambda: GaussianFeatures(side=1024.0, n=32)(np.random.default_rng(0)),
-            {**_LPAC, "n_agents": 32, "map_resolution": 256, "patch_extent": 0.045},
-            sample_density=GaussianFeatures(side=1024.0, n=32),
-        ),
-        Scenario(
-            "lpac-peaks-large",
-            "lpac-large with the previous release's draw (64 untruncated Gaussians, peak 6-10)",
-            lambda: ConvexPolygon.box(0.0, 0.0, 1448.0, 1448.0),
-            lambda: GaussianFeatures(side=1448.0, n=64)(np.random.default_rng(0)),
-            {**_LPAC, "n_agents": 64, "map_resolution": 362, "patch_extent": 0.0318},
-            sample_density=GaussianFeatures(side=1448.0, n=64),
-        ),
-        Scenario(
-            "lpac-peaks-small",
-            "lpac-small with the previous release's draw (8 untruncated Gaussians, peak 6-10)",
-            lambda: ConvexPolygon.box(0.0, 0.0, 512.0, 512.0),
-            lambda: GaussianFeatures(side=512.0, n=8)(np.random.default_rng(0)),
-            {**_LPAC, "n_agents": 8, "map_resolution": 128, "patch_extent": 0.09},
-            sample_density=GaussianFeatures(side=512.0, n=8),
+        *(
+            _sensed_scenario(name, summary, side, n, resolution, extent, draw, base)
+            for name, summary, side, n, resolution, extent, draw, base in _SENSED_TABLE
         ),
     ]
 }
