@@ -28,9 +28,13 @@ to the improvement reward (same scale as the team reward, whatever the team size
 one dot product per agent (no extra partition).
 
 Each kind is a :class:`Reward` object (``REWARDS[kind]``); the env's ``reward=`` takes a
-name or any :class:`Reward` (a user's own shaping). A reward is computed for B envs at once
-from the true partitions' costs; :func:`compute_reward_values` and :func:`compute_rewards`
-are the same formula for one env.
+name or any :class:`Reward` (a user's own shaping). :data:`REWARDS` is the one registry:
+:func:`register_reward` adds a reward under its ``name`` (then ``reward="<name>"`` works in
+the env and in the training command lines), :func:`unregister_reward` removes it, and
+:func:`reward_kinds` gives the registered names at the time of the call (so does
+``REWARD_KINDS``, read from the registry on each access). A reward is computed for B envs
+at once from the true partitions' costs; :func:`compute_reward_values` and
+:func:`compute_rewards` are the same formula for one env.
 """
 
 from __future__ import annotations
@@ -42,8 +46,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from coverage_env._registry import add_entry, remove_entry
+
 __all__ = [
-    "REWARD_KINDS",
+    "REWARD_KINDS",  # noqa: F822  (module __getattr__: computed from the registry)
     "REWARDS",
     "Reward",
     "TeamReward",
@@ -57,9 +63,10 @@ __all__ = [
     "compute_rewards",
     "compute_reward_values",
     "check_reward_kind",
+    "register_reward",
+    "unregister_reward",
+    "reward_kinds",
 ]
-
-REWARD_KINDS = ("team", "local", "improvement", "difference")
 
 _F = NDArray[np.float64]
 
@@ -98,9 +105,11 @@ class Reward:
     env the same with the B axis dropped: floats, an (m,) array, and a float or (m,)
     result. ``area`` is area(Q); only rewards that set ``needs_context`` also receive
     ``context`` (a :class:`RewardContext`, with or without the B axis alike). One formula
-    serves both: the subclasses write it with operations valid for either."""
+    serves both: the subclasses write it with operations valid for either. ``name`` is
+    its registry name and ``summary`` a one-line description (the ``--reward`` help)."""
 
     name = "reward"
+    summary = ""  # one line for the command lines' --reward help
     per_agent = False
     needs_context = False
 
@@ -136,6 +145,7 @@ class TeamReward(Reward):
     """``-H_V * s`` for every agent."""
 
     name = "team"
+    summary = "-H_V, shared"
 
     def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost, context=None):  # type: ignore[override]
         # "+ 0.0" turns the -0.0 of an empty density into 0.0
@@ -146,6 +156,7 @@ class LocalReward(Reward):
     """``-H_i * s``: each agent its own cell's cost."""
 
     name = "local"
+    summary = "-H_i, its own cell's cost"
     per_agent = True
 
     def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost, context=None):  # type: ignore[override]
@@ -156,6 +167,7 @@ class ImprovementReward(Reward):
     """``(H_V(t-1) - H_V(t)) * s`` for every agent (0 right after a reset)."""
 
     name = "improvement"
+    summary = "H_V(t-1) - H_V(t), shared"
 
     def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost, context=None):  # type: ignore[override]
         gain = cost * 0.0 if previous_cost is None else previous_cost - cost
@@ -167,6 +179,7 @@ class DifferenceReward(Reward):
     module docstring); 0 right after a reset."""
 
     name = "difference"
+    summary = "each agent's first-order share of the improvement"
     per_agent = True
     needs_context = True
 
@@ -179,23 +192,54 @@ class DifferenceReward(Reward):
         return gain * (m * _per_agent(_scale(cost_per_agent, total_mass, area)))
 
 
-REWARDS: dict[str, Reward] = {
-    "team": TeamReward(),
-    "local": LocalReward(),
-    "improvement": ImprovementReward(),
-    "difference": DifferenceReward(),
-}
+REWARDS: dict[str, Reward] = {}
+"""Registry name -> :class:`Reward` (:func:`register_reward`), in registration order."""
+
+
+def register_reward(reward: Reward) -> Reward:
+    """Add ``reward`` to :data:`REWARDS` under ``reward.name`` and return it (the env's
+    ``reward=`` and the command lines' ``--reward`` take the name from then on).
+    ValueError for an object that is not a :class:`Reward`, one whose class does not
+    define ``__call__``, an empty name, or a name another reward holds."""
+    if not isinstance(reward, Reward):
+        raise ValueError(f"reward must be a Reward instance, got {reward!r}")
+    if type(reward).__call__ is Reward.__call__:
+        raise ValueError(f"reward {reward!r} does not define __call__ (its formula)")
+    return add_entry(REWARDS, reward.name, reward, "reward")
+
+
+for _reward in (TeamReward(), LocalReward(), ImprovementReward(), DifferenceReward()):
+    register_reward(_reward)
+_BUILTIN = frozenset(REWARDS)
+
+
+def unregister_reward(name: str) -> Reward:
+    """Remove the registered reward ``name`` (not a built-in one) and return it."""
+    return remove_entry(REWARDS, name, _BUILTIN, "reward")
+
+
+def reward_kinds() -> tuple[str, ...]:
+    """The registered reward names, in registration order (the built-in ``team``,
+    ``local``, ``improvement``, ``difference`` first)."""
+    return tuple(REWARDS)
+
+
+def __getattr__(name: str) -> Any:
+    # REWARD_KINDS follows the registry: computed on each access (PEP 562)
+    if name == "REWARD_KINDS":
+        return reward_kinds()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def check_reward_kind(kind: object) -> str:
-    """Validate a reward kind name."""
-    if kind not in REWARD_KINDS:
-        raise ValueError(f"unknown reward {kind!r}; expected one of {REWARD_KINDS}")
-    return str(kind)
+    """Validate a reward kind name against the registry (:func:`reward_kinds`)."""
+    if not isinstance(kind, str) or kind not in REWARDS:
+        raise ValueError(f"unknown reward {kind!r}; expected one of {reward_kinds()}")
+    return kind
 
 
 def make_reward(reward: str | Reward) -> Reward:
-    """A reward name (``REWARD_KINDS``) or a :class:`Reward` instance, as a Reward."""
+    """A reward name (:func:`reward_kinds`) or a :class:`Reward` instance, as a Reward."""
     if isinstance(reward, Reward):
         return reward
     return REWARDS[check_reward_kind(reward)]
@@ -213,7 +257,7 @@ def compute_rewards(
 
     Parameters
     ----------
-    kind : ``"team"``, ``"local"``, ``"improvement"`` or a :class:`Reward`.
+    kind : a registered reward name (:func:`reward_kinds`) or a :class:`Reward`.
     cost : H_V of the true partition now.
     cost_per_agent : (n,) H_i.
     total_mass, area : M_total and area(Q) for the scale.

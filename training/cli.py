@@ -3,7 +3,9 @@
 The training scripts follow CleanRL: a typed ``Args`` dataclass with a docstring under every
 field is the whole command line. :func:`parse_args` builds an ``argparse`` parser from it
 (``--field-name``; ``bool`` fields get ``--flag/--no-flag``; ``X | None`` fields accept
-``none``; usage line ``python -m <module>``) and returns a filled instance;
+``none``; usage line ``python -m <module>``) and returns a filled instance; a field made by
+:func:`registry_choice` takes the names of a registry (read when the parser is built, so
+that a reward or scenario registered later is a valid choice), listed in its help;
 :func:`usage_error` reports bad arguments with exit status 2 (the exit codes of
 :mod:`baselines._cli`). :func:`check_env_kwargs` and
 :func:`check_run_dir` validate a run before anything is created.
@@ -22,7 +24,7 @@ import sys
 import textwrap
 import types
 import typing
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, NoReturn, TypeVar
 
@@ -30,6 +32,9 @@ from baselines._cli import bad_arguments, check_output_dir
 
 __all__ = [
     "build_parser",
+    "registry_choice",
+    "reward_choices",
+    "scenario_choices",
     "module_prog",
     "parse_args",
     "usage_error",
@@ -61,6 +66,42 @@ def field_docs(cls: type) -> dict[str, str]:
         ):
             docs[stmt.target.id] = " ".join(nxt.value.value.split())
     return docs
+
+
+def registry_choice(default: str, names: Callable[[], Mapping[str, str] | Iterable[str]]) -> Any:
+    """A ``str`` field of an ``Args`` dataclass whose value is one of ``names()``, called
+    when the parser is built: the names, or a mapping name -> one-line summary. Its help
+    text's ``{choices}`` becomes the names (with their summaries)."""
+    return dataclasses.field(default=default, metadata={"choices": names})
+
+
+def reward_choices() -> dict[str, str]:
+    """The registered rewards (:data:`coverage_env.rewards.REWARDS`) and their summaries."""
+    from coverage_env.rewards import REWARDS
+
+    return {name: r.summary for name, r in REWARDS.items()}
+
+
+def scenario_choices() -> tuple[str, ...]:
+    """The registered scenario names (:func:`coverage_env.scenarios.scenario_names`)."""
+    from coverage_env.scenarios import scenario_names
+
+    return scenario_names()
+
+
+def _choices(f: dataclasses.Field, help_text: str) -> tuple[list[str] | None, str]:
+    """The allowed values of field ``f`` (None: any) and its help with ``{choices}`` filled."""
+    names = f.metadata.get("choices")
+    if names is None:
+        return None, help_text
+    got = names()
+    summaries = dict(got) if isinstance(got, Mapping) else dict.fromkeys(got, "")
+    listed = ", ".join(f"{k} ({v})" if v else k for k, v in summaries.items())
+    if "{choices}" in help_text:
+        help_text = help_text.replace("{choices}", listed)
+    else:
+        help_text = f"{help_text} (one of {listed})".lstrip()
+    return list(summaries), help_text
 
 
 def _unwrap_optional(tp: Any) -> tuple[Any, bool]:
@@ -124,7 +165,7 @@ def build_parser(
         default = f.default if f.default is not dataclasses.MISSING else None
         if f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
             default = f.default_factory()  # type: ignore[misc]
-        help_text = docs.get(f.name, "")
+        choices, help_text = _choices(f, docs.get(f.name, ""))
         if tp is bool:
             parser.add_argument(
                 flag,
@@ -141,6 +182,7 @@ def build_parser(
                 default=default,
                 help=help_text,
                 metavar=tp.__name__.upper(),
+                choices=choices,
             )
         else:
             raise TypeError(f"field {f.name!r} of {cls.__name__} has unsupported type {tp!r}")

@@ -63,7 +63,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from training.cli import check_env_kwargs, check_run_dir, make_run_dir, parse_args, usage_error
+from training.cli import (
+    check_env_kwargs,
+    check_run_dir,
+    make_run_dir,
+    parse_args,
+    registry_choice,
+    reward_choices,
+    usage_error,
+)
 from training.policies import SetActorCriticPolicy, saturate
 
 __all__ = ["Args", "Dataset", "collect_episode", "imitate", "action_agreement", "main"]
@@ -84,8 +92,8 @@ class Args:
     env_kwargs: str = '{"include_mass_centroid": true}'
     """extra env keyword arguments as a JSON object (observation options: the policy is
     built for them)"""
-    reward: str = "team"
-    """reward kind of the saved env and of the value targets"""
+    reward: str = registry_choice("team", reward_choices)
+    """reward kind of the saved env and of the value targets: {choices}"""
     max_cycles: int | None = None
     """episode length (none: the scenario's)"""
     episodes: int = 2

@@ -50,7 +50,10 @@ from training.cli import (
     check_run_dir,
     make_run_dir,
     parse_args,
+    registry_choice,
+    reward_choices,
     rounded_budget,
+    scenario_choices,
     usage_error,
 )
 
@@ -61,13 +64,12 @@ __all__ = ["Args", "make_env_fn", "make_vec_env", "env_kwargs_from_args", "train
 class Args:
     """Train a parameter-shared PPO policy (stable-baselines3) on a coverage scenario."""
 
-    scenario: str = "paper-fig1"
-    """named scenario of coverage_env (paper-fig1, paper-fig2, paper-fig3, line, uniform, ...)"""
+    scenario: str = registry_choice("paper-fig1", scenario_choices)
+    """named scenario of coverage_env: {choices}"""
     n_agents: int = 8
     """number of agents per env copy"""
-    reward: str = "team"
-    """reward kind of the env: team (-H_V, shared), local (-H_i), improvement (H_V(t-1) -
-    H_V(t)) or difference (each agent's first-order share of the improvement)"""
+    reward: str = registry_choice("team", reward_choices)
+    """reward kind of the env: {choices}"""
     max_cycles: int | None = None
     """episode length in steps (none: the scenario's default)"""
     env_kwargs: str = "{}"

@@ -40,7 +40,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from training.cli import check_env_kwargs, check_run_dir, make_run_dir, parse_args, usage_error
+from training.cli import (
+    check_env_kwargs,
+    check_run_dir,
+    make_run_dir,
+    parse_args,
+    registry_choice,
+    reward_choices,
+    scenario_choices,
+    usage_error,
+)
 
 __all__ = ["Args", "build_config", "make_rllib_env", "train", "main", "ENV_NAME"]
 
@@ -51,12 +60,12 @@ ENV_NAME = "coverage_env/voronoi_coverage-v0"
 class Args:
     """Train a parameter-shared PPO policy with Ray RLlib on a coverage scenario."""
 
-    scenario: str = "paper-fig1"
-    """named scenario of coverage_env"""
+    scenario: str = registry_choice("paper-fig1", scenario_choices)
+    """named scenario of coverage_env: {choices}"""
     n_agents: int = 8
     """number of agents per env"""
-    reward: str = "team"
-    """reward kind of the env: team, local or improvement"""
+    reward: str = registry_choice("team", reward_choices)
+    """reward kind of the env: {choices}"""
     max_cycles: int | None = None
     """episode length in steps (none: the scenario's default)"""
     env_kwargs: str = "{}"

@@ -52,9 +52,10 @@ _NO_FALLBACK = object()
 
 def _arg(default: Any, doc: str, *, shown: str | None = None, fallback: Any = _NO_FALLBACK) -> Any:
     """A field with its one-line meaning ``doc`` (``{scenarios}`` is replaced by the
-    registered scenario names), how the table shows its default (``shown``; else the
-    default itself) and, for a None default, the value used when neither the call nor the
-    scenario gives one (``fallback``)."""
+    registered scenario names, ``{rewards}`` by the registered rewards but the default),
+    how the table shows its default (``shown``; else the default itself) and, for a None
+    default, the value used when neither the call nor the scenario gives one
+    (``fallback``)."""
     meta: dict[str, Any] = {"doc": doc}
     if shown is not None:
         meta["shown"] = shown
@@ -116,7 +117,7 @@ class EnvArgs:
     )
     reward: str | Reward = _arg(
         "team",
-        'or ``"local"``, ``"improvement"``, ``"difference"`` or a ``Reward`` object',
+        "or {rewards} or a ``Reward`` object",
     )
     terminate_on_convergence: float | None = _arg(None, "tolerance (fraction of D) or None")
     failure_schedule: dict[int, Any] | None = _arg(
@@ -298,6 +299,11 @@ def _doc(f: dataclasses.Field) -> str:
         from coverage_env.scenarios import scenario_names
 
         text = text.replace("{scenarios}", ", ".join(f"``{s}``" for s in scenario_names()))
+    if "{rewards}" in text:  # the registered rewards besides the field's default
+        from coverage_env.rewards import reward_kinds
+
+        others = [f'``"{k}"``' for k in reward_kinds() if k != f.default]
+        text = text.replace("{rewards}", ", ".join(others))
     return text
 
 
