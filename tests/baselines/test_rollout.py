@@ -15,7 +15,6 @@ from baselines import (
     make_controller,
     rollout,
 )
-from coverage_env import voronoi_coverage_v0
 from coverage_env.geometry import partition
 from coverage_env.scenarios import get_scenario, scenario_names
 
@@ -136,8 +135,8 @@ CASES = [
 
 
 @pytest.mark.parametrize("name", [n for n in CONTROLLERS if CONTROLLERS[n].requires_knowledge])
-def test_knowledge_controllers_refuse_an_env_that_knows_everything(name):
-    env = voronoi_coverage_v0.parallel_env(scenario="uniform", n_agents=3, max_cycles=5)
+def test_knowledge_controllers_refuse_an_env_that_knows_everything(name, make_env):
+    env = make_env(scenario="uniform", n_agents=3, max_cycles=5)
     with pytest.raises(ValueError, match="knowledge='sensed'"):
         rollout(env, make_controller(name), seed=0)
 
@@ -152,15 +151,15 @@ def test_knowledge_controllers_refuse_an_env_that_knows_everything(name):
         for c in CASES
     ],
 )
-def test_controller__runs_to_the_end_on_every_supported_scenario(scenario, name, dynamics):
+def test_controller__runs_to_the_end_on_every_supported_scenario(
+    scenario, name, dynamics, make_env
+):
     # VMAS-style: each baseline is run to the end of an episode and its outcome checked
     extra = {}
     if CONTROLLERS[name].requires_weights:  # heterogeneous cells: weights up to 0.2 area / n
         area = get_scenario(scenario).make_domain().area
         extra["weights"] = np.linspace(0.0, 0.2 * area / 5, 5)
-    env = voronoi_coverage_v0.parallel_env(
-        scenario=scenario, n_agents=5, max_cycles=25, dynamics=dynamics, **extra
-    )
+    env = make_env(scenario=scenario, n_agents=5, max_cycles=25, dynamics=dynamics, **extra)
     ctrl = make_controller(name)
     r = rollout(env, ctrl, seed=0)
     assert r.steps == 25 and not env.agents
@@ -182,10 +181,8 @@ def _slow_on_fig3(scenario: str):
 
 @pytest.mark.parametrize("scenario", [_slow_on_fig3(s) for s in scenario_names() if not _sensed(s)])
 @pytest.mark.parametrize("radius", ["adaptive", 0.4])
-def test_distributed_lloyd__runs_to_the_end_under_limited_sensing(scenario, radius):
-    env = voronoi_coverage_v0.parallel_env(
-        scenario=scenario, n_agents=5, max_cycles=25, sensing_radius=radius
-    )
+def test_distributed_lloyd__runs_to_the_end_under_limited_sensing(scenario, radius, make_env):
+    env = make_env(scenario=scenario, n_agents=5, max_cycles=25, sensing_radius=radius)
     r = rollout(env, make_controller("distributed_lloyd"), seed=0)
     assert r.steps == 25
     assert np.all(np.isfinite(r.positions)) and np.all(np.isfinite(r.cost))

@@ -180,10 +180,10 @@ def test_sensed_needs_a_static_density_and_share_maps_a_range(make_env):
         make_env(scenario="uniform", knowledge="sensed", share_maps=True)
 
 
-def test_share_maps_spreads_knowledge_along_the_communication_graph():
+def test_share_maps_spreads_knowledge_along_the_communication_graph(make_env):
     kw = {"scenario": "lpac-small", "max_cycles": 20, "communication_range": 300.0}
-    alone = voronoi_coverage_v0.parallel_env(**kw)
-    shared = voronoi_coverage_v0.parallel_env(share_maps=True, **kw)
+    alone = make_env(**kw)
+    shared = make_env(share_maps=True, **kw)
     alone.reset(seed=5)
     shared.reset(seed=5)
     for _ in range(3):

@@ -223,13 +223,13 @@ def test_spaces_contain_the_observations_and_the_flat_form_splits(make_env):
         of, *_ = envf.step(act)
 
 
-def test_parallel_and_vector_env_give_identical_maps_and_are_deterministic():
+def test_parallel_and_vector_env_give_identical_maps_and_are_deterministic(make_env):
     kw = dict(scenario="lpac-small", observation="maps", share_maps=True, max_cycles=4)
     venv = VectorCoverageEnv(2, **kw)
     vo, _ = venv.reset(seed=5)
-    envs = [voronoi_coverage_v0.parallel_env(**kw) for _ in range(2)]
+    envs = [make_env(**kw) for _ in range(2)]
     pos = [e.reset(seed=5 + b)[0] for b, e in enumerate(envs)]
-    twin = voronoi_coverage_v0.parallel_env(**kw)
+    twin = make_env(**kw)
     tw, _ = twin.reset(seed=5)
     assert venv.observation_space.contains(vo)
     rng = np.random.default_rng(2)

@@ -124,12 +124,12 @@ def test_scenarios__lpac_sizes_keep_agents_and_features_per_area(family):
 
 
 @pytest.mark.parametrize("name", DRAWN)
-def test_scenario__draws_are_seeded_by_the_env_generator(name):
+def test_scenario__draws_are_seeded_by_the_env_generator(name, make_env):
     """The same reset seed draws the same density, another seed another one, and the
     density is redrawn at every reset."""
 
     def means(seed):
-        env = voronoi_coverage_v0.parallel_env(scenario=name, max_cycles=2, n_agents=4)
+        env = make_env(scenario=name, max_cycles=2, n_agents=4)
         env.reset(seed=seed)
         first = _feature_means(env.config.density)
         env.reset()

@@ -373,7 +373,7 @@ def test_vector__step_before_reset_raises() -> None:
         VectorCoverageEnv(num_envs=2).step(np.zeros((2, 16, 2)))
 
 
-def test_vector__coincident_agents_are_held_back_as_in_the_parallel_env() -> None:
+def test_vector__coincident_agents_are_held_back_as_in_the_parallel_env(make_env) -> None:
     # agents 0 and 1 of env 1 are pushed into the corner (0, 0) of the unit square: both
     # would be projected onto the vertex, so the env holds them back
     kw = {"scenario": "uniform", "n_agents": 3, "max_speed": 1.0, "dt": 0.1}
@@ -385,7 +385,7 @@ def test_vector__coincident_agents_are_held_back_as_in_the_parallel_env() -> Non
     venv.reset(seed=0, options={"initial_positions": start})
     venv.step(act)
     for b in range(3):
-        env = voronoi_coverage_v0.parallel_env(**kw)
+        env = make_env(**kw)
         env.reset(seed=b, options={"initial_positions": start[b]})
         env.step({a: act[b, i] for i, a in enumerate(env.possible_agents)})
         np.testing.assert_array_equal(venv.positions[b], env.positions)

@@ -80,7 +80,9 @@ def test_evaluate__table_per_n_has_gap_S_return_and_labels_by_model(tmp_path, mo
     assert res["summary"][0]["policy"] == "mine" and "| mine |" in format_table(res)
 
 
-def test_evaluate__several_models_on_the_same_seeds_and_objects_as_env_overrides(tmp_path):
+def test_evaluate__several_models_on_the_same_seeds_and_objects_as_env_overrides(
+    tmp_path, make_env
+):
     from baselines.optimal import optimal_cost
     from coverage_env.domain import ConvexPolygon
 
@@ -102,7 +104,7 @@ def test_evaluate__several_models_on_the_same_seeds_and_objects_as_env_overrides
     # the same policy on the same seeds: the same episodes
     assert rows["a"]["final_H_V_mean"] == rows["b"]["final_H_V_mean"]
     assert res["S_over_S_lloyd"]["a"] == pytest.approx(rows["a"]["S"] / rows["lloyd"]["S"])
-    env = voronoi_coverage_v0.parallel_env(**base, domain=tri)
+    env = make_env(**base, domain=tri)
     cfg = env.config
     assert res["H_star"] == pytest.approx(optimal_cost(cfg.domain, cfg.density, 3, n_starts=2).cost)
     _check_metrics(res)

@@ -232,7 +232,7 @@ def test_evaluate__policy_scored_beside_baselines_on_the_same_seeds(tmp_path, mo
     assert [Path(f).suffix for f in res["out_files"]] == [".json", ".csv"]
 
 
-def test_policy_controller__acts_on_the_env_observations():
+def test_policy_controller__acts_on_the_env_observations(make_env):
     from stable_baselines3 import PPO
 
     from baselines.rollout import rollout
@@ -247,9 +247,9 @@ def test_policy_controller__acts_on_the_env_observations():
         n_steps=8,
         batch_size=8,
     )
-    tap = ObservationTap(voronoi_coverage_v0.parallel_env(**kw))
+    tap = ObservationTap(make_env(**kw))
     r = rollout(tap, PolicyController(model, tap), seed=4)
-    ref = voronoi_coverage_v0.parallel_env(**kw)
+    ref = make_env(**kw)
     obs, _ = ref.reset(seed=4)
     for t in range(5):
         stacked = np.stack([obs[a] for a in ref.possible_agents])

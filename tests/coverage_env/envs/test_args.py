@@ -163,15 +163,13 @@ def test_centralized__pickles():
     np.testing.assert_array_equal(a, b)
 
 
-def test_schedules_from_json__equal_the_int_keyed_ones():
+def test_schedules_from_json__equal_the_int_keyed_ones(make_env):
     """``--env-kwargs`` gives JSON: step keys and agent-index keys are strings."""
     fail_json = json.loads('{"3": ["agent_1"], "5": [2]}')
     arrive_json = json.loads('{"2": {"agent_4": [0.5, 0.5]}, "4": {"3": null}}')
     kw = dict(scenario="uniform", n_agents=5, max_cycles=20)
-    env_j = voronoi_coverage_v0.parallel_env(
-        **kw, failure_schedule=fail_json, arrival_schedule=arrive_json
-    )
-    env_i = voronoi_coverage_v0.parallel_env(
+    env_j = make_env(**kw, failure_schedule=fail_json, arrival_schedule=arrive_json)
+    env_i = make_env(
         **kw,
         failure_schedule={3: ["agent_1"], 5: [2]},
         arrival_schedule={2: {4: (0.5, 0.5)}, 4: {3: None}},

@@ -298,14 +298,14 @@ def test_env__info_level_minimal_failed_agent_info():
     assert "agent_3" not in env.agents
 
 
-def test_env__info_level_minimal_serves_the_rollout_recorder():
+def test_env__info_level_minimal_serves_the_rollout_recorder(make_env):
     from baselines.controllers import make_controller
     from baselines.rollout import rollout
 
     kw = {"scenario": "uniform", "n_agents": 4, "max_cycles": 12}
-    full = rollout(voronoi_coverage_v0.parallel_env(**kw), make_controller("lloyd"), seed=3)
+    full = rollout(make_env(**kw), make_controller("lloyd"), seed=3)
     mini = rollout(
-        voronoi_coverage_v0.parallel_env(**kw, info_level="minimal"),
+        make_env(**kw, info_level="minimal"),
         make_controller("lloyd"),
         seed=3,
     )

@@ -173,13 +173,13 @@ def test_vector_teams__initial_positions_list_the_team_at_reset():
         venv.reset(options={"initial_positions": np.zeros((6, 2))})
 
 
-def test_vector_teams__lloyd_reconverges_to_the_optimum_of_the_grown_team():
+def test_vector_teams__lloyd_reconverges_to_the_optimum_of_the_grown_team(make_env):
     """4 agents, 4 more join at step 60: with Lloyd's law on the vector env's centroids,
     every env ends within 0.5 % of H* of 8 agents."""
     kw = dict(scenario="uniform", n_agents=8, arrival_schedule={60: [4, 5, 6, 7]}, max_cycles=301)
     venv = VectorCoverageEnv(2, **kw)
     obs, infos = venv.reset(seed=3)
-    env = voronoi_coverage_v0.parallel_env(**kw)
+    env = make_env(**kw)
     gain = 1.0 / (env.unwrapped.config.dynamics.max_speed * env.unwrapped.config.dt)
     for _ in range(300):
         act = np.clip(gain * (infos["centroid"] - venv.positions), -1, 1)

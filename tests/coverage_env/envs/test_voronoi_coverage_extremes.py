@@ -162,17 +162,15 @@ def test_sensed_nothing_observations_do_not_depend_on_the_density(extra, make_en
             np.testing.assert_array_equal(w1[a].centroid, w1[a].position)
 
 
-def test_sensed_everything_mass_centroid_match_full_knowledge():
+def test_sensed_everything_mass_centroid_match_full_knowledge(make_env):
     """A sensor that covers Q senses all of phi: the believed mass share and centroid offset
     are the true ones up to the raster's midpoint rule."""
     from coverage_env.observations import observation_layout
 
     d = _two_densities()[1]
     kw = dict(scenario="uniform", n_agents=5, density=d, include_mass_centroid=True)
-    full = voronoi_coverage_v0.parallel_env(**kw)
-    sensed = voronoi_coverage_v0.parallel_env(
-        **kw, knowledge="sensed", sensor_size=10.0, map_resolution=256
-    )
+    full = make_env(**kw)
+    sensed = make_env(**kw, knowledge="sensed", sensor_size=10.0, map_resolution=256)
     of, _ = full.reset(seed=4)
     os_, _ = sensed.reset(seed=4)
     lf = observation_layout(full.config.observation)

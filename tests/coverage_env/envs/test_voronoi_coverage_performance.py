@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from baselines import make_controller, rollout
-from coverage_env import voronoi_coverage_v0
 from coverage_env.vector import VectorCoverageEnv
 
 ENV_DEFAULTS = {"scenario": "uniform"}
@@ -27,14 +26,14 @@ def test_alpha_4_cost_of_one_agent_at_the_centre_of_the_unit_square(make_env):
     assert d2.reset(seed=0)[1]["agent_0"]["cost"] == pytest.approx(1 / 6, rel=1e-12)
 
 
-def test_vector_env_with_alpha_matches_parallel_envs():
+def test_vector_env_with_alpha_matches_parallel_envs(make_env):
     kw = {"scenario": "paper-fig1", "n_agents": 5, "performance": ("power", 3.0)}
     venv = VectorCoverageEnv(num_envs=2, **kw)
     venv.reset(seed=1)
     act = np.random.default_rng(0).uniform(-1, 1, (2, 5, 2))
     _, rv, *_ = venv.step(act)
     for b in range(2):
-        env = voronoi_coverage_v0.parallel_env(**kw)
+        env = make_env(**kw)
         env.reset(seed=1 + b)
         _, r, *_ = env.step({a: act[b, i] for i, a in enumerate(env.agents)})
         np.testing.assert_allclose(rv[b], [r[a] for a in env.possible_agents], rtol=1e-12)

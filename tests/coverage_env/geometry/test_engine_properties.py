@@ -169,12 +169,11 @@ def test_neighbors__one_documented_tolerance_for_both_engines(shared, angle):
         assert 2 in P.neighbors[0] and 3 in P.neighbors[0]
 
 
-def test_reference_env__observations_equal_the_fast_env():
-    from coverage_env import voronoi_coverage_v0
+def test_reference_env__observations_equal_the_fast_env(make_env):
 
     kw = dict(scenario="paper-fig1", n_agents=6, max_cycles=4)
-    fast = voronoi_coverage_v0.parallel_env(**kw)
-    ref = voronoi_coverage_v0.parallel_env(**kw, geometry_method="reference")
+    fast = make_env(**kw)
+    ref = make_env(**kw, geometry_method="reference")
     a, _ = fast.reset(seed=3)
     b, _ = ref.reset(seed=3)
     rng = np.random.default_rng(0)

@@ -240,12 +240,12 @@ def test_shared_policy_vec_env__ppo_same_seed_same_result():
     assert not np.array_equal(a, train(8))
 
 
-def test_shared_policy_vec_env__real_env_with_failures_matches_the_parallel_env():
+def test_shared_policy_vec_env__real_env_with_failures_matches_the_parallel_env(make_env):
     from coverage_env import voronoi_coverage_v0
 
     kw = dict(scenario="paper-fig1", n_agents=4, max_cycles=6, failure_schedule={3: ["agent_2"]})
     venv = SharedPolicyVecEnv([lambda: voronoi_coverage_v0.parallel_env(**kw)])
-    ref = voronoi_coverage_v0.parallel_env(**kw)
+    ref = make_env(**kw)
     assert venv.observation_space is ref.observation_space("agent_0") or (
         venv.observation_space == ref.observation_space("agent_0")
     )
