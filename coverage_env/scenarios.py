@@ -4,7 +4,10 @@ A scenario is a set of default constructor values for the environment; explicit 
 arguments to the env override them (``None`` for an argument whose default is None keeps the
 scenario's value; :func:`coverage_env.envs.args.resolve` is the one merge). Defaults are
 chosen so that a Lloyd-type controller (saturated at ``max_speed``) converges well within
-``max_cycles`` steps of length ``dt``.
+``max_cycles`` steps of length ``dt``. :data:`SCENARIOS` is the registry:
+:func:`register_scenario` adds a :class:`Scenario` (then ``scenario="<name>"`` works in
+every front-end and command line), :func:`unregister_scenario` removes it, and
+:func:`scenario_table` (the table of docs/scenarios.md) lists the registered ones.
 
 ================= ===================================== ================================ === ===========
 name              domain Q                              density                          n   start
@@ -92,6 +95,7 @@ from typing import Any
 import numpy as np
 
 from coverage_env import densities
+from coverage_env._registry import add_entry, remove_entry
 from coverage_env.domain import ConvexPolygon
 
 __all__ = [
@@ -100,6 +104,8 @@ __all__ = [
     "GaussianFeatures",
     "NormalFeatureDraw",
     "get_scenario",
+    "register_scenario",
+    "unregister_scenario",
     "scenario_names",
     "scenario_table",
 ]
@@ -121,8 +127,8 @@ class Scenario:
     defaults : other constructor defaults (n_agents, dt, max_speed, max_cycles,
         initial_positions, cluster_corner, ...): names of
         :class:`~coverage_env.envs.args.EnvArgs` fields, merged into a call's arguments by
-        :func:`~coverage_env.envs.args.resolve` (an unknown name is a ``ValueError`` when an
-        env is made).
+        :func:`~coverage_env.envs.args.resolve` (an unknown name is a ``ValueError`` at
+        :func:`register_scenario` and when an env is made).
     sample_density : None, or a callable ``rng -> Density`` drawing a new density for every
         episode from the env's generator (used unless the env is given a ``density``).
     """
@@ -281,70 +287,113 @@ def _fig1_density() -> densities.Density:
     return densities.Gaussian(mean=(0.35, 0.25), cov=0.1)
 
 
-SCENARIOS: dict[str, Scenario] = {
-    s.name: s
-    for s in [
-        Scenario(
-            "paper-fig1",
-            "Figure 1: Gaussian density on an irregular convex polygon, clustered start",
-            ConvexPolygon.paper_fig1,
-            _fig1_density,
-            {
-                **_COMMON,
-                **_FIXED_RULE,
-                "n_agents": 16,
-                "initial_positions": "clustered",
-                "cluster_corner": 0,
-            },
-        ),
-        Scenario(
-            "paper-fig2",
-            "Figure 2: ellipse ring phi_2 (k=500, a=1.4, b=0.6, r^2=0.3) on [-1, 1]^2",
-            _box,
-            densities.EllipseRing,
-            {**_COMMON, **_FIXED_RULE, "n_agents": 16, "initial_positions": "uniform"},
-        ),
-        Scenario(
-            "paper-fig3",
-            "Figure 3: elliptic disk phi_3 (same parameters) on [-1, 1]^2",
-            _box,
-            densities.EllipseDisk,
-            {**_COMMON, "n_agents": 16, "initial_positions": "uniform"},
-        ),
-        Scenario(
-            "line",
-            "Section 5: line density phi_1 along y = x on [-1, 1]^2",
-            _box,
-            lambda: densities.Line(1.0, -1.0, 0.0, k=50.0),
-            # phi_1 with k = 50 is a sharp ridge: s = 4 keeps masses within ~1e-3 even for n = 1
-            {
-                **_COMMON,
-                **_FIXED_RULE,
-                "n_agents": 8,
-                "initial_positions": "uniform",
-                "subdivisions": 4,
-            },
-        ),
-        Scenario(
-            "moving-target",
-            "Section 5: a target moving on a circle (time-varying density) on [-1, 1]^2",
-            _box,
-            lambda: densities.MovingTarget.circle(center=(0.0, 0.0), radius=0.5, omega=0.5, k=5.0),
-            {**_COMMON, **_FIXED_RULE, "n_agents": 8, "initial_positions": "uniform"},
-        ),
-        Scenario(
-            "uniform",
-            "Uniform density on the unit square",
-            ConvexPolygon.unit_square,
-            densities.Uniform,
-            {**_COMMON, "max_speed": 0.5, "n_agents": 16, "initial_positions": "uniform"},
-        ),
-        *(
-            _sensed_scenario(name, summary, side, n, resolution, extent, draw, base)
-            for name, summary, side, n, resolution, extent, draw, base in _SENSED_TABLE
-        ),
-    ]
-}
+SCENARIOS: dict[str, Scenario] = {}
+"""Registry name -> :class:`Scenario` (:func:`register_scenario`), in registration order:
+the env's ``scenario`` argument, :func:`scenario_table` and the command lines' choices."""
+
+
+def _check(sc: object) -> Scenario:
+    """``sc`` as a Scenario with callable factories (ValueError naming what is wrong)."""
+    if not isinstance(sc, Scenario):
+        raise ValueError(f"scenario must be a Scenario, got {sc!r}")
+    for attr in ("make_domain", "make_density"):
+        if not callable(getattr(sc, attr)):
+            raise ValueError(f"scenario {sc.name!r}: {attr} must be a zero-argument callable")
+    if sc.sample_density is not None and not callable(sc.sample_density):
+        raise ValueError(f"scenario {sc.name!r}: sample_density must be None or rng -> Density")
+    if not isinstance(sc.defaults, dict):
+        raise ValueError(f"scenario {sc.name!r}: defaults must be a dict, got {sc.defaults!r}")
+    return sc
+
+
+def register_scenario(scenario: Scenario) -> Scenario:
+    """Add ``scenario`` to :data:`SCENARIOS` under its name and return it: the env's
+    ``scenario="<name>"`` (and ``pettingzoo.make``'s, the vector env's, the command
+    lines') takes it from then on. ValueError for an object that is not a
+    :class:`Scenario`, factories that are not callable, an empty name, a name another
+    scenario holds, or a key of ``defaults`` that is not an env argument
+    (:data:`coverage_env.envs.args.ARG_NAMES`; the message names the key)."""
+    sc = _check(scenario)
+    # imported here: coverage_env.envs imports this module
+    from coverage_env.envs.args import ARG_NAMES, check_names
+
+    check_names(
+        sc.defaults, [k for k in ARG_NAMES if k != "scenario"], f"scenario {sc.name!r}'s defaults"
+    )
+    return add_entry(SCENARIOS, sc.name, sc, "scenario")
+
+
+def unregister_scenario(name: str) -> Scenario:
+    """Remove the registered scenario ``name`` (not a built-in one) and return it."""
+    return remove_entry(SCENARIOS, name, _BUILTIN, "scenario")
+
+
+# The built-in scenarios: their defaults are env arguments (resolve() checks them whenever
+# an env is made; the check of register_scenario would import coverage_env.envs, which
+# imports this module, while it is being defined).
+for _sc in [
+    Scenario(
+        "paper-fig1",
+        "Figure 1: Gaussian density on an irregular convex polygon, clustered start",
+        ConvexPolygon.paper_fig1,
+        _fig1_density,
+        {
+            **_COMMON,
+            **_FIXED_RULE,
+            "n_agents": 16,
+            "initial_positions": "clustered",
+            "cluster_corner": 0,
+        },
+    ),
+    Scenario(
+        "paper-fig2",
+        "Figure 2: ellipse ring phi_2 (k=500, a=1.4, b=0.6, r^2=0.3) on [-1, 1]^2",
+        _box,
+        densities.EllipseRing,
+        {**_COMMON, **_FIXED_RULE, "n_agents": 16, "initial_positions": "uniform"},
+    ),
+    Scenario(
+        "paper-fig3",
+        "Figure 3: elliptic disk phi_3 (same parameters) on [-1, 1]^2",
+        _box,
+        densities.EllipseDisk,
+        {**_COMMON, "n_agents": 16, "initial_positions": "uniform"},
+    ),
+    Scenario(
+        "line",
+        "Section 5: line density phi_1 along y = x on [-1, 1]^2",
+        _box,
+        lambda: densities.Line(1.0, -1.0, 0.0, k=50.0),
+        # phi_1 with k = 50 is a sharp ridge: s = 4 keeps masses within ~1e-3 even for n = 1
+        {
+            **_COMMON,
+            **_FIXED_RULE,
+            "n_agents": 8,
+            "initial_positions": "uniform",
+            "subdivisions": 4,
+        },
+    ),
+    Scenario(
+        "moving-target",
+        "Section 5: a target moving on a circle (time-varying density) on [-1, 1]^2",
+        _box,
+        lambda: densities.MovingTarget.circle(center=(0.0, 0.0), radius=0.5, omega=0.5, k=5.0),
+        {**_COMMON, **_FIXED_RULE, "n_agents": 8, "initial_positions": "uniform"},
+    ),
+    Scenario(
+        "uniform",
+        "Uniform density on the unit square",
+        ConvexPolygon.unit_square,
+        densities.Uniform,
+        {**_COMMON, "max_speed": 0.5, "n_agents": 16, "initial_positions": "uniform"},
+    ),
+    *(
+        _sensed_scenario(name, summary, side, n, resolution, extent, draw, base)
+        for name, summary, side, n, resolution, extent, draw, base in _SENSED_TABLE
+    ),
+]:
+    add_entry(SCENARIOS, _sc.name, _check(_sc), "scenario")
+_BUILTIN = frozenset(SCENARIOS)
 
 
 def scenario_names() -> tuple[str, ...]:
