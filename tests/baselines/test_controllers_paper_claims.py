@@ -26,7 +26,7 @@ from coverage_env.densities import Gaussian, GaussianMixture, MovingTarget
 from coverage_env.geometry import partition
 from coverage_env.geometry.cost import cost_of_partition
 
-make_env = voronoi_coverage_v0.parallel_env
+ENV_DEFAULTS: dict = {}  # make_env(**kw) builds parallel_env(**kw)
 
 
 # ------------------------------------------------------------------ Section 3, Lemma 3.1
@@ -35,7 +35,9 @@ def lloyd_flow(request):
     """Eq. (4) without saturation (max_speed huge) and a small step, from the clustered
     start of Figure 1."""
     k = request.param
-    env = make_env(scenario="paper-fig1", n_agents=8, dt=0.002, max_speed=1e4, max_cycles=600)
+    env = voronoi_coverage_v0.parallel_env(
+        scenario="paper-fig1", n_agents=8, dt=0.002, max_speed=1e4, max_cycles=600
+    )
     return k, rollout(env, Lloyd(k=k), seed=0)
 
 
@@ -64,7 +66,7 @@ def test_lemma_3_1__H2_decays_at_rate_2k_over_the_early_phase(lloyd_flow):
     assert -slope == pytest.approx(2 * k, rel=0.05)
 
 
-def test_lloyd__unit_square_n4_symmetric_start_reaches_the_2x2_grid():
+def test_lloyd__unit_square_n4_symmetric_start_reaches_the_2x2_grid(make_env):
     # a start invariant under the quarter turn (x, y) -> (1 - y, x) keeps that symmetry
     p = [(0.1, 0.2)]
     for _ in range(3):
@@ -81,7 +83,7 @@ def test_lloyd__unit_square_n4_symmetric_start_reaches_the_2x2_grid():
 
 # ------------------------------------------------------------------ Section 3, p-center
 @pytest.mark.parametrize("scenario", ["paper-fig1", "uniform"])
-def test_pcenter__lowers_the_covering_radius(scenario):
+def test_pcenter__lowers_the_covering_radius(scenario, make_env):
     env = make_env(scenario=scenario, n_agents=8, max_cycles=150)
     r = rollout(env, PCenter(), seed=0)
     lloyd = rollout(make_env(scenario=scenario, n_agents=8, max_cycles=150), Lloyd(), seed=0)
@@ -96,7 +98,7 @@ def test_pcenter__lowers_the_covering_radius(scenario):
 
 
 # ------------------------------------------------------------------ Section 4
-def test_distributed_lloyd__growing_radius_gives_the_exact_cell_trajectory():
+def test_distributed_lloyd__growing_radius_gives_the_exact_cell_trajectory(make_env):
     kw = dict(scenario="paper-fig1", n_agents=8, max_cycles=60)
     exact = rollout(make_env(**kw), DistributedLloyd(), seed=1)
     grown = rollout(make_env(sensing_radius="adaptive", **kw), DistributedLloyd(), seed=1)
@@ -106,7 +108,7 @@ def test_distributed_lloyd__growing_radius_gives_the_exact_cell_trajectory():
     assert np.max(np.abs(short.positions - exact.positions)) > 1e-3
 
 
-def test_distributed_lloyd__converges_with_bounded_steps():
+def test_distributed_lloyd__converges_with_bounded_steps(make_env):
     env = make_env(scenario="paper-fig1", n_agents=8, max_cycles=120, sensing_radius="adaptive")
     r = rollout(env, DistributedLloyd(), seed=2)
     steps = np.linalg.norm(np.diff(r.positions, axis=0), axis=-1)
@@ -116,7 +118,7 @@ def test_distributed_lloyd__converges_with_bounded_steps():
 
 
 # ------------------------------------------------------------------ Section 5, formations
-def test_formation__phi1_line_agents_end_near_the_line():
+def test_formation__phi1_line_agents_end_near_the_line(make_env):
     # phi_1 = exp(-50 (x - y)^2): the perpendicular spread of the density is
     # sigma = 1 / sqrt(200) ~ 0.07; agents end within 0.1 of the line (mean within 0.05)
     for seed in (0, 1):
@@ -134,7 +136,7 @@ def _ellipse_radius(env, p):
     return np.sqrt((d.a * (p[:, 0] - d.xc) ** 2 + d.b * (p[:, 1] - d.yc) ** 2) / d.r2)
 
 
-def test_formation__phi2_ring_agents_end_on_the_ellipse():
+def test_formation__phi2_ring_agents_end_on_the_ellipse(make_env):
     # Figure 2 (k=500): all 16 agents within 2 % of the ellipse a x^2 + b y^2 = r^2
     # (normalised radius sqrt((a x^2 + b y^2) / r^2) in [0.98, 1.02]; measured ~0.992)
     env = make_env(scenario="paper-fig2")
@@ -149,7 +151,7 @@ def test_formation__phi2_ring_agents_end_on_the_ellipse():
 
 
 @pytest.mark.slow
-def test_formation__phi3_disk_agents_end_inside_the_elliptic_disk():
+def test_formation__phi3_disk_agents_end_inside_the_elliptic_disk(make_env):
     # Figure 3: every agent inside a x^2 + b y^2 <= r^2 and spread over it (not all on the
     # rim: some agents in the inner 60 % of the radius)
     env = make_env(scenario="paper-fig3")
@@ -161,7 +163,7 @@ def test_formation__phi3_disk_agents_end_inside_the_elliptic_disk():
 
 
 # ------------------------------------------------------------------ Section 5, tracking
-def test_tracking__feedforward_follows_a_translating_gaussian_better_than_lloyd():
+def test_tracking__feedforward_follows_a_translating_gaussian_better_than_lloyd(make_env):
     # target exp(-5 ||q - (-0.5 + 0.1 t, 0)||^2) on [-2, 2] x [-1.5, 1.5]; agents start at
     # a centroidal configuration of phi(., 0) (the paper: "if starting from one such
     # tessellation ..."), gain k = 1 for both laws.
@@ -193,7 +195,7 @@ def test_tracking__feedforward_follows_a_translating_gaussian_better_than_lloyd(
 
 
 # ------------------------------------------------------------------ Section 6, dynamics
-def test_second_order_pd__energy_is_non_increasing_and_ends_centroidal():
+def test_second_order_pd__energy_is_non_increasing_and_ends_centroidal(make_env):
     # E = k_prop H_V + 1/2 sum ||p_dot||^2 with a small step and no saturation
     kp, kd = 5.0, 2.0
     env = make_env(
@@ -215,7 +217,7 @@ def test_second_order_pd__energy_is_non_increasing_and_ends_centroidal():
     assert r.final_cost == pytest.approx(r.cost_lower_bound[-1], rel=1e-3)
 
 
-def test_unicycle__every_agent_reaches_its_centroid():
+def test_unicycle__every_agent_reaches_its_centroid(make_env):
     env = make_env(scenario="paper-fig1", n_agents=6, dynamics="unicycle")
     r = rollout(env, Unicycle(), seed=0)
     d = r.centroid_distance
@@ -226,7 +228,7 @@ def test_unicycle__every_agent_reaches_its_centroid():
     assert np.all(np.diff(r.cost[100:]) <= 1e-9)  # after the transient, H_V decreases
 
 
-def test_unicycle__distance_to_centroid_decreases_for_a_single_vehicle():
+def test_unicycle__distance_to_centroid_decreases_for_a_single_vehicle(make_env):
     # one vehicle, fixed cell = Q: C is constant, so ||p - C|| must decrease monotonically
     env = make_env(scenario="paper-fig1", n_agents=1, dynamics="unicycle", dt=0.01, max_cycles=800)
     r = rollout(env, Unicycle(k=1.0), seed=3)
@@ -236,7 +238,7 @@ def test_unicycle__distance_to_centroid_decreases_for_a_single_vehicle():
 
 
 # ------------------------------------------------------------------ Section 4, failures
-def test_failures__lloyd_reconverges_and_the_survivors_cover_q():
+def test_failures__lloyd_reconverges_and_the_survivors_cover_q(make_env):
     env = make_env(
         scenario="paper-fig1",
         n_agents=8,
@@ -255,7 +257,7 @@ def test_failures__lloyd_reconverges_and_the_survivors_cover_q():
     assert r.final_cost <= 1.05 * h5  # a centroidal configuration of the 5 survivors
 
 
-def test_tracking__after_a_transient_from_a_uniform_start_the_lag_is_smaller_than_lloyds():
+def test_tracking__after_a_transient_from_a_uniform_start_the_lag_is_smaller_than_lloyds(make_env):
     # same target, agents start uniformly in Q; compare H_V,2 averaged over t in [5, 10]
     dom = ConvexPolygon.box(-2.0, -1.5, 2.0, 1.5)
     h2 = {}

@@ -21,7 +21,7 @@ from coverage_env.geometry import partition
 from coverage_env.geometry.jacobian import centroid_jacobian
 from coverage_env.scenarios import get_scenario
 
-make_env = voronoi_coverage_v0.parallel_env
+ENV_DEFAULTS: dict = {}  # make_env(**kw) builds parallel_env(**kw)
 
 
 # ------------------------------------------------------------------ tracking laws
@@ -49,7 +49,7 @@ def tracking_runs():
         ("distributed2", DistributedTracking(k=1.0, terms=2)),
         ("exact", ExactTracking(k=1.0)),
     ):
-        env = make_env(
+        env = voronoi_coverage_v0.parallel_env(
             scenario="moving-target", n_agents=6, domain=dom, density=density(),
             initial_positions=p0, dt=0.02, max_speed=1e4, max_cycles=250,
         )  # fmt: skip
@@ -75,7 +75,7 @@ def test_distributed_tracking__lies_between_law_6_and_the_exact_law(tracking_run
     assert h2["distributed1"][-1] < 0.5 * h2["law6"][-1]
 
 
-def test_exact_tracking__static_density_error_decays_as_exp_minus_k_t():
+def test_exact_tracking__static_density_error_decays_as_exp_minus_k_t(make_env):
     # with a static density the law gives d/dt (p - C) = -k (p - C): each error vector keeps
     # its direction and shrinks by (1 - k dt) per Euler step, up to O(dt) per unit time
     sc = get_scenario("paper-fig1")
@@ -114,7 +114,7 @@ def test_exact_tracking__static_density_error_decays_as_exp_minus_k_t():
     assert np.abs(el[100] - e[0] * (1 - k * dt) ** 100).max() > 0.1 * scale
 
 
-def test_tracking_laws__registered_and_bound_through_rollout():
+def test_tracking_laws__registered_and_bound_through_rollout(make_env):
     for name, cls in (
         ("exact_tracking", ExactTracking),
         ("distributed_tracking", DistributedTracking),
@@ -126,7 +126,7 @@ def test_tracking_laws__registered_and_bound_through_rollout():
     assert r.steps == 3 and np.all(np.isfinite(r.positions))
 
 
-def test_tracking_laws__explicit_world_gives_the_same_actions_as_the_bound_env():
+def test_tracking_laws__explicit_world_gives_the_same_actions_as_the_bound_env(make_env):
     # the bound law integrates as its env does; the explicit one with the geometry's default
     env = make_env(scenario="moving-target", n_agents=5, integration_tol=1e-6)
     env.reset(seed=3)
@@ -139,7 +139,7 @@ def test_tracking_laws__explicit_world_gives_the_same_actions_as_the_bound_env()
         np.testing.assert_array_equal(a[agent], b[agent])
 
 
-def test_tracking_laws__reject_misuse_with_clear_errors():
+def test_tracking_laws__reject_misuse_with_clear_errors(make_env):
     env = make_env(scenario="moving-target", n_agents=4)
     env.reset(seed=0)
     views = env.agent_views()
