@@ -35,8 +35,9 @@ makes them exploring baselines.
 
 Integrals: ``clairvoyant`` reads the env's exact partition (the engine's quadrature, about
 1e-6 relative or better); the CVT variants integrate the believed density over the cell by
-the midpoint rule on the knowledge raster (:func:`coverage_env.knowledge.raster_centroids`,
-one compiled pass for all cells;
+the midpoint rule on the knowledge raster (:func:`coverage_env.knowledge.raster_centroids`;
+``decentralized_cvt``'s clip to its window and the integrals in one compiled pass for all
+cells, :func:`coverage_env.knowledge.window_centroids`;
 error O(h^2) in the pixel side h, a few 1e-3 relative for the ``lpac`` features at 256
 pixels), which is also how CoverageControl integrates (on its 1024 x 1024 map).
 """
@@ -44,14 +45,14 @@ pixels), which is also how CoverageControl integrates (on its 1024 x 1024 map).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from baselines.controllers import Controller, _positive
-from coverage_env.knowledge import raster_centroids
+from coverage_env.knowledge import raster_centroids, window_centroids
 from coverage_env.views import AgentView
 
 __all__ = ["Clairvoyant", "CentralizedCVT", "DecentralizedCVT", "EMPTY_CELL_RULES"]
@@ -107,22 +108,27 @@ class _KnowledgeController(Controller):
         return self.unknown_importance * float(phi[known].max())
 
     def _toward(
-        self, views: list[AgentView], centroids: Any, cells: list[_F] | None = None
+        self,
+        views: list[AgentView],
+        centroids: Any,
+        fallback: _F | Callable[[NDArray[np.intp]], _F] | None = None,
     ) -> dict[str, Any]:
         """u = -k (p - C) for every agent at once, as actions (``AgentView.command_to_action``
         of the integrators, vectorised). A centroid that is not finite (nothing believed in
-        the cell) becomes the mean of the vertices of ``cells[i]`` under
-        ``empty_cell="vertices"``, else u = 0."""
+        the cell) becomes, under ``empty_cell="vertices"``, the mean of the vertices of the
+        agent's cell: ``fallback`` holds those means (m, 2), or computes them for the rows it
+        is given (NaN for a cell without vertices); else, or without a cell, u = 0."""
         if not views:
             return {}
         pos = np.array([v.position for v in views])
         cen = np.array(centroids, dtype=np.float64).reshape(len(views), 2)
         bad = ~np.all(np.isfinite(cen), axis=1)  # nothing believed in the cell
-        if self.empty_cell == "vertices" and cells is not None and bad.any():
-            for i in np.flatnonzero(bad):
-                if cells[i].shape[0]:
-                    cen[i] = cells[i].mean(axis=0)
-                    bad[i] = False
+        if self.empty_cell == "vertices" and fallback is not None and bad.any():
+            idx = np.flatnonzero(bad)
+            fb = fallback(idx) if callable(fallback) else np.asarray(fallback)[idx]
+            ok = np.all(np.isfinite(fb), axis=1)
+            cen[idx[ok]] = fb[ok]
+            bad[idx[ok]] = False
         u = np.where(bad[:, None], 0.0, -self.k * (pos - np.where(bad[:, None], 0.0, cen)))
         a = u / views[0].action_scale
         norm = np.hypot(a[:, 0], a[:, 1])
@@ -150,7 +156,7 @@ class Clairvoyant(_KnowledgeController):
         index = {a: i for i, a in enumerate(self._env.agents)}
         rows = np.array([index[v.agent] for v in vs])
         cen = np.where((part.mass[rows] > 0)[:, None], part.centroid[rows], np.nan)
-        return self._toward(vs, cen, _cells(part, rows))
+        return self._toward(vs, cen, _vertex_means(part, rows))
 
 
 class CentralizedCVT(_KnowledgeController):
@@ -172,7 +178,7 @@ class CentralizedCVT(_KnowledgeController):
             part.vertices, part.offsets, kv.team[None], np.zeros(part.n, dtype=np.intp),
             kv.phi, kv.raster, unknown,
         )  # fmt: skip
-        return self._toward(vs, cen[rows], _cells(part, rows))
+        return self._toward(vs, cen[rows], _vertex_means(part, rows))
 
 
 class DecentralizedCVT(_KnowledgeController):
@@ -208,51 +214,50 @@ class DecentralizedCVT(_KnowledgeController):
             return {}
         index = {a: i for i, a in enumerate(self._env.agents)}
         maps = np.array([index[v.agent] for v in vs])
-        unknown = np.array([self._unknown_value(kv.maps[i], kv.phi) for i in maps])
-        sizes = np.array([v.cell.shape[0] for v in vs])
-        offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-        verts = np.concatenate([v.cell for v in vs]) if sizes.sum() else np.zeros((0, 2))
-        half = 0.5 * self._side()
-        if half != math.inf:
-            pos = np.array([v.position for v in vs], dtype=np.float64)
-            verts, offsets = _clip_boxes(verts, offsets, pos, half)
-        _, cen = raster_centroids(verts, offsets, kv.maps, maps, kv.phi, kv.raster, unknown)
-        cells = [verts[offsets[i] : offsets[i + 1]] for i in range(len(vs))]
-        return self._toward(vs, cen, cells)
+        if self.unknown_importance == 0:
+            unknown: float | _F = 0.0
+        else:
+            unknown = np.array([self._unknown_value(kv.maps[i], kv.phi) for i in maps])
+        cells = [v.cell for v in vs]
+        sizes = np.array([c.shape[0] for c in cells])
+        offsets = np.zeros(len(vs) + 1, dtype=np.int64)
+        np.cumsum(sizes, out=offsets[1:])
+        verts = np.concatenate(cells) if offsets[-1] else np.zeros((0, 2))
+        pos = np.array([v.position for v in vs], dtype=np.float64)
+        # the cell clipped to the window, its integrals and its vertex mean in one pass
+        _, cen, vmean = window_centroids(
+            verts, offsets, pos, 0.5 * self._side(), kv.maps, maps, kv.phi, kv.raster, unknown
+        )
+        return self._toward(vs, cen, vmean)
 
 
-def _cells(part: Any, rows: NDArray[np.intp]) -> list[_F]:
-    """The partition's cells ``rows`` as (k, 2) arrays."""
-    v, o = part.vertices, part.offsets
-    return [v[o[i] : o[i + 1]] for i in rows]
+def _vertex_means(part: Any, rows: NDArray[np.intp]) -> Callable[[NDArray[np.intp]], _F]:
+    """The mean of the vertices of the partition's cells ``rows[j]``, for the j asked
+    (NaN for a cell without vertices)."""
+
+    def means(js: NDArray[np.intp]) -> _F:
+        v, o = part.vertices, part.offsets
+        out = np.full((js.size, 2), np.nan)
+        for n, i in enumerate(rows[js]):
+            if o[i + 1] > o[i]:
+                out[n] = v[o[i] : o[i + 1]].mean(axis=0)
+        return out
+
+    return means
 
 
 def _clip_boxes(
     verts: _F, offsets: NDArray[np.int64], centers: _F, half: float
 ) -> tuple[_F, NDArray[np.int64]]:
     """Convex polygons (flat: polygon i is ``verts[offsets[i]:offsets[i + 1]]``) each clipped
-    to the square of half-side ``half`` about ``centers[i]`` (Sutherland-Hodgman on the
-    four sides, all polygons at once). Returns the flat clipped polygons and offsets."""
-    v = np.asarray(verts, dtype=np.float64)
-    off = np.asarray(offsets, dtype=np.int64)
-    m = off.shape[0] - 1
-    for axis, sign in ((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)):
-        cnt = np.diff(off)
-        pid = np.repeat(np.arange(m), cnt)
-        d = sign * (v[:, axis] - centers[pid, axis]) - half  # inside: d <= 0
-        if np.all(d <= 0):
-            continue
-        nxt = np.arange(v.shape[0]) + 1
-        full = cnt > 0
-        nxt[off[1:][full] - 1] = off[:-1][full]  # each polygon's last vertex -> its first
-        ins = d <= 0
-        dn = d[nxt]
-        cross = ((d < 0) & (dn > 0)) | ((d > 0) & (dn < 0))  # a vertex on the side: itself only
-        den = d - dn
-        t = np.divide(d, den, out=np.zeros_like(d), where=cross)
-        cut = v + t[:, None] * (v[nxt] - v)
-        keep = np.stack([ins, cross], axis=1)  # per vertex: itself, then its edge's crossing
-        v = np.stack([v, cut], axis=1)[keep]
-        counts = np.bincount(pid, weights=keep.sum(axis=1), minlength=m).astype(np.int64)
-        off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    to the square of half-side ``half`` about ``centers[i]``: the clip ``decentralized_cvt``
+    applies to its cells (Sutherland-Hodgman on the four sides, compiled; the cells it
+    integrates are clipped in :func:`~coverage_env.knowledge.window_centroids` itself).
+    Returns the flat clipped polygons and offsets."""
+    from coverage_env import _knowledge_kernels as kk
+
+    v, off = kk.clip_squares(
+        np.ascontiguousarray(verts, dtype=np.float64), np.asarray(offsets, dtype=np.int64),
+        np.ascontiguousarray(centers, dtype=np.float64), float(half),
+    )  # fmt: skip
     return v, off

@@ -332,6 +332,67 @@ def goals(runs: list[Run], instances: list[str], policy_name: str | None) -> lis
     return out
 
 
+SPEED_GOAL = {"clairvoyant": 20.0, "decentralized_cvt": 10.0}  # CoverageControl / here
+
+
+@dataclass
+class Speed:
+    """Wall ms per step (controller + step) of one pair, medians over interleaved rounds."""
+
+    cc: str
+    ours: str
+    cc_ms: float
+    ours_ms: float
+    ratio: float  # median over rounds of CoverageControl's ms / ours, each round one pair
+    rounds: list[tuple[float, float]] = field(repr=False)
+
+    def row(self) -> str:
+        goal = SPEED_GOAL.get(self.ours)
+        verdict = (
+            "-" if goal is None else f">= {goal:.0f} x: {'met' if self.ratio >= goal else 'missed'}"
+        )
+        return (
+            f"| {self.cc} / {self.ours} | {self.cc_ms:.2f} | {self.ours_ms:.2f} | "
+            f"{self.ratio:.1f} x | {verdict} |"
+        )
+
+
+def speed(
+    core: ModuleType, params: Any, pairs: list[tuple[Path, Path]], steps: int, rounds: int
+) -> list[Speed]:
+    """Each pair of :data:`PAIRS` timed side by side: in every round, on every instance,
+    CoverageControl's controller and then ours run the instance's first ``steps`` steps from
+    its saved start (both timed as in :func:`run_cc` and :func:`run_ours`). A round's ratio
+    is CoverageControl's total wall time per step over ours (its instances pooled); the
+    result keeps the medians over rounds, so that a change of the machine's load between
+    rounds moves both sides."""
+    for ours in PAIRS.values():  # warm-up: compile or load this package's kernels
+        run_ours(ours, *pairs[0], 3)
+    out = []
+    for cc_name, ours in PAIRS.items():
+        per: list[tuple[float, float]] = []
+        for _ in range(rounds):
+            a = b = 0.0
+            for env_file, pos_file in pairs:
+                a += run_cc(core, params, cc_name, env_file, pos_file, steps).ms_per_step
+                b += run_ours(ours, env_file, pos_file, steps).ms_per_step
+            per.append((a / len(pairs), b / len(pairs)))
+        out.append(
+            Speed(
+                cc_name, ours, statistics.median(x for x, _ in per),
+                statistics.median(y for _, y in per), statistics.median(x / y for x, y in per),
+                per,
+            )
+        )  # fmt: skip
+    return out
+
+
+SPEED_HEAD = [
+    "| CoverageControl / here | ms/step CC | ms/step here | CC / here | goal |",
+    "|---|---|---|---|---|",
+]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--instances", type=int, default=3, help="instances CoverageControl draws")
@@ -340,9 +401,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="rerun the K.env / K.pos instances saved in this folder")  # fmt: skip
     ap.add_argument("--policy", type=Path, default=Path("training/models/lpac_gnn"))
     ap.add_argument("--out", type=Path, default=Path("results/coveragecontrol"))
+    ap.add_argument("--speed", type=int, default=0, metavar="ROUNDS",
+                    help="only time the pairs side by side: ROUNDS interleaved rounds of "
+                    "--steps steps on each instance (no cost table)")  # fmt: skip
     a = ap.parse_args(argv)
-    if a.instances < 1 or a.steps < 1:
-        ap.error("--instances and --steps must be at least 1")
+    if a.instances < 1 or a.steps < 1 or a.speed < 0:
+        ap.error("--instances and --steps must be at least 1, --speed at least 0")
     core, note = load_coveragecontrol()
     if core is None:
         print(f"{note}. To run this benchmark, install it beside this package:\n  {INSTALL}")
@@ -355,6 +419,12 @@ def main(argv: list[str] | None = None) -> int:
     else:
         pairs = draw_instances(core, params, a.out / "instances", a.instances)
     print(f"{len(pairs)} instances in {pairs[0][0].parent}")
+    if a.speed:
+        rows = speed(core, params, pairs, a.steps, a.speed)
+        print(f"\nwall ms per step (controller + step), {a.steps} steps from each start, "
+              f"medians of {a.speed} interleaved rounds")  # fmt: skip
+        print("\n".join(SPEED_HEAD + [r.row() for r in rows]))
+        return 0
     policy, pnote = load_policy(a.policy)
     print(pnote)
     policy_name = "lpac_policy" if policy is not None else None

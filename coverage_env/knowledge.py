@@ -43,6 +43,8 @@ __all__ = [
     "KnowledgeView",
     "raster_integrals",
     "raster_centroids",
+    "window_centroids",
+    "mask_patch",
 ]
 
 _F = NDArray[np.float64]
@@ -239,12 +241,15 @@ def communication_graph(positions: _F, radius: float | None) -> _B:
 
 
 def merge_maps(known: _B, adjacency: _B) -> _B:
-    """Each agent's map OR the maps of its neighbours (one hop; a new array)."""
-    out = known.copy()
-    for i in range(known.shape[0]):
-        nb = np.flatnonzero(adjacency[i])
-        if nb.size:
-            out[i] |= known[nb].any(axis=0)
+    """Each agent's map OR the maps of its neighbours (one hop; a new array): one compiled
+    pass along the edges of ``adjacency`` (m, m)."""
+    from coverage_env import _knowledge_kernels as kk
+
+    out = np.empty_like(known)
+    rows, cols = np.nonzero(adjacency)
+    starts = np.zeros(known.shape[0] + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=known.shape[0]), out=starts[1:])
+    kk.merge_along(np.ascontiguousarray(known), out, starts, cols.astype(np.int64))
     return out
 
 
@@ -324,29 +329,75 @@ def raster_centroids(
     ``verts[offsets[i]:offsets[i + 1]]`` and reads the map ``known[maps[i]]`` (``known``
     (k, H, W)); ``unknown`` is the value assumed where that map is False (one number, or
     (m,) per cell). Returns masses (m,) and centroids (m, 2) (NaN where the mass is 0)."""
-    from coverage_env._compiled import env_kernels
+    mass, cen, _ = window_centroids(
+        verts, offsets, np.zeros((offsets.shape[0] - 1, 2)), math.inf, known, maps, phi,
+        raster, unknown,
+    )  # fmt: skip
+    return mass, cen
+
+
+def window_centroids(
+    verts: _F,
+    offsets: NDArray[np.int64],
+    centers: _F,
+    half: float,
+    known: _B,
+    maps: NDArray[np.intp],
+    phi: _F,
+    raster: Raster,
+    unknown: float | _F = 0.0,
+) -> tuple[_F, _F, _F]:
+    """:func:`raster_centroids` of the cells each clipped to the square of half-side
+    ``half`` about ``centers[i]`` (``centers`` (m, 2); ``half = math.inf``: unclipped), the
+    clip and the integrals in one compiled pass. Returns masses (m,), centroids (m, 2) (NaN
+    where the mass is 0) and the mean of each clipped cell's vertices (m, 2) (NaN for a cell
+    the clip leaves empty)."""
+    from coverage_env import _knowledge_kernels as kk
 
     m = offsets.shape[0] - 1
-    u = np.broadcast_to(np.asarray(unknown, dtype=np.float64), (m,))
-    out = np.zeros((m, 3))
-    k = env_kernels()
-    if np.all(u == u[0]):
-        k.raster_moments(
-            np.ascontiguousarray(verts, dtype=np.float64), np.asarray(offsets, dtype=np.int64),
-            known, phi, raster.inside, float(raster.origin[0]), float(raster.origin[1]),
-            raster.pixel, float(u[0]), np.asarray(maps, dtype=np.int64), out,
-        )  # fmt: skip
-    else:
-        for i in range(m):
-            k.raster_moments(
-                np.ascontiguousarray(verts, dtype=np.float64),
-                np.asarray(offsets[i : i + 2], dtype=np.int64), known, phi, raster.inside,
-                float(raster.origin[0]), float(raster.origin[1]), raster.pixel, float(u[i]),
-                np.asarray(maps[i : i + 1], dtype=np.int64), out[i : i + 1],
-            )  # fmt: skip
+    u = np.ascontiguousarray(np.broadcast_to(np.asarray(unknown, dtype=np.float64), (m,)))
+    out = np.empty((m, 3))
+    vmean = np.empty((m, 2))
+    kk.window_moments(
+        np.ascontiguousarray(verts, dtype=np.float64), np.asarray(offsets, dtype=np.int64),
+        np.ascontiguousarray(centers, dtype=np.float64), float(half), known,
+        np.asarray(maps, dtype=np.int64), phi, raster.inside, float(raster.origin[0]),
+        float(raster.origin[1]), float(raster.pixel), u, out, vmean,
+    )  # fmt: skip
     h2 = raster.pixel * raster.pixel
     mass = out[:, 0] * h2
     with np.errstate(invalid="ignore", divide="ignore"):
         cen = out[:, 1:] / out[:, :1]
     cen[out[:, 0] <= 0] = np.nan
-    return mass, cen
+    return mass, cen, vmean
+
+
+def mask_patch(
+    obs: NDArray[np.float32],
+    patch: slice,
+    seen: slice,
+    known: _B,
+    positions: _F,
+    headings: _F | None,
+    grid: _F,
+    raster: Raster,
+) -> None:
+    """Hide, in the density patch ``obs[:, patch]`` (m agents, (m, D) float32, in place),
+    the sample points the agent has not sensed: point g of agent i lies at ``positions[i]``
+    plus ``grid[g]`` (rotated by ``headings[i]`` unless ``headings`` is None) and is seen
+    when its pixel (:meth:`Raster.index`) is True in ``known[i]``. A point not seen gets 0,
+    unless its value is negative (outside Q); ``obs[:, seen]`` gets 1 where seen and inside
+    Q, else 0 (one compiled pass)."""
+    from coverage_env import _knowledge_kernels as kk
+
+    k2 = grid.shape[0]
+    for name, sl in (("patch", patch), ("seen", seen)):
+        if sl.step not in (None, 1) or sl.stop - sl.start != k2 or sl.stop > obs.shape[1]:
+            raise ValueError(f"{name} must be a slice of {k2} columns of obs, got {sl!r}")
+    rotates = headings is not None
+    kk.mask_patch(
+        obs, int(patch.start), int(seen.start), np.ascontiguousarray(positions, dtype=np.float64),
+        np.ascontiguousarray(headings if rotates else np.zeros(0), dtype=np.float64), rotates,
+        np.ascontiguousarray(grid, dtype=np.float64), known, float(raster.origin[0]),
+        float(raster.origin[1]), float(raster.pixel),
+    )  # fmt: skip

@@ -55,6 +55,7 @@ from coverage_env.geometry.types import Partition
 from coverage_env.knowledge import (
     Raster,
     communication_graph,
+    mask_patch,
     merge_maps,
     raster_centroids,
     sense,
@@ -788,22 +789,11 @@ class BatchCore:
         if "density_known" not in lay or self.known is None or self.raster is None:
             return
         grid = self.config.patch_grid  # (k2, 2) in the agent frame
+        rot = self.config.observation.rotates
         for k, b in enumerate(envs):
-            p = state.positions[k]
-            if self.config.observation.rotates:
-                c, s = np.cos(state.headings[k])[:, None], np.sin(state.headings[k])[:, None]
-                wx = c * grid[None, :, 0] - s * grid[None, :, 1]
-                wy = s * grid[None, :, 0] + c * grid[None, :, 1]
-                q = np.stack([p[:, None, 0] + wx, p[:, None, 1] + wy], axis=-1)
-            else:
-                q = p[:, None, :] + grid[None, :, :]
-            r, col = self.raster.index(q)  # (m, k2)
-            agent = np.arange(p.shape[0])[:, None]
-            seen = self.known[b][agent, r, col]
-            patch = obs[k][:, lay["density_patch"]]
-            outside = patch < 0
-            obs[k][:, lay["density_patch"]] = np.where(seen | outside, patch, 0.0)
-            obs[k][:, lay["density_known"]] = seen & ~outside
+            mask_patch(obs[k], lay["density_patch"], lay["density_known"], self.known[b],
+                       state.positions[k], state.headings[k] if rot else None, grid,
+                       self.raster)  # fmt: skip
 
     def believed_integrals(
         self, b: int, positions: _F, verts: _F, offsets: _I
