@@ -1,8 +1,8 @@
 """The benchmark suite: ``python -m benchmarks`` (about 2 minutes; ``--quick``: under 1).
 
 Prints one table: the geometry engine, ``env.step`` through the PettingZoo parallel API, the
-batched env, rendering, and PPO training throughput end to end, each beside its floor or
-reference measured in the same run:
+batched env, rendering, PPO training throughput end to end and the partial-knowledge
+baselines, each beside its floor or reference measured in the same run:
 
 ============== ============================================= ===============================
 section        measured                                      floor / reference
@@ -23,11 +23,18 @@ PPO            SB3 PPO agent-steps/s end to end through       the same VecEnv st
                ``BatchedSharedPolicyVecEnv`` (and, without    random actions (no learning);
                ``--quick``, the dict-based                    the batched VecEnv's PPO run
                ``SharedPolicyVecEnv``)
+lpac           each knowledge baseline + ``env.step`` on      CoverageControl 1.3.1's
+               ``lpac`` (32 agents), wall time (goals: 1/10   ClairvoyantCVT, CentralizedCVT,
+               of DecentralizedCVT's, 1/20 of                 DecentralizedCVT, interleaved
+               ClairvoyantCVT's)                              rounds (where coverage_control
+                                                              is installed; else the row says
+                                                              so)
 ============== ============================================= ===============================
 
 Times are this process's CPU time (``time.process_time``; on a shared machine it leaves out
 the time spent waiting for a core), medians of repeats, except the threaded batched-env rows
-(``VectorCoverageEnv(parallel=True)``), which are wall time; torch runs on one thread so that
+(``VectorCoverageEnv(parallel=True)``) and the CoverageControl rows (its controllers run on
+OpenMP threads), which are wall time; torch runs on one thread so that
 CPU time is also the PPO figure. The sections have their own scripts with larger tables:
 ``benchmarks.geometry``, ``benchmarks.env``, ``benchmarks.vector``, ``benchmarks.scale``,
 ``benchmarks.memory``.
@@ -238,6 +245,31 @@ def ppo_rows(tab: Table, quick: bool) -> None:
                 f"batched VecEnv PPO {rate:.3g} agent-steps/s", f"{ref / rate:.0%}")  # fmt: skip
 
 
+def coveragecontrol_rows(tab: Table, quick: bool) -> None:
+    """The ``lpac`` baselines + step beside CoverageControl 1.3.1's controllers (wall time,
+    interleaved rounds on an instance it draws; :func:`benchmarks.coveragecontrol.speed`)."""
+    import tempfile
+    from pathlib import Path
+
+    from benchmarks import coveragecontrol as cc
+
+    core, note = cc.load_coveragecontrol()
+    if core is None:
+        tab.add("lpac", "lpac, 32 agents, side by side", "n/a",
+                f"{note} (python -m benchmarks.coveragecontrol says how to install it)", "")  # fmt: skip
+        return
+    steps, rounds = (50, 3) if quick else (100, 5)
+    with tempfile.TemporaryDirectory() as d, cc.quiet_stdout():
+        params = cc.cc_parameters(core, Path(d), steps)
+        pairs = cc.draw_instances(core, params, Path(d) / "instances", 1)
+        rows = cc.speed(core, params, pairs, steps, rounds)
+    for r in rows:
+        goal = cc.SPEED_GOAL.get(r.ours)
+        tab.add("lpac", f"lpac 32 agents, {r.ours} + step (wall)",
+                f"{r.ours_ms:.2f} ms", f"{r.cc} {r.cc_ms:.1f} ms",
+                f"{r.ratio:.1f}x faster" + ("" if goal is None else f" (goal {goal:.0f}x)"))  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer cases and repeats (~1 minute)")
@@ -248,7 +280,9 @@ def main(argv: list[str] | None = None) -> None:
     print(f"coverage-env benchmarks ({load_note()} at start)", flush=True)
     geometry.warmup()
     tab = Table()
-    for section in (geometry_rows, env_rows, batched_rows, scale_rows, render_rows, ppo_rows):
+    sections = (geometry_rows, env_rows, batched_rows, scale_rows, render_rows, ppo_rows,
+                coveragecontrol_rows)  # fmt: skip
+    for section in sections:
         section(tab, args.quick)
     print()
     print(

@@ -1,7 +1,7 @@
 """Side by side with CoverageControl 1.3.1 on instances it draws itself.
 
 ``python -m benchmarks.coveragecontrol [--instances 3] [--steps 600] [--from DIR]
-[--policy training/models/lpac_gnn] [--out results/coveragecontrol]``
+[--policy training/models/lpac_gnn] [--out results/coveragecontrol] [--speed ROUNDS]``
 
 CoverageControl (``coverage_control==1.3.1``) draws each instance with its own
 ``CoverageSystem(Parameters)``: 32 features and 32 start positions under the parameters of
@@ -29,6 +29,12 @@ Prints a table and the goals (each baseline within 10 % of CoverageControl's on 
 the policy below CoverageControl's CentralizedCVT on average and below its DecentralizedCVT
 on every instance) and writes ``OUT/coveragecontrol.json`` (every cost curve). Without
 ``coverage_control`` 1.3.1 it prints how to install it and exits 0.
+
+``--speed ROUNDS`` only times the pairs (:func:`speed`): in each of ROUNDS rounds
+CoverageControl's controller and then ours run the first ``--steps`` steps of every instance,
+and the table keeps the medians over rounds of each side's wall ms per step and of their
+ratio, beside the speed goals (ours + step at most 1/20 of ClairvoyantCVT's time and 1/10 of
+DecentralizedCVT's). ``python -m benchmarks`` prints the same rows on one drawn instance.
 
 Installing: ``coverage_control`` 1.3.1's package imports torch, torch_geometric and
 torchvision at import. Where torchvision cannot load (PyPI's torchvision wheels are built
