@@ -48,10 +48,11 @@ def _clip_side(xs, ys, k, cx, cy, half, axis, sign, ox_, oy_):
 
 
 @njit(cache=True, inline="always")
-def _scan_moments(xs, ys, k, known, mp, phi, inside, ox, oy, h, unknown, out, i):
+def _scan_moments(xs, ys, k, known, bits, mp, phi, inside, ox, oy, h, unknown, out, i):
     """(w, w x, w y) sums over the pixel centres in the convex CCW polygon (xs[:k], ys[:k])
     of the density phi where ``known[mp]`` is True, ``unknown`` elsewhere inside Q, added to
-    ``out[i]`` (the scanline pass of ``_env_kernels.raster_moments``)."""
+    ``out[i]`` (the scanline pass of ``_env_kernels.raster_moments``); ``bits`` is ``known``
+    seen as bytes."""
     H = phi.shape[0]
     W = phi.shape[1]
     x0 = xs[0]
@@ -84,7 +85,16 @@ def _scan_moments(xs, ys, k, known, mp, phi, inside, ox, oy, h, unknown, out, i)
             continue
         lo = max(c0, int(np.ceil((xl - ox) / h - 0.5)) - 1)
         hi = min(c1, int(np.floor((xr - ox) / h - 0.5)) + 1)
-        for c in range(lo, hi + 1):
+        first = lo
+        last = hi
+        if unknown == 0.0:  # only known pixels weigh: from the row's first to its last
+            while first <= hi and bits[mp, r, first] == 0:
+                first += 1
+            if first > hi:
+                continue
+            while bits[mp, r, last] == 0:
+                last -= 1
+        for c in range(first, last + 1):
             if not inside[r, c]:
                 continue
             w = phi[r, c] if known[mp, r, c] else unknown
@@ -120,6 +130,7 @@ def window_moments(
     clip is Sutherland-Hodgman on the sides x <= c_x + half, x >= c_x - half, y <= c_y +
     half, y >= c_y - half in that order, a vertex on a side kept once."""
     m = offs.shape[0] - 1
+    bits = known.view(np.uint8)
     kmax = 0
     for i in range(m):
         kmax = max(kmax, offs[i + 1] - offs[i])
@@ -151,7 +162,9 @@ def window_moments(
         vmean[i, 0] = sx / k
         vmean[i, 1] = sy / k
         if k >= 3:
-            _scan_moments(ax, ay, k, known, maps[i], phi, inside, ox, oy, h, unknown[i], out, i)
+            _scan_moments(
+                ax, ay, k, known, bits, maps[i], phi, inside, ox, oy, h, unknown[i], out, i
+            )
 
 
 @njit(cache=True, nogil=True)
