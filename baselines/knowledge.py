@@ -112,15 +112,18 @@ class _KnowledgeController(Controller):
         views: list[AgentView],
         centroids: Any,
         fallback: _F | Callable[[NDArray[np.intp]], _F] | None = None,
+        pos: _F | None = None,
     ) -> dict[str, Any]:
         """u = -k (p - C) for every agent at once, as actions (``AgentView.command_to_action``
         of the integrators, vectorised). A centroid that is not finite (nothing believed in
         the cell) becomes, under ``empty_cell="vertices"``, the mean of the vertices of the
         agent's cell: ``fallback`` holds those means (m, 2), or computes them for the rows it
-        is given (NaN for a cell without vertices); else, or without a cell, u = 0."""
+        is given (NaN for a cell without vertices); else, or without a cell, u = 0. ``pos``:
+        the views' positions (m, 2) when the caller has them."""
         if not views:
             return {}
-        pos = np.array([v.position for v in views])
+        if pos is None:
+            pos = np.array([v.position for v in views])
         cen = np.array(centroids, dtype=np.float64).reshape(len(views), 2)
         bad = ~np.all(np.isfinite(cen), axis=1)  # nothing believed in the cell
         if self.empty_cell == "vertices" and fallback is not None and bad.any():
@@ -228,7 +231,7 @@ class DecentralizedCVT(_KnowledgeController):
         _, cen, vmean = window_centroids(
             verts, offsets, pos, 0.5 * self._side(), kv.maps, maps, kv.phi, kv.raster, unknown
         )
-        return self._toward(vs, cen, vmean)
+        return self._toward(vs, cen, vmean, pos)
 
 
 def _vertex_means(part: Any, rows: NDArray[np.intp]) -> Callable[[NDArray[np.intp]], _F]:

@@ -364,11 +364,10 @@ def window_centroids(
         np.asarray(maps, dtype=np.int64), phi, raster.inside, float(raster.origin[0]),
         float(raster.origin[1]), float(raster.pixel), u, out, vmean,
     )  # fmt: skip
-    h2 = raster.pixel * raster.pixel
-    mass = out[:, 0] * h2
-    with np.errstate(invalid="ignore", divide="ignore"):
-        cen = out[:, 1:] / out[:, :1]
-    cen[out[:, 0] <= 0] = np.nan
+    mass = out[:, 0] * (raster.pixel * raster.pixel)
+    cen = np.full((m, 2), np.nan)
+    ok = out[:, 0] > 0
+    np.divide(out[:, 1:], out[:, :1], out=cen, where=ok[:, None])
     return mass, cen, vmean
 
 
