@@ -1,7 +1,7 @@
 """Side by side with CoverageControl 1.3.1 on instances it draws itself.
 
 ``python -m benchmarks.coveragecontrol [--instances 3] [--steps 600] [--from DIR]
-[--policy training/models/lpac_gnn] [--out results/coveragecontrol]``
+[--policy training/models/lpac_gnn] [--out results/coveragecontrol] [--speed ROUNDS]``
 
 CoverageControl (``coverage_control==1.3.1``) draws each instance with its own
 ``CoverageSystem(Parameters)``: 32 features and 32 start positions under the parameters of
@@ -29,6 +29,12 @@ Prints a table and the goals (each baseline within 10 % of CoverageControl's on 
 the policy below CoverageControl's CentralizedCVT on average and below its DecentralizedCVT
 on every instance) and writes ``OUT/coveragecontrol.json`` (every cost curve). Without
 ``coverage_control`` 1.3.1 it prints how to install it and exits 0.
+
+``--speed ROUNDS`` only times the pairs (:func:`speed`): in each of ROUNDS rounds
+CoverageControl's controller and then ours run the first ``--steps`` steps of every instance,
+and the table keeps the medians over rounds of each side's wall ms per step and of their
+ratio, beside the speed goals (ours + step at most 1/20 of ClairvoyantCVT's time and 1/10 of
+DecentralizedCVT's). ``python -m benchmarks`` prints the same rows on one drawn instance.
 
 Installing: ``coverage_control`` 1.3.1's package imports torch, torch_geometric and
 torchvision at import. Where torchvision cannot load (PyPI's torchvision wheels are built
@@ -332,6 +338,67 @@ def goals(runs: list[Run], instances: list[str], policy_name: str | None) -> lis
     return out
 
 
+SPEED_GOAL = {"clairvoyant": 20.0, "decentralized_cvt": 10.0}  # CoverageControl / here
+
+
+@dataclass
+class Speed:
+    """Wall ms per step (controller + step) of one pair, medians over interleaved rounds."""
+
+    cc: str
+    ours: str
+    cc_ms: float
+    ours_ms: float
+    ratio: float  # median over rounds of CoverageControl's ms / ours, each round one pair
+    rounds: list[tuple[float, float]] = field(repr=False)
+
+    def row(self) -> str:
+        goal = SPEED_GOAL.get(self.ours)
+        verdict = (
+            "-" if goal is None else f">= {goal:.0f} x: {'met' if self.ratio >= goal else 'missed'}"
+        )
+        return (
+            f"| {self.cc} / {self.ours} | {self.cc_ms:.2f} | {self.ours_ms:.2f} | "
+            f"{self.ratio:.1f} x | {verdict} |"
+        )
+
+
+def speed(
+    core: ModuleType, params: Any, pairs: list[tuple[Path, Path]], steps: int, rounds: int
+) -> list[Speed]:
+    """Each pair of :data:`PAIRS` timed side by side: in every round, on every instance,
+    CoverageControl's controller and then ours run the instance's first ``steps`` steps from
+    its saved start (both timed as in :func:`run_cc` and :func:`run_ours`). A round's ratio
+    is CoverageControl's total wall time per step over ours (its instances pooled); the
+    result keeps the medians over rounds, so that a change of the machine's load between
+    rounds moves both sides."""
+    for ours in PAIRS.values():  # warm-up: compile or load this package's kernels
+        run_ours(ours, *pairs[0], 3)
+    out = []
+    for cc_name, ours in PAIRS.items():
+        per: list[tuple[float, float]] = []
+        for _ in range(rounds):
+            a = b = 0.0
+            for env_file, pos_file in pairs:
+                a += run_cc(core, params, cc_name, env_file, pos_file, steps).ms_per_step
+                b += run_ours(ours, env_file, pos_file, steps).ms_per_step
+            per.append((a / len(pairs), b / len(pairs)))
+        out.append(
+            Speed(
+                cc_name, ours, statistics.median(x for x, _ in per),
+                statistics.median(y for _, y in per), statistics.median(x / y for x, y in per),
+                per,
+            )
+        )  # fmt: skip
+    return out
+
+
+SPEED_HEAD = [
+    "| CoverageControl / here | ms/step CC | ms/step here | CC / here | goal |",
+    "|---|---|---|---|---|",
+]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m benchmarks.coveragecontrol", description=(__doc__ or "").splitlines()[0]
@@ -342,9 +409,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="rerun the K.env / K.pos instances saved in this folder")  # fmt: skip
     ap.add_argument("--policy", type=Path, default=Path("training/models/lpac_gnn"))
     ap.add_argument("--out", type=Path, default=Path("results/coveragecontrol"))
+    ap.add_argument("--speed", type=int, default=0, metavar="ROUNDS",
+                    help="only time the pairs side by side: ROUNDS interleaved rounds of "
+                    "--steps steps on each instance (no cost table)")  # fmt: skip
     a = ap.parse_args(argv)
-    if a.instances < 1 or a.steps < 1:
-        ap.error("--instances and --steps must be at least 1")
+    if a.instances < 1 or a.steps < 1 or a.speed < 0:
+        ap.error("--instances and --steps must be at least 1, --speed at least 0")
     core, note = load_coveragecontrol()
     if core is None:
         print(f"{note}. To run this benchmark, install it beside this package:\n  {INSTALL}")
@@ -357,6 +427,12 @@ def main(argv: list[str] | None = None) -> int:
     else:
         pairs = draw_instances(core, params, a.out / "instances", a.instances)
     print(f"{len(pairs)} instances in {pairs[0][0].parent}")
+    if a.speed:
+        rows = speed(core, params, pairs, a.steps, a.speed)
+        print(f"\nwall ms per step (controller + step), {a.steps} steps from each start, "
+              f"medians of {a.speed} interleaved rounds")  # fmt: skip
+        print("\n".join(SPEED_HEAD + [r.row() for r in rows]))
+        return 0
     policy, pnote = load_policy(a.policy)
     print(pnote)
     policy_name = "lpac_policy" if policy is not None else None
