@@ -28,6 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from coverage_env._typing import F64 as _F
+from coverage_env._typing import Bool as _B
 from coverage_env.domain import ConvexPolygon
 
 __all__ = [
@@ -47,8 +49,6 @@ __all__ = [
     "mask_patch",
 ]
 
-_F = NDArray[np.float64]
-_B = NDArray[np.bool_]
 
 KNOWLEDGE_MODES = ("full", "sensed")
 SENSOR_SHAPES = ("square", "disk")

@@ -107,6 +107,8 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from coverage_env._compiled import env_kernels
+from coverage_env._typing import F64 as _F
+from coverage_env._typing import I64 as _I
 from coverage_env.domain import ConvexPolygon
 from coverage_env.dynamics import DYNAMICS_MODELS, dynamics_class
 from coverage_env.geometry.engine import _FROM_DENSITY, _density_values, density_values
@@ -146,8 +148,6 @@ __all__ = [
     "build_maps",
 ]
 
-_F = NDArray[np.float64]
-_I = NDArray[np.int64]
 _EMPTY = np.zeros(0)
 _EMPTY2 = np.zeros((0, 2))
 _EMPTY_B = np.zeros(0, dtype=np.bool_)

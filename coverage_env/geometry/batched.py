@@ -31,6 +31,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from coverage_env._typing import F64 as _F
+from coverage_env._typing import I64 as _I
 from coverage_env.densities import Density, as_density
 from coverage_env.domain import ConvexPolygon
 from coverage_env.geometry import engine
@@ -58,8 +60,6 @@ __all__ = [
     "THREADS_ENV",
 ]
 
-_F = NDArray[np.float64]
-_I = NDArray[np.int64]
 _EMPTY_F = np.zeros(0)
 # Per-env buffer of the batched kernel: 7 n + kq vertices. A bounded Voronoi partition of n
 # cells in a convex kq-gon has at most 6 n - 6 + kq cell-vertex incidences (Euler's formula

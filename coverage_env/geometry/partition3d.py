@@ -65,8 +65,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from coverage_env._typing import F64 as _F
+from coverage_env._typing import I64 as _I
 from coverage_env.densities import Density, DensityFunction, Uniform
 from coverage_env.polyhedron import ConvexPolyhedron
 
@@ -82,8 +84,6 @@ __all__ = [
     "MAX_LEAVES_TOTAL",
 ]
 
-_F = NDArray[np.float64]
-_I = NDArray[np.int64]
 
 NEIGHBOR_AREA = 1e-10  # times diam(Q)^2: the smallest shared face that makes neighbours
 MASS_FLOOR = 1e-12
