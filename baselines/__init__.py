@@ -35,7 +35,10 @@ from baselines.controllers import (
     Tracking,
     Unicycle,
     ZeroController,
+    _register_builtin,
     make_controller,
+    register_controller,
+    unregister_controller,
 )
 from baselines.knowledge import CentralizedCVT, Clairvoyant, DecentralizedCVT
 from baselines.optimal import (
@@ -51,7 +54,8 @@ DISTRIBUTION = "coverage-env"
 """The distribution that installs this ``baselines`` package (OpenAI Baselines has none)."""
 
 for _c in (Clairvoyant, CentralizedCVT, DecentralizedCVT):  # the partial-knowledge baselines
-    CONTROLLERS.setdefault(_c.name, _c)
+    _c.reference_on = ("sensed",)  # training.evaluate's defaults on sensed scenarios
+    _register_builtin(_c)
 
 __all__ = [
     "DISTRIBUTION",
@@ -77,6 +81,8 @@ __all__ = [
     "clear_cache",
     "lloyd_fixed_point",
     "make_controller",
+    "register_controller",
+    "unregister_controller",
     "optimal_cost",
     "rollout",
     "scenario_optimal_cost",

@@ -22,6 +22,21 @@ name                      law (paper)                                 dynamics
 ``zero``                  zero action                                 any
 ========================  ==========================================  =====================
 
+A law declares what it needs of the dynamics in terms of the models' declarations
+(:class:`coverage_env.dynamics.Dynamics`), not by their names: :attr:`Controller.needs` maps
+declarations to the values the law requires. A velocity law (:data:`VELOCITY_COMMAND`:
+no velocity state, no heading, so the position integrates the command) runs on every such
+registered model, the PD law (:data:`ACCELERATION_COMMAND`) on every model whose velocity
+is integrated state, the unicycle law (:data:`SPEED_TURN_COMMAND`) on every model with a
+heading, and ``random`` and ``zero`` on any model; :attr:`Controller.supported_dynamics`
+lists the registered models that qualify.
+
+:data:`CONTROLLERS` is the registry (the partial-knowledge laws of :mod:`baselines.knowledge`
+join it when :mod:`baselines` is imported): :func:`register_controller` adds a
+:class:`Controller` subclass under its ``name`` (then :func:`make_controller`,
+``baselines.evaluate``, ``baselines.demo`` and ``training`` take the name),
+:func:`unregister_controller` removes it.
+
 ``exact_tracking`` and ``distributed_tracking`` (Lee, Diaz-Mercado and Egerstedt, IEEE T-RO
 2015) also account for how each centroid moves when the generators move (the Jacobian
 dC/dP of :mod:`coverage_env.geometry.jacobian`). They need every agent's position and the
@@ -39,16 +54,20 @@ Example
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Mapping
+from types import MappingProxyType
 from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
+from coverage_env._registry import add_entry, remove_entry
 from coverage_env.densities import Density, as_density
 from coverage_env.domain import ConvexPolygon
+from coverage_env.dynamics import DYNAMICS_MODELS, Dynamics, dynamics_class
 from coverage_env.geometry.performance import Performance, as_performance
-from coverage_env.views import DYNAMICS_KINDS, AgentView
+from coverage_env.views import AgentView
 
 __all__ = [
     "Controller",
@@ -64,7 +83,15 @@ __all__ = [
     "RandomController",
     "ZeroController",
     "CONTROLLERS",
+    "ACCELERATION_COMMAND",
+    "ANY_DYNAMICS",
+    "SPEED_TURN_COMMAND",
+    "VELOCITY_COMMAND",
+    "dynamics_meets",
     "make_controller",
+    "reference_controllers",
+    "register_controller",
+    "unregister_controller",
 ]
 
 _F = NDArray[np.float64]
@@ -72,6 +99,50 @@ _F = NDArray[np.float64]
 
 MAX_TERMS = 1024
 """Most powers of dC/dP that :class:`DistributedTracking` keeps (one hop each)."""
+
+
+DECLARATIONS = (
+    "heading",
+    "velocity_state",
+    "observed_motion",
+    "rotates_frame",
+    "saturates",
+    "reach_factor",
+)
+"""The dynamics declarations a law's :attr:`Controller.needs` may name."""
+
+VELOCITY_COMMAND: Mapping[str, Any] = MappingProxyType({"velocity_state": False, "heading": False})
+"""Needs of a law whose command is the velocity p_dot (world axes): first-order holonomic
+models, where the position integrates the command (the single integrator)."""
+ACCELERATION_COMMAND: Mapping[str, Any] = MappingProxyType(
+    {"velocity_state": True, "heading": False}
+)
+"""Needs of a law whose command is an acceleration: models whose velocity is integrated
+state (the double integrator)."""
+SPEED_TURN_COMMAND: Mapping[str, Any] = MappingProxyType({"heading": True, "velocity_state": False})
+"""Needs of a law whose command is (forward speed, turn rate): models with a heading (the
+unicycle)."""
+ANY_DYNAMICS: Mapping[str, Any] = MappingProxyType({})
+"""Needs of a law that acts in the action space directly (any model)."""
+
+
+def dynamics_meets(dynamics: str | Dynamics | type[Dynamics], needs: Mapping[str, Any]) -> bool:
+    """Whether the model ``dynamics`` (a registered name, a model or its class) declares
+    every value of ``needs`` (declaration name -> required value)."""
+    cls = dynamics_class(dynamics)
+    return all(getattr(cls, k) == v for k, v in needs.items())
+
+
+class _SupportedDynamics:
+    """``Controller.supported_dynamics``: the registered models, in registration order,
+    whose declarations meet the class's :attr:`~Controller.needs` (read at each access)."""
+
+    def __get__(self, obj: Any, owner: type) -> tuple[str, ...]:
+        needs = owner.needs  # type: ignore[attr-defined]
+        return tuple(name for name, cls in DYNAMICS_MODELS.items() if dynamics_meets(cls, needs))
+
+
+_SUPPORTS: dict[tuple[type, type], bool] = {}  # (controller class, model class) -> supports
 
 
 def _positive(name: str, value: Any) -> float:
@@ -95,19 +166,57 @@ class Controller:
     Attributes
     ----------
     name : registry name of the law.
-    supported_dynamics : the dynamics kinds the law is designed for.
+    needs : what the law needs of the dynamics: declaration name (:data:`DECLARATIONS`) ->
+        the value the model must declare (:data:`VELOCITY_COMMAND`,
+        :data:`ACCELERATION_COMMAND`, :data:`SPEED_TURN_COMMAND`; default
+        :data:`ANY_DYNAMICS`).
+    supported_dynamics : the registered models that meet ``needs`` (computed at each
+        access). A subclass that sets it to a tuple of names is designed for those models
+        only.
+    requires_knowledge : the law reads what the team has sensed (envs with
+        ``knowledge="sensed"`` only).
+    requires_weights : the law works on power partitions (envs with ``weights`` only).
+    reference_on : the knowledge settings (``"full"``, ``"sensed"``) on which
+        :mod:`training.evaluate` runs the law beside a policy by default
+        (:func:`reference_controllers`).
     """
 
     name: ClassVar[str] = "controller"
-    supported_dynamics: ClassVar[tuple[str, ...]] = DYNAMICS_KINDS
-    # True for laws that read what the team has sensed (envs with knowledge="sensed" only)
+    needs: ClassVar[Mapping[str, Any]] = ANY_DYNAMICS
+    supported_dynamics: ClassVar[tuple[str, ...]] = _SupportedDynamics()  # type: ignore[assignment]
     requires_knowledge: ClassVar[bool] = False
-    # True for laws of power partitions (envs with weights only)
     requires_weights: ClassVar[bool] = False
+    reference_on: ClassVar[tuple[str, ...]] = ()
 
-    def supports(self, dynamics: str) -> bool:
-        """Whether the law is designed for ``dynamics`` (one of ``DYNAMICS_KINDS``)."""
-        return dynamics in self.supported_dynamics
+    @classmethod
+    def supports(cls, dynamics: str | Dynamics | type[Dynamics]) -> bool:
+        """Whether the law is designed for ``dynamics`` (a registered model's name, a model
+        or its class): its declarations meet :attr:`needs` (or, where the class lists
+        ``supported_dynamics`` by name, it is listed). False for an unknown name."""
+        try:
+            model = dynamics_class(dynamics)
+        except ValueError:
+            return False
+        known = _SUPPORTS.get((cls, model))
+        if known is None:
+            listed = inspect.getattr_static(cls, "supported_dynamics")
+            if isinstance(listed, _SupportedDynamics):
+                known = dynamics_meets(model, cls.needs)
+            else:
+                known = model.name in listed
+            _SUPPORTS[(cls, model)] = known
+        return known
+
+    def check_dynamics(self, dynamics: str) -> None:
+        """ValueError naming the law, ``dynamics`` and the models it supports, unless it
+        :meth:`supports` ``dynamics``."""
+        if not self.supports(dynamics):
+            needs = ", ".join(f"{k}={v!r}" for k, v in self.needs.items())
+            raise ValueError(
+                f"controller {self.name!r} does not support dynamics {dynamics!r} "
+                f"(supported: {', '.join(self.supported_dynamics) or 'none registered'}; "
+                f"it needs {needs or 'nothing'})"
+            )
 
     def reset(self, seed: int | None = None) -> None:
         """Clear internal state (stateless laws: nothing to do)."""
@@ -123,11 +232,7 @@ class Controller:
 
     def __call__(self, view: AgentView) -> NDArray[np.float32]:
         """Action (2,) float32 in [-1, 1]^2 for one agent."""
-        if view.dynamics not in self.supported_dynamics:
-            raise ValueError(
-                f"controller {self.name!r} does not support dynamics {view.dynamics!r} "
-                f"(supported: {', '.join(self.supported_dynamics)})"
-            )
+        self.check_dynamics(view.dynamics)
         u = np.asarray(self.command(view), dtype=np.float64)
         # never hand NaN to the env: a degenerate view gives the zero command
         if not np.all(np.isfinite(u)):
@@ -156,7 +261,8 @@ class Lloyd(Controller):
     """
 
     name = "lloyd"
-    supported_dynamics = ("single_integrator",)
+    needs = VELOCITY_COMMAND
+    reference_on: ClassVar[tuple[str, ...]] = ("full",)
 
     def __init__(self, k: float = 4.0) -> None:
         self.k = _positive("k", k)
@@ -176,6 +282,7 @@ class PowerLloyd(Lloyd):
 
     name = "power_lloyd"
     requires_weights = True
+    reference_on = ()
 
     def bind(self, env: Any) -> None:
         if getattr(env.config, "weights", None) is None:
@@ -202,7 +309,7 @@ class DistributedLloyd(Controller):
     """
 
     name = "distributed_lloyd"
-    supported_dynamics = ("single_integrator",)
+    needs = VELOCITY_COMMAND
 
     def __init__(self, gain: float | None = None) -> None:
         self.gain = None if gain is None else _positive("gain", gain)
@@ -225,7 +332,8 @@ class PCenter(Controller):
     """
 
     name = "pcenter"
-    supported_dynamics = ("single_integrator",)
+    needs = VELOCITY_COMMAND
+    reference_on = ("full",)
 
     def __init__(self, k: float = 4.0) -> None:
         self.k = _positive("k", k)
@@ -251,7 +359,7 @@ class Tracking(Controller):
     """
 
     name = "tracking"
-    supported_dynamics = ("single_integrator",)
+    needs = VELOCITY_COMMAND
 
     def __init__(self, k: float = 4.0) -> None:
         self.k = _positive("k", k)
@@ -269,7 +377,7 @@ class _WholeTeam(Controller):
     every view and the domain, density and quadrature of the env it is bound to (or given
     ones); subclasses implement :meth:`velocities`."""
 
-    supported_dynamics = ("single_integrator",)
+    needs = VELOCITY_COMMAND
 
     def __init__(
         self,
@@ -354,11 +462,7 @@ class _WholeTeam(Controller):
             return {}
         vs = list(views.values())
         for v in vs:
-            if v.dynamics not in self.supported_dynamics:
-                raise ValueError(
-                    f"controller {self.name!r} does not support dynamics {v.dynamics!r} "
-                    f"(supported: {', '.join(self.supported_dynamics)})"
-                )
+            self.check_dynamics(v.dynamics)
         positions = np.array([v.position for v in vs], dtype=np.float64)
         if self._weights is not None:  # the weights of these agents (agent_<i>)
             idx = [int(str(a).rsplit("_", 1)[1]) for a in views]
@@ -653,7 +757,7 @@ class SecondOrderPD(Controller):
     """
 
     name = "pd"
-    supported_dynamics = ("double_integrator",)
+    needs = ACCELERATION_COMMAND
 
     def __init__(self, k_prop: float = 500.0, k_deriv: float = 4.0) -> None:
         self.k_prop = _positive("k_prop", k_prop)
@@ -689,7 +793,7 @@ class Unicycle(Controller):
     """
 
     name = "unicycle"
-    supported_dynamics = ("unicycle",)
+    needs = SPEED_TURN_COMMAND
 
     def __init__(self, k: float = 4.0) -> None:
         self.k = _positive("k", k)
@@ -720,6 +824,7 @@ class RandomController(Controller):
     """
 
     name = "random"
+    reference_on = ("full", "sensed")
 
     def __init__(self, seed: int | None = 0) -> None:
         if seed is not None and (int(seed) != seed or seed < 0):
@@ -737,8 +842,7 @@ class RandomController(Controller):
         return self._rng.uniform(-1.0, 1.0, size=2) * view.action_scale
 
     def __call__(self, view: AgentView) -> NDArray[np.float32]:
-        if view.dynamics not in self.supported_dynamics:
-            raise ValueError(f"controller 'random' does not support dynamics {view.dynamics!r}")
+        self.check_dynamics(view.dynamics)
         # sample directly in action space (the unit box, not the unit disk)
         return self._rng.uniform(-1.0, 1.0, size=2).astype(np.float32)
 
@@ -753,23 +857,67 @@ class ZeroController(Controller):
         return np.zeros(2)
 
 
-CONTROLLERS: dict[str, type[Controller]] = {
-    c.name: c
-    for c in (
-        Lloyd,
-        PowerLloyd,
-        DistributedLloyd,
-        PCenter,
-        Tracking,
-        ExactTracking,
-        DistributedTracking,
-        Gradient,
-        SecondOrderPD,
-        Unicycle,
-        RandomController,
-        ZeroController,
-    )
-}
+CONTROLLERS: dict[str, type[Controller]] = {}
+"""Registry name -> :class:`Controller` subclass (:func:`register_controller`), in
+registration order."""
+
+_BUILTIN: set[str] = set()
+
+
+def register_controller(cls: type[Controller]) -> type[Controller]:
+    """Add the law ``cls`` to :data:`CONTROLLERS` under ``cls.name`` (a class decorator;
+    returns ``cls``): :func:`make_controller`, ``baselines.evaluate``, ``baselines.demo``
+    and the training command lines take the name from then on. ValueError for a class
+    that is not a :class:`Controller` subclass, an empty name, a name another class holds,
+    or ``needs`` naming something that is not a dynamics declaration."""
+    if not (isinstance(cls, type) and issubclass(cls, Controller)):
+        raise ValueError(f"controller must be a Controller subclass, got {cls!r}")
+    bad = [k for k in cls.needs if k not in DECLARATIONS]
+    if bad:
+        raise ValueError(
+            f"{cls.__name__}.needs names {bad[0]!r}, not a dynamics declaration; the "
+            f"declarations are {', '.join(DECLARATIONS)}"
+        )
+    return add_entry(CONTROLLERS, cls.name, cls, "controller")
+
+
+def _register_builtin(cls: type[Controller]) -> None:
+    register_controller(cls)
+    _BUILTIN.add(cls.name)
+
+
+def unregister_controller(name: str) -> type[Controller]:
+    """Remove the registered law ``name`` (not a built-in one) and return its class."""
+    return remove_entry(CONTROLLERS, name, _BUILTIN, "controller")
+
+
+for _cls in (
+    Lloyd,
+    PowerLloyd,
+    DistributedLloyd,
+    PCenter,
+    Tracking,
+    ExactTracking,
+    DistributedTracking,
+    Gradient,
+    SecondOrderPD,
+    Unicycle,
+    RandomController,
+    ZeroController,
+):
+    _register_builtin(_cls)
+
+
+def reference_controllers(knowledge: str) -> tuple[str, ...]:
+    """The registered laws that :mod:`training.evaluate` runs beside a policy by default
+    under ``knowledge`` (``"full"`` or ``"sensed"``): those whose ``reference_on`` names
+    it, in registration order, the ones that are references under that setting only
+    first (full: lloyd, pcenter; sensed: clairvoyant, centralized_cvt, decentralized_cvt),
+    then those shared by both (random)."""
+    if knowledge not in ("full", "sensed"):
+        raise ValueError(f"knowledge must be 'full' or 'sensed', got {knowledge!r}")
+    refs = [(n, c.reference_on) for n, c in CONTROLLERS.items() if knowledge in c.reference_on]
+    return (*(n for n, r in refs if len(r) == 1), *(n for n, r in refs if len(r) > 1))
 
 
 def make_controller(name: str, **params: Any) -> Controller:
@@ -782,7 +930,7 @@ def make_controller(name: str, **params: Any) -> Controller:
     """
     try:
         cls = CONTROLLERS[name]
-    except KeyError:
+    except (KeyError, TypeError):
         raise ValueError(
             f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}"
         ) from None

@@ -46,6 +46,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ctrl = make_controller(a.controller)
     try:
         out = check_output_dir(a.out)
+        if not ctrl.supported_dynamics:
+            raise ValueError(
+                f"controller {a.controller!r} supports none of the registered dynamics"
+            )
         env = voronoi_coverage_v0.parallel_env(
             scenario=a.scenario,
             n_agents=a.n_agents,

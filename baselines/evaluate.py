@@ -127,7 +127,12 @@ class Evaluation:
 
 
 def _default_dynamics(name: str) -> str:
-    return CONTROLLERS[_split(name)[0]].supported_dynamics[0]
+    """The first registered model the law supports (its own: lloyd the single integrator,
+    pd the double integrator, unicycle the unicycle)."""
+    supported = CONTROLLERS[_split(name)[0]].supported_dynamics
+    if not supported:
+        raise ValueError(f"controller {name!r} supports none of the registered dynamics")
+    return supported[0]
 
 
 def _split(spec: str) -> tuple[str, dict[str, Any]]:
@@ -237,7 +242,7 @@ def evaluate(
     plan = []
     for name in names:
         dyn = dynamics or _default_dynamics(name)
-        if dyn not in CONTROLLERS[_split(name)[0]].supported_dynamics:
+        if not CONTROLLERS[_split(name)[0]].supports(dyn):
             raise ValueError(f"controller {name!r} does not support dynamics {dyn!r}")
         radius = sensing_radius
         if radius is None and name == "distributed_lloyd":

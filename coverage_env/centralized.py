@@ -33,6 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from coverage_env.envs.args import check_names, signature
 from coverage_env.envs.voronoi_coverage import VoronoiCoverageEnv
+from coverage_env.rewards import REWARDS, make_reward
 
 __all__ = ["CoverageCentralizedEnv", "TEAM_ARGS"]
 
@@ -50,8 +51,9 @@ class CoverageCentralizedEnv(gymnasium.Env, EzPickle):
     """Single-agent Gymnasium env over the whole team (see the module docstring).
 
     Keyword arguments are those of :class:`VoronoiCoverageEnv` that make sense for a fixed
-    team (:data:`TEAM_ARGS`, ``render_mode``, ``render_size``); ``reward`` is ``"team"`` or
-    ``"improvement"``.
+    team (:data:`TEAM_ARGS`, ``render_mode``, ``render_size``); ``reward`` is a reward that
+    every agent shares (``per_agent`` False: ``"team"``, ``"improvement"`` or a registered
+    or given :class:`~coverage_env.rewards.Reward` of that kind).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
@@ -61,8 +63,12 @@ class CoverageCentralizedEnv(gymnasium.Env, EzPickle):
         EzPickle.__init__(self, **kwargs)
         check_names(kwargs, (*TEAM_ARGS, *_RENDER), "CoverageCentralizedEnv()")
         reward = kwargs.get("reward", "team")
-        if reward not in ("team", "improvement"):
-            raise ValueError(f"reward must be 'team' or 'improvement', got {reward!r}")
+        if make_reward(reward).per_agent:  # a registered name or a Reward (ValueError else)
+            shared = [k for k, r in REWARDS.items() if not r.per_agent]
+            raise ValueError(
+                f"reward must be one the whole team shares (per_agent False: {shared}), "
+                f"got {reward!r}"
+            )
         # the team env without the local-only observation parts (the state is global)
         self.team = VoronoiCoverageEnv(**kwargs, patch_size=0, max_neighbors=0)
         self.render_mode = self.team.render_mode

@@ -61,14 +61,14 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from baselines._cli import RESULTS, check_output_dir, write_json
-from baselines.controllers import Controller, make_controller
-from coverage_env.views import DYNAMICS_KINDS, AgentView
+from baselines.controllers import Controller, make_controller, reference_controllers
+from coverage_env.views import AgentView
 from training.cli import check_env_kwargs, parse_args, usage_error
 
 __all__ = [
@@ -101,10 +101,15 @@ OBSERVATION_KWARGS = (
 models may differ in these, nothing else)."""
 
 
-FULL_CONTROLLERS = ("lloyd", "pcenter", "random")
-"""Default baselines under full knowledge."""
-SENSED_CONTROLLERS = ("clairvoyant", "centralized_cvt", "decentralized_cvt", "random")
-"""Default baselines on sensed scenarios (``knowledge="sensed"``): the knowledge-aware ones."""
+def __getattr__(name: str) -> Any:
+    # FULL_CONTROLLERS (default baselines under full knowledge: lloyd, pcenter, random) and
+    # SENSED_CONTROLLERS (on sensed scenarios: the knowledge-aware ones and random), read
+    # from the controller registry on each access (baselines.reference_controllers)
+    if name == "FULL_CONTROLLERS":
+        return reference_controllers("full")
+    if name == "SENSED_CONTROLLERS":
+        return reference_controllers("sensed")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass
@@ -184,9 +189,9 @@ class PolicyController(Controller):
     tap : the :class:`ObservationTap` around the env it acts in; the policy reads each
         agent's current observation there (the ``AgentView`` only names the agent).
     name : label in tables.
-    """
 
-    supported_dynamics: ClassVar[tuple[str, ...]] = DYNAMICS_KINDS
+    It acts in the action space, so on any dynamics model (``needs`` of the base class).
+    """
 
     def __init__(self, model: Any, tap: ObservationTap, name: str = "ppo") -> None:
         self.model = model
@@ -435,7 +440,10 @@ def evaluate_policy(args: Args, env_overrides: dict[str, Any] | None = None) -> 
     taken = [pol.label for pol in policies]
     dup = sorted(
         {x for x in taken if taken.count(x) > 1}
-        | (set(taken) & set(names or FULL_CONTROLLERS + SENSED_CONTROLLERS))
+        | (
+            set(taken)
+            & set(names or reference_controllers("full") + reference_controllers("sensed"))
+        )
     )
     if dup:
         raise ValueError(f"policy labels {dup} repeat or name a controller; pass --label")
@@ -483,7 +491,7 @@ def evaluate_policy(args: Args, env_overrides: dict[str, Any] | None = None) -> 
     ecfg = probe.config
     sensed = bool(probe.task.knowledge.sensed)
     if not names:
-        names = list(SENSED_CONTROLLERS if sensed else FULL_CONTROLLERS)
+        names = list(reference_controllers("sensed" if sensed else "full"))
     controllers = [make_controller(c) for c in names]
     seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
     t0 = time.perf_counter()

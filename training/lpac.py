@@ -47,14 +47,13 @@ import time
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from baselines.controllers import Controller
 from coverage_env.observations import MAP_CHANNELS, map_channel_bounds
-from coverage_env.views import DYNAMICS_KINDS
 
 __all__ = [
     "LPACConfig",
@@ -293,9 +292,8 @@ class LPACPolicy:
 class LPACController(Controller):
     """An :class:`LPACPolicy` as a baselines ``Controller``: it reads the agents' maps from
     the :class:`training.evaluate.ObservationTap` around the env and the positions the
-    communication graph needs (each agent uses only its neighbours' offsets within range)."""
-
-    supported_dynamics: ClassVar[tuple[str, ...]] = DYNAMICS_KINDS
+    communication graph needs (each agent uses only its neighbours' offsets within range).
+    It acts in the action space, so on any dynamics model (``needs`` of the base class)."""
 
     def __init__(self, policy: LPACPolicy, tap: Any, name: str = "lpac") -> None:
         self.policy = policy

@@ -139,3 +139,28 @@ def test_the_training_command_line_takes_it(
         assert "invalid choice: 'toy'" in capsys.readouterr().err
     finally:
         register_reward(toy)
+
+
+class RawCost(Reward):
+    """``-H_V`` unscaled, shared by the team."""
+
+    name = "toy_raw"
+    summary = "-H_V, unscaled"
+
+    def __call__(self, cost, cost_per_agent, total_mass, area, previous_cost, context=None):  # type: ignore[override]
+        return -cost + 0.0
+
+
+def test_the_centralized_twin_takes_shared_registered_rewards(toy: Reward) -> None:
+    from coverage_env.centralized import CoverageCentralizedEnv
+
+    with pytest.raises(ValueError, match=r"one the whole team shares .*got 'toy'"):
+        CoverageCentralizedEnv(scenario="uniform", n_agents=3, reward="toy")
+    register_reward(RawCost())
+    try:
+        env = CoverageCentralizedEnv(scenario="uniform", n_agents=3, reward="toy_raw")
+        env.reset(seed=1)
+        _, r, _, _, info = env.step(np.full(6, 0.3, dtype=np.float32))
+        assert r == -info["cost"]
+    finally:
+        unregister_reward("toy_raw")
