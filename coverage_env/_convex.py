@@ -14,7 +14,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["ConvexBody", "as_points", "real", "count"]
+__all__ = ["ConvexBody", "as_points", "check_vertices", "real", "count"]
 
 _F = NDArray[np.float64]
 
@@ -31,6 +31,28 @@ def as_points(points: ArrayLike, name: str = "points", dim: int = 2) -> _F:
     if q.ndim != 2 or q.shape[1] != dim:
         raise ValueError(f"{name} must have shape (m, {dim}), got {np.shape(points)}")
     return q
+
+
+def check_vertices(vertices: ArrayLike, dim: int, fewest: int, kind: str) -> _F:
+    """The corners of a domain as a finite float (k, dim) array with k >= ``fewest``; a
+    ValueError naming what is wrong (``kind``: "polygon", "polyhedron") otherwise."""
+    try:
+        raw = np.asarray(vertices)
+    except ValueError as err:  # ragged nesting
+        raise ValueError(f"vertices must be a (k, {dim}) array of real numbers: {err}") from None
+    if raw.dtype.kind not in "fiu":
+        raise ValueError(
+            f"vertices must be real numbers, got an array of dtype {raw.dtype}: {vertices!r}"
+        )
+    v = raw.astype(np.float64)
+    if v.ndim != 2 or v.shape[1] != dim:
+        raise ValueError(f"vertices must have shape (k, {dim}), got {v.shape}")
+    if v.shape[0] < fewest:
+        raise ValueError(f"a {kind} needs at least {fewest} vertices, got {v.shape[0]}")
+    bad = np.flatnonzero(~np.isfinite(v).all(axis=1))
+    if bad.size:
+        raise ValueError(f"vertex {int(bad[0])} is not finite: {v[bad[0]].tolist()}")
+    return v
 
 
 def _finite(value: object, name: str, what: str) -> float:

@@ -30,7 +30,7 @@ import numbers
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from coverage_env._convex import ConvexBody, as_points
+from coverage_env._convex import ConvexBody, as_points, check_vertices
 from coverage_env._convex import count as _count
 from coverage_env._convex import real as _real
 
@@ -171,22 +171,7 @@ class ConvexPolygon(ConvexBody):
     )
 
     def __init__(self, vertices: ArrayLike) -> None:
-        try:
-            raw = np.asarray(vertices)
-        except ValueError as err:  # ragged nesting
-            raise ValueError(f"vertices must be a (k, 2) array of real numbers: {err}") from None
-        if raw.dtype.kind not in "fiu":
-            raise ValueError(
-                f"vertices must be real numbers, got an array of dtype {raw.dtype}: {vertices!r}"
-            )
-        v = raw.astype(np.float64)
-        if v.ndim != 2 or v.shape[1] != 2:
-            raise ValueError(f"vertices must have shape (k, 2), got {v.shape}")
-        if v.shape[0] < 3:
-            raise ValueError(f"a polygon needs at least 3 vertices, got {v.shape[0]}")
-        bad = np.flatnonzero(~np.isfinite(v).all(axis=1))
-        if bad.size:
-            raise ValueError(f"vertex {int(bad[0])} is not finite: {v[bad[0]].tolist()}")
+        v = check_vertices(vertices, 2, 3, "polygon")
         # Local origin, all arithmetic below is relative to it: the centre of the bounding
         # box, or (0, 0) itself when Q lies within a few of its sizes of it (nothing cancels
         # then, and the numbers are those of earlier releases, bit for bit).

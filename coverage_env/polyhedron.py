@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from coverage_env._convex import ConvexBody, as_points
+from coverage_env._convex import ConvexBody, as_points, check_vertices
 from coverage_env._convex import count as _count
 from coverage_env._convex import real as _real
 
@@ -115,22 +115,7 @@ class ConvexPolyhedron(ConvexBody):
     )
 
     def __init__(self, vertices: ArrayLike) -> None:
-        try:
-            raw = np.asarray(vertices)
-        except ValueError as err:
-            raise ValueError(f"vertices must be a (k, 3) array of real numbers: {err}") from None
-        if raw.dtype.kind not in "fiu":
-            raise ValueError(
-                f"vertices must be real numbers, got an array of dtype {raw.dtype}: {vertices!r}"
-            )
-        v = raw.astype(np.float64)
-        if v.ndim != 2 or v.shape[1] != 3:
-            raise ValueError(f"vertices must have shape (k, 3), got {v.shape}")
-        if v.shape[0] < 4:
-            raise ValueError(f"a polyhedron needs at least 4 vertices, got {v.shape[0]}")
-        bad = np.flatnonzero(~np.isfinite(v).all(axis=1))
-        if bad.size:
-            raise ValueError(f"vertex {int(bad[0])} is not finite: {v[bad[0]].tolist()}")
+        v = check_vertices(vertices, 3, 4, "polyhedron")
         lo, hi = v.min(axis=0), v.max(axis=0)
         origin = 0.5 * lo + 0.5 * hi
         r = v - origin
