@@ -80,9 +80,9 @@ class EnvArgs:
         "density edited in place later is not seen), or a ``scenarios.DensityDraw`` (a new "
         "density from the env's generator per reset)",
     )
-    max_cycles: int | None = _arg(None, "truncation step", shown="None (200)")
-    dt: float | None = _arg(None, "step length", shown="None (0.1)")
-    max_speed: float | None = _arg(None, "v_max", shown="None (1.0)")
+    max_cycles: int | None = _arg(None, "truncation step", shown="None (200)", fallback=200)
+    dt: float | None = _arg(None, "step length", shown="None (0.1)", fallback=0.1)
+    max_speed: float | None = _arg(None, "v_max", shown="None (1.0)", fallback=1.0)
     dynamics: str = _arg(
         "single_integrator", "or ``double_integrator``, ``unicycle``", shown="single_integrator"
     )

@@ -114,3 +114,16 @@ def test_unregistered_it_is_unknown_again(toy: Scenario) -> None:
             voronoi_coverage_v0.parallel_env(scenario="toy-rectangle")
     finally:
         register_scenario(toy)
+
+
+def test_a_scenario_without_step_settings_gets_the_common_ones() -> None:
+    """dt 0.1, max_speed 1.0 and max_cycles 200 (the values the argument table shows) where
+    neither the scenario nor the call gives them."""
+    bare = register_scenario(Scenario("bare", "", ConvexPolygon.unit_square, densities.Uniform))
+    try:
+        env = voronoi_coverage_v0.parallel_env(scenario="bare", n_agents=3)
+        assert (env.config.dt, env.config.dynamics.max_speed, env.max_cycles) == (0.1, 1.0, 200)
+        with pytest.raises(ValueError, match="n_agents must be an integer >= 1, got None"):
+            voronoi_coverage_v0.parallel_env(scenario="bare")
+    finally:
+        unregister_scenario(bare.name)
