@@ -64,32 +64,10 @@ def _exp_inplace(x, bits, m):
 def _form_values(kind, form, px, py, xs, ys, m, rates, phi, dphi, ex, bits):
     """phi and (when ``rates``) d(phi)/dt at the m nodes (px + xs, py + ys) of a density's
     compiled form (see ``coverage_env.densities.KIND_*``; form (rows, 8))."""
-    if kind == KIND_NORMAL_FEATURES:  # truncated terms, static
-        for q in range(m):
-            phi[q] = 0.0
-            dphi[q] = 0.0
-        for r in range(form.shape[0]):
-            mx = px - form[r, 0]
-            my = py - form[r, 1]
-            p00 = form[r, 2]
-            p01 = form[r, 3]
-            p11 = form[r, 4]
-            cut = -0.5 * form[r, 6]
-            for q in range(m):
-                dx = xs[q] + mx
-                dy = ys[q] + my
-                ex[q] = -0.5 * (dx * (p00 * dx + p01 * dy) + dy * (p01 * dx + p11 * dy))
-            for q in range(m):
-                bits[q] = ex[q] < cut
-            for q in range(m):
-                if bits[q] != 0:
-                    ex[q] = _EXP_MIN - 1.0
-            _exp_inplace(ex, bits, m)
-            amp = form[r, 5]
-            for q in range(m):
-                phi[q] += amp * ex[q]
-        return
-    if kind == KIND_GAUSSIANS:
+    if kind == KIND_GAUSSIANS or kind == KIND_NORMAL_FEATURES:
+        # sums of Gaussian terms; KIND_NORMAL_FEATURES terms are static and vanish beyond the
+        # Mahalanobis distance sqrt(form[r, 6]) of their mean
+        cut_terms = kind == KIND_NORMAL_FEATURES
         for q in range(m):
             phi[q] = 0.0
             dphi[q] = 0.0
@@ -103,11 +81,18 @@ def _form_values(kind, form, px, py, xs, ys, m, rates, phi, dphi, ex, bits):
                 dx = xs[q] + mx
                 dy = ys[q] + my
                 ex[q] = -0.5 * (dx * (p00 * dx + p01 * dy) + dy * (p01 * dx + p11 * dy))
+            if cut_terms:
+                cut = -0.5 * form[r, 6]
+                for q in range(m):
+                    bits[q] = ex[q] < cut
+                for q in range(m):
+                    if bits[q] != 0:
+                        ex[q] = _EXP_MIN - 1.0
             _exp_inplace(ex, bits, m)
             amp = form[r, 5]
             for q in range(m):
                 phi[q] += amp * ex[q]
-            if rates:
+            if rates and not cut_terms:
                 vx = form[r, 6]
                 vy = form[r, 7]
                 for q in range(m):

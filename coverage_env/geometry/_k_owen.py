@@ -64,6 +64,7 @@ _H_CHEB = 3.1  # the polynomial form from this h on (Gauss-Legendre in between)
 _H_CONE = 2.0  # shadows beyond an end with both h and s above this: by :func:`cone`
 _SHORT_REACH = 0.35  # :func:`short_segment`: half-length over the distance from the poles
 _SHORT_DROP = 8.0  # ... and the largest change of the exponent along the segment
+_SHORT_HALF2 = 2.5  # ... and its squared half-length (exp(-w^2 x^2 / 2) resolved to 1e-15)
 
 # positive nodes and weights of the 2n-point Gauss-Legendre rules on [-1, 1], n = 6, 8, 12
 # (n = 6 also for :func:`shadow_short`)
@@ -334,13 +335,16 @@ def cone(h, s, q_h, q_s):
 def short_segment(h, s0, s1):
     """Whether the segment from (h, s0) to (h, s1) is short enough for
     :func:`shadow_short`: its half-length at most ``_SHORT_REACH`` of its centre's distance
-    from the poles +-ih of the integrand, and the exponent -s^2 / 2 changing by at most
-    ``_SHORT_DROP`` along it."""
+    from the poles +-ih of the integrand, the exponent -s^2 / 2 changing by at most
+    ``_SHORT_DROP`` along it, and its half-length w at most sqrt(``_SHORT_HALF2``) (the
+    factor exp(-w^2 x^2 / 2) of the integrand about the centre, resolved by the 12-point
+    rule; a long far segment, h = 10, w = 2.8, passed the first two and missed by 1e-9)."""
     c = 0.5 * (s0 + s1)
     w = 0.5 * (s1 - s0)
     return (
         w * w <= _SHORT_REACH * _SHORT_REACH * (h * h + c * c)
         and w * (2.0 * abs(c) + w) <= _SHORT_DROP
+        and w * w <= _SHORT_HALF2
     )
 
 
