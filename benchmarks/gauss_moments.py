@@ -20,7 +20,9 @@ accuracy against the mpmath reference too, slow; ``--goals``: only the goals tab
    Gaussian at tol 1e-6, the uniform density, qhull's Delaunay of the same points, and
    ``batched_partition`` of B = 256 envs (one thread) Gaussian at tol 1e-6 and uniform, per
    env. The ratios: Gaussian partition / Delaunay (goal 0.5) and batched Gaussian /
-   uniform (goal 1.3), medians of the per-round ratios with their quartiles.
+   uniform (goal 1.3), medians of the per-round ratios with their quartiles; and the
+   Gaussian at tol 1e-6 over the fixed rule (``tol=inf``, the smooth scenarios' default),
+   single and batched.
 
 The reference (:func:`cell_moments_ref`, used by ``tests/coverage_env/geometry/
 test_gauss_kernels_closed_forms.py``): Green's theorem along the edges in mpmath from the same
@@ -345,6 +347,10 @@ def goals(rounds: int) -> None:
         "qhull Delaunay n=16": each(Delaunay),
         "batched B=256 Gaussian, tol 1e-6 (per env)": per_env(g, 1e-6),
         "batched B=256 uniform (per env)": per_env(u, 1e-6),
+        "partition n=16 Gaussian, fixed rule": each(
+            lambda c: partition(c, dom, g, 0.0, tol=math.inf, **kw)
+        ),
+        "batched B=256 Gaussian, fixed rule (per env)": per_env(g, math.inf),
     }
     for fn in cases.values():  # compile, warm
         fn()
@@ -362,6 +368,8 @@ def goals(rounds: int) -> None:
         ("Gaussian partition / Delaunay", keys[0], keys[2], 0.5),
         ("uniform partition / Delaunay", keys[1], keys[2], None),
         ("batched Gaussian / uniform", keys[3], keys[4], 1.3),
+        ("Gaussian partition, tol 1e-6 / fixed rule", keys[0], keys[5], None),
+        ("batched Gaussian, tol 1e-6 / fixed rule", keys[3], keys[6], None),
     ):
         r = np.array(got[a]) / np.array(got[b])
         q1, q3 = np.quantile(r, [0.25, 0.75])
