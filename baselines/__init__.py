@@ -54,7 +54,6 @@ DISTRIBUTION = "coverage-env"
 """The distribution that installs this ``baselines`` package (OpenAI Baselines has none)."""
 
 for _c in (Clairvoyant, CentralizedCVT, DecentralizedCVT):  # the partial-knowledge baselines
-    _c.reference_on = ("sensed",)  # training.evaluate's defaults on sensed scenarios
     _register_builtin(_c)
 
 __all__ = [

@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from baselines.controllers import Controller, _positive
+from baselines.controllers import VELOCITY_COMMAND, Controller, _positive
 from coverage_env.knowledge import raster_centroids, window_centroids
 from coverage_env.views import AgentView
 
@@ -64,7 +64,8 @@ EMPTY_CELL_RULES = ("vertices", "stay")  # the goal of an agent whose believed c
 class _KnowledgeController(Controller):
     """A law that reads what the team knows (bound to the env by :meth:`bind`)."""
 
-    supported_dynamics = ("single_integrator",)
+    needs = VELOCITY_COMMAND
+    reference_on = ("sensed",)  # training.evaluate's defaults on sensed scenarios
     requires_knowledge = True
 
     def __init__(
