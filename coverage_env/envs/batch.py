@@ -105,7 +105,8 @@ class BatchCore(Declared):
     STATE = ("rngs", "seeds", "ready", "state", "_part", "single", "_cost", "obs", "steps",
              "env_configs", "cost0")  # fmt: skip
     SETTINGS = ("config", "task", "num_envs", "maps", "map_dim", "obs_dim", "_reward",
-                "_needs_context", "_area", "_no_termination", "_one_fixed")  # fmt: skip
+                "_needs_context", "_area", "_no_termination", "_one_fixed", "_dt",
+                "_max_cycles", "_tol", "_diameter")  # fmt: skip
     PARTS = ("team", "evaluator", "know")
 
     def __init__(
@@ -158,6 +159,16 @@ class BatchCore(Declared):
         # one env, a fixed team, full knowledge: step() takes the short path (_step_one)
         team_changes = task.has_failures or task.has_arrivals
         self._one_fixed = B == 1 and not team_changes and self.know is None
+        # the step's constants, read once here
+        self._dt = float(config.dt)
+        self._max_cycles = task.max_cycles
+        self._tol = task.terminate_on_convergence
+        self._diameter = config.domain.diameter
+
+    @property
+    def one_fixed(self) -> bool:
+        """Whether :meth:`step_fixed` applies: one env, a fixed team, full knowledge."""
+        return self._one_fixed
 
     # ------------------------------------------------------------------ views of the parts
     @property
@@ -382,12 +393,7 @@ class BatchCore(Declared):
         B = self.num_envs
         new, bad = core.advance_batch(cfg, self.state, actions)
         if bad >= 0:
-            b, i = divmod(bad, self.n_live)
-            who = names[i] if names is not None else f"agent_{int(self.live[b][i])}"
-            raise ValueError(
-                f"action of {'' if B == 1 else f'env {b}, agent '}{who!r} is not finite: "
-                f"{actions[b, i].tolist()}"
-            )
+            raise self._not_finite(bad, actions, names)
         steps = self.steps + 1
         if self._one_fixed:
             return self._step_one(new, steps)
@@ -457,21 +463,55 @@ class BatchCore(Declared):
     def _step_one(self, new: AgentState, steps: _I) -> StepResult:
         """:meth:`step` for one env whose team does not change, under full knowledge (the
         parallel env's usual case): the same calls without the batch bookkeeping."""
-        t = float(steps[0]) * self.config.dt
-        ev = self.evaluator
-        _, part, obs = ev.evaluate_one(new, t, self.env_configs[0], ev.initial)
-        cost = part.cost
-        ctx = self._context(new.positions, None, True) if self._needs_context else None
-        rew = core.batch_rewards(
-            self._reward, cost, part.cost_per_agent, ev.single_mass[1], self._area,
-            self._cost, ctx,
-        )  # fmt: skip
-        self.state, self._part, self.single, self.obs, self.steps = new, None, part, obs, steps
-        self._cost = cost
+        rew, part, _ = self._commit_one(new, steps)
         return StepResult(
             rew[None] if isinstance(rew, np.ndarray) else np.array([rew]),
             self._terminated(part.points, part.centroid),
             steps >= self.task.max_cycles,
+        )
+
+    def step_fixed(self, actions: _F, names: list[str] | None = None) -> tuple[Any, bool, bool]:
+        """:meth:`step` where :attr:`one_fixed` (one env, a fixed team, full knowledge),
+        ``actions`` (m, 2) float64: ``(reward, terminated, truncated)``, the reward a float
+        (``"team"``, ``"improvement"``) or (m,) per agent, the flags Python bools; the
+        same state afterwards as :meth:`step`, without its batch arrays."""
+        if not self.ready:
+            raise ValueError("step() called before reset()")
+        new, bad = core.advance_batch(self.config, self.state, actions[None])
+        if bad >= 0:
+            raise self._not_finite(bad, actions[None], names)
+        rew, part, k = self._commit_one(new, self.steps + 1)
+        tol = self._tol
+        done = tol is not None and bool(
+            core.converged_batch(part.points, part.centroid, tol, self._diameter)
+        )
+        return rew, done, k >= self._max_cycles
+
+    def _commit_one(self, new: AgentState, steps: _I) -> tuple[Any, Partition, int]:
+        """Evaluate env 0 at ``new`` after step ``steps`` and commit it: (the rewards, a
+        float or (m,); the partition; the step count)."""
+        k = int(steps[0])
+        t = k * self._dt
+        ev = self.evaluator
+        _, part, obs = ev.evaluate_one(new, t, self.env_configs[0], ev.initial)
+        cost = part.cost
+        mass = ev.single_mass[1]
+        if self._needs_context:  # core.batch_rewards with the core's own Reward object
+            ctx = self._context(new.positions, None, True)
+            rew = self._reward(cost, part.cost_per_agent, mass, self._area, self._cost, ctx)
+        else:
+            rew = self._reward(cost, part.cost_per_agent, mass, self._area, self._cost)
+        self.state, self._part, self.single, self.obs, self.steps = new, None, part, obs, steps
+        self._cost = cost
+        return rew, part, k
+
+    def _not_finite(self, bad: int, actions: _F, names: list[str] | None) -> ValueError:
+        """The error for the first non-finite action, ``bad`` = b * m + i (env b, agent i)."""
+        b, i = divmod(bad, self.n_live)
+        who = names[i] if names is not None else f"agent_{int(self.live[b][i])}"
+        return ValueError(
+            f"action of {'' if self.num_envs == 1 else f'env {b}, agent '}{who!r} is not "
+            f"finite: {actions[b, i].tolist()}"
         )
 
     def _context(self, points: _F, src: _I | None, one: bool) -> RewardContext | None:

@@ -182,6 +182,9 @@ class CoverageConfig:
         object.__setattr__(self, "_tol_kwargs", {} if tol is None else {"tol": float(tol)})
         object.__setattr__(self, "_prepared", prepared)
         object.__setattr__(self, "_form", prepared.form)
+        # what evaluate() calls for this config when it takes the prepared entry, else None
+        direct = prepared if self.weights is None and self.geometry_method == "fast" else None
+        object.__setattr__(self, "_direct", direct)
         if self.observation.dynamics != self.dynamics.name:
             raise ValueError(
                 f"observation config is for {self.observation.dynamics!r}, dynamics is "
@@ -331,10 +334,10 @@ def evaluate(
     request, they cost extra); ``agents`` (m,): which of the n possible agents the rows are
     (for their weights; None: all n, in order)."""
     w = cfg.weights
-    if w is None and cfg.geometry_method == "fast":
+    prepared: Prepared | None = cfg._direct  # type: ignore[attr-defined]
+    if prepared is not None:  # no weights, the fast method
         # the prepared entry: the config's arguments were checked when it was built (the
         # kernel itself refuses a point that is not finite or outside Q)
-        prepared: Prepared = cfg._prepared  # type: ignore[attr-defined]
         return prepared.partition(
             positions, float(t), compute_mec=compute_mec, compute_rates=compute_rates
         )

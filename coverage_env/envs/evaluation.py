@@ -161,13 +161,17 @@ class Evaluator(Declared):
     ) -> tuple[None, Partition, NDArray[np.float32]]:
         full = self.full_partition and cfg.sensing_radius is None
         p = state.positions[0]
-        part = core.evaluate(
-            cfg, p, t, compute_mec=full, compute_rates=full and not cfg.density.is_static,
-            agents=agents,
-        )  # fmt: skip
+        direct = cfg._direct  # type: ignore[attr-defined]
+        if direct is not None and not full:  # core.evaluate's prepared entry, called as is
+            part = direct.partition(p, t)
+        else:
+            part = core.evaluate(
+                cfg, p, t, compute_mec=full, compute_rates=full and not cfg.density.is_static,
+                agents=agents,
+            )  # fmt: skip
         self.single_full = full
         one = AgentState(p, state.velocities[0], state.headings[0])
-        total_mass = float(part.mass.sum())
+        total_mass = float(np.add.reduce(part.mass))  # part.mass.sum(), one call less
         self.single_mass = (part, total_mass)  # read by _costs: summed once per step
         sensed = None
         if cfg.sensing_radius is not None:

@@ -615,6 +615,8 @@ class VoronoiCoverageEnv(RendererFreeCopies, ParallelEnv, EzPickle):
             raise ValueError("step() called with no live agents; call reset()")
         arr = self._actions_to_array(actions)
         c.full_partition = self._views_used
+        if c.one_fixed:  # one env, a fixed team, full knowledge: no batch arrays
+            return self._step_fixed(c, names, arr)
         res = c.step(arr[None], names)  # raises before any state changes
         self._views = None
         truncated = bool(res.truncated[0])
@@ -636,6 +638,40 @@ class VoronoiCoverageEnv(RendererFreeCopies, ParallelEnv, EzPickle):
             term,
             trunc,
             self._infos(names, c.live[0], part),
+        )
+        if truncated or terminated:
+            self.agents = []
+        if self.render_mode is not None:
+            self._record_trail()
+            if self.render_mode == "human":
+                self.render()
+        return out
+
+    def _step_fixed(
+        self, c: BatchCore, names: list[str], arr: _F
+    ) -> tuple[dict, dict, dict, dict, dict]:
+        """:meth:`step` where the team cannot change (:meth:`BatchCore.step_fixed`)."""
+        rew, terminated, truncated = c.step_fixed(arr, names)  # raises before any change
+        self._views = None
+        part = c.single
+        assert part is not None
+        if terminated or truncated or len(names) != len(self._all_false):
+            term = dict.fromkeys(names, terminated)
+            trunc = dict.fromkeys(names, truncated)
+        else:
+            term = self._all_false.copy()  # names are all agents, in order
+            trunc = self._all_false.copy()
+        if type(rew) is not float:  # an array of per-agent rewards (or a user's scalar)
+            r = np.asarray(rew)
+            rew_d = dict.fromkeys(names, float(r)) if r.ndim == 0 else dict(zip(names, r.tolist()))
+        else:
+            rew_d = dict.fromkeys(names, rew)
+        out = (
+            self._obs_dict(names, c.obs[0]),
+            rew_d,
+            term,
+            trunc,
+            self._infos(names, c.team.live[0], part),
         )
         if truncated or terminated:
             self.agents = []
