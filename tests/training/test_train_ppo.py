@@ -317,12 +317,13 @@ def test_train_ppo__mixed_team_sizes_share_one_policy(tmp_path):
 # ------------------------------------------------------------ CLI: validate first, then work
 
 
-def _run_main(argv, tmp_path):
+def _run_main(argv, tmp_path, capsys=None):
+    """The exit message of train_ppo's main (and what it wrote to stderr, with ``capsys``)."""
     from training.train_ppo import main
 
     with pytest.raises(SystemExit) as err:
         main([*argv, f"--runs-dir={tmp_path / 'runs'}", "--no-progress", "--no-tensorboard"])
-    return str(err.value)
+    return str(err.value) + ("" if capsys is None else capsys.readouterr().err)
 
 
 @pytest.mark.parametrize(
@@ -332,14 +333,16 @@ def _run_main(argv, tmp_path):
             ["--env-kwargs", '{"unknown_kw": 3}'],
             "the env takes no argument 'unknown_kw' (given in --env-kwargs); it takes",
         ),
-        (["--scenario", "nope"], "unknown scenario 'nope'"),
+        (["--scenario", "nope"], "argument --scenario: invalid choice: 'nope'"),
         (["--env-kwargs", '{"dynamics": "teleport"}'], "teleport"),
         (["--env-kwargs", '{"failure_prob": "often"}'], "failure_prob"),
         (["--run-name", "../elsewhere"], "--run-name must be a plain folder name"),
     ],
 )
-def test_train_ppo__bad_env_arguments_are_named_and_leave_no_folder(tmp_path, argv, message):
-    assert message in _run_main(argv, tmp_path)
+def test_train_ppo__bad_env_arguments_are_named_and_leave_no_folder(
+    tmp_path, capsys, argv, message
+):
+    assert message in _run_main(argv, tmp_path, capsys)
     assert not (tmp_path / "runs").exists()  # nothing was created
 
 
