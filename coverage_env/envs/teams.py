@@ -552,12 +552,13 @@ class TeamBatch(Declared):
                     at = np.minimum(np.searchsorted(old, live), max(old.size - 1, 0))
                     hit = old[at] == live if old.size else np.zeros(live.size, dtype=bool)
                     kn.follow_team(np.where(hit, at, -1).astype(np.int64))
-            rows = (np.full((1, live.size), b), live[None])
-            one = AgentState(new.positions[rows], new.velocities[rows], new.headings[rows])
-            if before is None:  # new's rows are the group's rows at a reset
+            if before is None:  # at a reset, new's rows are the group's rows
                 one = AgentState(
                     new.positions[k : k + 1], new.velocities[k : k + 1], new.headings[k : k + 1]
                 )
+            else:  # after a step, new is padded (B, n): env b's live agents
+                rows = (np.full((1, live.size), b), live[None])
+                one = AgentState(new.positions[rows], new.velocities[rows], new.headings[rows])
             kn.sense(one.positions, np.zeros(1, dtype=np.intp))
             single = group.env(k)
             out.append(

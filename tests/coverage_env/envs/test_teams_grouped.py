@@ -64,3 +64,22 @@ def test_padded_partition_of_the_groups_equals_each_env_alone():
                 assert one.mass[i] == ref.mass[k] and one.cost_per_agent[i] == ref.cost_per_agent[k]
             assert part.cost[b] == ref.cost and part.total_mass[b] == float(ref.mass.sum())
             assert venv._core.env_partition(b).cost == ref.cost
+
+
+def test_grouped_path_with_sensed_knowledge_and_late_arrivals():
+    """Under partial knowledge the maps follow each env's team through resets and steps
+    while agents arrive later (the team at reset is smaller than the padded batch, which
+    once indexed the reset's group state with padded rows: IndexError at reset)."""
+    sensed = {
+        **GROUPED,
+        "scenario": "uniform",
+        "knowledge": "sensed",
+        "sensor_size": 0.3,
+        "communication_range": 0.5,
+        "share_maps": True,
+        "observation": "maps_flat",
+        "max_cycles": 6,
+        # the first agents arrive later: the team at reset is agents 2..6
+        "arrival_schedule": {2: [0], 4: {"agent_1": (0.4, 0.3)}},
+    }
+    assert _run_side_by_side(sensed, B=4, steps=10, seed=2) > 100
