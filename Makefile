@@ -93,7 +93,7 @@ warmup: setup
 cache-dir:
 	@$(PY) -m coverage_env.warmup --print-cache-dir
 
-## Remove the compiled kernels (after editing a module that cached kernels call into)
+## Remove the compiled kernels (every source digest's folder)
 clean-cache:
 	@dir="$$($(PY) -m coverage_env.warmup --print-cache-dir)" && test -n "$$dir" && rm -rf "$$dir" && echo "removed $$dir"
 
