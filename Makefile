@@ -7,7 +7,7 @@ PY := $(VENV)/bin/python
 export SDL_VIDEODRIVER ?= dummy
 export MPLBACKEND ?= Agg
 
-.PHONY: setup demo test test-slow test-all test-rllib test-lowest test-marl test-benchmarl test-agilerl test-integrations warmup cache-dir clean-cache docs docs-check lint format type bench figures clean
+.PHONY: setup demo test test-slow soak test-all test-rllib test-lowest test-marl test-benchmarl test-agilerl test-integrations warmup cache-dir clean-cache docs docs-check lint format type bench figures clean
 
 $(VENV)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -27,7 +27,11 @@ test: setup lint type
 
 ## The tests marked slow (PPO training runs, subprocesses, the soak): their own step in .ci/run
 test-slow: setup
-	$(PY) -m pytest -q -m slow
+	$(PY) -m pytest -q -m "slow and not soak"
+
+## The 1e6 agent-step soak (scripts/soak.py through tests/test_soak.py; about 10 minutes on one core)
+soak: setup
+	$(PY) -m pytest -q -m soak tests/test_soak.py
 
 test-all: setup
 	$(PY) -m pytest -q -m "slow or not slow"

@@ -71,7 +71,8 @@ def test_soak__bounded_run_finds_nothing():
 
 
 @pytest.mark.slow
+@pytest.mark.soak
 def test_soak__a_million_agent_steps_find_nothing():
-    """The full soak (about 20 minutes on one core): at least 1e6 agent-steps."""
+    """The full soak (about 10 minutes on one core): at least 1e6 agent-steps (``make soak``)."""
     out = _run("--agent-steps=1000000", "--hang-seconds=120", "--seed=27")
     assert _agent_steps(out) >= 1_000_000
