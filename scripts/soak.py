@@ -355,9 +355,14 @@ def vector_episode(cfg: dict, rng: np.random.Generator, steps: int, problems: Co
             problems["vector env: non-finite observation or reward"] += 1
         if obs[~now & ~just_failed].any():
             problems["vector env: an absent agent's row is not zero"] += 1
-        if rew[~alive & ~now].any():
+        # rewards and ends belong to the step's team: for an env that ended (and was reset)
+        # that is the final team, which holds an agent that arrived in the last step
+        team = now.copy()
+        if ended.any():
+            team[ended] = infos["final_info"]["alive"][ended]
+        if rew[~alive & ~team].any():
             problems["vector env: an absent agent has a reward"] += 1
-        if (term & ~alive & ~now).any() or (trunc & ~alive & ~now).any():
+        if (term & ~alive & ~team).any() or (trunc & ~alive & ~team).any():
             problems["vector env: an absent agent terminated"] += 1
         for key in ("mass", "cost_i", "centroid"):
             if not np.isfinite(infos[key]).all():
