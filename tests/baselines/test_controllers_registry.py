@@ -37,6 +37,7 @@ from coverage_env.dynamics import (
     saturate_norm,
 )
 from coverage_env.views import AgentView
+from tests.twins.dynamics import DampedIntegrator
 
 
 class LloydJump(Controller):
@@ -48,28 +49,6 @@ class LloydJump(Controller):
 
     def command(self, view: AgentView) -> np.ndarray:
         return (view.centroid - view.position) / view.dt
-
-
-class DampedIntegrator(Dynamics):
-    """v <- (1 - c dt) v + dt a, p <- p + dt v (``||a||, ||v|| <= max_speed``)."""
-
-    name = "damped_integrator"
-    velocity_state = True
-    observed_motion = "velocity"
-
-    def __init__(self, max_speed: float = 1.0, damping: float = 0.5) -> None:
-        self.max_speed = float(max_speed)
-        self.damping = float(damping)
-        self.action_scale = np.array([self.max_speed, self.max_speed])
-
-    def command(self, actions: np.ndarray) -> np.ndarray:
-        return saturate_norm(clip_actions(actions)) * self.max_speed
-
-    def integrate(self, state: AgentState, command: np.ndarray, dt: float) -> AgentState:
-        v = saturate_norm(
-            (1.0 - self.damping * dt) * state.velocities + dt * command, self.max_speed
-        )
-        return AgentState(state.positions + dt * v, v, state.headings)
 
 
 class BoxIntegrator(Dynamics):

@@ -16,36 +16,13 @@ from coverage_env.dynamics import (
     Dynamics,
     SingleIntegrator,
     Unicycle,
-    clip_actions,
     dynamics_class,
     make_dynamics,
     register_dynamics,
-    saturate_norm,
 )
 from coverage_env.observations import ObservationConfig, observation_layout
 from coverage_env.views import DYNAMICS_KINDS
-
-
-class DampedIntegrator(Dynamics):
-    """v <- (1 - c dt) v + dt a (``||a|| <= max_speed``, ``||v|| <= max_speed``),
-    p <- p + dt v."""
-
-    name = "damped_integrator"
-    velocity_state = True
-    observed_motion = "velocity"
-
-    def __init__(self, max_speed: float = 1.0, damping: float = 0.5) -> None:
-        self.max_speed = float(max_speed)
-        self.damping = float(damping)
-        self.action_scale = np.array([self.max_speed, self.max_speed])
-
-    def command(self, actions: np.ndarray) -> np.ndarray:
-        return saturate_norm(clip_actions(actions)) * self.max_speed
-
-    def integrate(self, state: AgentState, command: np.ndarray, dt: float) -> AgentState:
-        v = (1.0 - self.damping * dt) * state.velocities + dt * command
-        v = saturate_norm(v, self.max_speed)
-        return AgentState(state.positions + dt * v, v, state.headings)
+from tests.twins.dynamics import DampedIntegrator
 
 
 @pytest.fixture

@@ -12,6 +12,7 @@ import pytest
 from scipy import integrate
 
 from benchmarks.accuracy import measures
+from benchmarks.gauss_moments import engine_errors as _rel
 from coverage_env import ConvexPolygon
 from coverage_env.densities import (
     EllipseRing,
@@ -315,19 +316,6 @@ def _raw_cells(dom, dens, p, tol, share):
     gk.gauss_cells_shared(p, v, o, form, False, tol, raw, est, share)
     R = np.array([np.max(np.linalg.norm(P.cell(i) - p[i], axis=1)) for i in range(P.n)])
     return raw, est, R, P
-
-
-def _rel(raw, ref, R):
-    """The engine's per-cell measure of raw against ref: mass over M, first moments over
-    M R, J over J (cells below 1e-12 of the total against 1e-12 of it)."""
-    floor = 1e-12 * ref[:, 0].sum()
-    m = np.maximum(ref[:, 0], floor)
-    return np.maximum.reduce([
-        np.abs(raw[:, 0] - ref[:, 0]) / m,
-        np.abs(raw[:, 1] - ref[:, 1]) / (m * R),
-        np.abs(raw[:, 2] - ref[:, 2]) / (m * R),
-        np.abs(raw[:, 3] - ref[:, 3]) / np.maximum(ref[:, 3], floor * R**2),
-    ])  # fmt: skip
 
 
 def test_gauss_moments__edge_twins_pair_the_two_sides_of_each_voronoi_edge():
